@@ -1,0 +1,226 @@
+//! Implicit integrators built on one Newton solver ([`super::newton`]).
+//!
+//! ```text
+//! implicit-euler             v1 = v0 + h M^-1 f(x1, v1),  x1 = x0 (+) h v1         order 1, L-stable
+//!                            (Newton with line search to a tolerance)
+//! implicit-euler-linearized  (M - h dfdv - h^2 dfdx) dv = h (f0 + h dfdx v0),
+//!                            v1 = v0 + dv, x1 = x0 (+) h v1                         order 1, L-stable
+//!                            (one Newton step linearized at (x0, v0): Baraff & Witkin 1998, eq. 18)
+//! implicit-midpoint          vm = v0 + h/2 M^-1 f(xm, vm),  xm = x0 (+) h/2 vm,
+//!                            v1 = 2 vm - v0,  x1 = x0 (+) h vm                     order 2, A-stable,
+//!                            symplectic; conserves quadratic energies exactly
+//! bdf2                       x1 = 4/3 x0 - 1/3 x_-1 + 2h/3 v1,
+//!                            v1 = 4/3 v0 - 1/3 v_-1 + 2h/3 M^-1 f(x1, v1)           order 2, L-stable
+//!                            (started by one implicit-midpoint step; restarted when h changes)
+//! ```
+//! For the midpoint rule the Newton unknown is `vm` with effective step `h/2`, so its matrix is
+//! `M - h/2 dfdv - h^2/4 dfdx`; for BDF2 it is `M - 2h/3 dfdv - 4h^2/9 dfdx`.
+
+use super::newton::Newton;
+use super::{Integrator, IntegratorInfo, Options, StepError, StepStats};
+use crate::linalg::SolveCounts;
+use crate::state::State;
+use crate::system::System;
+
+/// Backward Euler solved by Newton.
+pub const IMPLICIT_EULER: IntegratorInfo = IntegratorInfo {
+    name: "implicit-euler",
+    order: 1,
+    implicit: true,
+    symplectic: false,
+    stability: "L-stable",
+    adaptive: false,
+    summary: "backward Euler, Newton with line search to tolerance; damps oscillations",
+};
+/// Linearized backward Euler.
+pub const IMPLICIT_EULER_LINEARIZED: IntegratorInfo = IntegratorInfo {
+    name: "implicit-euler-linearized",
+    order: 1,
+    implicit: true,
+    symplectic: false,
+    stability: "L-stable",
+    adaptive: false,
+    summary: "one Newton step of backward Euler (Baraff & Witkin 1998)",
+};
+/// Implicit midpoint.
+pub const IMPLICIT_MIDPOINT: IntegratorInfo = IntegratorInfo {
+    name: "implicit-midpoint",
+    order: 2,
+    implicit: true,
+    symplectic: true,
+    stability: "A-stable",
+    adaptive: false,
+    summary: "implicit midpoint rule, Newton; conserves quadratic energies",
+};
+/// BDF2.
+pub const BDF2: IntegratorInfo = IntegratorInfo {
+    name: "bdf2",
+    order: 2,
+    implicit: true,
+    symplectic: false,
+    stability: "L-stable",
+    adaptive: false,
+    summary: "second-order backward differentiation, Newton; midpoint start",
+};
+
+/// Which implicit method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// backward Euler
+    Euler,
+    /// one linearized backward Euler step
+    Linearized,
+    /// implicit midpoint
+    Midpoint,
+    /// BDF2
+    Bdf2,
+}
+
+/// An implicit integrator.
+pub struct Implicit {
+    method: Method,
+    newton: Newton,
+    stiffness: crate::model::Stiffness,
+    xb: Vec<f64>,
+    vb: Vec<f64>,
+    v: Vec<f64>,
+    x1: Vec<f64>,
+    f: Vec<f64>,
+    y: Vec<f64>,
+    rhs: Vec<f64>,
+    // BDF2 history: the previous state, its time and the step that led from it
+    x_prev: Vec<f64>,
+    v_prev: Vec<f64>,
+    history: Option<(f64, f64)>,
+    diff: Vec<f64>,
+}
+
+impl Implicit {
+    /// Builds the matrix pattern and symbolic factorization for `sys`.
+    pub fn new(sys: &System, opts: &Options, method: Method) -> Result<Self, StepError> {
+        let (nx, nv) = (sys.layout.nx(), sys.nv());
+        let newton = Newton::new(sys, opts)?;
+        let n = newton.matrix.n();
+        Ok(Implicit {
+            method,
+            newton,
+            stiffness: opts.stiffness,
+            xb: vec![0.0; nx],
+            vb: vec![0.0; nv],
+            v: vec![0.0; nv],
+            x1: vec![0.0; nx],
+            f: vec![0.0; nv],
+            y: vec![0.0; nv],
+            rhs: vec![0.0; n],
+            x_prev: vec![0.0; nx],
+            v_prev: vec![0.0; nv],
+            history: None,
+            diff: vec![0.0; nv],
+        })
+    }
+
+    /// The sparse system matrix (for benchmarks and `check`).
+    pub fn newton(&self) -> &Newton {
+        &self.newton
+    }
+
+    fn midpoint(&mut self, sys: &System, s: &mut State, h: f64, stats: &mut StepStats) -> Result<(), StepError> {
+        let g = 0.5 * h;
+        self.v.copy_from_slice(&s.v);
+        self.newton.solve(sys, s.t + g, &s.x, &s.v, g, &mut self.v, &mut self.x1, stats)?;
+        // x1 = x0 (+) h vm ; v1 = 2 vm - v0
+        sys.layout.advance(&mut s.x, &self.v, h);
+        for (v0, vm) in s.v.iter_mut().zip(&self.v) {
+            *v0 = 2.0 * vm - *v0;
+        }
+        Ok(())
+    }
+
+    /// One linearized backward Euler step (Baraff & Witkin 1998).
+    fn linearized(&mut self, sys: &System, s: &mut State, h: f64, stats: &mut StepStats) -> Result<(), StepError> {
+        sys.force(s.t, &s.x, &s.v, &mut self.f);
+        self.y.iter_mut().for_each(|e| *e = 0.0);
+        let m = &mut self.newton.matrix;
+        m.assemble(sys, s.t, &s.x, &s.v, self.stiffness, h, h * h, Some((&s.v, &mut self.y)));
+        for (o, &d) in self.rhs.iter_mut().zip(&m.dof_of) {
+            *o = h * (self.f[d] + h * self.y[d]);
+        }
+        let mut counts = SolveCounts::default();
+        let solver = &mut self.newton.solver;
+        let r = solver.factor(m, &mut counts).and_then(|_| solver.solve(m, &mut self.rhs, &mut counts));
+        stats.force_evals += 1;
+        stats.jacobian_evals += 1;
+        stats.newton_iterations += 1;
+        stats.add_solves(&counts);
+        r?;
+        for (&dv, &d) in self.rhs.iter().zip(&m.dof_of) {
+            s.v[d] += dv;
+        }
+        sys.layout.advance(&mut s.x, &s.v, h);
+        Ok(())
+    }
+}
+
+impl Integrator for Implicit {
+    fn info(&self) -> IntegratorInfo {
+        match self.method {
+            Method::Euler => IMPLICIT_EULER,
+            Method::Linearized => IMPLICIT_EULER_LINEARIZED,
+            Method::Midpoint => IMPLICIT_MIDPOINT,
+            Method::Bdf2 => BDF2,
+        }
+    }
+
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
+        let mut stats = StepStats { accepted_steps: 1, ..Default::default() };
+        match self.method {
+            Method::Euler => {
+                self.v.copy_from_slice(&s.v);
+                self.newton.solve(sys, s.t + h, &s.x, &s.v, h, &mut self.v, &mut self.x1, &mut stats)?;
+                s.v.copy_from_slice(&self.v);
+                s.x.copy_from_slice(&self.x1);
+            }
+            Method::Linearized => self.linearized(sys, s, h, &mut stats)?,
+            Method::Midpoint => self.midpoint(sys, s, h, &mut stats)?,
+            Method::Bdf2 => {
+                let usable = matches!(self.history, Some((t, hp)) if t == s.t && (hp - h).abs() <= 1e-12 * h);
+                // remember the state this step starts from
+                self.xb.copy_from_slice(&s.x);
+                self.vb.copy_from_slice(&s.v);
+                if usable {
+                    // xb' = 4/3 x0 - 1/3 x_-1 = x0 (+) (h/3) (x0 (-) x_-1)/h
+                    sys.layout.difference(&s.x, &self.x_prev, h, &mut self.diff);
+                    let mut xhat = std::mem::take(&mut self.x1);
+                    xhat.copy_from_slice(&s.x);
+                    sys.layout.advance(&mut xhat, &self.diff, h / 3.0);
+                    for i in 0..self.vb.len() {
+                        self.diff[i] = (4.0 * s.v[i] - self.v_prev[i]) / 3.0;
+                    }
+                    // predictor: linear extrapolation of the velocity
+                    for i in 0..self.v.len() {
+                        self.v[i] = 2.0 * s.v[i] - self.v_prev[i];
+                    }
+                    let g = 2.0 * h / 3.0;
+                    let mut x_new = std::mem::take(&mut self.x_prev);
+                    let res = self.newton.solve(sys, s.t + h, &xhat, &self.diff, g, &mut self.v, &mut x_new, &mut stats);
+                    self.x1 = xhat;
+                    self.x_prev = x_new;
+                    if let Err(e) = res {
+                        self.x_prev.copy_from_slice(&self.xb);
+                        return Err(e);
+                    }
+                    // x_prev now holds x1: swap into place
+                    s.x.copy_from_slice(&self.x_prev);
+                    s.v.copy_from_slice(&self.v);
+                } else {
+                    self.midpoint(sys, s, h, &mut stats)?;
+                }
+                self.x_prev.copy_from_slice(&self.xb);
+                self.v_prev.copy_from_slice(&self.vb);
+                self.history = Some((s.t + h, h));
+            }
+        }
+        s.t += h;
+        Ok(stats)
+    }
+}

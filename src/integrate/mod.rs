@@ -1,0 +1,181 @@
+//! Time integrators: one family a file, all behind the small [`Integrator`] trait.
+//!
+//! Every integrator moves positions through [`crate::state::Layout::advance`], never by writing
+//! `x += h v` itself, so bodies whose positions are not plain vectors fit later. Each owns its
+//! scratch vectors (and, for the implicit ones, the sparse matrix and the factorization), allocated
+//! once in its constructor: the step loop does not allocate.
+
+pub mod explicit;
+pub mod implicit;
+pub mod newton;
+pub mod rk;
+
+use crate::linalg::{LinalgError, SolveCounts, SolverSettings};
+use crate::model::Stiffness;
+use crate::state::State;
+use crate::system::System;
+use serde::Serialize;
+use std::ops::AddAssign;
+
+/// Static properties of an integrator, for `stiffbench list`, reports and tests.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct IntegratorInfo {
+    /// command-line name
+    pub name: &'static str,
+    /// nominal order of global accuracy
+    pub order: u32,
+    /// solves a (non)linear system each step
+    pub implicit: bool,
+    /// symplectic for separable Hamiltonian systems
+    pub symplectic: bool,
+    /// linear stability: "conditional", "A-stable" or "L-stable"
+    pub stability: &'static str,
+    /// adapts its internal step to a tolerance
+    pub adaptive: bool,
+    /// one line of description
+    pub summary: &'static str,
+}
+
+/// The integrators of the contract, in the order `stiffbench list` prints them.
+pub const INTEGRATORS: [IntegratorInfo; 9] = [
+    explicit::EXPLICIT_EULER,
+    explicit::SYMPLECTIC_EULER,
+    explicit::VELOCITY_VERLET,
+    rk::RK4,
+    rk::RK45,
+    implicit::IMPLICIT_EULER,
+    implicit::IMPLICIT_EULER_LINEARIZED,
+    implicit::IMPLICIT_MIDPOINT,
+    implicit::BDF2,
+];
+
+/// Looks up an integrator by name.
+pub fn info(name: &str) -> Option<IntegratorInfo> {
+    INTEGRATORS.iter().copied().find(|i| i.name == name)
+}
+
+/// What a step cost (names after CVODE's statistics where they exist).
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq, Eq)]
+pub struct StepStats {
+    /// evaluations of the full force `f(t, x, v)`
+    pub force_evals: usize,
+    /// assemblies of the force Jacobians
+    pub jacobian_evals: usize,
+    /// Newton iterations
+    pub newton_iterations: usize,
+    /// linear solves
+    pub linear_solves: usize,
+    /// numeric factorizations
+    pub factorizations: usize,
+    /// conjugate gradient iterations
+    pub cg_iterations: usize,
+    /// accepted internal steps (rk45; one per step for the others)
+    pub accepted_steps: usize,
+    /// rejected internal steps (rk45)
+    pub rejected_steps: usize,
+}
+
+impl AddAssign for StepStats {
+    fn add_assign(&mut self, o: Self) {
+        self.force_evals += o.force_evals;
+        self.jacobian_evals += o.jacobian_evals;
+        self.newton_iterations += o.newton_iterations;
+        self.linear_solves += o.linear_solves;
+        self.factorizations += o.factorizations;
+        self.cg_iterations += o.cg_iterations;
+        self.accepted_steps += o.accepted_steps;
+        self.rejected_steps += o.rejected_steps;
+    }
+}
+
+impl StepStats {
+    /// Adds the linear solver's counts.
+    pub fn add_solves(&mut self, c: &SolveCounts) {
+        self.factorizations += c.factorizations;
+        self.linear_solves += c.solves;
+        self.cg_iterations += c.cg_iterations;
+    }
+}
+
+/// Why a step failed. A run records it as its divergence reason.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum StepError {
+    /// the linear algebra failed (factorization, inaccurate solve, CG)
+    #[error("{0}")]
+    Linalg(#[from] LinalgError),
+    /// Newton's method did not reach its tolerance
+    #[error("Newton did not converge in {iterations} iterations (scaled residual {residual:.3e})")]
+    NewtonNotConverged {
+        /// iterations made
+        iterations: usize,
+        /// the last scaled residual (m/s)
+        residual: f64,
+    },
+    /// the state became non-finite inside the step
+    #[error("non-finite state inside the step")]
+    NonFinite,
+    /// the adaptive step size fell below what the arithmetic can resolve
+    #[error("step size underflow (h = {0:.3e} s)")]
+    StepSizeTooSmall(f64),
+}
+
+/// Settings shared by the integrators.
+#[derive(Clone, Copy, Debug)]
+pub struct Options {
+    /// force Jacobian used by implicit integrators
+    pub stiffness: Stiffness,
+    /// linear solver
+    pub solver: SolverSettings,
+    /// relative tolerance (rk45)
+    pub rtol: f64,
+    /// absolute tolerance (rk45)
+    pub atol: f64,
+    /// rk45 adapts its step (true) or takes one Dormand-Prince step of `h` (false)
+    pub adaptive: bool,
+    /// Newton tolerance on the scaled residual `max |M^-1 R| / (1 + max |v|)` (m/s)
+    pub newton_tol: f64,
+    /// Newton iteration limit
+    pub newton_max_iter: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            stiffness: Stiffness::Projected,
+            solver: SolverSettings::default(),
+            rtol: 1e-6,
+            atol: 1e-9,
+            adaptive: true,
+            newton_tol: 1e-10,
+            newton_max_iter: 25,
+        }
+    }
+}
+
+/// A time integrator.
+pub trait Integrator: Send {
+    /// Its static properties.
+    fn info(&self) -> IntegratorInfo;
+    /// Advances `state` by `h`.
+    fn step(&mut self, sys: &System, state: &mut State, h: f64) -> Result<StepStats, StepError>;
+}
+
+/// Builds the integrator `name` for `sys`. Returns `None` for an unknown name, `Some(Err)` when
+/// its set-up failed (for example a CG solver on a non-symmetric system).
+pub fn make(name: &str, sys: &System, opts: &Options) -> Option<Result<Box<dyn Integrator>, StepError>> {
+    let boxed = |r: Result<Box<dyn Integrator>, StepError>| Some(r);
+    match name {
+        "explicit-euler" => boxed(Ok(Box::new(explicit::ExplicitEuler::new(sys)))),
+        "symplectic-euler" => boxed(Ok(Box::new(explicit::SymplecticEuler::new(sys)))),
+        "velocity-verlet" => boxed(Ok(Box::new(explicit::VelocityVerlet::new(sys)))),
+        "rk4" => boxed(Ok(Box::new(rk::ExplicitRk::rk4(sys)))),
+        "rk45" => boxed(Ok(Box::new(rk::ExplicitRk::dopri5(sys, opts)))),
+        "implicit-euler" => boxed(implicit::Implicit::new(sys, opts, implicit::Method::Euler).map(|i| Box::new(i) as _)),
+        "implicit-euler-linearized" => {
+            boxed(implicit::Implicit::new(sys, opts, implicit::Method::Linearized).map(|i| Box::new(i) as _))
+        }
+        "implicit-midpoint" => boxed(implicit::Implicit::new(sys, opts, implicit::Method::Midpoint).map(|i| Box::new(i) as _)),
+        "bdf2" => boxed(implicit::Implicit::new(sys, opts, implicit::Method::Bdf2).map(|i| Box::new(i) as _)),
+        _ => None,
+    }
+}

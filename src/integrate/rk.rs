@@ -1,0 +1,275 @@
+//! Explicit Runge-Kutta methods on the first-order system `x' = v, v' = a(t, x, v)`.
+//!
+//! Stage `i` has velocity `V_i = v0 + h sum_j a_ij A_j` and position `X_i = x0 (+) h sum_j a_ij V_j`
+//! (through [`crate::state::Layout::advance`]), and `A_i = a(t + c_i h, X_i, V_i)`. The step is
+//! `v1 = v0 + h sum_i b_i A_i`, `x1 = x0 (+) h sum_i b_i V_i`.
+//!
+//! - `rk4`: the classical fourth-order method (Kutta 1901).
+//! - `rk45`: Dormand & Prince (1980) 5(4) with the FSAL property. The run's step `h` is an output
+//!   interval: inside it the method takes adaptive substeps with error control
+//!   `err = rms_i(e_i / (atol + rtol max(|y0_i|, |y1_i|)))` over positions and velocities, a substep
+//!   being accepted when `err <= 1`, and the next size `h * min(5, max(0.2, 0.9 err^(-1/5)))`.
+//!   Accepted and rejected substeps are counted. With `adaptive = false` it takes one fifth-order
+//!   step of `h`.
+
+use super::{Integrator, IntegratorInfo, Options, StepError, StepStats};
+use crate::state::State;
+use crate::system::System;
+
+/// Classical RK4.
+pub const RK4: IntegratorInfo = IntegratorInfo {
+    name: "rk4",
+    order: 4,
+    implicit: false,
+    symplectic: false,
+    stability: "conditional",
+    adaptive: false,
+    summary: "classical fourth-order Runge-Kutta; slowly dissipates oscillators",
+};
+/// Dormand-Prince 5(4).
+pub const RK45: IntegratorInfo = IntegratorInfo {
+    name: "rk45",
+    order: 5,
+    implicit: false,
+    symplectic: false,
+    stability: "conditional",
+    adaptive: true,
+    summary: "adaptive Dormand-Prince 5(4) with error control (--rtol, --atol)",
+};
+
+const RK4_A: [&[f64]; 4] = [&[], &[0.5], &[0.0, 0.5], &[0.0, 0.0, 1.0]];
+const RK4_B: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+const RK4_C: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
+
+const DP_A: [&[f64]; 7] = [
+    &[],
+    &[1.0 / 5.0],
+    &[3.0 / 40.0, 9.0 / 40.0],
+    &[44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0],
+    &[19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0],
+    &[9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0],
+    &[35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+];
+const DP_B: [f64; 7] = [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0];
+/// fifth- minus fourth-order weights
+const DP_E: [f64; 7] = [
+    35.0 / 384.0 - 5179.0 / 57600.0,
+    0.0,
+    500.0 / 1113.0 - 7571.0 / 16695.0,
+    125.0 / 192.0 - 393.0 / 640.0,
+    -2187.0 / 6784.0 + 92097.0 / 339200.0,
+    11.0 / 84.0 - 187.0 / 2100.0,
+    -1.0 / 40.0,
+];
+const DP_C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
+
+/// An explicit Runge-Kutta method (fixed step, or adaptive with an embedded pair).
+pub struct ExplicitRk {
+    info: IntegratorInfo,
+    a: &'static [&'static [f64]],
+    b: &'static [f64],
+    c: &'static [f64],
+    e: Option<&'static [f64]>,
+    rtol: f64,
+    atol: f64,
+    adaptive: bool,
+    /// stage velocities and accelerations
+    vs: Vec<Vec<f64>>,
+    acc: Vec<Vec<f64>>,
+    f: Vec<f64>,
+    xs: Vec<f64>,
+    incr: Vec<f64>,
+    x1: Vec<f64>,
+    v1: Vec<f64>,
+    /// last accepted substep size (rk45)
+    h_sub: Option<f64>,
+    /// FSAL: the last stage's acceleration is valid at this time
+    fsal: Option<f64>,
+}
+
+impl ExplicitRk {
+    fn with(sys: &System, info: IntegratorInfo, a: &'static [&'static [f64]], b: &'static [f64], c: &'static [f64], e: Option<&'static [f64]>, opts: Option<&Options>) -> Self {
+        let s = b.len();
+        let (nx, nv) = (sys.layout.nx(), sys.nv());
+        ExplicitRk {
+            info,
+            a,
+            b,
+            c,
+            e,
+            rtol: opts.map_or(1e-6, |o| o.rtol),
+            atol: opts.map_or(1e-9, |o| o.atol),
+            adaptive: opts.is_some_and(|o| o.adaptive) && e.is_some(),
+            vs: vec![vec![0.0; nv]; s],
+            acc: vec![vec![0.0; nv]; s],
+            f: vec![0.0; nv],
+            xs: vec![0.0; nx],
+            incr: vec![0.0; nv],
+            x1: vec![0.0; nx],
+            v1: vec![0.0; nv],
+            h_sub: None,
+            fsal: None,
+        }
+    }
+    /// Classical RK4.
+    pub fn rk4(sys: &System) -> Self {
+        Self::with(sys, RK4, &RK4_A, &RK4_B, &RK4_C, None, None)
+    }
+    /// Dormand-Prince 5(4).
+    pub fn dopri5(sys: &System, opts: &Options) -> Self {
+        Self::with(sys, RK45, &DP_A, &DP_B, &DP_C, Some(&DP_E), Some(opts))
+    }
+
+    /// One RK step of size `h` from `(t, x, v)` into `x1`, `v1`; returns the number of force
+    /// evaluations. When `first_known`, `acc[0]` already holds `a(t, x, v)` (FSAL).
+    fn attempt(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64], h: f64, first_known: bool) -> usize {
+        let s = self.b.len();
+        let mut evals = 0;
+        for i in 0..s {
+            if i == 0 {
+                self.vs[0].copy_from_slice(v);
+                if !first_known {
+                    sys.acceleration(t, x, v, &mut self.f, &mut self.acc[0]);
+                    evals += 1;
+                }
+                continue;
+            }
+            let ai = self.a[i];
+            // V_i = v + h sum a_ij A_j ; incr = sum a_ij V_j
+            {
+                let (done, rest) = self.vs.split_at_mut(i);
+                let vi = &mut rest[0];
+                vi.copy_from_slice(v);
+                self.incr.iter_mut().for_each(|q| *q = 0.0);
+                for (j, &aij) in ai.iter().enumerate() {
+                    if aij == 0.0 {
+                        continue;
+                    }
+                    for k in 0..v.len() {
+                        vi[k] += h * aij * self.acc[j][k];
+                        self.incr[k] += aij * done[j][k];
+                    }
+                }
+            }
+            self.xs.copy_from_slice(x);
+            sys.layout.advance(&mut self.xs, &self.incr, h);
+            let (acc_i, vi) = (&mut self.acc[i], &self.vs[i]);
+            sys.acceleration(t + self.c[i] * h, &self.xs, vi, &mut self.f, acc_i);
+            evals += 1;
+        }
+        // combine
+        self.v1.copy_from_slice(v);
+        self.incr.iter_mut().for_each(|q| *q = 0.0);
+        for i in 0..s {
+            let bi = self.b[i];
+            if bi == 0.0 {
+                continue;
+            }
+            for k in 0..v.len() {
+                self.v1[k] += h * bi * self.acc[i][k];
+                self.incr[k] += bi * self.vs[i][k];
+            }
+        }
+        self.x1.copy_from_slice(x);
+        sys.layout.advance(&mut self.x1, &self.incr, h);
+        evals
+    }
+
+    /// Scaled RMS error estimate of the last attempt.
+    fn error(&mut self, x: &[f64], v: &[f64], h: f64) -> f64 {
+        let e = self.e.expect("embedded pair");
+        let (nv, nx) = (v.len(), x.len());
+        let mut sum = 0.0;
+        // velocity error h sum e_i A_i ; position error h sum e_i V_i (particles: nx == nv)
+        for k in 0..nv {
+            let (mut ev, mut ex) = (0.0, 0.0);
+            for i in 0..e.len() {
+                ev += e[i] * self.acc[i][k];
+                ex += e[i] * self.vs[i][k];
+            }
+            ev *= h;
+            ex *= h;
+            let sv = self.atol + self.rtol * v[k].abs().max(self.v1[k].abs());
+            sum += (ev / sv).powi(2);
+            if k < nx {
+                let sx = self.atol + self.rtol * x[k].abs().max(self.x1[k].abs());
+                sum += (ex / sx).powi(2);
+            }
+        }
+        (sum / (nv + nx.min(nv)) as f64).sqrt()
+    }
+}
+
+impl Integrator for ExplicitRk {
+    fn info(&self) -> IntegratorInfo {
+        self.info
+    }
+
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
+        let mut stats = StepStats::default();
+        if !self.adaptive {
+            let x = std::mem::take(&mut s.x);
+            let v = std::mem::take(&mut s.v);
+            stats.force_evals += self.attempt(sys, s.t, &x, &v, h, false);
+            s.x = x;
+            s.v = v;
+            s.x.copy_from_slice(&self.x1);
+            s.v.copy_from_slice(&self.v1);
+            s.t += h;
+            stats.accepted_steps = 1;
+            return Ok(stats);
+        }
+        let t_end = s.t + h;
+        let mut hs = self.h_sub.unwrap_or(h).min(h);
+        let last = self.b.len() - 1;
+        let mut guard = 0usize;
+        while s.t < t_end {
+            guard += 1;
+            if guard > 10_000_000 {
+                return Err(StepError::StepSizeTooSmall(hs));
+            }
+            let remaining = t_end - s.t;
+            let final_sub = hs >= remaining * (1.0 - 1e-12);
+            let hh = if final_sub { remaining } else { hs };
+            if hh <= 1e-14 * s.t.abs().max(1.0) {
+                return Err(StepError::StepSizeTooSmall(hh));
+            }
+            let first_known = self.fsal == Some(s.t);
+            let x = std::mem::take(&mut s.x);
+            let v = std::mem::take(&mut s.v);
+            stats.force_evals += self.attempt(sys, s.t, &x, &v, hh, first_known);
+            let err = self.error(&x, &v, hh);
+            s.x = x;
+            s.v = v;
+            if !err.is_finite() {
+                stats.rejected_steps += 1;
+                hs = hh * 0.2;
+                self.fsal = Some(s.t);
+                continue;
+            }
+            let fac = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+            if err <= 1.0 {
+                s.x.copy_from_slice(&self.x1);
+                s.v.copy_from_slice(&self.v1);
+                s.t = if final_sub { t_end } else { s.t + hh };
+                stats.accepted_steps += 1;
+                // FSAL: the last stage is a(t + h, x1, v1)
+                let (first, rest) = self.acc.split_at_mut(1);
+                first[0].copy_from_slice(&rest[last - 1]);
+                self.fsal = Some(s.t);
+                if !final_sub || fac < 1.0 {
+                    hs = hh * fac.min(if final_sub { 1.0 } else { 5.0 });
+                }
+                if final_sub && fac >= 1.0 {
+                    hs = hs.max(hh);
+                }
+            } else {
+                stats.rejected_steps += 1;
+                hs = hh * fac.min(1.0);
+                self.fsal = Some(s.t);
+            }
+        }
+        self.h_sub = Some(hs);
+        Ok(stats)
+    }
+}

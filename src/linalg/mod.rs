@@ -1,0 +1,363 @@
+//! Sparse linear algebra for implicit steps.
+//!
+//! [`ImplicitMatrix`] holds `A = M - a dfdv - b dfdx` over the free coordinates (fixed bodies are
+//! removed) in faer's CSC format. Its pattern is built once per scene from the terms' stencils
+//! ([`crate::model::Force::jacobian_pattern`]); each step [`ImplicitMatrix::assemble`] refills the
+//! values in place through precomputed slots, without allocation. Both triangles are stored (the
+//! Cholesky factorization reads the lower one; CG and residual checks need the whole matrix).
+//! [`LinearSolver`] solves with it: a sparse Cholesky with its symbolic factorization reused
+//! ([`direct`]), or a Jacobi-preconditioned conjugate gradient ([`cg`]).
+
+pub mod cg;
+pub mod direct;
+
+use crate::model::{JacobianSink, Stiffness};
+use crate::system::System;
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+
+pub use direct::{DirectSolver, Factorization};
+
+const NONE: u32 = u32::MAX;
+
+/// Errors of the linear solvers: typed, so that a run can record them.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum LinalgError {
+    /// Cholesky met a non-positive pivot and LDL^T and LU could not save the solve
+    #[error("factorization failed: {0}")]
+    Factorization(String),
+    /// the solution's residual is too large (an ill-conditioned or singular matrix)
+    #[error("linear solve inaccurate: relative residual {0:.3e}")]
+    Inaccurate(f64),
+    /// CG did not reach its tolerance
+    #[error("CG did not converge in {iterations} iterations (relative residual {residual:.3e})")]
+    CgNotConverged {
+        /// iterations made
+        iterations: usize,
+        /// relative residual reached
+        residual: f64,
+    },
+    /// CG needs a symmetric positive definite matrix
+    #[error("CG needs a symmetric matrix (a term has non-symmetric Jacobians; use --solver direct or --stiffness projected)")]
+    NotSymmetric,
+    /// the matrix was too large to build
+    #[error("sparse matrix construction failed: {0}")]
+    Build(String),
+}
+
+/// `A = M - cv dfdv - cx dfdx` on the free coordinates, with a fixed pattern.
+pub struct ImplicitMatrix {
+    /// the matrix (both triangles)
+    pub a: SparseColMat<usize, f64>,
+    /// free index of each velocity coordinate, `u32::MAX` when fixed
+    pub free_of: Vec<u32>,
+    /// velocity coordinate of each free index
+    pub dof_of: Vec<usize>,
+    diag_slots: Vec<u32>,
+    block_slots: Vec<u32>,
+    /// whether every block is symmetric (set from the system and stiffness mode)
+    pub symmetric: bool,
+}
+
+impl ImplicitMatrix {
+    /// Builds the pattern of `M - a dfdv - b dfdx` for `sys`.
+    pub fn new(sys: &System, mode: Stiffness) -> Result<Self, LinalgError> {
+        let nv = sys.nv();
+        let mut free_of = vec![NONE; nv];
+        let mut dof_of = Vec::new();
+        for i in 0..nv {
+            if sys.mass.inv_m[i] != 0.0 {
+                free_of[i] = dof_of.len() as u32;
+                dof_of.push(i);
+            }
+        }
+        let n = dof_of.len();
+        // every (row, col) entry: diagonal first, then the blocks in declared order
+        let mut entries: Vec<(u32, u32)> = (0..n as u32).map(|i| (i, i)).collect();
+        let mut block_entries: Vec<(u32, u32)> = Vec::new();
+        for term in &sys.forces {
+            term.jacobian_pattern(&mut |dofs: &[usize]| {
+                for &gi in dofs {
+                    for &gj in dofs {
+                        block_entries.push((free_of[gi], free_of[gj]));
+                    }
+                }
+            });
+        }
+        entries.extend(block_entries.iter().filter(|(i, j)| *i != NONE && *j != NONE));
+        // CSC: sort by (col, row), dedup
+        entries.sort_unstable_by_key(|&(i, j)| ((j as u64) << 32) | i as u64);
+        entries.dedup();
+        let mut col_ptr = vec![0usize; n + 1];
+        let mut row_idx = Vec::with_capacity(entries.len());
+        for &(i, j) in &entries {
+            col_ptr[j as usize + 1] += 1;
+            row_idx.push(i as usize);
+        }
+        for j in 0..n {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        drop(entries);
+        let slot = |i: u32, j: u32, col_ptr: &[usize], row_idx: &[usize]| -> u32 {
+            if i == NONE || j == NONE {
+                return NONE;
+            }
+            let (s, e) = (col_ptr[j as usize], col_ptr[j as usize + 1]);
+            let k = row_idx[s..e].binary_search(&(i as usize)).expect("entry in pattern");
+            (s + k) as u32
+        };
+        let diag_slots = (0..n as u32).map(|i| slot(i, i, &col_ptr, &row_idx)).collect();
+        let block_slots = block_entries
+            .iter()
+            .map(|&(i, j)| slot(i, j, &col_ptr, &row_idx))
+            .collect();
+        let nnz = row_idx.len();
+        if nnz >= u32::MAX as usize {
+            return Err(LinalgError::Build(format!("{nnz} nonzeros do not fit 32-bit slots")));
+        }
+        let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let a = SparseColMat::new(symbolic, vec![0.0; nnz]);
+        Ok(ImplicitMatrix {
+            a,
+            free_of,
+            dof_of,
+            diag_slots,
+            block_slots,
+            symmetric: sys.symmetric(mode),
+        })
+    }
+
+    /// Number of free coordinates (the size of `A`).
+    pub fn n(&self) -> usize {
+        self.dof_of.len()
+    }
+    /// Number of stored nonzeros (both triangles).
+    pub fn nnz(&self) -> usize {
+        self.a.compute_nnz()
+    }
+
+    /// Refills `A = M - cv dfdv - cx dfdx` at `(t, x, v)` in place. When `product` is
+    /// `Some((w, y))`, also accumulates `y += dfdx w` (full-length vectors), in the same pass.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble(
+        &mut self,
+        sys: &System,
+        t: f64,
+        x: &[f64],
+        v: &[f64],
+        mode: Stiffness,
+        cv: f64,
+        cx: f64,
+        product: Option<(&[f64], &mut [f64])>,
+    ) {
+        let vals = self.a.val_mut();
+        vals.iter_mut().for_each(|a| *a = 0.0);
+        for (i, &s) in self.diag_slots.iter().enumerate() {
+            vals[s as usize] = sys.mass.m[self.dof_of[i]];
+        }
+        let mut sink = AssemblySink {
+            slots: &self.block_slots,
+            cursor: 0,
+            vals,
+            cv: -cv,
+            cx: -cx,
+            product,
+        };
+        sys.add_jacobians(t, x, v, mode, &mut sink);
+        debug_assert_eq!(sink.cursor, self.block_slots.len(), "pattern and fill disagree");
+    }
+
+    /// `y = A w` on free vectors.
+    pub fn mul(&self, w: &[f64], y: &mut [f64]) {
+        mul_csc(&self.a, w, y);
+    }
+
+    /// Copies the free coordinates of a full vector into `out`.
+    pub fn gather(&self, full: &[f64], out: &mut [f64]) {
+        for (o, &d) in out.iter_mut().zip(&self.dof_of) {
+            *o = full[d];
+        }
+    }
+    /// Writes a free vector into the free coordinates of `full` (fixed ones set to zero).
+    pub fn scatter(&self, free: &[f64], full: &mut [f64]) {
+        full.iter_mut().for_each(|f| *f = 0.0);
+        for (&s, &d) in free.iter().zip(&self.dof_of) {
+            full[d] = s;
+        }
+    }
+}
+
+/// `y = A w` for a CSC matrix with both triangles stored.
+pub fn mul_csc(a: &SparseColMat<usize, f64>, w: &[f64], y: &mut [f64]) {
+    y.iter_mut().for_each(|e| *e = 0.0);
+    let (sym, vals) = a.parts();
+    let col_ptr = sym.col_ptr();
+    let row_idx = sym.row_idx();
+    for j in 0..sym.ncols() {
+        let wj = w[j];
+        if wj == 0.0 {
+            continue;
+        }
+        for k in col_ptr[j]..col_ptr[j + 1] {
+            y[row_idx[k]] += vals[k] * wj;
+        }
+    }
+}
+
+struct AssemblySink<'a> {
+    slots: &'a [u32],
+    cursor: usize,
+    vals: &'a mut [f64],
+    cv: f64,
+    cx: f64,
+    product: Option<(&'a [f64], &'a mut [f64])>,
+}
+
+impl JacobianSink for AssemblySink<'_> {
+    #[inline]
+    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>) {
+        let k = dofs.len();
+        let slots = &self.slots[self.cursor..self.cursor + k * k];
+        self.cursor += k * k;
+        match (dfdx, dfdv) {
+            (Some(x), Some(v)) => {
+                for e in 0..k * k {
+                    let s = slots[e];
+                    if s != NONE {
+                        self.vals[s as usize] += self.cx * x[e] + self.cv * v[e];
+                    }
+                }
+            }
+            (Some(x), None) => {
+                for e in 0..k * k {
+                    let s = slots[e];
+                    if s != NONE {
+                        self.vals[s as usize] += self.cx * x[e];
+                    }
+                }
+            }
+            (None, Some(v)) => {
+                for e in 0..k * k {
+                    let s = slots[e];
+                    if s != NONE {
+                        self.vals[s as usize] += self.cv * v[e];
+                    }
+                }
+            }
+            (None, None) => {}
+        }
+        if let (Some(x), Some((w, y))) = (dfdx, self.product.as_mut()) {
+            for i in 0..k {
+                let mut s = 0.0;
+                for j in 0..k {
+                    s += x[i * k + j] * w[dofs[j]];
+                }
+                y[dofs[i]] += s;
+            }
+        }
+    }
+}
+
+/// Which linear solver implicit integrators use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SolverKind {
+    /// sparse Cholesky (LDL^T, then LU, when it fails)
+    #[default]
+    Direct,
+    /// Jacobi-preconditioned conjugate gradient
+    Cg,
+}
+
+impl SolverKind {
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            SolverKind::Direct => "direct",
+            SolverKind::Cg => "cg",
+        }
+    }
+}
+
+/// Settings of the linear solver.
+#[derive(Clone, Copy, Debug)]
+pub struct SolverSettings {
+    /// direct or CG
+    pub kind: SolverKind,
+    /// faer's parallelism for the factorization (sequential is faster on small machines)
+    pub parallel: bool,
+    /// CG relative residual tolerance
+    pub cg_tol: f64,
+    /// CG iteration limit
+    pub cg_max_iter: usize,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            kind: SolverKind::Direct,
+            parallel: false,
+            cg_tol: 1e-10,
+            cg_max_iter: 2000,
+        }
+    }
+}
+
+/// Counts the linear solvers report.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SolveCounts {
+    /// numeric factorizations
+    pub factorizations: usize,
+    /// solves
+    pub solves: usize,
+    /// CG iterations
+    pub cg_iterations: usize,
+}
+
+/// A linear solver bound to one [`ImplicitMatrix`] pattern.
+pub enum LinearSolver {
+    /// sparse direct
+    Direct(Box<DirectSolver>),
+    /// conjugate gradient
+    Cg(cg::CgSolver),
+}
+
+impl LinearSolver {
+    /// Prepares the solver for the pattern of `m` (symbolic analysis happens here, once).
+    pub fn new(m: &ImplicitMatrix, settings: SolverSettings) -> Result<Self, LinalgError> {
+        match settings.kind {
+            SolverKind::Direct => Ok(LinearSolver::Direct(Box::new(DirectSolver::new(m, settings.parallel)?))),
+            SolverKind::Cg => {
+                if !m.symmetric {
+                    return Err(LinalgError::NotSymmetric);
+                }
+                Ok(LinearSolver::Cg(cg::CgSolver::new(m.n(), settings.cg_tol, settings.cg_max_iter)))
+            }
+        }
+    }
+
+    /// Factorizes (direct) or prepares the preconditioner (CG) for the current values of `m`.
+    pub fn factor(&mut self, m: &ImplicitMatrix, counts: &mut SolveCounts) -> Result<(), LinalgError> {
+        match self {
+            LinearSolver::Direct(d) => {
+                counts.factorizations += 1;
+                d.factor(m)
+            }
+            LinearSolver::Cg(c) => {
+                c.prepare(m);
+                Ok(())
+            }
+        }
+    }
+
+    /// Solves `A z = rhs` in place (free vectors); `rhs` becomes `z`.
+    pub fn solve(&mut self, m: &ImplicitMatrix, rhs: &mut [f64], counts: &mut SolveCounts) -> Result<(), LinalgError> {
+        counts.solves += 1;
+        match self {
+            LinearSolver::Direct(d) => d.solve(m, rhs),
+            LinearSolver::Cg(c) => {
+                let it = c.solve(m, rhs)?;
+                counts.cg_iterations += it;
+                Ok(())
+            }
+        }
+    }
+}

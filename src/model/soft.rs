@@ -1,0 +1,244 @@
+//! Conditions and their use as soft energies.
+//!
+//! A condition is a vector function `C(x)` (`rows` values) of the positions of a few particles (its
+//! stencil, `k = particles * dim` coordinates), with its Jacobian `jac = dC/dx` (`rows x k`) and the
+//! second derivatives `d2C_i/dx2` (`k x k`). Used as a soft energy (Witkin 2001, "Physically Based
+//! Modeling", energy functions; Baraff & Witkin 1998, section 4):
+//!
+//! ```text
+//! E    = ks/2 |C|^2
+//! f    = -ks jac^T C - kd jac^T Cdot,         Cdot = jac v
+//! dfdx = -ks (jac^T jac + sum_i C_i d2C_i/dx2)   (exact; or its PSD projection)
+//! dfdv = -kd jac^T jac
+//! ```
+//! The position derivative of the damping force (`-kd d(jac^T jac v)/dx`) is left out of `dfdx`, as in
+//! Baraff & Witkin: it is non-symmetric and small near equilibrium. Newton still converges with it
+//! left out (linearly rather than quadratically when `kd` is large).
+
+use super::{Force, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
+
+/// A vector condition `C(x)` on a stencil of particles.
+pub trait Condition: Send + Sync {
+    /// Number of rows of `C` (at most [`MAX_ROWS`]).
+    fn rows(&self) -> usize;
+    /// The particles of the stencil, in the order of the local coordinates.
+    fn particles(&self) -> &[usize];
+    /// Writes `c` (`rows`) and `jac` (`rows x k`, row-major) at the stencil positions `xl` (`k`).
+    fn eval(&self, xl: &[f64], c: &mut [f64], jac: &mut [f64]);
+    /// Writes `d2C_row/dx2` (`k x k`, row-major) at `xl`.
+    fn hessian(&self, xl: &[f64], row: usize, out: &mut [f64]);
+    /// Writes the PSD projection of the stiffness `ks (jac^T jac + sum_i c_i d2C_i/dx2)` in closed
+    /// form and returns true, or returns false to let the caller project numerically.
+    fn projected_stiffness(
+        &self,
+        _xl: &[f64],
+        _c: &[f64],
+        _jac: &[f64],
+        _ks: f64,
+        _out: &mut [f64],
+    ) -> bool {
+        false
+    }
+}
+
+/// One soft element: a condition with its stiffness and damping.
+#[derive(Clone, Debug)]
+pub struct Element<C> {
+    /// the condition
+    pub cond: C,
+    /// stiffness (N/m for a length condition)
+    pub ks: f64,
+    /// damping along the condition (N s/m for a length condition)
+    pub kd: f64,
+}
+
+/// A list of conditions used as the soft energy `E = ks/2 |C|^2` with damping `-kd jac^T Cdot`.
+pub struct SoftCondition<C> {
+    name: String,
+    dim: usize,
+    /// the elements
+    pub elements: Vec<Element<C>>,
+}
+
+impl<C: Condition> SoftCondition<C> {
+    /// A soft term named `name` over `elements`, in `dim` dimensions.
+    pub fn new(name: impl Into<String>, dim: usize, elements: Vec<Element<C>>) -> Self {
+        SoftCondition {
+            name: name.into(),
+            dim,
+            elements,
+        }
+    }
+
+    #[inline]
+    fn gather(&self, cond: &C, q: &[f64], out: &mut [f64; MAX_K]) -> usize {
+        let d = self.dim;
+        let mut k = 0;
+        for &p in cond.particles() {
+            out[k..k + d].copy_from_slice(&q[p * d..p * d + d]);
+            k += d;
+        }
+        k
+    }
+
+    #[inline]
+    fn dofs(&self, cond: &C, out: &mut [usize; MAX_K]) -> usize {
+        let d = self.dim;
+        let mut k = 0;
+        for &p in cond.particles() {
+            for a in 0..d {
+                out[k + a] = p * d + a;
+            }
+            k += d;
+        }
+        k
+    }
+}
+
+/// `out = ks (jac^T jac + sum_i c_i H_i)`, the exact stiffness (`k x k`).
+pub fn exact_stiffness<C: Condition>(
+    cond: &C,
+    xl: &[f64],
+    c: &[f64],
+    jac: &[f64],
+    ks: f64,
+    k: usize,
+    out: &mut [f64],
+) {
+    let rows = cond.rows();
+    for i in 0..k {
+        for j in 0..k {
+            let mut s = 0.0;
+            for r in 0..rows {
+                s += jac[r * k + i] * jac[r * k + j];
+            }
+            out[i * k + j] = ks * s;
+        }
+    }
+    let mut hess = [0.0; MAX_K * MAX_K];
+    for r in 0..rows {
+        if c[r] == 0.0 {
+            continue;
+        }
+        cond.hessian(xl, r, &mut hess[..k * k]);
+        for e in 0..k * k {
+            out[e] += ks * c[r] * hess[e];
+        }
+    }
+}
+
+impl<C: Condition> Force for SoftCondition<C> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn len(&self) -> usize {
+        self.elements.len()
+    }
+
+    fn velocity_dependent(&self) -> bool {
+        self.elements.iter().any(|e| e.kd != 0.0)
+    }
+    fn add_force(&self, _t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
+        let mut xl = [0.0; MAX_K];
+        let mut vl = [0.0; MAX_K];
+        let mut c = [0.0; MAX_ROWS];
+        let mut jac = [0.0; MAX_ROWS * MAX_K];
+        let mut dofs = [0; MAX_K];
+        for e in &self.elements {
+            let k = self.gather(&e.cond, x, &mut xl);
+            let rows = e.cond.rows();
+            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            // s_r = ks c_r + kd cdot_r ; f_l = -jac^T s
+            let mut s = [0.0; MAX_ROWS];
+            if e.kd != 0.0 {
+                self.gather(&e.cond, v, &mut vl);
+            }
+            for r in 0..rows {
+                let mut cdot = 0.0;
+                if e.kd != 0.0 {
+                    for i in 0..k {
+                        cdot += jac[r * k + i] * vl[i];
+                    }
+                }
+                s[r] = e.ks * c[r] + e.kd * cdot;
+            }
+            self.dofs(&e.cond, &mut dofs);
+            for i in 0..k {
+                let mut fi = 0.0;
+                for r in 0..rows {
+                    fi -= jac[r * k + i] * s[r];
+                }
+                f[dofs[i]] += fi;
+            }
+        }
+    }
+
+    fn potential(&self, x: &[f64]) -> Option<f64> {
+        let mut xl = [0.0; MAX_K];
+        let mut c = [0.0; MAX_ROWS];
+        let mut jac = [0.0; MAX_ROWS * MAX_K];
+        let mut e_total = 0.0;
+        for e in &self.elements {
+            let k = self.gather(&e.cond, x, &mut xl);
+            let rows = e.cond.rows();
+            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            e_total += 0.5 * e.ks * c[..rows].iter().map(|ci| ci * ci).sum::<f64>();
+        }
+        Some(e_total)
+    }
+
+    fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
+        let mut dofs = [0; MAX_K];
+        for e in &self.elements {
+            let k = self.dofs(&e.cond, &mut dofs);
+            block(&dofs[..k]);
+        }
+    }
+
+    fn add_jacobians(
+        &self,
+        _t: f64,
+        x: &[f64],
+        _v: &[f64],
+        mode: Stiffness,
+        sink: &mut dyn JacobianSink,
+    ) {
+        let mut xl = [0.0; MAX_K];
+        let mut c = [0.0; MAX_ROWS];
+        let mut jac = [0.0; MAX_ROWS * MAX_K];
+        let mut dofs = [0; MAX_K];
+        let mut kx = [0.0; MAX_K * MAX_K];
+        let mut kv = [0.0; MAX_K * MAX_K];
+        for e in &self.elements {
+            let k = self.gather(&e.cond, x, &mut xl);
+            self.dofs(&e.cond, &mut dofs);
+            let rows = e.cond.rows();
+            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            let kk = k * k;
+            let closed = mode == Stiffness::Projected
+                && e.cond.projected_stiffness(&xl[..k], &c[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
+            if !closed {
+                exact_stiffness(&e.cond, &xl[..k], &c[..rows], &jac[..rows * k], e.ks, k, &mut kx[..kk]);
+                if mode == Stiffness::Projected {
+                    super::project_psd(&mut kx[..kk], k);
+                }
+            }
+            kx[..kk].iter_mut().for_each(|a| *a = -*a);
+            let dfdv = if e.kd != 0.0 {
+                for i in 0..k {
+                    for j in 0..k {
+                        let mut s = 0.0;
+                        for r in 0..rows {
+                            s += jac[r * k + i] * jac[r * k + j];
+                        }
+                        kv[i * k + j] = -e.kd * s;
+                    }
+                }
+                Some(&kv[..kk])
+            } else {
+                None
+            };
+            sink.add_block(&dofs[..k], Some(&kx[..kk]), dfdv);
+        }
+    }
+}

@@ -1,0 +1,216 @@
+//! The assembled mechanical system: layout, mass and the force terms a scene names.
+
+use crate::model::{Force, JacobianSink, Stiffness};
+use crate::state::Layout;
+
+/// Diagonal mass (particles). Rigid bodies will add 3x3 inertia blocks.
+#[derive(Clone, Debug)]
+pub struct Mass {
+    /// mass of each velocity coordinate (kg)
+    pub m: Vec<f64>,
+    /// inverse mass of each velocity coordinate; zero for fixed bodies
+    pub inv_m: Vec<f64>,
+}
+
+impl Mass {
+    /// Diagonal mass of particles with masses `m_particle` in `dim` dimensions.
+    pub fn particles(dim: usize, m_particle: &[f64], fixed: &[bool]) -> Self {
+        let mut m = Vec::with_capacity(m_particle.len() * dim);
+        let mut inv_m = Vec::with_capacity(m_particle.len() * dim);
+        for (p, &mp) in m_particle.iter().enumerate() {
+            for _ in 0..dim {
+                m.push(mp);
+                inv_m.push(if fixed[p] { 0.0 } else { 1.0 / mp });
+            }
+        }
+        Mass { m, inv_m }
+    }
+    /// `out = M v`
+    pub fn mul(&self, v: &[f64], out: &mut [f64]) {
+        for i in 0..v.len() {
+            out[i] = self.m[i] * v[i];
+        }
+    }
+    /// `a = M^-1 f` (zero on fixed coordinates)
+    pub fn solve(&self, f: &[f64], a: &mut [f64]) {
+        for i in 0..f.len() {
+            a[i] = self.inv_m[i] * f[i];
+        }
+    }
+    /// kinetic energy `1/2 v^T M v` (J)
+    pub fn kinetic(&self, v: &[f64]) -> f64 {
+        0.5 * v.iter().zip(&self.m).map(|(vi, mi)| mi * vi * vi).sum::<f64>()
+    }
+}
+
+/// A mechanical system: what the integrators see.
+pub struct System {
+    /// where each body's coordinates are
+    pub layout: Layout,
+    /// the mass matrix
+    pub mass: Mass,
+    /// the force terms, only those the scene names
+    pub forces: Vec<Box<dyn Force>>,
+}
+
+/// Energies of one state.
+#[derive(Clone, Debug, Default)]
+pub struct Energies {
+    /// kinetic energy (J)
+    pub kinetic: f64,
+    /// potential energy of each conservative term (J), in the order of `System::potential_terms`
+    pub terms: Vec<f64>,
+}
+
+impl Energies {
+    /// Total potential energy (J).
+    pub fn potential(&self) -> f64 {
+        self.terms.iter().sum()
+    }
+    /// Kinetic plus potential (J).
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.potential()
+    }
+}
+
+impl System {
+    /// Number of velocity coordinates.
+    pub fn nv(&self) -> usize {
+        self.layout.nv()
+    }
+
+    /// `f = sum of all terms at (t, x, v)`; zero on fixed coordinates.
+    pub fn force(&self, t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
+        f.iter_mut().for_each(|fi| *fi = 0.0);
+        for term in &self.forces {
+            term.add_force(t, x, v, f);
+        }
+        for (fi, im) in f.iter_mut().zip(&self.mass.inv_m) {
+            if *im == 0.0 {
+                *fi = 0.0;
+            }
+        }
+    }
+
+    /// `a = M^-1 f(t, x, v)`, using `f` as scratch.
+    pub fn acceleration(&self, t: f64, x: &[f64], v: &[f64], f: &mut [f64], a: &mut [f64]) {
+        self.force(t, x, v, f);
+        self.mass.solve(f, a);
+    }
+
+    /// Names of the terms that have a potential energy.
+    pub fn potential_terms(&self, x: &[f64]) -> Vec<String> {
+        self.forces
+            .iter()
+            .filter(|t| t.potential(x).is_some())
+            .map(|t| t.name().to_string())
+            .collect()
+    }
+
+    /// Kinetic and potential energies; `out.terms` is reused (no allocation once sized).
+    pub fn energies(&self, x: &[f64], v: &[f64], out: &mut Energies) {
+        out.kinetic = self.mass.kinetic(v);
+        out.terms.clear();
+        for t in &self.forces {
+            if let Some(e) = t.potential(x) {
+                out.terms.push(e);
+            }
+        }
+    }
+
+    /// Linear momentum `sum m v` (3 components; z = 0 in 2D).
+    pub fn linear_momentum(&self, v: &[f64]) -> [f64; 3] {
+        let d = self.layout.dim;
+        let mut p = [0.0; 3];
+        for b in 0..self.layout.n_bodies() {
+            let o = self.layout.v_offset(b);
+            for k in 0..d {
+                p[k] += self.mass.m[o + k] * v[o + k];
+            }
+        }
+        p
+    }
+
+    /// Angular momentum about the origin `sum m x cross v` (in 2D only the z component).
+    pub fn angular_momentum(&self, x: &[f64], v: &[f64]) -> [f64; 3] {
+        let d = self.layout.dim;
+        let mut l = [0.0; 3];
+        for b in 0..self.layout.n_bodies() {
+            let (xo, vo) = (self.layout.x_offset(b), self.layout.v_offset(b));
+            let m = self.mass.m[vo];
+            let (p, q) = (&x[xo..xo + d], &v[vo..vo + d]);
+            if d == 3 {
+                l[0] += m * (p[1] * q[2] - p[2] * q[1]);
+                l[1] += m * (p[2] * q[0] - p[0] * q[2]);
+                l[2] += m * (p[0] * q[1] - p[1] * q[0]);
+            } else {
+                l[2] += m * (p[0] * q[1] - p[1] * q[0]);
+            }
+        }
+        l
+    }
+
+    /// A scale of the energies the system can exchange (J): the initial kinetic energy plus the
+    /// magnitude of each potential, plus each term's own scale. Divergence detection compares energy
+    /// changes with it, so a scene with zero initial energy is still judged sensibly.
+    pub fn energy_scale(&self, x: &[f64], v: &[f64]) -> f64 {
+        let mut s = self.mass.kinetic(v);
+        for t in &self.forces {
+            if let Some(e) = t.potential(x) {
+                s += e.abs();
+            }
+            s += t.energy_scale(x);
+        }
+        s
+    }
+
+    /// Whether every Jacobian block is symmetric in `mode`.
+    pub fn symmetric(&self, mode: Stiffness) -> bool {
+        self.forces.iter().all(|t| t.symmetric(mode))
+    }
+
+    /// Adds every term's Jacobian blocks to `sink`.
+    pub fn add_jacobians(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+        for term in &self.forces {
+            term.add_jacobians(t, x, v, mode, sink);
+        }
+    }
+}
+
+/// A dense Jacobian sink, for tests and small systems: accumulates `dfdx` and `dfdv` (n x n,
+/// row-major).
+pub struct DenseJacobians {
+    /// size
+    pub n: usize,
+    /// d f / d x
+    pub dfdx: Vec<f64>,
+    /// d f / d v
+    pub dfdv: Vec<f64>,
+}
+
+impl DenseJacobians {
+    /// Zero matrices of size `n`.
+    pub fn new(n: usize) -> Self {
+        DenseJacobians {
+            n,
+            dfdx: vec![0.0; n * n],
+            dfdv: vec![0.0; n * n],
+        }
+    }
+}
+
+impl JacobianSink for DenseJacobians {
+    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>) {
+        let k = dofs.len();
+        for (i, &gi) in dofs.iter().enumerate() {
+            for (j, &gj) in dofs.iter().enumerate() {
+                if let Some(a) = dfdx {
+                    self.dfdx[gi * self.n + gj] += a[i * k + j];
+                }
+                if let Some(a) = dfdv {
+                    self.dfdv[gi * self.n + gj] += a[i * k + j];
+                }
+            }
+        }
+    }
+}
