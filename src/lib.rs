@@ -8,6 +8,7 @@
 //! and factorize it with faer ([`linalg`]).
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod diagnostics;
 pub mod integrate;
 pub mod linalg;

@@ -179,3 +179,14 @@ pub fn project_psd(a: &mut [f64], k: usize) {
 pub fn dofs_of(p: usize, dim: usize) -> core::ops::Range<usize> {
     p * dim..p * dim + dim
 }
+
+/// The models a scene can name, for `stiffbench list`: (scene table, what it is).
+pub const MODELS: [(&str, &str); 7] = [
+    ("gravity", "uniform gravity m g, any direction; E = -m g.x"),
+    ("spring", "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0)"),
+    ("drag", "viscous drag f = -kd v"),
+    ("field kind=wind", "uniform, optionally gusting wind: f = kd (w(t) - v)"),
+    ("field kind=vortex", "swirl around an axis: f = kd (w(x) - v), w = s (a x r) / (|r_perp|^2 + core^2)"),
+    ("field kind=attractor", "point attractor/repeller: E = -m s / sqrt(|r|^2 + eps^2)"),
+    ("particle", "point mass; fixed particles never move and leave the linear systems"),
+];

@@ -1,0 +1,70 @@
+//! Run outputs: summary.json, energy.csv and trajectory.csv (the contract's columns).
+//!
+//! Files are written into a temporary folder beside the destination and moved into place at the
+//! end, so a failed or refused run leaves nothing half-written.
+
+use crate::run::Outcome;
+use std::fs;
+use std::io::{self, Write};
+use std::path::Path;
+
+/// Writes the three files of a run into `dir` (created if needed).
+pub fn write_run(dir: &Path, outcome: &Outcome, dim: usize) -> io::Result<()> {
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    fs::create_dir_all(&parent)?;
+    let tmp = tempfile::Builder::new().prefix(".stiffbench-").tempdir_in(&parent)?;
+    write_summary(&tmp.path().join("summary.json"), outcome)?;
+    write_energy(&tmp.path().join("energy.csv"), outcome)?;
+    write_trajectory(&tmp.path().join("trajectory.csv"), outcome, dim)?;
+    fs::create_dir_all(dir)?;
+    for name in ["summary.json", "energy.csv", "trajectory.csv"] {
+        fs::rename(tmp.path().join(name), dir.join(name))?;
+    }
+    Ok(())
+}
+
+/// summary.json
+pub fn write_summary(path: &Path, outcome: &Outcome) -> io::Result<()> {
+    let text = serde_json::to_string_pretty(&outcome.summary).map_err(io::Error::other)?;
+    fs::write(path, text + "\n")
+}
+
+/// energy.csv: `t,kinetic,potential,total`, one column per potential term, then momenta.
+pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
+    let rec = &outcome.record;
+    let mut w = csv::Writer::from_path(path)?;
+    let mut header: Vec<String> = ["t", "kinetic", "potential", "total"].iter().map(|s| s.to_string()).collect();
+    header.extend(rec.terms.iter().cloned());
+    header.extend(["px", "py", "pz", "lx", "ly", "lz"].iter().map(|s| s.to_string()));
+    w.write_record(&header)?;
+    let width = rec.energy_width();
+    for row in rec.energy.chunks(width) {
+        w.write_record(row.iter().map(|v| v.to_string()))?;
+    }
+    w.flush()
+}
+
+/// trajectory.csv: `t,particle,x,y,z,vx,vy,vz`, one row per particle per recorded step.
+pub fn write_trajectory(path: &Path, outcome: &Outcome, dim: usize) -> io::Result<()> {
+    let rec = &outcome.record;
+    let file = fs::File::create(path)?;
+    let mut w = io::BufWriter::new(file);
+    writeln!(w, "t,particle,x,y,z,vx,vy,vz")?;
+    let nx = outcome.state.x.len();
+    let nv = outcome.state.v.len();
+    let n = nx / dim;
+    for (r, t) in rec.times.iter().enumerate() {
+        let x = &rec.x[r * nx..(r + 1) * nx];
+        let v = &rec.v[r * nv..(r + 1) * nv];
+        for p in 0..n {
+            let (px, pv) = (&x[p * dim..p * dim + dim], &v[p * dim..p * dim + dim]);
+            let z = if dim == 3 { px[2] } else { 0.0 };
+            let vz = if dim == 3 { pv[2] } else { 0.0 };
+            writeln!(w, "{t},{p},{},{},{z},{},{},{vz}", px[0], px[1], pv[0], pv[1])?;
+        }
+    }
+    w.flush()
+}

@@ -1,0 +1,95 @@
+//! `--set KEY=VALUE` overrides, applied to the parsed document before it is checked.
+//!
+//! `KEY` is a dotted path: table keys, array indices and `*` for every element of an array
+//! (`spring.0.ks`, `spring.*.ks`, `gravity`, `integrator.dt`, `particle.2.x.1`); `spring[0].ks` is
+//! accepted too. `VALUE` is read as a TOML value (`1e6`, `[0, 0, -1]`, `true`, `"rk4"`), and taken as
+//! a string when it is not one (`rk4`). Every table and array element on the way must exist; the
+//! last key may be new in an existing table (to set an optional key such as `kd`), and is then
+//! checked like any key of the file (a misspelt key is an unknown key).
+
+use toml::Value;
+
+/// Reads an override's `VALUE` as a TOML value, falling back to a string.
+pub fn parse_value(text: &str) -> Value {
+    let doc = format!("value = {text}");
+    match toml::from_str::<toml::Table>(&doc) {
+        Ok(mut t) => t.remove("value").unwrap_or_else(|| Value::String(text.to_string())),
+        Err(_) => Value::String(text.to_string()),
+    }
+}
+
+/// Applies one `KEY=VALUE` assignment to `doc`. The error names the key.
+pub fn apply_override(doc: &mut Value, assignment: &str) -> Result<(), String> {
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| format!("`{assignment}`: expected KEY=VALUE"))?;
+    set_path(doc, key.trim(), parse_value(value.trim()))
+}
+
+/// Sets the value at the dotted path `key` (see the module documentation) to `value`.
+pub fn set_path(doc: &mut Value, key: &str, value: Value) -> Result<(), String> {
+    let normal = key.replace('[', ".").replace(']', "");
+    let segments: Vec<&str> = normal.split('.').collect();
+    if segments.iter().any(|s| s.is_empty()) {
+        return Err(format!("`{key}`: empty key in the path"));
+    }
+    set_in(doc, &segments, 0, key, &value)
+}
+
+fn set_in(cur: &mut Value, segments: &[&str], depth: usize, key: &str, value: &Value) -> Result<(), String> {
+    let seg = segments[depth];
+    let last = depth + 1 == segments.len();
+    let here = if depth == 0 {
+        "the scene".to_string()
+    } else {
+        format!("`{}`", segments[..depth].join("."))
+    };
+    match cur {
+        Value::Table(t) => {
+            if seg == "*" {
+                return Err(format!("`{key}`: `*` selects every element of an array, but {here} is a table"));
+            }
+            if last {
+                t.insert(seg.to_string(), value.clone());
+                return Ok(());
+            }
+            match t.get_mut(seg) {
+                Some(next) => set_in(next, segments, depth + 1, key, value),
+                None => Err(format!(
+                    "`{key}`: `{}` does not exist",
+                    segments[..=depth].join(".")
+                )),
+            }
+        }
+        Value::Array(a) => {
+            let targets: Vec<usize> = if seg == "*" {
+                (0..a.len()).collect()
+            } else {
+                let i: usize = seg.parse().map_err(|_| {
+                    format!("`{key}`: {here} is an array: expected an index or `*`, found `{seg}`")
+                })?;
+                if i >= a.len() {
+                    return Err(format!(
+                        "`{key}`: {here} has {} elements (numbered from 0), so `{}` does not exist",
+                        a.len(),
+                        segments[..=depth].join(".")
+                    ));
+                }
+                vec![i]
+            };
+            for i in targets {
+                if last {
+                    a[i] = value.clone();
+                } else {
+                    set_in(&mut a[i], segments, depth + 1, key, value)?;
+                }
+            }
+            Ok(())
+        }
+        other => Err(format!(
+            "`{key}`: {here} is {}, so `{}` does not exist",
+            super::raw::type_name(other),
+            segments[..=depth].join(".")
+        )),
+    }
+}

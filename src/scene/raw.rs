@@ -1,0 +1,233 @@
+//! The scene file as typed tables, read from a `toml::Value` one table at a time so that every
+//! error names its key (`spring[2].ks`, `particle[0].mass`).
+//!
+//! Each table is declared once with [`table!`], which derives a `#[serde(deny_unknown_fields)]`
+//! struct and a `from_value(value, path)` that checks the keys first (unknown keys, then each
+//! field's type, then missing required fields) before deserializing the whole struct. Nothing here
+//! checks ranges: that is [`super::validate`].
+
+use serde::de::value::UnitDeserializer;
+use serde::Deserialize;
+use toml::Value;
+
+/// A problem with one key, before the file name is attached.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Bad {
+    pub key: String,
+    pub message: String,
+}
+
+impl Bad {
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Bad {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+pub(crate) type R<T> = Result<T, Bad>;
+
+/// `path.key`, or `key` at the top level.
+pub(crate) fn join(path: &str, key: &str) -> String {
+    if path.is_empty() {
+        key.to_string()
+    } else {
+        format!("{path}.{key}")
+    }
+}
+
+/// What kind of TOML value `v` is, for messages.
+pub(crate) fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::String(_) => "a string",
+        Value::Integer(_) => "an integer",
+        Value::Float(_) => "a float",
+        Value::Boolean(_) => "a boolean",
+        Value::Datetime(_) => "a date-time",
+        Value::Array(_) => "an array",
+        Value::Table(_) => "a table",
+    }
+}
+
+/// Checks one field: present values must deserialize as `T`; absent ones must be optional.
+pub(crate) fn check_field<T: for<'de> Deserialize<'de>>(value: Option<&Value>, key: &str) -> R<()> {
+    match value {
+        Some(v) => T::deserialize(v.clone())
+            .map(|_| ())
+            .map_err(|e| Bad::new(key, e.message().to_string())),
+        // an `Option<T>` deserializes from unit as `None`; anything else is required
+        None => T::deserialize(UnitDeserializer::<toml::de::Error>::new())
+            .map(|_| ())
+            .map_err(|_| Bad::new(key, "missing (required)")),
+    }
+}
+
+/// Declares a table of the scene file.
+macro_rules! table {
+    ($(#[$m:meta])* $name:ident { $($(#[$fm:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$m])*
+        #[derive(Clone, Debug, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub(crate) struct $name {
+            $($(#[$fm])* pub $field: $ty,)*
+        }
+
+        impl $name {
+            /// The keys of this table, in declaration order.
+            pub const KEYS: &'static [&'static str] = &[$(stringify!($field)),*];
+
+            /// Reads the table at `path` (`""` for the top level), naming the key of any error.
+            pub fn from_value(value: &toml::Value, path: &str) -> $crate::scene::raw::R<Self> {
+                use $crate::scene::raw::{check_field, join, type_name, Bad};
+                let what = if path.is_empty() { "the scene" } else { path };
+                let table = value.as_table().ok_or_else(|| {
+                    Bad::new(what, format!("expected a table, found {}", type_name(value)))
+                })?;
+                for key in table.keys() {
+                    if !Self::KEYS.contains(&key.as_str()) {
+                        let known: Vec<String> = Self::KEYS.iter().map(|k| format!("`{k}`")).collect();
+                        return Err(Bad::new(
+                            join(path, key),
+                            format!("unknown key (expected one of {})", known.join(", ")),
+                        ));
+                    }
+                }
+                $( check_field::<$ty>(table.get(stringify!($field)), &join(path, stringify!($field)))?; )*
+                <Self as serde::Deserialize>::deserialize(value.clone())
+                    .map_err(|e| Bad::new(what, e.message().to_string()))
+            }
+        }
+    };
+}
+
+table! {
+    /// The top level of a scene file.
+    RawScene {
+        dim: Option<i64>,
+        gravity: Option<Vec<f64>>,
+        integrator: Option<Value>,
+        particle: Option<Vec<Value>>,
+        spring: Option<Vec<Value>>,
+        drag: Option<Vec<Value>>,
+        field: Option<Vec<Value>>,
+        constraint: Option<Vec<Value>>,
+        plane: Option<Vec<Value>>,
+        divergence: Option<Value>,
+    }
+}
+
+table! {
+    /// `[integrator]`
+    RawIntegrator {
+        name: Option<String>,
+        dt: Option<f64>,
+        t_end: Option<f64>,
+        rtol: Option<f64>,
+        atol: Option<f64>,
+    }
+}
+
+table! {
+    /// `[[particle]]`
+    RawParticle {
+        x: Vec<f64>,
+        v: Option<Vec<f64>>,
+        mass: f64,
+        fixed: Option<bool>,
+    }
+}
+
+table! {
+    /// `[[spring]]`
+    RawSpring {
+        a: usize,
+        b: Option<usize>,
+        anchor: Option<Vec<f64>>,
+        ks: f64,
+        kd: Option<f64>,
+        rest: Option<f64>,
+    }
+}
+
+table! {
+    /// `[[drag]]`
+    RawDrag {
+        kd: f64,
+    }
+}
+
+table! {
+    /// `[[field]]` with `kind = "wind"`
+    RawWind {
+        kind: String,
+        velocity: Vec<f64>,
+        gust: Option<f64>,
+        frequency: Option<f64>,
+        kd: f64,
+    }
+}
+
+table! {
+    /// `[[field]]` with `kind = "vortex"`
+    RawVortex {
+        kind: String,
+        centre: Vec<f64>,
+        axis: Option<Vec<f64>>,
+        strength: f64,
+        core: f64,
+        kd: f64,
+    }
+}
+
+table! {
+    /// `[[field]]` with `kind = "attractor"`
+    RawAttractor {
+        kind: String,
+        centre: Vec<f64>,
+        strength: f64,
+        eps: f64,
+    }
+}
+
+table! {
+    /// `[[constraint]]` with `kind = "distance"`
+    RawDistance {
+        kind: String,
+        a: usize,
+        b: Option<usize>,
+        anchor: Option<Vec<f64>>,
+        length: Option<f64>,
+    }
+}
+
+table! {
+    /// `[[plane]]`
+    RawPlane {
+        normal: Vec<f64>,
+        offset: Option<f64>,
+        restitution: Option<f64>,
+    }
+}
+
+table! {
+    /// `[divergence]`
+    RawDivergence {
+        energy_factor: Option<f64>,
+    }
+}
+
+/// The `kind` of a `[[field]]` or `[[constraint]]` table at `path`, which must be one of `kinds`.
+pub(crate) fn kind_of<'a>(value: &'a Value, path: &str, kinds: &[&str]) -> R<&'a str> {
+    let key = join(path, "kind");
+    let list = kinds.iter().map(|k| format!("\"{k}\"")).collect::<Vec<_>>().join(", ");
+    let table = value
+        .as_table()
+        .ok_or_else(|| Bad::new(path, format!("expected a table, found {}", type_name(value))))?;
+    match table.get("kind") {
+        None => Err(Bad::new(key, format!("missing (required): one of {list}"))),
+        Some(Value::String(s)) if kinds.contains(&s.as_str()) => Ok(s.as_str()),
+        Some(Value::String(s)) => Err(Bad::new(key, format!("unknown kind \"{s}\" (expected one of {list})"))),
+        Some(v) => Err(Bad::new(key, format!("expected a string, found {}", type_name(v)))),
+    }
+}

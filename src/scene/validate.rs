@@ -1,0 +1,429 @@
+//! Range checks: from the typed tables of [`super::raw`] to a [`Spec`] whose every value is known
+//! to be usable (finite, in range, vectors of `dim` numbers, indices that exist), with the defaults
+//! filled in. Every error names the key at fault.
+
+use super::raw::{
+    join, kind_of, Bad, RawAttractor, RawDistance, RawDivergence, RawDrag, RawIntegrator, RawParticle,
+    RawPlane, RawScene, RawSpring, RawVortex, RawWind, R,
+};
+use super::IntegratorSection;
+use crate::model::field::FieldKind;
+use toml::Value;
+
+/// A particle, checked.
+#[derive(Clone, Debug)]
+pub(crate) struct ParticleSpec {
+    /// position (m), `dim` numbers then zeros
+    pub x: [f64; 3],
+    /// velocity (m/s); zero for a fixed particle
+    pub v: [f64; 3],
+    /// mass (kg), > 0
+    pub mass: f64,
+    pub fixed: bool,
+}
+
+/// The second end of a spring or distance constraint.
+#[derive(Clone, Debug)]
+pub(crate) enum End {
+    Particle(usize),
+    Anchor([f64; 3]),
+}
+
+/// A spring, checked, with its rest length resolved.
+#[derive(Clone, Debug)]
+pub(crate) struct SpringSpec {
+    pub a: usize,
+    pub end: End,
+    /// N/m, >= 0
+    pub ks: f64,
+    /// N s/m, >= 0
+    pub kd: f64,
+    /// m, >= 0 (default: the initial length)
+    pub rest: f64,
+}
+
+/// A field, checked.
+#[derive(Clone, Debug)]
+pub(crate) struct FieldSpec {
+    pub kind: FieldKind,
+    /// drag towards the field velocity (N s/m); zero for the attractor
+    pub kd: f64,
+}
+
+/// A distance constraint, checked (not built yet: hard constraints are a later issue).
+#[derive(Clone, Debug)]
+#[allow(dead_code)]
+pub(crate) struct DistanceSpec {
+    pub a: usize,
+    pub end: End,
+    /// m, > 0
+    pub length: f64,
+}
+
+/// A plane obstacle, checked (not built yet: contact is a later issue).
+#[derive(Clone, Debug)]
+#[allow(dead_code)]
+pub(crate) struct PlaneSpec {
+    /// unit normal
+    pub normal: [f64; 3],
+    /// m
+    pub offset: f64,
+    /// in [0, 1]
+    pub restitution: f64,
+}
+
+/// A whole scene, checked, defaults filled in.
+#[derive(Clone, Debug)]
+pub(crate) struct Spec {
+    pub dim: usize,
+    /// present and non-zero, or `None`
+    pub gravity: Option<[f64; 3]>,
+    pub integrator: IntegratorSection,
+    pub particles: Vec<ParticleSpec>,
+    pub springs: Vec<SpringSpec>,
+    /// the `kd` of each `[[drag]]` table
+    pub drags: Vec<f64>,
+    pub fields: Vec<FieldSpec>,
+    pub constraints: Vec<DistanceSpec>,
+    pub planes: Vec<PlaneSpec>,
+    pub divergence_energy_factor: Option<f64>,
+}
+
+fn finite(key: &str, x: f64) -> R<f64> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(Bad::new(key, format!("must be a finite number, found {x}")))
+    }
+}
+
+fn unit(u: &str) -> String {
+    if u.is_empty() {
+        String::new()
+    } else {
+        format!(" {u}")
+    }
+}
+
+/// `x >= lo`, finite.
+fn at_least(key: &str, x: f64, lo: f64, u: &str) -> R<f64> {
+    finite(key, x)?;
+    if x >= lo {
+        Ok(x)
+    } else {
+        Err(Bad::new(key, format!("must be >= {lo}{}, found {x}", unit(u))))
+    }
+}
+
+/// `x > lo`, finite.
+fn above(key: &str, x: f64, lo: f64, u: &str) -> R<f64> {
+    finite(key, x)?;
+    if x > lo {
+        Ok(x)
+    } else {
+        Err(Bad::new(key, format!("must be > {lo}{}, found {x}", unit(u))))
+    }
+}
+
+/// Exactly `dim` finite numbers, padded with zeros to 3.
+fn vector(key: &str, v: &[f64], dim: usize) -> R<[f64; 3]> {
+    if v.len() != dim {
+        return Err(Bad::new(
+            key,
+            format!("expected {dim} numbers (dim = {dim}), found {}", v.len()),
+        ));
+    }
+    let mut out = [0.0; 3];
+    for (k, &c) in v.iter().enumerate() {
+        if !c.is_finite() {
+            return Err(Bad::new(key, format!("component {k} must be a finite number, found {c}")));
+        }
+        out[k] = c;
+    }
+    Ok(out)
+}
+
+fn norm(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    norm(&[a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+}
+
+/// A particle index that exists.
+fn index(key: &str, i: usize, n: usize) -> R<usize> {
+    if i < n {
+        Ok(i)
+    } else {
+        Err(Bad::new(
+            key,
+            format!("particle {i} does not exist (the scene has {n}, numbered from 0)"),
+        ))
+    }
+}
+
+/// Particle `a` and either particle `b` (not `a`) or a fixed `anchor`: exactly one of the two.
+fn ends(
+    path: &str,
+    a: usize,
+    b: Option<usize>,
+    anchor: Option<&Vec<f64>>,
+    particles: &[ParticleSpec],
+    dim: usize,
+) -> R<(usize, End)> {
+    let n = particles.len();
+    let a = index(&join(path, "a"), a, n)?;
+    let end = match (b, anchor) {
+        (Some(_), Some(_)) => {
+            return Err(Bad::new(path, "give either `b` (a particle) or `anchor` (a fixed point), not both"))
+        }
+        (None, None) => {
+            return Err(Bad::new(path, "needs `b` (a second particle) or `anchor` (a fixed point)"))
+        }
+        (Some(b), None) => {
+            let key = join(path, "b");
+            let b = index(&key, b, n)?;
+            if b == a {
+                return Err(Bad::new(key, format!("must differ from `a` (both are {a})")));
+            }
+            End::Particle(b)
+        }
+        (None, Some(p)) => End::Anchor(vector(&join(path, "anchor"), p, dim)?),
+    };
+    Ok((a, end))
+}
+
+/// The initial distance between the two ends.
+fn initial_length(a: usize, end: &End, particles: &[ParticleSpec]) -> f64 {
+    match end {
+        End::Particle(b) => distance(&particles[a].x, &particles[*b].x),
+        End::Anchor(p) => distance(&particles[a].x, p),
+    }
+}
+
+fn element(path: &str, i: usize) -> String {
+    format!("{path}[{i}]")
+}
+
+/// Checks every value of the scene document `doc` (overrides already applied).
+pub(crate) fn validate(doc: &Value) -> R<Spec> {
+    let raw = RawScene::from_value(doc, "")?;
+
+    let dim = match raw.dim {
+        None => 3,
+        Some(d @ (2 | 3)) => d as usize,
+        Some(d) => return Err(Bad::new("dim", format!("must be 2 or 3, found {d}"))),
+    };
+
+    let gravity = match &raw.gravity {
+        None => None,
+        Some(g) => {
+            let g = vector("gravity", g, dim)?;
+            if g.iter().any(|&c| c != 0.0) {
+                Some(g)
+            } else {
+                None
+            }
+        }
+    };
+
+    let integrator = match &raw.integrator {
+        None => IntegratorSection::default(),
+        Some(v) => {
+            let r = RawIntegrator::from_value(v, "integrator")?;
+            if let Some(name) = &r.name {
+                if crate::integrate::info(name).is_none() {
+                    let known: Vec<&str> = crate::integrate::INTEGRATORS.iter().map(|i| i.name).collect();
+                    return Err(Bad::new(
+                        "integrator.name",
+                        format!("unknown integrator \"{name}\" (known: {})", known.join(", ")),
+                    ));
+                }
+            }
+            IntegratorSection {
+                name: r.name.clone(),
+                dt: r.dt.map(|h| above("integrator.dt", h, 0.0, "s")).transpose()?,
+                t_end: r.t_end.map(|t| above("integrator.t_end", t, 0.0, "s")).transpose()?,
+                rtol: r.rtol.map(|t| above("integrator.rtol", t, 0.0, "")).transpose()?,
+                atol: r.atol.map(|t| above("integrator.atol", t, 0.0, "")).transpose()?,
+            }
+        }
+    };
+
+    let mut particles = Vec::new();
+    for (i, v) in raw.particle.iter().flatten().enumerate() {
+        let path = element("particle", i);
+        let r = RawParticle::from_value(v, &path)?;
+        let x = vector(&join(&path, "x"), &r.x, dim)?;
+        let vel = match &r.v {
+            None => [0.0; 3],
+            Some(v) => vector(&join(&path, "v"), v, dim)?,
+        };
+        let mass = above(&join(&path, "mass"), r.mass, 0.0, "kg")?;
+        let fixed = r.fixed.unwrap_or(false);
+        particles.push(ParticleSpec {
+            x,
+            v: if fixed { [0.0; 3] } else { vel },
+            mass,
+            fixed,
+        });
+    }
+    if particles.is_empty() {
+        return Err(Bad::new(
+            "particle",
+            "the scene has no particles: add at least one [[particle]] table",
+        ));
+    }
+
+    let mut springs = Vec::new();
+    for (i, v) in raw.spring.iter().flatten().enumerate() {
+        let path = element("spring", i);
+        let r = RawSpring::from_value(v, &path)?;
+        let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), &particles, dim)?;
+        let ks = at_least(&join(&path, "ks"), r.ks, 0.0, "N/m")?;
+        let kd = at_least(&join(&path, "kd"), r.kd.unwrap_or(0.0), 0.0, "N s/m")?;
+        let rest = match r.rest {
+            Some(l) => at_least(&join(&path, "rest"), l, 0.0, "m")?,
+            None => initial_length(a, &end, &particles),
+        };
+        springs.push(SpringSpec { a, end, ks, kd, rest });
+    }
+
+    let mut drags = Vec::new();
+    for (i, v) in raw.drag.iter().flatten().enumerate() {
+        let path = element("drag", i);
+        let r = RawDrag::from_value(v, &path)?;
+        drags.push(at_least(&join(&path, "kd"), r.kd, 0.0, "N s/m")?);
+    }
+
+    let mut fields = Vec::new();
+    for (i, v) in raw.field.iter().flatten().enumerate() {
+        let path = element("field", i);
+        let key = |k: &str| join(&path, k);
+        let spec = match kind_of(v, &path, &["wind", "vortex", "attractor"])? {
+            "wind" => {
+                let r = RawWind::from_value(v, &path)?;
+                FieldSpec {
+                    kind: FieldKind::Wind {
+                        velocity: vector(&key("velocity"), &r.velocity, dim)?,
+                        gust: at_least(&key("gust"), r.gust.unwrap_or(0.0), 0.0, "")?,
+                        frequency: at_least(&key("frequency"), r.frequency.unwrap_or(0.0), 0.0, "Hz")?,
+                    },
+                    kd: at_least(&key("kd"), r.kd, 0.0, "N s/m")?,
+                }
+            }
+            "vortex" => {
+                let r = RawVortex::from_value(v, &path)?;
+                let centre = vector(&key("centre"), &r.centre, dim)?;
+                let axis = match (dim, &r.axis) {
+                    (2, Some(_)) => {
+                        return Err(Bad::new(
+                            key("axis"),
+                            "only for dim = 3 (in 2D the axis is out of the plane)",
+                        ))
+                    }
+                    // 2D: out of the plane; 3D default: vertical
+                    (_, None) => [0.0, 0.0, 1.0],
+                    (_, Some(a)) => {
+                        let a = vector(&key("axis"), a, dim)?;
+                        let n = norm(&a);
+                        if n == 0.0 {
+                            return Err(Bad::new(key("axis"), "must be non-zero"));
+                        }
+                        [a[0] / n, a[1] / n, a[2] / n]
+                    }
+                };
+                FieldSpec {
+                    kind: FieldKind::Vortex {
+                        centre,
+                        axis,
+                        strength: finite(&key("strength"), r.strength)?,
+                        core: above(&key("core"), r.core, 0.0, "m")?,
+                    },
+                    kd: at_least(&key("kd"), r.kd, 0.0, "N s/m")?,
+                }
+            }
+            _ => {
+                let r = RawAttractor::from_value(v, &path)?;
+                FieldSpec {
+                    kind: FieldKind::Attractor {
+                        centre: vector(&key("centre"), &r.centre, dim)?,
+                        strength: finite(&key("strength"), r.strength)?,
+                        eps: above(&key("eps"), r.eps, 0.0, "m")?,
+                    },
+                    kd: 0.0,
+                }
+            }
+        };
+        fields.push(spec);
+    }
+
+    let mut constraints = Vec::new();
+    for (i, v) in raw.constraint.iter().flatten().enumerate() {
+        let path = element("constraint", i);
+        kind_of(v, &path, &["distance"])?;
+        let r = RawDistance::from_value(v, &path)?;
+        let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), &particles, dim)?;
+        let length = match r.length {
+            Some(l) => above(&join(&path, "length"), l, 0.0, "m")?,
+            None => {
+                let l = initial_length(a, &end, &particles);
+                if l == 0.0 {
+                    return Err(Bad::new(
+                        join(&path, "length"),
+                        "the initial distance is zero: give a `length` > 0",
+                    ));
+                }
+                l
+            }
+        };
+        constraints.push(DistanceSpec { a, end, length });
+    }
+
+    let mut planes = Vec::new();
+    for (i, v) in raw.plane.iter().flatten().enumerate() {
+        let path = element("plane", i);
+        let r = RawPlane::from_value(v, &path)?;
+        let normal = vector(&join(&path, "normal"), &r.normal, dim)?;
+        let n = norm(&normal);
+        if n == 0.0 {
+            return Err(Bad::new(join(&path, "normal"), "must be non-zero"));
+        }
+        let restitution = r.restitution.unwrap_or(0.0);
+        let key = join(&path, "restitution");
+        finite(&key, restitution)?;
+        if !(0.0..=1.0).contains(&restitution) {
+            return Err(Bad::new(key, format!("must be in [0, 1], found {restitution}")));
+        }
+        planes.push(PlaneSpec {
+            normal: [normal[0] / n, normal[1] / n, normal[2] / n],
+            // `normal . x >= offset` with the given normal; scale the offset with the normal
+            offset: finite(&join(&path, "offset"), r.offset.unwrap_or(0.0))? / n,
+            restitution,
+        });
+    }
+
+    let divergence_energy_factor = match &raw.divergence {
+        None => None,
+        Some(v) => {
+            let r = RawDivergence::from_value(v, "divergence")?;
+            r.energy_factor
+                .map(|f| above("divergence.energy_factor", f, 1.0, ""))
+                .transpose()?
+        }
+    };
+
+    Ok(Spec {
+        dim,
+        gravity,
+        integrator,
+        particles,
+        springs,
+        drags,
+        fields,
+        constraints,
+        planes,
+        divergence_energy_factor,
+    })
+}

@@ -1,0 +1,122 @@
+//! Shared helpers for the integration tests: small closed-form systems and a stepping loop.
+//!
+//! Every test crate includes this module with `mod common;`; not every crate uses every helper.
+#![allow(dead_code)]
+
+use stiffbench::integrate::{self, Integrator, Options, StepError, StepStats};
+use stiffbench::model::drag::Drag;
+use stiffbench::model::gravity::Gravity;
+use stiffbench::model::soft::Element;
+use stiffbench::model::spring::Spring;
+use stiffbench::model::{Force, SoftCondition};
+use stiffbench::state::{Layout, State};
+use stiffbench::system::{Energies, Mass, System};
+
+/// Builds a system of particles with masses `m` (and `fixed` flags) in `dim` dimensions.
+pub fn particles(dim: usize, m: &[f64], fixed: &[bool], forces: Vec<Box<dyn Force>>) -> System {
+    System {
+        layout: Layout::particles(dim, fixed.to_vec()),
+        mass: Mass::particles(dim, m, fixed),
+        forces,
+    }
+}
+
+/// A linear oscillator in 2D: one free particle of mass `m` on a zero-rest-length spring to the
+/// origin (`f = -ks x - kd v`, componentwise).
+pub fn oscillator(m: f64, ks: f64, kd: f64) -> System {
+    let dim = 2;
+    let spring = SoftCondition::new(
+        "spring",
+        dim,
+        vec![Element { cond: Spring::anchored(dim, 0, &[0.0, 0.0], 0.0), ks, kd }],
+    );
+    particles(dim, &[m], &[false], vec![Box::new(spring)])
+}
+
+/// The closed-form solution of `m x'' + kd x' + ks x = 0` (underdamped) for one scalar coordinate:
+/// `(x(t), v(t))` from `(x0, v0)`.
+pub fn oscillator_exact(m: f64, ks: f64, kd: f64, x0: f64, v0: f64, t: f64) -> (f64, f64) {
+    let sigma = kd / (2.0 * m);
+    let w2 = ks / m - sigma * sigma;
+    assert!(w2 > 0.0, "underdamped only");
+    let w = w2.sqrt();
+    let a = x0;
+    let b = (v0 + sigma * x0) / w;
+    let (s, c) = (w * t).sin_cos();
+    let e = (-sigma * t).exp();
+    let x = e * (a * c + b * s);
+    let v = e * (-sigma * (a * c + b * s) + w * (-a * s + b * c));
+    (x, v)
+}
+
+/// Builds integrator `name` for `sys`, panicking on an unknown name or a failed set-up.
+pub fn make(name: &str, sys: &System, opts: &Options) -> Box<dyn Integrator> {
+    integrate::make(name, sys, opts)
+        .unwrap_or_else(|| panic!("unknown integrator {name}"))
+        .unwrap_or_else(|e| panic!("{name}: set-up failed: {e}"))
+}
+
+/// Takes `n` steps of `h`, returning the summed statistics (or the first error).
+pub fn run(integ: &mut dyn Integrator, sys: &System, s: &mut State, h: f64, n: usize) -> Result<StepStats, StepError> {
+    let mut total = StepStats::default();
+    for _ in 0..n {
+        total += integ.step(sys, s, h)?;
+    }
+    Ok(total)
+}
+
+/// Total energy (kinetic plus every potential) of `s`.
+pub fn total_energy(sys: &System, s: &State) -> f64 {
+    let mut e = Energies::default();
+    sys.energies(&s.x, &s.v, &mut e);
+    e.total()
+}
+
+/// A vertical chain in 3D: particle 0 fixed at the origin, particles `1..=n` of mass `m` below it
+/// at spacing `spacing`, joined by springs of rest length `spacing` (stiffness `ks`, damping `kd`),
+/// under gravity `(0, 0, -9.81)`. Returns the system and the state at rest.
+pub fn hanging_chain(n: usize, m: f64, spacing: f64, ks: f64, kd: f64) -> (System, State) {
+    let dim = 3;
+    let np = n + 1;
+    let masses = vec![m; np];
+    let mut fixed = vec![false; np];
+    fixed[0] = true;
+    let springs = (0..n)
+        .map(|i| Element { cond: Spring::between(dim, i, i + 1, spacing), ks, kd })
+        .collect();
+    let forces: Vec<Box<dyn Force>> = vec![
+        Box::new(SoftCondition::new("springs", dim, springs)),
+        Box::new(Gravity::new(dim, &[0.0, 0.0, -9.81], &masses, &fixed)),
+    ];
+    let sys = particles(dim, &masses, &fixed, forces);
+    let mut x = vec![0.0; np * dim];
+    for p in 0..np {
+        x[p * dim + 2] = -(p as f64) * spacing;
+    }
+    let state = State { t: 0.0, x, v: vec![0.0; np * dim] };
+    (sys, state)
+}
+
+/// A small 2D system with a fixed particle: particle 0 fixed at `(0, 1)`, particles 1 and 2 hanging
+/// from it by damped springs (one of zero rest length), under gravity and drag.
+pub fn with_fixed_particle() -> (System, State) {
+    let dim = 2;
+    let m = [2.0, 1.0, 0.5];
+    let fixed = [true, false, false];
+    let springs = vec![
+        Element { cond: Spring::between(dim, 0, 1, 0.5), ks: 40.0, kd: 0.3 },
+        Element { cond: Spring::between(dim, 1, 2, 0.0), ks: 25.0, kd: 0.1 },
+    ];
+    let forces: Vec<Box<dyn Force>> = vec![
+        Box::new(SoftCondition::new("springs", dim, springs)),
+        Box::new(Gravity::new(dim, &[0.0, -9.81], &m, &fixed)),
+        Box::new(Drag::new(dim, 0.05, &fixed)),
+    ];
+    let sys = particles(dim, &m, &fixed, forces);
+    let state = State {
+        t: 0.0,
+        x: vec![0.0, 1.0, 0.4, 0.7, 0.9, 0.2],
+        v: vec![0.0, 0.0, 1.5, -0.5, -1.0, 2.0],
+    };
+    (sys, state)
+}
