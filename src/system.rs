@@ -164,6 +164,24 @@ impl System {
         s
     }
 
+    /// Whether the force derives from potentials and Rayleigh dissipation functions
+    /// (`f = -dU/dx - dPsi/dv`), so that implicit steps minimise an incremental potential.
+    pub fn variational(&self, t: f64, x: &[f64], v: &[f64]) -> bool {
+        self.forces.iter().all(|f| {
+            f.dissipation(t, x, v).is_some() && (f.potential(x).is_some() || f.velocity_dependent())
+        })
+    }
+
+    /// `sum_i U_i(x) + g sum_i Psi_i(t, x, v)`: the force part of the incremental potential of an
+    /// implicit step of effective size `g` (terms without a potential or dissipation count zero).
+    pub fn potential_and_dissipation(&self, t: f64, x: &[f64], v: &[f64], g: f64) -> f64 {
+        let mut e = 0.0;
+        for f in &self.forces {
+            e += f.potential(x).unwrap_or(0.0) + g * f.dissipation(t, x, v).unwrap_or(0.0);
+        }
+        e
+    }
+
     /// Whether every Jacobian block is symmetric in `mode`.
     pub fn symmetric(&self, mode: Stiffness) -> bool {
         self.forces.iter().all(|t| t.symmetric(mode))

@@ -121,8 +121,6 @@ fn check_ratio(name: &str, f: impl Fn(&State) -> f64, ratio: f64, tol: f64) {
 }
 
 fn check_invariant(name: &str, f: impl Fn(&State) -> f64, tol: f64, opts: &Options) {
-    let sys = oscillator(1.0, 1.0, 0.0);
-    let _ = sys;
     let mut q0 = None;
     let mut worst = 0.0f64;
     energy_run(name, opts, |n, a, b| {
@@ -178,9 +176,8 @@ fn implicit_midpoint_conserves_energy() {
 
 #[test]
 fn linearized_equals_implicit_euler_on_a_linear_problem() {
-    let a = energy_run("implicit-euler", &Options::default(), |_, _, _| {});
     let mut states = Vec::new();
-    energy_run("implicit-euler", &Options::default(), |_, _, b| states.push(b.clone()));
+    let a = energy_run("implicit-euler", &Options::default(), |_, _, b| states.push(b.clone()));
     let mut worst = 0.0f64;
     energy_run("implicit-euler-linearized", &Options::default(), |n, _, b| {
         let r = &states[n];
@@ -241,5 +238,345 @@ fn bdf2_dissipates() {
     let measured = (b / a).ln() / (N_E / 2) as f64;
     let predicted = 2.0 * r.ln();
     eprintln!("bdf2: E0 {e0:.6} E_end {e_end:.6}; log energy decay per step {measured:.6e}, predicted {predicted:.6e}");
-    assert!((measured / predicted - 1.0).abs() < 1e-3, "bdf2 decay {measured:e} per step, predicted {predicted:e}");
+    assert!((measured / predicted - 1.0).abs() < 1e-4, "bdf2 decay {measured:e} per step, predicted {predicted:e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Stability
+
+/// Whether `name` keeps the oscillator (omega = 2) bounded, `|x| < 10` over 2000 steps, at `h omega`.
+fn bounded(name: &str, hw: f64) -> bool {
+    let omega = 2.0;
+    let sys = oscillator(1.0, omega * omega, 0.0);
+    let mut s = State { t: 0.0, x: vec![1.0, 0.0], v: vec![0.0, 0.0] };
+    let mut integ = make(name, &sys, &Options::default());
+    for _ in 0..2000 {
+        if integ.step(&sys, &mut s, hw / omega).is_err() {
+            return false;
+        }
+        if !s.is_finite() || s.x.iter().any(|q| q.abs() >= 10.0) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The largest stable `h omega` by bisection in `[lo, hi]`.
+fn stability_limit(name: &str, lo: f64, hi: f64) -> f64 {
+    let (mut lo, mut hi) = (lo, hi);
+    assert!(bounded(name, lo), "{name}: unstable at h omega = {lo}");
+    assert!(!bounded(name, hi), "{name}: stable at h omega = {hi}");
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if bounded(name, mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+#[test]
+fn symplectic_stability_limit_is_two() {
+    for name in ["symplectic-euler", "velocity-verlet"] {
+        let limit = stability_limit(name, 1.0, 3.0);
+        eprintln!("{name:28} largest stable h omega {limit:.5}");
+        assert!((limit / 2.0 - 1.0).abs() < 0.01, "{name}: stability limit {limit}, expected 2");
+    }
+    // classical RK4 reaches 2 sqrt(2) on the imaginary axis
+    let limit = stability_limit("rk4", 1.0, 3.5);
+    eprintln!("{:28} largest stable h omega {limit:.5}", "rk4");
+    assert!((limit / 8f64.sqrt() - 1.0).abs() < 0.01, "rk4: stability limit {limit}, expected 2 sqrt 2");
+}
+
+const CHAIN_N: usize = 10;
+const CHAIN_M: f64 = 1e-3;
+const CHAIN_L: f64 = 0.1;
+const CHAIN_H: f64 = 1.0 / 30.0;
+const CHAIN_STEPS: usize = 30;
+
+/// The hanging chain of 10 particles of 1 g with springs `ks`: at rest (`swing = false`), or
+/// swinging sideways with speeds growing linearly down the chain to 1 m/s (`swing = true`).
+fn chain(ks: f64, swing: bool) -> (stiffbench::system::System, State) {
+    let (sys, mut s) = hanging_chain(CHAIN_N, CHAIN_M, CHAIN_L, ks, 0.0);
+    if swing {
+        for p in 1..=CHAIN_N {
+            s.v[p * 3] = p as f64 / CHAIN_N as f64;
+        }
+    }
+    (sys, s)
+}
+
+/// The chain cases: (ks, swing). The stiff one (ks = 1e8, h omega_max ~ 2e4) starts at rest; the
+/// swinging one has ks = 1e4 (h omega_max ~ 2e2), where the motion is large enough that an energy
+/// change is visible.
+const CHAINS: [(f64, bool); 2] = [(1e8, false), (1e4, true)];
+
+/// Runs `name` on the chain; returns the energies after each step (index 0: initial), the energy
+/// scale, whether it stayed finite (every step succeeded with a finite state) and the last state.
+fn chain_run(name: &str, ks: f64, swing: bool, opts: &Options) -> (Vec<f64>, f64, bool, State) {
+    let (sys, mut s) = chain(ks, swing);
+    let scale = sys.energy_scale(&s.x, &s.v);
+    let mut integ = make(name, &sys, opts);
+    let mut energies = vec![total_energy(&sys, &s)];
+    for _ in 0..CHAIN_STEPS {
+        if integ.step(&sys, &mut s, CHAIN_H).is_err() || !s.is_finite() {
+            return (energies, scale, false, s);
+        }
+        energies.push(total_energy(&sys, &s));
+    }
+    (energies, scale, true, s)
+}
+
+#[test]
+fn implicit_methods_survive_the_stiff_chain() {
+    for (ks, swing) in CHAINS {
+        for name in ["implicit-euler", "implicit-euler-linearized", "bdf2", "implicit-midpoint"] {
+            let (energies, scale, finite, s) = chain_run(name, ks, swing, &Options::default());
+            assert!(finite, "{name} (swing {swing}): failed or went non-finite after {} steps", energies.len() - 1);
+            // the chain stays about its length: nothing exploded
+            let bottom_z = s.x[CHAIN_N * 3 + 2];
+            assert!(bottom_z.abs() < 1.5 * CHAIN_N as f64 * CHAIN_L, "{name}: bottom at z = {bottom_z}");
+            // largest energy rise in one step, from step `from` on
+            let rise_from = |from: usize| energies.windows(2).skip(from).map(|w| w[1] - w[0]).fold(f64::NEG_INFINITY, f64::max);
+            let drift = energies.iter().map(|e| (e - energies[0]).abs()).fold(0.0, f64::max);
+            eprintln!(
+                "chain ks {ks:.0e} swing {swing:5} {name:26} E0 {:.6e} E_end {:.6e} scale {scale:.3e} rise/scale {:.2e} (after step 1: {:.2e}) drift/scale {:.2e}",
+                energies[0],
+                energies[CHAIN_STEPS],
+                rise_from(0) / scale,
+                rise_from(1) / scale,
+                drift / scale
+            );
+            let tol = 1e-9 * scale;
+            match name {
+                // backward Euler solved to tolerance dissipates from the first step on
+                "implicit-euler" => {
+                    assert!(rise_from(0) <= tol, "{name} (ks {ks:e}): energy rose by {:e} J", rise_from(0));
+                }
+                // its single linearized step does not: started swinging, the chain's linearized first
+                // step stretches the springs (a rotation to first order), and dissipates afterwards
+                "implicit-euler-linearized" => {
+                    assert!(rise_from(1) <= tol, "{name} (ks {ks:e}): energy rose by {:e} J", rise_from(1));
+                }
+                // BDF2 starts with an implicit-midpoint step (which conserves rather than damps the
+                // stiff modes it excites); it damps them afterwards. On the slowly swinging chain the
+                // physical energy is not a Lyapunov function of BDF2 (only a G-norm is), so there it
+                // must only never exceed the energy after the start step and end below E0.
+                "bdf2" if !swing => {
+                    assert!(rise_from(1) <= tol, "{name} (ks {ks:e}): energy rose by {:e} J", rise_from(1));
+                }
+                "bdf2" => {
+                    let peak = energies[1..].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    assert!(peak <= energies[1] + tol, "{name}: energy rose above its value after the start step");
+                    assert!(energies[CHAIN_STEPS] < energies[0] - 1e-5 * scale, "{name}: no net dissipation");
+                }
+                // the midpoint rule conserves energy to within its (bounded) error
+                _ => {
+                    let bound = if swing { 1e-3 } else { 1e-12 };
+                    assert!(drift <= bound * scale, "{name} (ks {ks:e}): energy drifted by {drift:e} J");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn explicit_methods_blow_up_on_the_stiff_chain() {
+    for (ks, swing) in CHAINS {
+    for name in ["explicit-euler", "symplectic-euler", "velocity-verlet", "rk4"] {
+        let (energies, scale, finite, _) = chain_run(name, ks, swing, &Options::default());
+        let growth = energies.iter().map(|e| (e - energies[0]).abs()).fold(0.0, f64::max) / scale;
+        eprintln!("chain ks {ks:.0e} {name:28} finite {finite} steps {} energy growth / scale {growth:.2e}", energies.len() - 1);
+        assert!(!finite || growth > 1e6, "{name} should blow up: growth {growth:e}");
+    }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Statistics
+
+#[test]
+fn linearized_factorizes_and_solves_once_per_step() {
+    let check = |sys: &stiffbench::system::System, s: &mut State, h: f64, n: usize, what: &str| {
+        let mut integ = make("implicit-euler-linearized", sys, &Options::default());
+        for k in 0..n {
+            let st = integ.step(sys, s, h).unwrap_or_else(|e| panic!("{what}: step {k}: {e}"));
+            assert_eq!(st.factorizations, 1, "{what}: step {k}: {st:?}");
+            assert_eq!(st.linear_solves, 1, "{what}: step {k}: {st:?}");
+            assert_eq!(st.newton_iterations, 1, "{what}: step {k}: {st:?}");
+            assert_eq!(st.jacobian_evals, 1, "{what}: step {k}: {st:?}");
+            assert_eq!(st.force_evals, 1, "{what}: step {k}: {st:?}");
+            assert_eq!(st.accepted_steps, 1, "{what}: step {k}: {st:?}");
+        }
+    };
+    let sys = oscillator(1.0, 1.0, 0.1);
+    check(&sys, &mut State { t: 0.0, x: vec![1.0, 0.0], v: vec![0.0, 0.5] }, 0.1, 20, "oscillator");
+    for (ks, swing) in CHAINS {
+        let (sys, mut s) = chain(ks, swing);
+        check(&sys, &mut s, CHAIN_H, CHAIN_STEPS, "chain");
+    }
+}
+
+#[test]
+fn rk45_counts_substeps_and_meets_its_tolerance() {
+    let sys = oscillator(1.0, 1.0, 0.0);
+    let opts = Options { rtol: 1e-8, ..Options::default() };
+    let x0 = [1.0, 0.0];
+    let v0 = [0.0, 0.0];
+    let exact_err = |s: &State| {
+        (0..2)
+            .map(|k| {
+                let (xe, ve) = oscillator_exact(1.0, 1.0, 0.0, x0[k], v0[k], s.t);
+                (s.x[k] - xe).abs().max((s.v[k] - ve).abs())
+            })
+            .fold(0.0, f64::max)
+    };
+    // (a) 100 output intervals of 0.1 over [0, 10]; (b) one output interval of 10, whose first
+    // attempted substep (the whole interval) must be rejected
+    for (h, n) in [(0.1, 100usize), (10.0, 1)] {
+        let mut s = State { t: 0.0, x: x0.to_vec(), v: v0.to_vec() };
+        let mut integ = make("rk45", &sys, &opts);
+        let st = run(integ.as_mut(), &sys, &mut s, h, n).unwrap();
+        let err = exact_err(&s);
+        eprintln!("rk45 rtol 1e-8, output step {h}: t {} error {err:.2e} stats {st:?}", s.t);
+        assert!((s.t - 10.0).abs() < 1e-12, "rk45 must land on the output time, t = {}", s.t);
+        assert!(err < 1e-6, "rk45 error {err:e} at rtol 1e-8");
+        assert!(st.accepted_steps > 0);
+        if n == 1 {
+            assert!(st.rejected_steps > 0, "rk45 accepted a substep of 10 s at rtol 1e-8: {st:?}");
+        }
+        // Dormand-Prince with FSAL: 7 evaluations for the first attempt, 6 for each later one
+        assert_eq!(st.force_evals, 1 + 6 * (st.accepted_steps + st.rejected_steps), "{st:?}");
+    }
+    // a looser tolerance takes fewer substeps and a larger error
+    let loose = Options { rtol: 1e-4, ..Options::default() };
+    let tight_steps = {
+        let mut s = State { t: 0.0, x: x0.to_vec(), v: v0.to_vec() };
+        run(make("rk45", &sys, &opts).as_mut(), &sys, &mut s, 10.0, 1).unwrap().accepted_steps
+    };
+    let mut s = State { t: 0.0, x: x0.to_vec(), v: v0.to_vec() };
+    let st = run(make("rk45", &sys, &loose).as_mut(), &sys, &mut s, 10.0, 1).unwrap();
+    assert!(st.accepted_steps < tight_steps, "rtol 1e-4: {} substeps, rtol 1e-8: {tight_steps}", st.accepted_steps);
+    assert!(exact_err(&s) > 1e-7, "rtol 1e-4 should not be that accurate");
+}
+
+#[test]
+fn cg_matches_the_direct_solver() {
+    use stiffbench::linalg::{SolverKind, SolverSettings};
+    let cg = Options { solver: SolverSettings { kind: SolverKind::Cg, ..SolverSettings::default() }, ..Options::default() };
+    for (ks, swing) in CHAINS {
+        let (sys, s0) = chain(ks, swing);
+        let mut a = s0.clone();
+        let mut b = s0.clone();
+        let sa = run(make("implicit-euler", &sys, &Options::default()).as_mut(), &sys, &mut a, CHAIN_H, CHAIN_STEPS).unwrap();
+        let sb = run(make("implicit-euler", &sys, &cg).as_mut(), &sys, &mut b, CHAIN_H, CHAIN_STEPS).unwrap();
+        let diff = a.x.iter().chain(&a.v).zip(b.x.iter().chain(&b.v)).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        let vmax = a.v.iter().fold(0.0f64, |m, q| m.max(q.abs()));
+        eprintln!("chain ks {ks:.0e}: direct vs CG max difference {diff:.2e} (max |v| {vmax:.2e}); direct {sa:?}; cg {sb:?}");
+        assert!(diff < 1e-8, "CG and direct differ by {diff:e}");
+        assert!(sb.cg_iterations > 0 && sb.factorizations == 0 && sa.factorizations > 0);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fixed bodies, names, and convergence on a nonlinear system
+
+#[test]
+fn fixed_particle_never_moves() {
+    for info in INTEGRATORS {
+        let (sys, mut s) = with_fixed_particle();
+        let s0 = s.clone();
+        let mut integ = make(info.name, &sys, &Options::default());
+        for k in 0..200 {
+            integ.step(&sys, &mut s, 0.01).unwrap_or_else(|e| panic!("{}: step {k}: {e}", info.name));
+            assert_eq!(&s.x[..2], &s0.x[..2], "{}: fixed particle moved at step {k}", info.name);
+            assert_eq!(&s.v[..2], &[0.0, 0.0], "{}: fixed particle has a velocity at step {k}", info.name);
+        }
+        assert!(s.is_finite());
+        let moved = (2..6).map(|i| (s.x[i] - s0.x[i]).abs()).fold(0.0, f64::max);
+        assert!(moved > 0.01, "{}: the free particles did not move", info.name);
+    }
+}
+
+#[test]
+fn make_knows_every_integrator() {
+    let sys = oscillator(1.0, 1.0, 0.0);
+    for info in INTEGRATORS {
+        let integ = make(info.name, &sys, &Options::default());
+        assert_eq!(integ.info().name, info.name);
+        assert_eq!(integ.info().order, info.order);
+        assert_eq!(stiffbench::integrate::info(info.name).map(|i| i.order), Some(info.order));
+    }
+    assert!(stiffbench::integrate::make("no-such-method", &sys, &Options::default()).is_none());
+}
+
+/// Self-convergence on the nonlinear damped system with a fixed particle (spring of positive rest
+/// length, zero-length spring, gravity, drag): orders from the differences of solutions at h, h/2,
+/// h/4, h/8 at t = 1.
+#[test]
+fn convergence_order_nonlinear() {
+    let opts = order_opts();
+    for info in INTEGRATORS {
+        // velocity Verlet: order 1 with velocity-dependent forces (damping, drag)
+        let expected = if info.name == "velocity-verlet" { 1 } else { info.order };
+        // the system's fastest frequency is about 10 rad/s; a little margin for the nonlinearity
+        let h0 = steps_for(info.order)[0] / 15.0;
+        let finals: Vec<State> = (0..4)
+            .map(|k| {
+                let h = h0 / f64::powi(2.0, k);
+                let n = (1.0 / h).round() as usize;
+                let (sys, mut s) = with_fixed_particle();
+                run(make(info.name, &sys, &opts).as_mut(), &sys, &mut s, h, n).unwrap_or_else(|e| panic!("{}: {e}", info.name));
+                assert!((s.t - 1.0).abs() < 1e-9);
+                s
+            })
+            .collect();
+        let diffs: Vec<f64> = finals
+            .windows(2)
+            .map(|w| w[0].x.iter().chain(&w[0].v).zip(w[1].x.iter().chain(&w[1].v)).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max))
+            .collect();
+        let orders: Vec<f64> = diffs.windows(2).map(|d| (d[0] / d[1]).log2()).collect();
+        eprintln!("nonlinear {:26} expected {expected} differences {} observed {:.3?}", info.name, sci(&diffs), orders);
+        for (&d, &p) in diffs.iter().zip(&orders) {
+            assert!(d > 1e-11, "{}: difference {d:e} too close to round-off", info.name);
+            assert!((p - expected as f64).abs() < 0.2, "{}: observed order {p:.3}, expected {expected}", info.name);
+        }
+    }
+}
+
+/// Regression: Newton with a line search on the residual norm stalled (step fractions ~5e-4, residual
+/// stuck at 1e-2) on the first step of a swinging stiff chain. The line search on the incremental
+/// potential converges, and backward Euler then dissipates at every step.
+#[test]
+fn newton_converges_on_swinging_stiff_chains() {
+    for ks in [1e5, 1e6, 1e8] {
+        for name in ["implicit-euler", "bdf2", "implicit-midpoint"] {
+            // the midpoint rule keeps the stiff modes it excites (it does not damp): at ks = 1e8
+            // (h omega ~ 2e4) its Newton solves get hard and may fail, which a run records as data
+            if name == "implicit-midpoint" && ks > 1e6 {
+                continue;
+            }
+            let (sys, mut s) = chain(ks, true);
+            let scale = sys.energy_scale(&s.x, &s.v);
+            let mut integ = make(name, &sys, &Options::default());
+            let mut e_prev = total_energy(&sys, &s);
+            let mut iters = 0;
+            for step in 0..CHAIN_STEPS {
+                let st = integ
+                    .step(&sys, &mut s, CHAIN_H)
+                    .unwrap_or_else(|e| panic!("{name} ks {ks:e}: step {step} failed: {e}"));
+                iters += st.newton_iterations;
+                assert!(s.is_finite());
+                let e = total_energy(&sys, &s);
+                if name == "implicit-euler" {
+                    assert!(e <= e_prev + 1e-9 * scale, "{name} ks {ks:e}: energy rose at step {step}");
+                }
+                e_prev = e;
+            }
+            // a few iterations a step on average, far from the limit
+            assert!(iters < 20 * CHAIN_STEPS, "{name} ks {ks:e}: {iters} Newton iterations");
+        }
+    }
 }

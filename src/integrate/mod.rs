@@ -147,7 +147,7 @@ impl Default for Options {
             atol: 1e-9,
             adaptive: true,
             newton_tol: 1e-10,
-            newton_max_iter: 25,
+            newton_max_iter: 50,
         }
     }
 }

@@ -9,8 +9,20 @@
 //! with a base state `(xb, vb)` and an effective step `g`: backward Euler `(x0, v0, h)`, the implicit
 //! midpoint rule `(x0, v0, h/2)` for the midpoint velocity, BDF2
 //! `(4/3 x_n - 1/3 x_n-1, 4/3 v_n - 1/3 v_n-1, 2h/3)`. Each iteration assembles `A` in place,
-//! factorizes it, solves `A dv = -R`, and backtracks (halving, Armijo on `|M^-1/2 R|^2`) until the
-//! merit decreases. It stops when `max_i |R_i / m_i| <= tol (1 + max |v|)` or the update is that
+//! factorizes it, solves `A dv = -R`, and backtracks (halving) until a merit decreases.
+//!
+//! The merit: when the forces derive from potentials `U` and Rayleigh dissipation functions `Psi`
+//! (`f = -dU/dx - dPsi/dv`; see [`crate::system::System::variational`]), `R` is the gradient of the
+//! incremental potential
+//! `Phi(v) = 1/2 (v - vb)^T M (v - vb) + U(xb (+) g v) + g Psi(xb (+) g v, v)` (up to the position
+//! derivative of the damping, which `dfdx` leaves out too), and `A` its (PSD-projected) Hessian, so
+//! `dv` is a descent direction: a step is accepted when `Phi` decreases by the Armijo condition
+//! `Phi(v + a dv) <= Phi(v) + 1e-4 a R.dv` (Gast et al. 2015, "Optimization Integrator for Large
+//! Time Steps"). This converges on stiff, fast-swinging chains where the residual norm stalls.
+//! A step is also accepted when the residual merit `|M^-1/2 R|^2` decreases by Armijo: that is the
+//! only merit for non-variational forces (a vortex field), and it takes over near convergence, where
+//! the change of `Phi` falls below its round-off, and with damping, whose position derivative `Phi`'s
+//! gradient leaves out (so `Phi`'s minimum is near, not at, `R = 0`). It stops when `max_i |R_i / m_i| <= tol (1 + max |v|)` or the update is that
 //! small; otherwise it fails with `NewtonNotConverged` after `max_iter` iterations.
 
 use super::{Options, StepError, StepStats};
@@ -89,6 +101,17 @@ impl Newton {
         let (mut merit, mut scaled) = Self::residual(sys, t1, xb, vb, g, v, &mut self.x, &mut self.f, &mut self.r);
         stats.force_evals += 1;
         let vmax = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        let variational = sys.variational(t1, &self.x, v);
+        let phi = |sys: &System, x: &[f64], v: &[f64]| -> f64 {
+            let mut kin = 0.0;
+            for i in 0..v.len() {
+                if sys.mass.inv_m[i] != 0.0 {
+                    kin += 0.5 * sys.mass.m[i] * (v[i] - vb[i]).powi(2);
+                }
+            }
+            kin + sys.potential_and_dissipation(t1, x, v, g)
+        };
+        let mut phi0 = if variational { phi(sys, &self.x, v) } else { 0.0 };
         for it in 0..self.opts.newton_max_iter {
             if !merit.is_finite() {
                 return Err(StepError::NonFinite);
@@ -105,7 +128,8 @@ impl Newton {
             }
             self.solver.solve(&self.matrix, &mut self.r_free, counts)?;
             self.matrix.scatter(&self.r_free, &mut self.dv);
-            // backtracking line search on the merit |M^-1/2 R|^2
+            // backtracking line search on the incremental potential Phi, or on |M^-1/2 R|^2
+            let slope: f64 = self.r.iter().zip(&self.dv).map(|(r, d)| r * d).sum();
             let mut alpha = 1.0;
             let mut accepted = false;
             for _ in 0..12 {
@@ -114,7 +138,12 @@ impl Newton {
                 }
                 let (m_try, s_try) = Self::residual(sys, t1, xb, vb, g, &self.v_try, &mut self.x_try, &mut self.f, &mut self.r_try);
                 stats.force_evals += 1;
-                if m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * merit {
+                let phi_try = if variational && slope < 0.0 { phi(sys, &self.x_try, &self.v_try) } else { f64::NAN };
+                let phi_ok = phi_try.is_finite() && phi_try <= phi0 + 1e-4 * alpha * slope;
+                let res_ok = m_try.is_finite()
+                    && m_try <= (1.0 - 1e-4 * alpha) * merit;
+                if phi_ok || res_ok {
+                    phi0 = if variational { if phi_try.is_finite() { phi_try } else { phi(sys, &self.x_try, &self.v_try) } } else { 0.0 };
                     v.copy_from_slice(&self.v_try);
                     std::mem::swap(&mut self.x, &mut self.x_try);
                     std::mem::swap(&mut self.r, &mut self.r_try);

@@ -43,6 +43,17 @@ impl Force for Drag {
             }
         }
     }
+    /// `Psi = kd/2 |v|^2`
+    fn dissipation(&self, _t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
+        let d = self.dim;
+        let mut psi = 0.0;
+        for &p in &self.moving {
+            for k in 0..d {
+                psi += 0.5 * self.kd * v[p * d + k] * v[p * d + k];
+            }
+        }
+        Some(psi)
+    }
     fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
         let d = self.dim;
         let mut dofs = [0usize; 3];

@@ -175,6 +175,26 @@ impl Force for Field {
         }
     }
 
+    /// Wind: `Psi = kd/2 |v - w(t)|^2`; the vortex's `w(x)` makes it non-variational (`None`); the
+    /// attractor does not depend on velocity (`Some(0)`).
+    fn dissipation(&self, t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
+        let d = self.dim;
+        match &self.kind {
+            FieldKind::Wind { velocity, gust, frequency } => {
+                let s = 1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin();
+                let mut psi = 0.0;
+                for &(p, _) in &self.moving {
+                    for k in 0..d {
+                        psi += 0.5 * self.kd * (v[p * d + k] - velocity[k] * s).powi(2);
+                    }
+                }
+                Some(psi)
+            }
+            FieldKind::Vortex { .. } => None,
+            FieldKind::Attractor { .. } => Some(0.0),
+        }
+    }
+
     fn energy_scale(&self, _x: &[f64]) -> f64 {
         let mass: f64 = self.moving.iter().map(|(_, m)| m).sum();
         match &self.kind {

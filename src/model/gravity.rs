@@ -53,6 +53,9 @@ impl Force for Gravity {
         }
         Some(e)
     }
+    fn dissipation(&self, _t: f64, _x: &[f64], _v: &[f64]) -> Option<f64> {
+        Some(0.0)
+    }
     fn energy_scale(&self, x: &[f64]) -> f64 {
         // m |g| times the size of the scene (plus one metre): what a fall across the scene releases.
         let d = self.dim;

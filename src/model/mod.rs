@@ -15,11 +15,15 @@
 //! Invariant: particle `p` owns `x[p*dim .. p*dim+dim]` and `v[p*dim .. p*dim+dim]` (particles come
 //! first in the [`crate::state::Layout`]; other bodies, when they exist, follow them).
 
+pub mod bend;
+pub mod cloth;
 pub mod drag;
 pub mod field;
 pub mod gravity;
 pub mod soft;
 pub mod spring;
+pub mod tetra;
+pub mod triangle;
 
 pub use soft::{Condition, SoftCondition};
 
@@ -73,6 +77,12 @@ pub trait Force: Send + Sync {
     fn potential(&self, _x: &[f64]) -> Option<f64> {
         None
     }
+    /// Rayleigh dissipation function `Psi(t, x, v)` (W) of a velocity-dependent term whose force is
+    /// `f = -dPsi/dv`, or `None` when the term has none (or does not depend on velocity).
+    /// Implicit steps use it with the potentials to judge Newton steps by the incremental potential.
+    fn dissipation(&self, _t: f64, _x: &[f64], _v: &[f64]) -> Option<f64> {
+        None
+    }
     /// A scale of the energy this term can put into the system (J), used by divergence detection
     /// when the initial energy is zero (for example `1/2 m |w|^2` for a wind).
     fn energy_scale(&self, _x: &[f64]) -> f64 {
@@ -114,7 +124,12 @@ pub fn project_psd(a: &mut [f64], k: usize) {
         }
     }
     let scale: f64 = m[..k * k].iter().map(|e| e * e).sum::<f64>().sqrt();
-    if scale == 0.0 || !scale.is_finite() {
+    if scale == 0.0 {
+        // the symmetric part is zero (e.g. an antisymmetric input): its projection is zero
+        a[..k * k].iter_mut().for_each(|e| *e = 0.0);
+        return;
+    }
+    if !scale.is_finite() {
         return;
     }
     for _sweep in 0..30 {

@@ -187,6 +187,30 @@ impl<C: Condition> Force for SoftCondition<C> {
         Some(e_total)
     }
 
+    /// `Psi = sum kd/2 |jac v|^2` (the position derivative of the damping is not part of it, as it
+    /// is left out of `dfdx`).
+    fn dissipation(&self, _t: f64, x: &[f64], v: &[f64]) -> Option<f64> {
+        let mut xl = [0.0; MAX_K];
+        let mut vl = [0.0; MAX_K];
+        let mut c = [0.0; MAX_ROWS];
+        let mut jac = [0.0; MAX_ROWS * MAX_K];
+        let mut psi = 0.0;
+        for e in &self.elements {
+            if e.kd == 0.0 {
+                continue;
+            }
+            let k = self.gather(&e.cond, x, &mut xl);
+            self.gather(&e.cond, v, &mut vl);
+            let rows = e.cond.rows();
+            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            for r in 0..rows {
+                let cdot: f64 = (0..k).map(|i| jac[r * k + i] * vl[i]).sum();
+                psi += 0.5 * e.kd * cdot * cdot;
+            }
+        }
+        Some(psi)
+    }
+
     fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
         let mut dofs = [0; MAX_K];
         for e in &self.elements {

@@ -1,0 +1,78 @@
+//! The step loop does not allocate: every integrator, after its first step, takes further steps
+//! without a single heap allocation (counted by a global allocator on this thread only).
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System as SysAlloc};
+use std::cell::Cell;
+use stiffbench::integrate::{Options, INTEGRATORS};
+use stiffbench::linalg::SolverKind;
+
+struct Counting;
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static COUNT: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if COUNTING.with(|c| c.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { SysAlloc.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { SysAlloc.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if COUNTING.with(|c| c.get()) {
+            COUNT.with(|c| c.set(c.get() + 1));
+        }
+        unsafe { SysAlloc.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_during(f: impl FnOnce()) -> usize {
+    COUNT.with(|c| c.set(0));
+    COUNTING.with(|c| c.set(true));
+    f();
+    COUNTING.with(|c| c.set(false));
+    COUNT.with(|c| c.get())
+}
+
+#[test]
+fn no_integrator_allocates_in_its_step_loop() {
+    // a damped chain with gravity: springs, damping and gravity all in play
+    let (sys, state0) = common::hanging_chain(8, 0.01, 0.1, 1e3, 0.05);
+    for solver in [SolverKind::Direct, SolverKind::Cg] {
+        for info in INTEGRATORS {
+            let mut opts = Options::default();
+            opts.solver.kind = solver;
+            let mut integ = common::make(info.name, &sys, &opts);
+            let mut s = state0.clone();
+            // warm-up: first steps may size caches (BDF2 history, Verlet's cached acceleration)
+            for _ in 0..3 {
+                integ.step(&sys, &mut s, 1e-3).unwrap();
+            }
+            let n = allocations_during(|| {
+                for _ in 0..20 {
+                    integ.step(&sys, &mut s, 1e-3).unwrap();
+                }
+            });
+            assert_eq!(n, 0, "{} ({:?}) allocated {n} times in 20 steps", info.name, solver);
+        }
+    }
+}
+
+#[test]
+fn the_counter_counts() {
+    let n = allocations_during(|| {
+        let v = vec![1.0f64; 100];
+        std::hint::black_box(v);
+    });
+    assert_eq!(n, 1);
+}
