@@ -1,1 +1,332 @@
-fn main() {}
+//! The `stiffbench` command line: a thin layer over the library.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use stiffbench::integrate::{self, INTEGRATORS};
+use stiffbench::linalg::SolverKind;
+use stiffbench::model::Stiffness;
+use stiffbench::run::{simulate, RunConfig};
+use stiffbench::scene;
+
+#[derive(Parser)]
+#[command(name = "stiffbench", version, about = "Numerical experiments on stiff mechanical systems")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum StiffnessArg {
+    Projected,
+    Exact,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SolverArg {
+    Direct,
+    Cg,
+}
+
+#[derive(clap::Args, Clone)]
+struct SolveArgs {
+    /// force Jacobian for implicit integrators
+    #[arg(long, value_enum, default_value = "projected")]
+    stiffness: StiffnessArg,
+    /// linear solver for implicit integrators
+    #[arg(long, value_enum, default_value = "direct")]
+    solver: SolverArg,
+    /// use faer's parallel factorization (sequential is faster on small machines)
+    #[arg(long)]
+    parallel: bool,
+    /// relative tolerance of rk45
+    #[arg(long)]
+    rtol: Option<f64>,
+    /// absolute tolerance of rk45
+    #[arg(long)]
+    atol: Option<f64>,
+    /// Newton tolerance of the implicit integrators (scaled residual, m/s)
+    #[arg(long)]
+    newton_tol: Option<f64>,
+    /// Newton iteration limit
+    #[arg(long)]
+    newton_max_iter: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scene with one integrator and step
+    Run {
+        /// scene file (TOML)
+        scene: PathBuf,
+        /// integrator (overrides the scene's [integrator] name)
+        #[arg(long)]
+        integrator: Option<String>,
+        /// time step in s
+        #[arg(long)]
+        dt: Option<f64>,
+        /// end time in s
+        #[arg(long)]
+        t_end: Option<f64>,
+        /// override a scene value by dotted path: spring.0.ks=1e6, spring.*.ks=1e6, gravity=[0,0,-1]
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// write every K-th step (the first and last always)
+        #[arg(long, default_value_t = 1)]
+        every: usize,
+        /// output folder (default results/<scene>-<integrator>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        solve: SolveArgs,
+    },
+    /// Run an experiment: integrators x steps x swept values, with a report
+    Experiment {
+        /// experiment file (TOML)
+        file: PathBuf,
+        /// output folder (default results/<experiment name>)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// parallel runs (default: all cores)
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// run only shard I of N (0-based: runs whose index % N == I)
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+    },
+    /// Join the results of shards into one results.csv and report
+    Merge {
+        /// shard output folders
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// output folder
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Validate a scene and print what it contains
+    Check {
+        /// scene file (TOML)
+        scene: PathBuf,
+        /// override a scene value by dotted path
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// List integrators, models and linear solvers
+    List,
+}
+
+/// Bad input: exit 2 with a message naming the file and key.
+struct BadInput(String);
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => showcase(),
+        Some(Command::List) => {
+            list();
+            Ok(())
+        }
+        Some(Command::Check { scene, set }) => check(&scene, &set),
+        Some(Command::Experiment { file, out, jobs, shard }) => experiment(&file, out.as_deref(), jobs, shard.as_deref()),
+        Some(Command::Merge { dirs, out }) => stiffbench::experiment::merge(&dirs, &out).map_err(Failure::from),
+        Some(Command::Run { scene, integrator, dt, t_end, set, every, out, solve }) => {
+            run(&scene, integrator, dt, t_end, &set, every, out, &solve)
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Input(BadInput(msg))) => {
+            eprintln!("stiffbench: {msg}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Internal(msg)) => {
+            eprintln!("stiffbench: internal error: {msg}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+enum Failure {
+    Input(BadInput),
+    Internal(String),
+}
+
+impl From<scene::InputError> for Failure {
+    fn from(e: scene::InputError) -> Self {
+        Failure::Input(BadInput(e.to_string()))
+    }
+}
+
+impl From<stiffbench::experiment::ExperimentError> for Failure {
+    fn from(e: stiffbench::experiment::ExperimentError) -> Self {
+        match e {
+            stiffbench::experiment::ExperimentError::Input(m) => Failure::Input(BadInput(m)),
+            stiffbench::experiment::ExperimentError::Internal(m) => Failure::Internal(m),
+        }
+    }
+}
+
+fn experiment(file: &Path, out: Option<&Path>, jobs: Option<usize>, shard: Option<&str>) -> Result<(), Failure> {
+    let shard = match shard {
+        None => None,
+        Some(text) => {
+            let parsed = text.split_once('/').and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
+            match parsed {
+                Some((i, n)) if n > 0 && i < n => Some((i, n)),
+                _ => return Err(bad(file, "--shard", &format!("'{text}' is not I/N with 0 <= I < N"))),
+            }
+        }
+    };
+    if jobs == Some(0) {
+        return Err(bad(file, "--jobs", "must be at least 1"));
+    }
+    let dir = stiffbench::experiment::run_file(file, out, jobs, shard)?;
+    println!("wrote {}", dir.join("report.md").display());
+    Ok(())
+}
+
+fn bad(file: &Path, key: &str, msg: &str) -> Failure {
+    Failure::Input(BadInput(format!("{}: {key}: {msg}", file.display())))
+}
+
+fn list() {
+    println!("integrators:");
+    println!("  {:<27} {:>5}  {:<9} {:<10} {:<11} summary", "name", "order", "kind", "symplectic", "stability");
+    for i in INTEGRATORS {
+        println!(
+            "  {:<27} {:>5}  {:<9} {:<10} {:<11} {}",
+            i.name,
+            i.order,
+            if i.implicit { "implicit" } else { "explicit" },
+            if i.symplectic { "yes" } else { "no" },
+            i.stability,
+            i.summary
+        );
+    }
+    println!("models:");
+    for (name, what) in stiffbench::model::MODELS {
+        println!("  {name:<27} {what}");
+    }
+    println!("linear solvers (--solver):");
+    println!("  {:<27} sparse Cholesky (faer), symbolic factorization reused; LDL^T then LU fallback", "direct");
+    println!("  {:<27} Jacobi-preconditioned conjugate gradient", "cg");
+    println!("stiffness (--stiffness):");
+    println!("  {:<27} each element's stiffness projected to PSD (default)", "projected");
+    println!("  {:<27} exact element stiffness (may be indefinite)", "exact");
+}
+
+fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
+    let sc = scene::load(path, set)?;
+    let c = &sc.counts;
+    println!("scene {}: dim {}", path.display(), sc.dim);
+    println!("  particles: {} ({} fixed, {} moving)", c.particles, c.fixed, c.particles - c.fixed);
+    println!("  degrees of freedom: {} ({} free)", c.dofs, c.dofs - c.fixed * sc.dim);
+    for (name, count) in &c.terms {
+        println!("  term {name}: {count}");
+    }
+    let i = &sc.integrator;
+    println!(
+        "  integrator: {} dt {} t_end {}",
+        i.name.as_deref().unwrap_or("(none)"),
+        i.dt.map_or("(none)".into(), |v| v.to_string()),
+        i.t_end.map_or("(none)".into(), |v| v.to_string())
+    );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    path: &Path,
+    integrator: Option<String>,
+    dt: Option<f64>,
+    t_end: Option<f64>,
+    set: &[String],
+    every: usize,
+    out: Option<PathBuf>,
+    solve: &SolveArgs,
+) -> Result<(), Failure> {
+    let sc = scene::load(path, set)?;
+    let name = integrator
+        .or(sc.integrator.name.clone())
+        .ok_or_else(|| bad(path, "integrator.name", "no integrator: give --integrator or [integrator] name"))?;
+    if integrate::info(&name).is_none() {
+        let names: Vec<_> = INTEGRATORS.iter().map(|i| i.name).collect();
+        return Err(bad(path, "--integrator", &format!("unknown integrator '{name}' (known: {})", names.join(", "))));
+    }
+    let dt = dt.or(sc.integrator.dt).ok_or_else(|| bad(path, "integrator.dt", "no time step: give --dt or [integrator] dt"))?;
+    let t_end = t_end
+        .or(sc.integrator.t_end)
+        .ok_or_else(|| bad(path, "integrator.t_end", "no end time: give --t-end or [integrator] t_end"))?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(bad(path, "--dt", "the time step must be a positive number"));
+    }
+    if !(t_end.is_finite() && t_end > 0.0) {
+        return Err(bad(path, "--t-end", "the end time must be a positive number"));
+    }
+    if every == 0 {
+        return Err(bad(path, "--every", "must be at least 1"));
+    }
+    let mut cfg = RunConfig::new(&name, dt, t_end);
+    cfg.every = every;
+    apply_solve_args(&mut cfg, solve, &sc, path)?;
+    let outcome = simulate(&sc.system, sc.state.clone(), &cfg);
+    let stem = path.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
+    let dir = out.unwrap_or_else(|| PathBuf::from("results").join(format!("{stem}-{name}")));
+    stiffbench::output::write_run(&dir, &outcome, sc.dim).map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
+    let s = &outcome.summary;
+    println!(
+        "{}: {} steps of {} s with {} in {:.3} s; energy {:.6e} -> {:.6e} J{}",
+        s.status,
+        s.steps,
+        s.dt,
+        s.integrator,
+        s.wall_s,
+        s.energy.initial,
+        s.energy.final_,
+        s.reason.as_ref().map_or(String::new(), |r| format!(" ({r})"))
+    );
+    println!("wrote {}", dir.display());
+    Ok(())
+}
+
+fn apply_solve_args(cfg: &mut RunConfig, solve: &SolveArgs, sc: &scene::Scene, path: &Path) -> Result<(), Failure> {
+    cfg.opts.stiffness = match solve.stiffness {
+        StiffnessArg::Projected => Stiffness::Projected,
+        StiffnessArg::Exact => Stiffness::Exact,
+    };
+    cfg.opts.solver.kind = match solve.solver {
+        SolverArg::Direct => SolverKind::Direct,
+        SolverArg::Cg => SolverKind::Cg,
+    };
+    cfg.opts.solver.parallel = solve.parallel;
+    let positive = |v: Option<f64>, key: &str| -> Result<Option<f64>, Failure> {
+        match v {
+            Some(x) if !(x.is_finite() && x > 0.0) => Err(bad(path, key, "must be a positive number")),
+            other => Ok(other),
+        }
+    };
+    if let Some(r) = positive(solve.rtol.or(sc.integrator.rtol), "rtol")? {
+        cfg.opts.rtol = r;
+    }
+    if let Some(a) = positive(solve.atol.or(sc.integrator.atol), "atol")? {
+        cfg.opts.atol = a;
+    }
+    if let Some(t) = positive(solve.newton_tol, "--newton-tol")? {
+        cfg.opts.newton_tol = t;
+    }
+    if let Some(n) = solve.newton_max_iter {
+        if n == 0 {
+            return Err(bad(path, "--newton-max-iter", "must be at least 1"));
+        }
+        cfg.opts.newton_max_iter = n;
+    }
+    if let Some(f) = sc.divergence_energy_factor {
+        cfg.energy_factor = f;
+    }
+    Ok(())
+}
+
+/// `cargo run --release` with no arguments: the built-in showcase.
+fn showcase() -> Result<(), Failure> {
+    stiffbench::showcase::run(Path::new("results/showcase")).map_err(Failure::Internal)
+}

@@ -1,0 +1,199 @@
+//! Scene files: parse, override, check, build.
+//!
+//! ```text
+//! text --parse--> toml::Value --apply --set overrides--> toml::Value
+//!      --read typed tables (deny_unknown_fields), check every value--> Spec
+//!      --build only the terms the scene names--> System + State
+//! ```
+//! Every problem with the input comes back as an [`InputError`] that names the file and the key at
+//! fault (`spring[2].ks`, `particle[0].mass`, `gravity`), or the line of a TOML syntax error
+//! (`line 7`). The tables and keys are documented in `docs/scene.md`.
+//!
+//! Files: `raw.rs` (typed tables), `validate.rs` (range checks and defaults), `build.rs` (the
+//! system), `overrides.rs` (`--set`), `builtin.rs` (scenes shipped in the binary).
+
+mod build;
+mod builtin;
+mod overrides;
+mod raw;
+mod validate;
+
+pub use builtin::{builtin, builtin_names};
+pub use overrides::{apply_override, parse_value, set_path};
+
+use crate::state::State;
+use crate::system::System;
+use std::path::{Path, PathBuf};
+
+/// Bad input: the file, the key (or `line N`) at fault, and what is wrong.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{file}: {key}: {message}")]
+pub struct InputError {
+    /// the scene file as the user named it (or the name given to [`load_str`])
+    pub file: String,
+    /// the key at fault as a path (`spring[2].ks`, `gravity`, `integrator.dt`), the `--set` key,
+    /// or `line N` for a TOML syntax error
+    pub key: String,
+    /// what is wrong
+    pub message: String,
+}
+
+impl InputError {
+    fn new(file: &str, key: impl Into<String>, message: impl Into<String>) -> Self {
+        InputError {
+            file: file.to_string(),
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The scene's `[integrator]` table; command-line flags override it. Every value is checked
+/// (`dt`, `t_end`, `rtol`, `atol` > 0, `name` a known integrator).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IntegratorSection {
+    /// integrator name
+    pub name: Option<String>,
+    /// time step (s)
+    pub dt: Option<f64>,
+    /// end time (s)
+    pub t_end: Option<f64>,
+    /// relative tolerance of adaptive integrators
+    pub rtol: Option<f64>,
+    /// absolute tolerance of adaptive integrators
+    pub atol: Option<f64>,
+}
+
+/// What a scene contains, for `stiffbench check`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SceneCounts {
+    /// number of particles
+    pub particles: usize,
+    /// how many of them are fixed
+    pub fixed: usize,
+    /// degrees of freedom that move: `dim * (particles - fixed)`
+    pub dofs: usize,
+    /// each force term built, in the order of `System::forces`: (name, number of elements; for
+    /// gravity, drag and fields that is the number of moving particles they act on)
+    pub terms: Vec<(String, usize)>,
+}
+
+/// A loaded scene: the system the integrators step and its initial state.
+pub struct Scene {
+    /// the file (or the name given to [`load_str`])
+    pub path: PathBuf,
+    /// spatial dimension, 2 or 3
+    pub dim: usize,
+    /// layout, mass and the force terms the scene names
+    pub system: System,
+    /// initial state at t = 0
+    pub state: State,
+    /// the scene's `[integrator]` table
+    pub integrator: IntegratorSection,
+    /// `[divergence] energy_factor`, when given (> 1)
+    pub divergence_energy_factor: Option<f64>,
+    /// what the scene contains
+    pub counts: SceneCounts,
+}
+
+impl std::fmt::Debug for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scene")
+            .field("path", &self.path)
+            .field("dim", &self.dim)
+            .field("state", &self.state)
+            .field("integrator", &self.integrator)
+            .field("divergence_energy_factor", &self.divergence_energy_factor)
+            .field("counts", &self.counts)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Reads, overrides (`KEY=VALUE` each), checks and builds the scene file at `path`.
+pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, InputError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| InputError::new(&file, "file", format!("cannot read the scene: {e}")))?;
+    let mut scene = load_str(&text, &file, overrides)?;
+    scene.path = path.to_path_buf();
+    Ok(scene)
+}
+
+/// Like [`load`], from the text of a scene; `file` names it in errors.
+pub fn load_str(text: &str, file: &str, overrides: &[String]) -> Result<Scene, InputError> {
+    let mut doc = parse(text, file)?;
+    for assignment in overrides {
+        overrides::apply(&mut doc, assignment)
+            .map_err(|(key, message)| InputError::new(file, key, format!("--set: {message}")))?;
+    }
+    from_value(&doc, file)
+}
+
+/// Parses the text of a scene into a TOML document (no checks beyond the syntax); a syntax error
+/// names its line.
+pub fn parse(text: &str, file: &str) -> Result<toml::Value, InputError> {
+    match toml::from_str::<toml::Table>(text) {
+        Ok(t) => Ok(toml::Value::Table(t)),
+        Err(e) => {
+            let (key, message) = match e.span() {
+                Some(span) => {
+                    let start = span.start.min(text.len());
+                    let before = &text[..start];
+                    let line = before.matches('\n').count() + 1;
+                    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+                    (
+                        format!("line {line}"),
+                        format!("{} (column {column})", one_line(e.message())),
+                    )
+                }
+                None => ("syntax".to_string(), one_line(e.message())),
+            };
+            Err(InputError::new(
+                file,
+                key,
+                format!("TOML syntax error: {message}"),
+            ))
+        }
+    }
+}
+
+/// toml's multi-line messages on one line.
+fn one_line(message: &str) -> String {
+    message
+        .trim()
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(": ")
+}
+
+/// Checks and builds a parsed (and possibly overridden) scene document; `file` names it in errors.
+pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
+    let spec = validate::validate(doc).map_err(|b| InputError::new(file, b.key, b.message))?;
+    // Hard constraints and contact are parsed and checked above, but not built yet.
+    if !spec.constraints.is_empty() {
+        return Err(InputError::new(
+            file,
+            "constraint[0]",
+            "hard constraints/contact are not implemented yet",
+        ));
+    }
+    if !spec.planes.is_empty() {
+        return Err(InputError::new(
+            file,
+            "plane[0]",
+            "hard constraints/contact are not implemented yet",
+        ));
+    }
+    let (system, state, counts) = build::build(&spec);
+    Ok(Scene {
+        path: PathBuf::from(file),
+        dim: spec.dim,
+        system,
+        state,
+        integrator: spec.integrator,
+        divergence_energy_factor: spec.divergence_energy_factor,
+        counts,
+    })
+}

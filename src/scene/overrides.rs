@@ -13,30 +13,43 @@ use toml::Value;
 pub fn parse_value(text: &str) -> Value {
     let doc = format!("value = {text}");
     match toml::from_str::<toml::Table>(&doc) {
-        Ok(mut t) => t.remove("value").unwrap_or_else(|| Value::String(text.to_string())),
+        Ok(mut t) => t
+            .remove("value")
+            .unwrap_or_else(|| Value::String(text.to_string())),
         Err(_) => Value::String(text.to_string()),
     }
 }
 
 /// Applies one `KEY=VALUE` assignment to `doc`. The error names the key.
 pub fn apply_override(doc: &mut Value, assignment: &str) -> Result<(), String> {
-    let (key, value) = assignment
-        .split_once('=')
-        .ok_or_else(|| format!("`{assignment}`: expected KEY=VALUE"))?;
-    set_path(doc, key.trim(), parse_value(value.trim()))
+    apply(doc, assignment).map_err(|(key, message)| format!("{key}: {message}"))
 }
 
-/// Sets the value at the dotted path `key` (see the module documentation) to `value`.
+/// Sets the value at the dotted path `key` (see the module documentation) to `value`. The error
+/// names the key.
 pub fn set_path(doc: &mut Value, key: &str, value: Value) -> Result<(), String> {
+    set(doc, key, value).map_err(|message| format!("{key}: {message}"))
+}
+
+/// [`apply_override`], with the key and the message apart.
+pub(crate) fn apply(doc: &mut Value, assignment: &str) -> Result<(), (String, String)> {
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| (assignment.to_string(), "expected KEY=VALUE".to_string()))?;
+    let key = key.trim();
+    set(doc, key, parse_value(value.trim())).map_err(|m| (key.to_string(), m))
+}
+
+fn set(doc: &mut Value, key: &str, value: Value) -> Result<(), String> {
     let normal = key.replace('[', ".").replace(']', "");
     let segments: Vec<&str> = normal.split('.').collect();
     if segments.iter().any(|s| s.is_empty()) {
-        return Err(format!("`{key}`: empty key in the path"));
+        return Err("empty key in the path".to_string());
     }
-    set_in(doc, &segments, 0, key, &value)
+    set_in(doc, &segments, 0, &value)
 }
 
-fn set_in(cur: &mut Value, segments: &[&str], depth: usize, key: &str, value: &Value) -> Result<(), String> {
+fn set_in(cur: &mut Value, segments: &[&str], depth: usize, value: &Value) -> Result<(), String> {
     let seg = segments[depth];
     let last = depth + 1 == segments.len();
     let here = if depth == 0 {
@@ -47,30 +60,29 @@ fn set_in(cur: &mut Value, segments: &[&str], depth: usize, key: &str, value: &V
     match cur {
         Value::Table(t) => {
             if seg == "*" {
-                return Err(format!("`{key}`: `*` selects every element of an array, but {here} is a table"));
+                return Err(format!(
+                    "`*` selects every element of an array, but {here} is a table"
+                ));
             }
             if last {
                 t.insert(seg.to_string(), value.clone());
                 return Ok(());
             }
             match t.get_mut(seg) {
-                Some(next) => set_in(next, segments, depth + 1, key, value),
-                None => Err(format!(
-                    "`{key}`: `{}` does not exist",
-                    segments[..=depth].join(".")
-                )),
+                Some(next) => set_in(next, segments, depth + 1, value),
+                None => Err(format!("`{}` does not exist", segments[..=depth].join("."))),
             }
         }
         Value::Array(a) => {
             let targets: Vec<usize> = if seg == "*" {
                 (0..a.len()).collect()
             } else {
-                let i: usize = seg.parse().map_err(|_| {
-                    format!("`{key}`: {here} is an array: expected an index or `*`, found `{seg}`")
-                })?;
+                let i: usize = seg
+                    .parse()
+                    .map_err(|_| format!("{here} is an array: expected an index or `*`, found `{seg}`"))?;
                 if i >= a.len() {
                     return Err(format!(
-                        "`{key}`: {here} has {} elements (numbered from 0), so `{}` does not exist",
+                        "{here} has {} elements (numbered from 0), so `{}` does not exist",
                         a.len(),
                         segments[..=depth].join(".")
                     ));
@@ -81,13 +93,13 @@ fn set_in(cur: &mut Value, segments: &[&str], depth: usize, key: &str, value: &V
                 if last {
                     a[i] = value.clone();
                 } else {
-                    set_in(&mut a[i], segments, depth + 1, key, value)?;
+                    set_in(&mut a[i], segments, depth + 1, value)?;
                 }
             }
             Ok(())
         }
         other => Err(format!(
-            "`{key}`: {here} is {}, so `{}` does not exist",
+            "{here} is {}, so `{}` does not exist",
             super::raw::type_name(other),
             segments[..=depth].join(".")
         )),

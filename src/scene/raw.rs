@@ -50,12 +50,27 @@ pub(crate) fn type_name(v: &Value) -> &'static str {
     }
 }
 
+/// serde's messages in the words of the scene documentation.
+fn plain(message: &str) -> String {
+    let mut m = message.trim().to_string();
+    for (rust, words) in [
+        ("expected f64", "expected a number"),
+        ("expected usize", "expected a particle index (an integer >= 0)"),
+        ("expected i64", "expected an integer"),
+        ("expected a sequence", "expected an array"),
+        ("expected a map", "expected a table"),
+    ] {
+        m = m.replace(rust, words);
+    }
+    m
+}
+
 /// Checks one field: present values must deserialize as `T`; absent ones must be optional.
 pub(crate) fn check_field<T: for<'de> Deserialize<'de>>(value: Option<&Value>, key: &str) -> R<()> {
     match value {
         Some(v) => T::deserialize(v.clone())
             .map(|_| ())
-            .map_err(|e| Bad::new(key, e.message().to_string())),
+            .map_err(|e| Bad::new(key, plain(e.message()))),
         // an `Option<T>` deserializes from unit as `None`; anything else is required
         None => T::deserialize(UnitDeserializer::<toml::de::Error>::new())
             .map(|_| ())
@@ -160,6 +175,7 @@ table! {
 table! {
     /// `[[field]]` with `kind = "wind"`
     RawWind {
+        #[allow(dead_code)] // read by `kind_of` before the table
         kind: String,
         velocity: Vec<f64>,
         gust: Option<f64>,
@@ -171,6 +187,7 @@ table! {
 table! {
     /// `[[field]]` with `kind = "vortex"`
     RawVortex {
+        #[allow(dead_code)] // read by `kind_of` before the table
         kind: String,
         centre: Vec<f64>,
         axis: Option<Vec<f64>>,
@@ -183,6 +200,7 @@ table! {
 table! {
     /// `[[field]]` with `kind = "attractor"`
     RawAttractor {
+        #[allow(dead_code)] // read by `kind_of` before the table
         kind: String,
         centre: Vec<f64>,
         strength: f64,
@@ -193,6 +211,7 @@ table! {
 table! {
     /// `[[constraint]]` with `kind = "distance"`
     RawDistance {
+        #[allow(dead_code)] // read by `kind_of` before the table
         kind: String,
         a: usize,
         b: Option<usize>,
@@ -220,14 +239,24 @@ table! {
 /// The `kind` of a `[[field]]` or `[[constraint]]` table at `path`, which must be one of `kinds`.
 pub(crate) fn kind_of<'a>(value: &'a Value, path: &str, kinds: &[&str]) -> R<&'a str> {
     let key = join(path, "kind");
-    let list = kinds.iter().map(|k| format!("\"{k}\"")).collect::<Vec<_>>().join(", ");
+    let list = kinds
+        .iter()
+        .map(|k| format!("\"{k}\""))
+        .collect::<Vec<_>>()
+        .join(", ");
     let table = value
         .as_table()
         .ok_or_else(|| Bad::new(path, format!("expected a table, found {}", type_name(value))))?;
     match table.get("kind") {
         None => Err(Bad::new(key, format!("missing (required): one of {list}"))),
         Some(Value::String(s)) if kinds.contains(&s.as_str()) => Ok(s.as_str()),
-        Some(Value::String(s)) => Err(Bad::new(key, format!("unknown kind \"{s}\" (expected one of {list})"))),
-        Some(v) => Err(Bad::new(key, format!("expected a string, found {}", type_name(v)))),
+        Some(Value::String(s)) => Err(Bad::new(
+            key,
+            format!("unknown kind \"{s}\" (expected one of {list})"),
+        )),
+        Some(v) => Err(Bad::new(
+            key,
+            format!("expected a string, found {}", type_name(v)),
+        )),
     }
 }

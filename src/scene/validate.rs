@@ -3,8 +3,8 @@
 //! filled in. Every error names the key at fault.
 
 use super::raw::{
-    join, kind_of, Bad, RawAttractor, RawDistance, RawDivergence, RawDrag, RawIntegrator, RawParticle,
-    RawPlane, RawScene, RawSpring, RawVortex, RawWind, R,
+    join, kind_of, type_name, Bad, RawAttractor, RawDistance, RawDivergence, RawDrag, RawIntegrator,
+    RawParticle, RawPlane, RawScene, RawSpring, RawVortex, RawWind, R,
 };
 use super::IntegratorSection;
 use crate::model::field::FieldKind;
@@ -136,7 +136,10 @@ fn vector(key: &str, v: &[f64], dim: usize) -> R<[f64; 3]> {
     let mut out = [0.0; 3];
     for (k, &c) in v.iter().enumerate() {
         if !c.is_finite() {
-            return Err(Bad::new(key, format!("component {k} must be a finite number, found {c}")));
+            return Err(Bad::new(
+                key,
+                format!("component {k} must be a finite number, found {c}"),
+            ));
         }
         out[k] = c;
     }
@@ -176,10 +179,16 @@ fn ends(
     let a = index(&join(path, "a"), a, n)?;
     let end = match (b, anchor) {
         (Some(_), Some(_)) => {
-            return Err(Bad::new(path, "give either `b` (a particle) or `anchor` (a fixed point), not both"))
+            return Err(Bad::new(
+                path,
+                "give either `b` (a particle) or `anchor` (a fixed point), not both",
+            ))
         }
         (None, None) => {
-            return Err(Bad::new(path, "needs `b` (a second particle) or `anchor` (a fixed point)"))
+            return Err(Bad::new(
+                path,
+                "needs `b` (a second particle) or `anchor` (a fixed point)",
+            ))
         }
         (Some(b), None) => {
             let key = join(path, "b");
@@ -208,6 +217,19 @@ fn element(path: &str, i: usize) -> String {
 
 /// Checks every value of the scene document `doc` (overrides already applied).
 pub(crate) fn validate(doc: &Value) -> R<Spec> {
+    if let Some(t) = doc.as_table() {
+        for key in ["particle", "spring", "drag", "field", "constraint", "plane"] {
+            match t.get(key) {
+                None | Some(Value::Array(_)) => {}
+                Some(v) => {
+                    return Err(Bad::new(
+                        key,
+                        format!("expected an array of tables ([[{key}]]), found {}", type_name(v)),
+                    ))
+                }
+            }
+        }
+    }
     let raw = RawScene::from_value(doc, "")?;
 
     let dim = match raw.dim {
@@ -244,7 +266,10 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
             IntegratorSection {
                 name: r.name.clone(),
                 dt: r.dt.map(|h| above("integrator.dt", h, 0.0, "s")).transpose()?,
-                t_end: r.t_end.map(|t| above("integrator.t_end", t, 0.0, "s")).transpose()?,
+                t_end: r
+                    .t_end
+                    .map(|t| above("integrator.t_end", t, 0.0, "s"))
+                    .transpose()?,
                 rtol: r.rtol.map(|t| above("integrator.rtol", t, 0.0, "")).transpose()?,
                 atol: r.atol.map(|t| above("integrator.atol", t, 0.0, "")).transpose()?,
             }

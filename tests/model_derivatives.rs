@@ -1,0 +1,1289 @@
+//! Finite-difference checks of every model's force, potential gradient and force Jacobians.
+//!
+//! For each [`Force`]:
+//! - `add_force == -grad potential` (central differences, where a potential exists);
+//! - `dfdx` (`Stiffness::Exact`) against central differences of `add_force` in `x`, `dfdv` against
+//!   central differences in `v`;
+//! - the analytic values are never bit-identical to the finite differences (so a test cannot pass by
+//!   comparing a value with itself, as in MuJoCo's derivative tests);
+//! - the blocks come in the order `jacobian_pattern` declared, `symmetric(mode)` tells the truth;
+//! - `Stiffness::Projected` gives a symmetric positive semi-definite `-dfdx`, equal to the closed
+//!   forms of `src/model/spring.rs` and to the eigenvalue-clamped projection computed by nalgebra.
+//!
+//! Particle `p` occupies `x[p*dim .. p*dim+dim]`.
+
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stiffbench::model::drag::Drag;
+use stiffbench::model::field::{Field, FieldKind};
+use stiffbench::model::gravity::Gravity;
+use stiffbench::model::soft::{Element, SoftCondition};
+use stiffbench::model::spring::Spring;
+use stiffbench::model::{project_psd, Force, JacobianSink, Stiffness};
+use stiffbench::system::DenseJacobians;
+
+/// Finite-difference step.
+const H: f64 = 1e-6;
+/// Relative tolerance of Jacobians against finite differences (Frobenius norm).
+const TOL_JAC: f64 = 1e-5;
+/// Relative tolerance of forces against finite differences of the potential.
+const TOL_GRAD: f64 = 1e-6;
+/// Number of random configurations per case.
+const N_CONFIGS: usize = 24;
+
+// ---------------------------------------------------------------------------------------------------
+// Finite-difference helpers
+// ---------------------------------------------------------------------------------------------------
+
+fn force(term: &dyn Force, t: f64, x: &[f64], v: &[f64]) -> DVector<f64> {
+    let mut f = vec![0.0; v.len()];
+    term.add_force(t, x, v, &mut f);
+    DVector::from_vec(f)
+}
+
+/// Central differences of the potential: `dE/dx`.
+fn fd_gradient(term: &dyn Force, x: &[f64], h: f64) -> DVector<f64> {
+    let n = x.len();
+    let mut g = DVector::zeros(n);
+    for j in 0..n {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[j] += h;
+        xm[j] -= h;
+        let ep = term.potential(&xp).unwrap();
+        let em = term.potential(&xm).unwrap();
+        g[j] = (ep - em) / (xp[j] - xm[j]);
+    }
+    g
+}
+
+/// Central differences of `add_force` in `x` (column `j` is `df/dx_j`).
+fn fd_dfdx(term: &dyn Force, t: f64, x: &[f64], v: &[f64], h: f64) -> DMatrix<f64> {
+    let n = v.len();
+    let mut m = DMatrix::zeros(n, n);
+    for j in 0..x.len() {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[j] += h;
+        xm[j] -= h;
+        let col = (force(term, t, &xp, v) - force(term, t, &xm, v)) / (xp[j] - xm[j]);
+        m.set_column(j, &col);
+    }
+    m
+}
+
+/// Central differences of `add_force` in `v`.
+fn fd_dfdv(term: &dyn Force, t: f64, x: &[f64], v: &[f64], h: f64) -> DMatrix<f64> {
+    let n = v.len();
+    let mut m = DMatrix::zeros(n, n);
+    for j in 0..n {
+        let (mut vp, mut vm) = (v.to_vec(), v.to_vec());
+        vp[j] += h;
+        vm[j] -= h;
+        let col = (force(term, t, x, &vp) - force(term, t, x, &vm)) / (vp[j] - vm[j]);
+        m.set_column(j, &col);
+    }
+    m
+}
+
+/// The analytic `(dfdx, dfdv)` assembled densely.
+fn jacobians(term: &dyn Force, t: f64, x: &[f64], v: &[f64], mode: Stiffness) -> (DMatrix<f64>, DMatrix<f64>) {
+    let n = v.len();
+    let mut dj = DenseJacobians::new(n);
+    term.add_jacobians(t, x, v, mode, &mut dj);
+    (
+        DMatrix::from_row_slice(n, n, &dj.dfdx),
+        DMatrix::from_row_slice(n, n, &dj.dfdv),
+    )
+}
+
+/// `|a - b| / max(|a|, |b|)` (Frobenius), zero when both are zero.
+fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    let den = a.norm().max(b.norm());
+    if den == 0.0 {
+        0.0
+    } else {
+        (a - b).norm() / den
+    }
+}
+
+fn all_finite(a: &DMatrix<f64>) -> bool {
+    a.iter().all(|e| e.is_finite())
+}
+
+/// Asserts `analytic ~ fd` to `tol` and, when the analytic value is not zero, that the two are not
+/// bit-identical (the test must not compare a value with itself). Returns the relative error.
+fn assert_close(label: &str, analytic: &DMatrix<f64>, fd: &DMatrix<f64>, tol: f64) -> f64 {
+    assert!(all_finite(analytic), "{label}: analytic value not finite: {analytic}");
+    assert!(all_finite(fd), "{label}: finite difference not finite: {fd}");
+    let e = rel_err(analytic, fd);
+    assert!(e < tol, "{label}: relative error {e:e} >= {tol:e}\nanalytic {analytic}\nfd {fd}");
+    if analytic.norm() > 0.0 {
+        assert!(
+            analytic.iter().zip(fd.iter()).any(|(a, b)| a.to_bits() != b.to_bits()),
+            "{label}: analytic and finite-difference values are bit-identical"
+        );
+    }
+    e
+}
+
+fn vec_as_mat(v: &DVector<f64>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(v.len(), 1, v.as_slice())
+}
+
+/// `add_force(t, x, 0) == -grad potential(x)`.
+fn check_gradient(label: &str, term: &dyn Force, t: f64, x: &[f64]) {
+    let zero = vec![0.0; x.len()];
+    let f = force(term, t, x, &zero);
+    let g = fd_gradient(term, x, H);
+    assert_close(&format!("{label}: force vs -grad E"), &vec_as_mat(&f), &vec_as_mat(&(-g)), TOL_GRAD);
+}
+
+/// `dfdx` (exact) against central differences in `x`.
+fn check_dfdx(label: &str, term: &dyn Force, t: f64, x: &[f64], v: &[f64], h: f64) -> f64 {
+    let (dfdx, _) = jacobians(term, t, x, v, Stiffness::Exact);
+    let fd = fd_dfdx(term, t, x, v, h);
+    assert_close(&format!("{label}: dfdx"), &dfdx, &fd, TOL_JAC)
+}
+
+/// `dfdv` against central differences in `v` (the same in both stiffness modes).
+fn check_dfdv(label: &str, term: &dyn Force, t: f64, x: &[f64], v: &[f64]) -> f64 {
+    let (_, dfdv) = jacobians(term, t, x, v, Stiffness::Exact);
+    let (_, dfdv_p) = jacobians(term, t, x, v, Stiffness::Projected);
+    assert_eq!(dfdv, dfdv_p, "{label}: dfdv depends on the stiffness mode");
+    let fd = fd_dfdv(term, t, x, v, H);
+    assert_close(&format!("{label}: dfdv"), &dfdv, &fd, TOL_JAC)
+}
+
+/// Records the stencils of the blocks as they arrive.
+struct PatternSink(Vec<Vec<usize>>);
+impl JacobianSink for PatternSink {
+    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>) {
+        let k2 = dofs.len() * dofs.len();
+        if let Some(a) = dfdx {
+            assert!(a.len() >= k2);
+        }
+        if let Some(a) = dfdv {
+            assert!(a.len() >= k2);
+        }
+        self.0.push(dofs.to_vec());
+    }
+}
+
+/// The blocks arrive in the order `jacobian_pattern` declared (in both modes); `symmetric(mode)` is
+/// true only if the assembled `dfdx` and `dfdv` are symmetric.
+fn check_pattern_and_symmetry(label: &str, term: &dyn Force, t: f64, x: &[f64], v: &[f64]) {
+    let mut declared = Vec::new();
+    term.jacobian_pattern(&mut |d: &[usize]| declared.push(d.to_vec()));
+    for mode in [Stiffness::Exact, Stiffness::Projected] {
+        let mut sink = PatternSink(Vec::new());
+        term.add_jacobians(t, x, v, mode, &mut sink);
+        assert_eq!(sink.0, declared, "{label}: blocks not in the declared order ({mode:?})");
+        let (dfdx, dfdv) = jacobians(term, t, x, v, mode);
+        if term.symmetric(mode) {
+            let s = (dfdx.norm() + dfdv.norm()).max(1e-300);
+            let asym = (&dfdx - dfdx.transpose()).norm() + (&dfdv - dfdv.transpose()).norm();
+            assert!(asym <= 1e-12 * s, "{label}: declared symmetric in {mode:?} but asymmetry {asym:e}");
+        }
+    }
+}
+
+/// Symmetric part, eigenvalues clamped at zero, by nalgebra.
+fn clamp_psd(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let s = (a + a.transpose()) * 0.5;
+    let eig = s.symmetric_eigen();
+    let lam = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)));
+    &eig.eigenvectors * lam * eig.eigenvectors.transpose()
+}
+
+fn min_eigenvalue(a: &DMatrix<f64>) -> f64 {
+    let s = (a + a.transpose()) * 0.5;
+    s.symmetric_eigen().eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// Symmetric, and min eigenvalue >= -1e-9 |a|.
+fn assert_psd(label: &str, a: &DMatrix<f64>) {
+    assert!(all_finite(a), "{label}: not finite {a}");
+    let n = a.norm();
+    let asym = (a - a.transpose()).norm();
+    assert!(asym <= 1e-13 * n.max(1e-300), "{label}: not symmetric (asymmetry {asym:e}, norm {n:e})");
+    let lmin = min_eigenvalue(a);
+    assert!(lmin >= -1e-9 * n, "{label}: not PSD, min eigenvalue {lmin:e} (norm {n:e})");
+}
+
+/// `-dfdx` in projected mode is symmetric PSD.
+fn check_projected_psd(label: &str, term: &dyn Force, t: f64, x: &[f64], v: &[f64]) -> DMatrix<f64> {
+    let (dfdx, _) = jacobians(term, t, x, v, Stiffness::Projected);
+    let k = -dfdx;
+    assert_psd(&format!("{label}: projected -dfdx"), &k);
+    k
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Random configurations
+// ---------------------------------------------------------------------------------------------------
+
+fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+fn rand_vec(r: &mut ChaCha8Rng, n: usize, lo: f64, hi: f64) -> Vec<f64> {
+    (0..n).map(|_| r.gen_range(lo..hi)).collect()
+}
+
+fn rand_unit(r: &mut ChaCha8Rng, dim: usize) -> [f64; 3] {
+    loop {
+        let v = rand_vec(r, dim, -1.0, 1.0);
+        let n = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if n > 0.1 {
+            let mut u = [0.0; 3];
+            for k in 0..dim {
+                u[k] = v[k] / n;
+            }
+            return u;
+        }
+    }
+}
+
+fn arr3(v: &[f64]) -> [f64; 3] {
+    let mut a = [0.0; 3];
+    a[..v.len()].copy_from_slice(v);
+    a
+}
+
+/// What the test knows of a spring, independently of `Spring`'s internals.
+#[derive(Clone, Debug)]
+struct Spec {
+    a: usize,
+    /// the other particle, or `None` for an anchored spring
+    b: Option<usize>,
+    anchor: [f64; 3],
+    rest: f64,
+    ks: f64,
+    kd: f64,
+}
+
+impl Spec {
+    /// `d = x_a - x_b` (or `x_a - anchor`).
+    fn d(&self, dim: usize, x: &[f64]) -> Vec<f64> {
+        (0..dim)
+            .map(|k| x[self.a * dim + k] - self.b.map_or(self.anchor[k], |b| x[b * dim + k]))
+            .collect()
+    }
+    fn length(&self, dim: usize, x: &[f64]) -> f64 {
+        self.d(dim, x).iter().map(|a| a * a).sum::<f64>().sqrt()
+    }
+    fn spring(&self, dim: usize) -> Spring {
+        match self.b {
+            Some(b) => Spring::between(dim, self.a, b, self.rest),
+            None => Spring::anchored(dim, self.a, &self.anchor[..dim], self.rest),
+        }
+    }
+}
+
+fn soft(dim: usize, specs: &[Spec]) -> SoftCondition<Spring> {
+    SoftCondition::new(
+        "springs",
+        dim,
+        specs
+            .iter()
+            .map(|s| Element {
+                cond: s.spring(dim),
+                ks: s.ks,
+                kd: s.kd,
+            })
+            .collect(),
+    )
+}
+
+/// How a random spring's rest length is chosen.
+#[derive(Clone, Copy, Debug)]
+enum Rest {
+    /// zero-length springs
+    Zero,
+    /// `L = ratio * l` with `ratio` uniform in the range (stretched if < 1, compressed if > 1)
+    Ratio(f64, f64),
+    /// half zero-length, half `Ratio(0.5, 1.5)`
+    Mixed,
+}
+
+/// `n` particles in `[-1, 1]^dim`, `n_between` springs between distinct particles and `n_anchored`
+/// anchored ones, each at least 0.2 long (so finite differences resolve the curvature `1/l`).
+fn random_springs(
+    r: &mut ChaCha8Rng,
+    dim: usize,
+    n: usize,
+    n_between: usize,
+    n_anchored: usize,
+    rest: Rest,
+    damped: bool,
+) -> (Vec<Spec>, Vec<f64>, Vec<f64>) {
+    let x = rand_vec(r, n * dim, -1.0, 1.0);
+    let v = rand_vec(r, n * dim, -1.0, 1.0);
+    let mut specs = Vec::new();
+    let mut count = 0;
+    while specs.len() < n_between + n_anchored {
+        let anchored = specs.len() >= n_between;
+        let a = r.gen_range(0..n);
+        let (b, anchor) = if anchored {
+            (None, arr3(&rand_vec(r, dim, -1.0, 1.0)))
+        } else {
+            let b = r.gen_range(0..n);
+            if b == a {
+                continue;
+            }
+            (Some(b), [0.0; 3])
+        };
+        let mut s = Spec {
+            a,
+            b,
+            anchor,
+            rest: 0.0,
+            ks: r.gen_range(1.0..100.0),
+            kd: if damped { r.gen_range(0.1..5.0) } else { 0.0 },
+        };
+        let l = s.length(dim, &x);
+        if l < 0.2 {
+            continue;
+        }
+        s.rest = match rest {
+            Rest::Zero => 0.0,
+            Rest::Ratio(lo, hi) => r.gen_range(lo..hi) * l,
+            Rest::Mixed => {
+                if count % 2 == 0 {
+                    0.0
+                } else {
+                    r.gen_range(0.5..1.5) * l
+                }
+            }
+        };
+        count += 1;
+        specs.push(s);
+    }
+    (specs, x, v)
+}
+
+/// The spring's `dim x dim` stiffness block `K` (`-dfdx = [[K, -K], [-K, K]]`), in closed form:
+/// `ks [u u^T + tr (I - u u^T)]` with `tr = 1 - L/l` (exact) or `max(0, 1 - L/l)` (projected), and
+/// `ks I` for a zero-length spring.
+fn spring_block(s: &Spec, dim: usize, x: &[f64], projected: bool) -> DMatrix<f64> {
+    if s.rest == 0.0 {
+        return DMatrix::identity(dim, dim) * s.ks;
+    }
+    let d = DVector::from_vec(s.d(dim, x));
+    let l = d.norm();
+    let u = &d / l;
+    let uu = &u * u.transpose();
+    let mut tr = 1.0 - s.rest / l;
+    if projected {
+        tr = tr.max(0.0);
+    }
+    (&uu + (DMatrix::identity(dim, dim) - &uu) * tr) * s.ks
+}
+
+/// Assembles the blocks of `specs` into the global `n x n` stiffness.
+fn assemble(specs: &[Spec], dim: usize, n: usize, block: impl Fn(&Spec) -> DMatrix<f64>) -> DMatrix<f64> {
+    let mut k = DMatrix::zeros(n, n);
+    for s in specs {
+        let b = block(s);
+        let (ia, ib) = (s.a * dim, s.b.map(|b| b * dim));
+        for i in 0..dim {
+            for j in 0..dim {
+                k[(ia + i, ia + j)] += b[(i, j)];
+                if let Some(ib) = ib {
+                    k[(ib + i, ib + j)] += b[(i, j)];
+                    k[(ia + i, ib + j)] -= b[(i, j)];
+                    k[(ib + i, ia + j)] -= b[(i, j)];
+                }
+            }
+        }
+    }
+    k
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Springs: closed forms
+// ---------------------------------------------------------------------------------------------------
+
+#[test]
+fn spring_energy_and_force_match_closed_form() {
+    for dim in [2, 3] {
+        for rest in [Rest::Zero, Rest::Ratio(0.5, 1.5), Rest::Mixed] {
+            let mut r = rng(100 + dim as u64);
+            for cfg in 0..N_CONFIGS {
+                let (specs, x, v) = random_springs(&mut r, dim, 5, 5, 2, rest, true);
+                let term = soft(dim, &specs);
+                let n = x.len();
+                // E = sum ks/2 (l - L)^2 (for L = 0 that is ks/2 |d|^2)
+                let e_closed: f64 = specs
+                    .iter()
+                    .map(|s| 0.5 * s.ks * (s.length(dim, &x) - s.rest).powi(2))
+                    .sum();
+                let e = term.potential(&x).unwrap();
+                assert!(
+                    (e - e_closed).abs() <= 1e-12 * e_closed,
+                    "dim {dim} {rest:?} cfg {cfg}: energy {e} vs closed form {e_closed}"
+                );
+                // f_a = -ks (l - L) u - kd u (u . (v_a - v_b)),  f_b = -f_a
+                let mut f_closed = DVector::zeros(n);
+                for s in &specs {
+                    let d = DVector::from_vec(s.d(dim, &x));
+                    let l = d.norm();
+                    let u = &d / l;
+                    let mut dv = DVector::from_vec(v[s.a * dim..s.a * dim + dim].to_vec());
+                    if let Some(b) = s.b {
+                        dv -= DVector::from_vec(v[b * dim..b * dim + dim].to_vec());
+                    }
+                    // for L = 0 the force is -ks d - kd dv (C = d, jac = [I, -I])
+                    let fa = if s.rest > 0.0 {
+                        &u * (-s.ks * (l - s.rest) - s.kd * u.dot(&dv))
+                    } else {
+                        &d * (-s.ks) - &dv * s.kd
+                    };
+                    for k in 0..dim {
+                        f_closed[s.a * dim + k] += fa[k];
+                        if let Some(b) = s.b {
+                            f_closed[b * dim + k] -= fa[k];
+                        }
+                    }
+                }
+                let f = force(&term, 0.0, &x, &v);
+                let err = (&f - &f_closed).norm() / f_closed.norm();
+                assert!(err < 1e-12, "dim {dim} {rest:?} cfg {cfg}: force vs closed form {err:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn spring_exact_stiffness_matches_closed_form() {
+    for dim in [2, 3] {
+        let mut r = rng(200 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let (specs, x, v) = random_springs(&mut r, dim, 5, 5, 2, Rest::Mixed, true);
+            let term = soft(dim, &specs);
+            let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, false));
+            let e = rel_err(&(-dfdx), &k_closed);
+            assert!(e < 1e-12, "dim {dim} cfg {cfg}: exact stiffness vs closed form {e:e}");
+            // dfdv = -kd jac^T jac: blocks kd u u^T (L > 0) or kd I (L = 0)
+            let c_closed = assemble(&specs, dim, x.len(), |s| {
+                if s.rest == 0.0 {
+                    DMatrix::identity(dim, dim) * s.kd
+                } else {
+                    let d = DVector::from_vec(s.d(dim, &x));
+                    let u = &d / d.norm();
+                    &u * u.transpose() * s.kd
+                }
+            });
+            let e = rel_err(&(-dfdv), &c_closed);
+            assert!(e < 1e-12, "dim {dim} cfg {cfg}: damping Jacobian vs closed form {e:e}");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Springs: finite differences on random configurations
+// ---------------------------------------------------------------------------------------------------
+
+#[test]
+fn spring_force_is_minus_potential_gradient() {
+    for dim in [2, 3] {
+        for rest in [Rest::Zero, Rest::Ratio(0.5, 1.5), Rest::Mixed] {
+            let mut r = rng(300 + dim as u64);
+            for cfg in 0..N_CONFIGS {
+                let (specs, x, _) = random_springs(&mut r, dim, 5, 6, 2, rest, true);
+                let term = soft(dim, &specs);
+                check_gradient(&format!("springs dim {dim} {rest:?} cfg {cfg}"), &term, 0.0, &x);
+            }
+        }
+    }
+}
+
+#[test]
+fn spring_dfdx_matches_finite_differences() {
+    let mut worst: f64 = 0.0;
+    for dim in [2, 3] {
+        for rest in [Rest::Zero, Rest::Ratio(0.5, 1.5), Rest::Ratio(0.3, 0.95), Rest::Ratio(1.05, 2.0), Rest::Mixed] {
+            let mut r = rng(400 + dim as u64);
+            for cfg in 0..N_CONFIGS {
+                let label = format!("springs dim {dim} {rest:?} cfg {cfg}");
+                // kd = 0: dfdx is the whole position derivative, at any velocity
+                let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, rest, false);
+                let term = soft(dim, &specs);
+                worst = worst.max(check_dfdx(&format!("{label} kd=0"), &term, 0.0, &x, &v, H));
+                check_pattern_and_symmetry(&label, &term, 0.0, &x, &v);
+                // kd > 0 at v = 0: the omitted damping term -kd d(jac^T jac v)/dx vanishes
+                let (specs, x, _) = random_springs(&mut r, dim, 5, 6, 2, rest, true);
+                let term = soft(dim, &specs);
+                let zero = vec![0.0; x.len()];
+                worst = worst.max(check_dfdx(&format!("{label} kd>0 v=0"), &term, 0.0, &x, &zero, H));
+            }
+        }
+    }
+    assert!(worst > 0.0 && worst < TOL_JAC, "worst dfdx error {worst:e}");
+}
+
+#[test]
+fn spring_dfdv_matches_finite_differences() {
+    for dim in [2, 3] {
+        for rest in [Rest::Zero, Rest::Ratio(0.5, 1.5), Rest::Mixed] {
+            let mut r = rng(500 + dim as u64);
+            for cfg in 0..N_CONFIGS {
+                let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, rest, true);
+                let term = soft(dim, &specs);
+                assert!(term.velocity_dependent());
+                let label = format!("springs dim {dim} {rest:?} cfg {cfg}");
+                check_dfdv(&label, &term, 0.0, &x, &v);
+                check_pattern_and_symmetry(&label, &term, 0.0, &x, &v);
+            }
+        }
+        // undamped springs: dfdv is zero, and so are its finite differences
+        let mut r = rng(510 + dim as u64);
+        let (specs, x, v) = random_springs(&mut r, dim, 4, 4, 1, Rest::Mixed, false);
+        let term = soft(dim, &specs);
+        assert!(!term.velocity_dependent());
+        let (_, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+        assert_eq!(dfdv.norm(), 0.0);
+        assert_eq!(fd_dfdv(&term, 0.0, &x, &v, H).norm(), 0.0);
+    }
+}
+
+/// `dfdx` leaves out the position derivative of the damping force by design (src/model/soft.rs):
+/// it does not depend on `kd` or `v`; for `L > 0` the full derivative differs from it by that term,
+/// and for `L = 0` (constant `jac`) the damping has no position derivative at all.
+#[test]
+fn spring_dfdx_omits_damping_position_derivative() {
+    for dim in [2, 3] {
+        let mut r = rng(600 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let (specs, x, v) = random_springs(&mut r, dim, 4, 4, 2, Rest::Ratio(0.5, 1.5), true);
+            let undamped: Vec<Spec> = specs.iter().map(|s| Spec { kd: 0.0, ..s.clone() }).collect();
+            let (t_d, t_u) = (soft(dim, &specs), soft(dim, &undamped));
+            let (dfdx_d, _) = jacobians(&t_d, 0.0, &x, &v, Stiffness::Exact);
+            let (dfdx_u, _) = jacobians(&t_u, 0.0, &x, &v, Stiffness::Exact);
+            assert_eq!(dfdx_d, dfdx_u, "dim {dim} cfg {cfg}: dfdx depends on kd");
+            // the damping's position derivative, by differences of (f_damped - f_undamped)
+            let fd_damp = fd_dfdx(&t_d, 0.0, &x, &v, H) - fd_dfdx(&t_u, 0.0, &x, &v, H);
+            let rel = fd_damp.norm() / dfdx_d.norm();
+            assert!(rel > 1e-3, "dim {dim} cfg {cfg}: damping position derivative unexpectedly small {rel:e}");
+
+            let (specs0, x0, v0) = random_springs(&mut r, dim, 4, 4, 2, Rest::Zero, true);
+            let t0 = soft(dim, &specs0);
+            check_dfdx(&format!("zero-length damped dim {dim} cfg {cfg}"), &t0, 0.0, &x0, &v0, H);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Springs: projected stiffness
+// ---------------------------------------------------------------------------------------------------
+
+/// One spring as its own term.
+fn single(dim: usize, s: &Spec) -> SoftCondition<Spring> {
+    soft(dim, std::slice::from_ref(s))
+}
+
+/// The local (stencil) part of a global matrix for a spring.
+fn local(s: &Spec, dim: usize, m: &DMatrix<f64>) -> DMatrix<f64> {
+    let idx: Vec<usize> = std::iter::once(s.a)
+        .chain(s.b)
+        .flat_map(|p| (0..dim).map(move |k| p * dim + k))
+        .collect();
+    DMatrix::from_fn(idx.len(), idx.len(), |i, j| m[(idx[i], idx[j])])
+}
+
+#[test]
+fn spring_projected_is_psd_and_matches_closed_form() {
+    for dim in [2, 3] {
+        for rest in [Rest::Zero, Rest::Ratio(0.5, 1.5), Rest::Mixed] {
+            let mut r = rng(700 + dim as u64);
+            for cfg in 0..N_CONFIGS {
+                let label = format!("springs dim {dim} {rest:?} cfg {cfg}");
+                let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, rest, true);
+                let term = soft(dim, &specs);
+                let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
+                let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, true));
+                let e = rel_err(&kp, &k_closed);
+                assert!(e < 1e-12, "{label}: projected vs closed form {e:e}");
+                // each element's closed-form projection is the eigenvalue clamp of its exact stiffness,
+                // by project_psd and by nalgebra
+                for (i, s) in specs.iter().enumerate() {
+                    let one = single(dim, s);
+                    let (ex, _) = jacobians(&one, 0.0, &x, &v, Stiffness::Exact);
+                    let (pr, _) = jacobians(&one, 0.0, &x, &v, Stiffness::Projected);
+                    let (ex, pr) = (local(s, dim, &(-ex)), local(s, dim, &(-pr)));
+                    let k = ex.nrows();
+                    let mut a: Vec<f64> = ex.transpose().as_slice().to_vec(); // row-major
+                    project_psd(&mut a, k);
+                    let num = DMatrix::from_row_slice(k, k, &a);
+                    let scale = ex.norm();
+                    assert!((&num - &pr).norm() <= 1e-10 * scale, "{label} spring {i}: project_psd(exact) != projected");
+                    assert!(
+                        (clamp_psd(&ex) - &pr).norm() <= 1e-10 * scale,
+                        "{label} spring {i}: nalgebra clamp(exact) != projected"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn spring_projected_equals_exact_when_stretched() {
+    for dim in [2, 3] {
+        let mut r = rng(800 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, Rest::Ratio(0.2, 0.99), true);
+            let term = soft(dim, &specs);
+            let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
+            let e = rel_err(&ex, &pr);
+            assert!(e < 1e-13, "dim {dim} cfg {cfg}: stretched, projected != exact ({e:e})");
+            assert_psd(&format!("dim {dim} cfg {cfg}: stretched exact"), &(-ex));
+        }
+        // zero-length springs: K = ks I, already PSD
+        let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, Rest::Zero, true);
+        let term = soft(dim, &specs);
+        let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+        let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
+        assert!(rel_err(&ex, &pr) < 1e-14);
+    }
+}
+
+#[test]
+fn spring_projected_clamps_when_compressed() {
+    for dim in [2, 3] {
+        let mut r = rng(900 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, Rest::Ratio(1.05, 2.0), true);
+            let term = soft(dim, &specs);
+            let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
+            // compressed: max(0, 1 - L/l) = 0, K = ks u u^T
+            let k_closed = assemble(&specs, dim, x.len(), |s| {
+                let d = DVector::from_vec(s.d(dim, &x));
+                let u = &d / d.norm();
+                &u * u.transpose() * s.ks
+            });
+            let e = rel_err(&(-&pr), &k_closed);
+            assert!(e < 1e-12, "dim {dim} cfg {cfg}: compressed projected vs ks u u^T ({e:e})");
+            // the exact stiffness of each compressed spring is indefinite: its smallest eigenvalue is
+            // ks (1 - L/l) (anchored) or 2 ks (1 - L/l) (between particles)
+            for s in &specs {
+                let one = single(dim, s);
+                let (ex, _) = jacobians(&one, 0.0, &x, &v, Stiffness::Exact);
+                let l = s.length(dim, &x);
+                let expected = s.ks * (1.0 - s.rest / l) * if s.b.is_some() { 2.0 } else { 1.0 };
+                assert!(expected < 0.0);
+                let lmin = min_eigenvalue(&(-ex));
+                assert!(
+                    (lmin - expected).abs() <= 1e-10 * s.ks,
+                    "dim {dim} cfg {cfg}: min eigenvalue {lmin} vs {expected}"
+                );
+                let (pr1, _) = jacobians(&one, 0.0, &x, &v, Stiffness::Projected);
+                assert_psd("compressed single projected", &(-pr1));
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Springs: degenerate configurations
+// ---------------------------------------------------------------------------------------------------
+
+/// Two particles (0, 1) and an anchored spring on particle 2, all at the given offsets.
+fn degenerate_specs(dim: usize, rest: f64, kd: f64) -> Vec<Spec> {
+    vec![
+        Spec { a: 0, b: Some(1), anchor: [0.0; 3], rest, ks: 30.0, kd },
+        Spec { a: 2, b: None, anchor: [0.25, -0.5, 0.75], rest, ks: 7.0, kd },
+    ]
+    .into_iter()
+    .map(|mut s| {
+        for k in dim..3 {
+            s.anchor[k] = 0.0;
+        }
+        s
+    })
+    .collect()
+}
+
+/// Positions with particle 1 at `x_0 + sep` and particle 2 at `anchor + sep`.
+fn degenerate_x(dim: usize, base: &[f64], sep: &[f64]) -> Vec<f64> {
+    let anchor = [0.25, -0.5, 0.75];
+    let mut x = vec![0.0; 3 * dim];
+    for k in 0..dim {
+        x[k] = base[k];
+        x[dim + k] = base[k] + sep[k];
+        x[2 * dim + k] = anchor[k] + sep[k];
+    }
+    x
+}
+
+#[test]
+fn spring_coincident_rest_zero_is_smooth_and_exact() {
+    for dim in [2, 3] {
+        let specs = degenerate_specs(dim, 0.0, 1.5);
+        let term = soft(dim, &specs);
+        let x = degenerate_x(dim, &[0.3, -0.2, 0.1], &[0.0; 3]);
+        let mut r = rng(1000 + dim as u64);
+        let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+        assert_eq!(term.potential(&x).unwrap(), 0.0);
+        let f0 = force(&term, 0.0, &x, &vec![0.0; x.len()]);
+        assert_eq!(f0.norm(), 0.0, "coincident zero-length spring at rest exerts a force");
+        // FD across the coincidence: the force is linear, the Jacobian constant
+        let label = format!("coincident L=0 dim {dim}");
+        check_dfdx(&label, &term, 0.0, &x, &v, H);
+        check_dfdv(&label, &term, 0.0, &x, &v);
+        let g = fd_gradient(&term, &x, H);
+        assert!(g.norm() < 1e-9, "{label}: gradient at the minimum {}", g.norm());
+        let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
+        let k_closed = assemble(&specs, dim, x.len(), |s| DMatrix::identity(dim, dim) * s.ks);
+        assert_eq!(kp, k_closed, "{label}: projected stiffness is not ks I blocks");
+        let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+        assert_eq!(-ex, k_closed, "{label}: exact stiffness is not ks I blocks");
+    }
+}
+
+#[test]
+fn spring_coincident_rest_positive_is_finite_and_forceless() {
+    for dim in [2, 3] {
+        let rest = 0.4;
+        let specs = degenerate_specs(dim, rest, 1.5);
+        let term = soft(dim, &specs);
+        let x = degenerate_x(dim, &[0.3, -0.2, 0.1], &[0.0; 3]);
+        let mut r = rng(1100 + dim as u64);
+        let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+        let f = force(&term, 0.0, &x, &v);
+        assert!(f.iter().all(|a| a.is_finite()));
+        assert_eq!(f.norm(), 0.0, "coincident spring with L > 0 exerts a force (damping included)");
+        let e = term.potential(&x).unwrap();
+        let e_closed: f64 = specs.iter().map(|s| 0.5 * s.ks * rest * rest).sum();
+        assert!((e - e_closed).abs() <= 1e-14 * e_closed, "energy {e} vs {e_closed}");
+        for mode in [Stiffness::Exact, Stiffness::Projected] {
+            let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, mode);
+            assert!(all_finite(&dfdx) && all_finite(&dfdv), "{mode:?}: non-finite Jacobian");
+            assert_psd(&format!("coincident L>0 dim {dim} {mode:?} -dfdv"), &(-&dfdv));
+        }
+        check_projected_psd(&format!("coincident L>0 dim {dim}"), &term, 0.0, &x, &v);
+    }
+}
+
+#[test]
+fn spring_nearly_coincident() {
+    for dim in [2, 3] {
+        let mut r = rng(1200 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let sep_len = 1e-7;
+            let dir = rand_unit(&mut r, dim);
+            let sep: Vec<f64> = dir[..dim].iter().map(|a| a * sep_len).collect();
+
+            // zero-length: smooth, usual FD step
+            let specs = degenerate_specs(dim, 0.0, 1.5);
+            let term = soft(dim, &specs);
+            let base = rand_vec(&mut r, dim, -1.0, 1.0);
+            let x = degenerate_x(dim, &base, &sep);
+            let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+            let label = format!("nearly coincident L=0 dim {dim} cfg {cfg}");
+            check_dfdx(&label, &term, 0.0, &x, &v, H);
+            check_dfdv(&label, &term, 0.0, &x, &v);
+            let f = force(&term, 0.0, &x, &vec![0.0; x.len()]);
+            assert!((f[0] - 30.0 * sep[0]).abs() <= 1e-12, "{label}: force {f}");
+
+            // L > 0, near the origin (no cancellation in x_a - x_b): the transverse stiffness is
+            // -ks L / l ~ 1e7 ks; FD with a step much smaller than the separation resolves it
+            let rest = 0.4;
+            let specs = vec![Spec { a: 0, b: Some(1), anchor: [0.0; 3], rest, ks: 30.0, kd: 0.0 }];
+            let term = soft(dim, &specs);
+            let base: Vec<f64> = rand_vec(&mut r, dim, -1.0, 1.0).iter().map(|a| a * sep_len).collect();
+            let mut x = vec![0.0; 2 * dim];
+            for k in 0..dim {
+                x[k] = base[k] + sep[k];
+                x[dim + k] = base[k];
+            }
+            let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+            let label = format!("nearly coincident L>0 dim {dim} cfg {cfg}");
+            let f = force(&term, 0.0, &x, &v);
+            // pushes a away from b along dir with ks (L - l)
+            let l = specs[0].length(dim, &x);
+            for k in 0..dim {
+                let expected = 30.0 * (rest - l) * dir[k];
+                assert!((f[k] - expected).abs() <= 1e-6 * 30.0 * rest, "{label}: force {f}");
+                assert_eq!(f[dim + k], -f[k]);
+            }
+            check_dfdx(&label, &term, 0.0, &x, &v, 1e-4 * sep_len);
+            check_gradient_with_step(&label, &term, &x, 1e-2 * sep_len);
+            let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            assert!(ex.norm() > 1e6 * 30.0, "{label}: transverse stiffness not resolved");
+            let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
+            assert!((kp.norm() - 2.0 * 30.0).abs() <= 1e-9 * 30.0, "{label}: projected is not ks u u^T blocks");
+
+            // L > 0 far from the origin: values finite, force ~ ks L, projection PSD
+            let specs = degenerate_specs(dim, rest, 1.5);
+            let term = soft(dim, &specs);
+            let x = degenerate_x(dim, &[0.7, -0.3, 0.5], &sep);
+            let f = force(&term, 0.0, &x, &vec![0.0; x.len()]);
+            assert!(f.iter().all(|a| a.is_finite()));
+            let fa: f64 = (0..dim).map(|k| f[k] * f[k]).sum::<f64>().sqrt();
+            assert!((fa - 30.0 * (rest - sep_len)).abs() <= 1e-6 * 30.0 * rest, "{label}: |f_a| = {fa}");
+            for mode in [Stiffness::Exact, Stiffness::Projected] {
+                let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+                let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, mode);
+                assert!(all_finite(&dfdx) && all_finite(&dfdv));
+            }
+            check_projected_psd(&label, &term, 0.0, &x, &vec![0.0; x.len()]);
+        }
+    }
+}
+
+/// Like [`check_gradient`] with a fourth-order stencil of step `h`: where the energy curves on the
+/// scale `l ~ 1e-7`, the central difference cannot balance truncation and rounding to 1e-6.
+fn check_gradient_with_step(label: &str, term: &dyn Force, x: &[f64], h: f64) {
+    let zero = vec![0.0; x.len()];
+    let f = force(term, 0.0, x, &zero);
+    let e_at = |j: usize, s: f64| {
+        let mut y = x.to_vec();
+        y[j] += s * h;
+        term.potential(&y).unwrap()
+    };
+    let g = DVector::from_fn(x.len(), |j, _| {
+        (8.0 * (e_at(j, 1.0) - e_at(j, -1.0)) - (e_at(j, 2.0) - e_at(j, -2.0))) / (12.0 * h)
+    });
+    assert_close(&format!("{label}: force vs -grad E"), &vec_as_mat(&f), &vec_as_mat(&(-g)), TOL_GRAD);
+}
+
+/// At exactly the rest length `C = 0`: no force, and the transverse term `(1 - L/l)(I - u u^T)`
+/// vanishes: `K = ks u u^T` exactly, in both modes.
+#[test]
+fn spring_at_rest_length() {
+    // integer Pythagorean vectors: l is computed exactly
+    for (dim, d, rest) in [(2, [3.0, 4.0, 0.0], 5.0), (3, [2.0, 3.0, 6.0], 7.0)] {
+        let anchor = [1.0, -2.0, 0.5];
+        let ks = 12.0;
+        let specs = vec![
+            Spec { a: 1, b: Some(0), anchor: [0.0; 3], rest, ks, kd: 0.0 },
+            Spec { a: 2, b: None, anchor, rest, ks, kd: 0.0 },
+        ];
+        let term = soft(dim, &specs);
+        let mut x = vec![0.0; 3 * dim];
+        for k in 0..dim {
+            x[k] = 0.5; // particle 0
+            x[dim + k] = 0.5 + d[k]; // particle 1: x_1 - x_0 = d
+            x[2 * dim + k] = anchor[k] + d[k];
+        }
+        for s in &specs {
+            assert_eq!(s.length(dim, &x), rest);
+        }
+        let zero = vec![0.0; x.len()];
+        assert_eq!(force(&term, 0.0, &x, &zero).norm(), 0.0);
+        assert_eq!(term.potential(&x).unwrap(), 0.0);
+        let (ex, _) = jacobians(&term, 0.0, &x, &zero, Stiffness::Exact);
+        let (pr, _) = jacobians(&term, 0.0, &x, &zero, Stiffness::Projected);
+        let k_closed = assemble(&specs, dim, x.len(), |s| {
+            let dd = DVector::from_vec(s.d(dim, &x));
+            let u = &dd / rest;
+            &u * u.transpose() * ks
+        });
+        assert!(rel_err(&(-&ex), &k_closed) < 1e-15, "exact at rest is not ks u u^T");
+        assert!(rel_err(&(-&pr), &k_closed) < 1e-15, "projected at rest is not ks u u^T");
+        // transverse part: P K P = 0 with P = I - u u^T, block by block
+        let u = DVector::from_vec(d[..dim].iter().map(|a| a / rest).collect());
+        let p = DMatrix::identity(dim, dim) - &u * u.transpose();
+        let blk = (-&ex).view((2 * dim, 2 * dim), (dim, dim)).into_owned();
+        assert!((&p * blk * &p).norm() <= 1e-14 * ks, "transverse stiffness does not vanish at rest");
+        let label = format!("at rest dim {dim}");
+        check_dfdx(&label, &term, 0.0, &x, &zero, H);
+        let g = fd_gradient(&term, &x, H);
+        assert!(g.norm() <= 1e-9 * ks, "{label}: energy gradient at rest {}", g.norm());
+        // and slightly off rest, the transverse term is ks (1 - L/l), tiny but FD-consistent
+        let mut x2 = x.clone();
+        x2[dim] += 1e-3;
+        check_dfdx(&format!("{label} +1e-3"), &term, 0.0, &x2, &zero, H);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Gravity and drag
+// ---------------------------------------------------------------------------------------------------
+
+fn random_fixed(r: &mut ChaCha8Rng, n: usize) -> Vec<bool> {
+    let mut fixed: Vec<bool> = (0..n).map(|_| r.gen_bool(0.25)).collect();
+    fixed[0] = false;
+    fixed[n - 1] = true;
+    fixed
+}
+
+#[test]
+fn gravity_force_potential_and_jacobians() {
+    for dim in [2, 3] {
+        let mut r = rng(1300 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let n = 6;
+            let m = rand_vec(&mut r, n, 0.1, 3.0);
+            let fixed = random_fixed(&mut r, n);
+            let g = rand_vec(&mut r, dim, -10.0, 10.0);
+            let term = Gravity::new(dim, &g, &m, &fixed);
+            let x = rand_vec(&mut r, n * dim, -2.0, 2.0);
+            let v = rand_vec(&mut r, n * dim, -1.0, 1.0);
+            let label = format!("gravity dim {dim} cfg {cfg}");
+            let f = force(&term, 0.3, &x, &v);
+            for p in 0..n {
+                for k in 0..dim {
+                    let expected = if fixed[p] { 0.0 } else { m[p] * g[k] };
+                    assert_eq!(f[p * dim + k], expected, "{label}: force on particle {p}");
+                }
+            }
+            let e: f64 = (0..n).filter(|&p| !fixed[p]).map(|p| (0..dim).map(|k| -m[p] * g[k] * x[p * dim + k]).sum::<f64>()).sum();
+            assert!((term.potential(&x).unwrap() - e).abs() <= 1e-12 * e.abs().max(1.0));
+            check_gradient(&label, &term, 0.3, &x);
+            // no Jacobians, and the force does not depend on x or v
+            let (dfdx, dfdv) = jacobians(&term, 0.3, &x, &v, Stiffness::Exact);
+            assert_eq!(dfdx.norm() + dfdv.norm(), 0.0);
+            assert_eq!(fd_dfdx(&term, 0.3, &x, &v, H).norm(), 0.0);
+            assert_eq!(fd_dfdv(&term, 0.3, &x, &v, H).norm(), 0.0);
+            check_pattern_and_symmetry(&label, &term, 0.3, &x, &v);
+            assert!(!term.velocity_dependent());
+        }
+    }
+}
+
+#[test]
+fn drag_force_and_jacobians() {
+    for dim in [2, 3] {
+        let mut r = rng(1400 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let n = 6;
+            let fixed = random_fixed(&mut r, n);
+            let kd = r.gen_range(0.1..5.0);
+            let term = Drag::new(dim, kd, &fixed);
+            let x = rand_vec(&mut r, n * dim, -2.0, 2.0);
+            let v = rand_vec(&mut r, n * dim, -1.0, 1.0);
+            let label = format!("drag dim {dim} cfg {cfg}");
+            assert!(term.potential(&x).is_none());
+            assert!(term.velocity_dependent());
+            let f = force(&term, 0.0, &x, &v);
+            for p in 0..n {
+                for k in 0..dim {
+                    let i = p * dim + k;
+                    let expected = if fixed[p] { 0.0 } else { -kd * v[i] };
+                    assert_eq!(f[i], expected, "{label}: force on particle {p}");
+                }
+            }
+            let d = check_dfdv(&label, &term, 0.0, &x, &v);
+            assert!(d > 0.0);
+            let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            assert_eq!(dfdx.norm(), 0.0);
+            assert_eq!(fd_dfdx(&term, 0.0, &x, &v, H).norm(), 0.0);
+            for p in 0..n {
+                for k in 0..dim {
+                    let i = p * dim + k;
+                    assert_eq!(dfdv[(i, i)], if fixed[p] { 0.0 } else { -kd });
+                }
+            }
+            check_pattern_and_symmetry(&label, &term, 0.0, &x, &v);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Fields
+// ---------------------------------------------------------------------------------------------------
+
+/// The common checks of a field: gradient (if conservative), dfdx and dfdv against FD, pattern,
+/// symmetry flag, the projected `-dfdx` PSD and equal to the eigenvalue clamp of the symmetric part
+/// of the exact `-dfdx` (the blocks are per particle, so the global clamp is the blockwise one), and
+/// fixed particles untouched.
+fn check_field(label: &str, term: &Field, t: f64, x: &[f64], v: &[f64], fixed: &[bool], dim: usize) {
+    if term.potential(x).is_some() {
+        check_gradient(label, term, t, x);
+    }
+    check_dfdx(label, term, t, x, v, H);
+    if term.velocity_dependent() {
+        check_dfdv(label, term, t, x, v);
+    } else {
+        let (_, dfdv) = jacobians(term, t, x, v, Stiffness::Exact);
+        assert_eq!(dfdv.norm(), 0.0);
+        assert_eq!(fd_dfdv(term, t, x, v, H).norm(), 0.0, "{label}: force depends on v");
+    }
+    check_pattern_and_symmetry(label, term, t, x, v);
+    let kp = check_projected_psd(label, term, t, x, v);
+    let (ex, _) = jacobians(term, t, x, v, Stiffness::Exact);
+    let clamp = clamp_psd(&(-&ex));
+    assert!(
+        (&kp - &clamp).norm() <= 1e-10 * ex.norm().max(1e-300),
+        "{label}: projected != clamp(sym(-dfdx)): {kp} vs {clamp}"
+    );
+    let f = force(term, t, x, v);
+    let (dfdx, dfdv) = jacobians(term, t, x, v, Stiffness::Projected);
+    for (p, &fx) in fixed.iter().enumerate() {
+        if fx {
+            for k in 0..dim {
+                let i = p * dim + k;
+                assert_eq!(f[i], 0.0, "{label}: force on fixed particle {p}");
+                assert!(dfdx.row(i).norm() + dfdv.row(i).norm() + ex.row(i).norm() == 0.0);
+            }
+        }
+    }
+}
+
+#[test]
+fn wind_with_gust() {
+    for dim in [2, 3] {
+        let mut r = rng(1500 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let n = 5;
+            let m = rand_vec(&mut r, n, 0.1, 3.0);
+            let fixed = random_fixed(&mut r, n);
+            let w0 = arr3(&rand_vec(&mut r, dim, -5.0, 5.0));
+            let (gust, frequency, kd) = (r.gen_range(0.1..0.9), r.gen_range(0.5..3.0), r.gen_range(0.1..2.0));
+            let t = r.gen_range(0.05..2.0);
+            let term = Field::new(dim, FieldKind::Wind { velocity: w0, gust, frequency }, kd, &m, &fixed);
+            let x = rand_vec(&mut r, n * dim, -2.0, 2.0);
+            let v = rand_vec(&mut r, n * dim, -3.0, 3.0);
+            let label = format!("wind dim {dim} cfg {cfg}");
+            assert!(term.potential(&x).is_none());
+            let f = force(&term, t, &x, &v);
+            let s = 1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin();
+            assert!((s - 1.0).abs() > 1e-3, "{label}: the gust is not exercised");
+            for p in 0..n {
+                for k in 0..dim {
+                    let i = p * dim + k;
+                    let expected = if fixed[p] { 0.0 } else { kd * (w0[k] * s - v[i]) };
+                    assert!((f[i] - expected).abs() <= 1e-13 * (1.0 + expected.abs()), "{label}: f[{i}] {} vs {expected}", f[i]);
+                }
+            }
+            // time derivative of the force: kd w0 gust 2 pi freq cos(2 pi freq t), by differences
+            let ht = 1e-6;
+            let dfdt = (force(&term, t + ht, &x, &v) - force(&term, t - ht, &x, &v)) / (2.0 * ht);
+            let c = kd * gust * 2.0 * std::f64::consts::PI * frequency * (2.0 * std::f64::consts::PI * frequency * t).cos();
+            for p in (0..n).filter(|&p| !fixed[p]) {
+                for k in 0..dim {
+                    let expected = c * w0[k];
+                    assert!((dfdt[p * dim + k] - expected).abs() <= 1e-6 * (1.0 + expected.abs()), "{label}: df/dt");
+                }
+            }
+            check_field(&label, &term, t, &x, &v, &fixed, dim);
+            let (dfdx, _) = jacobians(&term, t, &x, &v, Stiffness::Exact);
+            assert_eq!(dfdx.norm(), 0.0);
+        }
+    }
+}
+
+fn vortex(r: &mut ChaCha8Rng, dim: usize) -> (FieldKind, [f64; 3], [f64; 3], f64, f64) {
+    let centre = arr3(&rand_vec(r, dim, -0.5, 0.5));
+    let axis = if dim == 3 { rand_unit(r, 3) } else { [0.0, 0.0, 1.0] };
+    let strength = r.gen_range(-3.0..3.0);
+    let core = r.gen_range(0.1..0.5);
+    (FieldKind::Vortex { centre, axis, strength, core }, centre, axis, strength, core)
+}
+
+#[test]
+fn vortex_2d_and_3d() {
+    for dim in [2, 3] {
+        let mut r = rng(1600 + dim as u64);
+        let mut max_asym: f64 = 0.0;
+        for cfg in 0..N_CONFIGS {
+            let n = 5;
+            let m = rand_vec(&mut r, n, 0.1, 3.0);
+            let fixed = random_fixed(&mut r, n);
+            let (kind, centre, axis, strength, core) = vortex(&mut r, dim);
+            let kd = r.gen_range(0.1..2.0);
+            let term = Field::new(dim, kind, kd, &m, &fixed);
+            let mut x = rand_vec(&mut r, n * dim, -1.5, 1.5);
+            // particle 1 on the axis (through the centre, plus some distance along the axis in 3D)
+            for k in 0..dim {
+                x[dim + k] = centre[k] + 0.7 * axis[k] * if dim == 3 { 1.0 } else { 0.0 };
+            }
+            let v = rand_vec(&mut r, n * dim, -1.0, 1.0);
+            let label = format!("vortex dim {dim} cfg {cfg}");
+            assert!(term.potential(&x).is_none());
+            assert!(!term.symmetric(Stiffness::Exact) && term.symmetric(Stiffness::Projected));
+            check_field(&label, &term, 0.0, &x, &v, &fixed, dim);
+            let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            max_asym = max_asym.max((&ex - ex.transpose()).norm() / ex.norm());
+
+            // w = f(v = 0)/kd is tangential: orthogonal to r_perp and to the axis
+            let zero = vec![0.0; x.len()];
+            let f = force(&term, 0.0, &x, &zero);
+            for p in (0..n).filter(|&p| !fixed[p]) {
+                let rr: Vec<f64> = (0..dim).map(|k| x[p * dim + k] - centre[k]).collect();
+                let w: Vec<f64> = (0..dim).map(|k| f[p * dim + k] / kd).collect();
+                let ar: f64 = if dim == 3 { (0..3).map(|k| axis[k] * rr[k]).sum() } else { 0.0 };
+                let rp: Vec<f64> = (0..dim).map(|k| rr[k] - ar * if dim == 3 { axis[k] } else { 0.0 }).collect();
+                let wn = w.iter().map(|a| a * a).sum::<f64>().sqrt();
+                let rpn = rp.iter().map(|a| a * a).sum::<f64>().sqrt();
+                let dot: f64 = (0..dim).map(|k| w[k] * rp[k]).sum();
+                assert!(dot.abs() <= 1e-12 * (1.0 + wn * rpn), "{label}: wind not tangential");
+                if dim == 3 {
+                    let wa: f64 = (0..3).map(|k| w[k] * axis[k]).sum();
+                    assert!(wa.abs() <= 1e-12 * (1.0 + wn), "{label}: wind along the axis");
+                }
+                // |w| = |s| |r_perp| / (|r_perp|^2 + core^2)
+                let expected = strength.abs() * rpn / (rpn * rpn + core * core);
+                assert!((wn - expected).abs() <= 1e-12 * (1.0 + expected), "{label}: |w| {wn} vs {expected}");
+            }
+        }
+        assert!(max_asym > 1e-3, "dim {dim}: exact vortex dfdx unexpectedly symmetric");
+
+        // far from the core, the circulation |w| 2 pi |r_perp| is 2 pi s
+        let (kind, centre, axis, strength, core) = vortex(&mut r, dim);
+        let term = Field::new(dim, kind, 1.0, &[1.0], &[false]);
+        let e = rand_unit(&mut r, dim);
+        // a unit direction orthogonal to the axis
+        let ea: f64 = (0..3).map(|k| e[k] * axis[k]).sum::<f64>() * if dim == 3 { 1.0 } else { 0.0 };
+        let mut e_perp: Vec<f64> = (0..dim).map(|k| e[k] - ea * axis[k]).collect();
+        let en = e_perp.iter().map(|a| a * a).sum::<f64>().sqrt();
+        e_perp.iter_mut().for_each(|a| *a /= en);
+        let dist = 1e3 * core;
+        let x: Vec<f64> = (0..dim).map(|k| centre[k] + dist * e_perp[k]).collect();
+        let f = force(&term, 0.0, &x, &vec![0.0; dim]);
+        let circ = f.norm() * 2.0 * std::f64::consts::PI * dist;
+        let expected = 2.0 * std::f64::consts::PI * strength.abs();
+        assert!((circ - expected).abs() <= 1e-5 * expected, "dim {dim}: circulation {circ} vs {expected}");
+    }
+}
+
+#[test]
+fn attractor_and_repeller() {
+    for dim in [2, 3] {
+        let mut r = rng(1700 + dim as u64);
+        let mut indefinite = 0;
+        for cfg in 0..N_CONFIGS {
+            let n = 5;
+            let m = rand_vec(&mut r, n, 0.1, 3.0);
+            let fixed = random_fixed(&mut r, n);
+            let centre = arr3(&rand_vec(&mut r, dim, -0.5, 0.5));
+            let strength = if cfg % 2 == 0 { r.gen_range(0.5..5.0) } else { -r.gen_range(0.5..5.0) };
+            let eps = r.gen_range(0.1..0.5);
+            let kind = FieldKind::Attractor { centre, strength, eps };
+            let term = Field::new(dim, kind, 0.7, &m, &fixed);
+            let mut x = rand_vec(&mut r, n * dim, -1.5, 1.5);
+            // particle 1 exactly at the centre: smooth thanks to eps
+            x[dim..2 * dim].copy_from_slice(&centre[..dim]);
+            let v = rand_vec(&mut r, n * dim, -1.0, 1.0);
+            let label = format!("attractor dim {dim} cfg {cfg} s {strength:.2}");
+            assert!(!term.velocity_dependent());
+            let e: f64 = (0..n)
+                .filter(|&p| !fixed[p])
+                .map(|p| {
+                    let r2: f64 = (0..dim).map(|k| (x[p * dim + k] - centre[k]).powi(2)).sum();
+                    -m[p] * strength / (r2 + eps * eps).sqrt()
+                })
+                .sum();
+            assert!((term.potential(&x).unwrap() - e).abs() <= 1e-12 * e.abs());
+            check_field(&label, &term, 0.0, &x, &v, &fixed, dim);
+            let f = force(&term, 0.0, &x, &v);
+            assert_eq!(f.rows(dim, dim).norm(), 0.0, "{label}: force at the centre");
+            let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            if min_eigenvalue(&(-&ex)) < -1e-6 * ex.norm() {
+                indefinite += 1;
+            }
+            if !fixed[1] {
+                // at the centre: dfdx = -m s I / eps^3
+                for i in 0..dim {
+                    for j in 0..dim {
+                        let expected = if i == j { -m[1] * strength / eps.powi(3) } else { 0.0 };
+                        let got = ex[(dim + i, dim + j)];
+                        assert!((got - expected).abs() <= 1e-12 * expected.abs().max(1.0), "{label}: dfdx at centre");
+                    }
+                }
+            }
+        }
+        // the clamping in check_field must have had something to clamp
+        assert!(indefinite > N_CONFIGS / 2, "dim {dim}: only {indefinite} indefinite attractor stiffnesses");
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// project_psd
+// ---------------------------------------------------------------------------------------------------
+
+fn random_symmetric(r: &mut ChaCha8Rng, k: usize) -> DMatrix<f64> {
+    let a = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+    (&a + a.transpose()) * 0.5
+}
+
+fn project(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let k = a.nrows();
+    let mut buf: Vec<f64> = a.transpose().as_slice().to_vec(); // row-major
+    project_psd(&mut buf, k);
+    DMatrix::from_row_slice(k, k, &buf)
+}
+
+#[test]
+fn project_psd_random_symmetric_matches_nalgebra_clamp() {
+    let mut r = rng(1800);
+    let mut indefinite = 0;
+    for k in 2..=12 {
+        for cfg in 0..N_CONFIGS {
+            let scale = 10f64.powi(r.gen_range(-3..4));
+            let a = random_symmetric(&mut r, k) * scale;
+            if min_eigenvalue(&a) < -1e-3 * a.norm() {
+                indefinite += 1;
+            }
+            let p = project(&a);
+            let label = format!("project_psd k {k} cfg {cfg}");
+            assert_psd(&label, &p);
+            let c = clamp_psd(&a);
+            let e = (&p - &c).norm() / a.norm();
+            assert!(e < 1e-12, "{label}: vs nalgebra clamp {e:e}");
+            // idempotent
+            let pp = project(&p);
+            assert!((&pp - &p).norm() <= 1e-12 * a.norm(), "{label}: not idempotent");
+        }
+    }
+    assert!(indefinite > 10 * N_CONFIGS, "only {indefinite} indefinite test matrices");
+}
+
+#[test]
+fn project_psd_keeps_psd_input() {
+    let mut r = rng(1900);
+    for k in 2..=12 {
+        for cfg in 0..N_CONFIGS {
+            // B B^T, of full rank or rank-deficient
+            let rank = if cfg % 2 == 0 { k } else { r.gen_range(1..k) };
+            let b = DMatrix::from_fn(k, rank, |_, _| r.gen_range(-1.0..1.0));
+            let a = &b * b.transpose();
+            let p = project(&a);
+            let e = (&p - &a).norm() / a.norm();
+            assert!(e < 1e-12, "k {k} rank {rank} cfg {cfg}: PSD input changed ({e:e})");
+        }
+        // negative semi-definite -> zero; zero -> zero
+        let b = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+        let a = -(&b * b.transpose());
+        assert!(project(&a).norm() <= 1e-12 * a.norm(), "k {k}: NSD input not sent to zero");
+        assert_eq!(project(&DMatrix::zeros(k, k)).norm(), 0.0);
+        // diagonal: entries clamped
+        let d = DVector::from_fn(k, |_, _| r.gen_range(-1.0..1.0));
+        let p = project(&DMatrix::from_diagonal(&d));
+        assert!((p - DMatrix::from_diagonal(&d.map(|a| a.max(0.0)))).norm() <= 1e-15);
+    }
+}
+
+/// Non-symmetric input: the projection of its symmetric part (what the fields rely on).
+#[test]
+fn project_psd_projects_the_symmetric_part() {
+    let mut r = rng(2000);
+    for k in 2..=12 {
+        for cfg in 0..N_CONFIGS / 2 {
+            let a = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+            let p = project(&a);
+            assert_psd(&format!("nonsymmetric k {k} cfg {cfg}"), &p);
+            let e = (&p - clamp_psd(&a)).norm() / a.norm();
+            assert!(e < 1e-12, "k {k} cfg {cfg}: {e:e}");
+        }
+    }
+}
+
+/// An antisymmetric input has a zero symmetric part: its projection is zero (the exact Jacobian of a
+/// vortex on its axis is `kd s S / core^2`, antisymmetric).
+#[test]
+fn project_psd_of_antisymmetric_is_zero() {
+    let mut r = rng(2100);
+    for k in 2..=12 {
+        for cfg in 0..4 {
+            let b = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+            let a = &b - b.transpose();
+            let p = project(&a);
+            assert!(p.norm() <= 1e-15 * a.norm(), "k {k} cfg {cfg}: projection of antisymmetric input {p}");
+        }
+    }
+}
