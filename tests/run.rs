@@ -18,7 +18,7 @@ fn horizontal_chain(n: usize, ks: f64) -> (System, State) {
     let masses = vec![0.01; n];
     let mut fixed = vec![false; n];
     fixed[0] = true;
-    let springs = (0..n - 1).map(|i| Element { cond: Spring::between(dim, i, i + 1, 0.1), ks, kd: 0.0 }).collect();
+    let springs = (0..n - 1).map(|i| Element { cond: Spring::between(dim, i, i + 1, 0.125), ks, kd: 0.0 }).collect();
     let forces: Vec<Box<dyn Force>> = vec![
         Box::new(SoftCondition::new("spring", dim, springs)),
         Box::new(Gravity::new(dim, &[0.0, 0.0, -9.81], &masses, &fixed)),
@@ -26,7 +26,7 @@ fn horizontal_chain(n: usize, ks: f64) -> (System, State) {
     let sys = common::particles(dim, &masses, &fixed, forces);
     let mut x = vec![0.0; n * dim];
     for p in 0..n {
-        x[p * dim] = p as f64 * 0.1;
+        x[p * dim] = p as f64 * 0.125; // exact in binary: the springs start exactly at rest
     }
     (sys, State { t: 0.0, x, v: vec![0.0; n * dim] })
 }
@@ -40,9 +40,12 @@ fn a_chain_released_from_zero_energy_is_not_a_divergence() {
         assert_eq!(o.summary.energy.initial, 0.0);
         assert_eq!(o.summary.status, "completed", "{name}: {:?}", o.summary.reason);
         assert!(o.summary.energy.max_rel_drift.is_none(), "E(0) = 0: relative drift is null");
-        // the chain fell: kinetic energy was made from gravity's potential
-        let last = o.record.energy.chunks(o.record.energy_width()).last().unwrap().to_vec();
-        assert!(last[3] < 1e-3 && last[2] < -0.05, "{name}: potential {} total {}", last[2], last[3]);
+        // the chain fell and swings: kinetic energy was made from gravity's potential, the total
+        // stayed near zero
+        let rows: Vec<&[f64]> = o.record.energy.chunks(o.record.energy_width()).collect();
+        let min_pot = rows.iter().map(|r| r[2]).fold(f64::INFINITY, f64::min);
+        let max_total = rows.iter().map(|r| r[3]).fold(f64::NEG_INFINITY, f64::max);
+        assert!(min_pot < -0.05 && max_total < 1e-3, "{name}: min potential {min_pot} max total {max_total}");
     }
 }
 

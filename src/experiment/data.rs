@@ -1,0 +1,345 @@
+//! The tables an experiment writes (results.csv, stability.csv, energy/run_N.csv), with readers so
+//! that `merge` rebuilds exactly what an unsharded run holds in memory. Floats are written in Rust's
+//! shortest round-trip form, so reading them back gives the same numbers.
+
+use crate::run::Outcome;
+use std::path::Path;
+
+/// Fixed columns of results.csv before the swept keys (the contract's columns first).
+pub const RESULT_HEAD: [&str; 8] =
+    ["integrator", "dt", "status", "steps", "wall_s", "error", "energy_max_rel_drift", "max_constraint_violation"];
+/// Columns of results.csv after the swept keys.
+pub const RESULT_TAIL: [&str; 11] = [
+    "force_evals",
+    "newton_iterations",
+    "linear_solves",
+    "factorizations",
+    "rejected_steps",
+    "reason",
+    "run_index",
+    "energy_initial",
+    "energy_final",
+    "energy_max_abs_drift",
+    "t_reached",
+];
+
+/// One run: a row of results.csv.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// index of the run in the expansion (combination, integrator, dt)
+    pub run_index: usize,
+    /// integrator name
+    pub integrator: String,
+    /// step (s)
+    pub dt: f64,
+    /// "completed" or "diverged"
+    pub status: String,
+    /// steps completed
+    pub steps: usize,
+    /// wall time of the step loop (s)
+    pub wall_s: f64,
+    /// error against the reference (None when diverged or without a reference)
+    pub error: Option<f64>,
+    /// max |E - E0| / |E0| (None when E0 = 0)
+    pub energy_max_rel_drift: Option<f64>,
+    /// max |C| of hard constraints
+    pub max_constraint_violation: f64,
+    /// the swept values, rendered
+    pub sweep: Vec<String>,
+    /// force evaluations
+    pub force_evals: usize,
+    /// Newton iterations
+    pub newton_iterations: usize,
+    /// linear solves
+    pub linear_solves: usize,
+    /// numeric factorizations
+    pub factorizations: usize,
+    /// rejected steps (rk45)
+    pub rejected_steps: usize,
+    /// divergence reason (empty when completed)
+    pub reason: String,
+    /// E(0) (J)
+    pub energy_initial: f64,
+    /// E at the last step (J)
+    pub energy_final: f64,
+    /// max |E - E0| (J)
+    pub energy_max_abs_drift: f64,
+    /// time reached (s)
+    pub t_reached: f64,
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| x.to_string()).unwrap_or_default()
+}
+
+fn parse_opt(s: &str, what: &str) -> Result<Option<f64>, String> {
+    if s.is_empty() {
+        Ok(None)
+    } else {
+        s.parse().map(Some).map_err(|_| format!("{what}: not a number: {s}"))
+    }
+}
+
+fn parse<T: std::str::FromStr>(s: &str, what: &str) -> Result<T, String> {
+    s.parse().map_err(|_| format!("{what}: cannot read \"{s}\""))
+}
+
+impl Row {
+    /// The row of a finished run.
+    pub fn from_outcome(run_index: usize, o: &Outcome, error: Option<f64>, sweep: Vec<String>) -> Row {
+        let s = &o.summary;
+        Row {
+            run_index,
+            integrator: s.integrator.clone(),
+            dt: s.dt,
+            status: s.status.clone(),
+            steps: s.steps,
+            wall_s: s.wall_s,
+            error,
+            energy_max_rel_drift: s.energy.max_rel_drift,
+            max_constraint_violation: s.max_constraint_violation,
+            sweep,
+            force_evals: s.stats.force_evals,
+            newton_iterations: s.stats.newton_iterations,
+            linear_solves: s.stats.linear_solves,
+            factorizations: s.stats.factorizations,
+            rejected_steps: s.stats.rejected_steps,
+            reason: s.reason.clone().unwrap_or_default(),
+            energy_initial: s.energy.initial,
+            energy_final: s.energy.final_,
+            energy_max_abs_drift: s.energy.max_abs_drift,
+            t_reached: s.t_reached,
+        }
+    }
+
+    /// Whether the run completed.
+    pub fn completed(&self) -> bool {
+        self.status == "completed"
+    }
+
+    fn cells(&self) -> Vec<String> {
+        let mut c = vec![
+            self.integrator.clone(),
+            self.dt.to_string(),
+            self.status.clone(),
+            self.steps.to_string(),
+            self.wall_s.to_string(),
+            opt(self.error),
+            opt(self.energy_max_rel_drift),
+            self.max_constraint_violation.to_string(),
+        ];
+        c.extend(self.sweep.iter().cloned());
+        c.extend([
+            self.force_evals.to_string(),
+            self.newton_iterations.to_string(),
+            self.linear_solves.to_string(),
+            self.factorizations.to_string(),
+            self.rejected_steps.to_string(),
+            self.reason.clone(),
+            self.run_index.to_string(),
+            self.energy_initial.to_string(),
+            self.energy_final.to_string(),
+            self.energy_max_abs_drift.to_string(),
+            self.t_reached.to_string(),
+        ]);
+        c
+    }
+}
+
+/// The header of results.csv for the swept keys `keys`.
+pub fn results_header(keys: &[String]) -> Vec<String> {
+    let mut h: Vec<String> = RESULT_HEAD.iter().map(|s| s.to_string()).collect();
+    h.extend(keys.iter().cloned());
+    h.extend(RESULT_TAIL.iter().map(|s| s.to_string()));
+    h
+}
+
+/// Writes results.csv.
+pub fn write_results(path: &Path, keys: &[String], rows: &[Row]) -> Result<(), String> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    w.write_record(results_header(keys)).map_err(|e| e.to_string())?;
+    for r in rows {
+        w.write_record(r.cells()).map_err(|e| e.to_string())?;
+    }
+    w.flush().map_err(|e| e.to_string())
+}
+
+/// Reads results.csv written by [`write_results`].
+pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
+    let file = path.display().to_string();
+    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{file}: {e}"))?;
+    let header: Vec<String> = r.headers().map_err(|e| format!("{file}: {e}"))?.iter().map(|s| s.to_string()).collect();
+    if header != results_header(keys) {
+        return Err(format!("{file}: unexpected header (written by another experiment or version?)"));
+    }
+    let nk = keys.len();
+    let mut rows = Vec::new();
+    for (line, rec) in r.records().enumerate() {
+        let rec = rec.map_err(|e| format!("{file}: {e}"))?;
+        let f = |i: usize| rec.get(i).unwrap_or("");
+        let w = |s: &str| format!("{file}: row {}: {s}", line + 1);
+        let t = 8 + nk;
+        rows.push(Row {
+            integrator: f(0).to_string(),
+            dt: parse(f(1), &w("dt"))?,
+            status: f(2).to_string(),
+            steps: parse(f(3), &w("steps"))?,
+            wall_s: parse(f(4), &w("wall_s"))?,
+            error: parse_opt(f(5), &w("error"))?,
+            energy_max_rel_drift: parse_opt(f(6), &w("energy_max_rel_drift"))?,
+            max_constraint_violation: parse(f(7), &w("max_constraint_violation"))?,
+            sweep: (0..nk).map(|k| f(8 + k).to_string()).collect(),
+            force_evals: parse(f(t), &w("force_evals"))?,
+            newton_iterations: parse(f(t + 1), &w("newton_iterations"))?,
+            linear_solves: parse(f(t + 2), &w("linear_solves"))?,
+            factorizations: parse(f(t + 3), &w("factorizations"))?,
+            rejected_steps: parse(f(t + 4), &w("rejected_steps"))?,
+            reason: f(t + 5).to_string(),
+            run_index: parse(f(t + 6), &w("run_index"))?,
+            energy_initial: parse(f(t + 7), &w("energy_initial"))?,
+            energy_final: parse(f(t + 8), &w("energy_final"))?,
+            energy_max_abs_drift: parse(f(t + 9), &w("energy_max_abs_drift"))?,
+            t_reached: parse(f(t + 10), &w("t_reached"))?,
+        });
+    }
+    Ok(rows)
+}
+
+/// One stability frontier point: a row of stability.csv.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StabRow {
+    /// index of the task (combination, integrator)
+    pub task_index: usize,
+    /// integrator name
+    pub integrator: String,
+    /// the swept stiffness (N/m)
+    pub stiffness: f64,
+    /// sqrt(ks / m_min) (rad/s)
+    pub omega: f64,
+    /// the largest stable step found (s); None when even h_min was unstable
+    pub h_max_stable: Option<f64>,
+    /// all swept values, rendered
+    pub sweep: Vec<String>,
+    /// what bounds the result: "bisection", "h_max" (stable up to h_max), "h_min", "step budget"
+    pub limit: String,
+    /// largest frequency of the linearization at the initial state (rad/s)
+    pub omega_max: Option<f64>,
+    /// trial runs made
+    pub trials: usize,
+}
+
+/// Header of stability.csv.
+pub fn stability_header(keys: &[String]) -> Vec<String> {
+    let mut h: Vec<String> =
+        ["integrator", "stiffness", "omega", "h_max_stable", "h_omega"].iter().map(|s| s.to_string()).collect();
+    h.extend(keys.iter().cloned());
+    h.extend(["limit", "omega_max", "h_omega_max", "trials", "task_index"].iter().map(|s| s.to_string()));
+    h
+}
+
+/// Writes stability.csv.
+pub fn write_stability(path: &Path, keys: &[String], rows: &[StabRow]) -> Result<(), String> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    w.write_record(stability_header(keys)).map_err(|e| e.to_string())?;
+    for r in rows {
+        let mut c = vec![
+            r.integrator.clone(),
+            r.stiffness.to_string(),
+            r.omega.to_string(),
+            opt(r.h_max_stable),
+            opt(r.h_max_stable.map(|h| h * r.omega)),
+        ];
+        c.extend(r.sweep.iter().cloned());
+        c.extend([
+            r.limit.clone(),
+            opt(r.omega_max),
+            opt(r.h_max_stable.zip(r.omega_max).map(|(h, w)| h * w)),
+            r.trials.to_string(),
+            r.task_index.to_string(),
+        ]);
+        w.write_record(c).map_err(|e| e.to_string())?;
+    }
+    w.flush().map_err(|e| e.to_string())
+}
+
+/// Reads stability.csv.
+pub fn read_stability(path: &Path, keys: &[String]) -> Result<Vec<StabRow>, String> {
+    let file = path.display().to_string();
+    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{file}: {e}"))?;
+    let header: Vec<String> = r.headers().map_err(|e| format!("{file}: {e}"))?.iter().map(|s| s.to_string()).collect();
+    if header != stability_header(keys) {
+        return Err(format!("{file}: unexpected header"));
+    }
+    let nk = keys.len();
+    let mut out = Vec::new();
+    for rec in r.records() {
+        let rec = rec.map_err(|e| format!("{file}: {e}"))?;
+        let f = |i: usize| rec.get(i).unwrap_or("");
+        let t = 5 + nk;
+        out.push(StabRow {
+            integrator: f(0).to_string(),
+            stiffness: parse(f(1), &file)?,
+            omega: parse(f(2), &file)?,
+            h_max_stable: parse_opt(f(3), &file)?,
+            sweep: (0..nk).map(|k| f(5 + k).to_string()).collect(),
+            limit: f(t).to_string(),
+            omega_max: parse_opt(f(t + 1), &file)?,
+            trials: parse(f(t + 3), &file)?,
+            task_index: parse(f(t + 4), &file)?,
+        });
+    }
+    Ok(out)
+}
+
+/// The recorded energies of one run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnergySeries {
+    /// run index
+    pub run_index: usize,
+    /// integrator
+    pub integrator: String,
+    /// rows (t, kinetic, potential, total)
+    pub rows: Vec<[f64; 4]>,
+}
+
+impl EnergySeries {
+    /// From a run's record.
+    pub fn from_record(run_index: usize, integrator: &str, o: &Outcome) -> Self {
+        let w = o.record.energy_width();
+        let rows = o.record.energy.chunks(w).map(|r| [r[0], r[1], r[2], r[3]]).collect();
+        EnergySeries { run_index, integrator: integrator.to_string(), rows }
+    }
+
+    /// File name inside `energy/`.
+    pub fn file_name(run_index: usize) -> String {
+        format!("run_{run_index}.csv")
+    }
+
+    /// Writes `energy/run_N.csv`.
+    pub fn write(&self, dir: &Path) -> Result<(), String> {
+        let path = dir.join(Self::file_name(self.run_index));
+        let mut w = csv::Writer::from_path(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        w.write_record(["t", "kinetic", "potential", "total", "integrator"]).map_err(|e| e.to_string())?;
+        for r in &self.rows {
+            w.write_record([r[0].to_string(), r[1].to_string(), r[2].to_string(), r[3].to_string(), self.integrator.clone()])
+                .map_err(|e| e.to_string())?;
+        }
+        w.flush().map_err(|e| e.to_string())
+    }
+
+    /// Reads `energy/run_N.csv`.
+    pub fn read(dir: &Path, run_index: usize) -> Result<Self, String> {
+        let path = dir.join(Self::file_name(run_index));
+        let file = path.display().to_string();
+        let mut r = csv::Reader::from_path(&path).map_err(|e| format!("{file}: {e}"))?;
+        let mut rows = Vec::new();
+        let mut integrator = String::new();
+        for rec in r.records() {
+            let rec = rec.map_err(|e| format!("{file}: {e}"))?;
+            let f = |i: usize| -> Result<f64, String> { parse(rec.get(i).unwrap_or(""), &file) };
+            rows.push([f(0)?, f(1)?, f(2)?, f(3)?]);
+            integrator = rec.get(4).unwrap_or("").to_string();
+        }
+        Ok(EnergySeries { run_index, integrator, rows })
+    }
+}

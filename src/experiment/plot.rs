@@ -1,0 +1,265 @@
+//! SVG plots with plotters: every plot has a title, axis labels with units and a legend.
+
+use plotters::prelude::*;
+use std::path::Path;
+
+/// How a series is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// a line with a marker at each point
+    LinePoints,
+    /// a dashed line (reference slopes, bounds)
+    Dashed,
+    /// markers only
+    Points,
+    /// a plain line
+    Line,
+}
+
+/// One series.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// legend text
+    pub label: String,
+    /// data points (x, y)
+    pub points: Vec<(f64, f64)>,
+    /// drawing
+    pub kind: Kind,
+    /// colour index (see [`color`])
+    pub color: usize,
+}
+
+/// Axis scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Scale {
+    /// linear, range from the data
+    Linear,
+    /// logarithmic, range from the positive data
+    Log,
+    /// linear with a given range
+    Fixed(f64, f64),
+}
+
+/// A plot.
+#[derive(Clone, Debug)]
+pub struct Plot {
+    /// title
+    pub title: String,
+    /// x label with unit
+    pub xlabel: String,
+    /// y label with unit
+    pub ylabel: String,
+    /// x scale
+    pub x: Scale,
+    /// y scale
+    pub y: Scale,
+    /// series
+    pub series: Vec<Series>,
+}
+
+/// A stable colour for index `i` (integrators use their index in `INTEGRATORS`).
+pub fn color(i: usize) -> RGBColor {
+    const C: [RGBColor; 12] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(23, 190, 207),
+        RGBColor(188, 189, 34),
+        RGBColor(60, 60, 60),
+        RGBColor(127, 127, 127),
+        RGBColor(0, 0, 128),
+    ];
+    C[i % C.len()]
+}
+
+fn range(vals: impl Iterator<Item = f64>, scale: Scale) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for v in vals {
+        if !v.is_finite() || (scale == Scale::Log && v <= 0.0) {
+            continue;
+        }
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    match scale {
+        Scale::Fixed(a, b) => (a, b),
+        Scale::Log => {
+            if !lo.is_finite() {
+                (0.1, 10.0)
+            } else if hi / lo < 1.0001 {
+                (lo / 10.0, hi * 10.0)
+            } else {
+                let pad = (hi / lo).powf(0.05);
+                (lo / pad, hi * pad)
+            }
+        }
+        Scale::Linear => {
+            if !lo.is_finite() {
+                (0.0, 1.0)
+            } else if hi - lo <= 1e-12 * hi.abs().max(lo.abs()).max(1e-300) {
+                let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+                (lo - d, hi + d)
+            } else {
+                let pad = 0.05 * (hi - lo);
+                (lo - pad, hi + pad)
+            }
+        }
+    }
+}
+
+fn fmt_log(v: &f64) -> String {
+    let e = v.log10();
+    if (e - e.round()).abs() < 1e-6 {
+        format!("1e{}", e.round() as i64)
+    } else {
+        let m = v / 10f64.powf(e.floor());
+        if (m - 2.0).abs() < 1e-6 || (m - 5.0).abs() < 1e-6 {
+            format!("{}e{}", m.round() as i64, e.floor() as i64)
+        } else {
+            String::new()
+        }
+    }
+}
+
+/// The legend, drawn beside the chart: one entry per series with a label.
+fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Plot) -> Result<(), String> {
+    let font = ("sans-serif", 13).into_font();
+    let mut y = 60;
+    for s in p.series.iter().filter(|s| !s.label.is_empty()) {
+        let c = color(s.color);
+        let style = ShapeStyle { color: c.to_rgba(), filled: true, stroke_width: 2 };
+        match s.kind {
+            Kind::Dashed => {
+                let thin = ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: 1 };
+                for k in 0..3 {
+                    area.draw(&PathElement::new(vec![(8 + 10 * k, y), (14 + 10 * k, y)], thin)).map_err(|e| e.to_string())?;
+                }
+            }
+            Kind::Points => area.draw(&Circle::new((20, y), 3, style)).map_err(|e| e.to_string())?,
+            Kind::Line => area.draw(&PathElement::new(vec![(6, y), (34, y)], style)).map_err(|e| e.to_string())?,
+            Kind::LinePoints => {
+                area.draw(&PathElement::new(vec![(6, y), (34, y)], style)).map_err(|e| e.to_string())?;
+                area.draw(&Circle::new((20, y), 3, style)).map_err(|e| e.to_string())?;
+            }
+        }
+        // wrap long labels at about 30 characters
+        let mut line = String::new();
+        let mut lines = Vec::new();
+        for w in s.label.split(' ') {
+            if !line.is_empty() && line.len() + w.len() > 30 {
+                lines.push(std::mem::take(&mut line));
+            }
+            if !line.is_empty() {
+                line.push(' ');
+            }
+            line.push_str(w);
+        }
+        lines.push(line);
+        for (k, l) in lines.iter().enumerate() {
+            area.draw(&Text::new(l.clone(), (42, y - 7 + 16 * k as i32), font.clone())).map_err(|e| e.to_string())?;
+        }
+        y += 16 * lines.len() as i32 + 8;
+    }
+    Ok(())
+}
+
+fn fmt_lin(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        format!("{v:.2e}")
+    } else {
+        let s = format!("{v:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
+}
+
+macro_rules! draw_chart {
+    ($root:expr, $p:expr, $xr:expr, $yr:expr, $xf:expr, $yf:expr, $clip:expr) => {{
+        let err = |e: &dyn std::fmt::Display| e.to_string();
+        let mut chart = ChartBuilder::on(&$root)
+            .caption(&$p.title, ("sans-serif", 20))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(85)
+            .build_cartesian_2d($xr, $yr)
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc($p.xlabel.as_str())
+            .y_desc($p.ylabel.as_str())
+            .x_label_formatter(&$xf)
+            .y_label_formatter(&$yf)
+            .axis_desc_style(("sans-serif", 16))
+            .label_style(("sans-serif", 13))
+            .x_labels(10)
+            .y_labels(10)
+            .light_line_style(TRANSPARENT)
+            .bold_line_style(RGBColor(225, 225, 225))
+            .draw()
+            .map_err(|e| err(&e))?;
+        for s in &$p.series {
+            let c = color(s.color);
+            let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| $clip(p)).collect();
+            if pts.is_empty() {
+                continue;
+            }
+            let style = ShapeStyle { color: c.to_rgba(), filled: true, stroke_width: 2 };
+            match s.kind {
+                Kind::Line | Kind::LinePoints => {
+                    if pts.len() > 1 {
+                        chart.draw_series(LineSeries::new(pts.clone(), style)).map_err(|e| err(&e))?;
+                    }
+                    if s.kind == Kind::LinePoints || pts.len() == 1 {
+                        chart
+                            .draw_series(pts.iter().map(|p| Circle::new(*p, 3, style)))
+                            .map_err(|e| err(&e))?;
+                    }
+                }
+                Kind::Dashed => {
+                    let thin = ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: 1 };
+                    if pts.len() > 1 {
+                        chart.draw_series(DashedLineSeries::new(pts.clone(), 6, 4, thin)).map_err(|e| err(&e))?;
+                    }
+                }
+                Kind::Points => {
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 3, style)))
+                        .map_err(|e| err(&e))?;
+                }
+            }
+        }
+    }};
+}
+
+/// Draws `p` into the SVG file `path`.
+pub fn draw(path: &Path, p: &Plot) -> Result<(), String> {
+    let (x0, x1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)), p.x);
+    let (y0, y1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)), p.y);
+    let inside = move |q: &(f64, f64)| {
+        q.0.is_finite() && q.1.is_finite() && q.0 >= x0 && q.0 <= x1 && q.1 >= y0 && q.1 <= y1
+    };
+    {
+        let root_all = SVGBackend::new(path, (1060, 580)).into_drawing_area();
+        root_all.fill(&WHITE).map_err(|e| e.to_string())?;
+        let (root, legend) = root_all.split_horizontally(800);
+        draw_legend(&legend, p).map_err(|e| e.to_string())?;
+        let xlog = p.x == Scale::Log;
+        let ylog = p.y == Scale::Log;
+        match (xlog, ylog) {
+            (true, true) => draw_chart!(root, p, (x0..x1).log_scale(), (y0..y1).log_scale(), fmt_log, fmt_log, inside),
+            (true, false) => draw_chart!(root, p, (x0..x1).log_scale(), y0..y1, fmt_log, fmt_lin, inside),
+            (false, true) => draw_chart!(root, p, x0..x1, (y0..y1).log_scale(), fmt_lin, fmt_log, inside),
+            (false, false) => draw_chart!(root, p, x0..x1, y0..y1, fmt_lin, fmt_lin, inside),
+        }
+        root_all.present().map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}

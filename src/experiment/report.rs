@@ -1,0 +1,662 @@
+//! report.md and its plots, computed from the rows alone (so a merged report equals an unsharded
+//! one): work-precision, error against step with nominal slopes, energy against time, the
+//! stability map, observed orders, and sentences computed from the data.
+
+use super::data::{EnergySeries, Row, StabRow};
+use super::plot::{self, Kind, Plot, Scale, Series};
+use super::spec::{render_value, ErrorNorm, Reference, Spec};
+use super::Meta;
+use crate::integrate;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// What the report is made from.
+pub struct Input<'a> {
+    /// the experiment
+    pub spec: &'a Spec,
+    /// meta data (t_end, notes)
+    pub meta: &'a Meta,
+    /// all rows, by run index
+    pub rows: &'a [Row],
+    /// all stability rows, by task index
+    pub stability: &'a [StabRow],
+    /// energy series of the chosen runs
+    pub energy: &'a [EnergySeries],
+}
+
+/// At most this many combinations get their own work-precision and error plots.
+const MAX_COMBO_PLOTS: usize = 6;
+
+fn color_of(name: &str) -> usize {
+    integrate::INTEGRATORS.iter().position(|i| i.name == name).unwrap_or(0)
+}
+
+fn pct(x: f64) -> String {
+    if x >= 0.01 {
+        format!("{:.2}%", 100.0 * x)
+    } else {
+        format!("{:.2e}", x)
+    }
+}
+
+fn e3(x: f64) -> String {
+    format!("{x:.3e}")
+}
+
+fn g(x: f64) -> String {
+    let s = format!("{x}");
+    if s.len() <= 9 {
+        s
+    } else if (1e-3..1e4).contains(&x.abs()) {
+        let s = format!("{x:.5}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{x:.4e}")
+    }
+}
+
+/// Least-squares slope of log y against log x (None with fewer than two distinct x).
+pub fn loglog_slope(points: &[(f64, f64)]) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// Errors below this are round-off or reference accuracy and are left out of the order fits.
+pub const ORDER_FLOOR: f64 = 1e-12;
+
+/// The (dt, error) points of one integrator in one combination used for the order fit.
+pub fn order_points(rows: &[Row], integrator: &str, combo_rows: &[usize]) -> Vec<(f64, f64)> {
+    let mut pts: Vec<(f64, f64)> = combo_rows
+        .iter()
+        .map(|&i| &rows[i])
+        .filter(|r| r.integrator == integrator && r.completed())
+        .filter_map(|r| r.error.filter(|e| *e > ORDER_FLOOR && e.is_finite()).map(|e| (r.dt, e)))
+        .collect();
+    pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    pts
+}
+
+struct Order {
+    integrator: String,
+    nominal: u32,
+    all: Option<f64>,
+    local: Option<f64>,
+    points: usize,
+}
+
+fn orders(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<Order> {
+    spec.integrators
+        .iter()
+        .map(|name| {
+            let pts = order_points(rows, name, combo_rows);
+            let local = if pts.len() >= 2 { loglog_slope(&pts[..2]) } else { None };
+            Order {
+                integrator: name.clone(),
+                nominal: integrate::info(name).map(|i| i.order).unwrap_or(0),
+                all: loglog_slope(&pts),
+                local,
+                points: pts.len(),
+            }
+        })
+        .collect()
+}
+
+/// The target error of the cost comparison: given, or the smallest power of ten that at least
+/// half of the integrators (and at least two) reach.
+fn target_errors(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<f64> {
+    if !spec.plot.target_error.is_empty() {
+        return spec.plot.target_error.clone();
+    }
+    target_error(spec, rows, combo_rows).into_iter().collect()
+}
+
+fn target_error(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Option<f64> {
+    let mut mins: Vec<f64> = spec
+        .integrators
+        .iter()
+        .filter_map(|name| {
+            combo_rows
+                .iter()
+                .map(|&i| &rows[i])
+                .filter(|r| r.integrator == *name && r.completed())
+                .filter_map(|r| r.error.filter(|e| e.is_finite() && *e > 0.0))
+                .fold(None, |m: Option<f64>, e| Some(m.map_or(e, |m| m.min(e))))
+        })
+        .collect();
+    if mins.len() < 2 {
+        return None;
+    }
+    mins.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let k = ((spec.integrators.len() + 1) / 2).max(2).min(mins.len());
+    Some(10f64.powf(mins[k - 1].log10().ceil()))
+}
+
+/// The cheapest run of each integrator reaching `target`: (integrator, wall_s, force evals, dt).
+fn cost_at(spec: &Spec, rows: &[Row], combo_rows: &[usize], target: f64) -> Vec<(String, f64, usize, f64)> {
+    let mut out = Vec::new();
+    for name in &spec.integrators {
+        let best = combo_rows
+            .iter()
+            .map(|&i| &rows[i])
+            .filter(|r| r.integrator == *name && r.completed() && r.error.is_some_and(|e| e <= target))
+            .min_by(|a, b| a.wall_s.partial_cmp(&b.wall_s).unwrap());
+        if let Some(r) = best {
+            out.push((name.clone(), r.wall_s, r.force_evals, r.dt));
+        }
+    }
+    out.sort_by(|a, b| a.1.partial_cmp(&b.1).unwrap());
+    out
+}
+
+fn combo_label(spec: &Spec, combo: &[toml::Value]) -> String {
+    spec.sweep
+        .iter()
+        .zip(combo)
+        .map(|((k, _), v)| format!("{k} = {}", render_value(v)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn describe_reference(spec: &Spec, t_end: f64) -> String {
+    match &spec.reference {
+        Reference::None => "none (the `error` column is empty)".into(),
+        Reference::Closed(c) => format!("the closed form `{}` computed from the scene's data", c.name()),
+        Reference::Run { integrator, dt, rtol, atol } => {
+            let h = dt.map(g).unwrap_or_else(|| {
+                let m = spec.dt.iter().copied().fold(f64::INFINITY, f64::min).min(t_end) / 10.0;
+                format!("{} (a tenth of the smallest step)", g(m))
+            });
+            let adaptive = integrate::info(integrator).is_some_and(|i| i.adaptive);
+            if adaptive {
+                let r = rtol.unwrap_or(1e-10);
+                format!(
+                    "a run of `{integrator}` with rtol = {}, atol = {} and output step {h} s, for each swept combination",
+                    g(r),
+                    g(atol.unwrap_or(r * 1e-3))
+                )
+            } else {
+                format!("a run of `{integrator}` with the fixed step dt = {h} s, for each swept combination")
+            }
+        }
+    }
+}
+
+/// Writes report.md and the plots into `dir`.
+pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
+    let spec = inp.spec;
+    let rows = inp.rows;
+    let t_end = inp.meta.t_end;
+    let combos = spec.combinations();
+    let per_combo = spec.integrators.len() * spec.dt.len();
+    let unit = spec.error_norm.unit();
+    let has_ref = !matches!(spec.reference, Reference::None);
+    let mut md = String::new();
+    let mut findings: Vec<String> = Vec::new();
+    let _ = writeln!(md, "# Experiment: {}\n", spec.name);
+    if let Some(q) = &spec.question {
+        let _ = writeln!(md, "**Question.** {q}\n");
+    }
+    let _ = writeln!(md, "## Set-up\n");
+    let _ = writeln!(md, "- experiment file: `{}`; scene: `{}`", inp.meta.experiment_file, spec.scene_label);
+    let _ = writeln!(md, "- integrators: {}", spec.integrators.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "));
+    if !spec.dt.is_empty() {
+        let _ = writeln!(md, "- steps dt (s): {}; end time t_end = {} s", spec.dt.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "), g(t_end));
+    }
+    for (k, vals) in &spec.sweep {
+        let _ = writeln!(md, "- swept `{k}`: {}", vals.iter().map(render_value).collect::<Vec<_>>().join(", "));
+    }
+    if per_combo > 0 {
+        let _ = writeln!(md, "- reference: {}", describe_reference(spec, t_end));
+        let _ = writeln!(md, "- error norm: {}", spec.error_norm.describe());
+        let n_div = rows.iter().filter(|r| !r.completed()).count();
+        let _ = writeln!(md, "- runs: {} ({} completed, {} diverged)", rows.len(), rows.len() - n_div, n_div);
+    }
+    for n in &inp.meta.reference_notes {
+        let _ = writeln!(md, "- **reference missing**: {n}");
+    }
+    let _ = writeln!(md);
+
+    let mut body = String::new();
+    // ---- runs: per combination plots and orders
+    if per_combo > 0 {
+        let shown = combos.len().min(MAX_COMBO_PLOTS);
+        for (c, combo) in combos.iter().enumerate() {
+            let combo_rows: Vec<usize> = (c * per_combo..(c + 1) * per_combo).filter(|&i| i < rows.len()).collect();
+            let label = combo_label(spec, combo);
+            let suffix = if combos.len() > 1 { format!("_{c}") } else { String::new() };
+            let title_tail = if label.is_empty() { String::new() } else { format!(" ({label})") };
+            let ords = orders(spec, rows, &combo_rows);
+            // findings: orders and costs
+            if has_ref {
+                let prefix = if label.is_empty() { String::new() } else { format!("With {label}: ") };
+                let fitted: Vec<String> = ords
+                    .iter()
+                    .filter_map(|o| o.all.map(|s| format!("{} {:.2} (nominal {})", o.integrator, s, o.nominal)))
+                    .collect();
+                if !fitted.is_empty() && spec.dt.len() >= 2 {
+                    findings.push(format!("{prefix}observed orders (slope of log error against log dt): {}.", fitted.join(", ")));
+                }
+                for target in target_errors(spec, rows, &combo_rows) {
+                    let costs = cost_at(spec, rows, &combo_rows, target);
+                    if let Some((best, t_best, f_best, h_best)) = costs.first() {
+                        let mut s = format!(
+                            "{prefix}at error ≤ {} {unit} the cheapest integrator is {best} ({} s wall time, {f_best} force evaluations, dt = {} s)",
+                            e3(target),
+                            e3(*t_best),
+                            g(*h_best)
+                        );
+                        if let Some((second, t2, f2, _)) = costs.get(1) {
+                            let _ = write!(
+                                s,
+                                ", {:.1} times faster than {second}, the next cheapest ({:.1} times fewer force evaluations)",
+                                t2 / t_best.max(1e-12),
+                                *f2 as f64 / (*f_best).max(1) as f64
+                            );
+                        }
+                        if costs.len() > 2 {
+                            let (last, tl, _, _) = costs.last().unwrap();
+                            let _ = write!(s, ", and {:.1} times faster than {last}, the most expensive", tl / t_best.max(1e-12));
+                        }
+                        let missing: Vec<&String> =
+                            spec.integrators.iter().filter(|n| !costs.iter().any(|c| &c.0 == *n)).collect();
+                        if !missing.is_empty() {
+                            let _ = write!(
+                                s,
+                                "; {} never reach{} it at these steps",
+                                missing.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
+                                if missing.len() == 1 { "es" } else { "" }
+                            );
+                        }
+                        findings.push(s + ".");
+                    }
+                }
+            }
+            for name in &spec.integrators {
+                let div: Vec<f64> = combo_rows
+                    .iter()
+                    .map(|&i| &rows[i])
+                    .filter(|r| r.integrator == *name && !r.completed())
+                    .map(|r| r.dt)
+                    .collect();
+                if !div.is_empty() {
+                    let prefix = if label.is_empty() { String::new() } else { format!("With {label}: ") };
+                    findings.push(format!(
+                        "{prefix}{name} diverged at dt = {} s ({} of the {} steps tried).",
+                        div.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "),
+                        div.len(),
+                        spec.dt.len()
+                    ));
+                }
+            }
+            if c >= shown || !has_ref {
+                continue;
+            }
+            // work-precision
+            let mut wp = Vec::new();
+            let mut eh = Vec::new();
+            for name in &spec.integrators {
+                let mut pts: Vec<(f64, f64, f64)> = combo_rows
+                    .iter()
+                    .map(|&i| &rows[i])
+                    .filter(|r| r.integrator == *name && r.completed())
+                    .filter_map(|r| r.error.filter(|e| *e > 0.0 && e.is_finite()).map(|e| (r.dt, r.wall_s.max(1e-9), e)))
+                    .collect();
+                pts.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
+                if pts.is_empty() {
+                    continue;
+                }
+                wp.push(Series {
+                    label: name.clone(),
+                    points: pts.iter().map(|p| (p.1, p.2)).collect(),
+                    kind: Kind::LinePoints,
+                    color: color_of(name),
+                });
+                eh.push(Series {
+                    label: name.clone(),
+                    points: pts.iter().map(|p| (p.0, p.2)).collect(),
+                    kind: Kind::LinePoints,
+                    color: color_of(name),
+                });
+                let order = integrate::info(name).map(|i| i.order).unwrap_or(1) as f64;
+                let (h0, e0) = (pts.last().unwrap().0, pts.last().unwrap().2);
+                let h1 = pts.first().unwrap().0;
+                if h1 > h0 {
+                    eh.push(Series {
+                        label: String::new(),
+                        points: vec![(h0, e0), (h1, e0 * (h1 / h0).powf(order))],
+                        kind: Kind::Dashed,
+                        color: color_of(name),
+                    });
+                }
+            }
+            if !wp.is_empty() {
+                let f1 = format!("work_precision{suffix}.svg");
+                plot::draw(
+                    &dir.join(&f1),
+                    &Plot {
+                        title: format!("Work-precision: error against wall time{title_tail}"),
+                        xlabel: "wall time of the run (s)".into(),
+                        ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
+                        x: Scale::Log,
+                        y: Scale::Log,
+                        series: wp,
+                    },
+                )?;
+                eh.push(Series {
+                    label: "dashed: nominal order of the integrator of the same colour".into(),
+                    points: Vec::new(),
+                    kind: Kind::Dashed,
+                    color: 9,
+                });
+                let f2 = format!("error_vs_h{suffix}.svg");
+                plot::draw(
+                    &dir.join(&f2),
+                    &Plot {
+                        title: format!("Error against step, with nominal order slopes{title_tail}"),
+                        xlabel: "step dt (s)".into(),
+                        ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
+                        x: Scale::Log,
+                        y: Scale::Log,
+                        series: eh,
+                    },
+                )?;
+                let _ = writeln!(body, "## Work-precision{title_tail}\n");
+                let _ = writeln!(
+                    body,
+                    "Error against the wall time of each run (log-log; one line per integrator, one point per step, down and left is better).\n"
+                );
+                let _ = writeln!(body, "![work-precision]({f1})\n");
+                let _ = writeln!(body, "## Error against step{title_tail}\n");
+                let _ = writeln!(
+                    body,
+                    "Dashed lines: the nominal order of each integrator, drawn through its point at the smallest step.\n"
+                );
+                let _ = writeln!(body, "![error against step]({f2})\n");
+            }
+            if spec.dt.len() >= 2 {
+                let _ = writeln!(body, "### Observed orders{title_tail}\n");
+                let _ = writeln!(
+                    body,
+                    "Least-squares slope of log(error) against log(dt) over the completed runs with error > {ORDER_FLOOR:e} {unit}; \"local\" uses the two smallest steps only.\n"
+                );
+                let _ = writeln!(body, "| integrator | nominal order | observed (all points) | observed (two smallest dt) | points |");
+                let _ = writeln!(body, "|---|---|---|---|---|");
+                for o in &ords {
+                    let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
+                    let _ = writeln!(body, "| {} | {} | {} | {} | {} |", o.integrator, o.nominal, f(o.all), f(o.local), o.points);
+                }
+                let _ = writeln!(body);
+            }
+        }
+        if combos.len() > shown && has_ref {
+            let _ = writeln!(body, "(Plots are drawn for the first {shown} of {} combinations; results.csv holds all.)\n", combos.len());
+        }
+    }
+    // ---- energy against time
+    if !inp.energy.is_empty() {
+        let relative = spec.plot.energy_axis.as_deref() == Some("relative");
+        let c = spec.energy_combination();
+        let label = combo_label(spec, &combos[c]);
+        let tail = if label.is_empty() { String::new() } else { format!(", {label}") };
+        let dt = spec.energy_dt().unwrap_or(0.0);
+        let mut series = Vec::new();
+        let e0 = inp.energy[0].rows.first().map(|r| r[3]).unwrap_or(0.0);
+        let mut clipped = false;
+        let scale_y;
+        if relative {
+            for s in inp.energy {
+                let e0 = s.rows.first().map(|r| r[3]).unwrap_or(0.0);
+                let d = if e0 != 0.0 { e0.abs() } else { 1.0 };
+                series.push(Series {
+                    label: s.integrator.clone(),
+                    points: s.rows.iter().map(|r| (r[0], (r[3] - e0).abs() / d)).filter(|p| p.1 > 0.0).collect(),
+                    kind: Kind::Line,
+                    color: color_of(&s.integrator),
+                });
+            }
+            scale_y = Scale::Log;
+        } else {
+            let all: Vec<f64> = inp.energy.iter().flat_map(|s| s.rows.iter().map(|r| r[3])).filter(|v| v.is_finite()).collect();
+            let (mn, mx) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+            let a = if e0 != 0.0 { e0.abs() } else { mx.abs().max(mn.abs()).max(1e-12) };
+            let (lo, hi) = (mn.max(e0 - 2.0 * a), mx.min(e0 + 2.0 * a));
+            clipped = lo > mn || hi < mx;
+            let pad = 0.05 * (hi - lo).max(1e-12 * a);
+            scale_y = Scale::Fixed(lo - pad, hi + pad);
+            for s in inp.energy {
+                series.push(Series {
+                    label: s.integrator.clone(),
+                    points: s.rows.iter().map(|r| (r[0], r[3])).collect(),
+                    kind: Kind::Line,
+                    color: color_of(&s.integrator),
+                });
+            }
+        }
+        let f = "energy.svg";
+        plot::draw(
+            &dir.join(f),
+            &Plot {
+                title: if relative {
+                    format!("Relative energy error |E(t) - E(0)| / |E(0)| (dt = {} s{tail})", g(dt))
+                } else {
+                    format!("Total energy against time (dt = {} s{tail}){}", g(dt), if clipped { ", clipped" } else { "" })
+                },
+                xlabel: "time t (s)".into(),
+                ylabel: if relative { "|E(t) - E(0)| / |E(0)| (1)".into() } else { "total energy E (J)".into() },
+                x: Scale::Linear,
+                y: scale_y,
+                series,
+            },
+        )?;
+        let _ = writeln!(body, "## Energy against time\n");
+        let _ = writeln!(
+            body,
+            "Total energy (kinetic plus potential) of the runs with dt = {} s{tail}{}.\n",
+            g(dt),
+            if clipped { "; the axis is clipped to E(0) ± 2|E(0)|, curves leaving it blew up" } else { "" }
+        );
+        let _ = writeln!(body, "![energy against time]({f})\n");
+        // energy findings
+        let mut parts = Vec::new();
+        for s in inp.energy {
+            let row = rows.iter().find(|r| r.run_index == s.run_index);
+            let (Some(first), Some(last)) = (s.rows.first(), s.rows.last()) else { continue };
+            let e0 = first[3];
+            if e0 == 0.0 {
+                continue;
+            }
+            let rel = (last[3] - e0) / e0.abs();
+            let status = row.map(|r| r.status.as_str()).unwrap_or("?");
+            let n = s.rows.len();
+            let mean = |a: &[[f64; 4]]| a.iter().map(|r| r[3]).sum::<f64>() / a.len().max(1) as f64;
+            let trend = if n >= 4 { (mean(&s.rows[n / 2..]) - mean(&s.rows[..n / 2])) / e0.abs() } else { rel };
+            let excursion = s.rows.iter().map(|r| (r[3] - e0).abs()).fold(0.0, f64::max) / e0.abs();
+            let what = if status != "completed" {
+                format!("{} diverged (E went from {} J to {} J when it stopped at t = {} s)", s.integrator, e3(e0), e3(last[3]), g(last[0]))
+            } else if excursion < 1e-10 {
+                format!("{} conserves it to round-off (largest excursion {:.1e} of E(0))", s.integrator, excursion)
+            } else if trend.abs() < 0.1 * excursion
+                && s.rows[n / 2..].iter().any(|r| (r[3] - e0).abs() < 0.5 * excursion * e0.abs())
+            {
+                format!("{} keeps it bounded, oscillating within {:.2e} of E(0) with no trend", s.integrator, excursion)
+            } else if rel > 0.0 {
+                format!("{} gains {} of E(0) by t = {} s", s.integrator, pct(rel), g(last[0]))
+            } else {
+                let ratio = last[3] / e0;
+                let mut w = format!("{} loses {} of E(0) by t = {} s", s.integrator, pct(-rel), g(last[0]));
+                if ratio > 0.0 && e0 > 0.0 && last[0] > 0.0 {
+                    let gamma = -ratio.ln() / (2.0 * last[0]);
+                    let _ = write!(w, " (on average like E(0) e^(-2γt) with γ = {:.3e} 1/s)", gamma);
+                }
+                w
+            };
+            parts.push(what);
+        }
+        if !parts.is_empty() {
+            findings.push(format!("Energy at dt = {} s{tail}: {}.", g(dt), parts.join("; ")));
+        }
+    }
+    // ---- stability
+    if let Some(st) = &spec.stability {
+        let stab = inp.stability;
+        let mut series = Vec::new();
+        for name in &st.integrators {
+            let mut pts: Vec<(f64, f64)> = stab
+                .iter()
+                .filter(|r| r.integrator == *name)
+                .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
+                .collect();
+            pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+            let capped = stab.iter().any(|r| r.integrator == *name && r.limit == "h_max");
+            if !pts.is_empty() {
+                series.push(Series {
+                    label: if capped { format!("{name} (stable up to h_max where flat)") } else { name.clone() },
+                    points: pts,
+                    kind: Kind::LinePoints,
+                    color: color_of(name),
+                });
+            }
+        }
+        let mut bound: Vec<(f64, f64)> = stab.iter().map(|r| (r.stiffness, 2.0 / r.omega)).collect();
+        bound.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+        bound.dedup();
+        if !bound.is_empty() {
+            series.push(Series { label: "h = 2/ω, ω = sqrt(ks / m_min)".into(), points: bound, kind: Kind::Dashed, color: 9 });
+        }
+        let f = "stability.svg";
+        plot::draw(
+            &dir.join(f),
+            &Plot {
+                title: format!("Stability map: largest stable step over {} periods", g(st.periods)),
+                xlabel: format!("stiffness {} (N/m)", st.stiffness_key),
+                ylabel: "largest stable step h (s)".into(),
+                x: Scale::Log,
+                y: Scale::Log,
+                series,
+            },
+        )?;
+        let _ = writeln!(body, "## Stability frontier\n");
+        let _ = writeln!(
+            body,
+            "For each integrator and stiffness, the largest step h in [{}, {}] s for which a run over {} periods of the stiffest spring (ω = sqrt(ks / m_min), at least {} steps) neither diverges nor lets |E(t) - E(0)| exceed {} times the energy scale; found by geometric bisection to a relative width of {}. The dashed line is h = 2/ω, the stability limit of the explicit second-order methods on a single spring.\n",
+            g(st.h_min), g(st.h_max), g(st.periods), st.min_steps, g(st.energy_factor), g(st.tolerance)
+        );
+        let _ = writeln!(body, "![stability map]({f})\n");
+        let _ = writeln!(body, "| integrator | ks (N/m) | ω (rad/s) | largest stable h (s) | h ω | bounded by | ω_max of the linearization (rad/s) | h ω_max |");
+        let _ = writeln!(body, "|---|---|---|---|---|---|---|---|");
+        for r in stab {
+            let h = r.h_max_stable.map(e3).unwrap_or_else(|| "–".into());
+            let hw = r.h_max_stable.map(|h| format!("{:.4}", h * r.omega)).unwrap_or_else(|| "–".into());
+            let wm = r.omega_max.map(e3).unwrap_or_else(|| "–".into());
+            let hwm = r.h_max_stable.zip(r.omega_max).map(|(h, w)| format!("{:.4}", h * w)).unwrap_or_else(|| "–".into());
+            let _ = writeln!(body, "| {} | {} | {} | {h} | {hw} | {} | {wm} | {hwm} |", r.integrator, g(r.stiffness), e3(r.omega), r.limit);
+        }
+        let _ = writeln!(body);
+        for name in &st.integrators {
+            let mine: Vec<&StabRow> = stab.iter().filter(|r| r.integrator == *name).collect();
+            if mine.is_empty() {
+                continue;
+            }
+            if mine.iter().all(|r| r.limit == "h_max") {
+                findings.push(format!("{name} is stable at every stiffness up to the largest step tried, h_max = {} s.", g(st.h_max)));
+                continue;
+            }
+            let bis: Vec<&&StabRow> = mine.iter().filter(|r| r.limit == "bisection").collect();
+            if bis.is_empty() {
+                continue;
+            }
+            let mut hw: Vec<f64> = bis.iter().filter_map(|r| r.h_max_stable.map(|h| h * r.omega)).collect();
+            hw.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let med = hw[hw.len() / 2];
+            let slope = loglog_slope(&bis.iter().filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h))).collect::<Vec<_>>());
+            let mut s = format!(
+                "{name}: the largest stable step is h ≈ {:.3}/ω (median over {} stiffnesses, from {:.3} to {:.3})",
+                med,
+                hw.len(),
+                hw[0],
+                hw[hw.len() - 1]
+            );
+            if let Some(sl) = slope.filter(|_| bis.len() >= 3) {
+                let _ = write!(s, ", so it scales as ks^{sl:.2}");
+            }
+            let capped = mine.iter().filter(|r| r.limit == "h_max").count();
+            if capped > 0 {
+                let _ = write!(s, "; stable up to h_max at {capped} softer stiffnesses");
+            }
+            findings.push(s + ".");
+        }
+    }
+    // ---- results table
+    if per_combo > 0 {
+        let _ = writeln!(body, "## Results\n");
+        let limit = 300;
+        let _ = write!(body, "| # | integrator | dt (s) |");
+        for (k, _) in &spec.sweep {
+            let _ = write!(body, " {k} |");
+        }
+        let _ = writeln!(body, " status | steps | wall (s) | error ({unit}) | max rel. energy drift | force evals | Newton its | factorizations |");
+        let _ = writeln!(body, "|{}", "---|".repeat(11 + spec.sweep.len()));
+        for r in rows.iter().take(limit) {
+            let _ = write!(body, "| {} | {} | {} |", r.run_index, r.integrator, g(r.dt));
+            for v in &r.sweep {
+                let _ = write!(body, " {v} |");
+            }
+            let _ = writeln!(
+                body,
+                " {} | {} | {} | {} | {} | {} | {} | {} |",
+                r.status,
+                r.steps,
+                e3(r.wall_s),
+                r.error.map(e3).unwrap_or_else(|| "–".into()),
+                r.energy_max_rel_drift.map(e3).unwrap_or_else(|| "–".into()),
+                r.force_evals,
+                r.newton_iterations,
+                r.factorizations
+            );
+        }
+        if rows.len() > limit {
+            let _ = writeln!(body, "\n({} more rows in results.csv.)", rows.len() - limit);
+        }
+        let _ = writeln!(body);
+        let div: Vec<&Row> = rows.iter().filter(|r| !r.completed()).collect();
+        if !div.is_empty() {
+            let _ = writeln!(body, "### Why runs diverged\n");
+            for r in div.iter().take(40) {
+                let _ = writeln!(body, "- run {} ({}, dt = {} s): {}", r.run_index, r.integrator, g(r.dt), r.reason);
+            }
+            if div.len() > 40 {
+                let _ = writeln!(body, "- … and {} more (see results.csv)", div.len() - 40);
+            }
+            let _ = writeln!(body);
+        }
+    }
+    let _ = writeln!(md, "## Findings\n");
+    if findings.is_empty() {
+        let _ = writeln!(md, "(no runs to compare)\n");
+    }
+    for f in &findings {
+        let _ = writeln!(md, "- {f}");
+    }
+    let _ = writeln!(md);
+    md.push_str(&body);
+    let _ = writeln!(md, "## Files\n");
+    let _ = writeln!(
+        md,
+        "`results.csv` (one row per run{}), {}`energy/run_N.csv` (recorded energies of the plotted runs), `meta.json` (the experiment text, for `stiffbench merge`).",
+        if spec.error_norm == ErrorNorm::FinalRms { "" } else { "; `error` uses the norm named above" },
+        if spec.stability.is_some() { "`stability.csv` (the frontier), " } else { "" }
+    );
+    std::fs::write(dir.join("report.md"), md).map_err(|e| e.to_string())
+}

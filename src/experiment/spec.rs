@@ -1,0 +1,692 @@
+//! The experiment file: parsed and checked key by key, so that every error names the file and the key.
+//!
+//! Nothing here touches the scene: [`Spec::parse`] only reads the experiment's own TOML, so that
+//! `merge` can rebuild the specification from the text stored beside the shards' results.
+
+use super::ExperimentError;
+use crate::integrate;
+use std::path::{Path, PathBuf};
+use toml::Value;
+
+/// How `error` is measured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorNorm {
+    /// RMS over moving particles of |x(t_end) - x_ref(t_end)| (m), the contract's norm
+    FinalRms,
+    /// maximum over the recorded times of that RMS (m)
+    MaxSampled,
+    /// |E(t_end) - E_ref(t_end)| (J)
+    Energy,
+}
+
+impl ErrorNorm {
+    /// Name in the experiment file.
+    pub fn name(self) -> &'static str {
+        match self {
+            ErrorNorm::FinalRms => "final-rms",
+            ErrorNorm::MaxSampled => "max-sampled",
+            ErrorNorm::Energy => "energy",
+        }
+    }
+    /// Unit of the error.
+    pub fn unit(self) -> &'static str {
+        match self {
+            ErrorNorm::Energy => "J",
+            _ => "m",
+        }
+    }
+    /// One sentence for the report.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ErrorNorm::FinalRms => {
+                "`final-rms`: the root mean square over the moving particles of |x(t_end) - x_ref(t_end)| (m)"
+            }
+            ErrorNorm::MaxSampled => {
+                "`max-sampled`: the largest, over the recorded times t, of the root mean square over the moving particles of |x(t) - x_ref(t)| (m)"
+            }
+            ErrorNorm::Energy => "`energy`: |E(t_end) - E_ref(t_end)| (J), the error of the total energy at the end",
+        }
+    }
+}
+
+/// A closed-form solution computed from the scene's data.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClosedForm {
+    /// one particle on an anchored zero-rest spring, no damping
+    HarmonicOscillator,
+    /// one particle on an anchored zero-rest spring with damping (spring kd plus drag)
+    DampedOscillator,
+    /// one particle under gravity alone
+    FreeFall,
+}
+
+impl ClosedForm {
+    /// Name in the experiment file.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClosedForm::HarmonicOscillator => "harmonic-oscillator",
+            ClosedForm::DampedOscillator => "damped-oscillator",
+            ClosedForm::FreeFall => "free-fall",
+        }
+    }
+}
+
+/// What `error` is measured against.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Reference {
+    /// no reference: the error column stays empty
+    None,
+    /// a run of the same scene (for each swept combination)
+    Run {
+        /// integrator name
+        integrator: String,
+        /// fixed step, or the macro step of an adaptive reference (default: the smallest dt / 10)
+        dt: Option<f64>,
+        /// relative tolerance (rk45)
+        rtol: Option<f64>,
+        /// absolute tolerance (rk45)
+        atol: Option<f64>,
+    },
+    /// a closed form
+    Closed(ClosedForm),
+}
+
+/// `[stability]`: the largest stable step for each integrator and swept stiffness.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StabilitySpec {
+    /// periods of the stiffest spring each trial runs for
+    pub periods: f64,
+    /// the smallest step tried (s)
+    pub h_min: f64,
+    /// the largest step tried (s)
+    pub h_max: f64,
+    /// relative width of the final bracket of the geometric bisection
+    pub tolerance: f64,
+    /// the swept dotted path that holds the stiffness (N/m)
+    pub stiffness_key: String,
+    /// a trial is unstable when |E(t) - E(0)| exceeds this factor times the energy scale
+    pub energy_factor: f64,
+    /// every trial takes at least this many steps
+    pub min_steps: usize,
+    /// integrators (default: the experiment's)
+    pub integrators: Vec<String>,
+}
+
+/// `[plot]`
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct PlotSpec {
+    /// the step of the runs whose energy is plotted against time (default: the largest dt)
+    pub energy_dt: Option<f64>,
+    /// the integrators whose energy is plotted (default: all)
+    pub energy_integrators: Option<Vec<String>>,
+    /// the swept values of the runs whose energy is plotted (default: the first combination)
+    pub energy_at: Vec<(String, Value)>,
+    /// target errors of the cost comparison (default: one chosen from the data)
+    pub target_error: Vec<f64>,
+    /// the energy axis of the energy plot: "total" (J, default) or "relative" (|E - E0| / |E0|, log)
+    pub energy_axis: Option<String>,
+}
+
+/// A parsed experiment file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Spec {
+    /// the file as given
+    pub file: PathBuf,
+    /// the file name used in messages
+    pub label: String,
+    /// experiment name (default: the file's stem)
+    pub name: String,
+    /// the question the experiment answers (shown in the report)
+    pub question: Option<String>,
+    /// the scene path as written
+    pub scene_label: String,
+    /// the scene path resolved against the experiment file's folder (`builtin:NAME` for a scene
+    /// shipped in the binary)
+    pub scene: PathBuf,
+    /// integrators of the runs
+    pub integrators: Vec<String>,
+    /// steps of the runs (s)
+    pub dt: Vec<f64>,
+    /// end time (s); default the scene's `[integrator] t_end`
+    pub t_end: Option<f64>,
+    /// recording interval in steps (default: about 500 records a run)
+    pub every: Option<usize>,
+    /// rk45 tolerance of the runs (default: the scene's, then 1e-6)
+    pub rtol: Option<f64>,
+    /// rk45 absolute tolerance of the runs
+    pub atol: Option<f64>,
+    /// swept dotted paths and their values (in file order)
+    pub sweep: Vec<(String, Vec<Value>)>,
+    /// what `error` is measured against
+    pub reference: Reference,
+    /// how `error` is measured
+    pub error_norm: ErrorNorm,
+    /// the stability frontier, when asked
+    pub stability: Option<StabilitySpec>,
+    /// plot settings
+    pub plot: PlotSpec,
+}
+
+/// Renders a TOML value as a `--set` value and a CSV cell (strings without quotes in the cell).
+pub fn render_value(v: &Value) -> String {
+    match v {
+        Value::Float(f) => fmt_f64(*f),
+        Value::Integer(i) => i.to_string(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// The `--set` form of a value (strings quoted).
+pub fn override_value(v: &Value) -> String {
+    match v {
+        Value::Float(f) => {
+            if f.is_finite() && f.fract() == 0.0 && f.abs() < 1e15 {
+                format!("{f:.1}")
+            } else {
+                format!("{f:e}")
+            }
+        }
+        other => other.to_string(),
+    }
+}
+
+/// Shortest round-trip display of a float.
+pub fn fmt_f64(f: f64) -> String {
+    format!("{f}")
+}
+
+struct Ctx<'a> {
+    label: &'a str,
+}
+
+impl Ctx<'_> {
+    fn bad(&self, key: &str, msg: impl std::fmt::Display) -> ExperimentError {
+        ExperimentError::Input(format!("{}: {}: {}", self.label, key, msg))
+    }
+    fn type_name(v: &Value) -> &'static str {
+        match v {
+            Value::String(_) => "a string",
+            Value::Integer(_) => "an integer",
+            Value::Float(_) => "a float",
+            Value::Boolean(_) => "a boolean",
+            Value::Datetime(_) => "a date-time",
+            Value::Array(_) => "an array",
+            Value::Table(_) => "a table",
+        }
+    }
+    fn keys(&self, t: &toml::Table, path: &str, allowed: &[&str]) -> Result<(), ExperimentError> {
+        for k in t.keys() {
+            if !allowed.contains(&k.as_str()) {
+                let list: Vec<String> = allowed.iter().map(|a| format!("`{a}`")).collect();
+                return Err(self.bad(&join(path, k), format!("unknown key (expected one of {})", list.join(", "))));
+            }
+        }
+        Ok(())
+    }
+    fn num(&self, v: &Value, key: &str) -> Result<f64, ExperimentError> {
+        match v {
+            Value::Float(f) => Ok(*f),
+            Value::Integer(i) => Ok(*i as f64),
+            o => Err(self.bad(key, format!("expected a number, found {}", Self::type_name(o)))),
+        }
+    }
+    fn pos(&self, v: &Value, key: &str) -> Result<f64, ExperimentError> {
+        let x = self.num(v, key)?;
+        if !(x.is_finite() && x > 0.0) {
+            return Err(self.bad(key, format!("must be a finite number > 0, found {x}")));
+        }
+        Ok(x)
+    }
+    fn opt_pos(&self, t: &toml::Table, path: &str, key: &str) -> Result<Option<f64>, ExperimentError> {
+        t.get(key).map(|v| self.pos(v, &join(path, key))).transpose()
+    }
+    fn string(&self, v: &Value, key: &str) -> Result<String, ExperimentError> {
+        match v {
+            Value::String(s) => Ok(s.clone()),
+            o => Err(self.bad(key, format!("expected a string, found {}", Self::type_name(o)))),
+        }
+    }
+    fn integrator(&self, v: &Value, key: &str) -> Result<String, ExperimentError> {
+        let s = self.string(v, key)?;
+        if integrate::info(&s).is_none() {
+            let names: Vec<&str> = integrate::INTEGRATORS.iter().map(|i| i.name).collect();
+            return Err(self.bad(key, format!("unknown integrator \"{s}\" (expected one of {})", names.join(", "))));
+        }
+        Ok(s)
+    }
+    fn integrators(&self, v: &Value, key: &str) -> Result<Vec<String>, ExperimentError> {
+        let arr = v
+            .as_array()
+            .ok_or_else(|| self.bad(key, format!("expected an array of integrator names, found {}", Self::type_name(v))))?;
+        if arr.is_empty() {
+            return Err(self.bad(key, "needs at least one integrator"));
+        }
+        let mut out: Vec<String> = Vec::new();
+        for (i, x) in arr.iter().enumerate() {
+            let s = self.integrator(x, &format!("{key}[{i}]"))?;
+            if out.contains(&s) {
+                return Err(self.bad(&format!("{key}[{i}]"), format!("\"{s}\" is listed twice")));
+            }
+            out.push(s);
+        }
+        Ok(out)
+    }
+}
+
+fn join(path: &str, key: &str) -> String {
+    if path.is_empty() {
+        key.to_string()
+    } else if key.contains('.') || key.contains('*') {
+        format!("{path}.\"{key}\"")
+    } else {
+        format!("{path}.{key}")
+    }
+}
+
+impl Spec {
+    /// Reads and checks the experiment file at `path`.
+    pub fn load(path: &Path) -> Result<Spec, ExperimentError> {
+        let label = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ExperimentError::Input(format!("{label}: cannot read the experiment file: {e}")))?;
+        Spec::parse(&text, path)
+    }
+
+    /// Parses the text of the experiment file `path` (used for messages, the default name and
+    /// resolving the scene path).
+    pub fn parse(text: &str, path: &Path) -> Result<Spec, ExperimentError> {
+        let label = path.display().to_string();
+        let cx = Ctx { label: &label };
+        let doc: toml::Table = text.parse::<toml::Table>().map_err(|e| {
+            let msg = e.message().to_string();
+            let line = e
+                .span()
+                .map(|s| format!("line {}", text[..s.start.min(text.len())].matches('\n').count() + 1))
+                .unwrap_or_else(|| "syntax".to_string());
+            ExperimentError::Input(format!("{label}: {line}: {msg}"))
+        })?;
+        cx.keys(
+            &doc,
+            "",
+            &[
+                "name", "question", "scene", "integrators", "dt", "t_end", "every", "rtol", "atol", "sweep", "reference",
+                "error_norm", "stability", "plot",
+            ],
+        )?;
+        let name = match doc.get("name") {
+            Some(v) => {
+                let s = cx.string(v, "name")?;
+                if s.is_empty() || s.contains('/') || s.contains('\\') || s == "." || s == ".." {
+                    return Err(cx.bad("name", "must be a non-empty name without path separators"));
+                }
+                s
+            }
+            None => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_else(|| "experiment".to_string()),
+        };
+        let question = doc.get("question").map(|v| cx.string(v, "question")).transpose()?;
+        let scene_label = match doc.get("scene") {
+            Some(v) => cx.string(v, "scene")?,
+            None => return Err(cx.bad("scene", "missing (required): the scene file, relative to this file")),
+        };
+        let base = path.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+        let scene = match scene_label.strip_prefix("builtin:") {
+            Some(b) => {
+                if crate::scene::builtin(b).is_none() {
+                    let names: Vec<&str> = crate::scene::builtin_names().collect();
+                    return Err(cx.bad("scene", format!("no built-in scene \"{b}\" (built in: {})", names.join(", "))));
+                }
+                PathBuf::from(&scene_label)
+            }
+            None => base.join(&scene_label),
+        };
+        let has_stability = doc.contains_key("stability");
+        let integrators = match doc.get("integrators") {
+            Some(v) => cx.integrators(v, "integrators")?,
+            None => return Err(cx.bad("integrators", "missing (required): a list of integrator names")),
+        };
+        let dt = match doc.get("dt") {
+            Some(Value::Array(a)) => {
+                let mut out: Vec<f64> = Vec::new();
+                for (i, x) in a.iter().enumerate() {
+                    let h = cx.pos(x, &format!("dt[{i}]"))?;
+                    if out.contains(&h) {
+                        return Err(cx.bad(&format!("dt[{i}]"), format!("{h} is listed twice")));
+                    }
+                    out.push(h);
+                }
+                if out.is_empty() && !has_stability {
+                    return Err(cx.bad("dt", "needs at least one step"));
+                }
+                out
+            }
+            Some(v @ (Value::Float(_) | Value::Integer(_))) => vec![cx.pos(v, "dt")?],
+            Some(v) => return Err(cx.bad("dt", format!("expected an array of steps, found {}", Ctx::type_name(v)))),
+            None if has_stability => Vec::new(),
+            None => return Err(cx.bad("dt", "missing (required): a list of steps (s)")),
+        };
+        let t_end = cx.opt_pos(&doc, "", "t_end")?;
+        let every = match doc.get("every") {
+            Some(Value::Integer(k)) if *k >= 1 => Some(*k as usize),
+            Some(v) => return Err(cx.bad("every", format!("expected an integer >= 1, found {v}"))),
+            None => None,
+        };
+        let rtol = cx.opt_pos(&doc, "", "rtol")?;
+        let atol = cx.opt_pos(&doc, "", "atol")?;
+        let mut sweep = Vec::new();
+        if let Some(v) = doc.get("sweep") {
+            let t = v
+                .as_table()
+                .ok_or_else(|| cx.bad("sweep", format!("expected a table, found {}", Ctx::type_name(v))))?;
+            for (k, vals) in t {
+                let key = join("sweep", k);
+                if !k.contains('=') && k.trim().is_empty() {
+                    return Err(cx.bad(&key, "empty path"));
+                }
+                let arr = vals
+                    .as_array()
+                    .ok_or_else(|| cx.bad(&key, format!("expected an array of values, found {}", Ctx::type_name(vals))))?;
+                if arr.is_empty() {
+                    return Err(cx.bad(&key, "needs at least one value"));
+                }
+                sweep.push((k.clone(), arr.clone()));
+            }
+        }
+        let reference = match doc.get("reference") {
+            None => Reference::None,
+            Some(v) => {
+                let t = v
+                    .as_table()
+                    .ok_or_else(|| cx.bad("reference", format!("expected a table, found {}", Ctx::type_name(v))))?;
+                cx.keys(t, "reference", &["integrator", "rtol", "atol", "dt", "closed_form"])?;
+                if let Some(cf) = t.get("closed_form") {
+                    for k in ["integrator", "rtol", "atol", "dt"] {
+                        if t.contains_key(k) {
+                            return Err(cx.bad(&format!("reference.{k}"), "not allowed with `closed_form`"));
+                        }
+                    }
+                    let s = cx.string(cf, "reference.closed_form")?;
+                    Reference::Closed(match s.as_str() {
+                        "harmonic-oscillator" => ClosedForm::HarmonicOscillator,
+                        "damped-oscillator" => ClosedForm::DampedOscillator,
+                        "free-fall" => ClosedForm::FreeFall,
+                        _ => {
+                            return Err(cx.bad(
+                                "reference.closed_form",
+                                format!("unknown closed form \"{s}\" (expected one of \"harmonic-oscillator\", \"damped-oscillator\", \"free-fall\")"),
+                            ))
+                        }
+                    })
+                } else {
+                    let integrator = match t.get("integrator") {
+                        Some(v) => cx.integrator(v, "reference.integrator")?,
+                        None => {
+                            return Err(cx.bad(
+                                "reference.integrator",
+                                "missing (required): an integrator (with `rtol` or `dt`), or use `closed_form`",
+                            ))
+                        }
+                    };
+                    let dt = cx.opt_pos(t, "reference", "dt")?;
+                    let rtol = cx.opt_pos(t, "reference", "rtol")?;
+                    let atol = cx.opt_pos(t, "reference", "atol")?;
+                    let adaptive = integrate::info(&integrator).map(|i| i.adaptive).unwrap_or(false);
+                    if !adaptive && dt.is_none() {
+                        return Err(cx.bad(
+                            "reference.dt",
+                            format!("missing (required): the fixed step of the {integrator} reference"),
+                        ));
+                    }
+                    if !adaptive && (rtol.is_some() || atol.is_some()) {
+                        let k = if rtol.is_some() { "rtol" } else { "atol" };
+                        return Err(cx.bad(&format!("reference.{k}"), format!("{integrator} is not adaptive")));
+                    }
+                    Reference::Run { integrator, dt, rtol, atol }
+                }
+            }
+        };
+        let error_norm = match doc.get("error_norm") {
+            None => ErrorNorm::FinalRms,
+            Some(v) => match cx.string(v, "error_norm")?.as_str() {
+                "final-rms" => ErrorNorm::FinalRms,
+                "max-sampled" => ErrorNorm::MaxSampled,
+                "energy" => ErrorNorm::Energy,
+                s => {
+                    return Err(cx.bad(
+                        "error_norm",
+                        format!("unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\")"),
+                    ))
+                }
+            },
+        };
+        let stability = match doc.get("stability") {
+            None => None,
+            Some(v) => {
+                let t = v
+                    .as_table()
+                    .ok_or_else(|| cx.bad("stability", format!("expected a table, found {}", Ctx::type_name(v))))?;
+                cx.keys(
+                    t,
+                    "stability",
+                    &["periods", "h_min", "h_max", "tolerance", "stiffness_key", "energy_factor", "min_steps", "integrators"],
+                )?;
+                let periods = cx.opt_pos(t, "stability", "periods")?.unwrap_or(20.0);
+                let h_min = cx.opt_pos(t, "stability", "h_min")?.unwrap_or(1e-9);
+                let h_max = cx.opt_pos(t, "stability", "h_max")?.unwrap_or(1.0);
+                if h_min >= h_max {
+                    return Err(cx.bad("stability.h_min", format!("must be below h_max = {h_max}, found {h_min}")));
+                }
+                let tolerance = cx.opt_pos(t, "stability", "tolerance")?.unwrap_or(1e-3);
+                if tolerance >= 1.0 {
+                    return Err(cx.bad("stability.tolerance", format!("must be below 1 (relative), found {tolerance}")));
+                }
+                let energy_factor = cx.opt_pos(t, "stability", "energy_factor")?.unwrap_or(1e3);
+                let min_steps = match t.get("min_steps") {
+                    Some(Value::Integer(k)) if *k >= 1 => *k as usize,
+                    Some(v) => return Err(cx.bad("stability.min_steps", format!("expected an integer >= 1, found {v}"))),
+                    None => 20,
+                };
+                let stiffness_key = match t.get("stiffness_key") {
+                    Some(v) => {
+                        let k = cx.string(v, "stability.stiffness_key")?;
+                        if !sweep.iter().any(|(s, _)| *s == k) {
+                            return Err(cx.bad(
+                                "stability.stiffness_key",
+                                format!("\"{k}\" is not a key of [sweep] (the stiffness must be swept)"),
+                            ));
+                        }
+                        k
+                    }
+                    None if sweep.len() == 1 => sweep[0].0.clone(),
+                    None => {
+                        return Err(cx.bad(
+                            "stability.stiffness_key",
+                            "missing (required): the swept dotted path of the stiffness, e.g. \"spring.*.ks\"",
+                        ))
+                    }
+                };
+                let (_, vals) = sweep.iter().find(|(s, _)| *s == stiffness_key).expect("checked");
+                for (i, x) in vals.iter().enumerate() {
+                    let key = format!("{}[{i}]", join("sweep", &stiffness_key));
+                    let ks = cx.num(x, &key)?;
+                    if !(ks.is_finite() && ks > 0.0) {
+                        return Err(cx.bad(&key, format!("a stiffness for [stability] must be > 0, found {ks}")));
+                    }
+                }
+                let integrators = match t.get("integrators") {
+                    Some(v) => cx.integrators(v, "stability.integrators")?,
+                    None => integrators.clone(),
+                };
+                Some(StabilitySpec { periods, h_min, h_max, tolerance, stiffness_key, energy_factor, min_steps, integrators })
+            }
+        };
+        let mut plot = PlotSpec::default();
+        if let Some(v) = doc.get("plot") {
+            let t = v
+                .as_table()
+                .ok_or_else(|| cx.bad("plot", format!("expected a table, found {}", Ctx::type_name(v))))?;
+            cx.keys(t, "plot", &["energy_dt", "energy_integrators", "energy_at", "target_error", "energy_axis"])?;
+            plot.energy_dt = cx.opt_pos(t, "plot", "energy_dt")?;
+            if let Some(h) = plot.energy_dt {
+                if !dt.contains(&h) {
+                    return Err(cx.bad("plot.energy_dt", format!("{h} is not one of the experiment's dt")));
+                }
+            }
+            if let Some(v) = t.get("energy_integrators") {
+                let list = cx.integrators(v, "plot.energy_integrators")?;
+                for (i, s) in list.iter().enumerate() {
+                    if !integrators.contains(s) {
+                        return Err(cx.bad(
+                            &format!("plot.energy_integrators[{i}]"),
+                            format!("\"{s}\" is not one of the experiment's integrators"),
+                        ));
+                    }
+                }
+                plot.energy_integrators = Some(list);
+            }
+            if let Some(v) = t.get("energy_at") {
+                let at = v
+                    .as_table()
+                    .ok_or_else(|| cx.bad("plot.energy_at", format!("expected a table, found {}", Ctx::type_name(v))))?;
+                for (k, val) in at {
+                    let key = join("plot.energy_at", k);
+                    match sweep.iter().find(|(s, _)| s == k) {
+                        None => return Err(cx.bad(&key, "not a key of [sweep]")),
+                        Some((_, vals)) => {
+                            if !vals.iter().any(|x| values_equal(x, val)) {
+                                return Err(cx.bad(&key, format!("{val} is not one of the swept values")));
+                            }
+                        }
+                    }
+                    plot.energy_at.push((k.clone(), val.clone()));
+                }
+            }
+            match t.get("target_error") {
+                None => {}
+                Some(Value::Array(a)) => {
+                    for (i, x) in a.iter().enumerate() {
+                        plot.target_error.push(cx.pos(x, &format!("plot.target_error[{i}]"))?);
+                    }
+                }
+                Some(v) => plot.target_error.push(cx.pos(v, "plot.target_error")?),
+            }
+            if let Some(v) = t.get("energy_axis") {
+                let s = cx.string(v, "plot.energy_axis")?;
+                if s != "total" && s != "relative" {
+                    return Err(cx.bad("plot.energy_axis", format!("expected \"total\" or \"relative\", found \"{s}\"")));
+                }
+                plot.energy_axis = Some(s);
+            }
+        }
+        Ok(Spec {
+            file: path.to_path_buf(),
+            label,
+            name,
+            question,
+            scene_label,
+            scene,
+            integrators,
+            dt,
+            t_end,
+            every,
+            rtol,
+            atol,
+            sweep,
+            reference,
+            error_norm,
+            stability,
+            plot,
+        })
+    }
+
+    /// Every combination of the swept values (the last key varies fastest); one empty
+    /// combination without a sweep.
+    pub fn combinations(&self) -> Vec<Vec<Value>> {
+        let mut out: Vec<Vec<Value>> = vec![Vec::new()];
+        for (_, vals) in &self.sweep {
+            let mut next = Vec::with_capacity(out.len() * vals.len());
+            for c in &out {
+                for v in vals {
+                    let mut c2 = c.clone();
+                    c2.push(v.clone());
+                    next.push(c2);
+                }
+            }
+            out = next;
+        }
+        out
+    }
+
+    /// The `KEY=VALUE` overrides of one combination.
+    pub fn overrides(&self, combo: &[Value]) -> Vec<String> {
+        self.sweep
+            .iter()
+            .zip(combo)
+            .map(|((k, _), v)| format!("{k}={}", override_value(v)))
+            .collect()
+    }
+
+    /// Number of runs: combinations x integrators x steps.
+    pub fn n_runs(&self) -> usize {
+        self.combinations().len() * self.integrators.len() * self.dt.len()
+    }
+
+    /// The (combination, integrator, dt) of run `index`.
+    pub fn run_at(&self, index: usize) -> (usize, usize, usize) {
+        let (ni, nd) = (self.integrators.len(), self.dt.len());
+        (index / (ni * nd), (index / nd) % ni, index % nd)
+    }
+
+    /// Number of stability tasks: combinations x stability integrators.
+    pub fn n_stability(&self) -> usize {
+        self.stability.as_ref().map(|s| self.combinations().len() * s.integrators.len()).unwrap_or(0)
+    }
+
+    /// Index of the stiffness key among the swept keys.
+    pub fn stiffness_index(&self) -> Option<usize> {
+        let s = self.stability.as_ref()?;
+        self.sweep.iter().position(|(k, _)| *k == s.stiffness_key)
+    }
+
+    /// The combination whose energy is plotted.
+    pub fn energy_combination(&self) -> usize {
+        let combos = self.combinations();
+        combos
+            .iter()
+            .position(|c| {
+                self.plot.energy_at.iter().all(|(k, v)| {
+                    let i = self.sweep.iter().position(|(s, _)| s == k).expect("checked");
+                    values_equal(&c[i], v)
+                })
+            })
+            .unwrap_or(0)
+    }
+
+    /// The step of the runs whose energy is plotted.
+    pub fn energy_dt(&self) -> Option<f64> {
+        self.plot.energy_dt.or_else(|| self.dt.iter().copied().fold(None, |m: Option<f64>, h| Some(m.map_or(h, |m| m.max(h)))))
+    }
+
+    /// Whether run `index` records its energy for the energy plot.
+    pub fn records_energy(&self, index: usize) -> bool {
+        let (c, i, d) = self.run_at(index);
+        let names_ok = self.plot.energy_integrators.as_ref().map_or(true, |l| l.contains(&self.integrators[i]));
+        c == self.energy_combination() && Some(self.dt[d]) == self.energy_dt() && names_ok
+    }
+}
+
+/// Numeric values compare as numbers (1 == 1.0); others structurally.
+pub fn values_equal(a: &Value, b: &Value) -> bool {
+    let num = |v: &Value| match v {
+        Value::Float(f) => Some(*f),
+        Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    };
+    match (num(a), num(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
