@@ -3,6 +3,10 @@
 //! Files are written into a temporary folder beside the destination and moved into place at the
 //! end, so a failed or refused run leaves nothing half-written.
 
+pub mod image;
+pub mod obj;
+pub mod vtk;
+
 use crate::run::Outcome;
 use std::fs;
 use std::io::{self, Write};
@@ -39,6 +43,9 @@ pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
     let mut header: Vec<String> = ["t", "kinetic", "potential", "total"].iter().map(|s| s.to_string()).collect();
     header.extend(rec.terms.iter().cloned());
     header.extend(["px", "py", "pz", "lx", "ly", "lz"].iter().map(|s| s.to_string()));
+    if rec.constraint_columns {
+        header.extend(["constraint_violation", "constraint_velocity", "constraint_force"].iter().map(|s| s.to_string()));
+    }
     w.write_record(&header)?;
     let width = rec.energy_width();
     for row in rec.energy.chunks(width) {

@@ -1,0 +1,84 @@
+//! Frames of a run as legacy VTK polydata files (`.vtk`, ASCII, version 3.0) for ParaView.
+//!
+//! Each file holds: the frame's time as field data `TIME`; the particles as `POINTS`; one
+//! `VERTICES` cell per particle (so the particles show without a glyph filter); the springs as
+//! `LINES` (2-point cells); the triangles as `POLYGONS` (3-point cells); and, when the frames carry
+//! velocities, `POINT_DATA` with the vectors `velocity` and the scalars `speed`. ParaView opens the
+//! numbered files `{prefix}_00000.vtk, ...` as one time series.
+
+use super::obj::{check_topology, frame_name, point3, Frames, Topology};
+use std::fs;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Writes one VTK frame at time `t`: positions `x` (`dim` per particle), velocities `v` if given.
+pub fn write_vtk(path: &Path, t: f64, x: &[f64], v: Option<&[f64]>, dim: usize, topo: &Topology) -> io::Result<()> {
+    let n = x.len() / dim;
+    check_topology(topo, n)?;
+    let mut w = BufWriter::new(fs::File::create(path)?);
+    writeln!(w, "# vtk DataFile Version 3.0")?;
+    writeln!(w, "stiffbench frame t = {t} s")?;
+    writeln!(w, "ASCII")?;
+    writeln!(w, "DATASET POLYDATA")?;
+    writeln!(w, "FIELD FieldData 1")?;
+    writeln!(w, "TIME 1 1 double")?;
+    writeln!(w, "{t}")?;
+    writeln!(w, "POINTS {n} double")?;
+    for p in 0..n {
+        let q = point3(x, dim, p);
+        writeln!(w, "{} {} {}", q[0], q[1], q[2])?;
+    }
+    if n > 0 {
+        writeln!(w, "VERTICES {} {}", n, 2 * n)?;
+        for p in 0..n {
+            writeln!(w, "1 {p}")?;
+        }
+    }
+    if !topo.lines.is_empty() {
+        writeln!(w, "LINES {} {}", topo.lines.len(), 3 * topo.lines.len())?;
+        for l in &topo.lines {
+            writeln!(w, "2 {} {}", l[0], l[1])?;
+        }
+    }
+    if !topo.triangles.is_empty() {
+        writeln!(w, "POLYGONS {} {}", topo.triangles.len(), 4 * topo.triangles.len())?;
+        for t in &topo.triangles {
+            writeln!(w, "3 {} {} {}", t[0], t[1], t[2])?;
+        }
+    }
+    if let Some(v) = v {
+        writeln!(w, "POINT_DATA {n}")?;
+        writeln!(w, "VECTORS velocity double")?;
+        for p in 0..n {
+            let q = point3(v, dim, p);
+            writeln!(w, "{} {} {}", q[0], q[1], q[2])?;
+        }
+        writeln!(w, "SCALARS speed double 1")?;
+        writeln!(w, "LOOKUP_TABLE default")?;
+        for p in 0..n {
+            let q = point3(v, dim, p);
+            writeln!(w, "{}", (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt())?;
+        }
+    }
+    w.flush()
+}
+
+/// Writes the frames `0, every, 2 every, ...` (at most `max`, 0 for all) into `dir` (created if
+/// needed) as `{prefix}_00000.vtk`, `{prefix}_00001.vtk`, ... and returns their paths.
+pub fn write_vtk_sequence(
+    dir: &Path,
+    prefix: &str,
+    frames: &Frames,
+    topo: &Topology,
+    every: usize,
+    max: usize,
+) -> io::Result<Vec<PathBuf>> {
+    fs::create_dir_all(dir)?;
+    let mut out = Vec::new();
+    for (k, r) in frames.selection(every, max).into_iter().enumerate() {
+        let path = dir.join(frame_name(prefix, k, "vtk"));
+        write_vtk(&path, frames.times[r], frames.frame(r), frames.velocity(r), frames.dim, topo)?;
+        out.push(path);
+    }
+    Ok(out)
+}
