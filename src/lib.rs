@@ -9,12 +9,17 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod constraint;
+pub mod contact;
 pub mod diagnostics;
+pub mod experiment;
+pub mod generate;
 pub mod integrate;
 pub mod linalg;
 pub mod model;
 pub mod output;
 pub mod run;
 pub mod scene;
+pub mod showcase;
 pub mod state;
 pub mod system;

@@ -28,6 +28,20 @@ enum SolverArg {
     Cg,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum ConstraintsArg {
+    Auto,
+    Multipliers,
+    Projection,
+    Penalty,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ContactArg {
+    Qp,
+    Simple,
+}
+
 #[derive(clap::Args, Clone)]
 struct SolveArgs {
     /// force Jacobian for implicit integrators
@@ -77,6 +91,12 @@ enum Command {
         /// output folder (default results/<scene>-<integrator>)
         #[arg(long)]
         out: Option<PathBuf>,
+        /// how hard constraints are kept (overrides the scene's [constraints] method)
+        #[arg(long, value_enum)]
+        constraints: Option<ConstraintsArg>,
+        /// how contacts are resolved (overrides the scene's [contact] method)
+        #[arg(long, value_enum)]
+        contact: Option<ContactArg>,
         #[command(flatten)]
         solve: SolveArgs,
     },
@@ -129,8 +149,24 @@ fn main() -> ExitCode {
         Some(Command::Check { scene, set }) => check(&scene, &set),
         Some(Command::Experiment { file, out, jobs, shard }) => experiment(&file, out.as_deref(), jobs, shard.as_deref()),
         Some(Command::Merge { dirs, out }) => stiffbench::experiment::merge(&dirs, &out).map_err(Failure::from),
-        Some(Command::Run { scene, integrator, dt, t_end, set, every, out, solve }) => {
-            run(&scene, integrator, dt, t_end, &set, every, out, &solve)
+        Some(Command::Run { scene, integrator, dt, t_end, set, every, out, constraints, contact, solve }) => {
+            let mut tables: Vec<(&str, &str, &str)> = Vec::new();
+            if let Some(c) = constraints {
+                let m = match c {
+                    ConstraintsArg::Auto => "auto",
+                    ConstraintsArg::Multipliers => "multipliers",
+                    ConstraintsArg::Projection => "projection",
+                    ConstraintsArg::Penalty => "penalty",
+                };
+                tables.push(("constraints", "method", m));
+            }
+            if let Some(c) = contact {
+                tables.push(("contact", "method", match c {
+                    ContactArg::Qp => "qp",
+                    ContactArg::Simple => "simple",
+                }));
+            }
+            run(&scene, integrator, dt, t_end, &set, &tables, every, out, &solve)
         }
     };
     match result {
@@ -207,6 +243,25 @@ fn list() {
     for (name, what) in stiffbench::model::MODELS {
         println!("  {name:<27} {what}");
     }
+    println!("constraints ([[constraint]] kind):");
+    for (k, what) in [
+        ("distance", "rigid rod: C = |x_a - x_b| - L (or to an anchor); with min/max a distance limit C >= 0"),
+        ("circle", "bead on a circle: C = (|x - c|^2 - R^2)/2 (and n.(x - c) in 3D)"),
+        ("sphere", "bead on a sphere: C = (|x - c|^2 - R^2)/2"),
+        ("line", "slide along a line: C = the components of x - p normal to it"),
+        ("plane", "slide on a plane: C = n.(x - p)"),
+        ("pin", "held at a point: C = x - p"),
+    ] {
+        println!("  {k:<27} {what}");
+    }
+    println!("constraint methods (--constraints):");
+    println!("  {:<27} projection for symplectic-euler/velocity-verlet, multipliers otherwise (default)", "auto");
+    println!("  {:<27} Lagrange multipliers, J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot", "multipliers");
+    println!("  {:<27} SHAKE/RATTLE position and velocity projection", "projection");
+    println!("  {:<27} stiff soft energy penalty_ks/2 |C|^2", "penalty");
+    println!("obstacles and contact (--contact): [[plane]], [[sphere]] (inside or outside), distance limits");
+    println!("  {:<27} QP over velocities with clarabel, restitution, Coulomb friction cones (default)", "qp");
+    println!("  {:<27} reflect the normal velocity with restitution; push back or interpolate", "simple");
     println!("linear solvers (--solver):");
     println!("  {:<27} sparse Cholesky (faer), symbolic factorization reused; LDL^T then LU fallback", "direct");
     println!("  {:<27} Jacobi-preconditioned conjugate gradient", "cg");
@@ -223,6 +278,14 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     println!("  degrees of freedom: {} ({} free)", c.dofs, c.dofs - c.fixed * sc.dim);
     for (name, count) in &c.terms {
         println!("  term {name}: {count}");
+    }
+    let cs = &sc.system.constraints;
+    if !cs.is_empty() {
+        println!("  constraints: {} ({} rows), method {}", cs.items.len(), cs.n_rows(), cs.settings.method.name());
+    }
+    let ct = &sc.system.contacts;
+    if !ct.is_empty() {
+        println!("  obstacles: {}, distance limits: {}, contact method {}", ct.obstacles.len(), ct.limits.len(), ct.settings.method.name());
     }
     let i = &sc.integrator;
     println!(
@@ -241,11 +304,12 @@ fn run(
     dt: Option<f64>,
     t_end: Option<f64>,
     set: &[String],
+    tables: &[(&str, &str, &str)],
     every: usize,
     out: Option<PathBuf>,
     solve: &SolveArgs,
 ) -> Result<(), Failure> {
-    let sc = scene::load(path, set)?;
+    let sc = scene::load_with(path, set, tables)?;
     let name = integrator
         .or(sc.integrator.name.clone())
         .ok_or_else(|| bad(path, "integrator.name", "no integrator: give --integrator or [integrator] name"))?;

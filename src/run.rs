@@ -6,6 +6,9 @@
 //! Step `i` runs from `t0 + i dt` to `t0 + (i+1) dt`, the last one ending exactly at `t_end` (it is
 //! shorter when `t_end` is not a multiple of `dt`).
 
+use crate::constraint::rows::Multipliers;
+use crate::constraint::{Method, RowValues};
+use crate::contact::Row;
 use crate::diagnostics::{EnergyWatch, DEFAULT_ENERGY_FACTOR};
 use crate::integrate::{self, Options, StepStats};
 use crate::state::State;
@@ -105,8 +108,17 @@ pub struct Summary {
     pub setup_s: f64,
     /// energy figures
     pub energy: EnergySummary,
-    /// max |C| over hard constraints (0 without constraints)
+    /// max over steps of max |C| over the hard constraints, and of the deepest penetration of an
+    /// inequality (0 without constraints; units of C: m for rods, pins, lines, planes, contacts)
     pub max_constraint_violation: f64,
+    /// max over steps of max |Cdot| over the hard constraints
+    pub max_constraint_velocity: f64,
+    /// max over recorded steps of the constraint force |J^T lambda| (N)
+    pub max_constraint_force: f64,
+    /// how the hard constraints were kept ("multipliers", "projection", "penalty"; null without)
+    pub constraint_method: Option<String>,
+    /// how contacts were resolved ("qp", "simple"; null without)
+    pub contact_method: Option<String>,
     /// solver statistics summed over the run
     pub stats: StepStats,
     /// where it diverged
@@ -130,12 +142,92 @@ pub struct Record {
     pub x: Vec<f64>,
     /// velocities of each record, `nv` each
     pub v: Vec<f64>,
+    /// energy rows end with `constraint_violation, constraint_velocity, constraint_force`
+    pub constraint_columns: bool,
 }
 
 impl Record {
     /// Width of an energy row.
     pub fn energy_width(&self) -> usize {
-        4 + self.terms.len() + 6
+        4 + self.terms.len() + 6 + if self.constraint_columns { 3 } else { 0 }
+    }
+}
+
+/// Measures the constraints at each step: `max |C|` (with the deepest penetration), `max |Cdot|`,
+/// and at recorded steps the constraint force. The force is, for multipliers and projection, the
+/// acceleration-level multiplier force `J^T lambda` that keeps `Cddot = 0` at the state (Witkin's
+/// equation without feedback), and for penalty the penalty force `-J^T (ks C + kd Cdot)`.
+struct Monitor {
+    vals: RowValues,
+    rows: Vec<Row>,
+    mult: Option<Multipliers>,
+    f: Vec<f64>,
+    lambda: Vec<f64>,
+    fc: Vec<f64>,
+    penalty: bool,
+    max_c: f64,
+    max_cdot: f64,
+    max_force: f64,
+    last: (f64, f64, f64),
+}
+
+impl Monitor {
+    fn new(sys: &System, method: Method) -> Self {
+        let cs = &sys.constraints;
+        let penalty = method == Method::Penalty;
+        let mult = if cs.is_empty() || penalty { None } else { Multipliers::new(cs, &sys.mass.inv_m).ok() };
+        Monitor {
+            vals: cs.values(),
+            rows: Vec::new(),
+            mult,
+            f: vec![0.0; sys.nv()],
+            lambda: vec![0.0; cs.n_rows()],
+            fc: vec![0.0; sys.nv()],
+            penalty,
+            max_c: 0.0,
+            max_cdot: 0.0,
+            max_force: 0.0,
+            last: (0.0, 0.0, 0.0),
+        }
+    }
+
+    fn observe(&mut self, sys: &System, s: &State) {
+        let (c, cdot) = sys.constraints.violation(&s.x, &s.v, &mut self.vals);
+        let pen = sys.contacts.max_penetration(&s.x, &sys.mass.inv_m, &mut self.rows);
+        let c = c.max(pen);
+        self.max_c = self.max_c.max(c);
+        self.max_cdot = self.max_cdot.max(cdot);
+        self.last.0 = c;
+        self.last.1 = cdot;
+    }
+
+    fn force(&mut self, sys: &System, s: &State) -> f64 {
+        let cs = &sys.constraints;
+        if cs.is_empty() {
+            return 0.0;
+        }
+        let norm = if self.penalty {
+            cs.eval(&s.x, Some(&s.v), &mut self.vals);
+            for r in 0..self.lambda.len() {
+                self.lambda[r] = -(cs.settings.penalty_ks * self.vals.c[r] + cs.settings.penalty_kd * self.vals.cdot[r]);
+            }
+            self.fc.iter_mut().for_each(|f| *f = 0.0);
+            cs.add_jt(&self.vals, &self.lambda, &mut self.fc);
+            self.fc.iter().map(|f| f * f).sum::<f64>().sqrt()
+        } else if let Some(m) = &mut self.mult {
+            sys.force(s.t, &s.x, &s.v, &mut self.f);
+            match m.add_force(cs, &sys.mass.inv_m, &s.x, &s.v, &mut self.f, 0.0, 0.0) {
+                Ok(()) => m.force_norm(),
+                Err(_) => f64::NAN,
+            }
+        } else {
+            0.0
+        };
+        if norm.is_finite() {
+            self.max_force = self.max_force.max(norm);
+        }
+        self.last.2 = norm;
+        norm
     }
 }
 
@@ -149,7 +241,7 @@ pub struct Outcome {
     pub record: Record,
 }
 
-fn record(sys: &System, s: &State, watch: &EnergyWatch, rec: &mut Record, trajectory: bool) {
+fn record(sys: &System, s: &State, watch: &EnergyWatch, rec: &mut Record, trajectory: bool, mon: &mut Monitor) {
     let e = &watch.energies;
     rec.energy.push(s.t);
     rec.energy.push(e.kinetic);
@@ -158,6 +250,13 @@ fn record(sys: &System, s: &State, watch: &EnergyWatch, rec: &mut Record, trajec
     rec.energy.extend_from_slice(&e.terms);
     rec.energy.extend_from_slice(&sys.linear_momentum(&s.v));
     rec.energy.extend_from_slice(&sys.angular_momentum(&s.x, &s.v));
+    if rec.constraint_columns {
+        mon.observe(sys, s);
+        let f = mon.force(sys, s);
+        rec.energy.push(mon.last.0);
+        rec.energy.push(mon.last.1);
+        rec.energy.push(f);
+    }
     if trajectory {
         rec.times.push(s.t);
         rec.x.extend_from_slice(&s.x);
@@ -171,7 +270,13 @@ fn record(sys: &System, s: &State, watch: &EnergyWatch, rec: &mut Record, trajec
 pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let n = cfg.n_steps();
     let every = cfg.every.max(1);
-    let mut rec = Record { terms: sys.potential_terms(&state.x), ..Default::default() };
+    let has_constraints = !sys.constraints.is_empty() || !sys.contacts.is_empty();
+    let mut rec = Record { terms: sys.potential_terms(&state.x), constraint_columns: has_constraints, ..Default::default() };
+    let method = sys.constraints.settings.method.resolve(&cfg.integrator);
+    let mut mon = Monitor::new(sys, method);
+    if has_constraints {
+        mon.observe(sys, &state);
+    }
     let n_rec = n / every + 2;
     rec.energy.reserve(n_rec * rec.energy_width());
     if cfg.trajectory {
@@ -180,7 +285,7 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         rec.v.reserve(n_rec * state.v.len());
     }
     let mut watch = EnergyWatch::new(sys, &state.x, &state.v, cfg.energy_factor);
-    record(sys, &state, &watch, &mut rec, cfg.trajectory);
+    record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
     let setup_start = Instant::now();
     let made = integrate::make(&cfg.integrator, sys, &cfg.opts);
     let setup_s = setup_start.elapsed().as_secs_f64();
@@ -208,17 +313,20 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
                 }
                 state.t = t_next;
                 steps = i + 1;
+                if has_constraints {
+                    mon.observe(sys, &state);
+                }
                 if !state.is_finite() {
                     divergence = Some(Divergence { step: i + 1, t: t_start, reason: "non-finite state".into() });
                     break;
                 }
                 if let Some(reason) = watch.observe(sys, &state.x, &state.v) {
-                    record(sys, &state, &watch, &mut rec, cfg.trajectory);
+                    record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
                     divergence = Some(Divergence { step: i + 1, t: t_start, reason });
                     break;
                 }
                 if steps % every == 0 || steps == n {
-                    record(sys, &state, &watch, &mut rec, cfg.trajectory);
+                    record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
                 }
             }
         }
@@ -243,7 +351,11 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
             max_abs_drift: watch.max_abs_drift,
             max_rel_drift: watch.max_rel_drift(),
         },
-        max_constraint_violation: 0.0,
+        max_constraint_violation: mon.max_c,
+        max_constraint_velocity: mon.max_cdot,
+        max_constraint_force: mon.max_force,
+        constraint_method: (!sys.constraints.is_empty()).then(|| method.name().to_string()),
+        contact_method: (!sys.contacts.is_empty()).then(|| sys.contacts.settings.method.name().to_string()),
         stats,
         divergence,
         stiffness: cfg.opts.stiffness.name().to_string(),

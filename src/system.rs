@@ -1,5 +1,7 @@
 //! The assembled mechanical system: layout, mass and the force terms a scene names.
 
+use crate::constraint::ConstraintSet;
+use crate::contact::ContactSet;
 use crate::model::{Force, JacobianSink, Stiffness};
 use crate::state::Layout;
 
@@ -51,6 +53,10 @@ pub struct System {
     pub mass: Mass,
     /// the force terms, only those the scene names
     pub forces: Vec<Box<dyn Force>>,
+    /// hard holonomic constraints `C(x) = 0` (empty by default)
+    pub constraints: ConstraintSet,
+    /// inequality constraints `C(x) >= 0`: obstacles and distance limits (empty by default)
+    pub contacts: ContactSet,
 }
 
 /// Energies of one state.
@@ -74,6 +80,24 @@ impl Energies {
 }
 
 impl System {
+    /// A system of `forces` on the bodies of `layout` with mass `mass`.
+    pub fn new(layout: Layout, mass: Mass, forces: Vec<Box<dyn Force>>) -> Self {
+        let dim = layout.dim;
+        System { layout, mass, forces, constraints: ConstraintSet::empty(dim), contacts: ContactSet::empty(dim) }
+    }
+
+    /// The same system with the hard constraints `set`.
+    pub fn with_constraints(mut self, set: ConstraintSet) -> Self {
+        self.constraints = set;
+        self
+    }
+
+    /// The same system with the inequality constraints `set`.
+    pub fn with_contacts(mut self, set: ContactSet) -> Self {
+        self.contacts = set;
+        self
+    }
+
     /// Number of velocity coordinates.
     pub fn nv(&self) -> usize {
         self.layout.nv()

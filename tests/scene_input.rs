@@ -315,8 +315,8 @@ fn unknown_keys_are_errors() {
     );
     bad(&two("", "[divergence]\nfactor = 10.0"), "divergence.factor");
     bad(
-        &two("", "[[plane]]\nnormal = [0.0, 1.0]\nfriction = 0.3"),
-        "plane[0].friction",
+        &two("", "[[plane]]\nnormal = [0.0, 1.0]\nstiffness = 0.3"),
+        "plane[0].stiffness",
     );
     bad(
         &two(
@@ -456,17 +456,13 @@ fn divergence_energy_factor_is_above_one() {
 }
 
 #[test]
-fn constraints_are_checked_then_refused() {
+fn constraints_are_checked_and_built() {
     let c = |body: &str| two("", &format!("[[constraint]]\n{body}"));
-    let e = bad(
-        &c("kind = \"distance\"\na = 0\nb = 1\nlength = 1.0"),
-        "constraint[0]",
-    );
-    assert_eq!(e.message, "hard constraints/contact are not implemented yet");
-    bad(
-        &c("kind = \"distance\"\na = 1\nanchor = [0.0, 0.0]"),
-        "constraint[0]",
-    );
+    let s = ok(&c("kind = \"distance\"\na = 0\nb = 1\nlength = 1.0"));
+    assert_eq!(s.system.constraints.items.len(), 1);
+    assert_eq!(s.system.constraints.n_rows(), 1);
+    let s = ok(&c("kind = \"distance\"\na = 1\nanchor = [0.0, 0.0]"));
+    assert_eq!(s.system.constraints.items[0].kind(), "distance");
     bad(
         &c("kind = \"distance\"\na = 0\nb = 1\nlength = 0.0"),
         "constraint[0].length",
@@ -496,14 +492,12 @@ fn constraints_are_checked_then_refused() {
 }
 
 #[test]
-fn planes_are_checked_then_refused() {
+fn planes_are_checked_and_built() {
     let p = |body: &str| two("", &format!("[[plane]]\n{body}"));
-    let e = bad(
-        &p("normal = [0.0, 1.0]\noffset = -1.0\nrestitution = 0.5"),
-        "plane[0]",
-    );
-    assert_eq!(e.message, "hard constraints/contact are not implemented yet");
-    bad(&p("normal = [0.0, 1.0]"), "plane[0]");
+    let s = ok(&p("normal = [0.0, 1.0]\noffset = -1.0\nrestitution = 0.5"));
+    assert_eq!(s.system.contacts.obstacles.len(), 1);
+    assert_eq!(s.system.contacts.obstacles[0].restitution, 0.5);
+    ok(&p("normal = [0.0, 1.0]"));
     bad(&p("normal = [0.0, 0.0]"), "plane[0].normal");
     bad(&p("normal = [0.0, 1.0, 0.0]"), "plane[0].normal");
     bad(&p("offset = 0.0"), "plane[0].normal");
@@ -517,8 +511,9 @@ fn planes_are_checked_then_refused() {
     );
     bad(&p("normal = [0.0, 1.0]\noffset = nan"), "plane[0].offset");
     // 0 and 1 are both allowed
-    bad(&p("normal = [0.0, 1.0]\nrestitution = 0.0"), "plane[0]");
-    bad(&p("normal = [0.0, 1.0]\nrestitution = 1.0"), "plane[0]");
+    ok(&p("normal = [0.0, 1.0]\nrestitution = 0.0"));
+    ok(&p("normal = [0.0, 1.0]\nrestitution = 1.0"));
+    bad(&p("normal = [0.0, 1.0]\nfriction = -0.1"), "plane[0].friction");
 }
 
 #[test]

@@ -12,7 +12,9 @@
 //! With velocity-dependent forces Verlet's second half-kick uses `v_half` (it stays explicit), and
 //! its order drops to one in the damping terms.
 
+use super::dynamics::Dynamics;
 use super::{Integrator, IntegratorInfo, StepError, StepStats};
+use crate::constraint::projection::Projector;
 use crate::state::State;
 use crate::system::System;
 
@@ -48,15 +50,50 @@ pub const VELOCITY_VERLET: IntegratorInfo = IntegratorInfo {
 };
 
 struct Scratch {
-    f: Vec<f64>,
+    dynamics: Dynamics,
     a: Vec<f64>,
+    /// SHAKE/RATTLE, when the hard constraints are kept by projection
+    projector: Option<Projector>,
 }
 
 impl Scratch {
-    fn new(sys: &System) -> Self {
-        Scratch {
-            f: vec![0.0; sys.nv()],
-            a: vec![0.0; sys.nv()],
+    fn new(sys: &System, multipliers: bool, projection: bool) -> Result<Self, StepError> {
+        let projector = if projection && !sys.constraints.is_empty() {
+            Some(Projector::new(&sys.constraints, &sys.mass.inv_m).map_err(|e| StepError::Constraint(e.to_string()))?)
+        } else {
+            None
+        };
+        Ok(Scratch { dynamics: Dynamics::new(sys, multipliers)?, a: vec![0.0; sys.nv()], projector })
+    }
+
+    fn acceleration(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64]) -> Result<(), StepError> {
+        self.dynamics.acceleration(sys, t, x, v, &mut self.a)
+    }
+
+    /// SHAKE after the drift from `x0` (normals remembered by `begin`), with `v += dx / h`;
+    /// returns the sweeps.
+    fn shake(&mut self, sys: &System, x: &mut [f64], v: &mut [f64], h: f64) -> Result<usize, StepError> {
+        match &mut self.projector {
+            None => Ok(0),
+            Some(p) => p
+                .positions(&sys.constraints, &sys.mass.inv_m, x, Some((v, h)))
+                .map_err(|e| StepError::Constraint(e.to_string())),
+        }
+    }
+
+    /// RATTLE's velocity projection `J(x) v = 0`.
+    fn rattle(&mut self, sys: &System, x: &[f64], v: &mut [f64]) -> Result<(), StepError> {
+        match &mut self.projector {
+            None => Ok(()),
+            Some(p) => p
+                .velocities(&sys.constraints, &sys.mass.inv_m, x, v)
+                .map_err(|e| StepError::Constraint(e.to_string())),
+        }
+    }
+
+    fn begin(&mut self, sys: &System, x0: &[f64]) {
+        if let Some(p) = &mut self.projector {
+            p.begin(&sys.constraints, x0);
         }
     }
 }
@@ -64,9 +101,9 @@ impl Scratch {
 /// Explicit Euler.
 pub struct ExplicitEuler(Scratch);
 impl ExplicitEuler {
-    /// For `sys`.
-    pub fn new(sys: &System) -> Self {
-        ExplicitEuler(Scratch::new(sys))
+    /// For `sys`; with `multipliers` the hard constraints add their multiplier force.
+    pub fn new(sys: &System, multipliers: bool) -> Result<Self, StepError> {
+        Ok(ExplicitEuler(Scratch::new(sys, multipliers, false)?))
     }
 }
 impl Integrator for ExplicitEuler {
@@ -75,7 +112,7 @@ impl Integrator for ExplicitEuler {
     }
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
         let w = &mut self.0;
-        sys.acceleration(s.t, &s.x, &s.v, &mut w.f, &mut w.a);
+        w.acceleration(sys, s.t, &s.x, &s.v)?;
         sys.layout.advance(&mut s.x, &s.v, h);
         for (v, a) in s.v.iter_mut().zip(&w.a) {
             *v += h * a;
@@ -85,12 +122,13 @@ impl Integrator for ExplicitEuler {
     }
 }
 
-/// Symplectic Euler (kick, then drift).
+/// Symplectic Euler (kick, then drift); with projection, SHAKE after the drift and RATTLE's
+/// velocity projection.
 pub struct SymplecticEuler(Scratch);
 impl SymplecticEuler {
-    /// For `sys`.
-    pub fn new(sys: &System) -> Self {
-        SymplecticEuler(Scratch::new(sys))
+    /// For `sys`; `multipliers` or `projection` keep the hard constraints.
+    pub fn new(sys: &System, multipliers: bool, projection: bool) -> Result<Self, StepError> {
+        Ok(SymplecticEuler(Scratch::new(sys, multipliers, projection)?))
     }
 }
 impl Integrator for SymplecticEuler {
@@ -99,31 +137,36 @@ impl Integrator for SymplecticEuler {
     }
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
         let w = &mut self.0;
-        sys.acceleration(s.t, &s.x, &s.v, &mut w.f, &mut w.a);
+        w.begin(sys, &s.x);
+        w.acceleration(sys, s.t, &s.x, &s.v)?;
         for (v, a) in s.v.iter_mut().zip(&w.a) {
             *v += h * a;
         }
         sys.layout.advance(&mut s.x, &s.v, h);
+        let sweeps = w.shake(sys, &mut s.x, &mut s.v, h)?;
+        w.rattle(sys, &s.x, &mut s.v)?;
         s.t += h;
-        Ok(StepStats { force_evals: 1, accepted_steps: 1, ..Default::default() })
+        Ok(StepStats { force_evals: 1, accepted_steps: 1, projection_sweeps: sweeps, ..Default::default() })
     }
 }
 
 /// Velocity Verlet. When no force depends on velocity the acceleration at the end of a step is
-/// reused at the start of the next (one force evaluation per step).
+/// reused at the start of the next (one force evaluation per step). With projection this is
+/// RATTLE (Andersen 1983): SHAKE after the drift (the half-step velocity takes the correction),
+/// the second half kick at the projected positions, then `J(x1) v1 = 0`.
 pub struct VelocityVerlet {
     w: Scratch,
     cached: Option<(f64, Vec<f64>)>,
     x_cached: Vec<f64>,
 }
 impl VelocityVerlet {
-    /// For `sys`.
-    pub fn new(sys: &System) -> Self {
-        VelocityVerlet {
-            w: Scratch::new(sys),
+    /// For `sys`; `multipliers` or `projection` keep the hard constraints.
+    pub fn new(sys: &System, multipliers: bool, projection: bool) -> Result<Self, StepError> {
+        Ok(VelocityVerlet {
+            w: Scratch::new(sys, multipliers, projection)?,
             cached: None,
             x_cached: vec![0.0; sys.layout.nx()],
-        }
+        })
     }
 }
 impl Integrator for VelocityVerlet {
@@ -136,20 +179,23 @@ impl Integrator for VelocityVerlet {
         if let (true, Some((_, a))) = (reuse, &self.cached) {
             self.w.a.copy_from_slice(a);
         } else {
-            sys.acceleration(s.t, &s.x, &s.v, &mut self.w.f, &mut self.w.a);
+            self.w.acceleration(sys, s.t, &s.x, &s.v)?;
             evals += 1;
         }
+        self.w.begin(sys, &s.x);
         for (v, a) in s.v.iter_mut().zip(&self.w.a) {
             *v += 0.5 * h * a;
         }
         sys.layout.advance(&mut s.x, &s.v, h);
-        sys.acceleration(s.t + h, &s.x, &s.v, &mut self.w.f, &mut self.w.a);
+        let sweeps = self.w.shake(sys, &mut s.x, &mut s.v, h)?;
+        self.w.acceleration(sys, s.t + h, &s.x, &s.v)?;
         evals += 1;
         for (v, a) in s.v.iter_mut().zip(&self.w.a) {
             *v += 0.5 * h * a;
         }
+        self.w.rattle(sys, &s.x, &mut s.v)?;
         s.t += h;
-        let velocity_free = !sys.forces.iter().any(|f| f.velocity_dependent());
+        let velocity_free = !sys.forces.iter().any(|f| f.velocity_dependent()) && !self.w.dynamics.velocity_dependent();
         if velocity_free {
             let buf = match self.cached.take() {
                 Some((_, mut b)) => {
@@ -163,6 +209,6 @@ impl Integrator for VelocityVerlet {
         } else {
             self.cached = None;
         }
-        Ok(StepStats { force_evals: evals, accepted_steps: 1, ..Default::default() })
+        Ok(StepStats { force_evals: evals, accepted_steps: 1, projection_sweeps: sweeps, ..Default::default() })
     }
 }

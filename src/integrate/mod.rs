@@ -5,6 +5,8 @@
 //! scratch vectors (and, for the implicit ones, the sparse matrix and the factorization), allocated
 //! once in its constructor: the step loop does not allocate.
 
+pub mod constrained;
+pub mod dynamics;
 pub mod explicit;
 pub mod implicit;
 pub mod newton;
@@ -73,6 +75,12 @@ pub struct StepStats {
     pub accepted_steps: usize,
     /// rejected internal steps (rk45)
     pub rejected_steps: usize,
+    /// SHAKE sweeps of the position projection
+    pub projection_sweeps: usize,
+    /// contact QP solves
+    pub contact_solves: usize,
+    /// interior-point iterations of the contact QPs
+    pub qp_iterations: usize,
 }
 
 impl AddAssign for StepStats {
@@ -85,6 +93,9 @@ impl AddAssign for StepStats {
         self.cg_iterations += o.cg_iterations;
         self.accepted_steps += o.accepted_steps;
         self.rejected_steps += o.rejected_steps;
+        self.projection_sweeps += o.projection_sweeps;
+        self.contact_solves += o.contact_solves;
+        self.qp_iterations += o.qp_iterations;
     }
 }
 
@@ -117,6 +128,12 @@ pub enum StepError {
     /// the adaptive step size fell below what the arithmetic can resolve
     #[error("step size underflow (h = {0:.3e} s)")]
     StepSizeTooSmall(f64),
+    /// a hard constraint solve (multipliers, projection) failed
+    #[error("{0}")]
+    Constraint(String),
+    /// the contact resolution failed (an infeasible or failed QP)
+    #[error("{0}")]
+    Contact(String),
 }
 
 /// Settings shared by the integrators.
@@ -162,20 +179,37 @@ pub trait Integrator: Send {
 
 /// Builds the integrator `name` for `sys`. Returns `None` for an unknown name, `Some(Err)` when
 /// its set-up failed (for example a CG solver on a non-symmetric system).
+///
+/// Hard constraints are kept by the method of `sys.constraints.settings` (resolved per integrator,
+/// [`crate::constraint::Method::resolve`]): multipliers inside the explicit integrators' force
+/// evaluations ([`dynamics::Dynamics`]), SHAKE/RATTLE inside symplectic Euler and Verlet, and
+/// otherwise (projection with RK or implicit integrators, multipliers with implicit ones) by a
+/// projection after the step ([`constrained::Constrained`]), which also resolves contacts.
 pub fn make(name: &str, sys: &System, opts: &Options) -> Option<Result<Box<dyn Integrator>, StepError>> {
-    let boxed = |r: Result<Box<dyn Integrator>, StepError>| Some(r);
-    match name {
-        "explicit-euler" => boxed(Ok(Box::new(explicit::ExplicitEuler::new(sys)))),
-        "symplectic-euler" => boxed(Ok(Box::new(explicit::SymplecticEuler::new(sys)))),
-        "velocity-verlet" => boxed(Ok(Box::new(explicit::VelocityVerlet::new(sys)))),
-        "rk4" => boxed(Ok(Box::new(rk::ExplicitRk::rk4(sys)))),
-        "rk45" => boxed(Ok(Box::new(rk::ExplicitRk::dopri5(sys, opts)))),
-        "implicit-euler" => boxed(implicit::Implicit::new(sys, opts, implicit::Method::Euler).map(|i| Box::new(i) as _)),
+    use crate::constraint::Method;
+    let method = sys.constraints.settings.method.resolve(name);
+    let hard = !sys.constraints.is_empty() && method != Method::Penalty;
+    let mult = hard && method == Method::Multipliers;
+    let proj = hard && method == Method::Projection;
+    let implicit = info(name)?.implicit;
+    let inner: Result<Box<dyn Integrator>, StepError> = match name {
+        "explicit-euler" => explicit::ExplicitEuler::new(sys, mult).map(|i| Box::new(i) as _),
+        "symplectic-euler" => explicit::SymplecticEuler::new(sys, mult, proj).map(|i| Box::new(i) as _),
+        "velocity-verlet" => explicit::VelocityVerlet::new(sys, mult, proj).map(|i| Box::new(i) as _),
+        "rk4" => rk::ExplicitRk::rk4(sys, mult).map(|i| Box::new(i) as _),
+        "rk45" => rk::ExplicitRk::dopri5(sys, opts, mult).map(|i| Box::new(i) as _),
+        "implicit-euler" => implicit::Implicit::new(sys, opts, implicit::Method::Euler).map(|i| Box::new(i) as _),
         "implicit-euler-linearized" => {
-            boxed(implicit::Implicit::new(sys, opts, implicit::Method::Linearized).map(|i| Box::new(i) as _))
+            implicit::Implicit::new(sys, opts, implicit::Method::Linearized).map(|i| Box::new(i) as _)
         }
-        "implicit-midpoint" => boxed(implicit::Implicit::new(sys, opts, implicit::Method::Midpoint).map(|i| Box::new(i) as _)),
-        "bdf2" => boxed(implicit::Implicit::new(sys, opts, implicit::Method::Bdf2).map(|i| Box::new(i) as _)),
-        _ => None,
+        "implicit-midpoint" => implicit::Implicit::new(sys, opts, implicit::Method::Midpoint).map(|i| Box::new(i) as _),
+        "bdf2" => implicit::Implicit::new(sys, opts, implicit::Method::Bdf2).map(|i| Box::new(i) as _),
+        _ => return None,
+    };
+    let symplectic_inside = matches!(name, "symplectic-euler" | "velocity-verlet");
+    let post_project = hard && ((proj && !symplectic_inside) || (mult && implicit));
+    if !post_project && sys.contacts.is_empty() {
+        return Some(inner);
     }
+    Some(inner.and_then(|i| constrained::Constrained::new(sys, i, post_project).map(|c| Box::new(c) as _)))
 }

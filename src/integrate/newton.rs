@@ -22,8 +22,10 @@
 //! A step is also accepted when the residual merit `|M^-1/2 R|^2` decreases by Armijo: that is the
 //! only merit for non-variational forces (a vortex field), and it takes over near convergence, where
 //! the change of `Phi` falls below its round-off, and with damping, whose position derivative `Phi`'s
-//! gradient leaves out (so `Phi`'s minimum is near, not at, `R = 0`). It stops when `max_i |R_i / m_i| <= tol (1 + max |v|)` or the update is that
-//! small; otherwise it fails with `NewtonNotConverged` after `max_iter` iterations.
+//! gradient leaves out (so `Phi`'s minimum is near, not at, `R = 0`).
+//!
+//! It stops when `max_i |R_i / m_i| <= max(tol (1 + max |v|), floor)`, `floor` the round-off level of
+//! the residual ([`Newton::roundoff_floor`]), or when the update is that small; otherwise it fails with `NewtonNotConverged` after `max_iter` iterations.
 
 use super::{Options, StepError, StepStats};
 use crate::linalg::{ImplicitMatrix, LinearSolver, SolveCounts};
@@ -85,6 +87,21 @@ impl Newton {
         (merit, scaled)
     }
 
+    /// Round-off floor of the scaled residual (m/s): `R_i = m_i (v_i - vb_i) - g f_i` is computed
+    /// with an error of about `eps g K_ii |x|`, `K_ii = (A_ii - m_i)/g^2` the stiffness on the
+    /// diagonal. Without this floor a very stiff system (ks = 1e10 N/m on 1 g) could never meet an
+    /// absolute tolerance of 1e-10 m/s, and Newton would report a failure that is only round-off.
+    fn roundoff_floor(&self, sys: &System, g: f64) -> f64 {
+        let xscale = 1.0 + self.x.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        let mut floor = 0.0f64;
+        for (i, &d) in self.matrix.dof_of.iter().enumerate() {
+            let m = sys.mass.m[d];
+            let k_g = (self.matrix.diag(i) - m).abs() / g;
+            floor = floor.max(64.0 * f64::EPSILON * k_g * xscale / m);
+        }
+        floor
+    }
+
     /// Solves `R(v) = 0` starting from the guess in `v`; leaves the solution in `v` and the
     /// position `xb (+) g v` in `x_out`.
     #[allow(clippy::too_many_arguments)]
@@ -111,17 +128,20 @@ impl Newton {
             }
             kin + sys.potential_and_dissipation(t1, x, v, g)
         };
+        // the residual cannot be resolved below the round-off of the force evaluation
+        let mut floor = 0.0f64;
         let mut phi0 = if variational { phi(sys, &self.x, v) } else { 0.0 };
         for it in 0..self.opts.newton_max_iter {
             if !merit.is_finite() {
                 return Err(StepError::NonFinite);
             }
-            if scaled <= self.opts.newton_tol * (1.0 + vmax(v)) {
+            if scaled <= (self.opts.newton_tol * (1.0 + vmax(v))).max(floor) {
                 return Ok(());
             }
             stats.newton_iterations += 1;
             stats.jacobian_evals += 1;
             self.matrix.assemble(sys, t1, &self.x, v, self.opts.stiffness, g, g * g, None);
+            floor = self.roundoff_floor(sys, g);
             self.solver.factor(&self.matrix, counts)?;
             for (o, &d) in self.r_free.iter_mut().zip(&self.matrix.dof_of) {
                 *o = -self.r[d];
@@ -166,7 +186,7 @@ impl Newton {
                 return Ok(());
             }
         }
-        if scaled <= self.opts.newton_tol * (1.0 + vmax(v)) {
+        if scaled <= (self.opts.newton_tol * (1.0 + vmax(v))).max(floor) {
             return Ok(());
         }
         Err(StepError::NewtonNotConverged { iterations: self.opts.newton_max_iter, residual: scaled })

@@ -12,6 +12,7 @@
 //!   Accepted and rejected substeps are counted. With `adaptive = false` it takes one fifth-order
 //!   step of `h`.
 
+use super::dynamics::Dynamics;
 use super::{Integrator, IntegratorInfo, Options, StepError, StepStats};
 use crate::state::State;
 use crate::system::System;
@@ -76,7 +77,7 @@ pub struct ExplicitRk {
     /// stage velocities and accelerations
     vs: Vec<Vec<f64>>,
     acc: Vec<Vec<f64>>,
-    f: Vec<f64>,
+    dynamics: Dynamics,
     xs: Vec<f64>,
     incr: Vec<f64>,
     x1: Vec<f64>,
@@ -88,10 +89,11 @@ pub struct ExplicitRk {
 }
 
 impl ExplicitRk {
-    fn with(sys: &System, info: IntegratorInfo, a: &'static [&'static [f64]], b: &'static [f64], c: &'static [f64], e: Option<&'static [f64]>, opts: Option<&Options>) -> Self {
+    #[allow(clippy::too_many_arguments)]
+    fn with(sys: &System, info: IntegratorInfo, a: &'static [&'static [f64]], b: &'static [f64], c: &'static [f64], e: Option<&'static [f64]>, opts: Option<&Options>, multipliers: bool) -> Result<Self, StepError> {
         let s = b.len();
         let (nx, nv) = (sys.layout.nx(), sys.nv());
-        ExplicitRk {
+        Ok(ExplicitRk {
             info,
             a,
             b,
@@ -102,34 +104,34 @@ impl ExplicitRk {
             adaptive: opts.is_some_and(|o| o.adaptive) && e.is_some(),
             vs: vec![vec![0.0; nv]; s],
             acc: vec![vec![0.0; nv]; s],
-            f: vec![0.0; nv],
+            dynamics: Dynamics::new(sys, multipliers)?,
             xs: vec![0.0; nx],
             incr: vec![0.0; nv],
             x1: vec![0.0; nx],
             v1: vec![0.0; nv],
             h_sub: None,
             fsal: None,
-        }
+        })
     }
-    /// Classical RK4.
-    pub fn rk4(sys: &System) -> Self {
-        Self::with(sys, RK4, &RK4_A, &RK4_B, &RK4_C, None, None)
+    /// Classical RK4; with `multipliers` the hard constraints add their multiplier force.
+    pub fn rk4(sys: &System, multipliers: bool) -> Result<Self, StepError> {
+        Self::with(sys, RK4, &RK4_A, &RK4_B, &RK4_C, None, None, multipliers)
     }
-    /// Dormand-Prince 5(4).
-    pub fn dopri5(sys: &System, opts: &Options) -> Self {
-        Self::with(sys, RK45, &DP_A, &DP_B, &DP_C, Some(&DP_E), Some(opts))
+    /// Dormand-Prince 5(4); with `multipliers` the hard constraints add their multiplier force.
+    pub fn dopri5(sys: &System, opts: &Options, multipliers: bool) -> Result<Self, StepError> {
+        Self::with(sys, RK45, &DP_A, &DP_B, &DP_C, Some(&DP_E), Some(opts), multipliers)
     }
 
     /// One RK step of size `h` from `(t, x, v)` into `x1`, `v1`; returns the number of force
     /// evaluations. When `first_known`, `acc[0]` already holds `a(t, x, v)` (FSAL).
-    fn attempt(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64], h: f64, first_known: bool) -> usize {
+    fn attempt(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64], h: f64, first_known: bool) -> Result<usize, StepError> {
         let s = self.b.len();
         let mut evals = 0;
         for i in 0..s {
             if i == 0 {
                 self.vs[0].copy_from_slice(v);
                 if !first_known {
-                    sys.acceleration(t, x, v, &mut self.f, &mut self.acc[0]);
+                    self.dynamics.acceleration(sys, t, x, v, &mut self.acc[0])?;
                     evals += 1;
                 }
                 continue;
@@ -154,7 +156,7 @@ impl ExplicitRk {
             self.xs.copy_from_slice(x);
             sys.layout.advance(&mut self.xs, &self.incr, h);
             let (acc_i, vi) = (&mut self.acc[i], &self.vs[i]);
-            sys.acceleration(t + self.c[i] * h, &self.xs, vi, &mut self.f, acc_i);
+            self.dynamics.acceleration(sys, t + self.c[i] * h, &self.xs, vi, acc_i)?;
             evals += 1;
         }
         // combine
@@ -172,7 +174,7 @@ impl ExplicitRk {
         }
         self.x1.copy_from_slice(x);
         sys.layout.advance(&mut self.x1, &self.incr, h);
-        evals
+        Ok(evals)
     }
 
     /// Scaled RMS error estimate of the last attempt.
@@ -210,9 +212,10 @@ impl Integrator for ExplicitRk {
         if !self.adaptive {
             let x = std::mem::take(&mut s.x);
             let v = std::mem::take(&mut s.v);
-            stats.force_evals += self.attempt(sys, s.t, &x, &v, h, false);
+            let r = self.attempt(sys, s.t, &x, &v, h, false);
             s.x = x;
             s.v = v;
+            stats.force_evals += r?;
             s.x.copy_from_slice(&self.x1);
             s.v.copy_from_slice(&self.v1);
             s.t += h;
@@ -229,7 +232,9 @@ impl Integrator for ExplicitRk {
                 return Err(StepError::StepSizeTooSmall(hs));
             }
             let remaining = t_end - s.t;
-            let final_sub = hs >= remaining * (1.0 - 1e-12);
+            // take the rest of the interval when it fits, or when stopping short would leave a
+            // sliver below 1% of a substep (that sliver would underflow the step size check)
+            let final_sub = hs >= remaining * (1.0 - 1e-12) || remaining - hs < 0.01 * hs;
             let hh = if final_sub { remaining } else { hs };
             if hh <= 1e-14 * s.t.abs().max(1.0) {
                 return Err(StepError::StepSizeTooSmall(hh));
@@ -237,10 +242,11 @@ impl Integrator for ExplicitRk {
             let first_known = self.fsal == Some(s.t);
             let x = std::mem::take(&mut s.x);
             let v = std::mem::take(&mut s.v);
-            stats.force_evals += self.attempt(sys, s.t, &x, &v, hh, first_known);
+            let r = self.attempt(sys, s.t, &x, &v, hh, first_known);
             let err = self.error(&x, &v, hh);
             s.x = x;
             s.v = v;
+            stats.force_evals += r?;
             if !err.is_finite() {
                 stats.rejected_steps += 1;
                 hs = hh * 0.2;

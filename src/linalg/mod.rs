@@ -166,6 +166,11 @@ impl ImplicitMatrix {
         debug_assert_eq!(sink.cursor, self.block_slots.len(), "pattern and fill disagree");
     }
 
+    /// The diagonal entry `A_ii` (free index `i`).
+    pub fn diag(&self, i: usize) -> f64 {
+        self.a.val()[self.diag_slots[i] as usize]
+    }
+
     /// `y = A w` on free vectors.
     pub fn mul(&self, w: &[f64], y: &mut [f64]) {
         mul_csc(&self.a, w, y);

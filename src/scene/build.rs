@@ -6,6 +6,8 @@
 
 use super::validate::{End, Spec};
 use super::SceneCounts;
+use crate::constraint::{ConstraintSet, Method};
+use crate::contact::ContactSet;
 use crate::model::drag::Drag;
 use crate::model::field::Field;
 use crate::model::gravity::Gravity;
@@ -53,6 +55,13 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
         forces.push(Box::new(Field::new(dim, f.kind.clone(), f.kd, &m, &fixed)));
     }
 
+    // penalty: the constraints as a stiff soft energy (they stay in the set, to be measured)
+    if spec.constraint_settings.method == Method::Penalty && !spec.constraints.is_empty() {
+        let (ks, kd) = (spec.constraint_settings.penalty_ks, spec.constraint_settings.penalty_kd);
+        let elements = spec.constraints.iter().map(|c| Element { cond: c.clone(), ks, kd }).collect();
+        forces.push(Box::new(SoftCondition::new("constraint-penalty", dim, elements)));
+    }
+
     let n_fixed = fixed.iter().filter(|f| **f).count();
     let counts = SceneCounts {
         particles: spec.particles.len(),
@@ -60,10 +69,15 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
         dofs: dim * (spec.particles.len() - n_fixed),
         terms: forces.iter().map(|f| (f.name().to_string(), f.len())).collect(),
     };
-    let system = System {
-        layout: Layout::particles(dim, fixed.clone()),
-        mass: Mass::particles(dim, &m, &fixed),
-        forces,
+    let constraints = ConstraintSet::new(dim, spec.constraints.clone(), spec.constraint_settings);
+    let contacts = ContactSet {
+        dim,
+        obstacles: spec.obstacles.clone(),
+        limits: spec.limits.clone(),
+        settings: spec.contact_settings,
     };
+    let system = System::new(Layout::particles(dim, fixed.clone()), Mass::particles(dim, &m, &fixed), forces)
+        .with_constraints(constraints)
+        .with_contacts(contacts);
     (system, State { t: 0.0, x, v }, counts)
 }

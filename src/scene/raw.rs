@@ -127,7 +127,10 @@ table! {
         drag: Option<Vec<Value>>,
         field: Option<Vec<Value>>,
         constraint: Option<Vec<Value>>,
+        constraints: Option<Value>,
         plane: Option<Vec<Value>>,
+        sphere: Option<Vec<Value>>,
+        contact: Option<Value>,
         divergence: Option<Value>,
     }
 }
@@ -217,6 +220,75 @@ table! {
         b: Option<usize>,
         anchor: Option<Vec<f64>>,
         length: Option<f64>,
+        min: Option<f64>,
+        max: Option<f64>,
+        restitution: Option<f64>,
+    }
+}
+
+table! {
+    /// `[[constraint]]` with `kind = "circle"` or `"sphere"`
+    RawBead {
+        #[allow(dead_code)] // read by `kind_of` before the table
+        kind: String,
+        a: usize,
+        centre: Vec<f64>,
+        radius: Option<f64>,
+        axis: Option<Vec<f64>>,
+    }
+}
+
+table! {
+    /// `[[constraint]]` with `kind = "line"`
+    RawLine {
+        #[allow(dead_code)] // read by `kind_of` before the table
+        kind: String,
+        a: usize,
+        point: Option<Vec<f64>>,
+        direction: Vec<f64>,
+    }
+}
+
+table! {
+    /// `[[constraint]]` with `kind = "plane"`
+    RawSlidePlane {
+        #[allow(dead_code)] // read by `kind_of` before the table
+        kind: String,
+        a: usize,
+        point: Option<Vec<f64>>,
+        normal: Vec<f64>,
+    }
+}
+
+table! {
+    /// `[[constraint]]` with `kind = "pin"`
+    RawPin {
+        #[allow(dead_code)] // read by `kind_of` before the table
+        kind: String,
+        a: usize,
+        point: Option<Vec<f64>>,
+    }
+}
+
+table! {
+    /// `[constraints]`
+    RawConstraints {
+        method: Option<String>,
+        ks: Option<f64>,
+        kd: Option<f64>,
+        penalty_ks: Option<f64>,
+        penalty_kd: Option<f64>,
+        tol: Option<f64>,
+        max_iter: Option<i64>,
+    }
+}
+
+table! {
+    /// `[contact]`
+    RawContact {
+        method: Option<String>,
+        penetration: Option<String>,
+        margin: Option<f64>,
     }
 }
 
@@ -226,6 +298,18 @@ table! {
         normal: Vec<f64>,
         offset: Option<f64>,
         restitution: Option<f64>,
+        friction: Option<f64>,
+    }
+}
+
+table! {
+    /// `[[sphere]]` (an obstacle)
+    RawSphere {
+        centre: Vec<f64>,
+        radius: f64,
+        inside: Option<bool>,
+        restitution: Option<f64>,
+        friction: Option<f64>,
     }
 }
 

@@ -3,10 +3,17 @@
 //! filled in. Every error names the key at fault.
 
 use super::raw::{
-    join, kind_of, type_name, Bad, RawAttractor, RawDistance, RawDivergence, RawDrag, RawIntegrator,
-    RawParticle, RawPlane, RawScene, RawSpring, RawVortex, RawWind, R,
+    join, kind_of, type_name, Bad, RawAttractor, RawBead, RawConstraints, RawContact, RawDistance, RawDivergence,
+    RawDrag, RawIntegrator, RawLine, RawParticle, RawPin, RawPlane, RawScene, RawSlidePlane, RawSphere, RawSpring,
+    RawVortex, RawWind, R,
 };
 use super::IntegratorSection;
+use crate::constraint::distance::Distance;
+use crate::constraint::pin::Pin;
+use crate::constraint::slide::Slide;
+use crate::constraint::sphere::Sphere;
+use crate::constraint::{Hard, Method, Settings};
+use crate::contact::{ContactMethod, ContactSettings, Limit, Obstacle, Penetration, Shape};
 use crate::model::field::FieldKind;
 use toml::Value;
 
@@ -50,27 +57,6 @@ pub(crate) struct FieldSpec {
     pub kd: f64,
 }
 
-/// A distance constraint, checked (not built yet: hard constraints are a later issue).
-#[derive(Clone, Debug)]
-#[allow(dead_code)]
-pub(crate) struct DistanceSpec {
-    pub a: usize,
-    pub end: End,
-    /// m, > 0
-    pub length: f64,
-}
-
-/// A plane obstacle, checked (not built yet: contact is a later issue).
-#[derive(Clone, Debug)]
-#[allow(dead_code)]
-pub(crate) struct PlaneSpec {
-    /// unit normal
-    pub normal: [f64; 3],
-    /// m
-    pub offset: f64,
-    /// in [0, 1]
-    pub restitution: f64,
-}
 
 /// A whole scene, checked, defaults filled in.
 #[derive(Clone, Debug)]
@@ -84,8 +70,16 @@ pub(crate) struct Spec {
     /// the `kd` of each `[[drag]]` table
     pub drags: Vec<f64>,
     pub fields: Vec<FieldSpec>,
-    pub constraints: Vec<DistanceSpec>,
-    pub planes: Vec<PlaneSpec>,
+    /// hard constraints, built
+    pub constraints: Vec<Hard>,
+    /// the `[constraints]` table
+    pub constraint_settings: Settings,
+    /// distance limits (inequalities)
+    pub limits: Vec<Limit>,
+    /// obstacles: `[[plane]]` then `[[sphere]]` tables
+    pub obstacles: Vec<Obstacle>,
+    /// the `[contact]` table
+    pub contact_settings: ContactSettings,
     pub divergence_energy_factor: Option<f64>,
 }
 
@@ -211,6 +205,26 @@ fn initial_length(a: usize, end: &End, particles: &[ParticleSpec]) -> f64 {
     }
 }
 
+/// A number in [0, 1].
+fn unit_interval(key: &str, x: f64) -> R<f64> {
+    finite(key, x)?;
+    if (0.0..=1.0).contains(&x) {
+        Ok(x)
+    } else {
+        Err(Bad::new(key, format!("must be in [0, 1], found {x}")))
+    }
+}
+
+/// A non-zero vector of `dim` numbers, normalised.
+fn nonzero_unit(key: &str, v: &[f64], dim: usize) -> R<[f64; 3]> {
+    let a = vector(key, v, dim)?;
+    let n = norm(&a);
+    if n == 0.0 {
+        return Err(Bad::new(key, "must be non-zero"));
+    }
+    Ok([a[0] / n, a[1] / n, a[2] / n])
+}
+
 fn element(path: &str, i: usize) -> String {
     format!("{path}[{i}]")
 }
@@ -218,7 +232,7 @@ fn element(path: &str, i: usize) -> String {
 /// Checks every value of the scene document `doc` (overrides already applied).
 pub(crate) fn validate(doc: &Value) -> R<Spec> {
     if let Some(t) = doc.as_table() {
-        for key in ["particle", "spring", "drag", "field", "constraint", "plane"] {
+        for key in ["particle", "spring", "drag", "field", "constraint", "plane", "sphere"] {
             match t.get(key) {
                 None | Some(Value::Array(_)) => {}
                 Some(v) => {
@@ -385,28 +399,157 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
     }
 
     let mut constraints = Vec::new();
+    let mut limits = Vec::new();
     for (i, v) in raw.constraint.iter().flatten().enumerate() {
         let path = element("constraint", i);
-        kind_of(v, &path, &["distance"])?;
-        let r = RawDistance::from_value(v, &path)?;
-        let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), &particles, dim)?;
-        let length = match r.length {
-            Some(l) => above(&join(&path, "length"), l, 0.0, "m")?,
-            None => {
-                let l = initial_length(a, &end, &particles);
-                if l == 0.0 {
-                    return Err(Bad::new(
-                        join(&path, "length"),
-                        "the initial distance is zero: give a `length` > 0",
-                    ));
-                }
-                l
+        let key = |k: &str| join(&path, k);
+        let kind = kind_of(v, &path, &["distance", "circle", "sphere", "line", "plane", "pin"])?;
+        let moving = |a: usize, key_a: &str| -> R<()> {
+            if particles[a].fixed {
+                Err(Bad::new(key_a, format!("particle {a} is fixed: a constraint on it alone cannot move it")))
+            } else {
+                Ok(())
             }
         };
-        constraints.push(DistanceSpec { a, end, length });
+        // an omitted point defaults to the particle's initial position
+        let point = |p: &Option<Vec<f64>>, a: usize| -> R<[f64; 3]> {
+            match p {
+                Some(p) => vector(&key("point"), p, dim),
+                None => Ok(particles[a].x),
+            }
+        };
+        match kind {
+            "distance" => {
+                let r = RawDistance::from_value(v, &path)?;
+                let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), &particles, dim)?;
+                let all_fixed = particles[a].fixed && matches!(end, End::Anchor(_) ) || particles[a].fixed && matches!(end, End::Particle(b) if particles[b].fixed);
+                if all_fixed {
+                    return Err(Bad::new(path.clone(), "every particle of the constraint is fixed"));
+                }
+                let limit = r.min.is_some() || r.max.is_some();
+                if limit {
+                    if r.length.is_some() {
+                        return Err(Bad::new(key("length"), "give either `length` (a rigid rod) or `min`/`max` (limits), not both"));
+                    }
+                    let min = r.min.map(|m| at_least(&key("min"), m, 0.0, "m")).transpose()?;
+                    let max = r.max.map(|m| above(&key("max"), m, 0.0, "m")).transpose()?;
+                    if let (Some(lo), Some(hi)) = (min, max) {
+                        if lo > hi {
+                            return Err(Bad::new(key("max"), format!("must be >= min ({lo} m), found {hi}")));
+                        }
+                    }
+                    let restitution = unit_interval(&key("restitution"), r.restitution.unwrap_or(0.0))?;
+                    let (parts, n_parts, anchor) = match end {
+                        End::Particle(b) => ([a, b], 2, [0.0; 3]),
+                        End::Anchor(p) => ([a, a], 1, p),
+                    };
+                    limits.push(Limit { parts, n_parts, anchor, min, max, restitution });
+                    continue;
+                }
+                if r.restitution.is_some() {
+                    return Err(Bad::new(key("restitution"), "only for limits (`min`/`max`)"));
+                }
+                let length = match r.length {
+                    Some(l) => above(&key("length"), l, 0.0, "m")?,
+                    None => {
+                        let l = initial_length(a, &end, &particles);
+                        if l == 0.0 {
+                            return Err(Bad::new(key("length"), "the initial distance is zero: give a `length` > 0"));
+                        }
+                        l
+                    }
+                };
+                constraints.push(Hard::Distance(match end {
+                    End::Particle(b) => Distance::between(dim, a, b, length),
+                    End::Anchor(p) => Distance::anchored(dim, a, &p[..dim], length),
+                }));
+            }
+            "circle" | "sphere" => {
+                let r = RawBead::from_value(v, &path)?;
+                let a = index(&key("a"), r.a, particles.len())?;
+                moving(a, &key("a"))?;
+                let centre = vector(&key("centre"), &r.centre, dim)?;
+                let radius = match r.radius {
+                    Some(x) => above(&key("radius"), x, 0.0, "m")?,
+                    None => {
+                        let l = distance(&particles[a].x, &centre);
+                        if l == 0.0 {
+                            return Err(Bad::new(key("radius"), "the particle is at the centre: give a `radius` > 0"));
+                        }
+                        l
+                    }
+                };
+                let axis = match (&r.axis, kind, dim) {
+                    (None, "circle", 3) => return Err(Bad::new(key("axis"), "missing (required for a circle in 3D: the normal of its plane)")),
+                    (Some(_), "sphere", _) => return Err(Bad::new(key("axis"), "only for kind = \"circle\"")),
+                    (Some(_), _, 2) => return Err(Bad::new(key("axis"), "only for dim = 3 (in 2D the circle is in the plane)")),
+                    (Some(ax), _, _) => Some(nonzero_unit(&key("axis"), ax, dim)?),
+                    (None, _, _) => None,
+                };
+                constraints.push(Hard::Sphere(if kind == "circle" {
+                    Sphere::circle(dim, a, &centre[..dim], radius, axis)
+                } else {
+                    Sphere::sphere(dim, a, &centre[..dim], radius)
+                }));
+            }
+            "line" => {
+                let r = RawLine::from_value(v, &path)?;
+                let a = index(&key("a"), r.a, particles.len())?;
+                moving(a, &key("a"))?;
+                let p = point(&r.point, a)?;
+                let dir = nonzero_unit(&key("direction"), &r.direction, dim)?;
+                constraints.push(Hard::Slide(Slide::line(dim, a, &p[..dim], dir)));
+            }
+            "plane" => {
+                let r = RawSlidePlane::from_value(v, &path)?;
+                let a = index(&key("a"), r.a, particles.len())?;
+                moving(a, &key("a"))?;
+                let p = point(&r.point, a)?;
+                let n = nonzero_unit(&key("normal"), &r.normal, dim)?;
+                constraints.push(Hard::Slide(Slide::plane(dim, a, &p[..dim], n)));
+            }
+            _ => {
+                let r = RawPin::from_value(v, &path)?;
+                let a = index(&key("a"), r.a, particles.len())?;
+                moving(a, &key("a"))?;
+                let p = point(&r.point, a)?;
+                constraints.push(Hard::Pin(Pin::new(dim, a, &p[..dim])));
+            }
+        }
     }
 
-    let mut planes = Vec::new();
+    let mut constraint_settings = Settings::default();
+    if let Some(v) = &raw.constraints {
+        let r = RawConstraints::from_value(v, "constraints")?;
+        if let Some(m) = &r.method {
+            constraint_settings.method = Method::from_name(m).ok_or_else(|| {
+                Bad::new("constraints.method", format!("unknown method \"{m}\" (expected one of \"auto\", \"multipliers\", \"projection\", \"penalty\")"))
+            })?;
+        }
+        if let Some(x) = r.ks {
+            constraint_settings.ks = at_least("constraints.ks", x, 0.0, "1/s^2")?;
+        }
+        if let Some(x) = r.kd {
+            constraint_settings.kd = at_least("constraints.kd", x, 0.0, "1/s")?;
+        }
+        if let Some(x) = r.penalty_ks {
+            constraint_settings.penalty_ks = above("constraints.penalty_ks", x, 0.0, "N/m")?;
+        }
+        if let Some(x) = r.penalty_kd {
+            constraint_settings.penalty_kd = at_least("constraints.penalty_kd", x, 0.0, "N s/m")?;
+        }
+        if let Some(x) = r.tol {
+            constraint_settings.tol = above("constraints.tol", x, 0.0, "")?;
+        }
+        if let Some(n) = r.max_iter {
+            if n < 1 {
+                return Err(Bad::new("constraints.max_iter", format!("must be >= 1, found {n}")));
+            }
+            constraint_settings.max_iter = n as usize;
+        }
+    }
+
+    let mut obstacles = Vec::new();
     for (i, v) in raw.plane.iter().flatten().enumerate() {
         let path = element("plane", i);
         let r = RawPlane::from_value(v, &path)?;
@@ -415,18 +558,50 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         if n == 0.0 {
             return Err(Bad::new(join(&path, "normal"), "must be non-zero"));
         }
-        let restitution = r.restitution.unwrap_or(0.0);
-        let key = join(&path, "restitution");
-        finite(&key, restitution)?;
-        if !(0.0..=1.0).contains(&restitution) {
-            return Err(Bad::new(key, format!("must be in [0, 1], found {restitution}")));
-        }
-        planes.push(PlaneSpec {
-            normal: [normal[0] / n, normal[1] / n, normal[2] / n],
-            // `normal . x >= offset` with the given normal; scale the offset with the normal
-            offset: finite(&join(&path, "offset"), r.offset.unwrap_or(0.0))? / n,
+        let restitution = unit_interval(&join(&path, "restitution"), r.restitution.unwrap_or(0.0))?;
+        let friction = at_least(&join(&path, "friction"), r.friction.unwrap_or(0.0), 0.0, "")?;
+        obstacles.push(Obstacle {
+            shape: Shape::Plane {
+                normal: [normal[0] / n, normal[1] / n, normal[2] / n],
+                // `normal . x >= offset` with the given normal; scale the offset with the normal
+                offset: finite(&join(&path, "offset"), r.offset.unwrap_or(0.0))? / n,
+            },
             restitution,
+            friction,
         });
+    }
+    for (i, v) in raw.sphere.iter().flatten().enumerate() {
+        let path = element("sphere", i);
+        let r = RawSphere::from_value(v, &path)?;
+        obstacles.push(Obstacle {
+            shape: Shape::Sphere {
+                centre: vector(&join(&path, "centre"), &r.centre, dim)?,
+                radius: above(&join(&path, "radius"), r.radius, 0.0, "m")?,
+                inside: r.inside.unwrap_or(false),
+            },
+            restitution: unit_interval(&join(&path, "restitution"), r.restitution.unwrap_or(0.0))?,
+            friction: at_least(&join(&path, "friction"), r.friction.unwrap_or(0.0), 0.0, "")?,
+        });
+    }
+
+    let mut contact_settings = ContactSettings::default();
+    if let Some(v) = &raw.contact {
+        let r = RawContact::from_value(v, "contact")?;
+        if let Some(m) = &r.method {
+            contact_settings.method = ContactMethod::from_name(m).ok_or_else(|| {
+                Bad::new("contact.method", format!("unknown method \"{m}\" (expected \"qp\" or \"simple\")"))
+            })?;
+        }
+        if let Some(p) = &r.penetration {
+            contact_settings.penetration = match p.as_str() {
+                "push" => Penetration::Push,
+                "interpolate" => Penetration::Interpolate,
+                _ => return Err(Bad::new("contact.penetration", format!("unknown \"{p}\" (expected \"push\" or \"interpolate\")"))),
+            };
+        }
+        if let Some(x) = r.margin {
+            contact_settings.margin = at_least("contact.margin", x, 0.0, "m")?;
+        }
     }
 
     let divergence_energy_factor = match &raw.divergence {
@@ -448,7 +623,10 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         drags,
         fields,
         constraints,
-        planes,
+        constraint_settings,
+        limits,
+        obstacles,
+        contact_settings,
         divergence_energy_factor,
     })
 }

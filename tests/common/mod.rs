@@ -14,11 +14,7 @@ use stiffbench::system::{Energies, Mass, System};
 
 /// Builds a system of particles with masses `m` (and `fixed` flags) in `dim` dimensions.
 pub fn particles(dim: usize, m: &[f64], fixed: &[bool], forces: Vec<Box<dyn Force>>) -> System {
-    System {
-        layout: Layout::particles(dim, fixed.to_vec()),
-        mass: Mass::particles(dim, m, fixed),
-        forces,
-    }
+    System::new(Layout::particles(dim, fixed.to_vec()), Mass::particles(dim, m, fixed), forces)
 }
 
 /// A linear oscillator in 2D: one free particle of mass `m` on a zero-rest-length spring to the

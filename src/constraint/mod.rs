@@ -1,0 +1,299 @@
+//! Hard holonomic constraints `C(x) = 0`, built on the same [`Condition`] interface as the soft
+//! energies, and the ways to keep them.
+//!
+//! Kinds (one file each): [`distance`] (rigid rods), [`sphere`] (bead on a circle or sphere),
+//! [`slide`] (on a line or plane), [`pin`] (at a point). A [`ConstraintSet`] holds them with the
+//! [`Settings`] of the run; the methods are
+//! - multipliers at the acceleration level (Witkin 2001), [`rows::RowSolver`]:
+//!   `J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot`, `a = W (f + J^T lambda)`,
+//!   used by every explicit integrator through [`crate::integrate::dynamics::Dynamics`]; inside
+//!   implicit steps the same rows enter Newton's system at the velocity level (a KKT system);
+//! - projection ([`projection`]): SHAKE on positions along `W J^T`, then `J v = 0` (RATTLE);
+//! - penalty: the same conditions as a stiff soft energy [`crate::model::SoftCondition`].
+//!
+//! The theory, with every formula, is in `docs/constraints.md`.
+
+pub mod distance;
+pub mod pin;
+pub mod projection;
+pub mod rows;
+pub mod slide;
+pub mod sphere;
+
+use crate::model::soft::Condition;
+use crate::model::{MAX_K, MAX_ROWS};
+
+/// How the hard constraints are kept.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Method {
+    /// by integrator: projection for the symplectic ones, multipliers for the others
+    #[default]
+    Auto,
+    /// Lagrange multipliers (acceleration level; velocity-level KKT in implicit steps)
+    Multipliers,
+    /// SHAKE/RATTLE projection of positions and velocities
+    Projection,
+    /// a stiff soft energy `ks/2 |C|^2`
+    Penalty,
+}
+
+impl Method {
+    /// Its name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Auto => "auto",
+            Method::Multipliers => "multipliers",
+            Method::Projection => "projection",
+            Method::Penalty => "penalty",
+        }
+    }
+    /// From a name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        [Method::Auto, Method::Multipliers, Method::Projection, Method::Penalty]
+            .into_iter()
+            .find(|m| m.name() == s)
+    }
+    /// The method an integrator uses when the setting is `auto`.
+    pub fn resolve(self, integrator: &str) -> Method {
+        match self {
+            Method::Auto => match integrator {
+                "symplectic-euler" | "velocity-verlet" => Method::Projection,
+                _ => Method::Multipliers,
+            },
+            m => m,
+        }
+    }
+}
+
+/// The `[constraints]` table: method and parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// how the constraints are kept
+    pub method: Method,
+    /// Baumgarte position feedback `ks` (1/s^2) of the multiplier equation
+    pub ks: f64,
+    /// Baumgarte velocity feedback `kd` (1/s)
+    pub kd: f64,
+    /// penalty stiffness (N/m for a rod)
+    pub penalty_ks: f64,
+    /// penalty damping (N s/m for a rod)
+    pub penalty_kd: f64,
+    /// projection tolerance on `max |C|` (units of C)
+    pub tol: f64,
+    /// projection iteration limit (sweeps)
+    pub max_iter: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { method: Method::Auto, ks: 0.0, kd: 0.0, penalty_ks: 1e4, penalty_kd: 0.0, tol: 1e-10, max_iter: 500 }
+    }
+}
+
+/// One hard constraint.
+#[derive(Clone, Debug)]
+pub enum Hard {
+    /// rigid rod
+    Distance(distance::Distance),
+    /// bead on a circle or sphere
+    Sphere(sphere::Sphere),
+    /// on a line or plane
+    Slide(slide::Slide),
+    /// at a point
+    Pin(pin::Pin),
+}
+
+impl Hard {
+    fn cond(&self) -> &dyn Condition {
+        match self {
+            Hard::Distance(c) => c,
+            Hard::Sphere(c) => c,
+            Hard::Slide(c) => c,
+            Hard::Pin(c) => c,
+        }
+    }
+    /// The kind's name, as in the scene file.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Hard::Distance(_) => "distance",
+            Hard::Sphere(s) if s.axis.is_some() => "circle",
+            Hard::Sphere(_) => "sphere",
+            Hard::Slide(_) => "slide",
+            Hard::Pin(_) => "pin",
+        }
+    }
+}
+
+impl Condition for Hard {
+    fn rows(&self) -> usize {
+        self.cond().rows()
+    }
+    fn particles(&self) -> &[usize] {
+        self.cond().particles()
+    }
+    fn eval(&self, xl: &[f64], c: &mut [f64], jac: &mut [f64]) {
+        self.cond().eval(xl, c, jac)
+    }
+    fn hessian(&self, xl: &[f64], row: usize, out: &mut [f64]) {
+        self.cond().hessian(xl, row, out)
+    }
+}
+
+/// Values of every row at one state: `C`, `Cdot = J v`, `Jdot v = v^T H v`, and each element's
+/// Jacobian block (`rows x k`, row-major, at `jac[e * JAC_STRIDE ..]`).
+#[derive(Clone, Debug, Default)]
+pub struct RowValues {
+    /// C (one per row)
+    pub c: Vec<f64>,
+    /// Cdot = J v
+    pub cdot: Vec<f64>,
+    /// Jdot v
+    pub jdot_v: Vec<f64>,
+    /// Jacobian blocks
+    pub jac: Vec<f64>,
+}
+
+/// Stride of one element's Jacobian block in [`RowValues::jac`].
+pub const JAC_STRIDE: usize = MAX_ROWS * MAX_K;
+
+/// The hard constraints of a system, with their settings.
+#[derive(Clone, Debug, Default)]
+pub struct ConstraintSet {
+    /// spatial dimension
+    pub dim: usize,
+    /// the constraints
+    pub items: Vec<Hard>,
+    /// method and parameters
+    pub settings: Settings,
+    offsets: Vec<usize>,
+    n_rows: usize,
+}
+
+impl ConstraintSet {
+    /// A set of `items` in `dim` dimensions.
+    pub fn new(dim: usize, items: Vec<Hard>, settings: Settings) -> Self {
+        let mut offsets = Vec::with_capacity(items.len());
+        let mut n = 0;
+        for it in &items {
+            offsets.push(n);
+            n += it.rows();
+        }
+        ConstraintSet { dim, items, settings, offsets, n_rows: n }
+    }
+    /// An empty set.
+    pub fn empty(dim: usize) -> Self {
+        ConstraintSet::new(dim, Vec::new(), Settings::default())
+    }
+    /// No constraints.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+    /// Total number of rows.
+    pub fn n_rows(&self) -> usize {
+        self.n_rows
+    }
+    /// First row of element `e`.
+    pub fn offset(&self, e: usize) -> usize {
+        self.offsets[e]
+    }
+
+    /// Sized buffers for [`ConstraintSet::eval`].
+    pub fn values(&self) -> RowValues {
+        RowValues {
+            c: vec![0.0; self.n_rows],
+            cdot: vec![0.0; self.n_rows],
+            jdot_v: vec![0.0; self.n_rows],
+            jac: vec![0.0; self.items.len() * JAC_STRIDE],
+        }
+    }
+
+    /// Gathers the stencil coordinates of `cond` from a full vector; returns `k`.
+    #[inline]
+    pub fn gather(&self, cond: &Hard, q: &[f64], out: &mut [f64; MAX_K]) -> usize {
+        let d = self.dim;
+        let mut k = 0;
+        for &p in cond.particles() {
+            out[k..k + d].copy_from_slice(&q[p * d..p * d + d]);
+            k += d;
+        }
+        k
+    }
+
+    /// `C` and `J` at `x` (and, when `v` is given, `Cdot` and `Jdot v`).
+    pub fn eval(&self, x: &[f64], v: Option<&[f64]>, out: &mut RowValues) {
+        let mut xl = [0.0; MAX_K];
+        let mut vl = [0.0; MAX_K];
+        let mut hess = [0.0; MAX_K * MAX_K];
+        for (e, it) in self.items.iter().enumerate() {
+            let k = self.gather(it, x, &mut xl);
+            let rows = it.rows();
+            let o = self.offsets[e];
+            let jac = &mut out.jac[e * JAC_STRIDE..e * JAC_STRIDE + rows * k];
+            it.eval(&xl[..k], &mut out.c[o..o + rows], jac);
+            if let Some(v) = v {
+                self.gather(it, v, &mut vl);
+                for r in 0..rows {
+                    out.cdot[o + r] = (0..k).map(|i| jac[r * k + i] * vl[i]).sum();
+                    it.hessian(&xl[..k], r, &mut hess[..k * k]);
+                    let mut s = 0.0;
+                    for i in 0..k {
+                        for j in 0..k {
+                            s += vl[i] * hess[i * k + j] * vl[j];
+                        }
+                    }
+                    out.jdot_v[o + r] = s;
+                }
+            }
+        }
+    }
+
+    /// `(max |C|, max |Cdot|)` at `(x, v)`, using `buf` as scratch.
+    pub fn violation(&self, x: &[f64], v: &[f64], buf: &mut RowValues) -> (f64, f64) {
+        if self.is_empty() {
+            return (0.0, 0.0);
+        }
+        self.eval(x, Some(v), buf);
+        let m = |a: &[f64]| a.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        (m(&buf.c), m(&buf.cdot))
+    }
+
+    /// `out += J^T lambda` (full-length `out`).
+    pub fn add_jt(&self, vals: &RowValues, lambda: &[f64], out: &mut [f64]) {
+        let d = self.dim;
+        for (e, it) in self.items.iter().enumerate() {
+            let rows = it.rows();
+            let k = it.particles().len() * d;
+            let jac = &vals.jac[e * JAC_STRIDE..];
+            let o = self.offsets[e];
+            for (lp, &p) in it.particles().iter().enumerate() {
+                for a in 0..d {
+                    let mut s = 0.0;
+                    for r in 0..rows {
+                        s += jac[r * k + lp * d + a] * lambda[o + r];
+                    }
+                    out[p * d + a] += s;
+                }
+            }
+        }
+    }
+
+    /// `out = J w` (one value per row).
+    pub fn mul_j(&self, vals: &RowValues, w: &[f64], out: &mut [f64]) {
+        let d = self.dim;
+        for (e, it) in self.items.iter().enumerate() {
+            let rows = it.rows();
+            let k = it.particles().len() * d;
+            let jac = &vals.jac[e * JAC_STRIDE..];
+            let o = self.offsets[e];
+            for r in 0..rows {
+                let mut s = 0.0;
+                for (lp, &p) in it.particles().iter().enumerate() {
+                    for a in 0..d {
+                        s += jac[r * k + lp * d + a] * w[p * d + a];
+                    }
+                }
+                out[o + r] = s;
+            }
+        }
+    }
+}

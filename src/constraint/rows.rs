@@ -1,0 +1,249 @@
+//! The constraint-space matrix `K = J W J^T` (W = M^-1) and its sparse Cholesky.
+//!
+//! Rows `i` and `j` couple when their conditions share a moving particle, so the pattern of `K` is
+//! known from the stencils alone: it is built once per scene, lower triangle only (what the
+//! Cholesky reads), with a slot for every (row pair, particle) product. Each solve refills the
+//! values in place and factorizes with faer's low-level sparse `L L^T` on the symbolic analysis
+//! made once (AMD ordering): no allocation per step.
+//!
+//! A tiny regularization `eps = 1e-12 * max diag(K)` is added to the diagonal: redundant
+//! constraints (a pin and a rod to the same point) make `K` singular; with it the solve returns
+//! the minimum-norm multipliers instead of failing, while changing `C` by a relative 1e-12.
+//! A non-positive pivot or a non-finite solution is still reported (a typed error).
+
+use super::{ConstraintSet, RowValues, JAC_STRIDE};
+use crate::model::soft::Condition;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::{ColMut, Conj, Par, Side};
+
+/// One product `J[ra, p] W_p J[rb, p]^T` that adds to `K[slot]`.
+#[derive(Clone, Copy, Debug)]
+struct Pair {
+    slot: u32,
+    /// offsets of the two rows' entries for particle p in `RowValues::jac`
+    ja: u32,
+    jb: u32,
+    /// first velocity coordinate of p
+    dof: u32,
+}
+
+/// `K = J W J^T + eps I` with a fixed pattern and its factorization.
+pub struct RowSolver {
+    k: SparseColMat<usize, f64>,
+    pairs: Vec<Pair>,
+    diag: Vec<u32>,
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    mem: MemBuffer,
+    dim: usize,
+}
+
+/// Failures of the constraint solve.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum RowError {
+    /// the factorization of `J W J^T` failed
+    #[error("constraint matrix J W J^T could not be factorized ({0}): conflicting or degenerate constraints")]
+    Factorization(String),
+    /// the solution is not finite
+    #[error("constraint multipliers are not finite")]
+    NonFinite,
+    /// the set-up failed
+    #[error("constraint set-up failed: {0}")]
+    Build(String),
+}
+
+impl RowSolver {
+    /// Builds the pattern for `set` with inverse masses `inv_m` (zero on fixed coordinates).
+    pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
+        let d = set.dim;
+        let n = set.n_rows();
+        // for each moving particle: (global row, jac offset of the row's block for that particle)
+        let n_particles = inv_m.len() / d.max(1);
+        let mut touch: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_particles];
+        for (e, it) in set.items.iter().enumerate() {
+            let k = it.particles().len() * d;
+            for (lp, &p) in it.particles().iter().enumerate() {
+                if inv_m[p * d] == 0.0 {
+                    continue;
+                }
+                for r in 0..it.rows() {
+                    touch[p].push((set.offset(e) + r, e * JAC_STRIDE + r * k + lp * d));
+                }
+            }
+        }
+        let mut entries: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+        let mut raw_pairs = Vec::new();
+        for (p, list) in touch.iter().enumerate() {
+            for &(ra, ja) in list {
+                for &(rb, jb) in list {
+                    if ra >= rb {
+                        entries.push((ra, rb));
+                        raw_pairs.push((ra, rb, ja, jb, p * d));
+                    }
+                }
+            }
+        }
+        entries.sort_unstable_by_key(|&(i, j)| (j, i));
+        entries.dedup();
+        let mut col_ptr = vec![0usize; n + 1];
+        let mut row_idx = Vec::with_capacity(entries.len());
+        for &(i, j) in &entries {
+            col_ptr[j + 1] += 1;
+            row_idx.push(i);
+        }
+        for j in 0..n {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        let slot = |i: usize, j: usize| -> u32 {
+            let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+            (s + row_idx[s..e].binary_search(&i).expect("entry in pattern")) as u32
+        };
+        let diag = (0..n).map(|i| slot(i, i)).collect();
+        let pairs = raw_pairs
+            .iter()
+            .map(|&(ra, rb, ja, jb, dof)| Pair { slot: slot(ra, rb), ja: ja as u32, jb: jb as u32, dof: dof as u32 })
+            .collect();
+        let nnz = row_idx.len();
+        let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let k = SparseColMat::new(sym, vec![0.0; nnz]);
+        let symbolic = factorize_symbolic_cholesky(k.symbolic(), Side::Lower, SymmetricOrdering::Amd, Default::default())
+            .map_err(|e| RowError::Build(format!("{e:?}")))?;
+        let par = Par::Seq;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, par),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|e| RowError::Build(format!("{e:?}")))?;
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(RowSolver { k, pairs, diag, symbolic, l_values, mem, dim: d })
+    }
+
+    /// Refills `K` from the Jacobians in `vals` and factorizes it.
+    pub fn factor(&mut self, vals: &RowValues, inv_m: &[f64]) -> Result<(), RowError> {
+        let d = self.dim;
+        let kv = self.k.val_mut();
+        kv.iter_mut().for_each(|a| *a = 0.0);
+        for p in &self.pairs {
+            let (ja, jb, dof) = (p.ja as usize, p.jb as usize, p.dof as usize);
+            let mut s = 0.0;
+            for a in 0..d {
+                s += vals.jac[ja + a] * inv_m[dof + a] * vals.jac[jb + a];
+            }
+            kv[p.slot as usize] += s;
+        }
+        let max_diag = self.diag.iter().fold(0.0f64, |m, &s| m.max(kv[s as usize]));
+        let eps = if max_diag > 0.0 { 1e-12 * max_diag } else { 1e-12 };
+        for &s in &self.diag {
+            kv[s as usize] += eps;
+        }
+        self.symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut self.l_values,
+                self.k.as_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+                Default::default(),
+            )
+            .map(|_| ())
+            .map_err(|e| RowError::Factorization(format!("{e:?}")))
+    }
+
+    /// Solves `K z = rhs` in place with the last factorization.
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), RowError> {
+        if rhs.is_empty() {
+            return Ok(());
+        }
+        LltRef::<usize, f64>::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
+            Conj::No,
+            ColMut::from_slice_mut(rhs).as_mat_mut(),
+            Par::Seq,
+            MemStack::new(&mut self.mem),
+        );
+        if rhs.iter().all(|z| z.is_finite()) {
+            Ok(())
+        } else {
+            Err(RowError::NonFinite)
+        }
+    }
+}
+
+/// Acceleration-level multipliers (Witkin 2001): with the unconstrained force `f`,
+///
+/// ```text
+/// J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot,     a = W (f + J^T lambda)
+/// ```
+/// so that `Cddot = -ks C - kd Cdot` (Baumgarte 1972; `ks = kd = 0` keeps `Cddot = 0` only).
+pub struct Multipliers {
+    /// the rows at the current state
+    pub vals: RowValues,
+    solver: RowSolver,
+    /// the last multipliers (N for a rod)
+    pub lambda: Vec<f64>,
+    wf: Vec<f64>,
+    jwf: Vec<f64>,
+    /// the last constraint force `J^T lambda` (full length)
+    pub fc: Vec<f64>,
+}
+
+impl Multipliers {
+    /// For `set` with inverse masses `inv_m`.
+    pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
+        let n = set.n_rows();
+        Ok(Multipliers {
+            vals: set.values(),
+            solver: RowSolver::new(set, inv_m)?,
+            lambda: vec![0.0; n],
+            wf: vec![0.0; inv_m.len()],
+            jwf: vec![0.0; n],
+            fc: vec![0.0; inv_m.len()],
+        })
+    }
+
+    /// Adds the constraint force to `f` (the unconstrained force at `(x, v)`), with Baumgarte
+    /// feedback `ks` (1/s^2) and `kd` (1/s).
+    pub fn add_force(&mut self, set: &ConstraintSet, inv_m: &[f64], x: &[f64], v: &[f64], f: &mut [f64], ks: f64, kd: f64) -> Result<(), RowError> {
+        set.eval(x, Some(v), &mut self.vals);
+        for i in 0..f.len() {
+            self.wf[i] = inv_m[i] * f[i];
+        }
+        set.mul_j(&self.vals, &self.wf, &mut self.jwf);
+        for r in 0..self.lambda.len() {
+            self.lambda[r] = -self.vals.jdot_v[r] - self.jwf[r] - ks * self.vals.c[r] - kd * self.vals.cdot[r];
+        }
+        self.solver.factor(&self.vals, inv_m)?;
+        self.solver.solve(&mut self.lambda)?;
+        self.fc.iter_mut().for_each(|c| *c = 0.0);
+        set.add_jt(&self.vals, &self.lambda, &mut self.fc);
+        for i in 0..f.len() {
+            if inv_m[i] != 0.0 {
+                f[i] += self.fc[i];
+            }
+        }
+        Ok(())
+    }
+
+    /// Projects `v` onto `J(x) v = 0` in the mass metric: `v -= W J^T (J W J^T)^-1 J v`.
+    pub fn project_velocity(&mut self, set: &ConstraintSet, inv_m: &[f64], x: &[f64], v: &mut [f64]) -> Result<(), RowError> {
+        set.eval(x, None, &mut self.vals);
+        set.mul_j(&self.vals, v, &mut self.lambda);
+        self.lambda.iter_mut().for_each(|l| *l = -*l);
+        self.solver.factor(&self.vals, inv_m)?;
+        self.solver.solve(&mut self.lambda)?;
+        self.fc.iter_mut().for_each(|c| *c = 0.0);
+        set.add_jt(&self.vals, &self.lambda, &mut self.fc);
+        for i in 0..v.len() {
+            v[i] += inv_m[i] * self.fc[i];
+        }
+        Ok(())
+    }
+
+    /// The norm of the last constraint force `|J^T lambda|` (N).
+    pub fn force_norm(&self) -> f64 {
+        self.fc.iter().map(|c| c * c).sum::<f64>().sqrt()
+    }
+}

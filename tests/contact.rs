@@ -1,0 +1,135 @@
+//! Contact: bouncing, resting, friction on an incline, and recorded failures.
+
+use stiffbench::run::{simulate, Outcome, RunConfig};
+use stiffbench::scene::{self, Scene};
+
+const G: f64 = 9.81;
+
+fn load(text: &str) -> Scene {
+    scene::load_str(text, "test.toml", &[]).unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+fn run(sc: &Scene, integrator: &str, dt: f64, t_end: f64) -> Outcome {
+    let o = simulate(&sc.system, sc.state.clone(), &RunConfig::new(integrator, dt, t_end));
+    assert_eq!(o.summary.status, "completed", "{integrator}: {:?}", o.summary.reason);
+    o
+}
+
+fn ball(method: &str, penetration: &str) -> String {
+    format!(
+        "dim = 3\ngravity = [0.0, 0.0, -{G}]\n[contact]\nmethod = \"{method}\"\npenetration = \"{penetration}\"\n\
+         [[particle]]\nx = [0.0, 0.0, 1.0]\nmass = 1.0\n[[plane]]\nnormal = [0.0, 0.0, 1.0]\nrestitution = 0.5\n"
+    )
+}
+
+/// The heights of the local maxima of z after the first bounce.
+fn peaks(o: &Outcome) -> (Vec<f64>, f64) {
+    let nx = o.state.x.len();
+    let z: Vec<f64> = (0..o.record.times.len()).map(|r| o.record.x[r * nx + 2]).collect();
+    let lowest = z.iter().cloned().fold(f64::INFINITY, f64::min);
+    let p = (1..z.len() - 1).filter(|&k| z[k] > z[k - 1] && z[k] >= z[k + 1] && z[k] > 1e-3).map(|k| z[k]).collect();
+    (p, lowest)
+}
+
+#[test]
+fn ball_rebounds_to_e_squared_and_never_sinks() {
+    for (method, pen) in [("qp", "push"), ("simple", "push"), ("simple", "interpolate")] {
+        let sc = load(&ball(method, pen));
+        for integrator in ["symplectic-euler", "velocity-verlet", "rk4", "implicit-euler"] {
+            let o = run(&sc, integrator, 1e-3, 2.0);
+            let (p, lowest) = peaks(&o);
+            assert!(!p.is_empty(), "{method}/{pen}/{integrator}: no rebound");
+            assert!((p[0] - 0.25).abs() <= 0.05 * 0.25, "{method}/{pen}/{integrator}: rebound {}", p[0]);
+            assert!(lowest >= -1e-3, "{method}/{pen}/{integrator}: sank to {lowest}");
+            if p.len() > 1 {
+                let ratio = p[1] / p[0];
+                assert!((ratio - 0.25).abs() < 0.03, "{method}/{pen}/{integrator}: second bounce ratio {ratio}");
+            }
+        }
+    }
+}
+
+#[test]
+fn resting_contact_rests() {
+    let text = format!(
+        "dim = 3\ngravity = [0.0, 0.0, -{G}]\n[[particle]]\nx = [0.3, -0.2, 0.0]\nmass = 2.0\n\
+         [[plane]]\nnormal = [0.0, 0.0, 1.0]\nrestitution = 0.8\nfriction = 0.5\n"
+    );
+    let sc = load(&text);
+    for integrator in ["symplectic-euler", "velocity-verlet", "rk4", "implicit-euler", "explicit-euler"] {
+        let o = run(&sc, integrator, 1e-3, 2.0);
+        let nx = o.state.x.len();
+        let mut worst = 0.0f64;
+        for r in 0..o.record.times.len() {
+            let p = &o.record.x[r * nx..r * nx + 3];
+            worst = worst.max((p[0] - 0.3).abs() + (p[1] + 0.2).abs() + p[2].abs());
+        }
+        assert!(worst < 1e-8, "{integrator}: moved {worst:.3e} m");
+        let v = o.state.v.iter().map(|a| a.abs()).fold(0.0, f64::max);
+        assert!(v < 1e-8, "{integrator}: jitter {v:.3e} m/s");
+    }
+}
+
+fn incline(theta: f64, mu: f64) -> String {
+    let (s, c) = theta.sin_cos();
+    format!(
+        "dim = 3\ngravity = [0.0, 0.0, -{G}]\n[[particle]]\nx = [0.0, 0.0, 0.0]\nmass = 1.0\n\
+         [[plane]]\nnormal = [{}, 0.0, {c}]\nfriction = {mu}\n",
+        -s
+    )
+}
+
+#[test]
+fn friction_on_an_incline_sticks_or_slides_at_g_sin_minus_mu_cos() {
+    let theta = 30f64.to_radians();
+    // mu > tan(theta) = 0.577: it stays
+    let sc = load(&incline(theta, 0.8));
+    let o = run(&sc, "symplectic-euler", 1e-3, 1.0);
+    let moved = o.state.x.iter().map(|a| a.abs()).fold(0.0, f64::max);
+    assert!(moved < 1e-7, "stuck particle moved {moved:.3e} m");
+    // mu < tan(theta): it slides down with a = g (sin - mu cos)
+    for integrator in ["symplectic-euler", "velocity-verlet", "rk4"] {
+        for mu in [0.0, 0.2, 0.5] {
+            let sc = load(&incline(theta, mu));
+            let t = 1.0;
+            let o = run(&sc, integrator, 1e-3, t);
+            let down = [-theta.cos(), 0.0, -theta.sin()];
+            let speed: f64 = (0..3).map(|k| o.state.v[k] * down[k]).sum();
+            let expected = G * (theta.sin() - mu * theta.cos());
+            let a = speed / t;
+            assert!((a - expected).abs() <= 0.01 * expected, "{integrator} mu = {mu}: a = {a}, expected {expected}");
+            // it stays on the plane
+            let gap = -theta.sin() * o.state.x[0] + theta.cos() * o.state.x[2];
+            assert!(gap.abs() < 1e-6, "{integrator} mu = {mu}: gap {gap:.3e}");
+        }
+    }
+}
+
+#[test]
+fn particle_inside_a_sphere_and_distance_limits() {
+    let text = format!(
+        "dim = 2\ngravity = [0.0, -{G}]\n[[particle]]\nx = [0.5, 0.0]\nv = [2.0, 0.0]\nmass = 1.0\n\
+         [[sphere]]\ncentre = [0.0, 0.0]\nradius = 1.0\ninside = true\n\
+         [[particle]]\nx = [0.0, 0.5]\nmass = 1.0\nfixed = true\n[[particle]]\nx = [0.2, 0.5]\nv = [3.0, 0.0]\nmass = 1.0\n\
+         [[constraint]]\nkind = \"distance\"\na = 2\nb = 1\nmin = 0.1\nmax = 0.4\n"
+    );
+    let sc = load(&text);
+    let o = run(&sc, "velocity-verlet", 1e-3, 3.0);
+    assert!(o.summary.max_constraint_violation < 1e-6, "{}", o.summary.max_constraint_violation);
+    let x = &o.state.x;
+    assert!((x[0] * x[0] + x[1] * x[1]).sqrt() <= 1.0 + 1e-9);
+    let l = ((x[4] - x[2]).powi(2) + (x[5] - x[3]).powi(2)).sqrt();
+    assert!((0.1 - 1e-9..=0.4 + 1e-9).contains(&l), "limit {l}");
+}
+
+#[test]
+fn infeasible_contact_is_a_recorded_divergence() {
+    // two planes that leave no room: z >= 0 and z <= -0.5
+    let text = "dim = 3\n[[particle]]\nx = [0.0, 0.0, 0.0]\nmass = 1.0\n\
+                [[plane]]\nnormal = [0.0, 0.0, 1.0]\n[[plane]]\nnormal = [0.0, 0.0, -1.0]\noffset = 0.5\n";
+    let sc = load(text);
+    let o = simulate(&sc.system, sc.state.clone(), &RunConfig::new("symplectic-euler", 1e-2, 1.0));
+    assert_eq!(o.summary.status, "diverged");
+    let reason = o.summary.reason.unwrap();
+    assert!(reason.contains("contact QP"), "{reason}");
+}
