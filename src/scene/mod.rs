@@ -14,6 +14,7 @@
 
 mod build;
 mod builtin;
+pub mod deform;
 mod overrides;
 mod raw;
 mod validate;
@@ -119,6 +120,36 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, InputError> {
     Ok(scene)
 }
 
+/// Like [`load`], after setting `table.key = value` for each of `settings` (the table created when
+/// the scene has none) and before the overrides: the command line's `--constraints M` is
+/// `("constraints", "method", "M")`, `--contact M` is `("contact", "method", "M")`.
+pub fn load_with(path: &Path, overrides: &[String], settings: &[(&str, &str, &str)]) -> Result<Scene, InputError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| InputError::new(&file, "file", format!("cannot read the scene: {e}")))?;
+    let mut doc = parse(&text, &file)?;
+    if let toml::Value::Table(t) = &mut doc {
+        for (table, key, value) in settings {
+            let entry = t.entry(table.to_string()).or_insert_with(|| toml::Value::Table(Default::default()));
+            match entry {
+                toml::Value::Table(tt) => {
+                    tt.insert(key.to_string(), toml::Value::String(value.to_string()));
+                }
+                other => {
+                    return Err(InputError::new(&file, *table, format!("expected a table, found {}", raw::type_name(other))))
+                }
+            }
+        }
+    }
+    for assignment in overrides {
+        overrides::apply(&mut doc, assignment)
+            .map_err(|(key, message)| InputError::new(&file, key, format!("--set: {message}")))?;
+    }
+    let mut scene = from_value(&doc, &file)?;
+    scene.path = path.to_path_buf();
+    Ok(scene)
+}
+
 /// Like [`load`], from the text of a scene; `file` names it in errors.
 pub fn load_str(text: &str, file: &str, overrides: &[String]) -> Result<Scene, InputError> {
     let mut doc = parse(text, file)?;
@@ -170,23 +201,14 @@ fn one_line(message: &str) -> String {
 
 /// Checks and builds a parsed (and possibly overridden) scene document; `file` names it in errors.
 pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
-    let spec = validate::validate(doc).map_err(|b| InputError::new(file, b.key, b.message))?;
-    // Hard constraints and contact are parsed and checked above, but not built yet.
-    if !spec.constraints.is_empty() {
-        return Err(InputError::new(
-            file,
-            "constraint[0]",
-            "hard constraints/contact are not implemented yet",
-        ));
+    // generators and element energies (deform.rs) expand into particles before the core checks
+    let mut doc = doc.clone();
+    let extras = deform::expand(&mut doc, file)?;
+    let spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let (mut system, state, mut counts) = build::build(&spec);
+    if !extras.is_empty() {
+        counts.terms.extend(deform::attach(extras, &mut system, &state.x));
     }
-    if !spec.planes.is_empty() {
-        return Err(InputError::new(
-            file,
-            "plane[0]",
-            "hard constraints/contact are not implemented yet",
-        ));
-    }
-    let (system, state, counts) = build::build(&spec);
     Ok(Scene {
         path: PathBuf::from(file),
         dim: spec.dim,
