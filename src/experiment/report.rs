@@ -535,6 +535,15 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         if !bound.is_empty() {
             series.push(Series { label: "h = 2/ω, ω = sqrt(ks / m_min)".into(), points: bound, kind: Kind::Dashed, color: 9 });
         }
+        // the limit of symplectic Euler and Verlet on the whole system: h = 2 / omega_max, the
+        // highest frequency of the linearization (for a chain about twice sqrt(ks / m))
+        let mut bound_max: Vec<(f64, f64)> =
+            stab.iter().filter_map(|r| r.omega_max.map(|w| (r.stiffness, 2.0 / w))).collect();
+        bound_max.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+        bound_max.dedup();
+        if !bound_max.is_empty() {
+            series.push(Series { label: "h = 2/ω_max (linearization)".into(), points: bound_max, kind: Kind::Dashed, color: 8 });
+        }
         let f = "stability.svg";
         plot::draw(
             &dir.join(f),
@@ -550,7 +559,7 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         let _ = writeln!(body, "## Stability frontier\n");
         let _ = writeln!(
             body,
-            "For each integrator and stiffness, the largest step h in [{}, {}] s for which a run over {} periods of the stiffest spring (ω = sqrt(ks / m_min), at least {} steps) neither diverges nor lets |E(t) - E(0)| exceed {} times the energy scale; found by geometric bisection to a relative width of {}. The dashed line is h = 2/ω, the stability limit of the explicit second-order methods on a single spring.\n",
+            "For each integrator and stiffness, the largest step h in [{}, {}] s for which a run over {} periods of the stiffest spring (ω = sqrt(ks / m_min), at least {} steps) neither diverges nor lets |E(t) - E(0)| exceed {} times the energy scale; found by geometric bisection to a relative width of {}. The dashed lines are h = 2/ω, the stability limit of symplectic Euler and velocity Verlet on a single spring of that stiffness, and h = 2/ω_max with ω_max the highest frequency of the scene's linearization at the start, their limit on the whole system (the column h ω_max below is then 2 for them).\n",
             g(st.h_min), g(st.h_max), g(st.periods), st.min_steps, g(st.energy_factor), g(st.tolerance)
         );
         let _ = writeln!(body, "![stability map]({f})\n");
