@@ -10,16 +10,19 @@
 //! parallelism on all threads). Assembly does not read the flag: its `seq`/`par` pair runs the same
 //! code and shows the noise. A last group, `assembly-parts` (sequential only), splits the assembly
 //! into zeroing the values, the element kernels alone (a sink that drops the blocks), the assembly
-//! without the product term, and the force evaluation of the step.
+//! without the product term, the force evaluation of the step, and the full assembly with the
+//! springs sorted by particle (`node-order`) instead of family by family (the peer's order).
 //!
 //! Every phase is measured at the same state: the cloth after 10 steps from rest (falling, springs
 //! stretched). The whole step restarts from a copy of that state each iteration (the copy is not
 //! timed). Run: `cargo bench --bench cloth_step`; medians are in
 //! `target/criterion/<group>/<seq|par>/<N>/new/estimates.json`.
 
-use criterion::{black_box, criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, SamplingMode};
+use criterion::{
+    black_box, criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, SamplingMode,
+};
 use std::time::{Duration, Instant};
-use stiffbench::bench::{p1_cloth, P1_H};
+use stiffbench::bench::{p1_cloth, p1_cloth_with_springs, p1_spring_pairs, P1_H};
 use stiffbench::integrate::{self, Integrator, Options};
 use stiffbench::linalg::{ImplicitMatrix, LinearSolver, SolveCounts, SolverSettings};
 use stiffbench::model::{JacobianSink, Stiffness};
@@ -95,8 +98,16 @@ impl Fixture {
     fn assemble(&mut self) {
         let s = &self.state;
         self.y.iter_mut().for_each(|e| *e = 0.0);
-        self.matrix
-            .assemble(&self.sys, s.t, &s.x, &s.v, MODE, P1_H, P1_H * P1_H, Some((&s.v, &mut self.y)));
+        self.matrix.assemble(
+            &self.sys,
+            s.t,
+            &s.x,
+            &s.v,
+            MODE,
+            P1_H,
+            P1_H * P1_H,
+            Some((&s.v, &mut self.y)),
+        );
     }
 
     fn make_rhs(&mut self) {
@@ -126,7 +137,9 @@ impl JacobianSink for NullSink {
 }
 
 fn print_sizes() {
-    println!("P1 cloth, implicit-euler-linearized, h = 1/60, projected stiffness; {WARM_STEPS} steps from rest");
+    println!(
+        "P1 cloth, implicit-euler-linearized, h = 1/60, projected stiffness; {WARM_STEPS} steps from rest"
+    );
     println!(
         "{:>5} {:>9} {:>9} {:>11} {:>11} {:>11} {:>9} {:>12}",
         "N", "springs", "unknowns", "nnz(A)", "nnz(A_low)", "nnz(L)", "L/A_low", "setup (ms)"
@@ -177,7 +190,9 @@ fn cloth_step(c: &mut Criterion) {
         let mut g = c.benchmark_group("assembly");
         config(&mut g);
         for (n, parallel, fx) in fixtures.iter_mut() {
-            g.bench_function(BenchmarkId::new(label(*parallel), *n), |b| b.iter(|| fx.assemble()));
+            g.bench_function(BenchmarkId::new(label(*parallel), *n), |b| {
+                b.iter(|| fx.assemble())
+            });
         }
         g.finish();
     }
@@ -245,7 +260,34 @@ fn cloth_step(c: &mut Criterion) {
                 b.iter(|| matrix.assemble(sys, s.t, &s.x, &s.v, MODE, P1_H, P1_H * P1_H, None))
             });
             let f = &mut fx.f;
-            g.bench_function(BenchmarkId::new("force", *n), |b| b.iter(|| sys.force(s.t, &s.x, &s.v, f)));
+            g.bench_function(BenchmarkId::new("force", *n), |b| {
+                b.iter(|| sys.force(s.t, &s.x, &s.v, f))
+            });
+            // the same cloth and state with the springs sorted by their first particle (node-major)
+            // instead of family by family: the effect of the element order on the scatter's caching
+            let mut pairs: Vec<(usize, usize)> = p1_spring_pairs(*n)
+                .into_iter()
+                .map(|(a, b)| (a.min(b), a.max(b)))
+                .collect();
+            pairs.sort_unstable();
+            let (sys2, _) = p1_cloth_with_springs(*n, &pairs);
+            let mut m2 = ImplicitMatrix::new(&sys2, MODE).expect("pattern");
+            let mut y2 = vec![0.0; sys2.nv()];
+            g.bench_function(BenchmarkId::new("node-order", *n), |b| {
+                b.iter(|| {
+                    y2.iter_mut().for_each(|e| *e = 0.0);
+                    m2.assemble(
+                        &sys2,
+                        s.t,
+                        &s.x,
+                        &s.v,
+                        MODE,
+                        P1_H,
+                        P1_H * P1_H,
+                        Some((&s.v, &mut y2)),
+                    )
+                })
+            });
         }
         g.finish();
     }

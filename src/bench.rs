@@ -80,6 +80,13 @@ pub fn p1_spring_pairs(n: usize) -> Vec<(usize, usize)> {
 /// `t = 0`). Particles `0` and `n-1` are fixed (zero inverse mass), so implicit integrators remove
 /// them from the linear system: `3 (n^2 - 2)` unknowns.
 pub fn p1_cloth(n: usize) -> (System, State) {
+    p1_cloth_with_springs(n, &p1_spring_pairs(n))
+}
+
+/// [`p1_cloth`] with the springs `pairs` (particle indices) in the order given, for experiments on
+/// the element order (the physics does not depend on it, only the rounding of the sums does):
+/// `p1_cloth(n)` is `p1_cloth_with_springs(n, &p1_spring_pairs(n))`.
+pub fn p1_cloth_with_springs(n: usize, pairs: &[(usize, usize)]) -> (System, State) {
     assert!(n >= 2, "the P1 cloth needs n >= 2");
     const DIM: usize = 3;
     let np = n * n;
@@ -97,9 +104,9 @@ pub fn p1_cloth(n: usize) -> (System, State) {
     fixed[n - 1] = true;
     let m_particle = vec![1.0 / np as f64; np];
 
-    let elements: Vec<Element<Spring>> = p1_spring_pairs(n)
-        .into_iter()
-        .map(|(a, b)| {
+    let elements: Vec<Element<Spring>> = pairs
+        .iter()
+        .map(|&(a, b)| {
             let d: f64 = (0..DIM).map(|k| (x[a * DIM + k] - x[b * DIM + k]).powi(2)).sum();
             Element {
                 cond: Spring::between(DIM, a, b, d.sqrt()),
@@ -110,11 +117,11 @@ pub fn p1_cloth(n: usize) -> (System, State) {
         .collect();
     let springs = SoftCondition::new("springs", DIM, elements);
     let gravity = Gravity::new(DIM, &P1_GRAVITY, &m_particle, &fixed);
-    let sys = System {
-        layout: Layout::particles(DIM, fixed.clone()),
-        mass: Mass::particles(DIM, &m_particle, &fixed),
-        forces: vec![Box::new(springs), Box::new(gravity)],
-    };
+    let sys = System::new(
+        Layout::particles(DIM, fixed.clone()),
+        Mass::particles(DIM, &m_particle, &fixed),
+        vec![Box::new(springs), Box::new(gravity)],
+    );
     let state = State {
         t: 0.0,
         v: vec![0.0; x.len()],
@@ -163,7 +170,9 @@ mod tests {
         let n = 32;
         let (sys, mut st) = p1_cloth(n);
         let opts = Options::default();
-        let mut it = integrate::make("implicit-euler-linearized", &sys, &opts).unwrap().unwrap();
+        let mut it = integrate::make("implicit-euler-linearized", &sys, &opts)
+            .unwrap()
+            .unwrap();
         for _ in 0..60 {
             it.step(&sys, &mut st, P1_H).unwrap();
         }
@@ -183,7 +192,16 @@ mod tests {
         // the next step's matrix
         let mut m = crate::linalg::ImplicitMatrix::new(&sys, crate::model::Stiffness::Projected).unwrap();
         let h = P1_H;
-        m.assemble(&sys, st.t, &st.x, &st.v, crate::model::Stiffness::Projected, h, h * h, None);
+        m.assemble(
+            &sys,
+            st.t,
+            &st.x,
+            &st.v,
+            crate::model::Stiffness::Projected,
+            h,
+            h * h,
+            None,
+        );
         let vals = m.a.val();
         let frob = vals.iter().map(|a| a * a).sum::<f64>().sqrt();
         let sum: f64 = vals.iter().sum();
