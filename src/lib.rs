@@ -7,6 +7,9 @@
 //! Implicit integrators assemble the sparse matrix `M - h dfdv - h^2 dfdx` with a pattern built once
 //! and factorize it with faer ([`linalg`]).
 #![warn(missing_docs)]
+// Numerical kernels index several arrays with one loop variable (x, v, f, jac rows); iterator
+// chains over zipped slices would hide the math, so the lint is off crate-wide.
+#![allow(clippy::needless_range_loop)]
 
 pub mod bench;
 pub mod constraint;
