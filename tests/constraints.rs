@@ -185,3 +185,114 @@ fn conflicting_constraints_are_a_recorded_divergence() {
     let reason = o.summary.reason.unwrap();
     assert!(reason.contains("SHAKE"), "{reason}");
 }
+
+#[test]
+fn kkt_keeps_the_pendulum_on_its_rod_in_implicit_euler_and_bdf2() {
+    // released at 1 rad: 1000 steps of 10 ms, the rod's length is held by the Newton iterations
+    for method in ["auto", "multipliers", "kkt"] {
+        let sc = load(&pendulum(1.0, 1.0, method, ""));
+        for integrator in ["implicit-euler", "bdf2"] {
+            let o = run(&sc, integrator, 1e-2, 10.0, 10);
+            let s = &o.summary;
+            assert_eq!(s.steps, 1000);
+            assert_eq!(s.constraint_method.as_deref(), Some("kkt"), "{method}/{integrator}");
+            assert!(s.max_constraint_violation < 1e-8, "{method}/{integrator}: max |C| = {:.3e}", s.max_constraint_violation);
+            assert_eq!(s.stats.projection_sweeps, 0, "no projection after the step");
+            let per_step = s.stats.newton_iterations as f64 / s.steps as f64;
+            assert!(per_step <= 4.0, "{method}/{integrator}: {per_step} Newton iterations per step");
+            // the rod holds the weight: the reported constraint force reaches m g
+            assert!(s.max_constraint_force >= G * 0.5, "{}", s.max_constraint_force);
+        }
+    }
+}
+
+#[test]
+fn kkt_midpoint_pendulum_keeps_its_period_and_energy() {
+    let (l, theta0) = (1.0, 0.1);
+    let expected = 2.0 * std::f64::consts::PI * (l / G).sqrt() * (1.0 + theta0 * theta0 / 16.0);
+    let sc = load(&pendulum(l, theta0, "kkt", ""));
+    let o = run(&sc, "implicit-midpoint", 1e-3, 10.0, 1);
+    assert_eq!(o.summary.constraint_method.as_deref(), Some("kkt"));
+    let c = upward_crossings(&o);
+    let period = (c[c.len() - 1] - c[0]) / (c.len() - 1) as f64;
+    let rel = (period - expected).abs() / expected;
+    assert!(rel < 1e-3, "period {period} vs {expected} ({rel:.2e})");
+    assert!(o.summary.max_constraint_violation < 1e-10, "{}", o.summary.max_constraint_violation);
+    let per_step = o.summary.stats.newton_iterations as f64 / o.summary.steps as f64;
+    assert!(per_step <= 4.0, "{per_step} Newton iterations per step");
+    // symmetric in time: no secular energy drift, at a large swing and a large step too
+    let sc = load(&pendulum(1.0, 1.0, "kkt", ""));
+    let o = run(&sc, "implicit-midpoint", 1e-2, 20.0, 10);
+    let drift = o.summary.energy.max_rel_drift.unwrap();
+    assert!(drift < 1e-6, "midpoint+KKT energy drift {drift:.3e}");
+    assert!(o.summary.max_constraint_violation < 1e-8);
+}
+
+#[test]
+fn linearized_kkt_step_bounds_the_drift() {
+    // one KKT solve a step with the second-order row target: C(x1) = O(h^3), not accumulating
+    let sc = load(&pendulum(1.0, 1.0, "auto", ""));
+    let o = run(&sc, "implicit-euler-linearized", 1e-2, 10.0, 10);
+    assert_eq!(o.summary.constraint_method.as_deref(), Some("kkt"));
+    assert!(o.summary.max_constraint_violation < 1e-4, "{}", o.summary.max_constraint_violation);
+    let half = run(&sc, "implicit-euler-linearized", 5e-3, 10.0, 10).summary.max_constraint_violation;
+    assert!(half < o.summary.max_constraint_violation / 4.0, "{half} vs {}", o.summary.max_constraint_violation);
+}
+
+#[test]
+fn kkt_chain_of_rods_under_every_implicit_integrator() {
+    let mut text = format!("dim = 3\ngravity = [0.0, 0.0, -{G}]\n[constraints]\nmethod = \"kkt\"\n");
+    text += "[[particle]]\nx = [0.0, 0.0, 0.0]\nmass = 0.1\nfixed = true\n";
+    for i in 1..=10 {
+        text += &format!("[[particle]]\nx = [{}, 0.0, {}]\nmass = 0.1\n", 0.1 * i as f64, 0.01 * (i % 2) as f64);
+        text += &format!("[[constraint]]\nkind = \"distance\"\na = {}\nb = {}\n", i - 1, i);
+    }
+    // and a spring across two links, so A has off-diagonal blocks
+    text += "[[spring]]\na = 2\nb = 4\nks = 100.0\n";
+    let sc = load(&text);
+    for integrator in ["implicit-euler", "implicit-midpoint", "bdf2"] {
+        let o = run(&sc, integrator, 5e-3, 2.0, 50);
+        assert_eq!(o.summary.constraint_method.as_deref(), Some("kkt"));
+        assert!(o.summary.max_constraint_violation < 1e-8, "{integrator}: {}", o.summary.max_constraint_violation);
+        let per_step = o.summary.stats.newton_iterations as f64 / o.summary.steps as f64;
+        assert!(per_step <= 8.0, "{integrator}: {per_step} Newton iterations per step");
+    }
+}
+
+#[test]
+fn constraint_method_tells_the_truth_for_every_integrator() {
+    use stiffbench::integrate::INTEGRATORS;
+    for setting in ["auto", "multipliers", "kkt", "projection", "penalty"] {
+        let sc = load(&pendulum(1.0, 0.5, setting, "penalty_ks = 1e4"));
+        for info in INTEGRATORS {
+            let o = run(&sc, info.name, 1e-3, 0.05, 10);
+            let symplectic = matches!(info.name, "symplectic-euler" | "velocity-verlet");
+            let expected = match setting {
+                "auto" if symplectic => "projection",
+                "auto" | "multipliers" | "kkt" if info.implicit => "kkt",
+                "auto" | "multipliers" | "kkt" => "multipliers",
+                other => other,
+            };
+            let s = &o.summary;
+            assert_eq!(s.constraint_method.as_deref(), Some(expected), "{setting}/{}", info.name);
+            // and the work done says the same: SHAKE sweeps only with projection, Newton only inside
+            // implicit integrators
+            if expected == "projection" {
+                assert!(s.max_constraint_violation < 1e-9, "{setting}/{}", info.name);
+            } else {
+                assert_eq!(s.stats.projection_sweeps, 0, "{setting}/{}: projected", info.name);
+            }
+        }
+    }
+}
+
+#[test]
+fn kkt_with_cg_is_a_clear_set_up_failure() {
+    let sc = load(&pendulum(1.0, 0.5, "kkt", ""));
+    let mut cfg = RunConfig::new("implicit-euler", 1e-2, 0.1);
+    cfg.opts.solver.kind = stiffbench::linalg::SolverKind::Cg;
+    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    assert_eq!(o.summary.status, "diverged");
+    let reason = o.summary.reason.unwrap();
+    assert!(reason.contains("--solver direct"), "{reason}");
+}

@@ -69,6 +69,44 @@ fn no_integrator_allocates_in_its_step_loop() {
 }
 
 #[test]
+fn constrained_steps_do_not_allocate() {
+    // a chain of five rods from a fixed point, with a spring across two links: multipliers inside
+    // RK4's force evaluations, SHAKE/RATTLE inside Verlet, the KKT system inside the implicit steps
+    let mut text = String::from("dim = 3\ngravity = [0.0, 0.0, -9.81]\n");
+    text += "[[particle]]\nx = [0.0, 0.0, 0.0]\nmass = 0.1\nfixed = true\n";
+    for i in 1..=5 {
+        text += &format!("[[particle]]\nx = [{}, 0.0, {}]\nmass = 0.1\n", 0.2 * i as f64, 0.02 * (i % 2) as f64);
+        text += &format!("[[constraint]]\nkind = \"distance\"\na = {}\nb = {}\n", i - 1, i);
+    }
+    text += "[[spring]]\na = 1\nb = 3\nks = 50.0\n";
+    for (method, integrator) in [
+        ("multipliers", "rk4"),
+        ("multipliers", "explicit-euler"),
+        ("projection", "velocity-verlet"),
+        ("projection", "symplectic-euler"),
+        ("kkt", "implicit-euler"),
+        ("kkt", "implicit-midpoint"),
+        ("kkt", "bdf2"),
+        ("kkt", "implicit-euler-linearized"),
+    ] {
+        let sc = stiffbench::scene::load_str(&text, "chain.toml", &[]).unwrap();
+        let mut sys = sc.system;
+        sys.constraints.settings.method = stiffbench::constraint::Method::from_name(method).unwrap();
+        let mut integ = common::make(integrator, &sys, &Options::default());
+        let mut s = sc.state.clone();
+        for _ in 0..3 {
+            integ.step(&sys, &mut s, 1e-3).unwrap();
+        }
+        let n = allocations_during(|| {
+            for _ in 0..20 {
+                integ.step(&sys, &mut s, 1e-3).unwrap();
+            }
+        });
+        assert_eq!(n, 0, "{method} in {integrator} allocated {n} times in 20 steps");
+    }
+}
+
+#[test]
 fn the_counter_counts() {
     let n = allocations_during(|| {
         let v = vec![1.0f64; 100];

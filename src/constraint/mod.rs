@@ -6,8 +6,9 @@
 //! [`Settings`] of the run; the methods are
 //! - multipliers at the acceleration level (Witkin 2001), [`rows::RowSolver`]:
 //!   `J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot`, `a = W (f + J^T lambda)`,
-//!   used by every explicit integrator through [`crate::integrate::dynamics::Dynamics`]; inside
-//!   implicit steps the same rows enter Newton's system at the velocity level (a KKT system);
+//!   used by every explicit integrator through [`crate::integrate::dynamics::Dynamics`];
+//! - kkt: inside implicit steps the same rows enter Newton's system at the velocity level (the KKT
+//!   system of [`crate::linalg::kkt`], solved in [`crate::integrate::newton`]);
 //! - projection ([`projection`]): SHAKE on positions along `W J^T`, then `J v = 0` (RATTLE);
 //! - penalty: the same conditions as a stiff soft energy [`crate::model::SoftCondition`].
 //!
@@ -29,8 +30,13 @@ pub enum Method {
     /// by integrator: projection for the symplectic ones, multipliers for the others
     #[default]
     Auto,
-    /// Lagrange multipliers (acceleration level; velocity-level KKT in implicit steps)
+    /// Lagrange multipliers at the acceleration level (explicit integrators; with an implicit
+    /// integrator it resolves to [`Method::Kkt`])
     Multipliers,
+    /// Lagrange multipliers at the velocity level inside the implicit integrators' Newton steps
+    /// (the KKT system of [`crate::linalg::kkt`]); with an explicit integrator it resolves to
+    /// [`Method::Multipliers`]
+    Kkt,
     /// SHAKE/RATTLE projection of positions and velocities
     Projection,
     /// a stiff soft energy `ks/2 |C|^2`
@@ -43,24 +49,31 @@ impl Method {
         match self {
             Method::Auto => "auto",
             Method::Multipliers => "multipliers",
+            Method::Kkt => "kkt",
             Method::Projection => "projection",
             Method::Penalty => "penalty",
         }
     }
     /// From a name.
     pub fn from_name(s: &str) -> Option<Self> {
-        [Method::Auto, Method::Multipliers, Method::Projection, Method::Penalty]
+        [Method::Auto, Method::Multipliers, Method::Kkt, Method::Projection, Method::Penalty]
             .into_iter()
             .find(|m| m.name() == s)
     }
-    /// The method an integrator uses when the setting is `auto`.
+    /// The method an integrator actually uses (what a run reports as `constraint_method`):
+    /// `auto` is projection (SHAKE/RATTLE) for the symplectic integrators, the velocity-level KKT
+    /// system for the implicit ones and acceleration-level multipliers for the other explicit
+    /// ones; `multipliers` and `kkt` are the two levels of the same Lagrange multipliers, so each
+    /// resolves to the one the integrator can use (`kkt` for implicit integrators,
+    /// `multipliers` for explicit ones). An unknown integrator name keeps the setting.
     pub fn resolve(self, integrator: &str) -> Method {
-        match self {
-            Method::Auto => match integrator {
-                "symplectic-euler" | "velocity-verlet" => Method::Projection,
-                _ => Method::Multipliers,
-            },
-            m => m,
+        let implicit = crate::integrate::info(integrator).map(|i| i.implicit);
+        match (self, implicit) {
+            (Method::Auto, _) if matches!(integrator, "symplectic-euler" | "velocity-verlet") => Method::Projection,
+            (Method::Auto | Method::Multipliers | Method::Kkt, Some(true)) => Method::Kkt,
+            (Method::Auto | Method::Kkt, Some(false)) => Method::Multipliers,
+            (Method::Auto, None) => Method::Multipliers,
+            (m, _) => m,
         }
     }
 }

@@ -6,8 +6,9 @@
 //! (x0, v0) --inner step--> (x1, v1) --SHAKE, v += dx/h--> --J v = 0--> --contacts--> (x1', v1')
 //! ```
 //! With RK methods the projection after the step keeps the constraints to the tolerance but costs
-//! the method its order beyond two in the constrained directions; with implicit methods it stands in
-//! for a velocity-level KKT solve (see docs/constraints.md).
+//! the method its order beyond two in the constrained directions; with implicit methods it serves
+//! `projection` (`kkt`, the default there, solves the constraints inside Newton instead; see
+//! docs/constraints.md).
 
 use super::{Integrator, IntegratorInfo, StepError, StepStats};
 use crate::constraint::projection::Projector;

@@ -15,6 +15,11 @@
 //! ```
 //! For the midpoint rule the Newton unknown is `vm` with effective step `h/2`, so its matrix is
 //! `M - h/2 dfdv - h^2/4 dfdx`; for BDF2 it is `M - 2h/3 dfdv - 4h^2/9 dfdx`.
+//!
+//! With hard constraints kept by `kkt`, every Newton iteration solves the bordered system of
+//! [`super::newton::KktRows`], the constraints holding at the step's end (`x1`, which for the
+//! midpoint rule is `x0 (+) h vm`); the linearized step solves it once with the row targets
+//! `J dv = -(C0/h + J v0 + h/2 Jdot v0)`.
 
 use super::newton::Newton;
 use super::{Integrator, IntegratorInfo, Options, StepError, StepStats};
@@ -96,10 +101,12 @@ pub struct Implicit {
 }
 
 impl Implicit {
-    /// Builds the matrix pattern and symbolic factorization for `sys`.
-    pub fn new(sys: &System, opts: &Options, method: Method) -> Result<Self, StepError> {
+    /// Builds the matrix pattern and symbolic factorization for `sys`; with `kkt` the hard
+    /// constraints are solved inside every Newton iteration (the KKT system of
+    /// [`super::newton::KktRows`]).
+    pub fn new(sys: &System, opts: &Options, method: Method, kkt: bool) -> Result<Self, StepError> {
         let (nx, nv) = (sys.layout.nx(), sys.nv());
-        let newton = Newton::new(sys, opts)?;
+        let newton = Newton::new(sys, opts, kkt)?;
         let n = newton.matrix.n();
         Ok(Implicit {
             method,
@@ -127,7 +134,8 @@ impl Implicit {
     fn midpoint(&mut self, sys: &System, s: &mut State, h: f64, stats: &mut StepStats) -> Result<(), StepError> {
         let g = 0.5 * h;
         self.v.copy_from_slice(&s.v);
-        self.newton.solve(sys, s.t + g, &s.x, &s.v, g, &mut self.v, &mut self.x1, stats)?;
+        // the constraints hold at the step's end x0 (+) h vm: gc = h
+        self.newton.solve(sys, s.t + g, &s.x, &s.v, g, h, &mut self.v, &mut self.x1, stats)?;
         // x1 = x0 (+) h vm ; v1 = 2 vm - v0
         sys.layout.advance(&mut s.x, &self.v, h);
         for (v0, vm) in s.v.iter_mut().zip(&self.v) {
@@ -146,14 +154,13 @@ impl Implicit {
             *o = h * (self.f[d] + h * self.y[d]);
         }
         let mut counts = SolveCounts::default();
-        let solver = &mut self.newton.solver;
-        let r = solver.factor(m, &mut counts).and_then(|_| solver.solve(m, &mut self.rhs, &mut counts));
+        let r = self.newton.linear_solve(sys, &s.x, &s.v, h, &mut self.rhs, &mut counts);
         stats.force_evals += 1;
         stats.jacobian_evals += 1;
         stats.newton_iterations += 1;
         stats.add_solves(&counts);
         r?;
-        for (&dv, &d) in self.rhs.iter().zip(&m.dof_of) {
+        for (&dv, &d) in self.rhs.iter().zip(&self.newton.matrix.dof_of) {
             s.v[d] += dv;
         }
         sys.layout.advance(&mut s.x, &s.v, h);
@@ -176,7 +183,7 @@ impl Integrator for Implicit {
         match self.method {
             Method::Euler => {
                 self.v.copy_from_slice(&s.v);
-                self.newton.solve(sys, s.t + h, &s.x, &s.v, h, &mut self.v, &mut self.x1, &mut stats)?;
+                self.newton.solve(sys, s.t + h, &s.x, &s.v, h, h, &mut self.v, &mut self.x1, &mut stats)?;
                 s.v.copy_from_slice(&self.v);
                 s.x.copy_from_slice(&self.x1);
             }
@@ -202,7 +209,7 @@ impl Integrator for Implicit {
                     }
                     let g = 2.0 * h / 3.0;
                     let mut x_new = std::mem::take(&mut self.x_prev);
-                    let res = self.newton.solve(sys, s.t + h, &xhat, &self.diff, g, &mut self.v, &mut x_new, &mut stats);
+                    let res = self.newton.solve(sys, s.t + h, &xhat, &self.diff, g, g, &mut self.v, &mut x_new, &mut stats);
                     self.x1 = xhat;
                     self.x_prev = x_new;
                     if let Err(e) = res {

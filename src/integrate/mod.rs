@@ -182,15 +182,17 @@ pub trait Integrator: Send {
 ///
 /// Hard constraints are kept by the method of `sys.constraints.settings` (resolved per integrator,
 /// [`crate::constraint::Method::resolve`]): multipliers inside the explicit integrators' force
-/// evaluations ([`dynamics::Dynamics`]), SHAKE/RATTLE inside symplectic Euler and Verlet, and
-/// otherwise (projection with RK or implicit integrators, multipliers with implicit ones) by a
-/// projection after the step ([`constrained::Constrained`]), which also resolves contacts.
+/// evaluations ([`dynamics::Dynamics`]), SHAKE/RATTLE inside symplectic Euler and Verlet, the
+/// velocity-level KKT system inside the implicit integrators' Newton iterations (`kkt`,
+/// [`newton::KktRows`]), and projection with RK or implicit integrators after the step
+/// ([`constrained::Constrained`]), which also resolves contacts.
 pub fn make(name: &str, sys: &System, opts: &Options) -> Option<Result<Box<dyn Integrator>, StepError>> {
     use crate::constraint::Method;
     let method = sys.constraints.settings.method.resolve(name);
     let hard = !sys.constraints.is_empty() && method != Method::Penalty;
     let mult = hard && method == Method::Multipliers;
     let proj = hard && method == Method::Projection;
+    let kkt = hard && method == Method::Kkt;
     let implicit = info(name)?.implicit;
     let inner: Result<Box<dyn Integrator>, StepError> = match name {
         "explicit-euler" => explicit::ExplicitEuler::new(sys, mult).map(|i| Box::new(i) as _),
@@ -198,15 +200,17 @@ pub fn make(name: &str, sys: &System, opts: &Options) -> Option<Result<Box<dyn I
         "velocity-verlet" => explicit::VelocityVerlet::new(sys, mult, proj).map(|i| Box::new(i) as _),
         "rk4" => rk::ExplicitRk::rk4(sys, mult).map(|i| Box::new(i) as _),
         "rk45" => rk::ExplicitRk::dopri5(sys, opts, mult).map(|i| Box::new(i) as _),
-        "implicit-euler" => implicit::Implicit::new(sys, opts, implicit::Method::Euler).map(|i| Box::new(i) as _),
+        "implicit-euler" => implicit::Implicit::new(sys, opts, implicit::Method::Euler, kkt).map(|i| Box::new(i) as _),
         "implicit-euler-linearized" => {
-            implicit::Implicit::new(sys, opts, implicit::Method::Linearized).map(|i| Box::new(i) as _)
+            implicit::Implicit::new(sys, opts, implicit::Method::Linearized, kkt).map(|i| Box::new(i) as _)
         }
-        "implicit-midpoint" => implicit::Implicit::new(sys, opts, implicit::Method::Midpoint).map(|i| Box::new(i) as _),
-        "bdf2" => implicit::Implicit::new(sys, opts, implicit::Method::Bdf2).map(|i| Box::new(i) as _),
+        "implicit-midpoint" => implicit::Implicit::new(sys, opts, implicit::Method::Midpoint, kkt).map(|i| Box::new(i) as _),
+        "bdf2" => implicit::Implicit::new(sys, opts, implicit::Method::Bdf2, kkt).map(|i| Box::new(i) as _),
         _ => return None,
     };
     let symplectic_inside = matches!(name, "symplectic-euler" | "velocity-verlet");
+    // multipliers never reach an implicit integrator (they resolve to kkt), but a caller passing
+    // them explicitly is still served: by projection after the step
     let post_project = hard && ((proj && !symplectic_inside) || (mult && implicit));
     if !post_project && sys.contacts.is_empty() {
         return Some(inner);

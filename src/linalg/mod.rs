@@ -6,18 +6,23 @@
 //! values in place through precomputed slots, without allocation. Both triangles are stored (the
 //! Cholesky factorization reads the lower one; CG and residual checks need the whole matrix).
 //! [`LinearSolver`] solves with it: a sparse Cholesky with its symbolic factorization reused
-//! ([`direct`]), or a Jacobi-preconditioned conjugate gradient ([`cg`]).
+//! ([`direct`]), or a Jacobi-preconditioned conjugate gradient ([`cg`]). With hard constraints kept
+//! inside the implicit step, [`kkt::KktMatrix`] borders `A` with the constraint rows.
 
 pub mod cg;
 pub mod direct;
+pub mod kkt;
+pub mod ordering;
 
 use crate::model::{JacobianSink, Stiffness};
 use crate::system::System;
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 
 pub use direct::{DirectSolver, Factorization};
+pub use kkt::KktMatrix;
+pub use ordering::Ordering;
 
-const NONE: u32 = u32::MAX;
+pub(crate) const NONE: u32 = u32::MAX;
 
 /// Errors of the linear solvers: typed, so that a run can record them.
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
@@ -293,6 +298,11 @@ pub struct SolverSettings {
     pub cg_tol: f64,
     /// CG iteration limit
     pub cg_max_iter: usize,
+    /// fill-reducing ordering of the sparse Cholesky ([`ordering`])
+    pub ordering: Ordering,
+    /// direct solver: factorize every `refactor_every` steps (1: every step); in between, solve with
+    /// CG on the current matrix preconditioned by the last factorization, to `cg_tol`
+    pub refactor_every: usize,
 }
 
 impl Default for SolverSettings {
@@ -302,6 +312,8 @@ impl Default for SolverSettings {
             parallel: false,
             cg_tol: 1e-10,
             cg_max_iter: 2000,
+            ordering: Ordering::default(),
+            refactor_every: 1,
         }
     }
 }
@@ -329,7 +341,7 @@ impl LinearSolver {
     /// Prepares the solver for the pattern of `m` (symbolic analysis happens here, once).
     pub fn new(m: &ImplicitMatrix, settings: SolverSettings) -> Result<Self, LinalgError> {
         match settings.kind {
-            SolverKind::Direct => Ok(LinearSolver::Direct(Box::new(DirectSolver::new(m, settings.parallel)?))),
+            SolverKind::Direct => Ok(LinearSolver::Direct(Box::new(DirectSolver::with_settings(m, &settings)?))),
             SolverKind::Cg => {
                 if !m.symmetric {
                     return Err(LinalgError::NotSymmetric);

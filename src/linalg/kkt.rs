@@ -1,0 +1,360 @@
+//! The bordered (KKT) matrix of a constrained implicit step and its sparse factorization.
+//!
+//! ```text
+//! K = [ A   J^T  ]      A = M - cv dfdv - cx dfdx on the n free coordinates,
+//!     [ J  -eps I]      J the m constraint rows' Jacobian on those coordinates
+//! ```
+//! The pattern is built once from the force stencils (the pattern of [`ImplicitMatrix`]) and the
+//! constraint stencils; both triangles are stored (LDL^T reads the lower one, the residual check
+//! and the LU fallback need the whole). Each Newton iteration refills the values in place through
+//! precomputed slots: `A`'s values are copied, `J`'s entries written from the constraint
+//! Jacobians, and the diagonal of the lower-right block set to `-eps`.
+//!
+//! With `A` positive definite (the PSD-projected stiffness) and `eps > 0`, `K` is symmetric
+//! quasi-definite, so `L D L^T` exists without pivoting for every symmetric ordering
+//! (Vanderbei 1995) and the symbolic analysis can be done once. The ordering is fixed as AMD on
+//! `A`'s pattern for the primal block, followed by the constraint rows (ordered by their first
+//! coordinate in that ordering). With the primal block first, the factorization is exactly the
+//! Cholesky factorization of `A` followed by the Cholesky factorization of the positive definite
+//! Schur complement `J A^-1 J^T + eps I` (negated): two backward-stable Cholesky factorizations,
+//! with no pivot of size `eps` ever dividing the primal rows (which is what makes a general
+//! ordering of a quasi-definite matrix with a tiny `eps` lose accuracy; Gill, Saunders & Shinnerl
+//! 1996). The compliance only has to keep redundant constraint rows (a singular `J A^-1 J^T`)
+//! factorizable: `eps = 1e-10 max_r J_r W J_r^T`. It perturbs the Newton matrix, not the
+//! equations, so a converged Newton step satisfies `C = 0` to its tolerance regardless.
+//!
+//! The numeric factorization is LDL^T with faer's sign-checked dynamic regularization (the primal
+//! pivots must be positive, the dual ones negative), into preallocated storage; every solve's
+//! residual is checked, and when it is too large (an indefinite `A`, with `--stiffness exact`) the
+//! solve is redone with a sparse LU (which allocates: a fallback path). No allocation otherwise.
+
+use super::{mul_csc, ImplicitMatrix, LinalgError, NONE};
+use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
+use crate::model::soft::Condition;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
+use faer::linalg::solvers::Solve;
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LdltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::{ColMut, Conj, Par, Side};
+
+/// One constraint Jacobian entry: its two slots (lower and upper triangle) and where its value is.
+#[derive(Clone, Copy, Debug)]
+struct JEntry {
+    lower: u32,
+    upper: u32,
+    jac: u32,
+    /// velocity coordinate (for the inverse mass of the compliance scale)
+    dof: u32,
+    row: u32,
+}
+
+/// The KKT matrix with a fixed pattern and its factorization.
+pub struct KktMatrix {
+    /// the matrix (both triangles), size `n + m`
+    pub k: SparseColMat<usize, f64>,
+    n: usize,
+    m: usize,
+    a_slots: Vec<u32>,
+    j_entries: Vec<JEntry>,
+    row_diag: Vec<u32>,
+    /// rows whose particles are all fixed (no free coordinate): kept out of the solve
+    pub inert: Vec<bool>,
+    row_w: Vec<f64>,
+    signs: Vec<i8>,
+    symbolic: SymbolicCholesky<usize>,
+    l_values: Vec<f64>,
+    mem: MemBuffer,
+    lu_symbolic: Option<SymbolicLu<usize>>,
+    lu: Option<Lu<usize, f64>>,
+    use_lu: bool,
+    b: Vec<f64>,
+    r: Vec<f64>,
+    /// the compliance of the last fill (1/kg for a rod)
+    pub eps: f64,
+    /// relative residual above which the LDL^T solve is redone with LU
+    pub residual_tol: f64,
+    /// LU fallbacks taken so far
+    pub lu_fallbacks: usize,
+}
+
+impl KktMatrix {
+    /// Builds the pattern of `K` from `a`'s pattern and the stencils of `set`.
+    pub fn new(a: &ImplicitMatrix, set: &ConstraintSet) -> Result<Self, LinalgError> {
+        let n = a.n();
+        let m = set.n_rows();
+        let d = set.dim;
+        let size = n + m;
+        // (row, col) entries of K, with a tag for where each value comes from
+        let (a_sym, _) = a.a.parts();
+        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(a_sym.row_idx().len() + size);
+        for j in 0..n {
+            for p in a_sym.col_ptr()[j]..a_sym.col_ptr()[j + 1] {
+                entries.push((a_sym.row_idx()[p], j));
+            }
+        }
+        let mut raw_j = Vec::new();
+        let mut inert = vec![true; m];
+        for (e, it) in set.items.iter().enumerate() {
+            let k = it.particles().len() * d;
+            for r in 0..it.rows() {
+                let row = set.offset(e) + r;
+                for (lp, &p) in it.particles().iter().enumerate() {
+                    for c in 0..d {
+                        let free = a.free_of[p * d + c];
+                        if free == NONE {
+                            continue;
+                        }
+                        inert[row] = false;
+                        let jac = e * JAC_STRIDE + r * k + lp * d + c;
+                        raw_j.push((n + row, free as usize, jac, p * d + c, row));
+                        entries.push((n + row, free as usize));
+                        entries.push((free as usize, n + row));
+                    }
+                }
+            }
+        }
+        for r in 0..m {
+            entries.push((n + r, n + r));
+        }
+        entries.sort_unstable_by_key(|&(i, j)| (j, i));
+        entries.dedup();
+        let mut col_ptr = vec![0usize; size + 1];
+        let mut row_idx = Vec::with_capacity(entries.len());
+        for &(i, j) in &entries {
+            col_ptr[j + 1] += 1;
+            row_idx.push(i);
+        }
+        for j in 0..size {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        drop(entries);
+        let slot = |i: usize, j: usize| -> u32 {
+            let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+            (s + row_idx[s..e].binary_search(&i).expect("entry in pattern")) as u32
+        };
+        let mut a_slots = Vec::with_capacity(a_sym.row_idx().len());
+        for j in 0..n {
+            for p in a_sym.col_ptr()[j]..a_sym.col_ptr()[j + 1] {
+                a_slots.push(slot(a_sym.row_idx()[p], j));
+            }
+        }
+        let j_entries = raw_j
+            .iter()
+            .map(|&(i, j, jac, dof, row)| JEntry {
+                lower: slot(i, j),
+                upper: slot(j, i),
+                jac: jac as u32,
+                dof: dof as u32,
+                row: row as u32,
+            })
+            .collect();
+        let row_diag = (0..m).map(|r| slot(n + r, n + r)).collect();
+        let nnz = row_idx.len();
+        if nnz >= u32::MAX as usize {
+            return Err(LinalgError::Build(format!("{nnz} nonzeros do not fit 32-bit slots")));
+        }
+        let sym = SymbolicSparseColMat::new_checked(size, size, col_ptr, None, row_idx);
+        let k = SparseColMat::new(sym, vec![0.0; nnz]);
+
+        // ordering: AMD on A, then the constraint rows by their first primal position
+        let a_order = factorize_symbolic_cholesky(a.a.symbolic(), Side::Lower, SymmetricOrdering::Amd, Default::default())
+            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let mut fwd: Vec<usize> = match a_order.perm() {
+            Some(p) => p.arrays().0.to_vec(),
+            None => (0..n).collect(),
+        };
+        let mut pos_a = vec![0usize; n];
+        for (i, &o) in fwd.iter().enumerate() {
+            pos_a[o] = i;
+        }
+        let mut first = vec![usize::MAX; m];
+        for &(_, free, _, _, row) in &raw_j {
+            first[row] = first[row].min(pos_a[free]);
+        }
+        let mut rows: Vec<usize> = (0..m).collect();
+        rows.sort_by_key(|&r| (first[r], r));
+        fwd.extend(rows.iter().map(|&r| n + r));
+        let mut inv = vec![0usize; size];
+        for (i, &o) in fwd.iter().enumerate() {
+            inv[o] = i;
+        }
+        let perm = PermRef::<usize>::new_checked(&fwd, &inv, size);
+        let symbolic = factorize_symbolic_cholesky(k.symbolic(), Side::Lower, SymmetricOrdering::Custom(perm), Default::default())
+            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let par = Par::Seq;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, par),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let mut signs = vec![1i8; size];
+        signs[n..].iter_mut().for_each(|s| *s = -1);
+        Ok(KktMatrix {
+            k,
+            n,
+            m,
+            a_slots,
+            j_entries,
+            row_diag,
+            inert,
+            row_w: vec![0.0; m],
+            signs,
+            l_values: vec![0.0; symbolic.len_val()],
+            symbolic,
+            mem,
+            lu_symbolic: None,
+            lu: None,
+            use_lu: false,
+            b: vec![0.0; size],
+            r: vec![0.0; size],
+            eps: 0.0,
+            residual_tol: 1e-8,
+            lu_fallbacks: 0,
+        })
+    }
+
+    /// Size `n + m`.
+    pub fn size(&self) -> usize {
+        self.n + self.m
+    }
+    /// Number of free coordinates `n`.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Number of constraint rows `m`.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+    /// Stored nonzeros (both triangles).
+    pub fn nnz(&self) -> usize {
+        self.k.compute_nnz()
+    }
+    /// `J_r W J_r^T` of each row at the last fill (1/kg for a rod): the weight of row `r` in the
+    /// constraint-space metric.
+    pub fn row_weights(&self) -> &[f64] {
+        &self.row_w
+    }
+
+    /// Refills `K` from `a`'s current values and the Jacobians in `vals`; `inv_m` the inverse
+    /// masses (for the compliance scale).
+    pub fn fill(&mut self, a: &ImplicitMatrix, vals: &RowValues, inv_m: &[f64]) {
+        let kv = self.k.val_mut();
+        kv.iter_mut().for_each(|x| *x = 0.0);
+        for (&s, &v) in self.a_slots.iter().zip(a.a.val()) {
+            kv[s as usize] += v;
+        }
+        self.row_w.iter_mut().for_each(|w| *w = 0.0);
+        for e in &self.j_entries {
+            let j = vals.jac[e.jac as usize];
+            kv[e.lower as usize] += j;
+            kv[e.upper as usize] += j;
+            self.row_w[e.row as usize] += j * j * inv_m[e.dof as usize];
+        }
+        let wmax = self.row_w.iter().fold(0.0f64, |m, &w| m.max(w));
+        self.eps = if wmax > 0.0 { 1e-10 * wmax } else { 1e-10 };
+        for (r, &s) in self.row_diag.iter().enumerate() {
+            // an inert row (no free coordinate) is decoupled: -1 on its diagonal, zero right side
+            kv[s as usize] = if self.inert[r] { -1.0 } else { -self.eps };
+        }
+    }
+
+    /// Numeric factorization of the current values: LDL^T, or LU when LDL^T fails.
+    pub fn factor(&mut self) -> Result<(), LinalgError> {
+        self.use_lu = false;
+        let reg = LdltRegularization {
+            dynamic_regularization_signs: Some(&self.signs),
+            // a pivot of the wrong sign (or zero) is replaced by a denormal: the solve's residual
+            // check then sends it to LU
+            dynamic_regularization_delta: f64::MIN_POSITIVE,
+            dynamic_regularization_epsilon: 0.0,
+        };
+        let ok = self
+            .symbolic
+            .factorize_numeric_ldlt::<f64>(
+                &mut self.l_values,
+                self.k.as_ref(),
+                Side::Lower,
+                reg,
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+                Default::default(),
+            )
+            .is_ok();
+        if ok && self.l_values.iter().all(|v| v.is_finite()) {
+            return Ok(());
+        }
+        self.factor_lu()
+    }
+
+    fn factor_lu(&mut self) -> Result<(), LinalgError> {
+        if self.lu_symbolic.is_none() {
+            self.lu_symbolic =
+                Some(SymbolicLu::try_new(self.k.symbolic()).map_err(|e| LinalgError::Factorization(format!("KKT LU: {e:?}")))?);
+        }
+        let sym = self.lu_symbolic.clone().expect("set above");
+        self.lu_fallbacks += 1;
+        match Lu::try_new_with_symbolic(sym, self.k.as_ref()) {
+            Ok(lu) => {
+                self.lu = Some(lu);
+                self.use_lu = true;
+                Ok(())
+            }
+            Err(e) => Err(LinalgError::Factorization(format!(
+                "the KKT matrix of the constrained step is singular: LDL^T and LU failed (LU: {e:?}); conflicting or degenerate constraints"
+            ))),
+        }
+    }
+
+    fn solve_current(&mut self, rhs: &mut [f64]) {
+        let col = ColMut::from_slice_mut(rhs).as_mat_mut();
+        if self.use_lu {
+            self.lu.as_ref().expect("factored").solve_in_place(col);
+        } else {
+            LdltRef::<usize, f64>::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
+                Conj::No,
+                col,
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+            );
+        }
+    }
+
+    /// Solves `K z = rhs` in place (`rhs`: the `n` free coordinates, then the `m` rows).
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<(), LinalgError> {
+        for (r, &inert) in self.inert.iter().enumerate() {
+            if inert {
+                rhs[self.n + r] = 0.0;
+            }
+        }
+        self.b.copy_from_slice(rhs);
+        self.solve_current(rhs);
+        let mut rel = self.residual(rhs);
+        if !(rel <= self.residual_tol) && !self.use_lu {
+            self.factor_lu()?;
+            rhs.copy_from_slice(&self.b);
+            self.solve_current(rhs);
+            rel = self.residual(rhs);
+        }
+        if !(rel <= self.residual_tol) {
+            return Err(LinalgError::Inaccurate(rel));
+        }
+        Ok(())
+    }
+
+    fn residual(&mut self, z: &[f64]) -> f64 {
+        mul_csc(&self.k, z, &mut self.r);
+        let mut num = 0.0f64;
+        let mut den = 0.0f64;
+        for i in 0..z.len() {
+            num += (self.r[i] - self.b[i]).powi(2);
+            den += self.b[i].powi(2);
+        }
+        if den == 0.0 {
+            return if num == 0.0 { 0.0 } else { f64::INFINITY };
+        }
+        (num / den).sqrt()
+    }
+}
