@@ -239,27 +239,83 @@ macro_rules! draw_chart {
     }};
 }
 
-/// Draws `p` into the SVG file `path`.
-pub fn draw(path: &Path, p: &Plot) -> Result<(), String> {
+/// The font every plot uses (DejaVu Sans, shipped in `assets/fonts/` with its licence): plotters
+/// measures and, for PNG, rasterises text with it, so plots look the same on every machine and
+/// need no system fonts.
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+fn register_font() -> Result<(), String> {
+    static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    ONCE.get_or_init(|| {
+        for style in [FontStyle::Normal, FontStyle::Bold] {
+            plotters::style::register_font("sans-serif", style, FONT).map_err(|_| "invalid built-in font".to_string())?;
+        }
+        Ok(())
+    })
+    .clone()
+}
+
+thread_local! {
+    static ALSO_PNG: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// While the guard lives, [`draw`] on this thread also writes a PNG beside each SVG
+/// (`[plot] png = true` in an experiment file).
+pub struct PngGuard(bool);
+
+/// Turns PNG output on or off for the plots drawn on this thread until the guard is dropped.
+pub fn png_while(on: bool) -> PngGuard {
+    PngGuard(ALSO_PNG.with(|c| c.replace(on)))
+}
+
+impl Drop for PngGuard {
+    fn drop(&mut self) {
+        ALSO_PNG.with(|c| c.set(self.0));
+    }
+}
+
+const SIZE: (u32, u32) = (1060, 580);
+
+fn render<DB: DrawingBackend>(root_all: DrawingArea<DB, plotters::coord::Shift>, p: &Plot) -> Result<(), String> {
     let (x0, x1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)), p.x);
     let (y0, y1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)), p.y);
     let inside = move |q: &(f64, f64)| {
         q.0.is_finite() && q.1.is_finite() && q.0 >= x0 && q.0 <= x1 && q.1 >= y0 && q.1 <= y1
     };
-    {
-        let root_all = SVGBackend::new(path, (1060, 580)).into_drawing_area();
-        root_all.fill(&WHITE).map_err(|e| e.to_string())?;
-        let (root, legend) = root_all.split_horizontally(800);
-        draw_legend(&legend, p).map_err(|e| e.to_string())?;
-        let xlog = p.x == Scale::Log;
-        let ylog = p.y == Scale::Log;
-        match (xlog, ylog) {
-            (true, true) => draw_chart!(root, p, (x0..x1).log_scale(), (y0..y1).log_scale(), fmt_log, fmt_log, inside),
-            (true, false) => draw_chart!(root, p, (x0..x1).log_scale(), y0..y1, fmt_log, fmt_lin, inside),
-            (false, true) => draw_chart!(root, p, x0..x1, (y0..y1).log_scale(), fmt_lin, fmt_log, inside),
-            (false, false) => draw_chart!(root, p, x0..x1, y0..y1, fmt_lin, fmt_lin, inside),
-        }
-        root_all.present().map_err(|e| e.to_string())?;
+    root_all.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (root, legend) = root_all.split_horizontally(800);
+    draw_legend(&legend, p).map_err(|e| e.to_string())?;
+    let xlog = p.x == Scale::Log;
+    let ylog = p.y == Scale::Log;
+    match (xlog, ylog) {
+        (true, true) => draw_chart!(root, p, (x0..x1).log_scale(), (y0..y1).log_scale(), fmt_log, fmt_log, inside),
+        (true, false) => draw_chart!(root, p, (x0..x1).log_scale(), y0..y1, fmt_log, fmt_lin, inside),
+        (false, true) => draw_chart!(root, p, x0..x1, (y0..y1).log_scale(), fmt_lin, fmt_log, inside),
+        (false, false) => draw_chart!(root, p, x0..x1, y0..y1, fmt_lin, fmt_lin, inside),
+    }
+    root_all.present().map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// Draws `p` into the SVG file `path` (and, under [`png_while`]`(true)`, into the PNG file beside
+/// it, same name with `.png`).
+pub fn draw(path: &Path, p: &Plot) -> Result<(), String> {
+    register_font()?;
+    render(SVGBackend::new(path, SIZE).into_drawing_area(), p)?;
+    if ALSO_PNG.with(|c| c.get()) {
+        let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+        render(BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(), p)?;
+        write_png(&path.with_extension("png"), &rgb, SIZE).map_err(|e| format!("{}: {e}", path.display()))?;
     }
     Ok(())
+}
+
+fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> std::io::Result<()> {
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut enc = png::Encoder::new(file, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header().map_err(std::io::Error::other)?;
+    writer.write_image_data(rgb).map_err(std::io::Error::other)?;
+    writer.finish().map_err(std::io::Error::other)
 }

@@ -196,6 +196,7 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
 /// Writes report.md and the plots into `dir`.
 pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
     let spec = inp.spec;
+    let _png = plot::png_while(spec.plot.png);
     let rows = inp.rows;
     let t_end = inp.meta.t_end;
     let combos = spec.combinations();
@@ -659,6 +660,7 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         let _ = writeln!(md, "- {f}");
     }
     let _ = writeln!(md);
+    md.push_str(&super::constraint_metrics::section(inp));
     md.push_str(&body);
     let _ = writeln!(md, "## Files\n");
     let _ = writeln!(

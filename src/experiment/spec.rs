@@ -125,6 +125,8 @@ pub struct PlotSpec {
     pub target_error: Vec<f64>,
     /// the energy axis of the energy plot: "total" (J, default) or "relative" (|E - E0| / |E0|, log)
     pub energy_axis: Option<String>,
+    /// also write every plot as PNG beside its SVG
+    pub png: bool,
 }
 
 /// A parsed experiment file.
@@ -165,6 +167,8 @@ pub struct Spec {
     pub stability: Option<StabilitySpec>,
     /// plot settings
     pub plot: PlotSpec,
+    /// the constraint experiments' metrics (`[constraint_metrics]`, see [`super::constraint_metrics`])
+    pub constraint_metrics: Option<super::constraint_metrics::Metrics>,
 }
 
 /// Renders a TOML value as a `--set` value and a CSV cell (strings without quotes in the cell).
@@ -311,7 +315,7 @@ impl Spec {
             "",
             &[
                 "name", "question", "scene", "integrators", "dt", "t_end", "every", "rtol", "atol", "sweep", "reference",
-                "error_norm", "stability", "plot",
+                "error_norm", "stability", "plot", "constraint_metrics", "output",
             ],
         )?;
         let name = match doc.get("name") {
@@ -528,7 +532,7 @@ impl Spec {
             let t = v
                 .as_table()
                 .ok_or_else(|| cx.bad("plot", format!("expected a table, found {}", Ctx::type_name(v))))?;
-            cx.keys(t, "plot", &["energy_dt", "energy_integrators", "energy_at", "target_error", "energy_axis"])?;
+            cx.keys(t, "plot", &["energy_dt", "energy_integrators", "energy_at", "target_error", "energy_axis", "png"])?;
             plot.energy_dt = cx.opt_pos(t, "plot", "energy_dt")?;
             if let Some(h) = plot.energy_dt {
                 if !dt.contains(&h) {
@@ -573,6 +577,9 @@ impl Spec {
                 }
                 Some(v) => plot.target_error.push(cx.pos(v, "plot.target_error")?),
             }
+            if let Some(v) = t.get("png") {
+                plot.png = v.as_bool().ok_or_else(|| cx.bad("plot.png", format!("expected true or false, found {}", Ctx::type_name(v))))?;
+            }
             if let Some(v) = t.get("energy_axis") {
                 let s = cx.string(v, "plot.energy_axis")?;
                 if s != "total" && s != "relative" {
@@ -581,6 +588,7 @@ impl Spec {
                 plot.energy_axis = Some(s);
             }
         }
+        let constraint_metrics = super::constraint_metrics::parse(&doc, &label)?;
         Ok(Spec {
             file: path.to_path_buf(),
             label,
@@ -599,6 +607,7 @@ impl Spec {
             error_norm,
             stability,
             plot,
+            constraint_metrics,
         })
     }
 
@@ -674,7 +683,8 @@ impl Spec {
     pub fn records_energy(&self, index: usize) -> bool {
         let (c, i, d) = self.run_at(index);
         let names_ok = self.plot.energy_integrators.as_ref().map_or(true, |l| l.contains(&self.integrators[i]));
-        c == self.energy_combination() && Some(self.dt[d]) == self.energy_dt() && names_ok
+        let all = super::constraint_metrics::keeps_all_energy(&self.constraint_metrics);
+        (all || (c == self.energy_combination() && Some(self.dt[d]) == self.energy_dt())) && names_ok
     }
 }
 
