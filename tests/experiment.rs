@@ -279,3 +279,30 @@ fn bad_input_names_file_and_key() {
     input_error(&SMALL.replace("scenes/osc.toml", "scenes/none.toml"), &["scene"]);
     input_error(&format!("{SMALL}\n[stability]\nperiods = 5\n"), &["stability.stiffness_key"]);
 }
+
+#[test]
+fn png_plots_where_asked() {
+    let (dir, file) = setup(&format!("{SMALL}\n[plot]\npng = true\n"));
+    let out = run(&file, &dir.path().join("out"), Some(1), None);
+    let svgs: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "svg"))
+        .collect();
+    assert!(svgs.len() >= 2, "{svgs:?}");
+    for svg in svgs {
+        let png = svg.with_extension("png");
+        let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (1060, 580));
+        // not blank: plenty of non-white pixels (axes, text, lines)
+        let dark = buf.chunks(3).filter(|p| p.iter().any(|&c| c < 200)).count();
+        assert!(dark > 2000, "{}: {dark} dark pixels", png.display());
+    }
+    // without the option, no PNG
+    let (dir2, file2) = setup(SMALL);
+    let out2 = run(&file2, &dir2.path().join("out"), Some(1), None);
+    assert!(!std::fs::read_dir(&out2).unwrap().any(|e| e.unwrap().path().extension().is_some_and(|x| x == "png")));
+}
