@@ -67,6 +67,22 @@ struct SolveArgs {
     newton_max_iter: Option<usize>,
 }
 
+#[derive(clap::Args, Clone, Default)]
+struct VisualArgs {
+    /// write every recorded state as a frame file into OUT/frames/: obj or vtk
+    #[arg(long, value_name = "obj|vtk")]
+    frames: Option<String>,
+    /// write a PNG of the final state (of the scene's springs and triangles)
+    #[arg(long, value_name = "FILE.png")]
+    image: Option<PathBuf>,
+    /// write an animated GIF of the run
+    #[arg(long, value_name = "FILE.gif")]
+    gif: Option<PathBuf>,
+    /// projection of the PNG and GIF: xy, xz, yz or iso (default xy in 2D, xz in 3D)
+    #[arg(long, value_name = "xy|xz|yz|iso")]
+    view: Option<String>,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run one scene with one integrator and step
@@ -99,6 +115,8 @@ enum Command {
         contact: Option<ContactArg>,
         #[command(flatten)]
         solve: SolveArgs,
+        #[command(flatten)]
+        visual: VisualArgs,
     },
     /// Run an experiment: integrators x steps x swept values, with a report
     Experiment {
@@ -149,7 +167,7 @@ fn main() -> ExitCode {
         Some(Command::Check { scene, set }) => check(&scene, &set),
         Some(Command::Experiment { file, out, jobs, shard }) => experiment(&file, out.as_deref(), jobs, shard.as_deref()),
         Some(Command::Merge { dirs, out }) => stiffbench::experiment::merge(&dirs, &out).map_err(Failure::from),
-        Some(Command::Run { scene, integrator, dt, t_end, set, every, out, constraints, contact, solve }) => {
+        Some(Command::Run { scene, integrator, dt, t_end, set, every, out, constraints, contact, solve, visual }) => {
             let mut tables: Vec<(&str, &str, &str)> = Vec::new();
             if let Some(c) = constraints {
                 let m = match c {
@@ -166,7 +184,7 @@ fn main() -> ExitCode {
                     ContactArg::Simple => "simple",
                 }));
             }
-            run(&scene, integrator, dt, t_end, &set, &tables, every, out, &solve)
+            run(&scene, integrator, dt, t_end, &set, &tables, every, out, &solve, &visual)
         }
     };
     match result {
@@ -308,6 +326,7 @@ fn run(
     every: usize,
     out: Option<PathBuf>,
     solve: &SolveArgs,
+    visual: &VisualArgs,
 ) -> Result<(), Failure> {
     let sc = scene::load_with(path, set, tables)?;
     let name = integrator
@@ -333,10 +352,13 @@ fn run(
     let mut cfg = RunConfig::new(&name, dt, t_end);
     cfg.every = every;
     apply_solve_args(&mut cfg, solve, &sc, path)?;
-    let outcome = simulate(&sc.system, sc.state.clone(), &cfg);
     let stem = path.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
     let dir = out.unwrap_or_else(|| PathBuf::from("results").join(format!("{stem}-{name}")));
+    let vis = visual_options(visual, &dir, path)?;
+    let outcome = simulate(&sc.system, sc.state.clone(), &cfg);
     stiffbench::output::write_run(&dir, &outcome, sc.dim).map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
+    let pictures = stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, &vis)
+        .map_err(|e| Failure::Internal(format!("writing the frames and pictures: {e}")))?;
     let s = &outcome.summary;
     println!(
         "{}: {} steps of {} s with {} in {:.3} s; energy {:.6e} -> {:.6e} J{}",
@@ -350,7 +372,43 @@ fn run(
         s.reason.as_ref().map_or(String::new(), |r| format!(" ({r})"))
     );
     println!("wrote {}", dir.display());
+    if let Some((frames, _)) = &vis.frames {
+        let n = pictures.iter().filter(|p| p.starts_with(frames)).count();
+        println!("wrote {n} frames into {}", frames.display());
+    }
+    for p in [&vis.image, &vis.gif].into_iter().flatten() {
+        println!("wrote {}", p.display());
+    }
     Ok(())
+}
+
+/// Checks the visual flags (bad input names the flag) before the run starts.
+fn visual_options(v: &VisualArgs, dir: &Path, path: &Path) -> Result<stiffbench::output::visual::VisualOptions, Failure> {
+    use stiffbench::output::image::View;
+    use stiffbench::output::visual::{FrameFormat, VisualOptions};
+    let mut vis = VisualOptions::default();
+    if let Some(f) = &v.frames {
+        let format = FrameFormat::parse(f).ok_or_else(|| bad(path, "--frames", &format!("'{f}' is not obj or vtk")))?;
+        vis.frames = Some((dir.join("frames"), format));
+    }
+    if let Some(name) = &v.view {
+        vis.view = Some(View::parse(name).ok_or_else(|| bad(path, "--view", &format!("'{name}' is not one of xy, xz, yz, iso")))?);
+    }
+    let ext = |p: &Path, want: &str, key: &str| -> Result<(), Failure> {
+        match p.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case(want) => Ok(()),
+            _ => Err(bad(path, key, &format!("'{}' must name a .{want} file", p.display()))),
+        }
+    };
+    if let Some(p) = &v.image {
+        ext(p, "png", "--image")?;
+        vis.image = Some(p.clone());
+    }
+    if let Some(p) = &v.gif {
+        ext(p, "gif", "--gif")?;
+        vis.gif = Some(p.clone());
+    }
+    Ok(vis)
 }
 
 fn apply_solve_args(cfg: &mut RunConfig, solve: &SolveArgs, sc: &scene::Scene, path: &Path) -> Result<(), Failure> {

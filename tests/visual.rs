@@ -224,3 +224,101 @@ fn gif_has_the_expected_number_of_frames() {
         assert!(drawn.iter().all(|&d| d > 200 && d < 160 * 120), "{drawn:?}");
     }
 }
+
+/// The topology the command line draws, read off a scene's system: springs as lines, 3-particle
+/// elements as triangles, each once.
+#[test]
+fn topology_of_a_scene_from_its_force_elements() {
+    use stiffbench::output::topology_of;
+    let text = r#"
+dim = 3
+[[cloth]]
+width = 1.0
+height = 1.0
+nx = 4
+ny = 3
+mass = 1.0
+structural = { ks = 10.0 }
+shear = { ks = 10.0 }
+stretch_energy = { ks_u = 10.0, ks_v = 10.0 }
+shear_energy = { ks = 1.0 }
+bend_energy = { ks = 1.0 }
+"#;
+    let sc = stiffbench::scene::load_str(text, "topo.toml", &[]).unwrap();
+    let topo = topology_of(&sc.system);
+    // structural 3*3 + 4*2 = 17, shear 2*3*2 = 12 lines; stretch (u, v) and shear share 12 triangles
+    assert_eq!(topo.lines.len(), 17 + 12);
+    assert_eq!(topo.triangles.len(), 2 * 3 * 2);
+}
+
+/// `stiffbench run --frames obj|vtk --image F.png --gif F.gif --view ...`
+#[test]
+fn cli_run_writes_frames_png_and_gif() {
+    let o = out_dir("cli");
+    let scene = o.dir.join("drape.toml");
+    fs::write(
+        &scene,
+        r#"
+dim = 3
+gravity = [0.0, 0.0, -9.81]
+[integrator]
+name = "implicit-euler"
+dt = 0.02
+t_end = 0.4
+[[cloth]]
+width = 1.0
+height = 1.0
+nx = 6
+ny = 6
+mass = 1.0
+plane = "xy"
+pin = ["top-left", "top-right"]
+structural = { ks = 300.0, kd = 1.0 }
+shear = { ks = 300.0, kd = 1.0 }
+"#,
+    )
+    .unwrap();
+    let bin = env!("CARGO_BIN_EXE_stiffbench");
+    for (format, view) in [("obj", "iso"), ("vtk", "xz")] {
+        let out = o.dir.join(format!("run-{format}"));
+        let png = o.dir.join(format!("final-{format}.png"));
+        let gif = o.dir.join(format!("run-{format}.gif"));
+        let st = std::process::Command::new(bin)
+            .args(["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--frames", format, "--view", view])
+            .args(["--image", png.to_str().unwrap(), "--gif", gif.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        // 20 steps recorded every step: 21 frames
+        let n = fs::read_dir(out.join("frames")).unwrap().filter(|e| e.as_ref().unwrap().path().extension().unwrap() == format).count();
+        assert_eq!(n, 21);
+        let first = fs::read_to_string(out.join(format!("frames/frame_00000.{format}"))).unwrap();
+        if format == "obj" {
+            assert_eq!(lines_starting(&first, "v "), 36);
+            assert_eq!(lines_starting(&first, "l "), 6 * 5 * 2 + 2 * 5 * 5);
+        } else {
+            assert!(first.contains("POINTS 36 double"), "{first}");
+            assert!(first.contains(&format!("LINES {} ", 6 * 5 * 2 + 2 * 5 * 5)), "{first}");
+        }
+        let (w, h, rgb) = decode_png(&png);
+        assert_eq!((w, h), (640, 480));
+        assert!(non_white(&rgb) > 1000);
+        let (gw, gh, frames, _) = gif_frames(&gif);
+        assert_eq!((gw, gh, frames), (640, 480, 21));
+        assert!(out.join("summary.json").exists());
+    }
+    // bad flags: exit 2, naming the file and the flag, before anything runs
+    for (args, key) in [
+        (vec!["--view", "top"], "--view"),
+        (vec!["--frames", "ply"], "--frames"),
+        (vec!["--image", "final.jpg"], "--image"),
+        (vec!["--gif", "run.png"], "--gif"),
+    ] {
+        let out = o.dir.join("bad");
+        let st = std::process::Command::new(bin).args(["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap()]).args(&args).output().unwrap();
+        assert_eq!(st.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&st.stderr);
+        assert!(err.contains(&format!("{}: {key}: ", scene.display())), "{err}");
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+}

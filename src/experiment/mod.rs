@@ -18,6 +18,8 @@
 //!
 //! The file format and the outputs are documented in `docs/experiments.md`.
 
+pub mod constraint_metrics;
+pub mod frames;
 pub mod data;
 pub mod exec;
 pub mod plot;
@@ -129,6 +131,8 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         return Err(ExperimentError::Input("--jobs: expected a number of threads >= 1, found 0".into()));
     }
     let prep = exec::prepare(&spec)?;
+    // [output]: final-frame pictures and shape errors (frames.rs), checked before any run; not in shards
+    let frames_out = frames::parse(text, &spec)?.filter(|_| opts.shard.is_none());
     let out = match &opts.out {
         Some(o) => o.clone(),
         None => match opts.shard {
@@ -141,6 +145,7 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         .build()
         .map_err(internal)?;
     let produced = pool.install(|| exec::execute(&spec, &prep, opts.shard, opts.quiet));
+    let frames_made = frames_out.as_ref().map(|f| pool.install(|| frames::produce(f, &spec, &prep, &produced.rows)));
     let meta = Meta {
         version: 1,
         experiment_file: path.display().to_string(),
@@ -159,7 +164,10 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         stability: &produced.stability,
         energy: &produced.energy,
     };
-    write_atomically(&out, |dir| write_folder(dir, &input, opts.shard.is_none()))?;
+    write_atomically(&out, |dir| {
+        write_folder(dir, &input, opts.shard.is_none())?;
+        frames_made.as_ref().map_or(Ok(()), |m| frames::write(dir, &spec, &produced.rows, m).map_err(internal))
+    })?;
     if !opts.quiet {
         match opts.shard {
             None => eprintln!("wrote {}", out.join("report.md").display()),

@@ -5,7 +5,11 @@
 
 pub mod image;
 pub mod obj;
+pub mod topology;
+pub mod visual;
 pub mod vtk;
+
+pub use topology::topology_of;
 
 use crate::run::Outcome;
 use std::fs;

@@ -37,12 +37,13 @@ impl Stiff {
     fn params(self) -> SpringParams {
         SpringParams::new(self.ks, self.kd)
     }
-    fn check(self, key: &str) -> Result<(), String> {
+    /// Checks `ks, kd >= 0` (finite); the error names `{key}.ks` or `{key}.kd`.
+    fn check(self, key: &str, file: &str) -> Result<(), InputError> {
         if !(self.ks.is_finite() && self.ks >= 0.0) {
-            return Err(format!("{key}.ks must be a finite number >= 0, found {}", self.ks));
+            return Err(bad(file, format!("{key}.ks"), format!("must be a finite number >= 0, found {}", self.ks)));
         }
         if !(self.kd.is_finite() && self.kd >= 0.0) {
-            return Err(format!("{key}.kd must be a finite number >= 0, found {}", self.kd));
+            return Err(bad(file, format!("{key}.kd"), format!("must be a finite number >= 0, found {}", self.kd)));
         }
         Ok(())
     }
@@ -200,8 +201,52 @@ fn table_array(doc: &mut toml::Table, name: &str, file: &str) -> Result<Vec<toml
     }
 }
 
+/// Reads one table; an error names the key at fault: `cloth[0].colour` (unknown), `cloth[0].nx`
+/// (missing or of the wrong type), `cloth[0].shear.kdd` (unknown, in a sub-table).
 fn typed<T: for<'de> Deserialize<'de>>(v: toml::Value, key: &str, file: &str) -> Result<T, InputError> {
-    v.try_into::<T>().map_err(|e| bad(file, key, super::one_line(&e.to_string())))
+    let err = match v.clone().try_into::<T>() {
+        Ok(t) => return Ok(t),
+        Err(e) => super::one_line(&e.to_string()),
+    };
+    let table = match &v {
+        toml::Value::Table(t) => t,
+        other => return Err(bad(file, key, format!("expected a table, found {}", super::raw::type_name(other)))),
+    };
+    let quoted = |prefix: &str| -> Option<String> {
+        let rest = &err[err.find(prefix)? + prefix.len()..];
+        let rest = rest.strip_prefix('`')?;
+        Some(rest[..rest.find('`')?].to_string())
+    };
+    if let Some(field) = quoted("unknown field ") {
+        if table.contains_key(&field) {
+            return Err(bad(file, format!("{key}.{field}"), format!("unknown key ({err})")));
+        }
+        for (name, sub) in table {
+            if let toml::Value::Table(st) = sub {
+                if st.contains_key(&field) {
+                    return Err(bad(file, format!("{key}.{name}.{field}"), format!("unknown key ({err})")));
+                }
+            }
+        }
+    }
+    if let Some(field) = quoted("missing field ") {
+        if !table.contains_key(&field) {
+            return Err(bad(file, format!("{key}.{field}"), format!("missing key ({err})")));
+        }
+    }
+    // a value of the wrong type: the key whose removal changes the error
+    for name in table.keys() {
+        let mut less = table.clone();
+        less.remove(name);
+        let culprit = match toml::Value::Table(less).try_into::<T>() {
+            Ok(_) => true,
+            Err(e) => e.to_string().contains(&format!("missing field `{name}`")),
+        };
+        if culprit {
+            return Err(bad(file, format!("{key}.{name}"), err));
+        }
+    }
+    Err(bad(file, key, err))
 }
 
 fn vec3(v: &[f64], dim: usize, key: &str, file: &str) -> Result<[f64; 3], InputError> {
@@ -275,7 +320,7 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
     // index checks of the explicit elements, now that every particle is known
     for (i, e) in extras.area.iter().enumerate() {
         let key = format!("area[{i}]");
-        check_indices(&[e.0, e.1, e.2], n_particles, &key, file)?;
+        check_indices(&[e.0, e.1, e.2], &["a", "b", "c"], n_particles, &key, file)?;
         if let Some(r) = e.5 {
             if !r.is_finite() || (dim == 3 && r < 0.0) {
                 return Err(bad(file, format!("{key}.rest"), "must be a finite number (>= 0 in 3D)"));
@@ -283,7 +328,7 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
         }
     }
     for (i, e) in extras.volume.iter().enumerate() {
-        check_indices(&[e.0, e.1, e.2, e.3], n_particles, &format!("volume[{i}]"), file)?;
+        check_indices(&[e.0, e.1, e.2, e.3], &["a", "b", "c", "d"], n_particles, &format!("volume[{i}]"), file)?;
     }
     if !generated.is_empty() {
         match root.entry("particle").or_insert_with(|| toml::Value::Array(Vec::new())) {
@@ -295,16 +340,35 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
 }
 
 fn check_stiff(ks: f64, kd: f64, key: &str, file: &str) -> Result<(), InputError> {
-    Stiff { ks, kd }.check(key).map_err(|m| bad(file, key, m))
+    Stiff { ks, kd }.check(key, file)
 }
 
-fn check_indices(idx: &[usize], n: usize, key: &str, file: &str) -> Result<(), InputError> {
+/// `v` finite and `> 0`, or an error at `key`.
+fn positive(v: f64, key: &str, file: &str) -> Result<(), InputError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(file, key, format!("must be a finite number > 0, found {v}")))
+    }
+}
+
+/// `n >= min`, or an error at `key`.
+fn at_least(n: usize, min: usize, key: &str, file: &str) -> Result<(), InputError> {
+    if n >= min {
+        Ok(())
+    } else {
+        Err(bad(file, key, format!("must be at least {min}, found {n}")))
+    }
+}
+
+fn check_indices(idx: &[usize], names: &[&str], n: usize, key: &str, file: &str) -> Result<(), InputError> {
     for (k, &p) in idx.iter().enumerate() {
+        let at = format!("{key}.{}", names[k]);
         if p >= n {
-            return Err(bad(file, key, format!("particle index {p} out of range (the scene has {n} particles)")));
+            return Err(bad(file, at, format!("particle index {p} out of range (the scene has {n} particles)")));
         }
-        if idx[..k].contains(&p) {
-            return Err(bad(file, key, format!("particle {p} appears twice")));
+        if let Some(j) = idx[..k].iter().position(|&q| q == p) {
+            return Err(bad(file, at, format!("particle {p} is also `{}`: an element needs distinct particles", names[j])));
         }
     }
     Ok(())
@@ -391,18 +455,33 @@ fn generate_one(
         "chain" => {
             let t: ChainTable = typed(entry, key, file)?;
             check_stiff(t.ks, t.kd, key, file)?;
+            at_least(t.n, 2, &format!("{key}.n"), file)?;
+            positive(t.spacing, &format!("{key}.spacing"), file)?;
+            positive(t.mass, &format!("{key}.mass"), file)?;
+            vec3(&t.start, dim, &format!("{key}.start"), file)?;
+            if let Some(d) = &t.direction {
+                let d = vec3(d, dim, &format!("{key}.direction"), file)?;
+                if d.iter().all(|c| *c == 0.0) {
+                    return Err(bad(file, format!("{key}.direction"), "must be a non-zero vector"));
+                }
+            }
             let down: Vec<f64> = if dim == 3 { vec![0.0, 0.0, -1.0] } else { vec![0.0, -1.0] };
             let mut c = Chain::new(t.n, &t.start, t.direction.as_deref().unwrap_or(&down), t.spacing, t.mass);
             c.pin_first = t.pin_first;
             c.structural = SpringParams::new(t.ks, t.kd);
             if let Some(b) = t.bend {
-                b.check(&format!("{key}.bend")).map_err(gen_err)?;
+                b.check(&format!("{key}.bend"), file)?;
                 c.bend = Some(b.params());
             }
             Ok((c.build().map_err(gen_err)?, Energies::default()))
         }
         "cloth" => {
             let t: ClothTable = typed(entry, key, file)?;
+            positive(t.width, &format!("{key}.width"), file)?;
+            positive(t.height, &format!("{key}.height"), file)?;
+            at_least(t.nx, 2, &format!("{key}.nx"), file)?;
+            at_least(t.ny, 2, &format!("{key}.ny"), file)?;
+            positive(t.mass, &format!("{key}.mass"), file)?;
             let mut g = ClothGrid::new(t.width, t.height, t.nx, t.ny, t.mass);
             g.dim = dim;
             g.plane = match t.plane.as_deref() {
@@ -418,7 +497,7 @@ fn generate_one(
             }
             for (which, s) in [("structural", t.structural), ("shear", t.shear), ("bend", t.bend)] {
                 if let Some(s) = s {
-                    s.check(&format!("{key}.{which}")).map_err(gen_err)?;
+                    s.check(&format!("{key}.{which}"), file)?;
                 }
             }
             g.structural = t.structural.map(Stiff::params);
@@ -431,9 +510,15 @@ fn generate_one(
                     toml::Value::Integer(i) if *i >= 0 => Some(Pin::Index(*i as usize)),
                     _ => None,
                 };
-                g.pins.push(pin.ok_or_else(|| {
-                    bad(file, format!("{key}.pin[{k}]"), "expected a particle index or a corner: top-left, top-right, bottom-left, bottom-right")
-                })?);
+                let pin = pin.ok_or_else(|| {
+                    bad(file, format!("{key}.pin[{k}]"), format!("{p} is not a particle index or a corner: top-left, top-right, bottom-left, bottom-right"))
+                })?;
+                if let Pin::Index(i) = pin {
+                    if i >= t.nx * t.ny {
+                        return Err(bad(file, format!("{key}.pin[{k}]"), format!("particle {i} does not exist (the cloth has {} particles)", t.nx * t.ny)));
+                    }
+                }
+                g.pins.push(pin);
             }
             if let Some(st) = &t.stretch_energy {
                 for (n, v) in [("ks_u", st.ks_u), ("ks_v", st.ks_v), ("kd", st.kd)] {
@@ -449,7 +534,7 @@ fn generate_one(
             }
             for (which, s) in [("shear_energy", t.shear_energy), ("bend_energy", t.bend_energy)] {
                 if let Some(s) = s {
-                    s.check(&format!("{key}.{which}")).map_err(gen_err)?;
+                    s.check(&format!("{key}.{which}"), file)?;
                 }
             }
             let s = g.build().map_err(gen_err)?;
@@ -458,7 +543,20 @@ fn generate_one(
         "lattice" => {
             let t: LatticeTable = typed(entry, key, file)?;
             if dim != 3 {
-                return Err(bad(file, key, "a lattice needs dim = 3"));
+                return Err(bad(file, key, format!("a lattice needs dim = 3 (the scene has dim = {dim})")));
+            }
+            if t.n.iter().any(|&n| n < 2) {
+                return Err(bad(file, format!("{key}.n"), format!("every count must be at least 2, found {:?}", t.n)));
+            }
+            if !t.size.iter().all(|s| s.is_finite() && *s > 0.0) {
+                return Err(bad(file, format!("{key}.size"), format!("every side must be a finite number > 0, found {:?}", t.size)));
+            }
+            positive(t.mass, &format!("{key}.mass"), file)?;
+            let n_all = t.n[0] * t.n[1] * t.n[2];
+            for (k, &p) in t.pin.iter().enumerate() {
+                if p >= n_all {
+                    return Err(bad(file, format!("{key}.pin[{k}]"), format!("particle {p} does not exist (the lattice has {n_all} particles)")));
+                }
             }
             let mut l = Lattice::new(t.n, t.size, t.mass);
             if let Some(o) = t.origin {
@@ -466,7 +564,7 @@ fn generate_one(
             }
             for (which, s) in [("structural", t.structural), ("braces", t.braces), ("bend", t.bend), ("volume_energy", t.volume_energy)] {
                 if let Some(s) = s {
-                    s.check(&format!("{key}.{which}")).map_err(gen_err)?;
+                    s.check(&format!("{key}.{which}"), file)?;
                 }
             }
             l.structural = t.structural.map(Stiff::params);
@@ -493,9 +591,10 @@ fn generate_one(
         }
         "mesh" => {
             let t: MeshTable = typed(entry, key, file)?;
-            t.structural.check(&format!("{key}.structural")).map_err(gen_err)?;
+            positive(t.density, &format!("{key}.density"), file)?;
+            t.structural.check(&format!("{key}.structural"), file)?;
             if let Some(b) = t.bend {
-                b.check(&format!("{key}.bend")).map_err(gen_err)?;
+                b.check(&format!("{key}.bend"), file)?;
             }
             let opts = generate::obj::ObjOptions { density: t.density, structural: t.structural.params(), bend: t.bend.map(Stiff::params) };
             let path = dir.join(&t.file);
