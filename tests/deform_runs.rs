@@ -207,3 +207,34 @@ pin = [{}]
     assert!(sag > 1e-3, "the bottom sagged only {sag} m");
     eprintln!("jelly cube: sag {sag:.4} m, volume error {worst_total:.2e} (cube), {worst_tet:.2e} (worst tetrahedron)");
 }
+
+/// Regression: a flat, damped cloth pinned by two corners and falling under gravity made Newton
+/// crawl (residual shrinking by 0.87 an iteration, energy merit oscillating) and then fail at
+/// h = 1/30: the damping's position derivative was left out of dfdx (as large as the mass in the
+/// out-of-plane directions there) and the projection of compressed springs made the Jacobian
+/// inexact. Now the tension includes the damping and slow iterations switch to the exact stiffness.
+#[test]
+fn falling_flat_damped_cloth_converges_at_large_steps() {
+    let text = r#"
+dim = 3
+gravity = [0.0, 0.0, -9.81]
+[[cloth]]
+width = 1.0
+height = 1.0
+nx = 12
+ny = 12
+mass = 0.5
+plane = "xy"
+pin = ["top-left", "top-right"]
+structural = { ks = 1000.0, kd = 0.5 }
+shear = { ks = 500.0, kd = 0.25 }
+bend = { ks = 50.0, kd = 0.05 }
+"#;
+    let sc = load(text);
+    for dt in [1.0 / 30.0, 1.0 / 60.0] {
+        let o = run(&sc, "implicit-euler", dt, 1.5);
+        assert_eq!(o.summary.status, "completed", "dt {dt}: {:?}", o.summary.reason);
+        let per_step = o.summary.stats.newton_iterations as f64 / o.summary.steps as f64;
+        assert!(per_step < 12.0, "dt {dt}: {per_step} Newton iterations a step");
+    }
+}

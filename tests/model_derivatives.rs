@@ -269,6 +269,10 @@ impl Spec {
             .map(|k| x[self.a * dim + k] - self.b.map_or(self.anchor[k], |b| x[b * dim + k]))
             .collect()
     }
+    /// `v_a - v_b` (or `v_a`).
+    fn vrel(&self, dim: usize, v: &[f64]) -> Vec<f64> {
+        (0..dim).map(|k| v[self.a * dim + k] - self.b.map_or(0.0, |b| v[b * dim + k])).collect()
+    }
     fn length(&self, dim: usize, x: &[f64]) -> f64 {
         self.d(dim, x).iter().map(|a| a * a).sum::<f64>().sqrt()
     }
@@ -363,9 +367,10 @@ fn random_springs(
 }
 
 /// The spring's `dim x dim` stiffness block `K` (`-dfdx = [[K, -K], [-K, K]]`), in closed form:
-/// `ks [u u^T + tr (I - u u^T)]` with `tr = 1 - L/l` (exact) or `max(0, 1 - L/l)` (projected), and
-/// `ks I` for a zero-length spring.
-fn spring_block(s: &Spec, dim: usize, x: &[f64], projected: bool) -> DMatrix<f64> {
+/// `ks u u^T + tr (I - u u^T)` with the tension over the length `tr = T / l`,
+/// `T = ks (l - L) + kd u.(v_a - v_b)` (exact) or `max(0, T / l)` (projected), and `ks I` for a
+/// zero-length spring.
+fn spring_block(s: &Spec, dim: usize, x: &[f64], v: &[f64], projected: bool) -> DMatrix<f64> {
     if s.rest == 0.0 {
         return DMatrix::identity(dim, dim) * s.ks;
     }
@@ -373,11 +378,26 @@ fn spring_block(s: &Spec, dim: usize, x: &[f64], projected: bool) -> DMatrix<f64
     let l = d.norm();
     let u = &d / l;
     let uu = &u * u.transpose();
-    let mut tr = 1.0 - s.rest / l;
+    let ldot = u.dot(&DVector::from_vec(s.vrel(dim, v)));
+    let mut tr = (s.ks * (l - s.rest) + s.kd * ldot) / l;
     if projected {
         tr = tr.max(0.0);
     }
-    (&uu + (DMatrix::identity(dim, dim) - &uu) * tr) * s.ks
+    &uu * s.ks + (DMatrix::identity(dim, dim) - &uu) * tr
+}
+
+/// The part of the damping's position derivative that `dfdx` leaves out (not symmetric):
+/// on the `a` block `-kd/l u (P v_rel)^T`, `P = I - u u^T` (zero for a zero-length spring).
+fn spring_damping_left_out(s: &Spec, dim: usize, x: &[f64], v: &[f64]) -> DMatrix<f64> {
+    if s.rest == 0.0 {
+        return DMatrix::zeros(dim, dim);
+    }
+    let d = DVector::from_vec(s.d(dim, x));
+    let l = d.norm();
+    let u = &d / l;
+    let p = DMatrix::identity(dim, dim) - &u * u.transpose();
+    let pv = &p * DVector::from_vec(s.vrel(dim, v));
+    &u * pv.transpose() * (-s.kd / l)
 }
 
 /// Assembles the blocks of `specs` into the global `n x n` stiffness.
@@ -462,7 +482,7 @@ fn spring_exact_stiffness_matches_closed_form() {
             let (specs, x, v) = random_springs(&mut r, dim, 5, 5, 2, Rest::Mixed, true);
             let term = soft(dim, &specs);
             let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
-            let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, false));
+            let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, &v, false));
             let e = rel_err(&(-dfdx), &k_closed);
             assert!(e < 1e-12, "dim {dim} cfg {cfg}: exact stiffness vs closed form {e:e}");
             // dfdv = -kd jac^T jac: blocks kd u u^T (L > 0) or kd I (L = 0)
@@ -552,7 +572,10 @@ fn spring_dfdv_matches_finite_differences() {
 /// it does not depend on `kd` or `v`; for `L > 0` the full derivative differs from it by that term,
 /// and for `L = 0` (constant `jac`) the damping has no position derivative at all.
 #[test]
-fn spring_dfdx_omits_damping_position_derivative() {
+fn spring_dfdx_keeps_the_symmetric_damping_derivative() {
+    // dfdx = -(ks J^T J + T H) with the whole tension T = ks (l - L) + kd ldot: the full finite
+    // difference of the damped force differs from it exactly by the non-symmetric part left out,
+    // -kd/l u (P v_rel)^T per block
     for dim in [2, 3] {
         let mut r = rng(600 + dim as u64);
         for cfg in 0..N_CONFIGS {
@@ -561,11 +584,13 @@ fn spring_dfdx_omits_damping_position_derivative() {
             let (t_d, t_u) = (soft(dim, &specs), soft(dim, &undamped));
             let (dfdx_d, _) = jacobians(&t_d, 0.0, &x, &v, Stiffness::Exact);
             let (dfdx_u, _) = jacobians(&t_u, 0.0, &x, &v, Stiffness::Exact);
-            assert_eq!(dfdx_d, dfdx_u, "dim {dim} cfg {cfg}: dfdx depends on kd");
-            // the damping's position derivative, by differences of (f_damped - f_undamped)
-            let fd_damp = fd_dfdx(&t_d, 0.0, &x, &v, H) - fd_dfdx(&t_u, 0.0, &x, &v, H);
-            let rel = fd_damp.norm() / dfdx_d.norm();
-            assert!(rel > 1e-3, "dim {dim} cfg {cfg}: damping position derivative unexpectedly small {rel:e}");
+            assert!((&dfdx_d - &dfdx_u).norm() > 1e-6 * dfdx_u.norm(), "dim {dim} cfg {cfg}: dfdx ignores kd");
+            let left_out = assemble(&specs, dim, x.len(), |s| spring_damping_left_out(s, dim, &x, &v));
+            let fd = fd_dfdx(&t_d, 0.0, &x, &v, H);
+            assert_close(&format!("damped dfdx + left-out part, dim {dim} cfg {cfg}"), &(&dfdx_d + &left_out), &fd, 1e-5);
+            // the part left out is genuinely there, and not symmetric
+            assert!(left_out.norm() > 1e-3 * dfdx_d.norm());
+            assert!((&left_out - left_out.transpose()).norm() > 1e-6 * left_out.norm());
 
             let (specs0, x0, v0) = random_springs(&mut r, dim, 4, 4, 2, Rest::Zero, true);
             let t0 = soft(dim, &specs0);
@@ -602,7 +627,7 @@ fn spring_projected_is_psd_and_matches_closed_form() {
                 let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, rest, true);
                 let term = soft(dim, &specs);
                 let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
-                let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, true));
+                let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, &v, true));
                 let e = rel_err(&kp, &k_closed);
                 assert!(e < 1e-12, "{label}: projected vs closed form {e:e}");
                 // each element's closed-form projection is the eigenvalue clamp of its exact stiffness,
@@ -634,6 +659,8 @@ fn spring_projected_equals_exact_when_stretched() {
         let mut r = rng(800 + dim as u64);
         for cfg in 0..N_CONFIGS {
             let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, Rest::Ratio(0.2, 0.99), true);
+            // undamped: with damping the tension (hence the clamp) also depends on the velocities
+            let specs: Vec<Spec> = specs.into_iter().map(|s| Spec { kd: 0.0, ..s }).collect();
             let term = soft(dim, &specs);
             let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
             let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
@@ -656,6 +683,8 @@ fn spring_projected_clamps_when_compressed() {
         let mut r = rng(900 + dim as u64);
         for cfg in 0..N_CONFIGS {
             let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, Rest::Ratio(1.05, 2.0), true);
+            // undamped: with damping the tension (hence the clamp) also depends on the velocities
+            let specs: Vec<Spec> = specs.into_iter().map(|s| Spec { kd: 0.0, ..s }).collect();
             let term = soft(dim, &specs);
             let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
             // compressed: max(0, 1 - L/l) = 0, K = ks u u^T

@@ -52,6 +52,18 @@ impl ClosedData {
                     v[k] = self.v0[k] + self.g[k] * t;
                 }
             }
+            ClosedForm::SmallAnglePendulum => {
+                // the swing plane: down = g^, across = the horizontal part of the initial offset
+                let (l, theta0, dtheta0, down, across) = self.pendulum();
+                let w = self.omega();
+                let (sn, cs) = (w * t).sin_cos();
+                let theta = theta0 * cs + dtheta0 / w * sn;
+                let dtheta = -theta0 * w * sn + dtheta0 * cs;
+                for k in 0..d {
+                    x[k] = self.anchor[k] + l * (theta.sin() * across[k] + theta.cos() * down[k]);
+                    v[k] = l * dtheta * (theta.cos() * across[k] - theta.sin() * down[k]);
+                }
+            }
             _ => {
                 // m y'' + c y' + ks y = 0 with y = x - x_eq, x_eq = anchor + m g / ks
                 let w0sq = self.ks / self.m;
@@ -81,9 +93,38 @@ impl ClosedData {
         (x, v)
     }
 
-    /// Angular frequency of the undamped oscillator (rad/s).
+    /// Angular frequency of the undamped oscillator, or of the pendulum (rad/s).
     pub fn omega(&self) -> f64 {
+        if self.kind == ClosedForm::SmallAnglePendulum {
+            let (l, theta0, _, _, _) = self.pendulum();
+            let g = self.g.iter().map(|a| a * a).sum::<f64>().sqrt();
+            return (g / l).sqrt() / (1.0 + theta0 * theta0 / 16.0);
+        }
         (self.ks / self.m).sqrt()
+    }
+
+    /// The pendulum's length, initial angle and angular velocity, and the unit vectors down (along
+    /// gravity) and across (the horizontal direction of the initial offset).
+    fn pendulum(&self) -> (f64, f64, f64, [f64; 3], [f64; 3]) {
+        let gn = self.g.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let down = [self.g[0] / gn, self.g[1] / gn, self.g[2] / gn];
+        let r = [self.x0[0] - self.anchor[0], self.x0[1] - self.anchor[1], self.x0[2] - self.anchor[2]];
+        let l = r.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let rd: f64 = (0..3).map(|k| r[k] * down[k]).sum();
+        let h = [r[0] - rd * down[0], r[1] - rd * down[1], r[2] - rd * down[2]];
+        let hn = h.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let across = if hn > 0.0 {
+            [h[0] / hn, h[1] / hn, h[2] / hn]
+        } else {
+            // hanging straight down: swing along the initial velocity's horizontal part
+            let vd: f64 = (0..3).map(|k| self.v0[k] * down[k]).sum();
+            let vh = [self.v0[0] - vd * down[0], self.v0[1] - vd * down[1], self.v0[2] - vd * down[2]];
+            let vn = vh.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-300);
+            [vh[0] / vn, vh[1] / vn, vh[2] / vn]
+        };
+        let theta0 = hn.atan2(rd);
+        let vt: f64 = (0..3).map(|k| self.v0[k] * (theta0.cos() * across[k] - theta0.sin() * down[k])).sum();
+        (l, theta0, vt / l, down, across)
     }
 }
 
@@ -115,6 +156,9 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
     let dim = sc.dim;
     let bad = |k: &str, m: String| Err((k.to_string(), m));
     let name = kind.name();
+    if kind == ClosedForm::SmallAnglePendulum {
+        return pendulum_data(doc, sc);
+    }
     for key in ["constraint", "plane", "field"] {
         if doc.get(key).and_then(|v| v.as_array()).is_some_and(|a| !a.is_empty()) {
             return bad(&format!("{key}[0]"), format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"));
@@ -180,6 +224,48 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
         }
     }
     Ok(data)
+}
+
+/// The small-angle pendulum: one moving particle, one `distance` constraint to an anchor, gravity,
+/// nothing else.
+fn pendulum_data(doc: &toml::Value, sc: &Scene) -> Result<ClosedData, (String, String)> {
+    let dim = sc.dim;
+    let bad = |k: &str, m: &str| Err((k.to_string(), format!("the closed form \"small-angle-pendulum\" {m}")));
+    if let Some(t) = doc.as_table() {
+        for key in t.keys() {
+            if !["dim", "gravity", "integrator", "particle", "constraint", "constraints", "divergence"].contains(&key.as_str()) {
+                return bad(key, "takes only a particle, a distance constraint to an anchor and gravity");
+            }
+        }
+    }
+    let parts = doc.get("particle").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+    if parts.len() != 1 || parts[0].get("fixed").and_then(|v| v.as_bool()) == Some(true) {
+        return bad("particle", "needs exactly one moving particle");
+    }
+    let p = &parts[0];
+    let x0 = get_vec(p, "x", dim).ok_or(("particle[0].x".to_string(), "expected a vector".to_string()))?;
+    let v0 = get_vec(p, "v", dim).unwrap_or([0.0; 3]);
+    let m = get_num(p, "mass").ok_or(("particle[0].mass".to_string(), "expected a number".to_string()))?;
+    let g = get_vec(doc, "gravity", dim).unwrap_or([0.0; 3]);
+    if g.iter().all(|a| *a == 0.0) {
+        return bad("gravity", "needs gravity");
+    }
+    let cons = doc.get("constraint").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+    if cons.len() != 1 || cons[0].get("kind").and_then(|v| v.as_str()) != Some("distance") {
+        return bad("constraint", "needs exactly one [[constraint]] of kind \"distance\"");
+    }
+    let c = &cons[0];
+    if c.get("min").is_some() || c.get("max").is_some() {
+        return bad("constraint[0]", "needs a rigid rod, not a distance limit");
+    }
+    let anchor = get_vec(c, "anchor", dim).ok_or(("constraint[0].anchor".to_string(), "the closed form \"small-angle-pendulum\" needs a rod to an anchor".to_string()))?;
+    let r: f64 = (0..3).map(|k| (x0[k] - anchor[k]).powi(2)).sum::<f64>().sqrt();
+    if let Some(len) = get_num(c, "length") {
+        if (len - r).abs() > 1e-9 * len {
+            return bad("constraint[0].length", "needs the particle to start on the rod (length = its initial distance)");
+        }
+    }
+    Ok(ClosedData { kind: ClosedForm::SmallAnglePendulum, dim, x0, v0, m, anchor, ks: 0.0, c: 0.0, g })
 }
 
 /// One swept combination, loaded.

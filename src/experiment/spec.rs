@@ -58,6 +58,11 @@ pub enum ClosedForm {
     DampedOscillator,
     /// one particle under gravity alone
     FreeFall,
+    /// one particle on a rigid rod (`[[constraint]] kind = "distance"` to an anchor) under gravity:
+    /// `theta(t) = theta0 cos(w t) + (theta0'/w) sin(w t)`, `w = sqrt(g/L) / (1 + theta0^2/16)`
+    /// (the small-angle solution with the first finite-amplitude correction of the period;
+    /// accurate to O(theta0^3))
+    SmallAnglePendulum,
 }
 
 impl ClosedForm {
@@ -67,6 +72,7 @@ impl ClosedForm {
             ClosedForm::HarmonicOscillator => "harmonic-oscillator",
             ClosedForm::DampedOscillator => "damped-oscillator",
             ClosedForm::FreeFall => "free-fall",
+            ClosedForm::SmallAnglePendulum => "small-angle-pendulum",
         }
     }
 }
@@ -417,10 +423,11 @@ impl Spec {
                         "harmonic-oscillator" => ClosedForm::HarmonicOscillator,
                         "damped-oscillator" => ClosedForm::DampedOscillator,
                         "free-fall" => ClosedForm::FreeFall,
+                        "small-angle-pendulum" => ClosedForm::SmallAnglePendulum,
                         _ => {
                             return Err(cx.bad(
                                 "reference.closed_form",
-                                format!("unknown closed form \"{s}\" (expected one of \"harmonic-oscillator\", \"damped-oscillator\", \"free-fall\")"),
+                                format!("unknown closed form \"{s}\" (expected one of \"harmonic-oscillator\", \"damped-oscillator\", \"free-fall\", \"small-angle-pendulum\")"),
                             ))
                         }
                     })

@@ -24,6 +24,14 @@
 //! the change of `Phi` falls below its round-off, and with damping, whose position derivative `Phi`'s
 //! gradient leaves out (so `Phi`'s minimum is near, not at, `R = 0`).
 //!
+//! The Jacobian: with `--stiffness projected` (the default) each iteration uses the projected
+//! element stiffness, which keeps `A` positive definite far from the solution; when an iteration
+//! reduces the residual by less than a factor of 4 (the projection, e.g. of compressed springs in a
+//! falling cloth, makes the Jacobian inexact and Newton linear), the next iterations use the exact
+//! stiffness (factorized by LDL^T when indefinite), and go back to the projected one for the rest of
+//! the solve if an exact step finds no descent. This changes only how fast Newton converges, not
+//! the solution; the linearized step always uses the stiffness it is given.
+//!
 //! It stops when `max_i |R_i / m_i| <= max(tol (1 + max |v|), floor)`, `floor` the round-off level of
 //! the residual ([`Newton::roundoff_floor`]), or when the update is that small; otherwise it fails with `NewtonNotConverged` after `max_iter` iterations.
 
@@ -31,6 +39,7 @@ use super::{Options, StepError, StepStats};
 use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::linalg::{ImplicitMatrix, KktMatrix, LinearSolver, SolveCounts, SolverKind};
 use crate::model::soft::Condition;
+use crate::model::Stiffness;
 use crate::system::System;
 
 /// The velocity-level constraint rows of a constrained Newton solve (the KKT system).
@@ -415,6 +424,10 @@ impl Newton {
         // the residual cannot be resolved below the round-off of the force evaluation
         let mut floor = 0.0f64;
         let mut phi0 = if variational { phi(sys, &self.x, v) } else { 0.0 };
+        // with projected stiffness, switch to the exact Jacobian when convergence is slow and the
+        // exact matrix is positive definite (see the module documentation)
+        let mut use_exact = false;
+        let mut exact_failed = false;
         for it in 0..self.opts.newton_max_iter {
             if !merit.is_finite() {
                 return Err(StepError::NonFinite);
@@ -424,9 +437,11 @@ impl Newton {
             }
             stats.newton_iterations += 1;
             stats.jacobian_evals += 1;
-            self.matrix.assemble(sys, t1, &self.x, v, self.opts.stiffness, g, g * g, None);
+            let mode = if use_exact { Stiffness::Exact } else { self.opts.stiffness };
+            self.matrix.assemble(sys, t1, &self.x, v, mode, g, g * g, None);
             floor = self.roundoff_floor(sys, g);
             self.solver.factor(&self.matrix, counts)?;
+            let scaled_before = scaled;
             for (o, &d) in self.r_free.iter_mut().zip(&self.matrix.dof_of) {
                 *o = -self.r[d];
             }
@@ -464,10 +479,25 @@ impl Newton {
                     // no further decrease is possible at this precision: converged to round-off
                     return Ok(());
                 }
+                if use_exact {
+                    // the exact (possibly indefinite) Jacobian gave no descent: back to projected
+                    use_exact = false;
+                    exact_failed = true;
+                    continue;
+                }
                 return Err(StepError::NewtonNotConverged { iterations: it + 1, residual: scaled });
             }
             if step_small {
                 return Ok(());
+            }
+            if self.opts.stiffness == Stiffness::Projected
+                && !use_exact
+                && !exact_failed
+                && self.matrix.symmetric
+                && matches!(self.solver, crate::linalg::LinearSolver::Direct(_))
+                && scaled > 0.25 * scaled_before
+            {
+                use_exact = true;
             }
         }
         if scaled <= (self.opts.newton_tol * (1.0 + vmax(v))).max(floor) {

@@ -338,6 +338,7 @@ pub enum LinearSolver {
 }
 
 impl LinearSolver {
+
     /// Prepares the solver for the pattern of `m` (symbolic analysis happens here, once).
     pub fn new(m: &ImplicitMatrix, settings: SolverSettings) -> Result<Self, LinalgError> {
         match settings.kind {
@@ -355,8 +356,10 @@ impl LinearSolver {
     pub fn factor(&mut self, m: &ImplicitMatrix, counts: &mut SolveCounts) -> Result<(), LinalgError> {
         match self {
             LinearSolver::Direct(d) => {
-                counts.factorizations += 1;
-                d.factor(m)
+                let r = d.factor(m);
+                // with `refactor_every > 1` only the fresh factorizations count
+                counts.factorizations += usize::from(!d.reuse.stale);
+                r
             }
             LinearSolver::Cg(c) => {
                 c.prepare(m);
@@ -369,7 +372,11 @@ impl LinearSolver {
     pub fn solve(&mut self, m: &ImplicitMatrix, rhs: &mut [f64], counts: &mut SolveCounts) -> Result<(), LinalgError> {
         counts.solves += 1;
         match self {
-            LinearSolver::Direct(d) => d.solve(m, rhs),
+            LinearSolver::Direct(d) => {
+                let r = d.solve(m, rhs);
+                counts.cg_iterations += d.reuse.last_iterations;
+                r
+            }
             LinearSolver::Cg(c) => {
                 let it = c.solve(m, rhs)?;
                 counts.cg_iterations += it;

@@ -249,7 +249,7 @@ impl Condition for ClothStretch {
         }
     }
 
-    fn projected_stiffness(&self, xl: &[f64], _c: &[f64], _jac: &[f64], ks: f64, out: &mut [f64]) -> bool {
+    fn projected_stiffness(&self, xl: &[f64], s_row: &[f64], _jac: &[f64], ks: f64, out: &mut [f64]) -> bool {
         let (axes, rows) = self.row_axes();
         if rows != 1 {
             return false;
@@ -258,16 +258,20 @@ impl Condition for ClothStretch {
         let k = 3 * d;
         let (w, g, b) = self.axis(xl, axes[0]);
         let (l, wh) = norm_dir(&w);
-        let tr = if l > 0.0 { (1.0 - b / l).max(0.0) } else { 0.0 };
-        let a2 = self.rest.area * self.rest.area;
+        // K = ks a^2 g g^T (x) w^ w^T + max(0, s a / |w|) g g^T (x) (I - w^ w^T), s = ks C + kd Cdot
+        // (without damping s a / |w| = ks a^2 (1 - b/|w|))
+        let _ = b;
+        let a = self.rest.area;
+        let tr = if l > 0.0 { (s_row[0] * a / l).max(0.0) } else { 0.0 };
+        let a2 = a * a;
         for i in 0..3 {
             for j in 0..3 {
-                let s = ks * a2 * g[i] * g[j];
+                let gg = g[i] * g[j];
                 for e in 0..d {
                     for f in 0..d {
                         let id = if e == f { 1.0 } else { 0.0 };
                         let ww = wh[e] * wh[f];
-                        out[(i * d + e) * k + j * d + f] = s * (ww + tr * (id - ww));
+                        out[(i * d + e) * k + j * d + f] = gg * (ks * a2 * ww + tr * (id - ww));
                     }
                 }
             }

@@ -8,12 +8,18 @@
 //! ```text
 //! E    = ks/2 |C|^2
 //! f    = -ks jac^T C - kd jac^T Cdot,         Cdot = jac v
-//! dfdx = -ks (jac^T jac + sum_i C_i d2C_i/dx2)   (exact; or its PSD projection)
+//! s    = ks C + kd Cdot                       (the force along each row: a spring's tension)
+//! dfdx = -(ks jac^T jac + sum_i s_i d2C_i/dx2)    (or its PSD projection)
 //! dfdv = -kd jac^T jac
 //! ```
-//! The position derivative of the damping force (`-kd d(jac^T jac v)/dx`) is left out of `dfdx`, as in
-//! Baraff & Witkin: it is non-symmetric and small near equilibrium. Newton still converges with it
-//! left out (linearly rather than quadratically when `kd` is large).
+//! The geometric term uses the whole row force `s`, damping included: the position derivative of
+//! the damping force is `-kd (sum_i Cdot_i d2C_i/dx2 + jac^T d(jac v)/dx)`, and its symmetric first
+//! part is kept (for a spring, the transverse stiffness is the tension over the length,
+//! `(ks (l - L) + kd ldot) / l`). Leaving it out, as Baraff & Witkin do, costs Newton its quadratic
+//! convergence on a fast-falling damped cloth, where it is as large as the mass in the
+//! out-of-plane directions (Newton then oscillated and stalled). The second part,
+//! `-kd jac^T d(jac v)/dx`, is not symmetric and is left out (a spring: `-kd/l u v_rel^T (I - u u^T)`).
+//! With `kd = 0` everything is exact.
 
 use super::{Force, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
 
@@ -27,12 +33,13 @@ pub trait Condition: Send + Sync {
     fn eval(&self, xl: &[f64], c: &mut [f64], jac: &mut [f64]);
     /// Writes `d2C_row/dx2` (`k x k`, row-major) at `xl`.
     fn hessian(&self, xl: &[f64], row: usize, out: &mut [f64]);
-    /// Writes the PSD projection of the stiffness `ks (jac^T jac + sum_i c_i d2C_i/dx2)` in closed
-    /// form and returns true, or returns false to let the caller project numerically.
+    /// Writes the PSD projection of the stiffness `ks jac^T jac + sum_i s_i d2C_i/dx2` in closed
+    /// form and returns true, or returns false to let the caller project numerically; `s` holds the
+    /// row forces `ks c_i + kd cdot_i`.
     fn projected_stiffness(
         &self,
         _xl: &[f64],
-        _c: &[f64],
+        _s: &[f64],
         _jac: &[f64],
         _ks: f64,
         _out: &mut [f64],
@@ -95,11 +102,12 @@ impl<C: Condition> SoftCondition<C> {
     }
 }
 
-/// `out = ks (jac^T jac + sum_i c_i H_i)`, the exact stiffness (`k x k`).
+/// `out = ks jac^T jac + sum_i s_i H_i` (`k x k`): the stiffness with row forces `s` (`s = ks c`
+/// without damping: the exact Hessian of `ks/2 |C|^2`).
 pub fn exact_stiffness<C: Condition>(
     cond: &C,
     xl: &[f64],
-    c: &[f64],
+    s: &[f64],
     jac: &[f64],
     ks: f64,
     k: usize,
@@ -108,21 +116,21 @@ pub fn exact_stiffness<C: Condition>(
     let rows = cond.rows();
     for i in 0..k {
         for j in 0..k {
-            let mut s = 0.0;
+            let mut acc = 0.0;
             for r in 0..rows {
-                s += jac[r * k + i] * jac[r * k + j];
+                acc += jac[r * k + i] * jac[r * k + j];
             }
-            out[i * k + j] = ks * s;
+            out[i * k + j] = ks * acc;
         }
     }
     let mut hess = [0.0; MAX_K * MAX_K];
     for r in 0..rows {
-        if c[r] == 0.0 {
+        if s[r] == 0.0 {
             continue;
         }
         cond.hessian(xl, r, &mut hess[..k * k]);
         for e in 0..k * k {
-            out[e] += ks * c[r] * hess[e];
+            out[e] += s[r] * hess[e];
         }
     }
 }
@@ -223,10 +231,12 @@ impl<C: Condition> Force for SoftCondition<C> {
         &self,
         _t: f64,
         x: &[f64],
-        _v: &[f64],
+        v: &[f64],
         mode: Stiffness,
         sink: &mut dyn JacobianSink,
     ) {
+        let mut vl = [0.0; MAX_K];
+        let mut srow = [0.0; MAX_ROWS];
         let mut xl = [0.0; MAX_K];
         let mut c = [0.0; MAX_ROWS];
         let mut jac = [0.0; MAX_ROWS * MAX_K];
@@ -238,11 +248,19 @@ impl<C: Condition> Force for SoftCondition<C> {
             self.dofs(&e.cond, &mut dofs);
             let rows = e.cond.rows();
             e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            // row forces s = ks c + kd cdot
+            if e.kd != 0.0 {
+                self.gather(&e.cond, v, &mut vl);
+            }
+            for r in 0..rows {
+                let cdot: f64 = if e.kd != 0.0 { (0..k).map(|i| jac[r * k + i] * vl[i]).sum() } else { 0.0 };
+                srow[r] = e.ks * c[r] + e.kd * cdot;
+            }
             let kk = k * k;
             let closed = mode == Stiffness::Projected
-                && e.cond.projected_stiffness(&xl[..k], &c[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
+                && e.cond.projected_stiffness(&xl[..k], &srow[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
             if !closed {
-                exact_stiffness(&e.cond, &xl[..k], &c[..rows], &jac[..rows * k], e.ks, k, &mut kx[..kk]);
+                exact_stiffness(&e.cond, &xl[..k], &srow[..rows], &jac[..rows * k], e.ks, k, &mut kx[..kk]);
                 if mode == Stiffness::Projected {
                     super::project_psd(&mut kx[..kk], k);
                 }

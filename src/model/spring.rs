@@ -7,8 +7,10 @@
 //!         jac = [ u^T, -u^T ]
 //!         d2C/dx_a2 = (I - u u^T) / l   (blocks [[H, -H], [-H, H]])
 //!         f_a = -ks (l - L) u - kd u (u . (v_a - v_b)),   f_b = -f_a
-//!         stiffness block  K = ks [ u u^T + (1 - L/l) (I - u u^T) ],  dfdx = -[[K, -K], [-K, K]]
-//!         projected:       K = ks [ u u^T + max(0, 1 - L/l) (I - u u^T) ]   (Baraff & Witkin 1998 clamp)
+//!         stiffness block  K = ks u u^T + (T / l) (I - u u^T),  dfdx = -[[K, -K], [-K, K]],
+//!                          with the tension T = ks (l - L) + kd u.(v_a - v_b)  (T/l = ks (1 - L/l)
+//!                          without damping: the exact Hessian of the energy; see soft.rs for kd)
+//!         projected:       K = ks u u^T + max(0, T / l) (I - u u^T)   (Baraff & Witkin 1998 clamp)
 //! L = 0:  C = d                         (dim rows, a zero-length spring, Witkin 2001)
 //!         jac = [ I, -I ],  E = ks/2 |d|^2,  K = ks I  (smooth even when the points coincide)
 //! ```
@@ -161,7 +163,7 @@ impl Condition for Spring {
     fn projected_stiffness(
         &self,
         xl: &[f64],
-        _c: &[f64],
+        s: &[f64],
         _jac: &[f64],
         ks: f64,
         out: &mut [f64],
@@ -169,15 +171,13 @@ impl Condition for Spring {
         let mut blk = [0.0; 9];
         if self.rest > 0.0 {
             let (l, u) = self.length_and_dir(xl);
-            let tr = if l > 0.0 {
-                (1.0 - self.rest / l).max(0.0)
-            } else {
-                0.0
-            };
+            // transverse stiffness: the tension over the length, clamped at zero
+            // (s = ks (l - L) + kd ldot; without damping max(0, ks (1 - L/l)))
+            let tr = if l > 0.0 { (s[0] / l).max(0.0) } else { 0.0 };
             for i in 0..self.dim {
                 for j in 0..self.dim {
                     let id = if i == j { 1.0 } else { 0.0 };
-                    blk[i * 3 + j] = ks * (u[i] * u[j] + tr * (id - u[i] * u[j]));
+                    blk[i * 3 + j] = ks * u[i] * u[j] + tr * (id - u[i] * u[j]);
                 }
             }
         } else {
