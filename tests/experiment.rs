@@ -306,3 +306,56 @@ fn png_plots_where_asked() {
     let out2 = run(&file2, &dir2.path().join("out"), Some(1), None);
     assert!(!std::fs::read_dir(&out2).unwrap().any(|e| e.unwrap().path().extension().is_some_and(|x| x == "png")));
 }
+
+const PENDULUM: &str = r#"
+dim = 2
+gravity = [0.0, -9.81]
+[[particle]]
+x = [0.04997916927067833, -0.9987502603949663]   # 0.05 rad from the vertical, L = 1 m
+mass = 1.0
+[[constraint]]
+kind = "distance"
+a = 0
+anchor = [0.0, 0.0]
+"#;
+
+#[test]
+fn small_angle_pendulum_closed_form() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("scenes")).unwrap();
+    std::fs::write(dir.path().join("scenes/pend.toml"), PENDULUM).unwrap();
+    let file = dir.path().join("exp.toml");
+    std::fs::write(
+        &file,
+        r#"
+scene = "scenes/pend.toml"
+integrators = ["rk4", "velocity-verlet"]
+dt = [0.02, 0.01, 0.005]
+t_end = 4.0
+[reference]
+closed_form = "small-angle-pendulum"
+"#,
+    )
+    .unwrap();
+    let out = run(&file, &dir.path().join("out"), Some(1), None);
+    let (h, rows) = read_csv(&out.join("results.csv"));
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    for r in &rows {
+        assert_eq!(r[col("status")], "completed");
+        // the closed form is accurate to O(theta0^3) ~ 1e-4 of L: every run lands within 1e-3 m
+        let e: f64 = r[col("error")].parse().unwrap();
+        assert!(e < 1e-3, "{} dt {}: error {e}", r[col("integrator")], r[col("dt")]);
+    }
+    // the closed form's own frequency: 2 pi / T with T = 2 pi sqrt(L/g) (1 + theta0^2/16)
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("small-angle-pendulum"));
+    // a spring in the scene is not a pendulum
+    std::fs::write(
+        dir.path().join("scenes/pend.toml"),
+        format!("{PENDULUM}\n[[spring]]\na = 0\nanchor = [0.0, 0.0]\nks = 1.0\n"),
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(&file).unwrap();
+    let e = experiment::run_text(&text, &file, &quiet(&dir.path().join("out2"), None, None)).unwrap_err();
+    assert!(e.to_string().contains("spring"), "{e}");
+}
