@@ -34,6 +34,7 @@ enum ConstraintsArg {
     Multipliers,
     Projection,
     Penalty,
+    Kkt,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -175,6 +176,7 @@ fn main() -> ExitCode {
                     ConstraintsArg::Multipliers => "multipliers",
                     ConstraintsArg::Projection => "projection",
                     ConstraintsArg::Penalty => "penalty",
+                    ConstraintsArg::Kkt => "kkt",
                 };
                 tables.push(("constraints", "method", m));
             }
@@ -234,8 +236,8 @@ fn experiment(file: &Path, out: Option<&Path>, jobs: Option<usize>, shard: Optio
     if jobs == Some(0) {
         return Err(bad(file, "--jobs", "must be at least 1"));
     }
-    let dir = stiffbench::experiment::run_file(file, out, jobs, shard)?;
-    println!("wrote {}", dir.join("report.md").display());
+    // run_file says where it wrote the report
+    stiffbench::experiment::run_file(file, out, jobs, shard)?;
     Ok(())
 }
 
@@ -273,10 +275,11 @@ fn list() {
         println!("  {k:<27} {what}");
     }
     println!("constraint methods (--constraints):");
-    println!("  {:<27} projection for symplectic-euler/velocity-verlet, multipliers otherwise (default)", "auto");
+    println!("  {:<27} projection for symplectic-euler/velocity-verlet, kkt for implicit integrators, multipliers otherwise (default)", "auto");
     println!("  {:<27} Lagrange multipliers, J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot", "multipliers");
     println!("  {:<27} SHAKE/RATTLE position and velocity projection", "projection");
     println!("  {:<27} stiff soft energy penalty_ks/2 |C|^2", "penalty");
+    println!("  {:<27} velocity-level KKT rows inside the implicit Newton steps (quasi-definite LDL^T)", "kkt");
     println!("obstacles and contact (--contact): [[plane]], [[sphere]] (inside or outside), distance limits");
     println!("  {:<27} QP over velocities with clarabel, restitution, Coulomb friction cones (default)", "qp");
     println!("  {:<27} reflect the normal velocity with restitution; push back or interpolate", "simple");
@@ -293,7 +296,7 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     let c = &sc.counts;
     println!("scene {}: dim {}", path.display(), sc.dim);
     println!("  particles: {} ({} fixed, {} moving)", c.particles, c.fixed, c.particles - c.fixed);
-    println!("  degrees of freedom: {} ({} free)", c.dofs, c.dofs - c.fixed * sc.dim);
+    println!("  degrees of freedom: {} moving ({} in all)", c.dofs, c.particles * sc.dim);
     for (name, count) in &c.terms {
         println!("  term {name}: {count}");
     }

@@ -523,7 +523,7 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         let r = RawConstraints::from_value(v, "constraints")?;
         if let Some(m) = &r.method {
             constraint_settings.method = Method::from_name(m).ok_or_else(|| {
-                Bad::new("constraints.method", format!("unknown method \"{m}\" (expected one of \"auto\", \"multipliers\", \"projection\", \"penalty\")"))
+                Bad::new("constraints.method", format!("unknown method \"{m}\" (expected one of \"auto\", \"multipliers\", \"projection\", \"penalty\", \"kkt\")"))
             })?;
         }
         if let Some(x) = r.ks {
