@@ -1,5 +1,6 @@
 //! The P1 cloth step (`../shared/peers/README.md`): one `implicit-euler-linearized` step, h = 1/60,
-//! projected stiffness, at N = 32, 64, 128, split into its phases:
+//! projected stiffness, at N = 32, 64, 128, 256 (`CLOTH_SIZES=32,64,128` to restrict), split into
+//! its phases:
 //!
 //! - `assembly`: `ImplicitMatrix::assemble` with the product term `y += dfdx v` (what the step does)
 //! - `factorization`: `LinearSolver::factor` (numeric Cholesky, symbolic analysis reused)
@@ -12,6 +13,8 @@
 //! into zeroing the values, the element kernels alone (a sink that drops the blocks), the assembly
 //! without the product term, the force evaluation of the step, and the full assembly with the
 //! springs sorted by particle (`node-order`) instead of family by family (the peer's order).
+//! The group `ordering-nd` repeats factorization, solve and step (sequential) with
+//! `SolverSettings.ordering = NestedDissection` instead of the default AMD.
 //!
 //! Every phase is measured at the same state: the cloth after 10 steps from rest (falling, springs
 //! stretched). The whole step restarts from a copy of that state each iteration (the copy is not
@@ -24,21 +27,26 @@ use criterion::{
 use std::time::{Duration, Instant};
 use stiffbench::bench::{p1_cloth, p1_cloth_with_springs, p1_spring_pairs, P1_H};
 use stiffbench::integrate::{self, Integrator, Options};
-use stiffbench::linalg::{ImplicitMatrix, LinearSolver, SolveCounts, SolverSettings};
+use stiffbench::linalg::{ImplicitMatrix, LinearSolver, Ordering, SolveCounts, SolverSettings};
 use stiffbench::model::{JacobianSink, Stiffness};
 use stiffbench::state::State;
 use stiffbench::system::System;
 
-const SIZES: [usize; 3] = [32, 64, 128];
+const SIZES: [usize; 4] = [32, 64, 128, 256];
 /// steps from rest before measuring
 const WARM_STEPS: usize = 10;
 const MODE: Stiffness = Stiffness::Projected;
 
 fn options(parallel: bool) -> Options {
+    options_with(parallel, Ordering::default())
+}
+
+fn options_with(parallel: bool, ordering: Ordering) -> Options {
     Options {
         stiffness: MODE,
         solver: SolverSettings {
             parallel,
+            ordering,
             ..SolverSettings::default()
         },
         ..Options::default()
@@ -67,8 +75,11 @@ struct Fixture {
 
 impl Fixture {
     fn new(n: usize, parallel: bool) -> Self {
+        Self::with(n, options(parallel))
+    }
+
+    fn with(n: usize, opts: Options) -> Self {
         let (sys, mut state) = p1_cloth(n);
-        let opts = options(parallel);
         let mut it = make(&sys, &opts);
         for _ in 0..WARM_STEPS {
             it.step(&sys, &mut state, P1_H).expect("warm-up step");
@@ -144,11 +155,13 @@ fn print_sizes() {
         "{:>5} {:>9} {:>9} {:>11} {:>11} {:>11} {:>9} {:>12}",
         "N", "springs", "unknowns", "nnz(A)", "nnz(A_low)", "nnz(L)", "L/A_low", "setup (ms)"
     );
-    for &n in &SIZES {
+    // one line per ordering: AMD, then nested dissection
+    for (n, ordering) in SIZES.iter().flat_map(|&n| [(n, Ordering::Amd), (n, Ordering::NestedDissection)]) {
         let (sys, _) = p1_cloth(n);
         let t0 = Instant::now();
         let m = ImplicitMatrix::new(&sys, MODE).expect("pattern");
-        let solver = LinearSolver::new(&m, SolverSettings::default()).expect("symbolic");
+        let settings = SolverSettings { ordering, ..SolverSettings::default() };
+        let solver = LinearSolver::new(&m, settings).expect("symbolic");
         let setup = t0.elapsed();
         let nnz_l = match &solver {
             LinearSolver::Direct(d) => d.nnz_l(),
@@ -157,7 +170,7 @@ fn print_sizes() {
         let nnz = m.nnz();
         let low = (nnz + m.n()) / 2;
         println!(
-            "{:>5} {:>9} {:>9} {:>11} {:>11} {:>11} {:>9.2} {:>12.1}",
+            "{:>5} {:>9} {:>9} {:>11} {:>11} {:>11} {:>9.2} {:>12.1} {}",
             n,
             sys.forces[0].len(),
             m.n(),
@@ -165,13 +178,19 @@ fn print_sizes() {
             low,
             nnz_l,
             nnz_l as f64 / low as f64,
-            setup.as_secs_f64() * 1e3
+            setup.as_secs_f64() * 1e3,
+            ordering.name()
         );
     }
 }
 
 fn cloth_step(c: &mut Criterion) {
     print_sizes();
+    // `CLOTH_SIZES=32,64` restricts the sizes (N = 256 takes about a minute of the run)
+    let sizes: Vec<usize> = match std::env::var("CLOTH_SIZES") {
+        Ok(v) => v.split(',').map(|s| s.trim().parse().expect("CLOTH_SIZES=32,64,..")).collect(),
+        Err(_) => SIZES.to_vec(),
+    };
     let config = |g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>| {
         g.sample_size(10)
             .warm_up_time(Duration::from_millis(300))
@@ -180,7 +199,7 @@ fn cloth_step(c: &mut Criterion) {
     };
 
     let mut fixtures: Vec<(usize, bool, Fixture)> = Vec::new();
-    for &n in &SIZES {
+    for &n in &sizes {
         for parallel in [false, true] {
             fixtures.push((n, parallel, Fixture::new(n, parallel)));
         }
@@ -231,6 +250,38 @@ fn cloth_step(c: &mut Criterion) {
             let mut it = make(&fx.sys, &options(*parallel));
             let (sys, state) = (&fx.sys, &fx.state);
             g.bench_function(BenchmarkId::new(label(*parallel), *n), |b| {
+                b.iter_batched_ref(
+                    || state.clone(),
+                    |s| it.step(sys, s, P1_H).expect("step"),
+                    BatchSize::SmallInput,
+                )
+            });
+        }
+        g.finish();
+    }
+    {
+        // the nested-dissection ordering (sequential): factorization, solve and whole step, against
+        // the `factorization`, `solve` and `step` groups (AMD, the default)
+        let mut g = c.benchmark_group("ordering-nd");
+        config(&mut g);
+        for &n in &sizes {
+            let mut fx = Fixture::with(n, options_with(false, Ordering::NestedDissection));
+            let mut counts = SolveCounts::default();
+            g.bench_function(BenchmarkId::new("factorization", n), |b| {
+                b.iter(|| fx.solver.factor(&fx.matrix, &mut counts).expect("factor"))
+            });
+            let rhs = fx.rhs.clone();
+            let (solver, matrix) = (&mut fx.solver, &fx.matrix);
+            g.bench_function(BenchmarkId::new("solve", n), |b| {
+                b.iter_batched_ref(
+                    || rhs.clone(),
+                    |r| solver.solve(matrix, r, &mut counts).expect("solve"),
+                    BatchSize::SmallInput,
+                )
+            });
+            let mut it = make(&fx.sys, &options_with(false, Ordering::NestedDissection));
+            let (sys, state) = (&fx.sys, &fx.state);
+            g.bench_function(BenchmarkId::new("step", n), |b| {
                 b.iter_batched_ref(
                     || state.clone(),
                     |s| it.step(sys, s, P1_H).expect("step"),

@@ -8,7 +8,7 @@
 //! inaccurate, or the matrix is not symmetric, it uses a sparse LU (which allocates: a fallback path).
 //! When every attempt fails the error is returned, typed, for the run to record.
 
-use super::{mul_csc, ImplicitMatrix, LinalgError};
+use super::{mul_csc, ordering, ImplicitMatrix, LinalgError, Ordering, SolverSettings};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
@@ -17,6 +17,7 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use faer::perm::PermRef;
 use faer::{ColMut, Conj, Par, Side};
 
 /// Which factorization the last `factor` produced.
@@ -44,20 +45,54 @@ pub struct DirectSolver {
     r: Vec<f64>,
     /// relative residual above which an LDL^T solve is redone with LU
     pub residual_tol: f64,
+    /// factorization reuse ([`SolverSettings::refactor_every`]): the state of the stale-factor solves
+    pub reuse: Reuse,
+}
+
+/// Factorization reuse over several steps: between fresh factorizations, `factor` only marks the
+/// factor stale, and `solve` runs CG on the current matrix preconditioned by the stale `L L^T`.
+#[derive(Debug)]
+pub struct Reuse {
+    /// factorize every `every` calls of `factor` (1: always)
+    pub every: usize,
+    /// CG relative residual tolerance of the refinement
+    pub tol: f64,
+    /// CG iterations after which the solver gives up, refactorizes and solves directly
+    pub max_iter: usize,
+    /// `factor` calls since the last fresh factorization
+    pub since: usize,
+    /// whether the factor is older than the matrix
+    pub stale: bool,
+    /// CG iterations of the last solve (0 after a direct solve)
+    pub last_iterations: usize,
+    /// relative residual reached by the last refined solve
+    pub last_residual: f64,
+    /// whether the last solve gave up on CG and refactorized
+    pub last_refactored: bool,
+    work: [Vec<f64>; 4],
 }
 
 impl DirectSolver {
-    /// Symbolic analysis of `m`'s pattern.
+    /// Symbolic analysis of `m`'s pattern, with the default settings but `parallel`.
     pub fn new(m: &ImplicitMatrix, parallel: bool) -> Result<Self, LinalgError> {
-        let par = if parallel { Par::rayon(0) } else { Par::Seq };
+        Self::with_settings(m, &SolverSettings { parallel, ..SolverSettings::default() })
+    }
+
+    /// Symbolic analysis of `m`'s pattern with `settings.ordering`; `settings.parallel` and
+    /// `settings.refactor_every` (with `cg_tol`) set the numeric phase.
+    pub fn with_settings(m: &ImplicitMatrix, settings: &SolverSettings) -> Result<Self, LinalgError> {
+        let par = if settings.parallel { Par::rayon(0) } else { Par::Seq };
         let n = m.n();
         let (symbolic, l_values, mem) = if m.symmetric {
-            let sym = factorize_symbolic_cholesky(
-                m.a.symbolic(),
-                Side::Lower,
-                SymmetricOrdering::Amd,
-                Default::default(),
-            )
+            let nd = match settings.ordering {
+                Ordering::NestedDissection => Some(ordering::nested_dissection(m)),
+                Ordering::Amd => None,
+            };
+            let ord = match &nd {
+                Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
+                None => SymmetricOrdering::Amd,
+            };
+            let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, Default::default())
             .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
             let req = StackReq::any_of(&[
                 sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
@@ -81,6 +116,17 @@ impl DirectSolver {
             b: vec![0.0; n],
             r: vec![0.0; n],
             residual_tol: 1e-8,
+            reuse: Reuse {
+                every: settings.refactor_every.max(1),
+                tol: settings.cg_tol,
+                max_iter: 10,
+                since: usize::MAX - 1,
+                stale: false,
+                last_iterations: 0,
+                last_residual: 0.0,
+                last_refactored: false,
+                work: std::array::from_fn(|_| vec![0.0; if settings.refactor_every > 1 { n } else { 0 }]),
+            },
         })
     }
 
@@ -89,8 +135,21 @@ impl DirectSolver {
         self.l_values.len()
     }
 
-    /// Numeric factorization of the current values of `m`.
+    /// Numeric factorization of the current values of `m` (with `refactor_every = k > 1`, only every
+    /// `k`-th call factorizes; the others mark the Cholesky factor stale for [`Self::solve`]).
     pub fn factor(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
+        let r = &mut self.reuse;
+        if r.every > 1 && self.current == Factorization::Llt && r.since + 1 < r.every {
+            r.since += 1;
+            r.stale = true;
+            return Ok(());
+        }
+        r.since = 0;
+        r.stale = false;
+        self.factor_fresh(m)
+    }
+
+    fn factor_fresh(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
         if let Some(sym) = &self.symbolic {
             let llt = sym.factorize_numeric_llt::<f64>(
                 &mut self.l_values,
@@ -168,8 +227,20 @@ impl DirectSolver {
         }
     }
 
-    /// Solves `A z = rhs` in place with the last factorization.
+    /// Solves `A z = rhs` in place with the last factorization (refined by preconditioned CG when
+    /// the factor is stale; when CG does not reach its tolerance, refactorizes and solves directly).
     pub fn solve(&mut self, m: &ImplicitMatrix, rhs: &mut [f64]) -> Result<(), LinalgError> {
+        self.reuse.last_iterations = 0;
+        self.reuse.last_refactored = false;
+        if self.reuse.stale {
+            if self.refine(m, rhs) {
+                return Ok(());
+            }
+            self.reuse.stale = false;
+            self.reuse.since = 0;
+            self.reuse.last_refactored = true;
+            self.factor_fresh(m)?;
+        }
         if self.current == Factorization::Llt {
             self.solve_with_current(rhs);
             return if rhs.iter().all(|z| z.is_finite()) {
@@ -193,6 +264,60 @@ impl DirectSolver {
         Ok(())
     }
 
+    /// CG on `A z = rhs` preconditioned by the (stale) Cholesky factor, from `z0 = (L L^T)^-1 rhs`;
+    /// `rhs` becomes `z`. Returns whether the relative residual reached `reuse.tol`.
+    fn refine(&mut self, m: &ImplicitMatrix, rhs: &mut [f64]) -> bool {
+        let [b, r, p, q] = std::mem::take(&mut self.reuse.work);
+        let (mut b, mut r, mut p, mut q) = (b, r, p, q);
+        b.copy_from_slice(rhs);
+        let bnorm = dot(&b, &b).sqrt();
+        let mut ok = bnorm == 0.0;
+        let mut it = 0;
+        let mut rel = 0.0;
+        if !ok {
+            // z0 = M^-1 b; r = b - A z0
+            self.solve_with_current(rhs);
+            mul_csc(&m.a, rhs, &mut q);
+            for i in 0..r.len() {
+                r[i] = b[i] - q[i];
+            }
+            rel = dot(&r, &r).sqrt() / bnorm;
+            p.copy_from_slice(&r);
+            self.solve_with_current(&mut p); // p = M^-1 r
+            let mut rz = dot(&r, &p);
+            while rel > self.reuse.tol && it < self.reuse.max_iter && rel.is_finite() {
+                mul_csc(&m.a, &p, &mut q);
+                let alpha = rz / dot(&p, &q);
+                for i in 0..r.len() {
+                    rhs[i] += alpha * p[i];
+                    r[i] -= alpha * q[i];
+                }
+                it += 1;
+                rel = dot(&r, &r).sqrt() / bnorm;
+                if rel <= self.reuse.tol {
+                    break;
+                }
+                // q = M^-1 r
+                q.copy_from_slice(&r);
+                self.solve_with_current(&mut q);
+                let rz_new = dot(&r, &q);
+                let beta = rz_new / rz;
+                rz = rz_new;
+                for i in 0..p.len() {
+                    p[i] = q[i] + beta * p[i];
+                }
+            }
+            ok = rel <= self.reuse.tol;
+            if !ok {
+                rhs.copy_from_slice(&b);
+            }
+        }
+        self.reuse.work = [b, r, p, q];
+        self.reuse.last_iterations = it;
+        self.reuse.last_residual = rel;
+        ok
+    }
+
     fn residual(&mut self, m: &ImplicitMatrix, z: &[f64]) -> f64 {
         mul_csc(&m.a, z, &mut self.r);
         let mut num = 0.0f64;
@@ -206,4 +331,8 @@ impl DirectSolver {
         }
         (num / den).sqrt()
     }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
