@@ -375,6 +375,7 @@ impl LinearSolver {
             LinearSolver::Direct(d) => {
                 let r = d.solve(m, rhs);
                 counts.cg_iterations += d.reuse.last_iterations;
+                counts.factorizations += usize::from(d.reuse.last_refactored);
                 r
             }
             LinearSolver::Cg(c) => {
