@@ -156,11 +156,17 @@ fn print_sizes() {
         "N", "springs", "unknowns", "nnz(A)", "nnz(A_low)", "nnz(L)", "L/A_low", "setup (ms)"
     );
     // one line per ordering: AMD, then nested dissection
-    for (n, ordering) in SIZES.iter().flat_map(|&n| [(n, Ordering::Amd), (n, Ordering::NestedDissection)]) {
+    for (n, ordering) in SIZES
+        .iter()
+        .flat_map(|&n| [(n, Ordering::Amd), (n, Ordering::NestedDissection)])
+    {
         let (sys, _) = p1_cloth(n);
         let t0 = Instant::now();
         let m = ImplicitMatrix::new(&sys, MODE).expect("pattern");
-        let settings = SolverSettings { ordering, ..SolverSettings::default() };
+        let settings = SolverSettings {
+            ordering,
+            ..SolverSettings::default()
+        };
         let solver = LinearSolver::new(&m, settings).expect("symbolic");
         let setup = t0.elapsed();
         let nnz_l = match &solver {
@@ -188,7 +194,10 @@ fn cloth_step(c: &mut Criterion) {
     print_sizes();
     // `CLOTH_SIZES=32,64` restricts the sizes (N = 256 takes about a minute of the run)
     let sizes: Vec<usize> = match std::env::var("CLOTH_SIZES") {
-        Ok(v) => v.split(',').map(|s| s.trim().parse().expect("CLOTH_SIZES=32,64,..")).collect(),
+        Ok(v) => v
+            .split(',')
+            .map(|s| s.trim().parse().expect("CLOTH_SIZES=32,64,.."))
+            .collect(),
         Err(_) => SIZES.to_vec(),
     };
     let config = |g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>| {

@@ -60,9 +60,15 @@ fn main() {
         settings.ordering.name()
     );
     let run = |settings: SolverSettings, label: &str| {
-        let opts = Options { stiffness: Stiffness::Projected, solver: settings, ..Options::default() };
+        let opts = Options {
+            stiffness: Stiffness::Projected,
+            solver: settings,
+            ..Options::default()
+        };
         let mut state = state0.clone();
-        let mut it = integrate::make("implicit-euler-linearized", &sys, &opts).expect("known").expect("set-up");
+        let mut it = integrate::make("implicit-euler-linearized", &sys, &opts)
+            .expect("known")
+            .expect("set-up");
         let mut times = Vec::new();
         let mut cg = 0;
         let mut per_step = Vec::new();
@@ -81,13 +87,23 @@ fn main() {
         println!(
             "{label}: {steps} steps, median {:.1} ms, CG iterations {cg}; steps (ms): {}",
             sorted[steps / 2],
-            times.iter().map(|t| format!("{t:.1}")).collect::<Vec<_>>().join(" ")
+            times
+                .iter()
+                .map(|t| format!("{t:.1}"))
+                .collect::<Vec<_>>()
+                .join(" ")
         );
         state
     };
     let s = run(settings, "steps");
     if compare {
-        let fresh = run(SolverSettings { refactor_every: 1, ..settings }, "fresh");
+        let fresh = run(
+            SolverSettings {
+                refactor_every: 1,
+                ..settings
+            },
+            "fresh",
+        );
         let num: f64 = s.x.iter().zip(&fresh.x).map(|(a, b)| (a - b).powi(2)).sum();
         let den: f64 = fresh.x.iter().map(|b| b * b).sum();
         let dv: f64 = s.v.iter().zip(&fresh.v).map(|(a, b)| (a - b).powi(2)).sum();

@@ -10,7 +10,11 @@ use stiffbench::run::{simulate, RunConfig};
 use stiffbench::scene;
 
 #[derive(Parser)]
-#[command(name = "stiffbench", version, about = "Numerical experiments on stiff mechanical systems")]
+#[command(
+    name = "stiffbench",
+    version,
+    about = "Numerical experiments on stiff mechanical systems"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -166,9 +170,28 @@ fn main() -> ExitCode {
             Ok(())
         }
         Some(Command::Check { scene, set }) => check(&scene, &set),
-        Some(Command::Experiment { file, out, jobs, shard }) => experiment(&file, out.as_deref(), jobs, shard.as_deref()),
-        Some(Command::Merge { dirs, out }) => stiffbench::experiment::merge(&dirs, &out).map_err(Failure::from),
-        Some(Command::Run { scene, integrator, dt, t_end, set, every, out, constraints, contact, solve, visual }) => {
+        Some(Command::Experiment {
+            file,
+            out,
+            jobs,
+            shard,
+        }) => experiment(&file, out.as_deref(), jobs, shard.as_deref()),
+        Some(Command::Merge { dirs, out }) => {
+            stiffbench::experiment::merge(&dirs, &out).map_err(Failure::from)
+        }
+        Some(Command::Run {
+            scene,
+            integrator,
+            dt,
+            t_end,
+            set,
+            every,
+            out,
+            constraints,
+            contact,
+            solve,
+            visual,
+        }) => {
             let mut tables: Vec<(&str, &str, &str)> = Vec::new();
             if let Some(c) = constraints {
                 let m = match c {
@@ -181,12 +204,18 @@ fn main() -> ExitCode {
                 tables.push(("constraints", "method", m));
             }
             if let Some(c) = contact {
-                tables.push(("contact", "method", match c {
-                    ContactArg::Qp => "qp",
-                    ContactArg::Simple => "simple",
-                }));
+                tables.push((
+                    "contact",
+                    "method",
+                    match c {
+                        ContactArg::Qp => "qp",
+                        ContactArg::Simple => "simple",
+                    },
+                ));
             }
-            run(&scene, integrator, dt, t_end, &set, &tables, every, out, &solve, &visual)
+            run(
+                &scene, integrator, dt, t_end, &set, &tables, every, out, &solve, &visual,
+            )
         }
     };
     match result {
@@ -222,14 +251,27 @@ impl From<stiffbench::experiment::ExperimentError> for Failure {
     }
 }
 
-fn experiment(file: &Path, out: Option<&Path>, jobs: Option<usize>, shard: Option<&str>) -> Result<(), Failure> {
+fn experiment(
+    file: &Path,
+    out: Option<&Path>,
+    jobs: Option<usize>,
+    shard: Option<&str>,
+) -> Result<(), Failure> {
     let shard = match shard {
         None => None,
         Some(text) => {
-            let parsed = text.split_once('/').and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
+            let parsed = text
+                .split_once('/')
+                .and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
             match parsed {
                 Some((i, n)) if n > 0 && i < n => Some((i, n)),
-                _ => return Err(bad(file, "--shard", &format!("'{text}' is not I/N with 0 <= I < N"))),
+                _ => {
+                    return Err(bad(
+                        file,
+                        "--shard",
+                        &format!("'{text}' is not I/N with 0 <= I < N"),
+                    ))
+                }
             }
         }
     };
@@ -247,7 +289,10 @@ fn bad(file: &Path, key: &str, msg: &str) -> Failure {
 
 fn list() {
     println!("integrators:");
-    println!("  {:<27} {:>5}  {:<9} {:<10} {:<11} summary", "name", "order", "kind", "symplectic", "stability");
+    println!(
+        "  {:<27} {:>5}  {:<9} {:<10} {:<11} summary",
+        "name", "order", "kind", "symplectic", "stability"
+    );
     for i in INTEGRATORS {
         println!(
             "  {:<27} {:>5}  {:<9} {:<10} {:<11} {}",
@@ -265,10 +310,19 @@ fn list() {
     }
     println!("constraints ([[constraint]] kind):");
     for (k, what) in [
-        ("distance", "rigid rod: C = |x_a - x_b| - L (or to an anchor); with min/max a distance limit C >= 0"),
-        ("circle", "bead on a circle: C = (|x - c|^2 - R^2)/2 (and n.(x - c) in 3D)"),
+        (
+            "distance",
+            "rigid rod: C = |x_a - x_b| - L (or to an anchor); with min/max a distance limit C >= 0",
+        ),
+        (
+            "circle",
+            "bead on a circle: C = (|x - c|^2 - R^2)/2 (and n.(x - c) in 3D)",
+        ),
         ("sphere", "bead on a sphere: C = (|x - c|^2 - R^2)/2"),
-        ("line", "slide along a line: C = the components of x - p normal to it"),
+        (
+            "line",
+            "slide along a line: C = the components of x - p normal to it",
+        ),
         ("plane", "slide on a plane: C = n.(x - p)"),
         ("pin", "held at a point: C = x - p"),
     ] {
@@ -276,18 +330,39 @@ fn list() {
     }
     println!("constraint methods (--constraints):");
     println!("  {:<27} projection for symplectic-euler/velocity-verlet, kkt for implicit integrators, multipliers otherwise (default)", "auto");
-    println!("  {:<27} Lagrange multipliers, J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot", "multipliers");
-    println!("  {:<27} SHAKE/RATTLE position and velocity projection", "projection");
+    println!(
+        "  {:<27} Lagrange multipliers, J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot",
+        "multipliers"
+    );
+    println!(
+        "  {:<27} SHAKE/RATTLE position and velocity projection",
+        "projection"
+    );
     println!("  {:<27} stiff soft energy penalty_ks/2 |C|^2", "penalty");
-    println!("  {:<27} velocity-level KKT rows inside the implicit Newton steps (quasi-definite LDL^T)", "kkt");
+    println!(
+        "  {:<27} velocity-level KKT rows inside the implicit Newton steps (quasi-definite LDL^T)",
+        "kkt"
+    );
     println!("obstacles and contact (--contact): [[plane]], [[sphere]] (inside or outside), distance limits");
-    println!("  {:<27} QP over velocities with clarabel, restitution, Coulomb friction cones (default)", "qp");
-    println!("  {:<27} reflect the normal velocity with restitution; push back or interpolate", "simple");
+    println!(
+        "  {:<27} QP over velocities with clarabel, restitution, Coulomb friction cones (default)",
+        "qp"
+    );
+    println!(
+        "  {:<27} reflect the normal velocity with restitution; push back or interpolate",
+        "simple"
+    );
     println!("linear solvers (--solver):");
-    println!("  {:<27} sparse Cholesky (faer), symbolic factorization reused; LDL^T then LU fallback", "direct");
+    println!(
+        "  {:<27} sparse Cholesky (faer), symbolic factorization reused; LDL^T then LU fallback",
+        "direct"
+    );
     println!("  {:<27} Jacobi-preconditioned conjugate gradient", "cg");
     println!("stiffness (--stiffness):");
-    println!("  {:<27} each element's stiffness projected to PSD (default)", "projected");
+    println!(
+        "  {:<27} each element's stiffness projected to PSD (default)",
+        "projected"
+    );
     println!("  {:<27} exact element stiffness (may be indefinite)", "exact");
 }
 
@@ -295,18 +370,37 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     let sc = scene::load(path, set)?;
     let c = &sc.counts;
     println!("scene {}: dim {}", path.display(), sc.dim);
-    println!("  particles: {} ({} fixed, {} moving)", c.particles, c.fixed, c.particles - c.fixed);
-    println!("  degrees of freedom: {} moving ({} in all)", c.dofs, c.particles * sc.dim);
+    println!(
+        "  particles: {} ({} fixed, {} moving)",
+        c.particles,
+        c.fixed,
+        c.particles - c.fixed
+    );
+    println!(
+        "  degrees of freedom: {} moving ({} in all)",
+        c.dofs,
+        c.particles * sc.dim
+    );
     for (name, count) in &c.terms {
         println!("  term {name}: {count}");
     }
     let cs = &sc.system.constraints;
     if !cs.is_empty() {
-        println!("  constraints: {} ({} rows), method {}", cs.items.len(), cs.n_rows(), cs.settings.method.name());
+        println!(
+            "  constraints: {} ({} rows), method {}",
+            cs.items.len(),
+            cs.n_rows(),
+            cs.settings.method.name()
+        );
     }
     let ct = &sc.system.contacts;
     if !ct.is_empty() {
-        println!("  obstacles: {}, distance limits: {}, contact method {}", ct.obstacles.len(), ct.limits.len(), ct.settings.method.name());
+        println!(
+            "  obstacles: {}, distance limits: {}, contact method {}",
+            ct.obstacles.len(),
+            ct.limits.len(),
+            ct.settings.method.name()
+        );
     }
     let i = &sc.integrator;
     println!(
@@ -332,17 +426,35 @@ fn run(
     visual: &VisualArgs,
 ) -> Result<(), Failure> {
     let sc = scene::load_with(path, set, tables)?;
-    let name = integrator
-        .or(sc.integrator.name.clone())
-        .ok_or_else(|| bad(path, "integrator.name", "no integrator: give --integrator or [integrator] name"))?;
+    let name = integrator.or(sc.integrator.name.clone()).ok_or_else(|| {
+        bad(
+            path,
+            "integrator.name",
+            "no integrator: give --integrator or [integrator] name",
+        )
+    })?;
     if integrate::info(&name).is_none() {
         let names: Vec<_> = INTEGRATORS.iter().map(|i| i.name).collect();
-        return Err(bad(path, "--integrator", &format!("unknown integrator '{name}' (known: {})", names.join(", "))));
+        return Err(bad(
+            path,
+            "--integrator",
+            &format!("unknown integrator '{name}' (known: {})", names.join(", ")),
+        ));
     }
-    let dt = dt.or(sc.integrator.dt).ok_or_else(|| bad(path, "integrator.dt", "no time step: give --dt or [integrator] dt"))?;
-    let t_end = t_end
-        .or(sc.integrator.t_end)
-        .ok_or_else(|| bad(path, "integrator.t_end", "no end time: give --t-end or [integrator] t_end"))?;
+    let dt = dt.or(sc.integrator.dt).ok_or_else(|| {
+        bad(
+            path,
+            "integrator.dt",
+            "no time step: give --dt or [integrator] dt",
+        )
+    })?;
+    let t_end = t_end.or(sc.integrator.t_end).ok_or_else(|| {
+        bad(
+            path,
+            "integrator.t_end",
+            "no end time: give --t-end or [integrator] t_end",
+        )
+    })?;
     if !(dt.is_finite() && dt > 0.0) {
         return Err(bad(path, "--dt", "the time step must be a positive number"));
     }
@@ -355,11 +467,14 @@ fn run(
     let mut cfg = RunConfig::new(&name, dt, t_end);
     cfg.every = every;
     apply_solve_args(&mut cfg, solve, &sc, path)?;
-    let stem = path.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
+    let stem = path
+        .file_stem()
+        .map_or("scene".into(), |s| s.to_string_lossy().to_string());
     let dir = out.unwrap_or_else(|| PathBuf::from("results").join(format!("{stem}-{name}")));
     let vis = visual_options(visual, &dir, path)?;
     let outcome = simulate(&sc.system, sc.state.clone(), &cfg);
-    stiffbench::output::write_run(&dir, &outcome, sc.dim).map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
+    stiffbench::output::write_run(&dir, &outcome, sc.dim)
+        .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
     let pictures = stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, &vis)
         .map_err(|e| Failure::Internal(format!("writing the frames and pictures: {e}")))?;
     let s = &outcome.summary;
@@ -386,21 +501,33 @@ fn run(
 }
 
 /// Checks the visual flags (bad input names the flag) before the run starts.
-fn visual_options(v: &VisualArgs, dir: &Path, path: &Path) -> Result<stiffbench::output::visual::VisualOptions, Failure> {
+fn visual_options(
+    v: &VisualArgs,
+    dir: &Path,
+    path: &Path,
+) -> Result<stiffbench::output::visual::VisualOptions, Failure> {
     use stiffbench::output::image::View;
     use stiffbench::output::visual::{FrameFormat, VisualOptions};
     let mut vis = VisualOptions::default();
     if let Some(f) = &v.frames {
-        let format = FrameFormat::parse(f).ok_or_else(|| bad(path, "--frames", &format!("'{f}' is not obj or vtk")))?;
+        let format = FrameFormat::parse(f)
+            .ok_or_else(|| bad(path, "--frames", &format!("'{f}' is not obj or vtk")))?;
         vis.frames = Some((dir.join("frames"), format));
     }
     if let Some(name) = &v.view {
-        vis.view = Some(View::parse(name).ok_or_else(|| bad(path, "--view", &format!("'{name}' is not one of xy, xz, yz, iso")))?);
+        vis.view = Some(
+            View::parse(name)
+                .ok_or_else(|| bad(path, "--view", &format!("'{name}' is not one of xy, xz, yz, iso")))?,
+        );
     }
     let ext = |p: &Path, want: &str, key: &str| -> Result<(), Failure> {
         match p.extension().and_then(|e| e.to_str()) {
             Some(e) if e.eq_ignore_ascii_case(want) => Ok(()),
-            _ => Err(bad(path, key, &format!("'{}' must name a .{want} file", p.display()))),
+            _ => Err(bad(
+                path,
+                key,
+                &format!("'{}' must name a .{want} file", p.display()),
+            )),
         }
     };
     if let Some(p) = &v.image {
@@ -414,7 +541,12 @@ fn visual_options(v: &VisualArgs, dir: &Path, path: &Path) -> Result<stiffbench:
     Ok(vis)
 }
 
-fn apply_solve_args(cfg: &mut RunConfig, solve: &SolveArgs, sc: &scene::Scene, path: &Path) -> Result<(), Failure> {
+fn apply_solve_args(
+    cfg: &mut RunConfig,
+    solve: &SolveArgs,
+    sc: &scene::Scene,
+    path: &Path,
+) -> Result<(), Failure> {
     cfg.opts.stiffness = match solve.stiffness {
         StiffnessArg::Projected => Stiffness::Projected,
         StiffnessArg::Exact => Stiffness::Exact,

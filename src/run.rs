@@ -175,7 +175,11 @@ impl Monitor {
     fn new(sys: &System, method: Method) -> Self {
         let cs = &sys.constraints;
         let penalty = method == Method::Penalty;
-        let mult = if cs.is_empty() || penalty { None } else { Multipliers::new(cs, &sys.mass.inv_m).ok() };
+        let mult = if cs.is_empty() || penalty {
+            None
+        } else {
+            Multipliers::new(cs, &sys.mass.inv_m).ok()
+        };
         Monitor {
             vals: cs.values(),
             rows: Vec::new(),
@@ -193,7 +197,9 @@ impl Monitor {
 
     fn observe(&mut self, sys: &System, s: &State) {
         let (c, cdot) = sys.constraints.violation(&s.x, &s.v, &mut self.vals);
-        let pen = sys.contacts.max_penetration(&s.x, &sys.mass.inv_m, &mut self.rows);
+        let pen = sys
+            .contacts
+            .max_penetration(&s.x, &sys.mass.inv_m, &mut self.rows);
         let c = c.max(pen);
         self.max_c = self.max_c.max(c);
         self.max_cdot = self.max_cdot.max(cdot);
@@ -209,7 +215,8 @@ impl Monitor {
         let norm = if self.penalty {
             cs.eval(&s.x, Some(&s.v), &mut self.vals);
             for r in 0..self.lambda.len() {
-                self.lambda[r] = -(cs.settings.penalty_ks * self.vals.c[r] + cs.settings.penalty_kd * self.vals.cdot[r]);
+                self.lambda[r] =
+                    -(cs.settings.penalty_ks * self.vals.c[r] + cs.settings.penalty_kd * self.vals.cdot[r]);
             }
             self.fc.iter_mut().for_each(|f| *f = 0.0);
             cs.add_jt(&self.vals, &self.lambda, &mut self.fc);
@@ -241,7 +248,14 @@ pub struct Outcome {
     pub record: Record,
 }
 
-fn record(sys: &System, s: &State, watch: &EnergyWatch, rec: &mut Record, trajectory: bool, mon: &mut Monitor) {
+fn record(
+    sys: &System,
+    s: &State,
+    watch: &EnergyWatch,
+    rec: &mut Record,
+    trajectory: bool,
+    mon: &mut Monitor,
+) {
     let e = &watch.energies;
     rec.energy.push(s.t);
     rec.energy.push(e.kinetic);
@@ -271,7 +285,11 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let n = cfg.n_steps();
     let every = cfg.every.max(1);
     let has_constraints = !sys.constraints.is_empty() || !sys.contacts.is_empty();
-    let mut rec = Record { terms: sys.potential_terms(&state.x), constraint_columns: has_constraints, ..Default::default() };
+    let mut rec = Record {
+        terms: sys.potential_terms(&state.x),
+        constraint_columns: has_constraints,
+        ..Default::default()
+    };
     let method = sys.constraints.settings.method.resolve(&cfg.integrator);
     let mut mon = Monitor::new(sys, method);
     if has_constraints {
@@ -296,18 +314,36 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let loop_start = Instant::now();
     match made {
         None => {
-            divergence = Some(Divergence { step: 0, t: t0, reason: format!("unknown integrator '{}'", cfg.integrator) })
+            divergence = Some(Divergence {
+                step: 0,
+                t: t0,
+                reason: format!("unknown integrator '{}'", cfg.integrator),
+            })
         }
-        Some(Err(e)) => divergence = Some(Divergence { step: 0, t: t0, reason: format!("set-up failed: {e}") }),
+        Some(Err(e)) => {
+            divergence = Some(Divergence {
+                step: 0,
+                t: t0,
+                reason: format!("set-up failed: {e}"),
+            })
+        }
         Some(Ok(mut integrator)) => {
             for i in 0..n {
-                let t_next = if i + 1 == n { t0 + cfg.t_end } else { t0 + (i + 1) as f64 * cfg.dt };
+                let t_next = if i + 1 == n {
+                    t0 + cfg.t_end
+                } else {
+                    t0 + (i + 1) as f64 * cfg.dt
+                };
                 let h = t_next - state.t;
                 let t_start = state.t;
                 match integrator.step(sys, &mut state, h) {
                     Ok(st) => stats += st,
                     Err(e) => {
-                        divergence = Some(Divergence { step: i + 1, t: t_start, reason: e.to_string() });
+                        divergence = Some(Divergence {
+                            step: i + 1,
+                            t: t_start,
+                            reason: e.to_string(),
+                        });
                         break;
                     }
                 }
@@ -317,12 +353,20 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
                     mon.observe(sys, &state);
                 }
                 if !state.is_finite() {
-                    divergence = Some(Divergence { step: i + 1, t: t_start, reason: "non-finite state".into() });
+                    divergence = Some(Divergence {
+                        step: i + 1,
+                        t: t_start,
+                        reason: "non-finite state".into(),
+                    });
                     break;
                 }
                 if let Some(reason) = watch.observe(sys, &state.x, &state.v) {
                     record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
-                    divergence = Some(Divergence { step: i + 1, t: t_start, reason });
+                    divergence = Some(Divergence {
+                        step: i + 1,
+                        t: t_start,
+                        reason,
+                    });
                     break;
                 }
                 if steps % every == 0 || steps == n {
@@ -336,7 +380,12 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         .as_ref()
         .map(|d| format!("{} at step {} (t = {} s)", d.reason, d.step, d.t));
     let summary = Summary {
-        status: if divergence.is_some() { "diverged" } else { "completed" }.to_string(),
+        status: if divergence.is_some() {
+            "diverged"
+        } else {
+            "completed"
+        }
+        .to_string(),
         reason,
         integrator: cfg.integrator.clone(),
         dt: cfg.dt,
@@ -361,5 +410,9 @@ pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         stiffness: cfg.opts.stiffness.name().to_string(),
         solver: cfg.opts.solver.kind.name().to_string(),
     };
-    Outcome { summary, state, record: rec }
+    Outcome {
+        summary,
+        state,
+        record: rec,
+    }
 }

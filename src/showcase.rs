@@ -14,8 +14,14 @@ pub const EXPERIMENT: &str = include_str!("../experiments/showcase.toml");
 pub fn run(dir: &Path) -> Result<(), String> {
     let t = std::time::Instant::now();
     eprintln!("stiffbench showcase: 6 integrators x 5 steps x 3 stiffnesses on the built-in stiff chain, plus the stability frontier");
-    let opts = RunOptions { out: Some(dir.to_path_buf()), jobs: None, shard: None, quiet: false };
-    let out = experiment::run_text(EXPERIMENT, Path::new("showcase.toml"), &opts).map_err(|e| e.to_string())?;
+    let opts = RunOptions {
+        out: Some(dir.to_path_buf()),
+        jobs: None,
+        shard: None,
+        quiet: false,
+    };
+    let out =
+        experiment::run_text(EXPERIMENT, Path::new("showcase.toml"), &opts).map_err(|e| e.to_string())?;
     let report = out.join("report.md");
     let text = std::fs::read_to_string(&report).map_err(|e| format!("{}: {e}", report.display()))?;
     // print the findings section
@@ -36,7 +42,14 @@ pub fn run(dir: &Path) -> Result<(), String> {
     println!();
     println!("Report:  {}", report.display());
     println!("Plots:   {}", out.join("*.svg").display());
-    println!("Data:    {} (one row per run), {}", out.join("results.csv").display(), out.join("stability.csv").display());
-    println!("Done in {:.1} s. Run your own: stiffbench experiment experiments/work-precision.toml", t.elapsed().as_secs_f64());
+    println!(
+        "Data:    {} (one row per run), {}",
+        out.join("results.csv").display(),
+        out.join("stability.csv").display()
+    );
+    println!(
+        "Done in {:.1} s. Run your own: stiffbench experiment experiments/work-precision.toml",
+        t.elapsed().as_secs_f64()
+    );
     Ok(())
 }

@@ -21,9 +21,7 @@ pub struct State {
 impl State {
     /// True when every coordinate is finite.
     pub fn is_finite(&self) -> bool {
-        self.t.is_finite()
-            && self.x.iter().all(|q| q.is_finite())
-            && self.v.iter().all(|q| q.is_finite())
+        self.t.is_finite() && self.x.iter().all(|q| q.is_finite()) && self.v.iter().all(|q| q.is_finite())
     }
 }
 

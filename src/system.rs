@@ -83,7 +83,13 @@ impl System {
     /// A system of `forces` on the bodies of `layout` with mass `mass`.
     pub fn new(layout: Layout, mass: Mass, forces: Vec<Box<dyn Force>>) -> Self {
         let dim = layout.dim;
-        System { layout, mass, forces, constraints: ConstraintSet::empty(dim), contacts: ContactSet::empty(dim) }
+        System {
+            layout,
+            mass,
+            forces,
+            constraints: ConstraintSet::empty(dim),
+            contacts: ContactSet::empty(dim),
+        }
     }
 
     /// The same system with the hard constraints `set`.
@@ -191,9 +197,9 @@ impl System {
     /// Whether the force derives from potentials and Rayleigh dissipation functions
     /// (`f = -dU/dx - dPsi/dv`), so that implicit steps minimise an incremental potential.
     pub fn variational(&self, t: f64, x: &[f64], v: &[f64]) -> bool {
-        self.forces.iter().all(|f| {
-            f.dissipation(t, x, v).is_some() && (f.potential(x).is_some() || f.velocity_dependent())
-        })
+        self.forces
+            .iter()
+            .all(|f| f.dissipation(t, x, v).is_some() && (f.potential(x).is_some() || f.velocity_dependent()))
     }
 
     /// `sum_i U_i(x) + g sum_i Psi_i(t, x, v)`: the force part of the incremental potential of an

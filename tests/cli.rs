@@ -56,7 +56,11 @@ fn list_prints_every_integrator_with_its_order() {
             .lines()
             .find(|l| l.split_whitespace().next() == Some(name))
             .unwrap_or_else(|| panic!("{name} missing from list"));
-        assert_eq!(line.split_whitespace().nth(1), Some(order.to_string().as_str()), "{line}");
+        assert_eq!(
+            line.split_whitespace().nth(1),
+            Some(order.to_string().as_str()),
+            "{line}"
+        );
     }
     assert!(text.contains("L-stable") && text.contains("A-stable"));
 }
@@ -77,7 +81,13 @@ fn run_writes_the_contract_files() {
     let d = tmp("run");
     let scene = write(&d, "osc.toml", OSC);
     let out_dir = d.join("out");
-    let out = bin().arg("run").arg(&scene).arg("--out").arg(&out_dir).output().unwrap();
+    let out = bin()
+        .arg("run")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
@@ -91,7 +101,12 @@ fn run_writes_the_contract_files() {
     for k in ["final", "max_abs_drift", "max_rel_drift"] {
         assert!(summary["energy"][k].is_number(), "{k}");
     }
-    for k in ["force_evals", "newton_iterations", "linear_solves", "factorizations"] {
+    for k in [
+        "force_evals",
+        "newton_iterations",
+        "linear_solves",
+        "factorizations",
+    ] {
         assert!(summary["stats"][k].is_number(), "{k}");
     }
     assert_eq!(summary["stats"]["force_evals"], 10);
@@ -108,7 +123,13 @@ fn run_writes_the_contract_files() {
     assert_eq!(traj.lines().next().unwrap(), "t,particle,x,y,z,vx,vy,vz");
     assert_eq!(traj.lines().count(), 1 + 11);
     // first row is the initial state; 2D rows have z = vz = 0
-    let first: Vec<f64> = traj.lines().nth(1).unwrap().split(',').map(|s| s.parse().unwrap()).collect();
+    let first: Vec<f64> = traj
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|s| s.parse().unwrap())
+        .collect();
     assert_eq!(first, vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
 }
 
@@ -120,7 +141,16 @@ fn flags_override_the_scene_and_every_thins_the_output() {
     let out = bin()
         .arg("run")
         .arg(&scene)
-        .args(["--integrator", "implicit-midpoint", "--dt", "0.01", "--t-end", "2", "--every", "50"])
+        .args([
+            "--integrator",
+            "implicit-midpoint",
+            "--dt",
+            "0.01",
+            "--t-end",
+            "2",
+            "--every",
+            "50",
+        ])
         .args(["--set", "spring.0.ks=4.0", "--out"])
         .arg(&out_dir)
         .output()
@@ -137,7 +167,13 @@ fn flags_override_the_scene_and_every_thins_the_output() {
     // steps 0, 50, 100, 150, 200
     assert_eq!(traj.lines().count(), 1 + 5);
     // x(2) = cos(omega t) with omega = 2
-    let last: Vec<f64> = traj.lines().last().unwrap().split(',').map(|s| s.parse().unwrap()).collect();
+    let last: Vec<f64> = traj
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|s| s.parse().unwrap())
+        .collect();
     assert!((last[0] - 2.0).abs() < 1e-12);
     assert!((last[2] - (4.0f64).cos()).abs() < 1e-3, "{}", last[2]);
 }
@@ -166,7 +202,10 @@ fn a_diverged_run_is_a_result_with_exit_zero() {
 }
 
 fn assert_bad_input(args: &[&str], scene_text: Option<&str>, must_mention: &[&str]) {
-    let d = tmp(&format!("bad-{}", must_mention.join("-").replace(['/', ' ', '.', '[', ']'], "_")));
+    let d = tmp(&format!(
+        "bad-{}",
+        must_mention.join("-").replace(['/', ' ', '.', '[', ']'], "_")
+    ));
     let out_dir = d.join("out");
     let mut cmd = bin();
     cmd.arg("run");
@@ -175,7 +214,12 @@ fn assert_bad_input(args: &[&str], scene_text: Option<&str>, must_mention: &[&st
     }
     cmd.args(args).arg("--out").arg(&out_dir);
     let out = cmd.output().unwrap();
-    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let err = String::from_utf8(out.stderr).unwrap();
     for m in must_mention {
         assert!(err.contains(m), "stderr should mention {m:?}: {err}");
@@ -186,9 +230,21 @@ fn assert_bad_input(args: &[&str], scene_text: Option<&str>, must_mention: &[&st
 #[test]
 fn bad_input_exits_2_names_file_and_key_and_writes_nothing() {
     assert_bad_input(&["/nonexistent/scene.toml"], None, &["/nonexistent/scene.toml"]);
-    assert_bad_input(&[], Some(&OSC.replace("mass = 1.0", "mass = -1.0")), &["scene.toml", "mass"]);
-    assert_bad_input(&[], Some(&OSC.replace("ks = 1.0", "ks = 1.0\nstiff = 3")), &["scene.toml", "stiff"]);
-    assert_bad_input(&["--integrator", "leapfrog"], Some(OSC), &["scene.toml", "leapfrog"]);
+    assert_bad_input(
+        &[],
+        Some(&OSC.replace("mass = 1.0", "mass = -1.0")),
+        &["scene.toml", "mass"],
+    );
+    assert_bad_input(
+        &[],
+        Some(&OSC.replace("ks = 1.0", "ks = 1.0\nstiff = 3")),
+        &["scene.toml", "stiff"],
+    );
+    assert_bad_input(
+        &["--integrator", "leapfrog"],
+        Some(OSC),
+        &["scene.toml", "leapfrog"],
+    );
     assert_bad_input(&["--dt=-0.1"], Some(OSC), &["scene.toml", "dt"]);
     assert_bad_input(&["--dt", "0"], Some(OSC), &["scene.toml", "dt"]);
     assert_bad_input(&["--set", "spring.3.ks=1"], Some(OSC), &["scene.toml", "spring"]);

@@ -10,8 +10,16 @@ fn load(text: &str) -> Scene {
 }
 
 fn run(sc: &Scene, integrator: &str, dt: f64, t_end: f64) -> Outcome {
-    let o = simulate(&sc.system, sc.state.clone(), &RunConfig::new(integrator, dt, t_end));
-    assert_eq!(o.summary.status, "completed", "{integrator}: {:?}", o.summary.reason);
+    let o = simulate(
+        &sc.system,
+        sc.state.clone(),
+        &RunConfig::new(integrator, dt, t_end),
+    );
+    assert_eq!(
+        o.summary.status, "completed",
+        "{integrator}: {:?}",
+        o.summary.reason
+    );
     o
 }
 
@@ -25,9 +33,14 @@ fn ball(method: &str, penetration: &str) -> String {
 /// The heights of the local maxima of z after the first bounce.
 fn peaks(o: &Outcome) -> (Vec<f64>, f64) {
     let nx = o.state.x.len();
-    let z: Vec<f64> = (0..o.record.times.len()).map(|r| o.record.x[r * nx + 2]).collect();
+    let z: Vec<f64> = (0..o.record.times.len())
+        .map(|r| o.record.x[r * nx + 2])
+        .collect();
     let lowest = z.iter().cloned().fold(f64::INFINITY, f64::min);
-    let p = (1..z.len() - 1).filter(|&k| z[k] > z[k - 1] && z[k] >= z[k + 1] && z[k] > 1e-3).map(|k| z[k]).collect();
+    let p = (1..z.len() - 1)
+        .filter(|&k| z[k] > z[k - 1] && z[k] >= z[k + 1] && z[k] > 1e-3)
+        .map(|k| z[k])
+        .collect();
     (p, lowest)
 }
 
@@ -39,11 +52,18 @@ fn ball_rebounds_to_e_squared_and_never_sinks() {
             let o = run(&sc, integrator, 1e-3, 2.0);
             let (p, lowest) = peaks(&o);
             assert!(!p.is_empty(), "{method}/{pen}/{integrator}: no rebound");
-            assert!((p[0] - 0.25).abs() <= 0.05 * 0.25, "{method}/{pen}/{integrator}: rebound {}", p[0]);
+            assert!(
+                (p[0] - 0.25).abs() <= 0.05 * 0.25,
+                "{method}/{pen}/{integrator}: rebound {}",
+                p[0]
+            );
             assert!(lowest >= -1e-3, "{method}/{pen}/{integrator}: sank to {lowest}");
             if p.len() > 1 {
                 let ratio = p[1] / p[0];
-                assert!((ratio - 0.25).abs() < 0.03, "{method}/{pen}/{integrator}: second bounce ratio {ratio}");
+                assert!(
+                    (ratio - 0.25).abs() < 0.03,
+                    "{method}/{pen}/{integrator}: second bounce ratio {ratio}"
+                );
             }
         }
     }
@@ -56,7 +76,13 @@ fn resting_contact_rests() {
          [[plane]]\nnormal = [0.0, 0.0, 1.0]\nrestitution = 0.8\nfriction = 0.5\n"
     );
     let sc = load(&text);
-    for integrator in ["symplectic-euler", "velocity-verlet", "rk4", "implicit-euler", "explicit-euler"] {
+    for integrator in [
+        "symplectic-euler",
+        "velocity-verlet",
+        "rk4",
+        "implicit-euler",
+        "explicit-euler",
+    ] {
         let o = run(&sc, integrator, 1e-3, 2.0);
         let nx = o.state.x.len();
         let mut worst = 0.0f64;
@@ -97,7 +123,10 @@ fn friction_on_an_incline_sticks_or_slides_at_g_sin_minus_mu_cos() {
             let speed: f64 = (0..3).map(|k| o.state.v[k] * down[k]).sum();
             let expected = G * (theta.sin() - mu * theta.cos());
             let a = speed / t;
-            assert!((a - expected).abs() <= 0.01 * expected, "{integrator} mu = {mu}: a = {a}, expected {expected}");
+            assert!(
+                (a - expected).abs() <= 0.01 * expected,
+                "{integrator} mu = {mu}: a = {a}, expected {expected}"
+            );
             // it stays on the plane
             let gap = -theta.sin() * o.state.x[0] + theta.cos() * o.state.x[2];
             assert!(gap.abs() < 1e-6, "{integrator} mu = {mu}: gap {gap:.3e}");
@@ -115,7 +144,11 @@ fn particle_inside_a_sphere_and_distance_limits() {
     );
     let sc = load(&text);
     let o = run(&sc, "velocity-verlet", 1e-3, 3.0);
-    assert!(o.summary.max_constraint_violation < 1e-6, "{}", o.summary.max_constraint_violation);
+    assert!(
+        o.summary.max_constraint_violation < 1e-6,
+        "{}",
+        o.summary.max_constraint_violation
+    );
     let x = &o.state.x;
     assert!((x[0] * x[0] + x[1] * x[1]).sqrt() <= 1.0 + 1e-9);
     let l = ((x[4] - x[2]).powi(2) + (x[5] - x[3]).powi(2)).sqrt();
@@ -128,7 +161,11 @@ fn infeasible_contact_is_a_recorded_divergence() {
     let text = "dim = 3\n[[particle]]\nx = [0.0, 0.0, 0.0]\nmass = 1.0\n\
                 [[plane]]\nnormal = [0.0, 0.0, 1.0]\n[[plane]]\nnormal = [0.0, 0.0, -1.0]\noffset = 0.5\n";
     let sc = load(text);
-    let o = simulate(&sc.system, sc.state.clone(), &RunConfig::new("symplectic-euler", 1e-2, 1.0));
+    let o = simulate(
+        &sc.system,
+        sc.state.clone(),
+        &RunConfig::new("symplectic-euler", 1e-2, 1.0),
+    );
     assert_eq!(o.summary.status, "diverged");
     let reason = o.summary.reason.unwrap();
     assert!(reason.contains("contact QP"), "{reason}");

@@ -101,7 +101,9 @@ fn softer_area_triangle_loses_more_area() {
         let sc = load(&triangle_scene("").replace("ks = 1e6", &format!("ks = {ks}")));
         let o = run(&sc, "implicit-euler", 0.01, 2.0);
         let a0 = cross2(&sc.state.x, 0, 1, 2);
-        let worst = frames(&o).map(|x| (cross2(x, 0, 1, 2) - a0).abs() / a0).fold(0.0, f64::max);
+        let worst = frames(&o)
+            .map(|x| (cross2(x, 0, 1, 2) - a0).abs() / a0)
+            .fold(0.0, f64::max);
         errors.push(worst);
     }
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
@@ -143,10 +145,18 @@ bend = { ks = 30.0, kd = 0.2 }
         );
     }
     // it sagged: the energy went down (the springs stretch under the weight of the curtain)
-    assert!(total[total.len() - 1] < total[0] - 0.01, "{} -> {}", total[0], total[total.len() - 1]);
+    assert!(
+        total[total.len() - 1] < total[0] - 0.01,
+        "{} -> {}",
+        total[0],
+        total[total.len() - 1]
+    );
     // and came to rest
     let ke = kinetic[kinetic.len() - 1];
-    assert!(ke < 1e-6 * scale, "kinetic energy at the end {ke:e} J (scale {scale:e})");
+    assert!(
+        ke < 1e-6 * scale,
+        "kinetic energy at the end {ke:e} J (scale {scale:e})"
+    );
     let vmax = o.state.v.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(vmax < 1e-2, "largest speed at the end {vmax} m/s");
 }
@@ -158,7 +168,9 @@ fn tet_volume(x: &[f64], t: [usize; 4]) -> f64 {
     let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
     let w = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
-    (u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0]) + u[2] * (v[0] * w[1] - v[1] * w[0])) / 6.0
+    (u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0])
+        + u[2] * (v[0] * w[1] - v[1] * w[0]))
+        / 6.0
 }
 
 #[test]
@@ -186,7 +198,10 @@ pin = [{}]
     assert_eq!(sc.counts.fixed, 9);
     assert_eq!(sc.counts.terms.iter().find(|t| t.0 == "volume").unwrap().1, 5 * 8);
     // the same lattice from the generator gives the tetrahedra to measure
-    let tets = Lattice::new([3, 3, 3], [0.3, 0.3, 0.3], 1.0).build().unwrap().tetrahedra;
+    let tets = Lattice::new([3, 3, 3], [0.3, 0.3, 0.3], 1.0)
+        .build()
+        .unwrap()
+        .tetrahedra;
     let v0: Vec<f64> = tets.iter().map(|&t| tet_volume(&sc.state.x, t)).collect();
     let total0: f64 = v0.iter().sum();
     assert!((total0 - 0.027).abs() < 1e-12);
@@ -202,7 +217,10 @@ pin = [{}]
     }
     // the bounds: 1e-3 of the cube's volume, 1e-2 of each tetrahedron's
     assert!(worst_total < 1e-3, "relative volume error {worst_total:e}");
-    assert!(worst_tet < 1e-2, "worst relative tetrahedron volume error {worst_tet:e}");
+    assert!(
+        worst_tet < 1e-2,
+        "worst relative tetrahedron volume error {worst_tet:e}"
+    );
     // while the soft springs let it sag under its weight
     assert!(sag > 1e-3, "the bottom sagged only {sag} m");
     eprintln!("jelly cube: sag {sag:.4} m, volume error {worst_total:.2e} (cube), {worst_tet:.2e} (worst tetrahedron)");

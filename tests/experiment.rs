@@ -15,7 +15,13 @@ fn repo() -> PathBuf {
 #[ignore]
 fn regenerate() {
     let only = std::env::var("STIFFBENCH_ONLY").ok();
-    for name in ["energy-laws", "stability-frontier", "work-precision", "long-run-energy", "damping"] {
+    for name in [
+        "energy-laws",
+        "stability-frontier",
+        "work-precision",
+        "long-run-energy",
+        "damping",
+    ] {
         if only.as_deref().is_some_and(|o| !o.split(',').any(|x| x == name)) {
             continue;
         }
@@ -26,8 +32,17 @@ fn regenerate() {
         // name the file relative to the repository in the report
         let rel = Path::new("experiments").join(format!("{name}.toml"));
         let _cwd = std::env::set_current_dir(repo());
-        experiment::run_text(&text, &rel, &RunOptions { out: Some(out), jobs: None, shard: None, quiet: false })
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        experiment::run_text(
+            &text,
+            &rel,
+            &RunOptions {
+                out: Some(out),
+                jobs: None,
+                shard: None,
+                quiet: false,
+            },
+        )
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
         eprintln!("{name}: {:.1} s", t.elapsed().as_secs_f64());
     }
 }
@@ -65,7 +80,12 @@ fn setup(experiment: &str) -> (tempfile::TempDir, PathBuf) {
 }
 
 fn quiet(out: &Path, jobs: Option<usize>, shard: Option<(usize, usize)>) -> RunOptions {
-    RunOptions { out: Some(out.to_path_buf()), jobs, shard, quiet: true }
+    RunOptions {
+        out: Some(out.to_path_buf()),
+        jobs,
+        shard,
+        quiet: true,
+    }
 }
 
 fn run(file: &Path, out: &Path, jobs: Option<usize>, shard: Option<(usize, usize)>) -> PathBuf {
@@ -77,7 +97,10 @@ fn run(file: &Path, out: &Path, jobs: Option<usize>, shard: Option<(usize, usize
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let mut r = csv::Reader::from_path(path).unwrap();
     let h = r.headers().unwrap().iter().map(|s| s.to_string()).collect();
-    let rows = r.records().map(|x| x.unwrap().iter().map(|s| s.to_string()).collect()).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(|s| s.to_string()).collect())
+        .collect();
     (h, rows)
 }
 
@@ -85,10 +108,15 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 fn without_times(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let (h, rows) = read_csv(path);
     let w = h.iter().position(|c| c == "wall_s").unwrap();
-    (h.clone(), rows.into_iter().map(|mut r| {
-        r[w] = String::new();
-        r
-    }).collect())
+    (
+        h.clone(),
+        rows.into_iter()
+            .map(|mut r| {
+                r[w] = String::new();
+                r
+            })
+            .collect(),
+    )
 }
 
 fn slope(points: &[(f64, f64)]) -> f64 {
@@ -117,9 +145,26 @@ fn end_to_end_small() {
     let (h, rows) = read_csv(&out.join("results.csv"));
     assert_eq!(
         &h[..8],
-        &["integrator", "dt", "status", "steps", "wall_s", "error", "energy_max_rel_drift", "max_constraint_violation"]
+        &[
+            "integrator",
+            "dt",
+            "status",
+            "steps",
+            "wall_s",
+            "error",
+            "energy_max_rel_drift",
+            "max_constraint_violation"
+        ]
     );
-    for c in ["force_evals", "newton_iterations", "linear_solves", "factorizations", "rejected_steps", "reason", "run_index"] {
+    for c in [
+        "force_evals",
+        "newton_iterations",
+        "linear_solves",
+        "factorizations",
+        "rejected_steps",
+        "reason",
+        "run_index",
+    ] {
         assert!(h.iter().any(|x| x == c), "missing column {c}");
     }
     assert_eq!(rows.len(), 9);
@@ -135,11 +180,21 @@ fn end_to_end_small() {
         let p = slope(&pts);
         assert!((p - nominal).abs() < 0.3, "{name}: observed order {p}");
         // the report shows the same observed order
-        let line = report.lines().find(|l| l.starts_with(&format!("| {name} | "))).unwrap();
+        let line = report
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} | ")))
+            .unwrap();
         assert!(line.contains(&format!("{p:.2}")), "{line} vs {p:.2}");
     }
     assert!(report.contains("final-rms"));
-    for f in ["report.md", "work_precision.svg", "error_vs_h.svg", "energy.svg", "results.csv", "meta.json"] {
+    for f in [
+        "report.md",
+        "work_precision.svg",
+        "error_vs_h.svg",
+        "energy.svg",
+        "results.csv",
+        "meta.json",
+    ] {
         let m = std::fs::metadata(out.join(f)).unwrap_or_else(|_| panic!("{f} missing"));
         assert!(m.len() > 100, "{f} is nearly empty");
     }
@@ -172,8 +227,14 @@ fn shards_merge_to_the_unsharded_run() {
     assert!(!s0.join("report.md").exists());
     let merged = dir.path().join("merged");
     experiment::merge(&[s1.clone(), s0.clone()], &merged).unwrap();
-    assert_eq!(without_times(&whole.join("results.csv")), without_times(&merged.join("results.csv")));
-    assert_eq!(read_csv(&whole.join("stability.csv")), read_csv(&merged.join("stability.csv")));
+    assert_eq!(
+        without_times(&whole.join("results.csv")),
+        without_times(&merged.join("results.csv"))
+    );
+    assert_eq!(
+        read_csv(&whole.join("stability.csv")),
+        read_csv(&merged.join("stability.csv"))
+    );
     let (h, rows) = read_csv(&merged.join("results.csv"));
     assert_eq!(rows.len(), 2 * 4 * 3);
     assert!(h.iter().any(|c| c == "spring.*.ks"));
@@ -189,8 +250,14 @@ fn thread_count_does_not_change_results() {
     let (dir, file) = setup(SWEPT);
     let a = run(&file, &dir.path().join("a"), Some(1), None);
     let b = run(&file, &dir.path().join("b"), Some(2), None);
-    assert_eq!(without_times(&a.join("results.csv")), without_times(&b.join("results.csv")));
-    assert_eq!(read_csv(&a.join("stability.csv")), read_csv(&b.join("stability.csv")));
+    assert_eq!(
+        without_times(&a.join("results.csv")),
+        without_times(&b.join("results.csv"))
+    );
+    assert_eq!(
+        read_csv(&a.join("stability.csv")),
+        read_csv(&b.join("stability.csv"))
+    );
 }
 
 #[test]
@@ -209,7 +276,10 @@ tolerance = 1e-4
     let (dir, file) = setup(exp);
     let out = run(&file, &dir.path().join("out"), Some(2), None);
     let (h, rows) = read_csv(&out.join("stability.csv"));
-    assert_eq!(&h[..5], &["integrator", "stiffness", "omega", "h_max_stable", "h_omega"]);
+    assert_eq!(
+        &h[..5],
+        &["integrator", "stiffness", "omega", "h_max_stable", "h_omega"]
+    );
     assert_eq!(rows.len(), 3);
     for r in &rows {
         let ks: f64 = r[1].parse().unwrap();
@@ -272,12 +342,27 @@ fn input_error(exp: &str, want: &[&str]) {
 fn bad_input_names_file_and_key() {
     input_error(&format!("{SMALL}\nspeed = 3\n"), &["speed", "unknown key"]);
     input_error(&SMALL.replace("\"rk4\"", "\"rk5\""), &["integrators[2]", "rk5"]);
-    input_error(&SMALL.replace("dt = [0.1, 0.05, 0.025]", "dt = [0.1, -1.0]"), &["dt[1]"]);
-    input_error(&format!("{SMALL}\n[sweep]\n\"spring.*.kss\" = [1.0]\n"), &["spring", "kss"]);
-    input_error(&format!("{SMALL}\n[sweep]\n\"spring.*.ks\" = [-1.0]\n"), &["spring[0].ks"]);
-    input_error(&SMALL.replace("harmonic-oscillator", "pendulum"), &["reference.closed_form"]);
+    input_error(
+        &SMALL.replace("dt = [0.1, 0.05, 0.025]", "dt = [0.1, -1.0]"),
+        &["dt[1]"],
+    );
+    input_error(
+        &format!("{SMALL}\n[sweep]\n\"spring.*.kss\" = [1.0]\n"),
+        &["spring", "kss"],
+    );
+    input_error(
+        &format!("{SMALL}\n[sweep]\n\"spring.*.ks\" = [-1.0]\n"),
+        &["spring[0].ks"],
+    );
+    input_error(
+        &SMALL.replace("harmonic-oscillator", "pendulum"),
+        &["reference.closed_form"],
+    );
     input_error(&SMALL.replace("scenes/osc.toml", "scenes/none.toml"), &["scene"]);
-    input_error(&format!("{SMALL}\n[stability]\nperiods = 5\n"), &["stability.stiffness_key"]);
+    input_error(
+        &format!("{SMALL}\n[stability]\nperiods = 5\n"),
+        &["stability.stiffness_key"],
+    );
 }
 
 #[test]
@@ -304,7 +389,11 @@ fn png_plots_where_asked() {
     // without the option, no PNG
     let (dir2, file2) = setup(SMALL);
     let out2 = run(&file2, &dir2.path().join("out"), Some(1), None);
-    assert!(!std::fs::read_dir(&out2).unwrap().any(|e| e.unwrap().path().extension().is_some_and(|x| x == "png")));
+    assert!(!std::fs::read_dir(&out2).unwrap().any(|e| e
+        .unwrap()
+        .path()
+        .extension()
+        .is_some_and(|x| x == "png")));
 }
 
 const PENDULUM: &str = r#"
@@ -344,7 +433,12 @@ closed_form = "small-angle-pendulum"
         assert_eq!(r[col("status")], "completed");
         // the closed form is accurate to O(theta0^3) ~ 1e-4 of L: every run lands within 1e-3 m
         let e: f64 = r[col("error")].parse().unwrap();
-        assert!(e < 1e-3, "{} dt {}: error {e}", r[col("integrator")], r[col("dt")]);
+        assert!(
+            e < 1e-3,
+            "{} dt {}: error {e}",
+            r[col("integrator")],
+            r[col("dt")]
+        );
     }
     // the closed form's own frequency: 2 pi / T with T = 2 pi sqrt(L/g) (1 + theta0^2/16)
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();

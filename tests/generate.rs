@@ -14,9 +14,15 @@ fn assert_springs_at_rest_and_distinct(s: &Structure) {
     s.validate().unwrap();
     let mut seen = HashSet::new();
     for l in &s.springs {
-        assert!((l.rest - s.distance(l.a, l.b)).abs() <= 1e-12 * (1.0 + l.rest), "{l:?}");
+        assert!(
+            (l.rest - s.distance(l.a, l.b)).abs() <= 1e-12 * (1.0 + l.rest),
+            "{l:?}"
+        );
         assert!(l.rest > 0.0, "{l:?}");
-        assert!(seen.insert((l.a.min(l.b), l.a.max(l.b))), "duplicate spring {l:?}");
+        assert!(
+            seen.insert((l.a.min(l.b), l.a.max(l.b))),
+            "duplicate spring {l:?}"
+        );
     }
 }
 
@@ -24,7 +30,9 @@ fn tet_volume(s: &Structure, t: [usize; 4]) -> f64 {
     let p = t.map(|i| s.point3(i));
     let e = |k: usize| [p[k][0] - p[0][0], p[k][1] - p[0][1], p[k][2] - p[0][2]];
     let (a, b, c) = (e(1), e(2), e(3));
-    (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) + a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0
+    (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+        + a[2] * (b[0] * c[1] - b[1] * c[0]))
+        / 6.0
 }
 
 #[test]
@@ -56,8 +64,12 @@ fn chain_counts_positions_and_pin() {
     // bad descriptions
     assert!(Chain::new(1, &[0.0, 0.0], &[1.0, 0.0], 0.1, 1.0).build().is_err());
     assert!(Chain::new(3, &[0.0, 0.0], &[0.0, 0.0], 0.1, 1.0).build().is_err());
-    assert!(Chain::new(3, &[0.0, 0.0], &[1.0, 0.0, 0.0], 0.1, 1.0).build().is_err());
-    assert!(Chain::new(3, &[0.0, 0.0], &[1.0, 0.0], -0.1, 1.0).build().is_err());
+    assert!(Chain::new(3, &[0.0, 0.0], &[1.0, 0.0, 0.0], 0.1, 1.0)
+        .build()
+        .is_err());
+    assert!(Chain::new(3, &[0.0, 0.0], &[1.0, 0.0], -0.1, 1.0)
+        .build()
+        .is_err());
 }
 
 #[test]
@@ -65,9 +77,17 @@ fn cloth_grid_counts() {
     for (nx, ny) in [(2usize, 2usize), (2, 3), (3, 5), (5, 2), (8, 8), (17, 9)] {
         let s = ClothGrid::new(2.0, 1.0, nx, ny, 1.5).build().unwrap();
         assert_eq!(s.n_particles(), nx * ny);
-        assert_eq!(s.count(SpringKind::Structural), ny * (nx - 1) + nx * (ny - 1), "{nx}x{ny}");
+        assert_eq!(
+            s.count(SpringKind::Structural),
+            ny * (nx - 1) + nx * (ny - 1),
+            "{nx}x{ny}"
+        );
         assert_eq!(s.count(SpringKind::Shear), 2 * (nx - 1) * (ny - 1), "{nx}x{ny}");
-        assert_eq!(s.count(SpringKind::Bend), ny * (nx.saturating_sub(2)) + nx * (ny.saturating_sub(2)), "{nx}x{ny}");
+        assert_eq!(
+            s.count(SpringKind::Bend),
+            ny * (nx.saturating_sub(2)) + nx * (ny.saturating_sub(2)),
+            "{nx}x{ny}"
+        );
         assert_eq!(s.triangles.len(), 2 * (nx - 1) * (ny - 1));
         assert!(s.tetrahedra.is_empty());
         assert!((s.total_mass() - 1.5).abs() < 1e-12);
@@ -81,7 +101,9 @@ fn cloth_grid_counts() {
         for t in &s.triangles {
             for k in 0..3 {
                 let p = s.point(t.v[k]);
-                assert!((p[0] - t.uv[k][0]).abs() < 1e-12 && (p[2] - t.uv[k][1]).abs() < 1e-12 && p[1] == 0.0);
+                assert!(
+                    (p[0] - t.uv[k][0]).abs() < 1e-12 && (p[2] - t.uv[k][1]).abs() < 1e-12 && p[1] == 0.0
+                );
             }
         }
     }
@@ -94,7 +116,11 @@ fn cloth_grid_kinds_pins_and_planes() {
     g.shear = None;
     g.bend = None;
     g.structural = Some(SpringParams::new(500.0, 2.0));
-    g.pins = vec![Pin::Corner(Corner::TopLeft), Pin::Corner(Corner::BottomRight), Pin::Index(5)];
+    g.pins = vec![
+        Pin::Corner(Corner::TopLeft),
+        Pin::Corner(Corner::BottomRight),
+        Pin::Index(5),
+    ];
     let s = g.build().unwrap();
     assert_eq!(s.springs.len(), ny * (nx - 1) + nx * (ny - 1));
     assert_eq!(s.param(SpringKind::Structural), SpringParams::new(500.0, 2.0));
@@ -118,14 +144,20 @@ fn cloth_grid_kinds_pins_and_planes() {
     assert!(g2.build().is_err());
     // planes: XY and custom axes with an origin; 2D
     let mut g3 = ClothGrid::new(2.0, 1.0, 3, 3, 1.0);
-    g3.plane = Plane::Axes { u: [0.0, 2.0, 0.0], v: [1.0, 1.0, 0.0] };
+    g3.plane = Plane::Axes {
+        u: [0.0, 2.0, 0.0],
+        v: [1.0, 1.0, 0.0],
+    };
     g3.origin = [1.0, 1.0, 1.0];
     let s3 = g3.build().unwrap();
     assert_eq!(s3.point(2), &[1.0, 3.0, 1.0]);
     let top_left = s3.point(6);
     assert!((top_left[0] - 2.0).abs() < 1e-12 && (top_left[1] - 1.0).abs() < 1e-12);
     let mut g4 = ClothGrid::new(2.0, 1.0, 3, 3, 1.0);
-    g4.plane = Plane::Axes { u: [1.0, 0.0, 0.0], v: [2.0, 0.0, 0.0] };
+    g4.plane = Plane::Axes {
+        u: [1.0, 0.0, 0.0],
+        v: [2.0, 0.0, 0.0],
+    };
     assert!(g4.build().is_err());
     let mut g5 = ClothGrid::new(2.0, 1.0, 3, 3, 1.0);
     g5.dim = 2;
@@ -146,9 +178,16 @@ fn lattice_counts_and_tetrahedra() {
             let s = l.build().unwrap();
             let cells = (nx - 1) * (ny - 1) * (nz - 1);
             assert_eq!(s.n_particles(), nx * ny * nz);
-            assert_eq!(s.count(SpringKind::Structural), (nx - 1) * ny * nz + nx * (ny - 1) * nz + nx * ny * (nz - 1));
+            assert_eq!(
+                s.count(SpringKind::Structural),
+                (nx - 1) * ny * nz + nx * (ny - 1) * nz + nx * ny * (nz - 1)
+            );
             let faces = (nx - 1) * (ny - 1) * nz + (nx - 1) * ny * (nz - 1) + nx * (ny - 1) * (nz - 1);
-            assert_eq!(s.count(SpringKind::Shear), 2 * faces + 4 * cells, "{nx}x{ny}x{nz}");
+            assert_eq!(
+                s.count(SpringKind::Shear),
+                2 * faces + 4 * cells,
+                "{nx}x{ny}x{nz}"
+            );
             let bend = (nx - 2) * ny * nz + nx * (ny - 2) * nz + nx * ny * (nz - 2);
             assert_eq!(s.count(SpringKind::Bend), bend);
             let per = if split == TetSplit::Five { 5 } else { 6 };
@@ -207,7 +246,11 @@ f -5//1 -1 -4
 
 #[test]
 fn obj_mesh_counts_masses_and_bend() {
-    let opts = ObjOptions { density: 0.3, structural: SpringParams::new(100.0, 1.0), bend: Some(SpringParams::new(5.0, 0.0)) };
+    let opts = ObjOptions {
+        density: 0.3,
+        structural: SpringParams::new(100.0, 1.0),
+        bend: Some(SpringParams::new(5.0, 0.0)),
+    };
     let s = parse_obj(QUAD_AND_TRIANGLE, "quad.obj", &opts).unwrap();
     // vertices 1-4 and 6 (the fifth is unused)
     assert_eq!(s.n_particles(), 5);
@@ -231,12 +274,18 @@ fn obj_mesh_counts_masses_and_bend() {
     assert!((uv_area - area).abs() < 1e-12);
     // without bend springs
     let s2 = parse_obj(QUAD_AND_TRIANGLE, "quad.obj", &ObjOptions::default()).unwrap();
-    assert_eq!((s2.count(SpringKind::Structural), s2.count(SpringKind::Bend)), (7, 0));
+    assert_eq!(
+        (s2.count(SpringKind::Structural), s2.count(SpringKind::Bend)),
+        (7, 0)
+    );
     // a closed tetrahedron surface: 4 faces, 6 edges, 6 bend springs (every edge interior)
     let tet = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n";
     let s3 = parse_obj(tet, "tet.obj", &opts).unwrap();
     assert_eq!((s3.n_particles(), s3.triangles.len()), (4, 4));
-    assert_eq!((s3.count(SpringKind::Structural), s3.count(SpringKind::Bend)), (6, 6));
+    assert_eq!(
+        (s3.count(SpringKind::Structural), s3.count(SpringKind::Bend)),
+        (6, 6)
+    );
 }
 
 fn temp_obj(dir: &tempfile::TempDir, name: &str, text: &str) -> PathBuf {
@@ -253,15 +302,60 @@ fn obj_file_and_errors() {
     assert_eq!(read_obj(&ok, &opts).unwrap().triangles.len(), 3);
 
     let cases: [(&str, &str, usize, &str); 10] = [
-        ("bad_index.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", 4, "face index 4 is out of range"),
-        ("zero_index.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", 4, "face index 0"),
-        ("neg_index.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n\nf -1 -2 -4\n", 5, "face index -4"),
-        ("forward.obj", "v 0 0 0\nv 1 0 0\nf 1 2 3\nv 0 1 0\n", 3, "out of range"),
-        ("collinear.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\n# a comment\nf 1 2 3\n", 5, "degenerate triangle"),
-        ("repeated.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 2\n", 4, "degenerate"),
-        ("bad_number.obj", "v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n", 2, "malformed number 'zero'"),
-        ("bad_face.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x/1\n", 4, "malformed number 'x/1'"),
-        ("short_face.obj", "v 0 0 0\nv 1 0 0\nf 1 2\n", 3, "at least 3 vertices"),
+        (
+            "bad_index.obj",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
+            4,
+            "face index 4 is out of range",
+        ),
+        (
+            "zero_index.obj",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n",
+            4,
+            "face index 0",
+        ),
+        (
+            "neg_index.obj",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\n\nf -1 -2 -4\n",
+            5,
+            "face index -4",
+        ),
+        (
+            "forward.obj",
+            "v 0 0 0\nv 1 0 0\nf 1 2 3\nv 0 1 0\n",
+            3,
+            "out of range",
+        ),
+        (
+            "collinear.obj",
+            "v 0 0 0\nv 1 0 0\nv 2 0 0\n# a comment\nf 1 2 3\n",
+            5,
+            "degenerate triangle",
+        ),
+        (
+            "repeated.obj",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 2\n",
+            4,
+            "degenerate",
+        ),
+        (
+            "bad_number.obj",
+            "v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n",
+            2,
+            "malformed number 'zero'",
+        ),
+        (
+            "bad_face.obj",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x/1\n",
+            4,
+            "malformed number 'x/1'",
+        ),
+        (
+            "short_face.obj",
+            "v 0 0 0\nv 1 0 0\nf 1 2\n",
+            3,
+            "at least 3 vertices",
+        ),
         ("short_vertex.obj", "v 0 0\n", 1, "3 coordinates"),
     ];
     for (name, text, line, what) in cases {
@@ -274,9 +368,23 @@ fn obj_file_and_errors() {
         assert!(msg.contains(what), "{name}: {msg}");
     }
     // a degenerate triangle inside a fan: the second triangle of the polygon
-    let p = temp_obj(&dir, "fan.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 1 2 0\nf 1 2 3 4 1\n");
+    let p = temp_obj(
+        &dir,
+        "fan.obj",
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 1 2 0\nf 1 2 3 4 1\n",
+    );
     let err = read_obj(&p, &opts).unwrap_err();
-    assert!(matches!(err, ObjError::Degenerate { line: 5, vertices: [1, 4, 1], .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            ObjError::Degenerate {
+                line: 5,
+                vertices: [1, 4, 1],
+                ..
+            }
+        ),
+        "{err}"
+    );
     // empty meshes: nothing, or vertices only
     for (name, text) in [("empty.obj", ""), ("points.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\n")] {
         let p = temp_obj(&dir, name, text);
@@ -334,14 +442,26 @@ fn hanging_cloth_comes_to_rest_with_energy_never_increasing() {
     for k in 1..total.len() {
         worst = worst.max(total[k] - total[k - 1]);
     }
-    assert!(worst <= 1e-9 * scale, "energy rose by {worst:.3e} J (scale {scale:.3e} J)");
-    eprintln!("scale {scale:.4e} E0 {:.6e} Eend {:.6e} worst {worst:.3e}", total[0], total[total.len() - 1]);
+    assert!(
+        worst <= 1e-9 * scale,
+        "energy rose by {worst:.3e} J (scale {scale:.3e} J)"
+    );
+    eprintln!(
+        "scale {scale:.4e} E0 {:.6e} Eend {:.6e} worst {worst:.3e}",
+        total[0],
+        total[total.len() - 1]
+    );
     // it lost energy by sagging and came to rest
     assert!(total[total.len() - 1] < total[0] - 1e-3 * scale);
     let ke: Vec<f64> = rec.energy.chunks(w).map(|r| r[1]).collect();
     let ke_max = ke.iter().cloned().fold(0.0, f64::max);
     assert!(ke_max > 1e-4 * scale, "it should have moved");
-    assert!(ke[ke.len() - 1] < 1e-6 * ke_max, "still moving: {:.3e} J of {:.3e}", ke[ke.len() - 1], ke_max);
+    assert!(
+        ke[ke.len() - 1] < 1e-6 * ke_max,
+        "still moving: {:.3e} J of {:.3e}",
+        ke[ke.len() - 1],
+        ke_max
+    );
     let vmax = out.state.v.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(vmax < 1e-3, "max speed {vmax}");
     // the pinned corners did not move, the bottom sagged

@@ -86,7 +86,13 @@ fn fd_dfdv(term: &dyn Force, t: f64, x: &[f64], v: &[f64], h: f64) -> DMatrix<f6
 }
 
 /// The analytic `(dfdx, dfdv)` assembled densely.
-fn jacobians(term: &dyn Force, t: f64, x: &[f64], v: &[f64], mode: Stiffness) -> (DMatrix<f64>, DMatrix<f64>) {
+fn jacobians(
+    term: &dyn Force,
+    t: f64,
+    x: &[f64],
+    v: &[f64],
+    mode: Stiffness,
+) -> (DMatrix<f64>, DMatrix<f64>) {
     let n = v.len();
     let mut dj = DenseJacobians::new(n);
     term.add_jacobians(t, x, v, mode, &mut dj);
@@ -113,13 +119,22 @@ fn all_finite(a: &DMatrix<f64>) -> bool {
 /// Asserts `analytic ~ fd` to `tol` and, when the analytic value is not zero, that the two are not
 /// bit-identical (the test must not compare a value with itself). Returns the relative error.
 fn assert_close(label: &str, analytic: &DMatrix<f64>, fd: &DMatrix<f64>, tol: f64) -> f64 {
-    assert!(all_finite(analytic), "{label}: analytic value not finite: {analytic}");
+    assert!(
+        all_finite(analytic),
+        "{label}: analytic value not finite: {analytic}"
+    );
     assert!(all_finite(fd), "{label}: finite difference not finite: {fd}");
     let e = rel_err(analytic, fd);
-    assert!(e < tol, "{label}: relative error {e:e} >= {tol:e}\nanalytic {analytic}\nfd {fd}");
+    assert!(
+        e < tol,
+        "{label}: relative error {e:e} >= {tol:e}\nanalytic {analytic}\nfd {fd}"
+    );
     if analytic.norm() > 0.0 {
         assert!(
-            analytic.iter().zip(fd.iter()).any(|(a, b)| a.to_bits() != b.to_bits()),
+            analytic
+                .iter()
+                .zip(fd.iter())
+                .any(|(a, b)| a.to_bits() != b.to_bits()),
             "{label}: analytic and finite-difference values are bit-identical"
         );
     }
@@ -135,7 +150,12 @@ fn check_gradient(label: &str, term: &dyn Force, t: f64, x: &[f64]) {
     let zero = vec![0.0; x.len()];
     let f = force(term, t, x, &zero);
     let g = fd_gradient(term, x, H);
-    assert_close(&format!("{label}: force vs -grad E"), &vec_as_mat(&f), &vec_as_mat(&(-g)), TOL_GRAD);
+    assert_close(
+        &format!("{label}: force vs -grad E"),
+        &vec_as_mat(&f),
+        &vec_as_mat(&(-g)),
+        TOL_GRAD,
+    );
 }
 
 /// `dfdx` (exact) against central differences in `x`.
@@ -177,12 +197,18 @@ fn check_pattern_and_symmetry(label: &str, term: &dyn Force, t: f64, x: &[f64], 
     for mode in [Stiffness::Exact, Stiffness::Projected] {
         let mut sink = PatternSink(Vec::new());
         term.add_jacobians(t, x, v, mode, &mut sink);
-        assert_eq!(sink.0, declared, "{label}: blocks not in the declared order ({mode:?})");
+        assert_eq!(
+            sink.0, declared,
+            "{label}: blocks not in the declared order ({mode:?})"
+        );
         let (dfdx, dfdv) = jacobians(term, t, x, v, mode);
         if term.symmetric(mode) {
             let s = (dfdx.norm() + dfdv.norm()).max(1e-300);
             let asym = (&dfdx - dfdx.transpose()).norm() + (&dfdv - dfdv.transpose()).norm();
-            assert!(asym <= 1e-12 * s, "{label}: declared symmetric in {mode:?} but asymmetry {asym:e}");
+            assert!(
+                asym <= 1e-12 * s,
+                "{label}: declared symmetric in {mode:?} but asymmetry {asym:e}"
+            );
         }
     }
 }
@@ -197,7 +223,11 @@ fn clamp_psd(a: &DMatrix<f64>) -> DMatrix<f64> {
 
 fn min_eigenvalue(a: &DMatrix<f64>) -> f64 {
     let s = (a + a.transpose()) * 0.5;
-    s.symmetric_eigen().eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min)
+    s.symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Symmetric, and min eigenvalue >= -1e-9 |a|.
@@ -205,9 +235,15 @@ fn assert_psd(label: &str, a: &DMatrix<f64>) {
     assert!(all_finite(a), "{label}: not finite {a}");
     let n = a.norm();
     let asym = (a - a.transpose()).norm();
-    assert!(asym <= 1e-13 * n.max(1e-300), "{label}: not symmetric (asymmetry {asym:e}, norm {n:e})");
+    assert!(
+        asym <= 1e-13 * n.max(1e-300),
+        "{label}: not symmetric (asymmetry {asym:e}, norm {n:e})"
+    );
     let lmin = min_eigenvalue(a);
-    assert!(lmin >= -1e-9 * n, "{label}: not PSD, min eigenvalue {lmin:e} (norm {n:e})");
+    assert!(
+        lmin >= -1e-9 * n,
+        "{label}: not PSD, min eigenvalue {lmin:e} (norm {n:e})"
+    );
 }
 
 /// `-dfdx` in projected mode is symmetric PSD.
@@ -271,7 +307,9 @@ impl Spec {
     }
     /// `v_a - v_b` (or `v_a`).
     fn vrel(&self, dim: usize, v: &[f64]) -> Vec<f64> {
-        (0..dim).map(|k| v[self.a * dim + k] - self.b.map_or(0.0, |b| v[b * dim + k])).collect()
+        (0..dim)
+            .map(|k| v[self.a * dim + k] - self.b.map_or(0.0, |b| v[b * dim + k]))
+            .collect()
     }
     fn length(&self, dim: usize, x: &[f64]) -> f64 {
         self.d(dim, x).iter().map(|a| a * a).sum::<f64>().sqrt()
@@ -468,7 +506,10 @@ fn spring_energy_and_force_match_closed_form() {
                 }
                 let f = force(&term, 0.0, &x, &v);
                 let err = (&f - &f_closed).norm() / f_closed.norm();
-                assert!(err < 1e-12, "dim {dim} {rest:?} cfg {cfg}: force vs closed form {err:e}");
+                assert!(
+                    err < 1e-12,
+                    "dim {dim} {rest:?} cfg {cfg}: force vs closed form {err:e}"
+                );
             }
         }
     }
@@ -484,7 +525,10 @@ fn spring_exact_stiffness_matches_closed_form() {
             let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
             let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, &v, false));
             let e = rel_err(&(-dfdx), &k_closed);
-            assert!(e < 1e-12, "dim {dim} cfg {cfg}: exact stiffness vs closed form {e:e}");
+            assert!(
+                e < 1e-12,
+                "dim {dim} cfg {cfg}: exact stiffness vs closed form {e:e}"
+            );
             // dfdv = -kd jac^T jac: blocks kd u u^T (L > 0) or kd I (L = 0)
             let c_closed = assemble(&specs, dim, x.len(), |s| {
                 if s.rest == 0.0 {
@@ -496,7 +540,10 @@ fn spring_exact_stiffness_matches_closed_form() {
                 }
             });
             let e = rel_err(&(-dfdv), &c_closed);
-            assert!(e < 1e-12, "dim {dim} cfg {cfg}: damping Jacobian vs closed form {e:e}");
+            assert!(
+                e < 1e-12,
+                "dim {dim} cfg {cfg}: damping Jacobian vs closed form {e:e}"
+            );
         }
     }
 }
@@ -523,7 +570,13 @@ fn spring_force_is_minus_potential_gradient() {
 fn spring_dfdx_matches_finite_differences() {
     let mut worst: f64 = 0.0;
     for dim in [2, 3] {
-        for rest in [Rest::Zero, Rest::Ratio(0.5, 1.5), Rest::Ratio(0.3, 0.95), Rest::Ratio(1.05, 2.0), Rest::Mixed] {
+        for rest in [
+            Rest::Zero,
+            Rest::Ratio(0.5, 1.5),
+            Rest::Ratio(0.3, 0.95),
+            Rest::Ratio(1.05, 2.0),
+            Rest::Mixed,
+        ] {
             let mut r = rng(400 + dim as u64);
             for cfg in 0..N_CONFIGS {
                 let label = format!("springs dim {dim} {rest:?} cfg {cfg}");
@@ -584,17 +637,32 @@ fn spring_dfdx_keeps_the_symmetric_damping_derivative() {
             let (t_d, t_u) = (soft(dim, &specs), soft(dim, &undamped));
             let (dfdx_d, _) = jacobians(&t_d, 0.0, &x, &v, Stiffness::Exact);
             let (dfdx_u, _) = jacobians(&t_u, 0.0, &x, &v, Stiffness::Exact);
-            assert!((&dfdx_d - &dfdx_u).norm() > 1e-6 * dfdx_u.norm(), "dim {dim} cfg {cfg}: dfdx ignores kd");
+            assert!(
+                (&dfdx_d - &dfdx_u).norm() > 1e-6 * dfdx_u.norm(),
+                "dim {dim} cfg {cfg}: dfdx ignores kd"
+            );
             let left_out = assemble(&specs, dim, x.len(), |s| spring_damping_left_out(s, dim, &x, &v));
             let fd = fd_dfdx(&t_d, 0.0, &x, &v, H);
-            assert_close(&format!("damped dfdx + left-out part, dim {dim} cfg {cfg}"), &(&dfdx_d + &left_out), &fd, 1e-5);
+            assert_close(
+                &format!("damped dfdx + left-out part, dim {dim} cfg {cfg}"),
+                &(&dfdx_d + &left_out),
+                &fd,
+                1e-5,
+            );
             // the part left out is genuinely there, and not symmetric
             assert!(left_out.norm() > 1e-3 * dfdx_d.norm());
             assert!((&left_out - left_out.transpose()).norm() > 1e-6 * left_out.norm());
 
             let (specs0, x0, v0) = random_springs(&mut r, dim, 4, 4, 2, Rest::Zero, true);
             let t0 = soft(dim, &specs0);
-            check_dfdx(&format!("zero-length damped dim {dim} cfg {cfg}"), &t0, 0.0, &x0, &v0, H);
+            check_dfdx(
+                &format!("zero-length damped dim {dim} cfg {cfg}"),
+                &t0,
+                0.0,
+                &x0,
+                &v0,
+                H,
+            );
         }
     }
 }
@@ -642,7 +710,10 @@ fn spring_projected_is_psd_and_matches_closed_form() {
                     project_psd(&mut a, k);
                     let num = DMatrix::from_row_slice(k, k, &a);
                     let scale = ex.norm();
-                    assert!((&num - &pr).norm() <= 1e-10 * scale, "{label} spring {i}: project_psd(exact) != projected");
+                    assert!(
+                        (&num - &pr).norm() <= 1e-10 * scale,
+                        "{label} spring {i}: project_psd(exact) != projected"
+                    );
                     assert!(
                         (clamp_psd(&ex) - &pr).norm() <= 1e-10 * scale,
                         "{label} spring {i}: nalgebra clamp(exact) != projected"
@@ -665,7 +736,10 @@ fn spring_projected_equals_exact_when_stretched() {
             let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
             let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
             let e = rel_err(&ex, &pr);
-            assert!(e < 1e-13, "dim {dim} cfg {cfg}: stretched, projected != exact ({e:e})");
+            assert!(
+                e < 1e-13,
+                "dim {dim} cfg {cfg}: stretched, projected != exact ({e:e})"
+            );
             assert_psd(&format!("dim {dim} cfg {cfg}: stretched exact"), &(-ex));
         }
         // zero-length springs: K = ks I, already PSD
@@ -694,7 +768,10 @@ fn spring_projected_clamps_when_compressed() {
                 &u * u.transpose() * s.ks
             });
             let e = rel_err(&(-&pr), &k_closed);
-            assert!(e < 1e-12, "dim {dim} cfg {cfg}: compressed projected vs ks u u^T ({e:e})");
+            assert!(
+                e < 1e-12,
+                "dim {dim} cfg {cfg}: compressed projected vs ks u u^T ({e:e})"
+            );
             // the exact stiffness of each compressed spring is indefinite: its smallest eigenvalue is
             // ks (1 - L/l) (anchored) or 2 ks (1 - L/l) (between particles)
             for s in &specs {
@@ -722,8 +799,22 @@ fn spring_projected_clamps_when_compressed() {
 /// Two particles (0, 1) and an anchored spring on particle 2, all at the given offsets.
 fn degenerate_specs(dim: usize, rest: f64, kd: f64) -> Vec<Spec> {
     vec![
-        Spec { a: 0, b: Some(1), anchor: [0.0; 3], rest, ks: 30.0, kd },
-        Spec { a: 2, b: None, anchor: [0.25, -0.5, 0.75], rest, ks: 7.0, kd },
+        Spec {
+            a: 0,
+            b: Some(1),
+            anchor: [0.0; 3],
+            rest,
+            ks: 30.0,
+            kd,
+        },
+        Spec {
+            a: 2,
+            b: None,
+            anchor: [0.25, -0.5, 0.75],
+            rest,
+            ks: 7.0,
+            kd,
+        },
     ]
     .into_iter()
     .map(|mut s| {
@@ -757,7 +848,11 @@ fn spring_coincident_rest_zero_is_smooth_and_exact() {
         let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
         assert_eq!(term.potential(&x).unwrap(), 0.0);
         let f0 = force(&term, 0.0, &x, &vec![0.0; x.len()]);
-        assert_eq!(f0.norm(), 0.0, "coincident zero-length spring at rest exerts a force");
+        assert_eq!(
+            f0.norm(),
+            0.0,
+            "coincident zero-length spring at rest exerts a force"
+        );
         // FD across the coincidence: the force is linear, the Jacobian constant
         let label = format!("coincident L=0 dim {dim}");
         check_dfdx(&label, &term, 0.0, &x, &v, H);
@@ -783,13 +878,23 @@ fn spring_coincident_rest_positive_is_finite_and_forceless() {
         let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
         let f = force(&term, 0.0, &x, &v);
         assert!(f.iter().all(|a| a.is_finite()));
-        assert_eq!(f.norm(), 0.0, "coincident spring with L > 0 exerts a force (damping included)");
+        assert_eq!(
+            f.norm(),
+            0.0,
+            "coincident spring with L > 0 exerts a force (damping included)"
+        );
         let e = term.potential(&x).unwrap();
         let e_closed: f64 = specs.iter().map(|s| 0.5 * s.ks * rest * rest).sum();
-        assert!((e - e_closed).abs() <= 1e-14 * e_closed, "energy {e} vs {e_closed}");
+        assert!(
+            (e - e_closed).abs() <= 1e-14 * e_closed,
+            "energy {e} vs {e_closed}"
+        );
         for mode in [Stiffness::Exact, Stiffness::Projected] {
             let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, mode);
-            assert!(all_finite(&dfdx) && all_finite(&dfdv), "{mode:?}: non-finite Jacobian");
+            assert!(
+                all_finite(&dfdx) && all_finite(&dfdv),
+                "{mode:?}: non-finite Jacobian"
+            );
             assert_psd(&format!("coincident L>0 dim {dim} {mode:?} -dfdv"), &(-&dfdv));
         }
         check_projected_psd(&format!("coincident L>0 dim {dim}"), &term, 0.0, &x, &v);
@@ -820,9 +925,19 @@ fn spring_nearly_coincident() {
             // L > 0, near the origin (no cancellation in x_a - x_b): the transverse stiffness is
             // -ks L / l ~ 1e7 ks; FD with a step much smaller than the separation resolves it
             let rest = 0.4;
-            let specs = vec![Spec { a: 0, b: Some(1), anchor: [0.0; 3], rest, ks: 30.0, kd: 0.0 }];
+            let specs = vec![Spec {
+                a: 0,
+                b: Some(1),
+                anchor: [0.0; 3],
+                rest,
+                ks: 30.0,
+                kd: 0.0,
+            }];
             let term = soft(dim, &specs);
-            let base: Vec<f64> = rand_vec(&mut r, dim, -1.0, 1.0).iter().map(|a| a * sep_len).collect();
+            let base: Vec<f64> = rand_vec(&mut r, dim, -1.0, 1.0)
+                .iter()
+                .map(|a| a * sep_len)
+                .collect();
             let mut x = vec![0.0; 2 * dim];
             for k in 0..dim {
                 x[k] = base[k] + sep[k];
@@ -835,15 +950,24 @@ fn spring_nearly_coincident() {
             let l = specs[0].length(dim, &x);
             for k in 0..dim {
                 let expected = 30.0 * (rest - l) * dir[k];
-                assert!((f[k] - expected).abs() <= 1e-6 * 30.0 * rest, "{label}: force {f}");
+                assert!(
+                    (f[k] - expected).abs() <= 1e-6 * 30.0 * rest,
+                    "{label}: force {f}"
+                );
                 assert_eq!(f[dim + k], -f[k]);
             }
             check_dfdx(&label, &term, 0.0, &x, &v, 1e-4 * sep_len);
             check_gradient_with_step(&label, &term, &x, 1e-2 * sep_len);
             let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
-            assert!(ex.norm() > 1e6 * 30.0, "{label}: transverse stiffness not resolved");
+            assert!(
+                ex.norm() > 1e6 * 30.0,
+                "{label}: transverse stiffness not resolved"
+            );
             let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
-            assert!((kp.norm() - 2.0 * 30.0).abs() <= 1e-9 * 30.0, "{label}: projected is not ks u u^T blocks");
+            assert!(
+                (kp.norm() - 2.0 * 30.0).abs() <= 1e-9 * 30.0,
+                "{label}: projected is not ks u u^T blocks"
+            );
 
             // L > 0 far from the origin: values finite, force ~ ks L, projection PSD
             let specs = degenerate_specs(dim, rest, 1.5);
@@ -852,7 +976,10 @@ fn spring_nearly_coincident() {
             let f = force(&term, 0.0, &x, &vec![0.0; x.len()]);
             assert!(f.iter().all(|a| a.is_finite()));
             let fa: f64 = (0..dim).map(|k| f[k] * f[k]).sum::<f64>().sqrt();
-            assert!((fa - 30.0 * (rest - sep_len)).abs() <= 1e-6 * 30.0 * rest, "{label}: |f_a| = {fa}");
+            assert!(
+                (fa - 30.0 * (rest - sep_len)).abs() <= 1e-6 * 30.0 * rest,
+                "{label}: |f_a| = {fa}"
+            );
             for mode in [Stiffness::Exact, Stiffness::Projected] {
                 let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
                 let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, mode);
@@ -876,7 +1003,12 @@ fn check_gradient_with_step(label: &str, term: &dyn Force, x: &[f64], h: f64) {
     let g = DVector::from_fn(x.len(), |j, _| {
         (8.0 * (e_at(j, 1.0) - e_at(j, -1.0)) - (e_at(j, 2.0) - e_at(j, -2.0))) / (12.0 * h)
     });
-    assert_close(&format!("{label}: force vs -grad E"), &vec_as_mat(&f), &vec_as_mat(&(-g)), TOL_GRAD);
+    assert_close(
+        &format!("{label}: force vs -grad E"),
+        &vec_as_mat(&f),
+        &vec_as_mat(&(-g)),
+        TOL_GRAD,
+    );
 }
 
 /// At exactly the rest length `C = 0`: no force, and the transverse term `(1 - L/l)(I - u u^T)`
@@ -888,8 +1020,22 @@ fn spring_at_rest_length() {
         let anchor = [1.0, -2.0, 0.5];
         let ks = 12.0;
         let specs = vec![
-            Spec { a: 1, b: Some(0), anchor: [0.0; 3], rest, ks, kd: 0.0 },
-            Spec { a: 2, b: None, anchor, rest, ks, kd: 0.0 },
+            Spec {
+                a: 1,
+                b: Some(0),
+                anchor: [0.0; 3],
+                rest,
+                ks,
+                kd: 0.0,
+            },
+            Spec {
+                a: 2,
+                b: None,
+                anchor,
+                rest,
+                ks,
+                kd: 0.0,
+            },
         ];
         let term = soft(dim, &specs);
         let mut x = vec![0.0; 3 * dim];
@@ -911,17 +1057,30 @@ fn spring_at_rest_length() {
             let u = &dd / rest;
             &u * u.transpose() * ks
         });
-        assert!(rel_err(&(-&ex), &k_closed) < 1e-15, "exact at rest is not ks u u^T");
-        assert!(rel_err(&(-&pr), &k_closed) < 1e-15, "projected at rest is not ks u u^T");
+        assert!(
+            rel_err(&(-&ex), &k_closed) < 1e-15,
+            "exact at rest is not ks u u^T"
+        );
+        assert!(
+            rel_err(&(-&pr), &k_closed) < 1e-15,
+            "projected at rest is not ks u u^T"
+        );
         // transverse part: P K P = 0 with P = I - u u^T, block by block
         let u = DVector::from_vec(d[..dim].iter().map(|a| a / rest).collect());
         let p = DMatrix::identity(dim, dim) - &u * u.transpose();
         let blk = (-&ex).view((2 * dim, 2 * dim), (dim, dim)).into_owned();
-        assert!((&p * blk * &p).norm() <= 1e-14 * ks, "transverse stiffness does not vanish at rest");
+        assert!(
+            (&p * blk * &p).norm() <= 1e-14 * ks,
+            "transverse stiffness does not vanish at rest"
+        );
         let label = format!("at rest dim {dim}");
         check_dfdx(&label, &term, 0.0, &x, &zero, H);
         let g = fd_gradient(&term, &x, H);
-        assert!(g.norm() <= 1e-9 * ks, "{label}: energy gradient at rest {}", g.norm());
+        assert!(
+            g.norm() <= 1e-9 * ks,
+            "{label}: energy gradient at rest {}",
+            g.norm()
+        );
         // and slightly off rest, the transverse term is ks (1 - L/l), tiny but FD-consistent
         let mut x2 = x.clone();
         x2[dim] += 1e-3;
@@ -960,7 +1119,10 @@ fn gravity_force_potential_and_jacobians() {
                     assert_eq!(f[p * dim + k], expected, "{label}: force on particle {p}");
                 }
             }
-            let e: f64 = (0..n).filter(|&p| !fixed[p]).map(|p| (0..dim).map(|k| -m[p] * g[k] * x[p * dim + k]).sum::<f64>()).sum();
+            let e: f64 = (0..n)
+                .filter(|&p| !fixed[p])
+                .map(|p| (0..dim).map(|k| -m[p] * g[k] * x[p * dim + k]).sum::<f64>())
+                .sum();
             assert!((term.potential(&x).unwrap() - e).abs() <= 1e-12 * e.abs().max(1.0));
             check_gradient(&label, &term, 0.3, &x);
             // no Jacobians, and the force does not depend on x or v
@@ -1030,7 +1192,11 @@ fn check_field(label: &str, term: &Field, t: f64, x: &[f64], v: &[f64], fixed: &
     } else {
         let (_, dfdv) = jacobians(term, t, x, v, Stiffness::Exact);
         assert_eq!(dfdv.norm(), 0.0);
-        assert_eq!(fd_dfdv(term, t, x, v, H).norm(), 0.0, "{label}: force depends on v");
+        assert_eq!(
+            fd_dfdv(term, t, x, v, H).norm(),
+            0.0,
+            "{label}: force depends on v"
+        );
     }
     check_pattern_and_symmetry(label, term, t, x, v);
     let kp = check_projected_psd(label, term, t, x, v);
@@ -1062,9 +1228,23 @@ fn wind_with_gust() {
             let m = rand_vec(&mut r, n, 0.1, 3.0);
             let fixed = random_fixed(&mut r, n);
             let w0 = arr3(&rand_vec(&mut r, dim, -5.0, 5.0));
-            let (gust, frequency, kd) = (r.gen_range(0.1..0.9), r.gen_range(0.5..3.0), r.gen_range(0.1..2.0));
+            let (gust, frequency, kd) = (
+                r.gen_range(0.1..0.9),
+                r.gen_range(0.5..3.0),
+                r.gen_range(0.1..2.0),
+            );
             let t = r.gen_range(0.05..2.0);
-            let term = Field::new(dim, FieldKind::Wind { velocity: w0, gust, frequency }, kd, &m, &fixed);
+            let term = Field::new(
+                dim,
+                FieldKind::Wind {
+                    velocity: w0,
+                    gust,
+                    frequency,
+                },
+                kd,
+                &m,
+                &fixed,
+            );
             let x = rand_vec(&mut r, n * dim, -2.0, 2.0);
             let v = rand_vec(&mut r, n * dim, -3.0, 3.0);
             let label = format!("wind dim {dim} cfg {cfg}");
@@ -1076,17 +1256,29 @@ fn wind_with_gust() {
                 for k in 0..dim {
                     let i = p * dim + k;
                     let expected = if fixed[p] { 0.0 } else { kd * (w0[k] * s - v[i]) };
-                    assert!((f[i] - expected).abs() <= 1e-13 * (1.0 + expected.abs()), "{label}: f[{i}] {} vs {expected}", f[i]);
+                    assert!(
+                        (f[i] - expected).abs() <= 1e-13 * (1.0 + expected.abs()),
+                        "{label}: f[{i}] {} vs {expected}",
+                        f[i]
+                    );
                 }
             }
             // time derivative of the force: kd w0 gust 2 pi freq cos(2 pi freq t), by differences
             let ht = 1e-6;
             let dfdt = (force(&term, t + ht, &x, &v) - force(&term, t - ht, &x, &v)) / (2.0 * ht);
-            let c = kd * gust * 2.0 * std::f64::consts::PI * frequency * (2.0 * std::f64::consts::PI * frequency * t).cos();
+            let c = kd
+                * gust
+                * 2.0
+                * std::f64::consts::PI
+                * frequency
+                * (2.0 * std::f64::consts::PI * frequency * t).cos();
             for p in (0..n).filter(|&p| !fixed[p]) {
                 for k in 0..dim {
                     let expected = c * w0[k];
-                    assert!((dfdt[p * dim + k] - expected).abs() <= 1e-6 * (1.0 + expected.abs()), "{label}: df/dt");
+                    assert!(
+                        (dfdt[p * dim + k] - expected).abs() <= 1e-6 * (1.0 + expected.abs()),
+                        "{label}: df/dt"
+                    );
                 }
             }
             check_field(&label, &term, t, &x, &v, &fixed, dim);
@@ -1098,10 +1290,25 @@ fn wind_with_gust() {
 
 fn vortex(r: &mut ChaCha8Rng, dim: usize) -> (FieldKind, [f64; 3], [f64; 3], f64, f64) {
     let centre = arr3(&rand_vec(r, dim, -0.5, 0.5));
-    let axis = if dim == 3 { rand_unit(r, 3) } else { [0.0, 0.0, 1.0] };
+    let axis = if dim == 3 {
+        rand_unit(r, 3)
+    } else {
+        [0.0, 0.0, 1.0]
+    };
     let strength = r.gen_range(-3.0..3.0);
     let core = r.gen_range(0.1..0.5);
-    (FieldKind::Vortex { centre, axis, strength, core }, centre, axis, strength, core)
+    (
+        FieldKind::Vortex {
+            centre,
+            axis,
+            strength,
+            core,
+        },
+        centre,
+        axis,
+        strength,
+        core,
+    )
 }
 
 #[test]
@@ -1135,22 +1342,37 @@ fn vortex_2d_and_3d() {
             for p in (0..n).filter(|&p| !fixed[p]) {
                 let rr: Vec<f64> = (0..dim).map(|k| x[p * dim + k] - centre[k]).collect();
                 let w: Vec<f64> = (0..dim).map(|k| f[p * dim + k] / kd).collect();
-                let ar: f64 = if dim == 3 { (0..3).map(|k| axis[k] * rr[k]).sum() } else { 0.0 };
-                let rp: Vec<f64> = (0..dim).map(|k| rr[k] - ar * if dim == 3 { axis[k] } else { 0.0 }).collect();
+                let ar: f64 = if dim == 3 {
+                    (0..3).map(|k| axis[k] * rr[k]).sum()
+                } else {
+                    0.0
+                };
+                let rp: Vec<f64> = (0..dim)
+                    .map(|k| rr[k] - ar * if dim == 3 { axis[k] } else { 0.0 })
+                    .collect();
                 let wn = w.iter().map(|a| a * a).sum::<f64>().sqrt();
                 let rpn = rp.iter().map(|a| a * a).sum::<f64>().sqrt();
                 let dot: f64 = (0..dim).map(|k| w[k] * rp[k]).sum();
-                assert!(dot.abs() <= 1e-12 * (1.0 + wn * rpn), "{label}: wind not tangential");
+                assert!(
+                    dot.abs() <= 1e-12 * (1.0 + wn * rpn),
+                    "{label}: wind not tangential"
+                );
                 if dim == 3 {
                     let wa: f64 = (0..3).map(|k| w[k] * axis[k]).sum();
                     assert!(wa.abs() <= 1e-12 * (1.0 + wn), "{label}: wind along the axis");
                 }
                 // |w| = |s| |r_perp| / (|r_perp|^2 + core^2)
                 let expected = strength.abs() * rpn / (rpn * rpn + core * core);
-                assert!((wn - expected).abs() <= 1e-12 * (1.0 + expected), "{label}: |w| {wn} vs {expected}");
+                assert!(
+                    (wn - expected).abs() <= 1e-12 * (1.0 + expected),
+                    "{label}: |w| {wn} vs {expected}"
+                );
             }
         }
-        assert!(max_asym > 1e-3, "dim {dim}: exact vortex dfdx unexpectedly symmetric");
+        assert!(
+            max_asym > 1e-3,
+            "dim {dim}: exact vortex dfdx unexpectedly symmetric"
+        );
 
         // far from the core, the circulation |w| 2 pi |r_perp| is 2 pi s
         let (kind, centre, axis, strength, core) = vortex(&mut r, dim);
@@ -1166,7 +1388,10 @@ fn vortex_2d_and_3d() {
         let f = force(&term, 0.0, &x, &vec![0.0; dim]);
         let circ = f.norm() * 2.0 * std::f64::consts::PI * dist;
         let expected = 2.0 * std::f64::consts::PI * strength.abs();
-        assert!((circ - expected).abs() <= 1e-5 * expected, "dim {dim}: circulation {circ} vs {expected}");
+        assert!(
+            (circ - expected).abs() <= 1e-5 * expected,
+            "dim {dim}: circulation {circ} vs {expected}"
+        );
     }
 }
 
@@ -1180,9 +1405,17 @@ fn attractor_and_repeller() {
             let m = rand_vec(&mut r, n, 0.1, 3.0);
             let fixed = random_fixed(&mut r, n);
             let centre = arr3(&rand_vec(&mut r, dim, -0.5, 0.5));
-            let strength = if cfg % 2 == 0 { r.gen_range(0.5..5.0) } else { -r.gen_range(0.5..5.0) };
+            let strength = if cfg % 2 == 0 {
+                r.gen_range(0.5..5.0)
+            } else {
+                -r.gen_range(0.5..5.0)
+            };
             let eps = r.gen_range(0.1..0.5);
-            let kind = FieldKind::Attractor { centre, strength, eps };
+            let kind = FieldKind::Attractor {
+                centre,
+                strength,
+                eps,
+            };
             let term = Field::new(dim, kind, 0.7, &m, &fixed);
             let mut x = rand_vec(&mut r, n * dim, -1.5, 1.5);
             // particle 1 exactly at the centre: smooth thanks to eps
@@ -1209,15 +1442,25 @@ fn attractor_and_repeller() {
                 // at the centre: dfdx = -m s I / eps^3
                 for i in 0..dim {
                     for j in 0..dim {
-                        let expected = if i == j { -m[1] * strength / eps.powi(3) } else { 0.0 };
+                        let expected = if i == j {
+                            -m[1] * strength / eps.powi(3)
+                        } else {
+                            0.0
+                        };
                         let got = ex[(dim + i, dim + j)];
-                        assert!((got - expected).abs() <= 1e-12 * expected.abs().max(1.0), "{label}: dfdx at centre");
+                        assert!(
+                            (got - expected).abs() <= 1e-12 * expected.abs().max(1.0),
+                            "{label}: dfdx at centre"
+                        );
                     }
                 }
             }
         }
         // the clamping in check_field must have had something to clamp
-        assert!(indefinite > N_CONFIGS / 2, "dim {dim}: only {indefinite} indefinite attractor stiffnesses");
+        assert!(
+            indefinite > N_CONFIGS / 2,
+            "dim {dim}: only {indefinite} indefinite attractor stiffnesses"
+        );
     }
 }
 
@@ -1259,7 +1502,10 @@ fn project_psd_random_symmetric_matches_nalgebra_clamp() {
             assert!((&pp - &p).norm() <= 1e-12 * a.norm(), "{label}: not idempotent");
         }
     }
-    assert!(indefinite > 10 * N_CONFIGS, "only {indefinite} indefinite test matrices");
+    assert!(
+        indefinite > 10 * N_CONFIGS,
+        "only {indefinite} indefinite test matrices"
+    );
 }
 
 #[test]
@@ -1273,12 +1519,18 @@ fn project_psd_keeps_psd_input() {
             let a = &b * b.transpose();
             let p = project(&a);
             let e = (&p - &a).norm() / a.norm();
-            assert!(e < 1e-12, "k {k} rank {rank} cfg {cfg}: PSD input changed ({e:e})");
+            assert!(
+                e < 1e-12,
+                "k {k} rank {rank} cfg {cfg}: PSD input changed ({e:e})"
+            );
         }
         // negative semi-definite -> zero; zero -> zero
         let b = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
         let a = -(&b * b.transpose());
-        assert!(project(&a).norm() <= 1e-12 * a.norm(), "k {k}: NSD input not sent to zero");
+        assert!(
+            project(&a).norm() <= 1e-12 * a.norm(),
+            "k {k}: NSD input not sent to zero"
+        );
         assert_eq!(project(&DMatrix::zeros(k, k)).norm(), 0.0);
         // diagonal: entries clamped
         let d = DVector::from_fn(k, |_, _| r.gen_range(-1.0..1.0));
@@ -1312,7 +1564,10 @@ fn project_psd_of_antisymmetric_is_zero() {
             let b = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
             let a = &b - b.transpose();
             let p = project(&a);
-            assert!(p.norm() <= 1e-15 * a.norm(), "k {k} cfg {cfg}: projection of antisymmetric input {p}");
+            assert!(
+                p.norm() <= 1e-15 * a.norm(),
+                "k {k} cfg {cfg}: projection of antisymmetric input {p}"
+            );
         }
     }
 }

@@ -63,7 +63,11 @@ fn no_integrator_allocates_in_its_step_loop() {
                     integ.step(&sys, &mut s, 1e-3).unwrap();
                 }
             });
-            assert_eq!(n, 0, "{} ({:?}) allocated {n} times in 20 steps", info.name, solver);
+            assert_eq!(
+                n, 0,
+                "{} ({:?}) allocated {n} times in 20 steps",
+                info.name, solver
+            );
         }
     }
 }
@@ -75,7 +79,11 @@ fn constrained_steps_do_not_allocate() {
     let mut text = String::from("dim = 3\ngravity = [0.0, 0.0, -9.81]\n");
     text += "[[particle]]\nx = [0.0, 0.0, 0.0]\nmass = 0.1\nfixed = true\n";
     for i in 1..=5 {
-        text += &format!("[[particle]]\nx = [{}, 0.0, {}]\nmass = 0.1\n", 0.2 * i as f64, 0.02 * (i % 2) as f64);
+        text += &format!(
+            "[[particle]]\nx = [{}, 0.0, {}]\nmass = 0.1\n",
+            0.2 * i as f64,
+            0.02 * (i % 2) as f64
+        );
         text += &format!("[[constraint]]\nkind = \"distance\"\na = {}\nb = {}\n", i - 1, i);
     }
     text += "[[spring]]\na = 1\nb = 3\nks = 50.0\n";

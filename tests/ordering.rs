@@ -16,19 +16,36 @@ use stiffbench::state::State;
 use stiffbench::system::System;
 
 fn nd_settings() -> SolverSettings {
-    SolverSettings { ordering: Ordering::NestedDissection, ..SolverSettings::default() }
+    SolverSettings {
+        ordering: Ordering::NestedDissection,
+        ..SolverSettings::default()
+    }
 }
 
 /// The P1 cloth after `steps` steps and its assembled matrix.
 fn cloth_matrix(n: usize, steps: usize) -> (System, State, ImplicitMatrix) {
     let (sys, mut st) = p1_cloth(n);
-    let opts = Options { stiffness: Stiffness::Projected, ..Options::default() };
-    let mut it = integrate::make("implicit-euler-linearized", &sys, &opts).unwrap().unwrap();
+    let opts = Options {
+        stiffness: Stiffness::Projected,
+        ..Options::default()
+    };
+    let mut it = integrate::make("implicit-euler-linearized", &sys, &opts)
+        .unwrap()
+        .unwrap();
     for _ in 0..steps {
         it.step(&sys, &mut st, P1_H).unwrap();
     }
     let mut m = ImplicitMatrix::new(&sys, Stiffness::Projected).unwrap();
-    m.assemble(&sys, st.t, &st.x, &st.v, Stiffness::Projected, P1_H, P1_H * P1_H, None);
+    m.assemble(
+        &sys,
+        st.t,
+        &st.x,
+        &st.v,
+        Stiffness::Projected,
+        P1_H,
+        P1_H * P1_H,
+        None,
+    );
     (sys, st, m)
 }
 
@@ -167,9 +184,19 @@ fn factorization_reuse_follows_fresh_factorizations() {
     let n = 16;
     let (sys, st0) = p1_cloth(n);
     let run = |every: usize| {
-        let solver = SolverSettings { refactor_every: every, cg_tol: 1e-10, ..SolverSettings::default() };
-        let opts = Options { stiffness: Stiffness::Projected, solver, ..Options::default() };
-        let mut it = integrate::make("implicit-euler-linearized", &sys, &opts).unwrap().unwrap();
+        let solver = SolverSettings {
+            refactor_every: every,
+            cg_tol: 1e-10,
+            ..SolverSettings::default()
+        };
+        let opts = Options {
+            stiffness: Stiffness::Projected,
+            solver,
+            ..Options::default()
+        };
+        let mut it = integrate::make("implicit-euler-linearized", &sys, &opts)
+            .unwrap()
+            .unwrap();
         let mut st = st0.clone();
         let (mut fact, mut cg) = (0, 0);
         for _ in 0..20 {
@@ -187,5 +214,9 @@ fn factorization_reuse_follows_fresh_factorizations() {
     assert!(cg4 > 0, "CG iterations {cg4}");
     let num: f64 = reuse.x.iter().zip(&fresh.x).map(|(a, b)| (a - b).powi(2)).sum();
     let den: f64 = fresh.x.iter().map(|b| b * b).sum();
-    assert!((num / den).sqrt() < 1e-8, "positions differ by {:e}", (num / den).sqrt());
+    assert!(
+        (num / den).sqrt() < 1e-8,
+        "positions differ by {:e}",
+        (num / den).sqrt()
+    );
 }

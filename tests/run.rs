@@ -18,7 +18,13 @@ fn horizontal_chain(n: usize, ks: f64) -> (System, State) {
     let masses = vec![0.01; n];
     let mut fixed = vec![false; n];
     fixed[0] = true;
-    let springs = (0..n - 1).map(|i| Element { cond: Spring::between(dim, i, i + 1, 0.125), ks, kd: 0.0 }).collect();
+    let springs = (0..n - 1)
+        .map(|i| Element {
+            cond: Spring::between(dim, i, i + 1, 0.125),
+            ks,
+            kd: 0.0,
+        })
+        .collect();
     let forces: Vec<Box<dyn Force>> = vec![
         Box::new(SoftCondition::new("spring", dim, springs)),
         Box::new(Gravity::new(dim, &[0.0, 0.0, -9.81], &masses, &fixed)),
@@ -28,24 +34,41 @@ fn horizontal_chain(n: usize, ks: f64) -> (System, State) {
     for p in 0..n {
         x[p * dim] = p as f64 * 0.125; // exact in binary: the springs start exactly at rest
     }
-    (sys, State { t: 0.0, x, v: vec![0.0; n * dim] })
+    (
+        sys,
+        State {
+            t: 0.0,
+            x,
+            v: vec![0.0; n * dim],
+        },
+    )
 }
 
 #[test]
 fn a_chain_released_from_zero_energy_is_not_a_divergence() {
     let (sys, s) = horizontal_chain(10, 1e3);
     for name in ["implicit-euler", "symplectic-euler", "velocity-verlet", "bdf2"] {
-        let dt = if name.starts_with("implicit") || name == "bdf2" { 1.0 / 60.0 } else { 1e-3 };
+        let dt = if name.starts_with("implicit") || name == "bdf2" {
+            1.0 / 60.0
+        } else {
+            1e-3
+        };
         let o = simulate(&sys, s.clone(), &RunConfig::new(name, dt, 1.0));
         assert_eq!(o.summary.energy.initial, 0.0);
         assert_eq!(o.summary.status, "completed", "{name}: {:?}", o.summary.reason);
-        assert!(o.summary.energy.max_rel_drift.is_none(), "E(0) = 0: relative drift is null");
+        assert!(
+            o.summary.energy.max_rel_drift.is_none(),
+            "E(0) = 0: relative drift is null"
+        );
         // the chain fell and swings: kinetic energy was made from gravity's potential, the total
         // stayed near zero
         let rows: Vec<&[f64]> = o.record.energy.chunks(o.record.energy_width()).collect();
         let min_pot = rows.iter().map(|r| r[2]).fold(f64::INFINITY, f64::min);
         let max_total = rows.iter().map(|r| r[3]).fold(f64::NEG_INFINITY, f64::max);
-        assert!(min_pot < -0.05 && max_total < 1e-3, "{name}: min potential {min_pot} max total {max_total}");
+        assert!(
+            min_pot < -0.05 && max_total < 1e-3,
+            "{name}: min potential {min_pot} max total {max_total}"
+        );
     }
 }
 
@@ -59,7 +82,10 @@ fn an_explicit_blow_up_is_recorded_with_its_step_and_time() {
     assert!((d.t - (d.step - 1) as f64 / 60.0).abs() < 1e-12);
     let reason = o.summary.reason.clone().unwrap();
     assert!(reason.contains(&format!("at step {}", d.step)), "{reason}");
-    assert!(reason.contains("energy blow-up") || reason.contains("non-finite"), "{reason}");
+    assert!(
+        reason.contains("energy blow-up") || reason.contains("non-finite"),
+        "{reason}"
+    );
     assert_eq!(o.summary.steps, d.step.min(o.summary.steps));
 }
 
@@ -72,7 +98,10 @@ fn a_newton_failure_is_recorded() {
     let o = simulate(&sys, s, &cfg);
     assert_eq!(o.summary.status, "diverged");
     let reason = o.summary.reason.unwrap();
-    assert!(reason.contains("Newton did not converge in 1 iterations"), "{reason}");
+    assert!(
+        reason.contains("Newton did not converge in 1 iterations"),
+        "{reason}"
+    );
     assert_eq!(o.summary.divergence.unwrap().step, 1);
 }
 
@@ -85,14 +114,29 @@ fn exact_stiffness_of_compressed_springs_falls_back_or_reports() {
     let masses = vec![1e-3; n];
     let mut fixed = vec![false; n];
     fixed[0] = true;
-    let springs = (0..n - 1).map(|i| Element { cond: Spring::between(dim, i, i + 1, 0.2), ks: 1e4, kd: 0.0 }).collect();
-    let sys = common::particles(dim, &masses, &fixed, vec![Box::new(SoftCondition::new("spring", dim, springs))]);
+    let springs = (0..n - 1)
+        .map(|i| Element {
+            cond: Spring::between(dim, i, i + 1, 0.2),
+            ks: 1e4,
+            kd: 0.0,
+        })
+        .collect();
+    let sys = common::particles(
+        dim,
+        &masses,
+        &fixed,
+        vec![Box::new(SoftCondition::new("spring", dim, springs))],
+    );
     let mut x = vec![0.0; n * dim];
     for p in 0..n {
         x[p * dim] = p as f64 * 0.1;
         x[p * dim + 1] = if p % 2 == 1 { 1e-3 } else { 0.0 };
     }
-    let s = State { t: 0.0, x, v: vec![0.0; n * dim] };
+    let s = State {
+        t: 0.0,
+        x,
+        v: vec![0.0; n * dim],
+    };
     for (stiffness, name) in [(Stiffness::Exact, "exact"), (Stiffness::Projected, "projected")] {
         let mut cfg = RunConfig::new("implicit-euler-linearized", 1e-2, 0.05);
         cfg.opts.stiffness = stiffness;
@@ -103,7 +147,13 @@ fn exact_stiffness_of_compressed_springs_falls_back_or_reports() {
             "completed" => assert!(o.state.is_finite(), "{name}"),
             _ => {
                 let r = o.summary.reason.unwrap();
-                assert!(r.contains("factorization") || r.contains("inaccurate") || r.contains("energy") || r.contains("non-finite"), "{name}: {r}");
+                assert!(
+                    r.contains("factorization")
+                        || r.contains("inaccurate")
+                        || r.contains("energy")
+                        || r.contains("non-finite"),
+                    "{name}: {r}"
+                );
             }
         }
         assert_eq!(o.summary.stiffness, name);
@@ -121,7 +171,15 @@ fn the_direct_solver_falls_back_from_cholesky_on_an_indefinite_matrix() {
     // one particle on an anchored compressed spring in 2D: A = M + h^2 K_exact has the transverse
     // entry m + h^2 ks (1 - L/l) < 0 for a large step
     let dim = 2;
-    let spring = SoftCondition::new("spring", dim, vec![Element { cond: Spring::anchored(dim, 0, &[0.0, 0.0], 1.0), ks: 100.0, kd: 0.0 }]);
+    let spring = SoftCondition::new(
+        "spring",
+        dim,
+        vec![Element {
+            cond: Spring::anchored(dim, 0, &[0.0, 0.0], 1.0),
+            ks: 100.0,
+            kd: 0.0,
+        }],
+    );
     let sys = common::particles(dim, &[1.0], &[false], vec![Box::new(spring)]);
     let x = [0.5, 0.0];
     let v = [0.0, 0.0];
@@ -132,10 +190,17 @@ fn the_direct_solver_falls_back_from_cholesky_on_an_indefinite_matrix() {
     assert!((m.diag(0) - 101.0).abs() < 1e-12 && (m.diag(1) + 99.0).abs() < 1e-12);
     let mut d = DirectSolver::new(&m, false).unwrap();
     d.factor(&m).unwrap();
-    assert_ne!(d.current, Factorization::Llt, "Cholesky cannot factor an indefinite matrix");
+    assert_ne!(
+        d.current,
+        Factorization::Llt,
+        "Cholesky cannot factor an indefinite matrix"
+    );
     let mut rhs = vec![101.0, -198.0];
     d.solve(&m, &mut rhs).unwrap();
-    assert!((rhs[0] - 1.0).abs() < 1e-12 && (rhs[1] - 2.0).abs() < 1e-12, "{rhs:?}");
+    assert!(
+        (rhs[0] - 1.0).abs() < 1e-12 && (rhs[1] - 2.0).abs() < 1e-12,
+        "{rhs:?}"
+    );
 }
 
 #[test]
@@ -144,9 +209,21 @@ fn momentum_of_a_free_system() {
     // by every integrator (internal forces cancel), angular momentum by the symplectic ones and the
     // midpoint rule (to round-off) -- and recorded in energy.csv's momentum columns
     let dim = 3;
-    let spring = SoftCondition::new("spring", dim, vec![Element { cond: Spring::between(dim, 0, 1, 1.0), ks: 50.0, kd: 0.0 }]);
+    let spring = SoftCondition::new(
+        "spring",
+        dim,
+        vec![Element {
+            cond: Spring::between(dim, 0, 1, 1.0),
+            ks: 50.0,
+            kd: 0.0,
+        }],
+    );
     let sys = common::particles(dim, &[1.0, 2.0], &[false, false], vec![Box::new(spring)]);
-    let s = State { t: 0.0, x: vec![0.0, 0.0, 0.0, 1.2, 0.0, 0.0], v: vec![0.0, 1.0, 0.0, 0.3, -0.5, 0.2] };
+    let s = State {
+        t: 0.0,
+        x: vec![0.0, 0.0, 0.0, 1.2, 0.0, 0.0],
+        v: vec![0.0, 1.0, 0.0, 0.3, -0.5, 0.2],
+    };
     for info in stiffbench::integrate::INTEGRATORS {
         let o = simulate(&sys, s.clone(), &RunConfig::new(info.name, 1e-2, 2.0));
         assert_eq!(o.summary.status, "completed");
@@ -156,7 +233,11 @@ fn momentum_of_a_free_system() {
         let p0 = &first[w - 6..w - 3];
         let p1 = &last[w - 6..w - 3];
         for k in 0..3 {
-            assert!((p0[k] - p1[k]).abs() < 1e-12, "{}: linear momentum {p0:?} -> {p1:?}", info.name);
+            assert!(
+                (p0[k] - p1[k]).abs() < 1e-12,
+                "{}: linear momentum {p0:?} -> {p1:?}",
+                info.name
+            );
         }
         assert!((p0[0] - 0.6).abs() < 1e-15 && (p0[1] - 0.0).abs() < 1e-15);
         let l0 = &first[w - 3..];
@@ -171,7 +252,11 @@ fn momentum_of_a_free_system() {
 #[test]
 fn steps_end_exactly_at_t_end() {
     let sys = common::oscillator(1.0, 1.0, 0.0);
-    let s = State { t: 0.0, x: vec![1.0, 0.0], v: vec![0.0, 0.0] };
+    let s = State {
+        t: 0.0,
+        x: vec![1.0, 0.0],
+        v: vec![0.0, 0.0],
+    };
     // 1.0 / 0.3 is not a whole number: four steps, the last one shorter
     let o = simulate(&sys, s, &RunConfig::new("rk4", 0.3, 1.0));
     assert_eq!(o.summary.steps, 4);

@@ -28,7 +28,12 @@ fn bad(text: &str, key: &str) -> InputError {
 
 /// The element count of the term named `name` (0 when the scene has no such term).
 fn term(s: &Scene, name: &str) -> usize {
-    s.counts.terms.iter().filter(|(n, _)| n == name).map(|(_, c)| *c).sum()
+    s.counts
+        .terms
+        .iter()
+        .filter(|(n, _)| n == name)
+        .map(|(_, c)| *c)
+        .sum()
 }
 
 fn has_term(s: &Scene, name: &str) -> bool {
@@ -36,7 +41,9 @@ fn has_term(s: &Scene, name: &str) -> bool {
 }
 
 fn fixed(s: &Scene) -> Vec<usize> {
-    (0..s.counts.particles).filter(|&p| s.system.layout.is_fixed(p)).collect()
+    (0..s.counts.particles)
+        .filter(|&p| s.system.layout.is_fixed(p))
+        .collect()
 }
 
 const CLOTH: &str = r#"
@@ -117,10 +124,15 @@ fn cloth_counts_and_corner_pins() {
 
 #[test]
 fn cloth_pins_by_index_and_every_corner() {
-    let s = ok(&CLOTH.replace(r#"pin = ["top-left", "top-right"]"#, r#"pin = [7, "12", "bottom-left", "bottom-right"]"#));
+    let s = ok(&CLOTH.replace(
+        r#"pin = ["top-left", "top-right"]"#,
+        r#"pin = [7, "12", "bottom-left", "bottom-right"]"#,
+    ));
     assert_eq!(fixed(&s), vec![0, 4, 7, 12]);
     // no pins at all; a kind left out has no term
-    let s = ok(&CLOTH.replace(r#"pin = ["top-left", "top-right"]"#, "").replace("bend = { ks = 5.0 }", ""));
+    let s = ok(&CLOTH
+        .replace(r#"pin = ["top-left", "top-right"]"#, "")
+        .replace("bend = { ks = 5.0 }", ""));
     assert_eq!(s.counts.fixed, 0);
     assert!(!has_term(&s, "bend"));
 }
@@ -137,7 +149,8 @@ fn cloth_after_scene_particles_is_offset() {
 
 #[test]
 fn structures_follow_one_another_by_kind() {
-    let text = format!("{CLOTH}\n[[chain]]\nn = 3\nstart = [3.0, 0.0, 0.0]\nspacing = 0.1\nmass = 0.3\nks = 10.0\n");
+    let text =
+        format!("{CLOTH}\n[[chain]]\nn = 3\nstart = [3.0, 0.0, 0.0]\nspacing = 0.1\nmass = 0.3\nks = 10.0\n");
     let s = ok(&text);
     assert_eq!(s.counts.particles, 23);
     // generated particles come by kind (chain, cloth, lattice, mesh), whatever the order in the
@@ -193,10 +206,16 @@ pin = [0, 2]
     let cells = (nx - 1) * (ny - 1) * (nz - 1);
     assert_eq!(s.counts.particles, nx * ny * nz);
     assert_eq!(fixed(&s), vec![0, 2]);
-    assert_eq!(term(&s, "structural"), (nx - 1) * ny * nz + nx * (ny - 1) * nz + nx * ny * (nz - 1));
+    assert_eq!(
+        term(&s, "structural"),
+        (nx - 1) * ny * nz + nx * (ny - 1) * nz + nx * ny * (nz - 1)
+    );
     let faces = 2 * ((nx - 1) * (ny - 1) * nz + (nx - 1) * ny * (nz - 1) + nx * (ny - 1) * (nz - 1));
     assert_eq!(term(&s, "shear"), faces + 4 * cells);
-    assert_eq!(term(&s, "bend"), (nx - 2) * ny * nz + nx * (ny - 2) * nz + nx * ny * (nz.saturating_sub(2)));
+    assert_eq!(
+        term(&s, "bend"),
+        (nx - 2) * ny * nz + nx * (ny - 2) * nz + nx * ny * (nz.saturating_sub(2))
+    );
     assert_eq!(term(&s, "volume"), 5 * cells);
     let vol = s.system.forces.iter().find(|f| f.name() == "volume").unwrap();
     assert!(vol.potential(&s.state.x).unwrap().abs() < 1e-12);
@@ -212,7 +231,10 @@ structural = { ks = 1000.0 }
 volume_energy = { ks = 1e4 }
 split = "six"
 "#);
-    assert_eq!((s.counts.particles, term(&s, "structural"), term(&s, "volume")), (8, 12, 6));
+    assert_eq!(
+        (s.counts.particles, term(&s, "structural"), term(&s, "volume")),
+        (8, 12, 6)
+    );
     assert!(!has_term(&s, "shear"));
     // only body diagonals
     let s = ok(r#"
@@ -304,7 +326,8 @@ ks = 10.0
     assert_eq!((term(&s, "area"), term(&s, "volume")), (1, 1));
 }
 
-const TET_OBJ: &str = "# a tetrahedron's surface\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n";
+const TET_OBJ: &str =
+    "# a tetrahedron's surface\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 1 4 3\n";
 
 fn mesh_scene(obj_name: &str, extra: &str) -> String {
     format!(
@@ -318,7 +341,11 @@ fn mesh_relative_to_the_scene_file() {
     std::fs::create_dir_all(dir.path().join("meshes")).unwrap();
     std::fs::write(dir.path().join("meshes/tet.obj"), TET_OBJ).unwrap();
     let scene_path = dir.path().join("scene.toml");
-    std::fs::write(&scene_path, mesh_scene("meshes/tet.obj", "pin = [0]\noffset = [0.0, 0.0, 2.0]")).unwrap();
+    std::fs::write(
+        &scene_path,
+        mesh_scene("meshes/tet.obj", "pin = [0]\noffset = [0.0, 0.0, 2.0]"),
+    )
+    .unwrap();
     // from a file: relative to the scene's folder, whatever the working directory
     let s = scene::load(&scene_path, &[]).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.counts.particles, 4);
@@ -343,8 +370,16 @@ fn mesh_relative_to_the_scene_file() {
 #[test]
 fn mesh_bad_face_index_names_its_line() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("bad.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\n# a comment\nf 1 2 4\n").unwrap();
-    std::fs::write(dir.path().join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
+    std::fs::write(
+        dir.path().join("bad.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\n# a comment\nf 1 2 4\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("flat.obj"),
+        "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
+    )
+    .unwrap();
     let path = dir.path().join("scene.toml");
     std::fs::write(&path, mesh_scene("bad.obj", "")).unwrap();
     let e = scene::load(&path, &[]).unwrap_err();
@@ -356,7 +391,10 @@ fn mesh_bad_face_index_names_its_line() {
     std::fs::write(&path, mesh_scene("flat.obj", "")).unwrap();
     let e = scene::load(&path, &[]).unwrap_err();
     assert_eq!(e.key, "mesh[0].file", "{e}");
-    assert!(e.message.contains("line 4") && e.message.contains("degenerate"), "{e}");
+    assert!(
+        e.message.contains("line 4") && e.message.contains("degenerate"),
+        "{e}"
+    );
     // a pin beyond the mesh
     std::fs::write(dir.path().join("tet.obj"), TET_OBJ).unwrap();
     std::fs::write(&path, mesh_scene("tet.obj", "pin = [4]")).unwrap();
@@ -367,40 +405,79 @@ fn mesh_bad_face_index_names_its_line() {
 #[test]
 fn bad_input_names_the_file_and_the_key() {
     // unknown key, at the top of a table and inside a sub-table
-    let e = bad(&CLOTH.replace("nx = 5", "nx = 5\ncolour = \"red\""), "cloth[0].colour");
+    let e = bad(
+        &CLOTH.replace("nx = 5", "nx = 5\ncolour = \"red\""),
+        "cloth[0].colour",
+    );
     assert!(e.message.contains("unknown"), "{e}");
-    bad(&CLOTH.replace("shear = { ks = 50.0 }", "shear = { ks = 50.0, kdd = 1.0 }"), "cloth[0].shear.kdd");
+    bad(
+        &CLOTH.replace("shear = { ks = 50.0 }", "shear = { ks = 50.0, kdd = 1.0 }"),
+        "cloth[0].shear.kdd",
+    );
     // a missing key
     let e = bad(&CLOTH.replace("nx = 5\n", ""), "cloth[0].nx");
     assert!(e.message.contains("missing"), "{e}");
     // a wrong type
     bad(&CLOTH.replace("nx = 5", "nx = \"five\""), "cloth[0].nx");
     // a bad corner name
-    let e = bad(&CLOTH.replace("\"top-right\"", "\"top-middle\""), "cloth[0].pin[1]");
+    let e = bad(
+        &CLOTH.replace("\"top-right\"", "\"top-middle\""),
+        "cloth[0].pin[1]",
+    );
     assert!(e.message.contains("top-left"), "{e}");
     // a pin index beyond the grid
     bad(&CLOTH.replace("\"top-right\"", "20"), "cloth[0].pin[1]");
     // negative ks
-    let e = bad(&CLOTH.replace("shear = { ks = 50.0 }", "shear = { ks = -50.0 }"), "cloth[0].shear.ks");
+    let e = bad(
+        &CLOTH.replace("shear = { ks = 50.0 }", "shear = { ks = -50.0 }"),
+        "cloth[0].shear.ks",
+    );
     assert!(e.message.contains("-50"), "{e}");
     bad(&CLOTH.replace("nx = 5", "nx = 1"), "cloth[0].nx");
     bad(&CLOTH.replace("mass = 2.0", "mass = -2.0"), "cloth[0].mass");
     bad(&CLOTH.replace("width = 1.0", "width = 0.0"), "cloth[0].width");
-    bad(&CLOTH.replace("nx = 5", "nx = 5\nplane = \"xw\""), "cloth[0].plane");
-    bad(&CLOTH.replace("nx = 5", "nx = 5\norigin = [0.0, 1.0]"), "cloth[0].origin");
-    bad(&CLOTH.replace("nx = 5", "nx = 5\nstretch_energy = { ks_u = 1.0, ks_v = -1.0 }"), "cloth[0].stretch_energy.ks_v");
-    bad(&CLOTH.replace("nx = 5", "nx = 5\nbend_energy = { ks = -1.0 }"), "cloth[0].bend_energy.ks");
+    bad(
+        &CLOTH.replace("nx = 5", "nx = 5\nplane = \"xw\""),
+        "cloth[0].plane",
+    );
+    bad(
+        &CLOTH.replace("nx = 5", "nx = 5\norigin = [0.0, 1.0]"),
+        "cloth[0].origin",
+    );
+    bad(
+        &CLOTH.replace("nx = 5", "nx = 5\nstretch_energy = { ks_u = 1.0, ks_v = -1.0 }"),
+        "cloth[0].stretch_energy.ks_v",
+    );
+    bad(
+        &CLOTH.replace("nx = 5", "nx = 5\nbend_energy = { ks = -1.0 }"),
+        "cloth[0].bend_energy.ks",
+    );
     // a chain's own ks and spacing
     let chain = "dim = 3\n[[chain]]\nn = 3\nstart = [0.0, 0.0, 0.0]\nspacing = 0.1\nmass = 1.0\nks = 10.0\n";
     bad(&chain.replace("ks = 10.0", "ks = -10.0"), "chain[0].ks");
-    bad(&chain.replace("spacing = 0.1", "spacing = -0.1"), "chain[0].spacing");
+    bad(
+        &chain.replace("spacing = 0.1", "spacing = -0.1"),
+        "chain[0].spacing",
+    );
     bad(&chain.replace("[0.0, 0.0, 0.0]", "[0.0, 0.0]"), "chain[0].start");
     // a lattice in a 2D scene
-    let e = bad("dim = 2\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\n", "lattice[0]");
+    let e = bad(
+        "dim = 2\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\n",
+        "lattice[0]",
+    );
     assert!(e.message.contains("dim = 3"), "{e}");
-    bad("dim = 3\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\nsplit = \"seven\"\n", "lattice[0].split");
-    bad("dim = 3\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\npin = [8]\n", "lattice[0].pin[0]");
-    bad("dim = 3\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\nbraces = { ks = -1.0 }\n", "lattice[0].braces.ks");
+    bad(
+        "dim = 3\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\nsplit = \"seven\"\n",
+        "lattice[0].split",
+    );
+    bad(
+        "dim = 3\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\npin = [8]\n",
+        "lattice[0].pin[0]",
+    );
+    bad(
+        "dim = 3\n[[lattice]]\nn = [2, 2, 2]\nsize = [1.0, 1.0, 1.0]\nmass = 1.0\nbraces = { ks = -1.0 }\n",
+        "lattice[0].braces.ks",
+    );
     // a bad index in [[area]]
     let tri = "dim = 2\n[[particle]]\nx = [0.0, 0.0]\nmass = 1.0\n[[particle]]\nx = [1.0, 0.0]\nmass = 1.0\n[[particle]]\nx = [0.0, 1.0]\nmass = 1.0\n[[area]]\na = 0\nb = 1\nc = 2\nks = 10.0\n";
     let e = bad(&tri.replace("c = 2", "c = 3"), "area[0].c");
@@ -410,9 +487,15 @@ fn bad_input_names_the_file_and_the_key() {
     bad(&tri.replace("ks = 10.0", "ks = -10.0"), "area[0].ks");
     bad(&tri.replace("ks = 10.0", "ks = 10.0\nkd = -1.0"), "area[0].kd");
     bad(&tri.replace("ks = 10.0", "ks = 10.0\nrest = nan"), "area[0].rest");
-    bad(&tri.replace("ks = 10.0", "ks = 10.0\ncolour = 1"), "area[0].colour");
+    bad(
+        &tri.replace("ks = 10.0", "ks = 10.0\ncolour = 1"),
+        "area[0].colour",
+    );
     // a volume element in 2D, a bad volume index
-    bad(&format!("{tri}\n[[volume]]\na = 0\nb = 1\nc = 2\nd = 3\nks = 1.0\n"), "volume[0]");
+    bad(
+        &format!("{tri}\n[[volume]]\na = 0\nb = 1\nc = 2\nd = 3\nks = 1.0\n"),
+        "volume[0]",
+    );
     // a table written as a plain table, not an array of tables
     bad("dim = 3\n[cloth]\nwidth = 1.0\n", "cloth");
 }

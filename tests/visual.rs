@@ -75,7 +75,10 @@ fn obj_sequence_has_every_frame_with_the_right_counts() {
             .collect();
         assert_eq!(first, frames.point(k, 0).to_vec());
         // indices are 1-based and in range
-        for l in text.lines().filter(|l| l.starts_with("f ") || l.starts_with("l ")) {
+        for l in text
+            .lines()
+            .filter(|l| l.starts_with("f ") || l.starts_with("l "))
+        {
             for t in l[2..].split_whitespace() {
                 let i: usize = t.parse().unwrap();
                 assert!((1..=64).contains(&i));
@@ -107,8 +110,14 @@ fn vtk_sequence_has_the_right_points_and_cells() {
         assert_eq!(lines[3], "DATASET POLYDATA");
         assert_eq!(lines[6].parse::<f64>().unwrap(), frames.times[2 * k]);
         let header = |tag: &str| -> Vec<usize> {
-            let l = lines.iter().find(|l| l.starts_with(tag)).unwrap_or_else(|| panic!("no {tag}"));
-            l.split_whitespace().skip(1).filter_map(|t| t.parse().ok()).collect()
+            let l = lines
+                .iter()
+                .find(|l| l.starts_with(tag))
+                .unwrap_or_else(|| panic!("no {tag}"));
+            l.split_whitespace()
+                .skip(1)
+                .filter_map(|t| t.parse().ok())
+                .collect()
         };
         assert_eq!(header("POINTS "), vec![64]);
         assert_eq!(header("VERTICES "), vec![64, 128]);
@@ -148,7 +157,12 @@ fn png_of_the_last_frame_decodes_and_shows_the_cloth() {
     let frames = Frames::from_record(&out.record, 3);
     let topo = s.topology();
     let pinned: Vec<usize> = (0..s.n_particles()).filter(|&p| s.fixed[p]).collect();
-    for (view, name) in [(View::Isometric, "iso"), (View::XZ, "xz"), (View::XY, "xy"), (View::YZ, "yz")] {
+    for (view, name) in [
+        (View::Isometric, "iso"),
+        (View::XZ, "xz"),
+        (View::XY, "xy"),
+        (View::YZ, "yz"),
+    ] {
         let mut opts = RenderOptions::new(320, 240, view);
         opts.highlight = pinned.clone();
         let path = o.dir.join(format!("cloth_{name}.png"));
@@ -180,7 +194,9 @@ fn png_of_the_last_frame_decodes_and_shows_the_cloth() {
 
 #[test]
 fn png_of_a_2d_chain_and_bad_topology() {
-    let s = Chain::new(12, &[0.0, 0.0], &[1.0, -0.5], 0.1, 1.0).build().unwrap();
+    let s = Chain::new(12, &[0.0, 0.0], &[1.0, -0.5], 0.1, 1.0)
+        .build()
+        .unwrap();
     let o = out_dir("chain");
     let path = o.dir.join("chain.png");
     let opts = RenderOptions::new(160, 120, View::XY);
@@ -189,7 +205,10 @@ fn png_of_a_2d_chain_and_bad_topology() {
     assert_eq!((w, h), (160, 120));
     assert!(non_white(&rgb) > 100);
     // a topology that names a particle that does not exist is refused
-    let bad = Topology { lines: vec![[0, 12]], triangles: vec![] };
+    let bad = Topology {
+        lines: vec![[0, 12]],
+        triangles: vec![],
+    };
     assert!(write_png(&o.dir.join("bad.png"), &s.x, 2, &bad, &opts).is_err());
 }
 
@@ -213,9 +232,20 @@ fn gif_has_the_expected_number_of_frames() {
     let frames = Frames::from_record(&out.record, 3);
     let topo = s.topology();
     let opts = RenderOptions::new(160, 120, View::Isometric);
-    for (every, max, expect) in [(1usize, 0usize, 13usize), (4, 0, 4), (1, 6, 6), (5, 2, 2), (20, 0, 1)] {
+    for (every, max, expect) in [
+        (1usize, 0usize, 13usize),
+        (4, 0, 4),
+        (1, 6, 6),
+        (5, 2, 2),
+        (20, 0, 1),
+    ] {
         let path = o.dir.join(format!("cloth_{every}_{max}.gif"));
-        let gopts = GifOptions { every, max_frames: max, delay_cs: 5, repeat: true };
+        let gopts = GifOptions {
+            every,
+            max_frames: max,
+            delay_cs: 5,
+            repeat: true,
+        };
         let n = write_gif(&path, &frames, &topo, &opts, &gopts).unwrap();
         assert_eq!(n, expect);
         let (w, h, count, drawn) = gif_frames(&path);
@@ -284,13 +314,25 @@ shear = { ks = 300.0, kd = 1.0 }
         let png = o.dir.join(format!("final-{format}.png"));
         let gif = o.dir.join(format!("run-{format}.gif"));
         let st = std::process::Command::new(bin)
-            .args(["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--frames", format, "--view", view])
+            .args([
+                "run",
+                scene.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--frames",
+                format,
+                "--view",
+                view,
+            ])
             .args(["--image", png.to_str().unwrap(), "--gif", gif.to_str().unwrap()])
             .output()
             .unwrap();
         assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
         // 20 steps recorded every step: 21 frames
-        let n = fs::read_dir(out.join("frames")).unwrap().filter(|e| e.as_ref().unwrap().path().extension().unwrap() == format).count();
+        let n = fs::read_dir(out.join("frames"))
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().extension().unwrap() == format)
+            .count();
         assert_eq!(n, 21);
         let first = fs::read_to_string(out.join(format!("frames/frame_00000.{format}"))).unwrap();
         if format == "obj" {
@@ -298,7 +340,10 @@ shear = { ks = 300.0, kd = 1.0 }
             assert_eq!(lines_starting(&first, "l "), 6 * 5 * 2 + 2 * 5 * 5);
         } else {
             assert!(first.contains("POINTS 36 double"), "{first}");
-            assert!(first.contains(&format!("LINES {} ", 6 * 5 * 2 + 2 * 5 * 5)), "{first}");
+            assert!(
+                first.contains(&format!("LINES {} ", 6 * 5 * 2 + 2 * 5 * 5)),
+                "{first}"
+            );
         }
         let (w, h, rgb) = decode_png(&png);
         assert_eq!((w, h), (640, 480));
@@ -315,7 +360,11 @@ shear = { ks = 300.0, kd = 1.0 }
         (vec!["--gif", "run.png"], "--gif"),
     ] {
         let out = o.dir.join("bad");
-        let st = std::process::Command::new(bin).args(["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap()]).args(&args).output().unwrap();
+        let st = std::process::Command::new(bin)
+            .args(["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .args(&args)
+            .output()
+            .unwrap();
         assert_eq!(st.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&st.stderr);
         assert!(err.contains(&format!("{}: {key}: ", scene.display())), "{err}");

@@ -27,11 +27,15 @@ pub struct Distance {
 impl Distance {
     /// Between particles `a` and `b`.
     pub fn between(dim: usize, a: usize, b: usize, length: f64) -> Self {
-        Distance { inner: Spring::between(dim, a, b, length) }
+        Distance {
+            inner: Spring::between(dim, a, b, length),
+        }
     }
     /// From particle `a` to a fixed point.
     pub fn anchored(dim: usize, a: usize, anchor: &[f64], length: f64) -> Self {
-        Distance { inner: Spring::anchored(dim, a, anchor, length) }
+        Distance {
+            inner: Spring::anchored(dim, a, anchor, length),
+        }
     }
     /// The rod length `L` (m).
     pub fn length(&self) -> f64 {

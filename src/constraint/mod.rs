@@ -56,9 +56,15 @@ impl Method {
     }
     /// From a name.
     pub fn from_name(s: &str) -> Option<Self> {
-        [Method::Auto, Method::Multipliers, Method::Kkt, Method::Projection, Method::Penalty]
-            .into_iter()
-            .find(|m| m.name() == s)
+        [
+            Method::Auto,
+            Method::Multipliers,
+            Method::Kkt,
+            Method::Projection,
+            Method::Penalty,
+        ]
+        .into_iter()
+        .find(|m| m.name() == s)
     }
     /// The method an integrator actually uses (what a run reports as `constraint_method`):
     /// `auto` is projection (SHAKE/RATTLE) for the symplectic integrators, the velocity-level KKT
@@ -69,7 +75,9 @@ impl Method {
     pub fn resolve(self, integrator: &str) -> Method {
         let implicit = crate::integrate::info(integrator).map(|i| i.implicit);
         match (self, implicit) {
-            (Method::Auto, _) if matches!(integrator, "symplectic-euler" | "velocity-verlet") => Method::Projection,
+            (Method::Auto, _) if matches!(integrator, "symplectic-euler" | "velocity-verlet") => {
+                Method::Projection
+            }
             (Method::Auto | Method::Multipliers | Method::Kkt, Some(true)) => Method::Kkt,
             (Method::Auto | Method::Kkt, Some(false)) => Method::Multipliers,
             (Method::Auto, None) => Method::Multipliers,
@@ -99,7 +107,15 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { method: Method::Auto, ks: 0.0, kd: 0.0, penalty_ks: 1e4, penalty_kd: 0.0, tol: 1e-10, max_iter: 500 }
+        Settings {
+            method: Method::Auto,
+            ks: 0.0,
+            kd: 0.0,
+            penalty_ks: 1e4,
+            penalty_kd: 0.0,
+            tol: 1e-10,
+            max_iter: 500,
+        }
     }
 }
 
@@ -191,7 +207,13 @@ impl ConstraintSet {
             offsets.push(n);
             n += it.rows();
         }
-        ConstraintSet { dim, items, settings, offsets, n_rows: n }
+        ConstraintSet {
+            dim,
+            items,
+            settings,
+            offsets,
+            n_rows: n,
+        }
     }
     /// An empty set.
     pub fn empty(dim: usize) -> Self {

@@ -23,7 +23,11 @@ impl Pin {
     pub fn new(dim: usize, a: usize, point: &[f64]) -> Self {
         let mut p = [0.0; 3];
         p[..dim].copy_from_slice(&point[..dim]);
-        Pin { part: [a], dim, point: p }
+        Pin {
+            part: [a],
+            dim,
+            point: p,
+        }
     }
 }
 

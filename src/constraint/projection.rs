@@ -49,7 +49,11 @@ pub struct Projector {
 impl Projector {
     /// For `set` with inverse masses `inv_m`.
     pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
-        Ok(Projector { mult: Multipliers::new(set, inv_m)?, start: set.values(), last_sweeps: 0 })
+        Ok(Projector {
+            mult: Multipliers::new(set, inv_m)?,
+            start: set.values(),
+            last_sweeps: 0,
+        })
     }
 
     /// Remembers the constraint normals at the step's start `x0`.
@@ -59,7 +63,13 @@ impl Projector {
 
     /// SHAKE: projects `x` onto `C = 0` along `W J(x0)^T` (from [`Projector::begin`]); when `v` is
     /// given as `(v, h)`, adds the correction over `h` to it.
-    pub fn positions(&mut self, set: &ConstraintSet, inv_m: &[f64], x: &mut [f64], mut v: Option<(&mut [f64], f64)>) -> Result<usize, ProjectionError> {
+    pub fn positions(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &mut [f64],
+        mut v: Option<(&mut [f64], f64)>,
+    ) -> Result<usize, ProjectionError> {
         let d = set.dim;
         let tol = set.settings.tol;
         let mut xl = [0.0; MAX_K];
@@ -112,21 +122,33 @@ impl Projector {
                 }
             }
             if !worst.is_finite() {
-                return Err(ProjectionError::NotConverged { iterations: sweep, violation: worst });
+                return Err(ProjectionError::NotConverged {
+                    iterations: sweep,
+                    violation: worst,
+                });
             }
             if worst <= tol {
                 self.last_sweeps = sweep;
                 return Ok(sweep);
             }
             if sweep == set.settings.max_iter {
-                return Err(ProjectionError::NotConverged { iterations: sweep, violation: worst });
+                return Err(ProjectionError::NotConverged {
+                    iterations: sweep,
+                    violation: worst,
+                });
             }
         }
         unreachable!("the loop returns")
     }
 
     /// RATTLE's velocity step: `J(x) v = 0` in the mass metric.
-    pub fn velocities(&mut self, set: &ConstraintSet, inv_m: &[f64], x: &[f64], v: &mut [f64]) -> Result<(), ProjectionError> {
+    pub fn velocities(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &[f64],
+        v: &mut [f64],
+    ) -> Result<(), ProjectionError> {
         self.mult.project_velocity(set, inv_m, x, v)?;
         Ok(())
     }

@@ -15,7 +15,9 @@ use super::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::soft::Condition;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{ColMut, Conj, Par, Side};
 
@@ -45,7 +47,9 @@ pub struct RowSolver {
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum RowError {
     /// the factorization of `J W J^T` failed
-    #[error("constraint matrix J W J^T could not be factorized ({0}): conflicting or degenerate constraints")]
+    #[error(
+        "constraint matrix J W J^T could not be factorized ({0}): conflicting or degenerate constraints"
+    )]
     Factorization(String),
     /// the solution is not finite
     #[error("constraint multipliers are not finite")]
@@ -104,13 +108,23 @@ impl RowSolver {
         let diag = (0..n).map(|i| slot(i, i)).collect();
         let pairs = raw_pairs
             .iter()
-            .map(|&(ra, rb, ja, jb, dof)| Pair { slot: slot(ra, rb), ja: ja as u32, jb: jb as u32, dof: dof as u32 })
+            .map(|&(ra, rb, ja, jb, dof)| Pair {
+                slot: slot(ra, rb),
+                ja: ja as u32,
+                jb: jb as u32,
+                dof: dof as u32,
+            })
             .collect();
         let nnz = row_idx.len();
         let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let k = SparseColMat::new(sym, vec![0.0; nnz]);
-        let symbolic = factorize_symbolic_cholesky(k.symbolic(), Side::Lower, SymmetricOrdering::Amd, Default::default())
-            .map_err(|e| RowError::Build(format!("{e:?}")))?;
+        let symbolic = factorize_symbolic_cholesky(
+            k.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| RowError::Build(format!("{e:?}")))?;
         let par = Par::Seq;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
@@ -118,7 +132,15 @@ impl RowSolver {
         ]);
         let mem = MemBuffer::try_new(req).map_err(|e| RowError::Build(format!("{e:?}")))?;
         let l_values = vec![0.0; symbolic.len_val()];
-        Ok(RowSolver { k, pairs, diag, symbolic, l_values, mem, dim: d })
+        Ok(RowSolver {
+            k,
+            pairs,
+            diag,
+            symbolic,
+            l_values,
+            mem,
+            dim: d,
+        })
     }
 
     /// Refills `K` from the Jacobians in `vals` and factorizes it.
@@ -206,14 +228,24 @@ impl Multipliers {
 
     /// Adds the constraint force to `f` (the unconstrained force at `(x, v)`), with Baumgarte
     /// feedback `ks` (1/s^2) and `kd` (1/s).
-    pub fn add_force(&mut self, set: &ConstraintSet, inv_m: &[f64], x: &[f64], v: &[f64], f: &mut [f64], ks: f64, kd: f64) -> Result<(), RowError> {
+    pub fn add_force(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &[f64],
+        v: &[f64],
+        f: &mut [f64],
+        ks: f64,
+        kd: f64,
+    ) -> Result<(), RowError> {
         set.eval(x, Some(v), &mut self.vals);
         for i in 0..f.len() {
             self.wf[i] = inv_m[i] * f[i];
         }
         set.mul_j(&self.vals, &self.wf, &mut self.jwf);
         for r in 0..self.lambda.len() {
-            self.lambda[r] = -self.vals.jdot_v[r] - self.jwf[r] - ks * self.vals.c[r] - kd * self.vals.cdot[r];
+            self.lambda[r] =
+                -self.vals.jdot_v[r] - self.jwf[r] - ks * self.vals.c[r] - kd * self.vals.cdot[r];
         }
         self.solver.factor(&self.vals, inv_m)?;
         self.solver.solve(&mut self.lambda)?;
@@ -228,7 +260,13 @@ impl Multipliers {
     }
 
     /// Projects `v` onto `J(x) v = 0` in the mass metric: `v -= W J^T (J W J^T)^-1 J v`.
-    pub fn project_velocity(&mut self, set: &ConstraintSet, inv_m: &[f64], x: &[f64], v: &mut [f64]) -> Result<(), RowError> {
+    pub fn project_velocity(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &[f64],
+        v: &mut [f64],
+    ) -> Result<(), RowError> {
         set.eval(x, None, &mut self.vals);
         set.mul_j(&self.vals, v, &mut self.lambda);
         self.lambda.iter_mut().for_each(|l| *l = -*l);

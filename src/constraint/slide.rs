@@ -32,7 +32,13 @@ impl Slide {
     pub fn plane(dim: usize, a: usize, point: &[f64], normal: [f64; 3]) -> Self {
         let mut p = [0.0; 3];
         p[..dim].copy_from_slice(&point[..dim]);
-        Slide { part: [a], dim, point: p, normals: [unit(normal), [0.0; 3]], n_rows: 1 }
+        Slide {
+            part: [a],
+            dim,
+            point: p,
+            normals: [unit(normal), [0.0; 3]],
+            n_rows: 1,
+        }
     }
     /// Particle `a` on the line through `point` with (non-zero) `direction`.
     pub fn line(dim: usize, a: usize, point: &[f64], direction: [f64; 3]) -> Self {
@@ -40,14 +46,34 @@ impl Slide {
         p[..dim].copy_from_slice(&point[..dim]);
         let u = unit(direction);
         if dim == 2 {
-            return Slide { part: [a], dim, point: p, normals: [[-u[1], u[0], 0.0], [0.0; 3]], n_rows: 1 };
+            return Slide {
+                part: [a],
+                dim,
+                point: p,
+                normals: [[-u[1], u[0], 0.0], [0.0; 3]],
+                n_rows: 1,
+            };
         }
         // a helper axis away from u, then Gram-Schmidt
-        let e = if u[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let e = if u[0].abs() < 0.9 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
         let dot = e[0] * u[0] + e[1] * u[1] + e[2] * u[2];
         let n1 = unit([e[0] - dot * u[0], e[1] - dot * u[1], e[2] - dot * u[2]]);
-        let n2 = [u[1] * n1[2] - u[2] * n1[1], u[2] * n1[0] - u[0] * n1[2], u[0] * n1[1] - u[1] * n1[0]];
-        Slide { part: [a], dim, point: p, normals: [n1, n2], n_rows: 2 }
+        let n2 = [
+            u[1] * n1[2] - u[2] * n1[1],
+            u[2] * n1[0] - u[0] * n1[2],
+            u[0] * n1[1] - u[1] * n1[0],
+        ];
+        Slide {
+            part: [a],
+            dim,
+            point: p,
+            normals: [n1, n2],
+            n_rows: 2,
+        }
     }
 }
 

@@ -33,7 +33,13 @@ impl Sphere {
     pub fn sphere(dim: usize, a: usize, centre: &[f64], radius: f64) -> Self {
         let mut c = [0.0; 3];
         c[..dim].copy_from_slice(&centre[..dim]);
-        Sphere { part: [a], dim, centre: c, radius, axis: None }
+        Sphere {
+            part: [a],
+            dim,
+            centre: c,
+            radius,
+            axis: None,
+        }
     }
     /// Particle `a` on the circle of `radius` around `centre`, in the plane normal to the unit
     /// `axis` (3D; in 2D pass `None`).

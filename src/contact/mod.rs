@@ -127,7 +127,11 @@ pub struct ContactSettings {
 
 impl Default for ContactSettings {
     fn default() -> Self {
-        ContactSettings { method: ContactMethod::Qp, penetration: Penetration::Push, margin: 1e-9 }
+        ContactSettings {
+            method: ContactMethod::Qp,
+            penetration: Penetration::Push,
+            margin: 1e-9,
+        }
     }
 }
 
@@ -178,19 +182,30 @@ fn tangents_of(n: &[f64; 3], dim: usize) -> [[f64; 3]; 2] {
     if dim == 2 {
         return [[-n[1], n[0], 0.0], [0.0; 3]];
     }
-    let e = if n[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let e = if n[0].abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
     let d = e[0] * n[0] + e[1] * n[1] + e[2] * n[2];
     let t = [e[0] - d * n[0], e[1] - d * n[1], e[2] - d * n[2]];
     let l = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
     let t1 = [t[0] / l, t[1] / l, t[2] / l];
-    let t2 = [n[1] * t1[2] - n[2] * t1[1], n[2] * t1[0] - n[0] * t1[2], n[0] * t1[1] - n[1] * t1[0]];
+    let t2 = [
+        n[1] * t1[2] - n[2] * t1[1],
+        n[2] * t1[0] - n[0] * t1[2],
+        n[0] * t1[1] - n[1] * t1[0],
+    ];
     [t1, t2]
 }
 
 impl ContactSet {
     /// No obstacles or limits.
     pub fn empty(dim: usize) -> Self {
-        ContactSet { dim, ..Default::default() }
+        ContactSet {
+            dim,
+            ..Default::default()
+        }
     }
     /// Whether there is nothing to collide with.
     pub fn is_empty(&self) -> bool {
@@ -200,7 +215,16 @@ impl ContactSet {
     /// The row from `source` at positions `x`.
     pub fn row(&self, source: Source, x: &[f64]) -> Row {
         let d = self.dim;
-        let mut row = Row { source, parts: [0; 2], np: 1, jac: [0.0; 6], tangents: [[0.0; 3]; 2], phi: 0.0, e: 0.0, mu: 0.0 };
+        let mut row = Row {
+            source,
+            parts: [0; 2],
+            np: 1,
+            jac: [0.0; 6],
+            tangents: [[0.0; 3]; 2],
+            phi: 0.0,
+            e: 0.0,
+            mu: 0.0,
+        };
         match source {
             Source::Obstacle(o, p) => {
                 let ob = &self.obstacles[o];
@@ -213,14 +237,22 @@ impl ContactSet {
                         row.phi = (0..d).map(|k| normal[k] * xp[k]).sum::<f64>() - offset;
                         *normal
                     }
-                    Shape::Sphere { centre, radius, inside } => {
+                    Shape::Sphere {
+                        centre,
+                        radius,
+                        inside,
+                    } => {
                         let mut r = [0.0; 3];
                         for k in 0..d {
                             r[k] = xp[k] - centre[k];
                         }
                         let l = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
                         // at the centre the direction is undefined: take the first axis
-                        let u = if l > 0.0 { [r[0] / l, r[1] / l, r[2] / l] } else { [1.0, 0.0, 0.0] };
+                        let u = if l > 0.0 {
+                            [r[0] / l, r[1] / l, r[2] / l]
+                        } else {
+                            [1.0, 0.0, 0.0]
+                        };
                         if *inside {
                             row.phi = radius - l;
                             [-u[0], -u[1], -u[2]]
@@ -241,13 +273,25 @@ impl ContactSet {
                 let a = lim.parts[0];
                 let mut r = [0.0; 3];
                 for k in 0..d {
-                    let other = if lim.n_parts == 2 { x[lim.parts[1] * d + k] } else { lim.anchor[k] };
+                    let other = if lim.n_parts == 2 {
+                        x[lim.parts[1] * d + k]
+                    } else {
+                        lim.anchor[k]
+                    };
                     r[k] = x[a * d + k] - other;
                 }
                 let len = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                let u = if len > 0.0 { [r[0] / len, r[1] / len, r[2] / len] } else { [1.0, 0.0, 0.0] };
+                let u = if len > 0.0 {
+                    [r[0] / len, r[1] / len, r[2] / len]
+                } else {
+                    [1.0, 0.0, 0.0]
+                };
                 let s = if upper { -1.0 } else { 1.0 };
-                row.phi = if upper { lim.max.unwrap_or(f64::INFINITY) - len } else { len - lim.min.unwrap_or(0.0) };
+                row.phi = if upper {
+                    lim.max.unwrap_or(f64::INFINITY) - len
+                } else {
+                    len - lim.min.unwrap_or(0.0)
+                };
                 for k in 0..d {
                     row.jac[k] = s * u[k];
                     if lim.n_parts == 2 {

@@ -62,12 +62,22 @@ const NONE: usize = usize::MAX;
 
 impl ContactQp {
     /// Resolves the contacts of the step from `(x0, v0)` that produced `(x, v)`.
-    pub fn resolve(&mut self, sys: &System, v0: &[f64], x: &mut [f64], v: &mut [f64], h: f64) -> Result<QpStats, ContactError> {
+    pub fn resolve(
+        &mut self,
+        sys: &System,
+        v0: &[f64],
+        x: &mut [f64],
+        v: &mut [f64],
+        h: f64,
+    ) -> Result<QpStats, ContactError> {
         let set = &sys.contacts;
         let inv_m = &sys.mass.inv_m;
         let d = set.dim;
         set.active(x, inv_m, set.settings.margin, &mut self.rows);
-        let mut stats = QpStats { rows: self.rows.len(), ..Default::default() };
+        let mut stats = QpStats {
+            rows: self.rows.len(),
+            ..Default::default()
+        };
         if self.rows.is_empty() {
             return Ok(stats);
         }
@@ -106,7 +116,10 @@ impl ContactQp {
                 }
             }
         }
-        let friction = self.rows.iter().any(|r| r.mu > 0.0 && matches!(r.source, Source::Obstacle(..)));
+        let friction = self
+            .rows
+            .iter()
+            .any(|r| r.mu > 0.0 && matches!(r.source, Source::Obstacle(..)));
         self.lambda.clear();
         self.lambda.resize(self.rows.len(), 0.0);
         let mut sol = self.solve_once(sys, x, v, false, eq, &mut stats)?;
@@ -114,7 +127,11 @@ impl ContactQp {
             for _ in 0..8 {
                 let prev = self.lambda.clone();
                 sol = self.solve_once(sys, x, v, true, eq, &mut stats)?;
-                let change = prev.iter().zip(&self.lambda).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let change = prev
+                    .iter()
+                    .zip(&self.lambda)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
                 let scale = self.lambda.iter().fold(0.0f64, |m, l| m.max(l.abs()));
                 if change <= 1e-9 * scale.max(1e-300) {
                     break;
@@ -125,14 +142,22 @@ impl ContactQp {
         // h times their tangential velocity change, so that a sticking particle does not creep
         // (normal components are left to the push-out, which keeps impacts exact)
         if friction {
-            for r in self.rows.iter().filter(|r| r.mu > 0.0 && matches!(r.source, Source::Obstacle(..))) {
+            for r in self
+                .rows
+                .iter()
+                .filter(|r| r.mu > 0.0 && matches!(r.source, Source::Obstacle(..)))
+            {
                 let p = r.parts[0];
                 let k = self.var_of[p];
                 let mut dv = [0.0; 3];
                 for a in 0..d {
                     dv[a] = sol[k + a] - v[p * d + a];
                 }
-                for other in self.rows.iter().filter(|o| matches!(o.source, Source::Obstacle(_, q) if q == p)) {
+                for other in self
+                    .rows
+                    .iter()
+                    .filter(|o| matches!(o.source, Source::Obstacle(_, q) if q == p))
+                {
                     let dn: f64 = (0..d).map(|a| other.jac[a] * dv[a]).sum();
                     for a in 0..d {
                         dv[a] -= dn * other.jac[a];
@@ -151,12 +176,22 @@ impl ContactQp {
         Ok(stats)
     }
 
-    fn solve_once(&mut self, sys: &System, x: &[f64], v: &[f64], friction: bool, eq: bool, stats: &mut QpStats) -> Result<Vec<f64>, ContactError> {
+    fn solve_once(
+        &mut self,
+        sys: &System,
+        x: &[f64],
+        v: &[f64],
+        friction: bool,
+        eq: bool,
+        stats: &mut QpStats,
+    ) -> Result<Vec<f64>, ContactError> {
         let set: &ContactSet = &sys.contacts;
         let d = set.dim;
         let nv = self.dofs.len();
         let fr: Vec<usize> = if friction {
-            (0..self.rows.len()).filter(|&i| self.rows[i].mu > 0.0 && matches!(self.rows[i].source, Source::Obstacle(..))).collect()
+            (0..self.rows.len())
+                .filter(|&i| self.rows[i].mu > 0.0 && matches!(self.rows[i].source, Source::Obstacle(..)))
+                .collect()
         } else {
             Vec::new()
         };
@@ -275,4 +310,3 @@ impl ContactQp {
         Ok(s.x[..nv].to_vec())
     }
 }
-

@@ -22,7 +22,15 @@ pub struct SimpleResponse {
 
 impl SimpleResponse {
     /// Resolves the step from `(x0, v0)` that produced `(x, v)` over `h`; returns the active rows.
-    pub fn resolve(&mut self, sys: &System, x0: &[f64], v0: &[f64], x: &mut [f64], v: &mut [f64], h: f64) -> usize {
+    pub fn resolve(
+        &mut self,
+        sys: &System,
+        x0: &[f64],
+        v0: &[f64],
+        x: &mut [f64],
+        v: &mut [f64],
+        h: f64,
+    ) -> usize {
         let set: &ContactSet = &sys.contacts;
         let inv_m = &sys.mass.inv_m;
         let d = set.dim;

@@ -56,9 +56,13 @@ pub enum Metrics {
 
 /// Parses the optional `[constraint_metrics]` table of an experiment file.
 pub fn parse(doc: &toml::Table, label: &str) -> Result<Option<Metrics>, ExperimentError> {
-    let Some(v) = doc.get("constraint_metrics") else { return Ok(None) };
+    let Some(v) = doc.get("constraint_metrics") else {
+        return Ok(None);
+    };
     let bad = |k: &str, m: String| ExperimentError::Input(format!("{label}: constraint_metrics.{k}: {m}"));
-    let t = v.as_table().ok_or_else(|| ExperimentError::Input(format!("{label}: constraint_metrics: expected a table")))?;
+    let t = v
+        .as_table()
+        .ok_or_else(|| ExperimentError::Input(format!("{label}: constraint_metrics: expected a table")))?;
     let num = |k: &str, default: Option<f64>| -> Result<f64, ExperimentError> {
         match t.get(k) {
             Some(Value::Float(f)) if f.is_finite() && *f > 0.0 => Ok(*f),
@@ -67,7 +71,10 @@ pub fn parse(doc: &toml::Table, label: &str) -> Result<Option<Metrics>, Experime
             None => default.ok_or_else(|| bad(k, "required".into())),
         }
     };
-    let kind = t.get("kind").and_then(Value::as_str).ok_or_else(|| bad("kind", "required: a string".into()))?;
+    let kind = t
+        .get("kind")
+        .and_then(Value::as_str)
+        .ok_or_else(|| bad("kind", "required: a string".into()))?;
     let allowed: &[&str] = match kind {
         "drift" | "penalty" | "energy" => &["kind"],
         "rebound" => &["kind", "restitution"],
@@ -116,7 +123,11 @@ fn e3(x: f64) -> String {
 }
 
 fn combo_label(keys: &[String], row: &Row) -> String {
-    keys.iter().zip(&row.sweep).map(|(k, v)| format!("{k} = {v}")).collect::<Vec<_>>().join(", ")
+    keys.iter()
+        .zip(&row.sweep)
+        .map(|(k, v)| format!("{k} = {v}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn row_of<'a>(rows: &'a [Row], s: &EnergySeries) -> Option<&'a Row> {
@@ -125,12 +136,19 @@ fn row_of<'a>(rows: &'a [Row], s: &EnergySeries) -> Option<&'a Row> {
 
 /// Least-squares slope of log y against log x.
 fn slope(points: &[(f64, f64)]) -> Option<f64> {
-    let p: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0).map(|(x, y)| (x.ln(), y.ln())).collect();
+    let p: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
     if p.len() < 2 {
         return None;
     }
     let n = p.len() as f64;
-    let (mx, my) = (p.iter().map(|a| a.0).sum::<f64>() / n, p.iter().map(|a| a.1).sum::<f64>() / n);
+    let (mx, my) = (
+        p.iter().map(|a| a.0).sum::<f64>() / n,
+        p.iter().map(|a| a.1).sum::<f64>() / n,
+    );
     let sxx: f64 = p.iter().map(|a| (a.0 - mx).powi(2)).sum();
     let sxy: f64 = p.iter().map(|a| (a.0 - mx) * (a.1 - my)).sum();
     (sxx > 0.0).then(|| sxy / sxx)
@@ -138,17 +156,28 @@ fn slope(points: &[(f64, f64)]) -> Option<f64> {
 
 /// The report section (empty without `[constraint_metrics]`).
 pub fn section(inp: &Input) -> String {
-    let Some(m) = &inp.spec.constraint_metrics else { return String::new() };
+    let Some(m) = &inp.spec.constraint_metrics else {
+        return String::new();
+    };
     let keys: Vec<String> = inp.spec.sweep.iter().map(|(k, _)| k.clone()).collect();
     let mut out = String::new();
     let (title, lines) = match m {
         Metrics::Drift => ("Constraint drift", drift(inp, &keys)),
-        Metrics::Penalty => ("Penalty stiffness: constraint error and stable step", penalty(inp, &keys)),
+        Metrics::Penalty => (
+            "Penalty stiffness: constraint error and stable step",
+            penalty(inp, &keys),
+        ),
         Metrics::Energy => ("Energy of the constrained runs", energy(inp)),
         Metrics::Rebound { restitution } => ("Rebound heights", rebound(inp, &keys, *restitution)),
-        Metrics::Incline { angle, gravity, mass, friction_key } => {
-            ("Incline with friction", incline(inp, &keys, *angle, *gravity, *mass, friction_key))
-        }
+        Metrics::Incline {
+            angle,
+            gravity,
+            mass,
+            friction_key,
+        } => (
+            "Incline with friction",
+            incline(inp, &keys, *angle, *gravity, *mass, friction_key),
+        ),
     };
     let _ = writeln!(out, "## Answer: {title}\n");
     if lines.is_empty() {
@@ -168,7 +197,14 @@ fn drift(inp: &Input, keys: &[String]) -> Vec<String> {
         "|---|---|---|---|---|".to_string(),
     ];
     for r in rows {
-        out.push(format!("| {} | {} | {} | {} | {} |", r.integrator, r.dt, combo_label(keys, r), r.status, e3(r.max_constraint_violation)));
+        out.push(format!(
+            "| {} | {} | {} | {} | {} |",
+            r.integrator,
+            r.dt,
+            combo_label(keys, r),
+            r.status,
+            e3(r.max_constraint_violation)
+        ));
     }
     out.push(String::new());
     // per (integrator, dt): the first combination against each other one
@@ -179,7 +215,10 @@ fn drift(inp: &Input, keys: &[String]) -> Vec<String> {
             continue;
         }
         seen.push(id);
-        let group: Vec<&Row> = rows.iter().filter(|q| q.integrator == r.integrator && q.dt == r.dt && q.completed()).collect();
+        let group: Vec<&Row> = rows
+            .iter()
+            .filter(|q| q.integrator == r.integrator && q.dt == r.dt && q.completed())
+            .collect();
         if group.len() < 2 {
             continue;
         }
@@ -229,7 +268,14 @@ fn penalty(inp: &Input, keys: &[String]) -> Vec<String> {
             .and_then(|s| s.h_max_stable)
             .map(e3)
             .unwrap_or_default();
-        out.push(format!("| {} | {} | {} | {} | {} | {h} |", r.integrator, r.dt, r.sweep.join(", "), r.status, e3(r.max_constraint_violation)));
+        out.push(format!(
+            "| {} | {} | {} | {} | {} | {h} |",
+            r.integrator,
+            r.dt,
+            r.sweep.join(", "),
+            r.status,
+            e3(r.max_constraint_violation)
+        ));
     }
     out.push(String::new());
     for name in names {
@@ -270,7 +316,11 @@ fn penalty(inp: &Input, keys: &[String]) -> Vec<String> {
                 hi.0,
                 10f64.powf(-s / slope(&pts).unwrap_or(-1.0)),
             ));
-        } else if inp.stability.iter().any(|s| s.integrator == name && s.limit == "h_max") {
+        } else if inp
+            .stability
+            .iter()
+            .any(|s| s.integrator == name && s.limit == "h_max")
+        {
             out.push(format!("- {name}: stable up to the largest step tried at every stiffness (no step limit from the penalty)."));
         }
     }
@@ -295,7 +345,9 @@ fn energy(inp: &Input) -> Vec<String> {
     let mut out = Vec::new();
     for s in inp.energy {
         let Some(r) = row_of(inp.rows, s) else { continue };
-        let Some((first, second, trend)) = energy_shape(s) else { continue };
+        let Some((first, second, trend)) = energy_shape(s) else {
+            continue;
+        };
         let t_end = s.rows.last().map(|r| r[0]).unwrap_or(0.0);
         let verdict = if second <= 2.0 * first + 1e-12 {
             "bounded: the second half of the run is no worse than the first"
@@ -328,7 +380,11 @@ fn apexes(s: &EnergySeries) -> Vec<(f64, f64)> {
             // parabolic refinement of the apex from the three samples
             let (a, b, c) = (u[i - 1], u[i], u[i + 1]);
             let den = a - 2.0 * b + c;
-            let peak = if den < 0.0 { b - (a - c).powi(2) / (8.0 * den) } else { b };
+            let peak = if den < 0.0 {
+                b - (a - c).powi(2) / (8.0 * den)
+            } else {
+                b
+            };
             out.push((s.rows[i][0], peak));
         }
     }
@@ -350,7 +406,11 @@ fn rebound(inp: &Input, keys: &[String], e: f64) -> Vec<String> {
             _ => continue,
         };
         // bounces above 1% of the drop height: lower ones last too few steps to resolve the impact
-        let ap: Vec<f64> = apexes(s).into_iter().map(|(_, u)| u / u0).filter(|h| *h > 1e-2).collect();
+        let ap: Vec<f64> = apexes(s)
+            .into_iter()
+            .map(|(_, u)| u / u0)
+            .filter(|h| *h > 1e-2)
+            .collect();
         let mut heights = vec![1.0];
         heights.extend(&ap);
         let ratios: Vec<f64> = heights.windows(2).map(|w| w[1] / w[0]).collect();
@@ -360,13 +420,24 @@ fn rebound(inp: &Input, keys: &[String], e: f64) -> Vec<String> {
             s.integrator,
             r.dt,
             combo_label(keys, r),
-            heights.iter().map(|h| format!("{h:.4}")).collect::<Vec<_>>().join(", "),
-            ratios.iter().map(|h| format!("{h:.4}")).collect::<Vec<_>>().join(", "),
+            heights
+                .iter()
+                .map(|h| format!("{h:.4}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            ratios
+                .iter()
+                .map(|h| format!("{h:.4}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             100.0 * worst,
             e3(r.max_constraint_violation)
         ));
         if !ratios.is_empty() {
-            worst_all.push((format!("{} ({}, dt = {} s)", s.integrator, combo_label(keys, r), r.dt), worst));
+            worst_all.push((
+                format!("{} ({}, dt = {} s)", s.integrator, combo_label(keys, r), r.dt),
+                worst,
+            ));
         }
     }
     out.push(String::new());
@@ -384,8 +455,16 @@ fn rebound(inp: &Input, keys: &[String], e: f64) -> Vec<String> {
             100.0 * bad.1
         ));
     }
-    let deepest = inp.rows.iter().filter(|r| r.completed()).map(|r| r.max_constraint_violation).fold(0.0, f64::max);
-    out.push(format!("- The deepest penetration over all runs is {} m.", e3(deepest)));
+    let deepest = inp
+        .rows
+        .iter()
+        .filter(|r| r.completed())
+        .map(|r| r.max_constraint_violation)
+        .fold(0.0, f64::max);
+    out.push(format!(
+        "- The deepest penetration over all runs is {} m.",
+        e3(deepest)
+    ));
     out
 }
 
@@ -403,16 +482,29 @@ fn incline(inp: &Input, keys: &[String], angle: f64, g: f64, m: f64, key: &str) 
     let mut verdicts = Vec::new();
     for s in inp.energy {
         let Some(r) = row_of(inp.rows, s) else { continue };
-        let Some(mu) = k.and_then(|k| r.sweep.get(k)).and_then(|v| v.parse::<f64>().ok()) else { continue };
-        let (Some(first), Some(last)) = (s.rows.first(), s.rows.last()) else { continue };
+        let Some(mu) = k.and_then(|k| r.sweep.get(k)).and_then(|v| v.parse::<f64>().ok()) else {
+            continue;
+        };
+        let (Some(first), Some(last)) = (s.rows.first(), s.rows.last()) else {
+            continue;
+        };
         let t = last[0] - first[0];
         let dist = -(last[2] - first[2]) / (m * g * angle.sin());
         let speed = (2.0 * last[1].max(0.0) / m).sqrt();
         let measured = if t > 0.0 { speed / t } else { 0.0 };
         let predicted = (g * (angle.sin() - mu * angle.cos())).max(0.0);
         let sticks = mu >= tan;
-        let rel = if predicted > 0.0 { format!("{:.3}%", 100.0 * (measured - predicted).abs() / predicted) } else { "-".into() };
-        out.push(format!("| {} | {} | {mu} | {} | {measured:.5} | {predicted:.5} | {rel} |", s.integrator, r.dt, e3(dist), ));
+        let rel = if predicted > 0.0 {
+            format!("{:.3}%", 100.0 * (measured - predicted).abs() / predicted)
+        } else {
+            "-".into()
+        };
+        out.push(format!(
+            "| {} | {} | {mu} | {} | {measured:.5} | {predicted:.5} | {rel} |",
+            s.integrator,
+            r.dt,
+            e3(dist),
+        ));
         if sticks {
             verdicts.push(format!(
                 "- mu = {mu} >= tan(theta) with {}: the particle {} (it moved {} m in {t} s).",

@@ -6,8 +6,16 @@ use crate::run::Outcome;
 use std::path::Path;
 
 /// Fixed columns of results.csv before the swept keys (the contract's columns first).
-pub const RESULT_HEAD: [&str; 8] =
-    ["integrator", "dt", "status", "steps", "wall_s", "error", "energy_max_rel_drift", "max_constraint_violation"];
+pub const RESULT_HEAD: [&str; 8] = [
+    "integrator",
+    "dt",
+    "status",
+    "steps",
+    "wall_s",
+    "error",
+    "energy_max_rel_drift",
+    "max_constraint_violation",
+];
 /// Columns of results.csv after the swept keys.
 pub const RESULT_TAIL: [&str; 11] = [
     "force_evals",
@@ -76,7 +84,9 @@ fn parse_opt(s: &str, what: &str) -> Result<Option<f64>, String> {
     if s.is_empty() {
         Ok(None)
     } else {
-        s.parse().map(Some).map_err(|_| format!("{what}: not a number: {s}"))
+        s.parse()
+            .map(Some)
+            .map_err(|_| format!("{what}: not a number: {s}"))
     }
 }
 
@@ -168,9 +178,16 @@ pub fn write_results(path: &Path, keys: &[String], rows: &[Row]) -> Result<(), S
 pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
     let file = path.display().to_string();
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{file}: {e}"))?;
-    let header: Vec<String> = r.headers().map_err(|e| format!("{file}: {e}"))?.iter().map(|s| s.to_string()).collect();
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| format!("{file}: {e}"))?
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     if header != results_header(keys) {
-        return Err(format!("{file}: unexpected header (written by another experiment or version?)"));
+        return Err(format!(
+            "{file}: unexpected header (written by another experiment or version?)"
+        ));
     }
     let nk = keys.len();
     let mut rows = Vec::new();
@@ -230,17 +247,24 @@ pub struct StabRow {
 
 /// Header of stability.csv.
 pub fn stability_header(keys: &[String]) -> Vec<String> {
-    let mut h: Vec<String> =
-        ["integrator", "stiffness", "omega", "h_max_stable", "h_omega"].iter().map(|s| s.to_string()).collect();
+    let mut h: Vec<String> = ["integrator", "stiffness", "omega", "h_max_stable", "h_omega"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     h.extend(keys.iter().cloned());
-    h.extend(["limit", "omega_max", "h_omega_max", "trials", "task_index"].iter().map(|s| s.to_string()));
+    h.extend(
+        ["limit", "omega_max", "h_omega_max", "trials", "task_index"]
+            .iter()
+            .map(|s| s.to_string()),
+    );
     h
 }
 
 /// Writes stability.csv.
 pub fn write_stability(path: &Path, keys: &[String], rows: &[StabRow]) -> Result<(), String> {
     let mut w = csv::Writer::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    w.write_record(stability_header(keys)).map_err(|e| e.to_string())?;
+    w.write_record(stability_header(keys))
+        .map_err(|e| e.to_string())?;
     for r in rows {
         let mut c = vec![
             r.integrator.clone(),
@@ -266,7 +290,12 @@ pub fn write_stability(path: &Path, keys: &[String], rows: &[StabRow]) -> Result
 pub fn read_stability(path: &Path, keys: &[String]) -> Result<Vec<StabRow>, String> {
     let file = path.display().to_string();
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{file}: {e}"))?;
-    let header: Vec<String> = r.headers().map_err(|e| format!("{file}: {e}"))?.iter().map(|s| s.to_string()).collect();
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| format!("{file}: {e}"))?
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     if header != stability_header(keys) {
         return Err(format!("{file}: unexpected header"));
     }
@@ -306,8 +335,17 @@ impl EnergySeries {
     /// From a run's record.
     pub fn from_record(run_index: usize, integrator: &str, o: &Outcome) -> Self {
         let w = o.record.energy_width();
-        let rows = o.record.energy.chunks(w).map(|r| [r[0], r[1], r[2], r[3]]).collect();
-        EnergySeries { run_index, integrator: integrator.to_string(), rows }
+        let rows = o
+            .record
+            .energy
+            .chunks(w)
+            .map(|r| [r[0], r[1], r[2], r[3]])
+            .collect();
+        EnergySeries {
+            run_index,
+            integrator: integrator.to_string(),
+            rows,
+        }
     }
 
     /// File name inside `energy/`.
@@ -319,10 +357,17 @@ impl EnergySeries {
     pub fn write(&self, dir: &Path) -> Result<(), String> {
         let path = dir.join(Self::file_name(self.run_index));
         let mut w = csv::Writer::from_path(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        w.write_record(["t", "kinetic", "potential", "total", "integrator"]).map_err(|e| e.to_string())?;
+        w.write_record(["t", "kinetic", "potential", "total", "integrator"])
+            .map_err(|e| e.to_string())?;
         for r in &self.rows {
-            w.write_record([r[0].to_string(), r[1].to_string(), r[2].to_string(), r[3].to_string(), self.integrator.clone()])
-                .map_err(|e| e.to_string())?;
+            w.write_record([
+                r[0].to_string(),
+                r[1].to_string(),
+                r[2].to_string(),
+                r[3].to_string(),
+                self.integrator.clone(),
+            ])
+            .map_err(|e| e.to_string())?;
         }
         w.flush().map_err(|e| e.to_string())
     }
@@ -340,6 +385,10 @@ impl EnergySeries {
             rows.push([f(0)?, f(1)?, f(2)?, f(3)?]);
             integrator = rec.get(4).unwrap_or("").to_string();
         }
-        Ok(EnergySeries { run_index, integrator, rows })
+        Ok(EnergySeries {
+            run_index,
+            integrator,
+            rows,
+        })
     }
 }

@@ -108,7 +108,11 @@ impl ClosedData {
     fn pendulum(&self) -> (f64, f64, f64, [f64; 3], [f64; 3]) {
         let gn = self.g.iter().map(|a| a * a).sum::<f64>().sqrt();
         let down = [self.g[0] / gn, self.g[1] / gn, self.g[2] / gn];
-        let r = [self.x0[0] - self.anchor[0], self.x0[1] - self.anchor[1], self.x0[2] - self.anchor[2]];
+        let r = [
+            self.x0[0] - self.anchor[0],
+            self.x0[1] - self.anchor[1],
+            self.x0[2] - self.anchor[2],
+        ];
         let l = r.iter().map(|a| a * a).sum::<f64>().sqrt();
         let rd: f64 = (0..3).map(|k| r[k] * down[k]).sum();
         let h = [r[0] - rd * down[0], r[1] - rd * down[1], r[2] - rd * down[2]];
@@ -118,12 +122,18 @@ impl ClosedData {
         } else {
             // hanging straight down: swing along the initial velocity's horizontal part
             let vd: f64 = (0..3).map(|k| self.v0[k] * down[k]).sum();
-            let vh = [self.v0[0] - vd * down[0], self.v0[1] - vd * down[1], self.v0[2] - vd * down[2]];
+            let vh = [
+                self.v0[0] - vd * down[0],
+                self.v0[1] - vd * down[1],
+                self.v0[2] - vd * down[2],
+            ];
             let vn = vh.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-300);
             [vh[0] / vn, vh[1] / vn, vh[2] / vn]
         };
         let theta0 = hn.atan2(rd);
-        let vt: f64 = (0..3).map(|k| self.v0[k] * (theta0.cos() * across[k] - theta0.sin() * down[k])).sum();
+        let vt: f64 = (0..3)
+            .map(|k| self.v0[k] * (theta0.cos() * across[k] - theta0.sin() * down[k]))
+            .sum();
         (l, theta0, vt / l, down, across)
     }
 }
@@ -160,40 +170,90 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
         return pendulum_data(doc, sc);
     }
     for key in ["constraint", "plane", "field"] {
-        if doc.get(key).and_then(|v| v.as_array()).is_some_and(|a| !a.is_empty()) {
-            return bad(&format!("{key}[0]"), format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"));
+        if doc
+            .get(key)
+            .and_then(|v| v.as_array())
+            .is_some_and(|a| !a.is_empty())
+        {
+            return bad(
+                &format!("{key}[0]"),
+                format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
+            );
         }
     }
     if let Some(t) = doc.as_table() {
         for key in t.keys() {
-            if !["dim", "gravity", "integrator", "particle", "spring", "drag", "divergence"].contains(&key.as_str()) {
-                return bad(key, format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"));
+            if ![
+                "dim",
+                "gravity",
+                "integrator",
+                "particle",
+                "spring",
+                "drag",
+                "divergence",
+            ]
+            .contains(&key.as_str())
+            {
+                return bad(
+                    key,
+                    format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
+                );
             }
         }
     }
-    let parts = doc.get("particle").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+    let parts = doc
+        .get("particle")
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default();
     if parts.len() != 1 {
-        return bad("particle", format!("the closed form \"{name}\" needs exactly one particle, found {}", parts.len()));
+        return bad(
+            "particle",
+            format!(
+                "the closed form \"{name}\" needs exactly one particle, found {}",
+                parts.len()
+            ),
+        );
     }
     let p = &parts[0];
     if p.get("fixed").and_then(|v| v.as_bool()) == Some(true) {
-        return bad("particle[0].fixed", format!("the closed form \"{name}\" needs a moving particle"));
+        return bad(
+            "particle[0].fixed",
+            format!("the closed form \"{name}\" needs a moving particle"),
+        );
     }
     let x0 = get_vec(p, "x", dim).ok_or(("particle[0].x".to_string(), "expected a vector".to_string()))?;
     let v0 = get_vec(p, "v", dim).unwrap_or([0.0; 3]);
     let m = get_num(p, "mass").ok_or(("particle[0].mass".to_string(), "expected a number".to_string()))?;
     let g = get_vec(doc, "gravity", dim).unwrap_or([0.0; 3]);
-    let springs = doc.get("spring").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+    let springs = doc
+        .get("spring")
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default();
     let drag: f64 = doc
         .get("drag")
         .and_then(|v| v.as_array())
         .map(|a| a.iter().filter_map(|d| get_num(d, "kd")).sum())
         .unwrap_or(0.0);
-    let mut data = ClosedData { kind, dim, x0, v0, m, anchor: [0.0; 3], ks: 0.0, c: drag, g };
+    let mut data = ClosedData {
+        kind,
+        dim,
+        x0,
+        v0,
+        m,
+        anchor: [0.0; 3],
+        ks: 0.0,
+        c: drag,
+        g,
+    };
     match kind {
         ClosedForm::FreeFall => {
             if !springs.is_empty() {
-                return bad("spring[0]", "the closed form \"free-fall\" takes no springs".into());
+                return bad(
+                    "spring[0]",
+                    "the closed form \"free-fall\" takes no springs".into(),
+                );
             }
             if drag != 0.0 {
                 return bad("drag[0].kd", "the closed form \"free-fall\" takes no drag".into());
@@ -201,13 +261,24 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
         }
         _ => {
             if springs.len() != 1 {
-                return bad("spring", format!("the closed form \"{name}\" needs exactly one spring, found {}", springs.len()));
+                return bad(
+                    "spring",
+                    format!(
+                        "the closed form \"{name}\" needs exactly one spring, found {}",
+                        springs.len()
+                    ),
+                );
             }
             let s = &springs[0];
-            let anchor = get_vec(s, "anchor", dim)
-                .ok_or(("spring[0].anchor".to_string(), format!("the closed form \"{name}\" needs a spring to an anchor")))?;
+            let anchor = get_vec(s, "anchor", dim).ok_or((
+                "spring[0].anchor".to_string(),
+                format!("the closed form \"{name}\" needs a spring to an anchor"),
+            ))?;
             if get_num(s, "rest") != Some(0.0) {
-                return bad("spring[0].rest", format!("the closed form \"{name}\" needs rest = 0 (a linear, zero-length spring)"));
+                return bad(
+                    "spring[0].rest",
+                    format!("the closed form \"{name}\" needs rest = 0 (a linear, zero-length spring)"),
+                );
             }
             let ks = get_num(s, "ks").unwrap_or(0.0);
             if ks <= 0.0 {
@@ -219,7 +290,10 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
             data.c += kd;
             if kind == ClosedForm::HarmonicOscillator && data.c != 0.0 {
                 let key = if kd != 0.0 { "spring[0].kd" } else { "drag[0].kd" };
-                return bad(key, "the closed form \"harmonic-oscillator\" is undamped: use \"damped-oscillator\"".into());
+                return bad(
+                    key,
+                    "the closed form \"harmonic-oscillator\" is undamped: use \"damped-oscillator\"".into(),
+                );
             }
         }
     }
@@ -230,15 +304,37 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
 /// nothing else.
 fn pendulum_data(doc: &toml::Value, sc: &Scene) -> Result<ClosedData, (String, String)> {
     let dim = sc.dim;
-    let bad = |k: &str, m: &str| Err((k.to_string(), format!("the closed form \"small-angle-pendulum\" {m}")));
+    let bad = |k: &str, m: &str| {
+        Err((
+            k.to_string(),
+            format!("the closed form \"small-angle-pendulum\" {m}"),
+        ))
+    };
     if let Some(t) = doc.as_table() {
         for key in t.keys() {
-            if !["dim", "gravity", "integrator", "particle", "constraint", "constraints", "divergence"].contains(&key.as_str()) {
-                return bad(key, "takes only a particle, a distance constraint to an anchor and gravity");
+            if ![
+                "dim",
+                "gravity",
+                "integrator",
+                "particle",
+                "constraint",
+                "constraints",
+                "divergence",
+            ]
+            .contains(&key.as_str())
+            {
+                return bad(
+                    key,
+                    "takes only a particle, a distance constraint to an anchor and gravity",
+                );
             }
         }
     }
-    let parts = doc.get("particle").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+    let parts = doc
+        .get("particle")
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default();
     if parts.len() != 1 || parts[0].get("fixed").and_then(|v| v.as_bool()) == Some(true) {
         return bad("particle", "needs exactly one moving particle");
     }
@@ -250,22 +346,45 @@ fn pendulum_data(doc: &toml::Value, sc: &Scene) -> Result<ClosedData, (String, S
     if g.iter().all(|a| *a == 0.0) {
         return bad("gravity", "needs gravity");
     }
-    let cons = doc.get("constraint").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+    let cons = doc
+        .get("constraint")
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default();
     if cons.len() != 1 || cons[0].get("kind").and_then(|v| v.as_str()) != Some("distance") {
-        return bad("constraint", "needs exactly one [[constraint]] of kind \"distance\"");
+        return bad(
+            "constraint",
+            "needs exactly one [[constraint]] of kind \"distance\"",
+        );
     }
     let c = &cons[0];
     if c.get("min").is_some() || c.get("max").is_some() {
         return bad("constraint[0]", "needs a rigid rod, not a distance limit");
     }
-    let anchor = get_vec(c, "anchor", dim).ok_or(("constraint[0].anchor".to_string(), "the closed form \"small-angle-pendulum\" needs a rod to an anchor".to_string()))?;
+    let anchor = get_vec(c, "anchor", dim).ok_or((
+        "constraint[0].anchor".to_string(),
+        "the closed form \"small-angle-pendulum\" needs a rod to an anchor".to_string(),
+    ))?;
     let r: f64 = (0..3).map(|k| (x0[k] - anchor[k]).powi(2)).sum::<f64>().sqrt();
     if let Some(len) = get_num(c, "length") {
         if (len - r).abs() > 1e-9 * len {
-            return bad("constraint[0].length", "needs the particle to start on the rod (length = its initial distance)");
+            return bad(
+                "constraint[0].length",
+                "needs the particle to start on the rod (length = its initial distance)",
+            );
         }
     }
-    Ok(ClosedData { kind: ClosedForm::SmallAnglePendulum, dim, x0, v0, m, anchor, ks: 0.0, c: 0.0, g })
+    Ok(ClosedData {
+        kind: ClosedForm::SmallAnglePendulum,
+        dim,
+        x0,
+        v0,
+        m,
+        anchor,
+        ks: 0.0,
+        c: 0.0,
+        g,
+    })
 }
 
 /// One swept combination, loaded.
@@ -285,7 +404,10 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
     let text = match spec.scene_label.strip_prefix("builtin:") {
         Some(name) => scene::builtin(name).expect("checked by the parser").to_string(),
         None => std::fs::read_to_string(&spec.scene).map_err(|e| {
-            ExperimentError::Input(format!("{}: scene: cannot read the scene \"{}\": {e}", spec.label, scene_file))
+            ExperimentError::Input(format!(
+                "{}: scene: cannot read the scene \"{}\": {e}",
+                spec.label, scene_file
+            ))
         })?,
     };
     let combos = spec.combinations();
@@ -297,20 +419,30 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
             .map_err(|e| ExperimentError::Input(format!("{}: scene: {e}", spec.label)))?;
         for (o, (key, _)) in overrides.iter().zip(&spec.sweep) {
             scene::apply_override(&mut doc, o).map_err(|e| {
-                ExperimentError::Input(format!("{}: sweep.\"{key}\": cannot set it in the scene {scene_file}: {e}", spec.label))
+                ExperimentError::Input(format!(
+                    "{}: sweep.\"{key}\": cannot set it in the scene {scene_file}: {e}",
+                    spec.label
+                ))
             })?;
         }
         let mut sc = scene::from_value(&doc, &scene_file).map_err(|e| {
             if overrides.is_empty() {
                 ExperimentError::Input(format!("{}: scene: {e}", spec.label))
             } else {
-                ExperimentError::Input(format!("{}: sweep (with {}): {e}", spec.label, overrides.join(", ")))
+                ExperimentError::Input(format!(
+                    "{}: sweep (with {}): {e}",
+                    spec.label,
+                    overrides.join(", ")
+                ))
             }
         })?;
         sc.path = spec.scene.clone();
         if let Reference::Closed(kind) = spec.reference {
             let d = closed_data(kind, &doc, &sc).map_err(|(k, m)| {
-                ExperimentError::Input(format!("{}: reference.closed_form: scene {scene_file}: {k}: {m}", spec.label))
+                ExperimentError::Input(format!(
+                    "{}: reference.closed_form: scene {scene_file}: {k}: {m}",
+                    spec.label
+                ))
             })?;
             closed.push(Some(d));
         } else {
@@ -329,7 +461,11 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
             )))
         }
     };
-    Ok(Prepared { scenes, closed, t_end })
+    Ok(Prepared {
+        scenes,
+        closed,
+        t_end,
+    })
 }
 
 /// A reference solution of one combination.
@@ -487,7 +623,12 @@ pub fn reference(spec: &Spec, prep: &Prepared, c: usize) -> RefSolution {
     match &spec.reference {
         Reference::None => RefSolution::Missing("the experiment has no [reference]".into()),
         Reference::Closed(_) => RefSolution::Closed(prep.closed[c].clone().expect("prepared")),
-        Reference::Run { integrator, dt, rtol, atol } => {
+        Reference::Run {
+            integrator,
+            dt,
+            rtol,
+            atol,
+        } => {
             let h = dt.unwrap_or_else(|| reference_dt(spec, prep.t_end));
             let mut cfg = RunConfig::new(integrator, h, prep.t_end);
             cfg.opts = options(spec, sc);
@@ -534,9 +675,9 @@ impl Progress {
     pub fn new(total: usize, what: &'static str, quiet: bool) -> Self {
         let bar = if !quiet && std::io::stderr().is_terminal() && total > 0 {
             let b = indicatif::ProgressBar::new(total as u64);
-            if let Ok(style) =
-                indicatif::ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} {msg} ({elapsed}, eta {eta})")
-            {
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{prefix:>10} [{bar:40}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
+            ) {
                 b.set_style(style.progress_chars("=> "));
             }
             b.set_prefix(what);
@@ -544,7 +685,13 @@ impl Progress {
         } else {
             None
         };
-        Progress { bar, done: AtomicUsize::new(0), total, what, lock: Mutex::new(()) }
+        Progress {
+            bar,
+            done: AtomicUsize::new(0),
+            total,
+            what,
+            lock: Mutex::new(()),
+        }
     }
     /// One item finished.
     pub fn tick(&self, msg: &str, quiet: bool) {
@@ -590,13 +737,24 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
     let needed: Vec<usize> = (0..n_combo)
         .filter(|&c| per_combo > 0 && run_ids.iter().any(|&i| i / per_combo == c))
         .collect();
-    let refs: Vec<(usize, RefSolution)> = needed.par_iter().map(|&c| (c, reference(spec, prep, c))).collect();
+    let refs: Vec<(usize, RefSolution)> = needed
+        .par_iter()
+        .map(|&c| (c, reference(spec, prep, c)))
+        .collect();
     let mut reference_notes = Vec::new();
     for (c, r) in &refs {
         if let RefSolution::Missing(why) = r {
             if !matches!(spec.reference, Reference::None) {
-                let combo = spec.combinations()[*c].iter().map(render_value).collect::<Vec<_>>().join(", ");
-                reference_notes.push(if combo.is_empty() { why.clone() } else { format!("({combo}) {why}") });
+                let combo = spec.combinations()[*c]
+                    .iter()
+                    .map(render_value)
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                reference_notes.push(if combo.is_empty() {
+                    why.clone()
+                } else {
+                    format!("({combo}) {why}")
+                });
             }
         }
     }
@@ -617,14 +775,26 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
             let keep_energy = spec.records_energy(i);
             cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
             let n = cfg.n_steps();
-            cfg.every = if keep_energy || cfg.trajectory { every_for(spec, n) } else { n };
+            cfg.every = if keep_energy || cfg.trajectory {
+                every_for(spec, n)
+            } else {
+                n
+            };
             let o = simulate(&sc.system, sc.state.clone(), &cfg);
             let completed = o.summary.status == "completed";
-            let error = if completed { ref_of(c).error(sc, &o, spec.error_norm, prep.t_end) } else { None };
+            let error = if completed {
+                ref_of(c).error(sc, &o, spec.error_norm, prep.t_end)
+            } else {
+                None
+            };
             let row = Row::from_outcome(i, &o, error, combos[c].iter().map(render_value).collect());
             let series = keep_energy.then(|| EnergySeries::from_record(i, name, &o));
             progress.tick(
-                &format!("{name} dt={} {}", spec.dt[d], if completed { "completed" } else { "diverged" }),
+                &format!(
+                    "{name} dt={} {}",
+                    spec.dt[d],
+                    if completed { "completed" } else { "diverged" }
+                ),
                 quiet,
             );
             (row, series)
@@ -654,7 +824,12 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
             out
         }
     };
-    Produced { rows, stability, energy, reference_notes }
+    Produced {
+        rows,
+        stability,
+        energy,
+        reference_notes,
+    }
 }
 
 /// The largest angular frequency of the linearization at the initial state, sqrt of the largest

@@ -68,15 +68,30 @@ pub fn parse(text: &str, spec: &Spec) -> Result<Option<Output>, ExperimentError>
         Some(Value::Table(t)) => t,
         Some(_) => return Err(bad(label, "output", "expected a table: write [output]")),
     };
-    let mut out = Output { size: (640, 480), ..Default::default() };
+    let mut out = Output {
+        size: (640, 480),
+        ..Default::default()
+    };
     for key in t.keys() {
         if !["images", "view", "size", "shape_error"].contains(&key.as_str()) {
-            return Err(bad(label, &format!("output.{key}"), "unknown key (expected one of `images`, `view`, `size`, `shape_error`)"));
+            return Err(bad(
+                label,
+                &format!("output.{key}"),
+                "unknown key (expected one of `images`, `view`, `size`, `shape_error`)",
+            ));
         }
     }
     if let Some(v) = t.get("view") {
-        let name = v.as_str().ok_or_else(|| bad(label, "output.view", "expected a string"))?;
-        out.view = Some(View::parse(name).ok_or_else(|| bad(label, "output.view", format!("\"{name}\" is not one of xy, xz, yz, iso")))?);
+        let name = v
+            .as_str()
+            .ok_or_else(|| bad(label, "output.view", "expected a string"))?;
+        out.view = Some(View::parse(name).ok_or_else(|| {
+            bad(
+                label,
+                "output.view",
+                format!("\"{name}\" is not one of xy, xz, yz, iso"),
+            )
+        })?);
     }
     if let Some(v) = t.get("size") {
         let ok = v.as_array().filter(|a| a.len() == 2).and_then(|a| {
@@ -84,48 +99,108 @@ pub fn parse(text: &str, spec: &Spec) -> Result<Option<Output>, ExperimentError>
             let h = a[1].as_integer().filter(|h| (16..=4096).contains(h))?;
             Some((w as u32, h as u32))
         });
-        out.size = ok.ok_or_else(|| bad(label, "output.size", "expected [width, height] in pixels, each 16 to 4096"))?;
+        out.size = ok.ok_or_else(|| {
+            bad(
+                label,
+                "output.size",
+                "expected [width, height] in pixels, each 16 to 4096",
+            )
+        })?;
     }
     if let Some(v) = t.get("shape_error") {
-        out.shape_error = v.as_bool().ok_or_else(|| bad(label, "output.shape_error", "expected true or false"))?;
+        out.shape_error = v
+            .as_bool()
+            .ok_or_else(|| bad(label, "output.shape_error", "expected true or false"))?;
     }
     if let Some(v) = t.get("images") {
-        let list = v.as_array().ok_or_else(|| bad(label, "output.images", "expected a list of { integrator, dt } tables"))?;
+        let list = v.as_array().ok_or_else(|| {
+            bad(
+                label,
+                "output.images",
+                "expected a list of { integrator, dt } tables",
+            )
+        })?;
         let combos = spec.combinations();
         for (i, item) in list.iter().enumerate() {
             let key = format!("output.images[{i}]");
-            let it = item.as_table().ok_or_else(|| bad(label, &key, "expected { integrator = \"...\", dt = ... }"))?;
+            let it = item
+                .as_table()
+                .ok_or_else(|| bad(label, &key, "expected { integrator = \"...\", dt = ... }"))?;
             for k in it.keys() {
                 if !["integrator", "dt", "at"].contains(&k.as_str()) {
-                    return Err(bad(label, &format!("{key}.{k}"), "unknown key (expected `integrator`, `dt`, `at`)"));
+                    return Err(bad(
+                        label,
+                        &format!("{key}.{k}"),
+                        "unknown key (expected `integrator`, `dt`, `at`)",
+                    ));
                 }
             }
-            let integrator = it
-                .get("integrator")
-                .and_then(Value::as_str)
-                .ok_or_else(|| bad(label, &format!("{key}.integrator"), "missing (required): one of the experiment's integrators"))?;
+            let integrator = it.get("integrator").and_then(Value::as_str).ok_or_else(|| {
+                bad(
+                    label,
+                    &format!("{key}.integrator"),
+                    "missing (required): one of the experiment's integrators",
+                )
+            })?;
             if !spec.integrators.iter().any(|n| n == integrator) {
-                return Err(bad(label, &format!("{key}.integrator"), format!("\"{integrator}\" is not one of the experiment's integrators")));
+                return Err(bad(
+                    label,
+                    &format!("{key}.integrator"),
+                    format!("\"{integrator}\" is not one of the experiment's integrators"),
+                ));
             }
             let dt = match it.get("dt") {
                 Some(Value::Float(f)) => *f,
                 Some(Value::Integer(n)) => *n as f64,
-                _ => return Err(bad(label, &format!("{key}.dt"), "missing (required): one of the experiment's steps")),
+                _ => {
+                    return Err(bad(
+                        label,
+                        &format!("{key}.dt"),
+                        "missing (required): one of the experiment's steps",
+                    ))
+                }
             };
             let dt = *spec
                 .dt
                 .iter()
                 .find(|h| (**h - dt).abs() <= 1e-9 * dt.abs())
-                .ok_or_else(|| bad(label, &format!("{key}.dt"), format!("{dt} is not one of the experiment's steps")))?;
+                .ok_or_else(|| {
+                    bad(
+                        label,
+                        &format!("{key}.dt"),
+                        format!("{dt} is not one of the experiment's steps"),
+                    )
+                })?;
             let mut combination = 0;
             if let Some(at) = it.get("at") {
-                let at = at.as_table().ok_or_else(|| bad(label, &format!("{key}.at"), "expected a table of swept key = value"))?;
+                let at = at.as_table().ok_or_else(|| {
+                    bad(
+                        label,
+                        &format!("{key}.at"),
+                        "expected a table of swept key = value",
+                    )
+                })?;
                 let found = combos.iter().position(|c| {
-                    at.iter().all(|(k, v)| spec.sweep.iter().position(|(sk, _)| sk == k).is_some_and(|j| values_equal(&c[j], v)))
+                    at.iter().all(|(k, v)| {
+                        spec.sweep
+                            .iter()
+                            .position(|(sk, _)| sk == k)
+                            .is_some_and(|j| values_equal(&c[j], v))
+                    })
                 });
-                combination = found.ok_or_else(|| bad(label, &format!("{key}.at"), "no swept combination has these values"))?;
+                combination = found.ok_or_else(|| {
+                    bad(
+                        label,
+                        &format!("{key}.at"),
+                        "no swept combination has these values",
+                    )
+                })?;
             }
-            out.images.push(Image { integrator: integrator.to_string(), dt, combination });
+            out.images.push(Image {
+                integrator: integrator.to_string(),
+                dt,
+                combination,
+            });
         }
     }
     Ok(Some(out))
@@ -133,7 +208,14 @@ pub fn parse(text: &str, spec: &Spec) -> Result<Option<Output>, ExperimentError>
 
 /// What [`produce`] made, to be written by [`write`].
 pub struct Produced {
-    images: Vec<(String, crate::output::obj::Topology, Vec<f64>, usize, crate::output::image::RenderOptions, String)>,
+    images: Vec<(
+        String,
+        crate::output::obj::Topology,
+        Vec<f64>,
+        usize,
+        crate::output::image::RenderOptions,
+        String,
+    )>,
     shape: Vec<(usize, f64)>,
 }
 
@@ -157,7 +239,11 @@ fn area(x: &[f64], dim: usize, t: [usize; 3]) -> f64 {
     let (a, b, c) = (p(0), p(1), p(2));
     let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+    let n = [
+        e1[1] * e2[2] - e1[2] * e2[1],
+        e1[2] * e2[0] - e1[0] * e2[2],
+        e1[0] * e2[1] - e1[1] * e2[0],
+    ];
     if dim == 2 {
         0.5 * n[2]
     } else {
@@ -184,18 +270,35 @@ pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[
             let topo = topology_of(&sc.system);
             let view = out.view.unwrap_or_else(|| default_view(sc.dim));
             let opts = render_options(&sc.system, view, out.size);
-            let combo = spec.sweep.iter().zip(&spec.combinations()[im.combination]).map(|((k, _), v)| format!("{k} = {}", render_value(v))).collect::<Vec<_>>().join(", ");
+            let combo = spec
+                .sweep
+                .iter()
+                .zip(&spec.combinations()[im.combination])
+                .map(|((k, _), v)| format!("{k} = {}", render_value(v)))
+                .collect::<Vec<_>>()
+                .join(", ");
             let caption = format!(
                 "{} at dt = {} s{}: {} at t = {} s ({} steps, {:.3} s wall)",
                 im.integrator,
                 im.dt,
-                if combo.is_empty() { String::new() } else { format!(" ({combo})") },
+                if combo.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({combo})")
+                },
                 o.summary.status,
                 o.state.t,
                 o.summary.steps,
                 o.summary.wall_s
             );
-            (format!("final_{k}.png"), topo, o.state.x.clone(), sc.dim, opts, caption)
+            (
+                format!("final_{k}.png"),
+                topo,
+                o.state.x.clone(),
+                sc.dim,
+                opts,
+                caption,
+            )
         })
         .collect();
     let shape = if out.shape_error {
@@ -236,7 +339,10 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[Row], p: &Produced) -> Result<(), 
         let _ = writeln!(md, "## Final frames\n");
         for (file, topo, x, dim, opts, caption) in &p.images {
             write_png(&dir.join(file), x, *dim, topo, opts).map_err(|e| format!("{file}: {e}"))?;
-            let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}* (fixed particles in red)\n");
+            let _ = writeln!(
+                md,
+                "![{caption}]({file})\n\n*{caption}* (fixed particles in red)\n"
+            );
         }
     }
     if !p.shape.is_empty() {
@@ -253,25 +359,48 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[Row], p: &Produced) -> Result<(), 
              triangles of |A(t) - A(0)| / |A(0)|, of every completed run (triangles: the scene's \
              three-particle elements).\n"
         );
-        let _ = writeln!(md, "| integrator | dt (s) | {} | max relative area error |", keys.join(" | "));
+        let _ = writeln!(
+            md,
+            "| integrator | dt (s) | {} | max relative area error |",
+            keys.join(" | ")
+        );
         let _ = writeln!(md, "|---|---|{}---|", "---|".repeat(keys.len()));
         let mut series: Vec<Series> = Vec::new();
         for (run, err) in &p.shape {
-            let r = rows.iter().find(|r| r.run_index == *run).expect("a run of the experiment");
+            let r = rows
+                .iter()
+                .find(|r| r.run_index == *run)
+                .expect("a run of the experiment");
             let _ = write!(csv, "{run},{},{}", r.integrator, r.dt);
             for s in &r.sweep {
                 let _ = write!(csv, ",{s}");
             }
             let _ = writeln!(csv, ",{err}");
-            let _ = writeln!(md, "| {} | {} | {} | {:.3e} |", r.integrator, r.dt, r.sweep.join(" | "), err);
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {:.3e} |",
+                r.integrator,
+                r.dt,
+                r.sweep.join(" | "),
+                err
+            );
             if keys.len() == 1 {
                 if let Ok(x) = r.sweep[0].parse::<f64>() {
                     let label = format!("{}, dt = {} s", r.integrator, r.dt);
                     match series.iter_mut().find(|s| s.label == label) {
                         Some(s) => s.points.push((x, *err)),
                         None => {
-                            let color = crate::integrate::INTEGRATORS.iter().position(|i| i.name == r.integrator).unwrap_or(0) + series.len();
-                            series.push(Series { label, points: vec![(x, *err)], kind: Kind::LinePoints, color })
+                            let color = crate::integrate::INTEGRATORS
+                                .iter()
+                                .position(|i| i.name == r.integrator)
+                                .unwrap_or(0)
+                                + series.len();
+                            series.push(Series {
+                                label,
+                                points: vec![(x, *err)],
+                                kind: Kind::LinePoints,
+                                color,
+                            })
                         }
                     }
                 }
@@ -283,7 +412,11 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[Row], p: &Produced) -> Result<(), 
             for s in &series {
                 let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(_, e)| *e > 1e-15).collect();
                 if let Some(slope) = super::report::loglog_slope(&pts) {
-                    let _ = writeln!(md, "- {}: the area error falls as {}^{:.2} (least-squares slope, log-log)", s.label, keys[0], slope);
+                    let _ = writeln!(
+                        md,
+                        "- {}: the area error falls as {}^{:.2} (least-squares slope, log-log)",
+                        s.label, keys[0], slope
+                    );
                 }
             }
             let _ = writeln!(md);

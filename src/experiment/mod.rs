@@ -19,9 +19,9 @@
 //! The file format and the outputs are documented in `docs/experiments.md`.
 
 pub mod constraint_metrics;
-pub mod frames;
 pub mod data;
 pub mod exec;
+pub mod frames;
 pub mod plot;
 pub mod report;
 pub mod spec;
@@ -110,9 +110,18 @@ pub fn run_file(
     jobs: Option<usize>,
     shard: Option<(usize, usize)>,
 ) -> Result<PathBuf, ExperimentError> {
-    let text = fs::read_to_string(path)
-        .map_err(|e| ExperimentError::Input(format!("{}: cannot read the experiment file: {e}", path.display())))?;
-    let opts = RunOptions { out: out.map(Path::to_path_buf), jobs, shard, quiet: false };
+    let text = fs::read_to_string(path).map_err(|e| {
+        ExperimentError::Input(format!(
+            "{}: cannot read the experiment file: {e}",
+            path.display()
+        ))
+    })?;
+    let opts = RunOptions {
+        out: out.map(Path::to_path_buf),
+        jobs,
+        shard,
+        quiet: false,
+    };
     run_text(&text, path, &opts)
 }
 
@@ -128,7 +137,9 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         }
     }
     if opts.jobs == Some(0) {
-        return Err(ExperimentError::Input("--jobs: expected a number of threads >= 1, found 0".into()));
+        return Err(ExperimentError::Input(
+            "--jobs: expected a number of threads >= 1, found 0".into(),
+        ));
     }
     let prep = exec::prepare(&spec)?;
     // [output]: final-frame pictures and shape errors (frames.rs), checked before any run; not in shards
@@ -145,7 +156,9 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         .build()
         .map_err(internal)?;
     let produced = pool.install(|| exec::execute(&spec, &prep, opts.shard, opts.quiet));
-    let frames_made = frames_out.as_ref().map(|f| pool.install(|| frames::produce(f, &spec, &prep, &produced.rows)));
+    let frames_made = frames_out
+        .as_ref()
+        .map(|f| pool.install(|| frames::produce(f, &spec, &prep, &produced.rows)));
     let meta = Meta {
         version: 1,
         experiment_file: path.display().to_string(),
@@ -166,7 +179,9 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
     };
     write_atomically(&out, |dir| {
         write_folder(dir, &input, opts.shard.is_none())?;
-        frames_made.as_ref().map_or(Ok(()), |m| frames::write(dir, &spec, &produced.rows, m).map_err(internal))
+        frames_made.as_ref().map_or(Ok(()), |m| {
+            frames::write(dir, &spec, &produced.rows, m).map_err(internal)
+        })
     })?;
     if !opts.quiet {
         match opts.shard {
@@ -244,14 +259,25 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
     let mut metas = Vec::new();
     for d in dirs {
         let p = d.join("meta.json");
-        let text = fs::read_to_string(&p).map_err(|e| bad(d, format!("meta.json: cannot read it ({e}); is this a result folder?")))?;
+        let text = fs::read_to_string(&p).map_err(|e| {
+            bad(
+                d,
+                format!("meta.json: cannot read it ({e}); is this a result folder?"),
+            )
+        })?;
         let m: Meta = serde_json::from_str(&text).map_err(|e| bad(d, format!("meta.json: {e}")))?;
         metas.push(m);
     }
     let first = metas[0].clone();
     for (d, m) in dirs.iter().zip(&metas) {
         if m.experiment_text != first.experiment_text {
-            return Err(bad(d, format!("meta.json: experiment_text: not the experiment of {}", dirs[0].display())));
+            return Err(bad(
+                d,
+                format!(
+                    "meta.json: experiment_text: not the experiment of {}",
+                    dirs[0].display()
+                ),
+            ));
         }
         if m.n_runs != first.n_runs || m.n_stability != first.n_stability {
             return Err(bad(d, "meta.json: n_runs: shards of different expansions".into()));
@@ -266,7 +292,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
     for (d, m) in dirs.iter().zip(&metas) {
         rows.extend(data::read_results(&d.join("results.csv"), &keys).map_err(ExperimentError::Input)?);
         if spec.stability.is_some() {
-            stab.extend(data::read_stability(&d.join("stability.csv"), &keys).map_err(ExperimentError::Input)?);
+            stab.extend(
+                data::read_stability(&d.join("stability.csv"), &keys).map_err(ExperimentError::Input)?,
+            );
         }
         for &i in &m.energy_runs {
             energy.push(EnergySeries::read(&d.join("energy"), i).map_err(ExperimentError::Input)?);
@@ -300,14 +328,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
         Ok(())
     };
     check(rows.iter().map(|r| r.run_index).collect(), first.n_runs, "run")?;
-    check(stab.iter().map(|r| r.task_index).collect(), first.n_stability, "stability task")?;
+    check(
+        stab.iter().map(|r| r.task_index).collect(),
+        first.n_stability,
+        "stability task",
+    )?;
     // The order of the notes follows the combinations, like an unsharded run.
     let combos: Vec<String> = spec
         .combinations()
         .iter()
         .map(|c| c.iter().map(spec::render_value).collect::<Vec<_>>().join(", "))
         .collect();
-    notes.sort_by_key(|n| combos.iter().position(|c| !c.is_empty() && n.starts_with(&format!("({c})"))).unwrap_or(0));
+    notes.sort_by_key(|n| {
+        combos
+            .iter()
+            .position(|c| !c.is_empty() && n.starts_with(&format!("({c})")))
+            .unwrap_or(0)
+    });
     let meta = Meta {
         version: first.version,
         experiment_file: first.experiment_file.clone(),
@@ -319,7 +356,13 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
         reference_notes: notes,
         energy_runs: energy.iter().map(|s| s.run_index).collect(),
     };
-    let input = report::Input { spec: &spec, meta: &meta, rows: &rows, stability: &stab, energy: &energy };
+    let input = report::Input {
+        spec: &spec,
+        meta: &meta,
+        rows: &rows,
+        stability: &stab,
+        energy: &energy,
+    };
     write_atomically(out, |dir| write_folder(dir, &input, true))?;
     eprintln!("wrote {}", out.join("report.md").display());
     Ok(())

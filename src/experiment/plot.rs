@@ -127,24 +127,42 @@ fn fmt_log(v: &f64) -> String {
 }
 
 /// The legend, drawn beside the chart: one entry per series with a label.
-fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Plot) -> Result<(), String> {
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    p: &Plot,
+) -> Result<(), String> {
     let font = ("sans-serif", 13).into_font();
     let mut y = 60;
     for s in p.series.iter().filter(|s| !s.label.is_empty()) {
         let c = color(s.color);
-        let style = ShapeStyle { color: c.to_rgba(), filled: true, stroke_width: 2 };
+        let style = ShapeStyle {
+            color: c.to_rgba(),
+            filled: true,
+            stroke_width: 2,
+        };
         match s.kind {
             Kind::Dashed => {
-                let thin = ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: 1 };
+                let thin = ShapeStyle {
+                    color: c.to_rgba(),
+                    filled: false,
+                    stroke_width: 1,
+                };
                 for k in 0..3 {
-                    area.draw(&PathElement::new(vec![(8 + 10 * k, y), (14 + 10 * k, y)], thin)).map_err(|e| e.to_string())?;
+                    area.draw(&PathElement::new(vec![(8 + 10 * k, y), (14 + 10 * k, y)], thin))
+                        .map_err(|e| e.to_string())?;
                 }
             }
-            Kind::Points => area.draw(&Circle::new((20, y), 3, style)).map_err(|e| e.to_string())?,
-            Kind::Line => area.draw(&PathElement::new(vec![(6, y), (34, y)], style)).map_err(|e| e.to_string())?,
+            Kind::Points => area
+                .draw(&Circle::new((20, y), 3, style))
+                .map_err(|e| e.to_string())?,
+            Kind::Line => area
+                .draw(&PathElement::new(vec![(6, y), (34, y)], style))
+                .map_err(|e| e.to_string())?,
             Kind::LinePoints => {
-                area.draw(&PathElement::new(vec![(6, y), (34, y)], style)).map_err(|e| e.to_string())?;
-                area.draw(&Circle::new((20, y), 3, style)).map_err(|e| e.to_string())?;
+                area.draw(&PathElement::new(vec![(6, y), (34, y)], style))
+                    .map_err(|e| e.to_string())?;
+                area.draw(&Circle::new((20, y), 3, style))
+                    .map_err(|e| e.to_string())?;
             }
         }
         // wrap long labels at about 30 characters
@@ -161,7 +179,8 @@ fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift
         }
         lines.push(line);
         for (k, l) in lines.iter().enumerate() {
-            area.draw(&Text::new(l.clone(), (42, y - 7 + 16 * k as i32), font.clone())).map_err(|e| e.to_string())?;
+            area.draw(&Text::new(l.clone(), (42, y - 7 + 16 * k as i32), font.clone()))
+                .map_err(|e| e.to_string())?;
         }
         y += 16 * lines.len() as i32 + 8;
     }
@@ -211,11 +230,17 @@ macro_rules! draw_chart {
             if pts.is_empty() {
                 continue;
             }
-            let style = ShapeStyle { color: c.to_rgba(), filled: true, stroke_width: 2 };
+            let style = ShapeStyle {
+                color: c.to_rgba(),
+                filled: true,
+                stroke_width: 2,
+            };
             match s.kind {
                 Kind::Line | Kind::LinePoints => {
                     if pts.len() > 1 {
-                        chart.draw_series(LineSeries::new(pts.clone(), style)).map_err(|e| err(&e))?;
+                        chart
+                            .draw_series(LineSeries::new(pts.clone(), style))
+                            .map_err(|e| err(&e))?;
                     }
                     if s.kind == Kind::LinePoints || pts.len() == 1 {
                         chart
@@ -224,9 +249,15 @@ macro_rules! draw_chart {
                     }
                 }
                 Kind::Dashed => {
-                    let thin = ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: 1 };
+                    let thin = ShapeStyle {
+                        color: c.to_rgba(),
+                        filled: false,
+                        stroke_width: 1,
+                    };
                     if pts.len() > 1 {
-                        chart.draw_series(DashedLineSeries::new(pts.clone(), 6, 4, thin)).map_err(|e| err(&e))?;
+                        chart
+                            .draw_series(DashedLineSeries::new(pts.clone(), 6, 4, thin))
+                            .map_err(|e| err(&e))?;
                     }
                 }
                 Kind::Points => {
@@ -248,7 +279,8 @@ fn register_font() -> Result<(), String> {
     static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     ONCE.get_or_init(|| {
         for style in [FontStyle::Normal, FontStyle::Bold] {
-            plotters::style::register_font("sans-serif", style, FONT).map_err(|_| "invalid built-in font".to_string())?;
+            plotters::style::register_font("sans-serif", style, FONT)
+                .map_err(|_| "invalid built-in font".to_string())?;
         }
         Ok(())
     })
@@ -276,7 +308,10 @@ impl Drop for PngGuard {
 
 const SIZE: (u32, u32) = (1060, 580);
 
-fn render<DB: DrawingBackend>(root_all: DrawingArea<DB, plotters::coord::Shift>, p: &Plot) -> Result<(), String> {
+fn render<DB: DrawingBackend>(
+    root_all: DrawingArea<DB, plotters::coord::Shift>,
+    p: &Plot,
+) -> Result<(), String> {
     let (x0, x1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)), p.x);
     let (y0, y1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)), p.y);
     let inside = move |q: &(f64, f64)| {
@@ -288,7 +323,15 @@ fn render<DB: DrawingBackend>(root_all: DrawingArea<DB, plotters::coord::Shift>,
     let xlog = p.x == Scale::Log;
     let ylog = p.y == Scale::Log;
     match (xlog, ylog) {
-        (true, true) => draw_chart!(root, p, (x0..x1).log_scale(), (y0..y1).log_scale(), fmt_log, fmt_log, inside),
+        (true, true) => draw_chart!(
+            root,
+            p,
+            (x0..x1).log_scale(),
+            (y0..y1).log_scale(),
+            fmt_log,
+            fmt_log,
+            inside
+        ),
         (true, false) => draw_chart!(root, p, (x0..x1).log_scale(), y0..y1, fmt_log, fmt_lin, inside),
         (false, true) => draw_chart!(root, p, x0..x1, (y0..y1).log_scale(), fmt_lin, fmt_log, inside),
         (false, false) => draw_chart!(root, p, x0..x1, y0..y1, fmt_lin, fmt_lin, inside),

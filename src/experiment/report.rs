@@ -28,7 +28,10 @@ pub struct Input<'a> {
 const MAX_COMBO_PLOTS: usize = 6;
 
 fn color_of(name: &str) -> usize {
-    integrate::INTEGRATORS.iter().position(|i| i.name == name).unwrap_or(0)
+    integrate::INTEGRATORS
+        .iter()
+        .position(|i| i.name == name)
+        .unwrap_or(0)
 }
 
 fn pct(x: f64) -> String {
@@ -82,7 +85,11 @@ pub fn order_points(rows: &[Row], integrator: &str, combo_rows: &[usize]) -> Vec
         .iter()
         .map(|&i| &rows[i])
         .filter(|r| r.integrator == integrator && r.completed())
-        .filter_map(|r| r.error.filter(|e| *e > ORDER_FLOOR && e.is_finite()).map(|e| (r.dt, e)))
+        .filter_map(|r| {
+            r.error
+                .filter(|e| *e > ORDER_FLOOR && e.is_finite())
+                .map(|e| (r.dt, e))
+        })
         .collect();
     pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
     pts
@@ -101,7 +108,11 @@ fn orders(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<Order> {
         .iter()
         .map(|name| {
             let pts = order_points(rows, name, combo_rows);
-            let local = if pts.len() >= 2 { loglog_slope(&pts[..2]) } else { None };
+            let local = if pts.len() >= 2 {
+                loglog_slope(&pts[..2])
+            } else {
+                None
+            };
             Order {
                 integrator: name.clone(),
                 nominal: integrate::info(name).map(|i| i.order).unwrap_or(0),
@@ -173,7 +184,12 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
     match &spec.reference {
         Reference::None => "none (the `error` column is empty)".into(),
         Reference::Closed(c) => format!("the closed form `{}` computed from the scene's data", c.name()),
-        Reference::Run { integrator, dt, rtol, atol } => {
+        Reference::Run {
+            integrator,
+            dt,
+            rtol,
+            atol,
+        } => {
             let h = dt.map(g).unwrap_or_else(|| {
                 let m = spec.dt.iter().copied().fold(f64::INFINITY, f64::min).min(t_end) / 10.0;
                 format!("{} (a tenth of the smallest step)", g(m))
@@ -210,19 +226,46 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         let _ = writeln!(md, "**Question.** {q}\n");
     }
     let _ = writeln!(md, "## Set-up\n");
-    let _ = writeln!(md, "- experiment file: `{}`; scene: `{}`", inp.meta.experiment_file, spec.scene_label);
-    let _ = writeln!(md, "- integrators: {}", spec.integrators.iter().map(|s| format!("`{s}`")).collect::<Vec<_>>().join(", "));
+    let _ = writeln!(
+        md,
+        "- experiment file: `{}`; scene: `{}`",
+        inp.meta.experiment_file, spec.scene_label
+    );
+    let _ = writeln!(
+        md,
+        "- integrators: {}",
+        spec.integrators
+            .iter()
+            .map(|s| format!("`{s}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     if !spec.dt.is_empty() {
-        let _ = writeln!(md, "- steps dt (s): {}; end time t_end = {} s", spec.dt.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "), g(t_end));
+        let _ = writeln!(
+            md,
+            "- steps dt (s): {}; end time t_end = {} s",
+            spec.dt.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "),
+            g(t_end)
+        );
     }
     for (k, vals) in &spec.sweep {
-        let _ = writeln!(md, "- swept `{k}`: {}", vals.iter().map(render_value).collect::<Vec<_>>().join(", "));
+        let _ = writeln!(
+            md,
+            "- swept `{k}`: {}",
+            vals.iter().map(render_value).collect::<Vec<_>>().join(", ")
+        );
     }
     if per_combo > 0 {
         let _ = writeln!(md, "- reference: {}", describe_reference(spec, t_end));
         let _ = writeln!(md, "- error norm: {}", spec.error_norm.describe());
         let n_div = rows.iter().filter(|r| !r.completed()).count();
-        let _ = writeln!(md, "- runs: {} ({} completed, {} diverged)", rows.len(), rows.len() - n_div, n_div);
+        let _ = writeln!(
+            md,
+            "- runs: {} ({} completed, {} diverged)",
+            rows.len(),
+            rows.len() - n_div,
+            n_div
+        );
     }
     for n in &inp.meta.reference_notes {
         let _ = writeln!(md, "- **reference missing**: {n}");
@@ -234,20 +277,40 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
     if per_combo > 0 {
         let shown = combos.len().min(MAX_COMBO_PLOTS);
         for (c, combo) in combos.iter().enumerate() {
-            let combo_rows: Vec<usize> = (c * per_combo..(c + 1) * per_combo).filter(|&i| i < rows.len()).collect();
+            let combo_rows: Vec<usize> = (c * per_combo..(c + 1) * per_combo)
+                .filter(|&i| i < rows.len())
+                .collect();
             let label = combo_label(spec, combo);
-            let suffix = if combos.len() > 1 { format!("_{c}") } else { String::new() };
-            let title_tail = if label.is_empty() { String::new() } else { format!(" ({label})") };
+            let suffix = if combos.len() > 1 {
+                format!("_{c}")
+            } else {
+                String::new()
+            };
+            let title_tail = if label.is_empty() {
+                String::new()
+            } else {
+                format!(" ({label})")
+            };
             let ords = orders(spec, rows, &combo_rows);
             // findings: orders and costs
             if has_ref {
-                let prefix = if label.is_empty() { String::new() } else { format!("With {label}: ") };
+                let prefix = if label.is_empty() {
+                    String::new()
+                } else {
+                    format!("With {label}: ")
+                };
                 let fitted: Vec<String> = ords
                     .iter()
-                    .filter_map(|o| o.all.map(|s| format!("{} {:.2} (nominal {})", o.integrator, s, o.nominal)))
+                    .filter_map(|o| {
+                        o.all
+                            .map(|s| format!("{} {:.2} (nominal {})", o.integrator, s, o.nominal))
+                    })
                     .collect();
                 if !fitted.is_empty() && spec.dt.len() >= 2 {
-                    findings.push(format!("{prefix}observed orders (slope of log error against log dt): {}.", fitted.join(", ")));
+                    findings.push(format!(
+                        "{prefix}observed orders (slope of log error against log dt): {}.",
+                        fitted.join(", ")
+                    ));
                 }
                 for target in target_errors(spec, rows, &combo_rows) {
                     let costs = cost_at(spec, rows, &combo_rows, target);
@@ -268,10 +331,17 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
                         }
                         if costs.len() > 2 {
                             let (last, tl, _, _) = costs.last().unwrap();
-                            let _ = write!(s, ", and {:.1} times faster than {last}, the most expensive", tl / t_best.max(1e-12));
+                            let _ = write!(
+                                s,
+                                ", and {:.1} times faster than {last}, the most expensive",
+                                tl / t_best.max(1e-12)
+                            );
                         }
-                        let missing: Vec<&String> =
-                            spec.integrators.iter().filter(|n| !costs.iter().any(|c| &c.0 == *n)).collect();
+                        let missing: Vec<&String> = spec
+                            .integrators
+                            .iter()
+                            .filter(|n| !costs.iter().any(|c| &c.0 == *n))
+                            .collect();
                         if !missing.is_empty() {
                             let _ = write!(
                                 s,
@@ -292,7 +362,11 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
                     .map(|r| r.dt)
                     .collect();
                 if !div.is_empty() {
-                    let prefix = if label.is_empty() { String::new() } else { format!("With {label}: ") };
+                    let prefix = if label.is_empty() {
+                        String::new()
+                    } else {
+                        format!("With {label}: ")
+                    };
                     findings.push(format!(
                         "{prefix}{name} diverged at dt = {} s ({} of the {} steps tried).",
                         div.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "),
@@ -312,7 +386,11 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
                     .iter()
                     .map(|&i| &rows[i])
                     .filter(|r| r.integrator == *name && r.completed())
-                    .filter_map(|r| r.error.filter(|e| *e > 0.0 && e.is_finite()).map(|e| (r.dt, r.wall_s.max(1e-9), e)))
+                    .filter_map(|r| {
+                        r.error
+                            .filter(|e| *e > 0.0 && e.is_finite())
+                            .map(|e| (r.dt, r.wall_s.max(1e-9), e))
+                    })
                     .collect();
                 pts.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
                 if pts.is_empty() {
@@ -396,13 +474,25 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
                 let _ = writeln!(body, "|---|---|---|---|---|");
                 for o in &ords {
                     let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
-                    let _ = writeln!(body, "| {} | {} | {} | {} | {} |", o.integrator, o.nominal, f(o.all), f(o.local), o.points);
+                    let _ = writeln!(
+                        body,
+                        "| {} | {} | {} | {} | {} |",
+                        o.integrator,
+                        o.nominal,
+                        f(o.all),
+                        f(o.local),
+                        o.points
+                    );
                 }
                 let _ = writeln!(body);
             }
         }
         if combos.len() > shown && has_ref {
-            let _ = writeln!(body, "(Plots are drawn for the first {shown} of {} combinations; results.csv holds all.)\n", combos.len());
+            let _ = writeln!(
+                body,
+                "(Plots are drawn for the first {shown} of {} combinations; results.csv holds all.)\n",
+                combos.len()
+            );
         }
     }
     // ---- energy against time
@@ -410,7 +500,11 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         let relative = spec.plot.energy_axis.as_deref() == Some("relative");
         let c = spec.energy_combination();
         let label = combo_label(spec, &combos[c]);
-        let tail = if label.is_empty() { String::new() } else { format!(", {label}") };
+        let tail = if label.is_empty() {
+            String::new()
+        } else {
+            format!(", {label}")
+        };
         let dt = spec.energy_dt().unwrap_or(0.0);
         let mut series = Vec::new();
         let e0 = inp.energy[0].rows.first().map(|r| r[3]).unwrap_or(0.0);
@@ -422,16 +516,32 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
                 let d = if e0 != 0.0 { e0.abs() } else { 1.0 };
                 series.push(Series {
                     label: s.integrator.clone(),
-                    points: s.rows.iter().map(|r| (r[0], (r[3] - e0).abs() / d)).filter(|p| p.1 > 0.0).collect(),
+                    points: s
+                        .rows
+                        .iter()
+                        .map(|r| (r[0], (r[3] - e0).abs() / d))
+                        .filter(|p| p.1 > 0.0)
+                        .collect(),
                     kind: Kind::Line,
                     color: color_of(&s.integrator),
                 });
             }
             scale_y = Scale::Log;
         } else {
-            let all: Vec<f64> = inp.energy.iter().flat_map(|s| s.rows.iter().map(|r| r[3])).filter(|v| v.is_finite()).collect();
-            let (mn, mx) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
-            let a = if e0 != 0.0 { e0.abs() } else { mx.abs().max(mn.abs()).max(1e-12) };
+            let all: Vec<f64> = inp
+                .energy
+                .iter()
+                .flat_map(|s| s.rows.iter().map(|r| r[3]))
+                .filter(|v| v.is_finite())
+                .collect();
+            let (mn, mx) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            });
+            let a = if e0 != 0.0 {
+                e0.abs()
+            } else {
+                mx.abs().max(mn.abs()).max(1e-12)
+            };
             let (lo, hi) = (mn.max(e0 - 2.0 * a), mx.min(e0 + 2.0 * a));
             clipped = lo > mn || hi < mx;
             let pad = 0.05 * (hi - lo).max(1e-12 * a);
@@ -450,12 +560,23 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
             &dir.join(f),
             &Plot {
                 title: if relative {
-                    format!("Relative energy error |E(t) - E(0)| / |E(0)| (dt = {} s{tail})", g(dt))
+                    format!(
+                        "Relative energy error |E(t) - E(0)| / |E(0)| (dt = {} s{tail})",
+                        g(dt)
+                    )
                 } else {
-                    format!("Total energy against time (dt = {} s{tail}){}", g(dt), if clipped { ", clipped" } else { "" })
+                    format!(
+                        "Total energy against time (dt = {} s{tail}){}",
+                        g(dt),
+                        if clipped { ", clipped" } else { "" }
+                    )
                 },
                 xlabel: "time t (s)".into(),
-                ylabel: if relative { "|E(t) - E(0)| / |E(0)| (1)".into() } else { "total energy E (J)".into() },
+                ylabel: if relative {
+                    "|E(t) - E(0)| / |E(0)| (1)".into()
+                } else {
+                    "total energy E (J)".into()
+                },
                 x: Scale::Linear,
                 y: scale_y,
                 series,
@@ -466,14 +587,20 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
             body,
             "Total energy (kinetic plus potential) of the runs with dt = {} s{tail}{}.\n",
             g(dt),
-            if clipped { "; the axis is clipped to E(0) ± 2|E(0)|, curves leaving it blew up" } else { "" }
+            if clipped {
+                "; the axis is clipped to E(0) ± 2|E(0)|, curves leaving it blew up"
+            } else {
+                ""
+            }
         );
         let _ = writeln!(body, "![energy against time]({f})\n");
         // energy findings
         let mut parts = Vec::new();
         for s in inp.energy {
             let row = rows.iter().find(|r| r.run_index == s.run_index);
-            let (Some(first), Some(last)) = (s.rows.first(), s.rows.last()) else { continue };
+            let (Some(first), Some(last)) = (s.rows.first(), s.rows.last()) else {
+                continue;
+            };
             let e0 = first[3];
             if e0 == 0.0 {
                 continue;
@@ -482,21 +609,49 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
             let status = row.map(|r| r.status.as_str()).unwrap_or("?");
             let n = s.rows.len();
             let mean = |a: &[[f64; 4]]| a.iter().map(|r| r[3]).sum::<f64>() / a.len().max(1) as f64;
-            let trend = if n >= 4 { (mean(&s.rows[n / 2..]) - mean(&s.rows[..n / 2])) / e0.abs() } else { rel };
+            let trend = if n >= 4 {
+                (mean(&s.rows[n / 2..]) - mean(&s.rows[..n / 2])) / e0.abs()
+            } else {
+                rel
+            };
             let excursion = s.rows.iter().map(|r| (r[3] - e0).abs()).fold(0.0, f64::max) / e0.abs();
             let what = if status != "completed" {
-                format!("{} diverged (E went from {} J to {} J when it stopped at t = {} s)", s.integrator, e3(e0), e3(last[3]), g(last[0]))
+                format!(
+                    "{} diverged (E went from {} J to {} J when it stopped at t = {} s)",
+                    s.integrator,
+                    e3(e0),
+                    e3(last[3]),
+                    g(last[0])
+                )
             } else if excursion < 1e-10 {
-                format!("{} conserves it to round-off (largest excursion {:.1e} of E(0))", s.integrator, excursion)
+                format!(
+                    "{} conserves it to round-off (largest excursion {:.1e} of E(0))",
+                    s.integrator, excursion
+                )
             } else if trend.abs() < 0.1 * excursion
-                && s.rows[n / 2..].iter().any(|r| (r[3] - e0).abs() < 0.5 * excursion * e0.abs())
+                && s.rows[n / 2..]
+                    .iter()
+                    .any(|r| (r[3] - e0).abs() < 0.5 * excursion * e0.abs())
             {
-                format!("{} keeps it bounded, oscillating within {:.2e} of E(0) with no trend", s.integrator, excursion)
+                format!(
+                    "{} keeps it bounded, oscillating within {:.2e} of E(0) with no trend",
+                    s.integrator, excursion
+                )
             } else if rel > 0.0 {
-                format!("{} gains {} of E(0) by t = {} s", s.integrator, pct(rel), g(last[0]))
+                format!(
+                    "{} gains {} of E(0) by t = {} s",
+                    s.integrator,
+                    pct(rel),
+                    g(last[0])
+                )
             } else {
                 let ratio = last[3] / e0;
-                let mut w = format!("{} loses {} of E(0) by t = {} s", s.integrator, pct(-rel), g(last[0]));
+                let mut w = format!(
+                    "{} loses {} of E(0) by t = {} s",
+                    s.integrator,
+                    pct(-rel),
+                    g(last[0])
+                );
                 if ratio > 0.0 && e0 > 0.0 && last[0] > 0.0 {
                     let gamma = -ratio.ln() / (2.0 * last[0]);
                     let _ = write!(w, " (on average like E(0) e^(-2γt) with γ = {:.3e} 1/s)", gamma);
@@ -523,7 +678,11 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
             let capped = stab.iter().any(|r| r.integrator == *name && r.limit == "h_max");
             if !pts.is_empty() {
                 series.push(Series {
-                    label: if capped { format!("{name} (stable up to h_max where flat)") } else { name.clone() },
+                    label: if capped {
+                        format!("{name} (stable up to h_max where flat)")
+                    } else {
+                        name.clone()
+                    },
                     points: pts,
                     kind: Kind::LinePoints,
                     color: color_of(name),
@@ -534,22 +693,37 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         bound.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
         bound.dedup();
         if !bound.is_empty() {
-            series.push(Series { label: "h = 2/ω, ω = sqrt(ks / m_min)".into(), points: bound, kind: Kind::Dashed, color: 9 });
+            series.push(Series {
+                label: "h = 2/ω, ω = sqrt(ks / m_min)".into(),
+                points: bound,
+                kind: Kind::Dashed,
+                color: 9,
+            });
         }
         // the limit of symplectic Euler and Verlet on the whole system: h = 2 / omega_max, the
         // highest frequency of the linearization (for a chain about twice sqrt(ks / m))
-        let mut bound_max: Vec<(f64, f64)> =
-            stab.iter().filter_map(|r| r.omega_max.map(|w| (r.stiffness, 2.0 / w))).collect();
+        let mut bound_max: Vec<(f64, f64)> = stab
+            .iter()
+            .filter_map(|r| r.omega_max.map(|w| (r.stiffness, 2.0 / w)))
+            .collect();
         bound_max.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
         bound_max.dedup();
         if !bound_max.is_empty() {
-            series.push(Series { label: "h = 2/ω_max (linearization)".into(), points: bound_max, kind: Kind::Dashed, color: 8 });
+            series.push(Series {
+                label: "h = 2/ω_max (linearization)".into(),
+                points: bound_max,
+                kind: Kind::Dashed,
+                color: 8,
+            });
         }
         let f = "stability.svg";
         plot::draw(
             &dir.join(f),
             &Plot {
-                title: format!("Stability map: largest stable step over {} periods", g(st.periods)),
+                title: format!(
+                    "Stability map: largest stable step over {} periods",
+                    g(st.periods)
+                ),
                 xlabel: format!("stiffness {} (N/m)", st.stiffness_key),
                 ylabel: "largest stable step h (s)".into(),
                 x: Scale::Log,
@@ -568,10 +742,24 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         let _ = writeln!(body, "|---|---|---|---|---|---|---|---|");
         for r in stab {
             let h = r.h_max_stable.map(e3).unwrap_or_else(|| "–".into());
-            let hw = r.h_max_stable.map(|h| format!("{:.4}", h * r.omega)).unwrap_or_else(|| "–".into());
+            let hw = r
+                .h_max_stable
+                .map(|h| format!("{:.4}", h * r.omega))
+                .unwrap_or_else(|| "–".into());
             let wm = r.omega_max.map(e3).unwrap_or_else(|| "–".into());
-            let hwm = r.h_max_stable.zip(r.omega_max).map(|(h, w)| format!("{:.4}", h * w)).unwrap_or_else(|| "–".into());
-            let _ = writeln!(body, "| {} | {} | {} | {h} | {hw} | {} | {wm} | {hwm} |", r.integrator, g(r.stiffness), e3(r.omega), r.limit);
+            let hwm = r
+                .h_max_stable
+                .zip(r.omega_max)
+                .map(|(h, w)| format!("{:.4}", h * w))
+                .unwrap_or_else(|| "–".into());
+            let _ = writeln!(
+                body,
+                "| {} | {} | {} | {h} | {hw} | {} | {wm} | {hwm} |",
+                r.integrator,
+                g(r.stiffness),
+                e3(r.omega),
+                r.limit
+            );
         }
         let _ = writeln!(body);
         for name in &st.integrators {
@@ -580,17 +768,27 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
                 continue;
             }
             if mine.iter().all(|r| r.limit == "h_max") {
-                findings.push(format!("{name} is stable at every stiffness up to the largest step tried, h_max = {} s.", g(st.h_max)));
+                findings.push(format!(
+                    "{name} is stable at every stiffness up to the largest step tried, h_max = {} s.",
+                    g(st.h_max)
+                ));
                 continue;
             }
             let bis: Vec<&&StabRow> = mine.iter().filter(|r| r.limit == "bisection").collect();
             if bis.is_empty() {
                 continue;
             }
-            let mut hw: Vec<f64> = bis.iter().filter_map(|r| r.h_max_stable.map(|h| h * r.omega)).collect();
+            let mut hw: Vec<f64> = bis
+                .iter()
+                .filter_map(|r| r.h_max_stable.map(|h| h * r.omega))
+                .collect();
             hw.sort_by(|a, b| a.partial_cmp(b).unwrap());
             let med = hw[hw.len() / 2];
-            let slope = loglog_slope(&bis.iter().filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h))).collect::<Vec<_>>());
+            let slope = loglog_slope(
+                &bis.iter()
+                    .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
+                    .collect::<Vec<_>>(),
+            );
             let mut s = format!(
                 "{name}: the largest stable step is h ≈ {:.3}/ω (median over {} stiffnesses, from {:.3} to {:.3})",
                 med,
@@ -644,7 +842,14 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         if !div.is_empty() {
             let _ = writeln!(body, "### Why runs diverged\n");
             for r in div.iter().take(40) {
-                let _ = writeln!(body, "- run {} ({}, dt = {} s): {}", r.run_index, r.integrator, g(r.dt), r.reason);
+                let _ = writeln!(
+                    body,
+                    "- run {} ({}, dt = {} s): {}",
+                    r.run_index,
+                    r.integrator,
+                    g(r.dt),
+                    r.reason
+                );
             }
             if div.len() > 40 {
                 let _ = writeln!(body, "- … and {} more (see results.csv)", div.len() - 40);

@@ -229,7 +229,10 @@ impl Ctx<'_> {
         for k in t.keys() {
             if !allowed.contains(&k.as_str()) {
                 let list: Vec<String> = allowed.iter().map(|a| format!("`{a}`")).collect();
-                return Err(self.bad(&join(path, k), format!("unknown key (expected one of {})", list.join(", "))));
+                return Err(self.bad(
+                    &join(path, k),
+                    format!("unknown key (expected one of {})", list.join(", ")),
+                ));
             }
         }
         Ok(())
@@ -261,14 +264,26 @@ impl Ctx<'_> {
         let s = self.string(v, key)?;
         if integrate::info(&s).is_none() {
             let names: Vec<&str> = integrate::INTEGRATORS.iter().map(|i| i.name).collect();
-            return Err(self.bad(key, format!("unknown integrator \"{s}\" (expected one of {})", names.join(", "))));
+            return Err(self.bad(
+                key,
+                format!(
+                    "unknown integrator \"{s}\" (expected one of {})",
+                    names.join(", ")
+                ),
+            ));
         }
         Ok(s)
     }
     fn integrators(&self, v: &Value, key: &str) -> Result<Vec<String>, ExperimentError> {
-        let arr = v
-            .as_array()
-            .ok_or_else(|| self.bad(key, format!("expected an array of integrator names, found {}", Self::type_name(v))))?;
+        let arr = v.as_array().ok_or_else(|| {
+            self.bad(
+                key,
+                format!(
+                    "expected an array of integrator names, found {}",
+                    Self::type_name(v)
+                ),
+            )
+        })?;
         if arr.is_empty() {
             return Err(self.bad(key, "needs at least one integrator"));
         }
@@ -312,7 +327,12 @@ impl Spec {
             let msg = e.message().to_string();
             let line = e
                 .span()
-                .map(|s| format!("line {}", text[..s.start.min(text.len())].matches('\n').count() + 1))
+                .map(|s| {
+                    format!(
+                        "line {}",
+                        text[..s.start.min(text.len())].matches('\n').count() + 1
+                    )
+                })
                 .unwrap_or_else(|| "syntax".to_string());
             ExperimentError::Input(format!("{label}: {line}: {msg}"))
         })?;
@@ -320,8 +340,22 @@ impl Spec {
             &doc,
             "",
             &[
-                "name", "question", "scene", "integrators", "dt", "t_end", "every", "rtol", "atol", "sweep", "reference",
-                "error_norm", "stability", "plot", "constraint_metrics", "output",
+                "name",
+                "question",
+                "scene",
+                "integrators",
+                "dt",
+                "t_end",
+                "every",
+                "rtol",
+                "atol",
+                "sweep",
+                "reference",
+                "error_norm",
+                "stability",
+                "plot",
+                "constraint_metrics",
+                "output",
             ],
         )?;
         let name = match doc.get("name") {
@@ -337,17 +371,28 @@ impl Spec {
                 .map(|s| s.to_string_lossy().to_string())
                 .unwrap_or_else(|| "experiment".to_string()),
         };
-        let question = doc.get("question").map(|v| cx.string(v, "question")).transpose()?;
+        let question = doc
+            .get("question")
+            .map(|v| cx.string(v, "question"))
+            .transpose()?;
         let scene_label = match doc.get("scene") {
             Some(v) => cx.string(v, "scene")?,
-            None => return Err(cx.bad("scene", "missing (required): the scene file, relative to this file")),
+            None => {
+                return Err(cx.bad(
+                    "scene",
+                    "missing (required): the scene file, relative to this file",
+                ))
+            }
         };
         let base = path.parent().map(|p| p.to_path_buf()).unwrap_or_default();
         let scene = match scene_label.strip_prefix("builtin:") {
             Some(b) => {
                 if crate::scene::builtin(b).is_none() {
                     let names: Vec<&str> = crate::scene::builtin_names().collect();
-                    return Err(cx.bad("scene", format!("no built-in scene \"{b}\" (built in: {})", names.join(", "))));
+                    return Err(cx.bad(
+                        "scene",
+                        format!("no built-in scene \"{b}\" (built in: {})", names.join(", ")),
+                    ));
                 }
                 PathBuf::from(&scene_label)
             }
@@ -374,7 +419,12 @@ impl Spec {
                 out
             }
             Some(v @ (Value::Float(_) | Value::Integer(_))) => vec![cx.pos(v, "dt")?],
-            Some(v) => return Err(cx.bad("dt", format!("expected an array of steps, found {}", Ctx::type_name(v)))),
+            Some(v) => {
+                return Err(cx.bad(
+                    "dt",
+                    format!("expected an array of steps, found {}", Ctx::type_name(v)),
+                ))
+            }
             None if has_stability => Vec::new(),
             None => return Err(cx.bad("dt", "missing (required): a list of steps (s)")),
         };
@@ -396,9 +446,12 @@ impl Spec {
                 if !k.contains('=') && k.trim().is_empty() {
                     return Err(cx.bad(&key, "empty path"));
                 }
-                let arr = vals
-                    .as_array()
-                    .ok_or_else(|| cx.bad(&key, format!("expected an array of values, found {}", Ctx::type_name(vals))))?;
+                let arr = vals.as_array().ok_or_else(|| {
+                    cx.bad(
+                        &key,
+                        format!("expected an array of values, found {}", Ctx::type_name(vals)),
+                    )
+                })?;
                 if arr.is_empty() {
                     return Err(cx.bad(&key, "needs at least one value"));
                 }
@@ -408,10 +461,17 @@ impl Spec {
         let reference = match doc.get("reference") {
             None => Reference::None,
             Some(v) => {
-                let t = v
-                    .as_table()
-                    .ok_or_else(|| cx.bad("reference", format!("expected a table, found {}", Ctx::type_name(v))))?;
-                cx.keys(t, "reference", &["integrator", "rtol", "atol", "dt", "closed_form"])?;
+                let t = v.as_table().ok_or_else(|| {
+                    cx.bad(
+                        "reference",
+                        format!("expected a table, found {}", Ctx::type_name(v)),
+                    )
+                })?;
+                cx.keys(
+                    t,
+                    "reference",
+                    &["integrator", "rtol", "atol", "dt", "closed_form"],
+                )?;
                 if let Some(cf) = t.get("closed_form") {
                     for k in ["integrator", "rtol", "atol", "dt"] {
                         if t.contains_key(k) {
@@ -434,12 +494,10 @@ impl Spec {
                 } else {
                     let integrator = match t.get("integrator") {
                         Some(v) => cx.integrator(v, "reference.integrator")?,
-                        None => {
-                            return Err(cx.bad(
-                                "reference.integrator",
-                                "missing (required): an integrator (with `rtol` or `dt`), or use `closed_form`",
-                            ))
-                        }
+                        None => return Err(cx.bad(
+                            "reference.integrator",
+                            "missing (required): an integrator (with `rtol` or `dt`), or use `closed_form`",
+                        )),
                     };
                     let dt = cx.opt_pos(t, "reference", "dt")?;
                     let rtol = cx.opt_pos(t, "reference", "rtol")?;
@@ -453,9 +511,16 @@ impl Spec {
                     }
                     if !adaptive && (rtol.is_some() || atol.is_some()) {
                         let k = if rtol.is_some() { "rtol" } else { "atol" };
-                        return Err(cx.bad(&format!("reference.{k}"), format!("{integrator} is not adaptive")));
+                        return Err(
+                            cx.bad(&format!("reference.{k}"), format!("{integrator} is not adaptive"))
+                        );
                     }
-                    Reference::Run { integrator, dt, rtol, atol }
+                    Reference::Run {
+                        integrator,
+                        dt,
+                        rtol,
+                        atol,
+                    }
                 }
             }
         };
@@ -465,39 +530,62 @@ impl Spec {
                 "final-rms" => ErrorNorm::FinalRms,
                 "max-sampled" => ErrorNorm::MaxSampled,
                 "energy" => ErrorNorm::Energy,
-                s => {
-                    return Err(cx.bad(
-                        "error_norm",
-                        format!("unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\")"),
-                    ))
-                }
+                s => return Err(cx.bad(
+                    "error_norm",
+                    format!(
+                        "unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\")"
+                    ),
+                )),
             },
         };
         let stability = match doc.get("stability") {
             None => None,
             Some(v) => {
-                let t = v
-                    .as_table()
-                    .ok_or_else(|| cx.bad("stability", format!("expected a table, found {}", Ctx::type_name(v))))?;
+                let t = v.as_table().ok_or_else(|| {
+                    cx.bad(
+                        "stability",
+                        format!("expected a table, found {}", Ctx::type_name(v)),
+                    )
+                })?;
                 cx.keys(
                     t,
                     "stability",
-                    &["periods", "h_min", "h_max", "tolerance", "stiffness_key", "energy_factor", "min_steps", "integrators"],
+                    &[
+                        "periods",
+                        "h_min",
+                        "h_max",
+                        "tolerance",
+                        "stiffness_key",
+                        "energy_factor",
+                        "min_steps",
+                        "integrators",
+                    ],
                 )?;
                 let periods = cx.opt_pos(t, "stability", "periods")?.unwrap_or(20.0);
                 let h_min = cx.opt_pos(t, "stability", "h_min")?.unwrap_or(1e-9);
                 let h_max = cx.opt_pos(t, "stability", "h_max")?.unwrap_or(1.0);
                 if h_min >= h_max {
-                    return Err(cx.bad("stability.h_min", format!("must be below h_max = {h_max}, found {h_min}")));
+                    return Err(cx.bad(
+                        "stability.h_min",
+                        format!("must be below h_max = {h_max}, found {h_min}"),
+                    ));
                 }
                 let tolerance = cx.opt_pos(t, "stability", "tolerance")?.unwrap_or(1e-3);
                 if tolerance >= 1.0 {
-                    return Err(cx.bad("stability.tolerance", format!("must be below 1 (relative), found {tolerance}")));
+                    return Err(cx.bad(
+                        "stability.tolerance",
+                        format!("must be below 1 (relative), found {tolerance}"),
+                    ));
                 }
                 let energy_factor = cx.opt_pos(t, "stability", "energy_factor")?.unwrap_or(1e3);
                 let min_steps = match t.get("min_steps") {
                     Some(Value::Integer(k)) if *k >= 1 => *k as usize,
-                    Some(v) => return Err(cx.bad("stability.min_steps", format!("expected an integer >= 1, found {v}"))),
+                    Some(v) => {
+                        return Err(cx.bad(
+                            "stability.min_steps",
+                            format!("expected an integer >= 1, found {v}"),
+                        ))
+                    }
                     None => 20,
                 };
                 let stiffness_key = match t.get("stiffness_key") {
@@ -512,26 +600,36 @@ impl Spec {
                         k
                     }
                     None if sweep.len() == 1 => sweep[0].0.clone(),
-                    None => {
-                        return Err(cx.bad(
-                            "stability.stiffness_key",
-                            "missing (required): the swept dotted path of the stiffness, e.g. \"spring.*.ks\"",
-                        ))
-                    }
+                    None => return Err(cx.bad(
+                        "stability.stiffness_key",
+                        "missing (required): the swept dotted path of the stiffness, e.g. \"spring.*.ks\"",
+                    )),
                 };
                 let (_, vals) = sweep.iter().find(|(s, _)| *s == stiffness_key).expect("checked");
                 for (i, x) in vals.iter().enumerate() {
                     let key = format!("{}[{i}]", join("sweep", &stiffness_key));
                     let ks = cx.num(x, &key)?;
                     if !(ks.is_finite() && ks > 0.0) {
-                        return Err(cx.bad(&key, format!("a stiffness for [stability] must be > 0, found {ks}")));
+                        return Err(cx.bad(
+                            &key,
+                            format!("a stiffness for [stability] must be > 0, found {ks}"),
+                        ));
                     }
                 }
                 let integrators = match t.get("integrators") {
                     Some(v) => cx.integrators(v, "stability.integrators")?,
                     None => integrators.clone(),
                 };
-                Some(StabilitySpec { periods, h_min, h_max, tolerance, stiffness_key, energy_factor, min_steps, integrators })
+                Some(StabilitySpec {
+                    periods,
+                    h_min,
+                    h_max,
+                    tolerance,
+                    stiffness_key,
+                    energy_factor,
+                    min_steps,
+                    integrators,
+                })
             }
         };
         let mut plot = PlotSpec::default();
@@ -539,7 +637,18 @@ impl Spec {
             let t = v
                 .as_table()
                 .ok_or_else(|| cx.bad("plot", format!("expected a table, found {}", Ctx::type_name(v))))?;
-            cx.keys(t, "plot", &["energy_dt", "energy_integrators", "energy_at", "target_error", "energy_axis", "png"])?;
+            cx.keys(
+                t,
+                "plot",
+                &[
+                    "energy_dt",
+                    "energy_integrators",
+                    "energy_at",
+                    "target_error",
+                    "energy_axis",
+                    "png",
+                ],
+            )?;
             plot.energy_dt = cx.opt_pos(t, "plot", "energy_dt")?;
             if let Some(h) = plot.energy_dt {
                 if !dt.contains(&h) {
@@ -559,9 +668,12 @@ impl Spec {
                 plot.energy_integrators = Some(list);
             }
             if let Some(v) = t.get("energy_at") {
-                let at = v
-                    .as_table()
-                    .ok_or_else(|| cx.bad("plot.energy_at", format!("expected a table, found {}", Ctx::type_name(v))))?;
+                let at = v.as_table().ok_or_else(|| {
+                    cx.bad(
+                        "plot.energy_at",
+                        format!("expected a table, found {}", Ctx::type_name(v)),
+                    )
+                })?;
                 for (k, val) in at {
                     let key = join("plot.energy_at", k);
                     match sweep.iter().find(|(s, _)| s == k) {
@@ -579,18 +691,27 @@ impl Spec {
                 None => {}
                 Some(Value::Array(a)) => {
                     for (i, x) in a.iter().enumerate() {
-                        plot.target_error.push(cx.pos(x, &format!("plot.target_error[{i}]"))?);
+                        plot.target_error
+                            .push(cx.pos(x, &format!("plot.target_error[{i}]"))?);
                     }
                 }
                 Some(v) => plot.target_error.push(cx.pos(v, "plot.target_error")?),
             }
             if let Some(v) = t.get("png") {
-                plot.png = v.as_bool().ok_or_else(|| cx.bad("plot.png", format!("expected true or false, found {}", Ctx::type_name(v))))?;
+                plot.png = v.as_bool().ok_or_else(|| {
+                    cx.bad(
+                        "plot.png",
+                        format!("expected true or false, found {}", Ctx::type_name(v)),
+                    )
+                })?;
             }
             if let Some(v) = t.get("energy_axis") {
                 let s = cx.string(v, "plot.energy_axis")?;
                 if s != "total" && s != "relative" {
-                    return Err(cx.bad("plot.energy_axis", format!("expected \"total\" or \"relative\", found \"{s}\"")));
+                    return Err(cx.bad(
+                        "plot.energy_axis",
+                        format!("expected \"total\" or \"relative\", found \"{s}\""),
+                    ));
                 }
                 plot.energy_axis = Some(s);
             }
@@ -658,7 +779,10 @@ impl Spec {
 
     /// Number of stability tasks: combinations x stability integrators.
     pub fn n_stability(&self) -> usize {
-        self.stability.as_ref().map(|s| self.combinations().len() * s.integrators.len()).unwrap_or(0)
+        self.stability
+            .as_ref()
+            .map(|s| self.combinations().len() * s.integrators.len())
+            .unwrap_or(0)
     }
 
     /// Index of the stiffness key among the swept keys.
@@ -683,13 +807,22 @@ impl Spec {
 
     /// The step of the runs whose energy is plotted.
     pub fn energy_dt(&self) -> Option<f64> {
-        self.plot.energy_dt.or_else(|| self.dt.iter().copied().fold(None, |m: Option<f64>, h| Some(m.map_or(h, |m| m.max(h)))))
+        self.plot.energy_dt.or_else(|| {
+            self.dt
+                .iter()
+                .copied()
+                .fold(None, |m: Option<f64>, h| Some(m.map_or(h, |m| m.max(h))))
+        })
     }
 
     /// Whether run `index` records its energy for the energy plot.
     pub fn records_energy(&self, index: usize) -> bool {
         let (c, i, d) = self.run_at(index);
-        let names_ok = self.plot.energy_integrators.as_ref().map_or(true, |l| l.contains(&self.integrators[i]));
+        let names_ok = self
+            .plot
+            .energy_integrators
+            .as_ref()
+            .map_or(true, |l| l.contains(&self.integrators[i]));
         let all = super::constraint_metrics::keeps_all_energy(&self.constraint_metrics);
         (all || (c == self.energy_combination() && Some(self.dt[d]) == self.energy_dt())) && names_ok
     }

@@ -50,7 +50,10 @@ impl Chain {
             return Err(format!("chain: start must have 2 or 3 numbers, found {dim}"));
         }
         if self.direction.len() != dim {
-            return Err(format!("chain: direction must have {dim} numbers, found {}", self.direction.len()));
+            return Err(format!(
+                "chain: direction must have {dim} numbers, found {}",
+                self.direction.len()
+            ));
         }
         if self.n < 2 {
             return Err(format!("chain: needs at least 2 particles, found {}", self.n));

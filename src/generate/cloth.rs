@@ -115,7 +115,9 @@ pub enum Pin {
 impl Pin {
     /// Reads a corner name ("top-left", ...) or a particle index ("12").
     pub fn parse(text: &str) -> Option<Pin> {
-        Corner::parse(text).map(Pin::Corner).or_else(|| text.parse().ok().map(Pin::Index))
+        Corner::parse(text)
+            .map(Pin::Corner)
+            .or_else(|| text.parse().ok().map(Pin::Index))
     }
 }
 
@@ -185,10 +187,15 @@ impl ClothGrid {
     pub fn build(&self) -> Result<Structure, String> {
         let (nx, ny) = (self.nx, self.ny);
         if nx < 2 || ny < 2 {
-            return Err(format!("cloth: resolution must be at least 2 x 2, found {nx} x {ny}"));
+            return Err(format!(
+                "cloth: resolution must be at least 2 x 2, found {nx} x {ny}"
+            ));
         }
         if !(self.width.is_finite() && self.width > 0.0 && self.height.is_finite() && self.height > 0.0) {
-            return Err(format!("cloth: size must be > 0, found {} x {}", self.width, self.height));
+            return Err(format!(
+                "cloth: size must be > 0, found {} x {}",
+                self.width, self.height
+            ));
         }
         if !(self.mass.is_finite() && self.mass > 0.0) {
             return Err(format!("cloth: mass must be > 0, found {}", self.mass));
@@ -234,7 +241,10 @@ impl ClothGrid {
                 Pin::Corner(c) => c.index(nx, ny),
             };
             if p >= nx * ny {
-                return Err(format!("cloth: pinned particle {p} does not exist ({} particles)", nx * ny));
+                return Err(format!(
+                    "cloth: pinned particle {p} does not exist ({} particles)",
+                    nx * ny
+                ));
             }
             s.pin(p);
         }
@@ -273,8 +283,14 @@ impl ClothGrid {
         }
         for j in 0..ny - 1 {
             for i in 0..nx - 1 {
-                for t in [[id(i, j), id(i + 1, j), id(i + 1, j + 1)], [id(i, j), id(i + 1, j + 1), id(i, j + 1)]] {
-                    s.triangles.push(Tri { v: t, uv: [uv[t[0]], uv[t[1]], uv[t[2]]] });
+                for t in [
+                    [id(i, j), id(i + 1, j), id(i + 1, j + 1)],
+                    [id(i, j), id(i + 1, j + 1), id(i, j + 1)],
+                ] {
+                    s.triangles.push(Tri {
+                        v: t,
+                        uv: [uv[t[0]], uv[t[1]], uv[t[2]]],
+                    });
                 }
             }
         }

@@ -10,7 +10,7 @@
 //! - bend springs `(i, i+2)` along each axis: `(nx-2) ny nz + nx (ny-2) nz + nx ny (nz-2)`;
 //! - tetrahedra: `5 C` or `6 C` ([`TetSplit`]), positively oriented, filling the box exactly.
 
-use super::{dot, cross, sub, SpringKind, SpringParams, Structure};
+use super::{cross, dot, sub, SpringKind, SpringParams, Structure};
 
 /// How each cell is cut into tetrahedra.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -80,7 +80,9 @@ impl Lattice {
     pub fn build(&self) -> Result<Structure, String> {
         let [nx, ny, nz] = self.n;
         if nx < 2 || ny < 2 || nz < 2 {
-            return Err(format!("lattice: resolution must be at least 2 x 2 x 2, found {nx} x {ny} x {nz}"));
+            return Err(format!(
+                "lattice: resolution must be at least 2 x 2 x 2, found {nx} x {ny} x {nz}"
+            ));
         }
         if self.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(format!("lattice: size must be > 0, found {:?}", self.size));
@@ -117,7 +119,9 @@ impl Lattice {
         let n_all = nx * ny * nz;
         for &p in &self.pins {
             if p >= n_all {
-                return Err(format!("lattice: pinned particle {p} does not exist ({n_all} particles)"));
+                return Err(format!(
+                    "lattice: pinned particle {p} does not exist ({n_all} particles)"
+                ));
             }
             s.pin(p);
         }
@@ -205,7 +209,10 @@ impl Lattice {
                         for t in cell {
                             let mut tet = t.map(corner);
                             let x = |p: usize| s.point3(p);
-                            let vol = dot(sub(x(tet[1]), x(tet[0])), cross(sub(x(tet[2]), x(tet[0])), sub(x(tet[3]), x(tet[0]))));
+                            let vol = dot(
+                                sub(x(tet[1]), x(tet[0])),
+                                cross(sub(x(tet[2]), x(tet[0])), sub(x(tet[3]), x(tet[0]))),
+                            );
                             if vol < 0.0 {
                                 tet.swap(2, 3);
                             }

@@ -16,7 +16,7 @@ pub mod obj;
 pub use chain::Chain;
 pub use cloth::{ClothGrid, Corner, Pin, Plane};
 pub use lattice::{Lattice, TetSplit};
-pub use obj::{read_obj, parse_obj, ObjError, ObjOptions};
+pub use obj::{parse_obj, read_obj, ObjError, ObjOptions};
 
 use crate::model::gravity::Gravity;
 use crate::model::soft::Element;
@@ -184,7 +184,11 @@ impl Structure {
     /// Distance between particles `a` and `b` (m).
     pub fn distance(&self, a: usize, b: usize) -> f64 {
         let (pa, pb) = (self.point(a), self.point(b));
-        pa.iter().zip(pb).map(|(u, w)| (u - w) * (u - w)).sum::<f64>().sqrt()
+        pa.iter()
+            .zip(pb)
+            .map(|(u, w)| (u - w) * (u - w))
+            .sum::<f64>()
+            .sqrt()
     }
 
     /// Total mass (kg).
@@ -238,7 +242,10 @@ impl Structure {
 
     /// What to draw of this structure: its springs as lines and its triangles as faces.
     pub fn topology(&self) -> crate::output::obj::Topology {
-        crate::output::obj::Topology { lines: self.lines(), triangles: self.faces() }
+        crate::output::obj::Topology {
+            lines: self.lines(),
+            triangles: self.faces(),
+        }
     }
 
     /// The spring terms, one [`SoftCondition<Spring>`] per kind that has springs, named after the
@@ -251,7 +258,11 @@ impl Structure {
                 .springs
                 .iter()
                 .filter(|s| s.kind == kind)
-                .map(|s| Element { cond: Spring::between(self.dim, s.a, s.b, s.rest), ks, kd })
+                .map(|s| Element {
+                    cond: Spring::between(self.dim, s.a, s.b, s.rest),
+                    ks,
+                    kd,
+                })
                 .collect();
             if !elements.is_empty() {
                 out.push(SoftCondition::new(kind.name(), self.dim, elements));
@@ -276,7 +287,11 @@ impl Structure {
         }
         let layout = Layout::particles(d, self.fixed.clone());
         let mass = Mass::particles(d, &self.mass, &self.fixed);
-        let state = State { t: 0.0, x: self.x.clone(), v: vec![0.0; self.x.len()] };
+        let state = State {
+            t: 0.0,
+            x: self.x.clone(),
+            v: vec![0.0; self.x.len()],
+        };
         (System::new(layout, mass, forces), state)
     }
 
@@ -328,7 +343,11 @@ pub(crate) fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 /// `a x b`.
 #[inline]
 pub(crate) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// `a . b`.

@@ -130,14 +130,21 @@ pub struct ObjOptions {
 
 impl Default for ObjOptions {
     fn default() -> Self {
-        ObjOptions { density: 1.0, structural: SpringParams::default(), bend: None }
+        ObjOptions {
+            density: 1.0,
+            structural: SpringParams::default(),
+            bend: None,
+        }
     }
 }
 
 /// Reads the OBJ file at `path` (see the module documentation).
 pub fn read_obj(path: &Path, opts: &ObjOptions) -> Result<Structure, ObjError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ObjError::Io { file: file.clone(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ObjError::Io {
+        file: file.clone(),
+        source,
+    })?;
     parse_obj(&text, &file, opts)
 }
 
@@ -145,7 +152,10 @@ pub fn read_obj(path: &Path, opts: &ObjOptions) -> Result<Structure, ObjError> {
 pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure, ObjError> {
     let fname = || file.to_string();
     if !(opts.density.is_finite() && opts.density > 0.0) {
-        return Err(ObjError::Options { file: fname(), message: format!("density must be > 0 kg/m^2, found {}", opts.density) });
+        return Err(ObjError::Options {
+            file: fname(),
+            message: format!("density must be > 0 kg/m^2, found {}", opts.density),
+        });
     }
     let mut verts: Vec<[f64; 3]> = Vec::new();
     // triangles as 0-based file vertex indices, with their line
@@ -159,16 +169,22 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
                 let mut q = [0.0; 3];
                 let mut found = 0;
                 for tok in tokens.take(3) {
-                    let val: f64 = tok
-                        .parse()
-                        .ok()
-                        .filter(|v: &f64| v.is_finite())
-                        .ok_or_else(|| ObjError::Malformed { file: fname(), line, token: tok.to_string() })?;
+                    let val: f64 = tok.parse().ok().filter(|v: &f64| v.is_finite()).ok_or_else(|| {
+                        ObjError::Malformed {
+                            file: fname(),
+                            line,
+                            token: tok.to_string(),
+                        }
+                    })?;
                     q[found] = val;
                     found += 1;
                 }
                 if found < 3 {
-                    return Err(ObjError::ShortVertex { file: fname(), line, found });
+                    return Err(ObjError::ShortVertex {
+                        file: fname(),
+                        line,
+                        found,
+                    });
                 }
                 verts.push(q);
             }
@@ -176,26 +192,46 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
                 let mut idx = Vec::new();
                 for tok in tokens {
                     let first = tok.split('/').next().unwrap_or("");
-                    let i: i64 = first
-                        .parse()
-                        .map_err(|_| ObjError::Malformed { file: fname(), line, token: tok.to_string() })?;
+                    let i: i64 = first.parse().map_err(|_| ObjError::Malformed {
+                        file: fname(),
+                        line,
+                        token: tok.to_string(),
+                    })?;
                     let n = verts.len() as i64;
                     let r = if i > 0 { i - 1 } else { n + i };
                     if i == 0 || r < 0 || r >= n {
-                        return Err(ObjError::BadIndex { file: fname(), line, index: i, vertices: verts.len() });
+                        return Err(ObjError::BadIndex {
+                            file: fname(),
+                            line,
+                            index: i,
+                            vertices: verts.len(),
+                        });
                     }
                     idx.push(r as usize);
                 }
                 if idx.len() < 3 {
-                    return Err(ObjError::ShortFace { file: fname(), line, found: idx.len() });
+                    return Err(ObjError::ShortFace {
+                        file: fname(),
+                        line,
+                        found: idx.len(),
+                    });
                 }
                 for k in 1..idx.len() - 1 {
                     let t = [idx[0], idx[k], idx[k + 1]];
                     let (a, b, c) = (verts[t[0]], verts[t[1]], verts[t[2]]);
                     let area2 = norm(cross(sub(b, a), sub(c, a)));
                     let lmax = norm(sub(b, a)).max(norm(sub(c, b))).max(norm(sub(a, c)));
-                    if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || area2.is_nan() || area2 <= 1e-12 * lmax * lmax {
-                        return Err(ObjError::Degenerate { file: fname(), line, vertices: t.map(|p| p + 1) });
+                    if t[0] == t[1]
+                        || t[1] == t[2]
+                        || t[0] == t[2]
+                        || area2.is_nan()
+                        || area2 <= 1e-12 * lmax * lmax
+                    {
+                        return Err(ObjError::Degenerate {
+                            file: fname(),
+                            line,
+                            vertices: t.map(|p| p + 1),
+                        });
                     }
                     tris.push((t, line));
                 }
@@ -239,7 +275,10 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
         let u1 = [e1[0] / l1, e1[1] / l1, e1[2] / l1];
         let cu = dot(e2, u1);
         let cv = norm(cross(u1, e2));
-        s.triangles.push(Tri { v: t, uv: [[0.0, 0.0], [l1, 0.0], [cu, cv]] });
+        s.triangles.push(Tri {
+            v: t,
+            uv: [[0.0, 0.0], [l1, 0.0], [cu, cv]],
+        });
         for (k, &opp) in t.iter().enumerate() {
             let (p, q) = (t[(k + 1) % 3], t[(k + 2) % 3]);
             let key = [p.min(q), p.max(q)];

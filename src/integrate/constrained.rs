@@ -32,7 +32,10 @@ impl Constrained {
     /// Wraps `inner`; `project` adds the projection of the hard constraints after each step.
     pub fn new(sys: &System, inner: Box<dyn Integrator>, project: bool) -> Result<Self, StepError> {
         let projector = if project {
-            Some(Projector::new(&sys.constraints, &sys.mass.inv_m).map_err(|e| StepError::Constraint(e.to_string()))?)
+            Some(
+                Projector::new(&sys.constraints, &sys.mass.inv_m)
+                    .map_err(|e| StepError::Constraint(e.to_string()))?,
+            )
         } else {
             None
         };
@@ -79,7 +82,8 @@ impl Integrator for Constrained {
                     stats.qp_iterations += q.iterations;
                 }
                 ContactMethod::Simple => {
-                    self.simple.resolve(sys, &self.x0, &self.v0, &mut s.x, &mut s.v, h);
+                    self.simple
+                        .resolve(sys, &self.x0, &self.v0, &mut s.x, &mut s.v, h);
                 }
             }
         }

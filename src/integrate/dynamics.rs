@@ -23,11 +23,17 @@ impl Dynamics {
     /// For `sys`; with `multipliers` the hard constraints add their force.
     pub fn new(sys: &System, multipliers: bool) -> Result<Self, StepError> {
         let mult = if multipliers && !sys.constraints.is_empty() {
-            Some(Multipliers::new(&sys.constraints, &sys.mass.inv_m).map_err(|e| StepError::Constraint(e.to_string()))?)
+            Some(
+                Multipliers::new(&sys.constraints, &sys.mass.inv_m)
+                    .map_err(|e| StepError::Constraint(e.to_string()))?,
+            )
         } else {
             None
         };
-        Ok(Dynamics { f: vec![0.0; sys.nv()], mult })
+        Ok(Dynamics {
+            f: vec![0.0; sys.nv()],
+            mult,
+        })
     }
 
     /// Whether the acceleration depends on the velocity through the constraints (`Jdot v`, `Cdot`).
@@ -36,7 +42,14 @@ impl Dynamics {
     }
 
     /// `a = M^-1 (f(t, x, v) + J^T lambda)`.
-    pub fn acceleration(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64], a: &mut [f64]) -> Result<(), StepError> {
+    pub fn acceleration(
+        &mut self,
+        sys: &System,
+        t: f64,
+        x: &[f64],
+        v: &[f64],
+        a: &mut [f64],
+    ) -> Result<(), StepError> {
         sys.force(t, x, v, &mut self.f);
         if let Some(m) = &mut self.mult {
             let s = &sys.constraints.settings;

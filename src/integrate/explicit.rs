@@ -59,11 +59,18 @@ struct Scratch {
 impl Scratch {
     fn new(sys: &System, multipliers: bool, projection: bool) -> Result<Self, StepError> {
         let projector = if projection && !sys.constraints.is_empty() {
-            Some(Projector::new(&sys.constraints, &sys.mass.inv_m).map_err(|e| StepError::Constraint(e.to_string()))?)
+            Some(
+                Projector::new(&sys.constraints, &sys.mass.inv_m)
+                    .map_err(|e| StepError::Constraint(e.to_string()))?,
+            )
         } else {
             None
         };
-        Ok(Scratch { dynamics: Dynamics::new(sys, multipliers)?, a: vec![0.0; sys.nv()], projector })
+        Ok(Scratch {
+            dynamics: Dynamics::new(sys, multipliers)?,
+            a: vec![0.0; sys.nv()],
+            projector,
+        })
     }
 
     fn acceleration(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64]) -> Result<(), StepError> {
@@ -118,7 +125,11 @@ impl Integrator for ExplicitEuler {
             *v += h * a;
         }
         s.t += h;
-        Ok(StepStats { force_evals: 1, accepted_steps: 1, ..Default::default() })
+        Ok(StepStats {
+            force_evals: 1,
+            accepted_steps: 1,
+            ..Default::default()
+        })
     }
 }
 
@@ -146,7 +157,12 @@ impl Integrator for SymplecticEuler {
         let sweeps = w.shake(sys, &mut s.x, &mut s.v, h)?;
         w.rattle(sys, &s.x, &mut s.v)?;
         s.t += h;
-        Ok(StepStats { force_evals: 1, accepted_steps: 1, projection_sweeps: sweeps, ..Default::default() })
+        Ok(StepStats {
+            force_evals: 1,
+            accepted_steps: 1,
+            projection_sweeps: sweeps,
+            ..Default::default()
+        })
     }
 }
 
@@ -195,7 +211,8 @@ impl Integrator for VelocityVerlet {
         }
         self.w.rattle(sys, &s.x, &mut s.v)?;
         s.t += h;
-        let velocity_free = !sys.forces.iter().any(|f| f.velocity_dependent()) && !self.w.dynamics.velocity_dependent();
+        let velocity_free =
+            !sys.forces.iter().any(|f| f.velocity_dependent()) && !self.w.dynamics.velocity_dependent();
         if velocity_free {
             let buf = match self.cached.take() {
                 Some((_, mut b)) => {
@@ -209,6 +226,11 @@ impl Integrator for VelocityVerlet {
         } else {
             self.cached = None;
         }
-        Ok(StepStats { force_evals: evals, accepted_steps: 1, projection_sweeps: sweeps, ..Default::default() })
+        Ok(StepStats {
+            force_evals: evals,
+            accepted_steps: 1,
+            projection_sweeps: sweeps,
+            ..Default::default()
+        })
     }
 }

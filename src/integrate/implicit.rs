@@ -131,11 +131,18 @@ impl Implicit {
         &self.newton
     }
 
-    fn midpoint(&mut self, sys: &System, s: &mut State, h: f64, stats: &mut StepStats) -> Result<(), StepError> {
+    fn midpoint(
+        &mut self,
+        sys: &System,
+        s: &mut State,
+        h: f64,
+        stats: &mut StepStats,
+    ) -> Result<(), StepError> {
         let g = 0.5 * h;
         self.v.copy_from_slice(&s.v);
         // the constraints hold at the step's end x0 (+) h vm: gc = h
-        self.newton.solve(sys, s.t + g, &s.x, &s.v, g, h, &mut self.v, &mut self.x1, stats)?;
+        self.newton
+            .solve(sys, s.t + g, &s.x, &s.v, g, h, &mut self.v, &mut self.x1, stats)?;
         // x1 = x0 (+) h vm ; v1 = 2 vm - v0
         sys.layout.advance(&mut s.x, &self.v, h);
         for (v0, vm) in s.v.iter_mut().zip(&self.v) {
@@ -145,16 +152,33 @@ impl Implicit {
     }
 
     /// One linearized backward Euler step (Baraff & Witkin 1998).
-    fn linearized(&mut self, sys: &System, s: &mut State, h: f64, stats: &mut StepStats) -> Result<(), StepError> {
+    fn linearized(
+        &mut self,
+        sys: &System,
+        s: &mut State,
+        h: f64,
+        stats: &mut StepStats,
+    ) -> Result<(), StepError> {
         sys.force(s.t, &s.x, &s.v, &mut self.f);
         self.y.iter_mut().for_each(|e| *e = 0.0);
         let m = &mut self.newton.matrix;
-        m.assemble(sys, s.t, &s.x, &s.v, self.stiffness, h, h * h, Some((&s.v, &mut self.y)));
+        m.assemble(
+            sys,
+            s.t,
+            &s.x,
+            &s.v,
+            self.stiffness,
+            h,
+            h * h,
+            Some((&s.v, &mut self.y)),
+        );
         for (o, &d) in self.rhs.iter_mut().zip(&m.dof_of) {
             *o = h * (self.f[d] + h * self.y[d]);
         }
         let mut counts = SolveCounts::default();
-        let r = self.newton.linear_solve(sys, &s.x, &s.v, h, &mut self.rhs, &mut counts);
+        let r = self
+            .newton
+            .linear_solve(sys, &s.x, &s.v, h, &mut self.rhs, &mut counts);
         stats.force_evals += 1;
         stats.jacobian_evals += 1;
         stats.newton_iterations += 1;
@@ -179,11 +203,24 @@ impl Integrator for Implicit {
     }
 
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
-        let mut stats = StepStats { accepted_steps: 1, ..Default::default() };
+        let mut stats = StepStats {
+            accepted_steps: 1,
+            ..Default::default()
+        };
         match self.method {
             Method::Euler => {
                 self.v.copy_from_slice(&s.v);
-                self.newton.solve(sys, s.t + h, &s.x, &s.v, h, h, &mut self.v, &mut self.x1, &mut stats)?;
+                self.newton.solve(
+                    sys,
+                    s.t + h,
+                    &s.x,
+                    &s.v,
+                    h,
+                    h,
+                    &mut self.v,
+                    &mut self.x1,
+                    &mut stats,
+                )?;
                 s.v.copy_from_slice(&self.v);
                 s.x.copy_from_slice(&self.x1);
             }
@@ -209,7 +246,17 @@ impl Integrator for Implicit {
                     }
                     let g = 2.0 * h / 3.0;
                     let mut x_new = std::mem::take(&mut self.x_prev);
-                    let res = self.newton.solve(sys, s.t + h, &xhat, &self.diff, g, g, &mut self.v, &mut x_new, &mut stats);
+                    let res = self.newton.solve(
+                        sys,
+                        s.t + h,
+                        &xhat,
+                        &self.diff,
+                        g,
+                        g,
+                        &mut self.v,
+                        &mut x_new,
+                        &mut stats,
+                    );
                     self.x1 = xhat;
                     self.x_prev = x_new;
                     if let Err(e) = res {

@@ -200,11 +200,15 @@ pub fn make(name: &str, sys: &System, opts: &Options) -> Option<Result<Box<dyn I
         "velocity-verlet" => explicit::VelocityVerlet::new(sys, mult, proj).map(|i| Box::new(i) as _),
         "rk4" => rk::ExplicitRk::rk4(sys, mult).map(|i| Box::new(i) as _),
         "rk45" => rk::ExplicitRk::dopri5(sys, opts, mult).map(|i| Box::new(i) as _),
-        "implicit-euler" => implicit::Implicit::new(sys, opts, implicit::Method::Euler, kkt).map(|i| Box::new(i) as _),
+        "implicit-euler" => {
+            implicit::Implicit::new(sys, opts, implicit::Method::Euler, kkt).map(|i| Box::new(i) as _)
+        }
         "implicit-euler-linearized" => {
             implicit::Implicit::new(sys, opts, implicit::Method::Linearized, kkt).map(|i| Box::new(i) as _)
         }
-        "implicit-midpoint" => implicit::Implicit::new(sys, opts, implicit::Method::Midpoint, kkt).map(|i| Box::new(i) as _),
+        "implicit-midpoint" => {
+            implicit::Implicit::new(sys, opts, implicit::Method::Midpoint, kkt).map(|i| Box::new(i) as _)
+        }
         "bdf2" => implicit::Implicit::new(sys, opts, implicit::Method::Bdf2, kkt).map(|i| Box::new(i) as _),
         _ => return None,
     };

@@ -133,7 +133,16 @@ fn row_weights(set: &ConstraintSet, vals: &RowValues, inv_m: &[f64], w: &mut [f6
 /// The constrained merit at one iterate: `(merit, max |R_i / m_i|, max |C_r| / gc)` with
 /// `R = r0 - J^T mu` (`J` from `vals`, `jt` scratch) and the values `c` of the conditions.
 #[allow(clippy::too_many_arguments)]
-fn kkt_merit(sys: &System, r0: &[f64], vals: &RowValues, c: &[f64], mu: &[f64], gc: f64, w: &mut [f64], jt: &mut [f64]) -> (f64, f64, f64) {
+fn kkt_merit(
+    sys: &System,
+    r0: &[f64],
+    vals: &RowValues,
+    c: &[f64],
+    mu: &[f64],
+    gc: f64,
+    w: &mut [f64],
+    jt: &mut [f64],
+) -> (f64, f64, f64) {
     let set = &sys.constraints;
     let inv_m = &sys.mass.inv_m;
     jt.iter_mut().for_each(|a| *a = 0.0);
@@ -191,7 +200,11 @@ impl Newton {
         }
         let matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
         let solver = LinearSolver::new(&matrix, opts.solver)?;
-        let rows = if kkt { Some(Box::new(KktRows::new(sys, &matrix)?)) } else { None };
+        let rows = if kkt {
+            Some(Box::new(KktRows::new(sys, &matrix)?))
+        } else {
+            None
+        };
         let (nx, nv, n) = (sys.layout.nx(), sys.nv(), matrix.n());
         Ok(Newton {
             matrix,
@@ -217,7 +230,17 @@ impl Newton {
     /// `r = M (v - vb) - g f(t1, xb (+) g v, v)` with `x` set to `xb (+) g v`; returns the merit
     /// `sum r_i^2 / m_i` and the scaled residual `max |r_i / m_i|`.
     #[allow(clippy::too_many_arguments)]
-    fn residual(sys: &System, t1: f64, xb: &[f64], vb: &[f64], g: f64, v: &[f64], x: &mut [f64], f: &mut [f64], r: &mut [f64]) -> (f64, f64) {
+    fn residual(
+        sys: &System,
+        t1: f64,
+        xb: &[f64],
+        vb: &[f64],
+        g: f64,
+        v: &[f64],
+        x: &mut [f64],
+        f: &mut [f64],
+        r: &mut [f64],
+    ) -> (f64, f64) {
         x.copy_from_slice(xb);
         sys.layout.advance(x, v, g);
         sys.force(t1, x, v, f);
@@ -225,7 +248,11 @@ impl Newton {
         let mut scaled = 0.0f64;
         for i in 0..v.len() {
             let im = sys.mass.inv_m[i];
-            r[i] = if im == 0.0 { 0.0 } else { sys.mass.m[i] * (v[i] - vb[i]) - g * f[i] };
+            r[i] = if im == 0.0 {
+                0.0
+            } else {
+                sys.mass.m[i] * (v[i] - vb[i]) - g * f[i]
+            };
             merit += r[i] * r[i] * im;
             scaled = scaled.max((r[i] * im).abs());
         }
@@ -255,7 +282,18 @@ impl Newton {
     /// position `xb (+) g v` in `x_out`. With the constraint rows ([`KktRows`]) the constraints
     /// are imposed at `xb (+) gc v`.
     #[allow(clippy::too_many_arguments)]
-    pub fn solve(&mut self, sys: &System, t1: f64, xb: &[f64], vb: &[f64], g: f64, gc: f64, v: &mut [f64], x_out: &mut [f64], stats: &mut StepStats) -> Result<(), StepError> {
+    pub fn solve(
+        &mut self,
+        sys: &System,
+        t1: f64,
+        xb: &[f64],
+        vb: &[f64],
+        g: f64,
+        gc: f64,
+        v: &mut [f64],
+        x_out: &mut [f64],
+        stats: &mut StepStats,
+    ) -> Result<(), StepError> {
         let mut counts = SolveCounts::default();
         let result = if self.rows.is_some() {
             self.iterate_kkt(sys, t1, xb, vb, g, gc, v, stats, &mut counts)
@@ -272,7 +310,15 @@ impl Newton {
     /// constraint rows it solves the KKT system with the row targets
     /// `J dv = -(C0 / h + J v0 + h/2 Jdot v0)` (so that `C(x0 + h (v0 + dv)) = O(h^3)`; the
     /// curvature term `h/2 v0^T H v0` makes the linearized target second order).
-    pub fn linear_solve(&mut self, sys: &System, x0: &[f64], v0: &[f64], h: f64, rhs: &mut [f64], counts: &mut SolveCounts) -> Result<(), StepError> {
+    pub fn linear_solve(
+        &mut self,
+        sys: &System,
+        x0: &[f64],
+        v0: &[f64],
+        h: f64,
+        rhs: &mut [f64],
+        counts: &mut SolveCounts,
+    ) -> Result<(), StepError> {
         let Some(rows) = self.rows.as_deref_mut() else {
             self.solver.factor(&self.matrix, counts)?;
             self.solver.solve(&self.matrix, rhs, counts)?;
@@ -299,7 +345,18 @@ impl Newton {
 
     /// Newton on `(v, mu)` with the KKT system (see [`KktRows`]).
     #[allow(clippy::too_many_arguments)]
-    fn iterate_kkt(&mut self, sys: &System, t1: f64, xb: &[f64], vb: &[f64], g: f64, gc: f64, v: &mut [f64], stats: &mut StepStats, counts: &mut SolveCounts) -> Result<(), StepError> {
+    fn iterate_kkt(
+        &mut self,
+        sys: &System,
+        t1: f64,
+        xb: &[f64],
+        vb: &[f64],
+        g: f64,
+        gc: f64,
+        v: &mut [f64],
+        stats: &mut StepStats,
+        counts: &mut SolveCounts,
+    ) -> Result<(), StepError> {
         let rows = self.rows.as_deref_mut().expect("constrained");
         let set = &sys.constraints;
         let inv_m = &sys.mass.inv_m;
@@ -323,7 +380,16 @@ impl Newton {
             rows.xc.copy_from_slice(&self.x);
         }
         let c_now = if split { &rows.cvals.c } else { &rows.vals.c };
-        let (mut merit, mut sr, mut sc) = kkt_merit(sys, &self.r, &rows.vals, c_now, &rows.mu, gc, &mut rows.w, &mut rows.jt);
+        let (mut merit, mut sr, mut sc) = kkt_merit(
+            sys,
+            &self.r,
+            &rows.vals,
+            c_now,
+            &rows.mu,
+            gc,
+            &mut rows.w,
+            &mut rows.jt,
+        );
         let mut floor = 0.0f64;
         for it in 0..self.opts.newton_max_iter {
             if !merit.is_finite() {
@@ -335,7 +401,8 @@ impl Newton {
             }
             stats.newton_iterations += 1;
             stats.jacobian_evals += 1;
-            self.matrix.assemble(sys, t1, &self.x, v, self.opts.stiffness, g, g * g, None);
+            self.matrix
+                .assemble(sys, t1, &self.x, v, self.opts.stiffness, g, g * g, None);
             floor = Self::floor_of(&self.matrix, &self.x, sys, g);
             rows.kkt.fill(&self.matrix, &rows.vals, inv_m);
             counts.factorizations += 1;
@@ -362,7 +429,17 @@ impl Newton {
                 for r in 0..m {
                     rows.mu_try[r] = rows.mu[r] + alpha * (rows.mu_new[r] - rows.mu[r]);
                 }
-                Self::residual(sys, t1, xb, vb, g, &self.v_try, &mut self.x_try, &mut self.f, &mut self.r_try);
+                Self::residual(
+                    sys,
+                    t1,
+                    xb,
+                    vb,
+                    g,
+                    &self.v_try,
+                    &mut self.x_try,
+                    &mut self.f,
+                    &mut self.r_try,
+                );
                 stats.force_evals += 1;
                 set.eval(&self.x_try, None, &mut rows.vals_try);
                 if split {
@@ -371,9 +448,21 @@ impl Newton {
                 } else {
                     rows.xc_try.copy_from_slice(&self.x_try);
                 }
-                let c_try = if split { &rows.cvals_try.c } else { &rows.vals_try.c };
-                let (m_try, sr_try, sc_try) =
-                    kkt_merit(sys, &self.r_try, &rows.vals_try, c_try, &rows.mu_try, gc, &mut rows.w, &mut rows.jt);
+                let c_try = if split {
+                    &rows.cvals_try.c
+                } else {
+                    &rows.vals_try.c
+                };
+                let (m_try, sr_try, sc_try) = kkt_merit(
+                    sys,
+                    &self.r_try,
+                    &rows.vals_try,
+                    c_try,
+                    &rows.mu_try,
+                    gc,
+                    &mut rows.w,
+                    &mut rows.jt,
+                );
                 if m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * merit {
                     v.copy_from_slice(&self.v_try);
                     std::mem::swap(&mut self.x, &mut self.x_try);
@@ -393,7 +482,10 @@ impl Newton {
                 if step_small {
                     return Ok(());
                 }
-                return Err(StepError::NewtonNotConverged { iterations: it + 1, residual: sr.max(sc) });
+                return Err(StepError::NewtonNotConverged {
+                    iterations: it + 1,
+                    residual: sr.max(sc),
+                });
             }
             if step_small && sc <= (self.opts.newton_tol * (1.0 + vmax(v))).max(cfloor(&rows.xc)) {
                 return Ok(());
@@ -403,12 +495,26 @@ impl Newton {
         if sr <= tolv.max(floor) && sc <= tolv.max(cfloor(&rows.xc)) {
             return Ok(());
         }
-        Err(StepError::NewtonNotConverged { iterations: self.opts.newton_max_iter, residual: sr.max(sc) })
+        Err(StepError::NewtonNotConverged {
+            iterations: self.opts.newton_max_iter,
+            residual: sr.max(sc),
+        })
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn iterate(&mut self, sys: &System, t1: f64, xb: &[f64], vb: &[f64], g: f64, v: &mut [f64], stats: &mut StepStats, counts: &mut SolveCounts) -> Result<(), StepError> {
-        let (mut merit, mut scaled) = Self::residual(sys, t1, xb, vb, g, v, &mut self.x, &mut self.f, &mut self.r);
+    fn iterate(
+        &mut self,
+        sys: &System,
+        t1: f64,
+        xb: &[f64],
+        vb: &[f64],
+        g: f64,
+        v: &mut [f64],
+        stats: &mut StepStats,
+        counts: &mut SolveCounts,
+    ) -> Result<(), StepError> {
+        let (mut merit, mut scaled) =
+            Self::residual(sys, t1, xb, vb, g, v, &mut self.x, &mut self.f, &mut self.r);
         stats.force_evals += 1;
         let vmax = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
         let variational = sys.variational(t1, &self.x, v);
@@ -437,7 +543,11 @@ impl Newton {
             }
             stats.newton_iterations += 1;
             stats.jacobian_evals += 1;
-            let mode = if use_exact { Stiffness::Exact } else { self.opts.stiffness };
+            let mode = if use_exact {
+                Stiffness::Exact
+            } else {
+                self.opts.stiffness
+            };
             self.matrix.assemble(sys, t1, &self.x, v, mode, g, g * g, None);
             floor = self.roundoff_floor(sys, g);
             self.solver.factor(&self.matrix, counts)?;
@@ -455,14 +565,35 @@ impl Newton {
                 for i in 0..v.len() {
                     self.v_try[i] = v[i] + alpha * self.dv[i];
                 }
-                let (m_try, s_try) = Self::residual(sys, t1, xb, vb, g, &self.v_try, &mut self.x_try, &mut self.f, &mut self.r_try);
+                let (m_try, s_try) = Self::residual(
+                    sys,
+                    t1,
+                    xb,
+                    vb,
+                    g,
+                    &self.v_try,
+                    &mut self.x_try,
+                    &mut self.f,
+                    &mut self.r_try,
+                );
                 stats.force_evals += 1;
-                let phi_try = if variational && slope < 0.0 { phi(sys, &self.x_try, &self.v_try) } else { f64::NAN };
+                let phi_try = if variational && slope < 0.0 {
+                    phi(sys, &self.x_try, &self.v_try)
+                } else {
+                    f64::NAN
+                };
                 let phi_ok = phi_try.is_finite() && phi_try <= phi0 + 1e-4 * alpha * slope;
-                let res_ok = m_try.is_finite()
-                    && m_try <= (1.0 - 1e-4 * alpha) * merit;
+                let res_ok = m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * merit;
                 if phi_ok || res_ok {
-                    phi0 = if variational { if phi_try.is_finite() { phi_try } else { phi(sys, &self.x_try, &self.v_try) } } else { 0.0 };
+                    phi0 = if variational {
+                        if phi_try.is_finite() {
+                            phi_try
+                        } else {
+                            phi(sys, &self.x_try, &self.v_try)
+                        }
+                    } else {
+                        0.0
+                    };
                     v.copy_from_slice(&self.v_try);
                     std::mem::swap(&mut self.x, &mut self.x_try);
                     std::mem::swap(&mut self.r, &mut self.r_try);
@@ -485,7 +616,10 @@ impl Newton {
                     exact_failed = true;
                     continue;
                 }
-                return Err(StepError::NewtonNotConverged { iterations: it + 1, residual: scaled });
+                return Err(StepError::NewtonNotConverged {
+                    iterations: it + 1,
+                    residual: scaled,
+                });
             }
             if step_small {
                 return Ok(());
@@ -503,6 +637,9 @@ impl Newton {
         if scaled <= (self.opts.newton_tol * (1.0 + vmax(v))).max(floor) {
             return Ok(());
         }
-        Err(StepError::NewtonNotConverged { iterations: self.opts.newton_max_iter, residual: scaled })
+        Err(StepError::NewtonNotConverged {
+            iterations: self.opts.newton_max_iter,
+            residual: scaled,
+        })
     }
 }

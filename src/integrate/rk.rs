@@ -47,11 +47,37 @@ const DP_A: [&[f64]; 7] = [
     &[1.0 / 5.0],
     &[3.0 / 40.0, 9.0 / 40.0],
     &[44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0],
-    &[19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0],
-    &[9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0],
-    &[35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+    &[
+        19372.0 / 6561.0,
+        -25360.0 / 2187.0,
+        64448.0 / 6561.0,
+        -212.0 / 729.0,
+    ],
+    &[
+        9017.0 / 3168.0,
+        -355.0 / 33.0,
+        46732.0 / 5247.0,
+        49.0 / 176.0,
+        -5103.0 / 18656.0,
+    ],
+    &[
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ],
 ];
-const DP_B: [f64; 7] = [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0, 0.0];
+const DP_B: [f64; 7] = [
+    35.0 / 384.0,
+    0.0,
+    500.0 / 1113.0,
+    125.0 / 192.0,
+    -2187.0 / 6784.0,
+    11.0 / 84.0,
+    0.0,
+];
 /// fifth- minus fourth-order weights
 const DP_E: [f64; 7] = [
     35.0 / 384.0 - 5179.0 / 57600.0,
@@ -90,7 +116,16 @@ pub struct ExplicitRk {
 
 impl ExplicitRk {
     #[allow(clippy::too_many_arguments)]
-    fn with(sys: &System, info: IntegratorInfo, a: &'static [&'static [f64]], b: &'static [f64], c: &'static [f64], e: Option<&'static [f64]>, opts: Option<&Options>, multipliers: bool) -> Result<Self, StepError> {
+    fn with(
+        sys: &System,
+        info: IntegratorInfo,
+        a: &'static [&'static [f64]],
+        b: &'static [f64],
+        c: &'static [f64],
+        e: Option<&'static [f64]>,
+        opts: Option<&Options>,
+        multipliers: bool,
+    ) -> Result<Self, StepError> {
         let s = b.len();
         let (nx, nv) = (sys.layout.nx(), sys.nv());
         Ok(ExplicitRk {
@@ -119,12 +154,29 @@ impl ExplicitRk {
     }
     /// Dormand-Prince 5(4); with `multipliers` the hard constraints add their multiplier force.
     pub fn dopri5(sys: &System, opts: &Options, multipliers: bool) -> Result<Self, StepError> {
-        Self::with(sys, RK45, &DP_A, &DP_B, &DP_C, Some(&DP_E), Some(opts), multipliers)
+        Self::with(
+            sys,
+            RK45,
+            &DP_A,
+            &DP_B,
+            &DP_C,
+            Some(&DP_E),
+            Some(opts),
+            multipliers,
+        )
     }
 
     /// One RK step of size `h` from `(t, x, v)` into `x1`, `v1`; returns the number of force
     /// evaluations. When `first_known`, `acc[0]` already holds `a(t, x, v)` (FSAL).
-    fn attempt(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64], h: f64, first_known: bool) -> Result<usize, StepError> {
+    fn attempt(
+        &mut self,
+        sys: &System,
+        t: f64,
+        x: &[f64],
+        v: &[f64],
+        h: f64,
+        first_known: bool,
+    ) -> Result<usize, StepError> {
         let s = self.b.len();
         let mut evals = 0;
         for i in 0..s {
@@ -156,7 +208,8 @@ impl ExplicitRk {
             self.xs.copy_from_slice(x);
             sys.layout.advance(&mut self.xs, &self.incr, h);
             let (acc_i, vi) = (&mut self.acc[i], &self.vs[i]);
-            self.dynamics.acceleration(sys, t + self.c[i] * h, &self.xs, vi, acc_i)?;
+            self.dynamics
+                .acceleration(sys, t + self.c[i] * h, &self.xs, vi, acc_i)?;
             evals += 1;
         }
         // combine
@@ -253,7 +306,11 @@ impl Integrator for ExplicitRk {
                 self.fsal = Some(s.t);
                 continue;
             }
-            let fac = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+            let fac = if err == 0.0 {
+                5.0
+            } else {
+                (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+            };
             if err <= 1.0 {
                 s.x.copy_from_slice(&self.x1);
                 s.v.copy_from_slice(&self.v1);

@@ -66,7 +66,10 @@ impl CgSolver {
             m.mul(&self.p, &mut self.q);
             let pq = dot(&self.p, &self.q);
             if pq <= 0.0 || !pq.is_finite() {
-                return Err(LinalgError::CgNotConverged { iterations: it, residual: res });
+                return Err(LinalgError::CgNotConverged {
+                    iterations: it,
+                    residual: res,
+                });
             }
             let alpha = rs / pq;
             for i in 0..n {
@@ -88,7 +91,10 @@ impl CgSolver {
                 self.p[i] = self.s[i] + beta * self.p[i];
             }
         }
-        Err(LinalgError::CgNotConverged { iterations: self.max_iter, residual: res })
+        Err(LinalgError::CgNotConverged {
+            iterations: self.max_iter,
+            residual: res,
+        })
     }
 }
 

@@ -13,11 +13,11 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::linalg::solvers::Solve;
+use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
-use faer::perm::PermRef;
 use faer::{ColMut, Conj, Par, Side};
 
 /// Which factorization the last `factor` produced.
@@ -75,13 +75,23 @@ pub struct Reuse {
 impl DirectSolver {
     /// Symbolic analysis of `m`'s pattern, with the default settings but `parallel`.
     pub fn new(m: &ImplicitMatrix, parallel: bool) -> Result<Self, LinalgError> {
-        Self::with_settings(m, &SolverSettings { parallel, ..SolverSettings::default() })
+        Self::with_settings(
+            m,
+            &SolverSettings {
+                parallel,
+                ..SolverSettings::default()
+            },
+        )
     }
 
     /// Symbolic analysis of `m`'s pattern with `settings.ordering`; `settings.parallel` and
     /// `settings.refactor_every` (with `cg_tol`) set the numeric phase.
     pub fn with_settings(m: &ImplicitMatrix, settings: &SolverSettings) -> Result<Self, LinalgError> {
-        let par = if settings.parallel { Par::rayon(0) } else { Par::Seq };
+        let par = if settings.parallel {
+            Par::rayon(0)
+        } else {
+            Par::Seq
+        };
         let n = m.n();
         let (symbolic, l_values, mem) = if m.symmetric {
             let nd = match settings.ordering {
@@ -93,7 +103,7 @@ impl DirectSolver {
                 None => SymmetricOrdering::Amd,
             };
             let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, Default::default())
-            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+                .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
             let req = StackReq::any_of(&[
                 sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
                 sym.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
@@ -184,7 +194,8 @@ impl DirectSolver {
     fn factor_lu(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
         if self.lu_symbolic.is_none() {
             self.lu_symbolic = Some(
-                SymbolicLu::try_new(m.a.symbolic()).map_err(|e| LinalgError::Factorization(format!("LU: {e:?}")))?,
+                SymbolicLu::try_new(m.a.symbolic())
+                    .map_err(|e| LinalgError::Factorization(format!("LU: {e:?}")))?,
             );
         }
         let sym = self.lu_symbolic.clone().expect("set above");

@@ -35,7 +35,9 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::solvers::Solve;
 use faer::perm::PermRef;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LdltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LdltRef, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{ColMut, Conj, Par, Side};
@@ -154,14 +156,21 @@ impl KktMatrix {
         let row_diag = (0..m).map(|r| slot(n + r, n + r)).collect();
         let nnz = row_idx.len();
         if nnz >= u32::MAX as usize {
-            return Err(LinalgError::Build(format!("{nnz} nonzeros do not fit 32-bit slots")));
+            return Err(LinalgError::Build(format!(
+                "{nnz} nonzeros do not fit 32-bit slots"
+            )));
         }
         let sym = SymbolicSparseColMat::new_checked(size, size, col_ptr, None, row_idx);
         let k = SparseColMat::new(sym, vec![0.0; nnz]);
 
         // ordering: AMD on A, then the constraint rows by their first primal position
-        let a_order = factorize_symbolic_cholesky(a.a.symbolic(), Side::Lower, SymmetricOrdering::Amd, Default::default())
-            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let a_order = factorize_symbolic_cholesky(
+            a.a.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         let mut fwd: Vec<usize> = match a_order.perm() {
             Some(p) => p.arrays().0.to_vec(),
             None => (0..n).collect(),
@@ -182,8 +191,13 @@ impl KktMatrix {
             inv[o] = i;
         }
         let perm = PermRef::<usize>::new_checked(&fwd, &inv, size);
-        let symbolic = factorize_symbolic_cholesky(k.symbolic(), Side::Lower, SymmetricOrdering::Custom(perm), Default::default())
-            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let symbolic = factorize_symbolic_cholesky(
+            k.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Custom(perm),
+            Default::default(),
+        )
+        .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         let par = Par::Seq;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
@@ -291,8 +305,10 @@ impl KktMatrix {
 
     fn factor_lu(&mut self) -> Result<(), LinalgError> {
         if self.lu_symbolic.is_none() {
-            self.lu_symbolic =
-                Some(SymbolicLu::try_new(self.k.symbolic()).map_err(|e| LinalgError::Factorization(format!("KKT LU: {e:?}")))?);
+            self.lu_symbolic = Some(
+                SymbolicLu::try_new(self.k.symbolic())
+                    .map_err(|e| LinalgError::Factorization(format!("KKT LU: {e:?}")))?,
+            );
         }
         let sym = self.lu_symbolic.clone().expect("set above");
         self.lu_fallbacks += 1;

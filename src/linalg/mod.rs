@@ -107,7 +107,9 @@ impl ImplicitMatrix {
                 return NONE;
             }
             let (s, e) = (col_ptr[j as usize], col_ptr[j as usize + 1]);
-            let k = row_idx[s..e].binary_search(&(i as usize)).expect("entry in pattern");
+            let k = row_idx[s..e]
+                .binary_search(&(i as usize))
+                .expect("entry in pattern");
             (s + k) as u32
         };
         let diag_slots = (0..n as u32).map(|i| slot(i, i, &col_ptr, &row_idx)).collect();
@@ -117,7 +119,9 @@ impl ImplicitMatrix {
             .collect();
         let nnz = row_idx.len();
         if nnz >= u32::MAX as usize {
-            return Err(LinalgError::Build(format!("{nnz} nonzeros do not fit 32-bit slots")));
+            return Err(LinalgError::Build(format!(
+                "{nnz} nonzeros do not fit 32-bit slots"
+            )));
         }
         let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let a = SparseColMat::new(symbolic, vec![0.0; nnz]);
@@ -338,16 +342,21 @@ pub enum LinearSolver {
 }
 
 impl LinearSolver {
-
     /// Prepares the solver for the pattern of `m` (symbolic analysis happens here, once).
     pub fn new(m: &ImplicitMatrix, settings: SolverSettings) -> Result<Self, LinalgError> {
         match settings.kind {
-            SolverKind::Direct => Ok(LinearSolver::Direct(Box::new(DirectSolver::with_settings(m, &settings)?))),
+            SolverKind::Direct => Ok(LinearSolver::Direct(Box::new(DirectSolver::with_settings(
+                m, &settings,
+            )?))),
             SolverKind::Cg => {
                 if !m.symmetric {
                     return Err(LinalgError::NotSymmetric);
                 }
-                Ok(LinearSolver::Cg(cg::CgSolver::new(m.n(), settings.cg_tol, settings.cg_max_iter)))
+                Ok(LinearSolver::Cg(cg::CgSolver::new(
+                    m.n(),
+                    settings.cg_tol,
+                    settings.cg_max_iter,
+                )))
             }
         }
     }
@@ -369,7 +378,12 @@ impl LinearSolver {
     }
 
     /// Solves `A z = rhs` in place (free vectors); `rhs` becomes `z`.
-    pub fn solve(&mut self, m: &ImplicitMatrix, rhs: &mut [f64], counts: &mut SolveCounts) -> Result<(), LinalgError> {
+    pub fn solve(
+        &mut self,
+        m: &ImplicitMatrix,
+        rhs: &mut [f64],
+        counts: &mut SolveCounts,
+    ) -> Result<(), LinalgError> {
         counts.solves += 1;
         match self {
             LinearSolver::Direct(d) => {

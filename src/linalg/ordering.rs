@@ -172,7 +172,10 @@ pub fn nested_dissection_nodes(g: &Graph) -> Vec<u32> {
                 }
                 let side = separator(&sub, &mut rng);
                 let pick = |s: u8| -> Vec<u32> {
-                    (0..nodes.len()).filter(|&k| side[k] == s).map(|k| nodes[k]).collect()
+                    (0..nodes.len())
+                        .filter(|&k| side[k] == s)
+                        .map(|k| nodes[k])
+                        .collect()
                 };
                 let (a, b, s) = (pick(0), pick(1), pick(2));
                 if a.is_empty() || b.is_empty() {
@@ -268,7 +271,11 @@ fn halo_amd(g: &Graph, nodes: &[u32], local: &mut [u32]) -> Vec<u32> {
     }
     let sub = subgraph(g, &all, local);
     let inner = nodes.len() as u32;
-    amd_order(&sub).into_iter().filter(|&k| k < inner).map(|k| all[k as usize]).collect()
+    amd_order(&sub)
+        .into_iter()
+        .filter(|&k| k < inner)
+        .map(|k| all[k as usize])
+        .collect()
 }
 
 /// faer's AMD on a (small) node graph: the elimination order of its nodes.
@@ -295,7 +302,13 @@ fn amd_order(g: &Graph) -> Vec<u32> {
     let mut perm = vec![0usize; n];
     let mut perm_inv = vec![0usize; n];
     let mut mem = MemBuffer::new(amd::order_scratch::<usize>(n, nnz));
-    match amd::order(&mut perm, &mut perm_inv, a, Default::default(), MemStack::new(&mut mem)) {
+    match amd::order(
+        &mut perm,
+        &mut perm_inv,
+        a,
+        Default::default(),
+        MemStack::new(&mut mem),
+    ) {
         Ok(_) => perm.into_iter().map(|k| k as u32).collect(),
         Err(_) => (0..n as u32).collect(),
     }
@@ -331,7 +344,13 @@ fn separator(g: &Graph, rng: &mut Rng) -> Vec<u8> {
     }
     let s_side = if boundary[0] <= boundary[1] { 0u8 } else { 1u8 };
     let mut side: Vec<u8> = (0..n)
-        .map(|u| if on_boundary[u] && part[u] == s_side { 2 } else { part[u] })
+        .map(|u| {
+            if on_boundary[u] && part[u] == s_side {
+                2
+            } else {
+                part[u]
+            }
+        })
         .collect();
     // a separator node with no neighbour on one side can join that side's opposite (it separates
     // nothing); repeat until stable, lightest side first to help the balance
@@ -390,7 +409,11 @@ fn bisect(g: &Graph, rng: &mut Rng) -> Vec<u8> {
     let mut best: Option<(u64, Vec<u8>)> = None;
     let tries = 8.min(cur.n());
     for t in 0..tries {
-        let seed = if t == 0 { pseudo_peripheral(&cur, 0) } else { rng.below(cur.n()) };
+        let seed = if t == 0 {
+            pseudo_peripheral(&cur, 0)
+        } else {
+            rng.below(cur.n())
+        };
         let mut part = grow(&cur, seed, total);
         refine(&cur, &mut part, total, 8);
         let cut = edge_cut(&cur, &part);

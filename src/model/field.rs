@@ -88,7 +88,11 @@ impl Field {
         } else {
             let a = axis;
             (
-                [a[1] * r[2] - a[2] * r[1], a[2] * r[0] - a[0] * r[2], a[0] * r[1] - a[1] * r[0]],
+                [
+                    a[1] * r[2] - a[2] * r[1],
+                    a[2] * r[0] - a[0] * r[2],
+                    a[0] * r[1] - a[1] * r[0],
+                ],
                 [0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0],
             )
         }
@@ -130,7 +134,11 @@ impl Force for Field {
     fn add_force(&self, t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
         let d = self.dim;
         match &self.kind {
-            FieldKind::Wind { velocity, gust, frequency } => {
+            FieldKind::Wind {
+                velocity,
+                gust,
+                frequency,
+            } => {
                 let s = 1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin();
                 for &(p, _) in &self.moving {
                     for k in 0..d {
@@ -138,7 +146,12 @@ impl Force for Field {
                     }
                 }
             }
-            FieldKind::Vortex { centre, axis, strength, core } => {
+            FieldKind::Vortex {
+                centre,
+                axis,
+                strength,
+                core,
+            } => {
                 for &(p, _) in &self.moving {
                     let r = self.rel(x, p, centre);
                     let (sr, _, rho2, _) = self.vortex_parts(axis, *core, &r);
@@ -147,7 +160,11 @@ impl Force for Field {
                     }
                 }
             }
-            FieldKind::Attractor { centre, strength, eps } => {
+            FieldKind::Attractor {
+                centre,
+                strength,
+                eps,
+            } => {
                 for &(p, m) in &self.moving {
                     let r = self.rel(x, p, centre);
                     let rho2 = r.iter().map(|a| a * a).sum::<f64>() + eps * eps;
@@ -162,7 +179,11 @@ impl Force for Field {
 
     fn potential(&self, x: &[f64]) -> Option<f64> {
         match &self.kind {
-            FieldKind::Attractor { centre, strength, eps } => {
+            FieldKind::Attractor {
+                centre,
+                strength,
+                eps,
+            } => {
                 let mut e = 0.0;
                 for &(p, m) in &self.moving {
                     let r = self.rel(x, p, centre);
@@ -180,7 +201,11 @@ impl Force for Field {
     fn dissipation(&self, t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
         let d = self.dim;
         match &self.kind {
-            FieldKind::Wind { velocity, gust, frequency } => {
+            FieldKind::Wind {
+                velocity,
+                gust,
+                frequency,
+            } => {
                 let s = 1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin();
                 let mut psi = 0.0;
                 for &(p, _) in &self.moving {
@@ -236,7 +261,12 @@ impl Force for Field {
             };
             let dfdx = match &self.kind {
                 FieldKind::Wind { .. } => None,
-                FieldKind::Vortex { centre, axis, strength, core } => {
+                FieldKind::Vortex {
+                    centre,
+                    axis,
+                    strength,
+                    core,
+                } => {
                     let r = self.rel(x, p, centre);
                     let (sr, rp, rho2, s) = self.vortex_parts(axis, *core, &r);
                     for i in 0..d {
@@ -248,7 +278,11 @@ impl Force for Field {
                     }
                     Some(&mut kx)
                 }
-                FieldKind::Attractor { centre, strength, eps } => {
+                FieldKind::Attractor {
+                    centre,
+                    strength,
+                    eps,
+                } => {
                     let r = self.rel(x, p, centre);
                     let rho2 = r.iter().map(|a| a * a).sum::<f64>() + eps * eps;
                     let a = m * strength / (rho2 * rho2.sqrt());

@@ -69,7 +69,10 @@ impl Force for Gravity {
                 hi[k] = hi[k].max(x[p * d + k]);
             }
         }
-        let diag: f64 = (0..d).map(|k| (hi[k] - lo[k]).max(0.0).powi(2)).sum::<f64>().sqrt();
+        let diag: f64 = (0..d)
+            .map(|k| (hi[k] - lo[k]).max(0.0).powi(2))
+            .sum::<f64>()
+            .sqrt();
         mass * g * (diag + 1.0)
     }
 }

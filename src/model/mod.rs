@@ -92,14 +92,7 @@ pub trait Force: Send + Sync {
     /// [`Force::add_jacobians`] fills them.
     fn jacobian_pattern(&self, _block: &mut dyn FnMut(&[usize])) {}
     /// Adds the Jacobian blocks at `(t, x, v)`.
-    fn add_jacobians(
-        &self,
-        _t: f64,
-        _x: &[f64],
-        _v: &[f64],
-        _mode: Stiffness,
-        _sink: &mut dyn JacobianSink,
-    ) {
+    fn add_jacobians(&self, _t: f64, _x: &[f64], _v: &[f64], _mode: Stiffness, _sink: &mut dyn JacobianSink) {
     }
     /// Whether the force depends on the velocities (damping, drag, wind).
     fn velocity_dependent(&self) -> bool {
@@ -198,10 +191,25 @@ pub fn dofs_of(p: usize, dim: usize) -> core::ops::Range<usize> {
 /// The models a scene can name, for `stiffbench list`: (scene table, what it is).
 pub const MODELS: [(&str, &str); 7] = [
     ("gravity", "uniform gravity m g, any direction; E = -m g.x"),
-    ("spring", "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0)"),
+    (
+        "spring",
+        "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0)",
+    ),
     ("drag", "viscous drag f = -kd v"),
-    ("field kind=wind", "uniform, optionally gusting wind: f = kd (w(t) - v)"),
-    ("field kind=vortex", "swirl around an axis: f = kd (w(x) - v), w = s (a x r) / (|r_perp|^2 + core^2)"),
-    ("field kind=attractor", "point attractor/repeller: E = -m s / sqrt(|r|^2 + eps^2)"),
-    ("particle", "point mass; fixed particles never move and leave the linear systems"),
+    (
+        "field kind=wind",
+        "uniform, optionally gusting wind: f = kd (w(t) - v)",
+    ),
+    (
+        "field kind=vortex",
+        "swirl around an axis: f = kd (w(x) - v), w = s (a x r) / (|r_perp|^2 + core^2)",
+    ),
+    (
+        "field kind=attractor",
+        "point attractor/repeller: E = -m s / sqrt(|r|^2 + eps^2)",
+    ),
+    (
+        "particle",
+        "point mass; fixed particles never move and leave the linear systems",
+    ),
 ];

@@ -36,14 +36,7 @@ pub trait Condition: Send + Sync {
     /// Writes the PSD projection of the stiffness `ks jac^T jac + sum_i s_i d2C_i/dx2` in closed
     /// form and returns true, or returns false to let the caller project numerically; `s` holds the
     /// row forces `ks c_i + kd cdot_i`.
-    fn projected_stiffness(
-        &self,
-        _xl: &[f64],
-        _s: &[f64],
-        _jac: &[f64],
-        _ks: f64,
-        _out: &mut [f64],
-    ) -> bool {
+    fn projected_stiffness(&self, _xl: &[f64], _s: &[f64], _jac: &[f64], _ks: f64, _out: &mut [f64]) -> bool {
         false
     }
 }
@@ -227,14 +220,7 @@ impl<C: Condition> Force for SoftCondition<C> {
         }
     }
 
-    fn add_jacobians(
-        &self,
-        _t: f64,
-        x: &[f64],
-        v: &[f64],
-        mode: Stiffness,
-        sink: &mut dyn JacobianSink,
-    ) {
+    fn add_jacobians(&self, _t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
         let mut vl = [0.0; MAX_K];
         let mut srow = [0.0; MAX_ROWS];
         let mut xl = [0.0; MAX_K];
@@ -253,14 +239,27 @@ impl<C: Condition> Force for SoftCondition<C> {
                 self.gather(&e.cond, v, &mut vl);
             }
             for r in 0..rows {
-                let cdot: f64 = if e.kd != 0.0 { (0..k).map(|i| jac[r * k + i] * vl[i]).sum() } else { 0.0 };
+                let cdot: f64 = if e.kd != 0.0 {
+                    (0..k).map(|i| jac[r * k + i] * vl[i]).sum()
+                } else {
+                    0.0
+                };
                 srow[r] = e.ks * c[r] + e.kd * cdot;
             }
             let kk = k * k;
             let closed = mode == Stiffness::Projected
-                && e.cond.projected_stiffness(&xl[..k], &srow[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
+                && e.cond
+                    .projected_stiffness(&xl[..k], &srow[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
             if !closed {
-                exact_stiffness(&e.cond, &xl[..k], &srow[..rows], &jac[..rows * k], e.ks, k, &mut kx[..kk]);
+                exact_stiffness(
+                    &e.cond,
+                    &xl[..k],
+                    &srow[..rows],
+                    &jac[..rows * k],
+                    e.ks,
+                    k,
+                    &mut kx[..kk],
+                );
                 if mode == Stiffness::Projected {
                     super::project_psd(&mut kx[..kk], k);
                 }

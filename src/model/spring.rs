@@ -160,14 +160,7 @@ impl Condition for Spring {
         }
     }
 
-    fn projected_stiffness(
-        &self,
-        xl: &[f64],
-        s: &[f64],
-        _jac: &[f64],
-        ks: f64,
-        out: &mut [f64],
-    ) -> bool {
+    fn projected_stiffness(&self, xl: &[f64], s: &[f64], _jac: &[f64], ks: f64, out: &mut [f64]) -> bool {
         let mut blk = [0.0; 9];
         if self.rest > 0.0 {
             let (l, u) = self.length_and_dir(xl);

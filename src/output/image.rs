@@ -133,7 +133,12 @@ impl Default for RenderOptions {
 impl RenderOptions {
     /// Default options with the given size and view.
     pub fn new(width: u32, height: u32, view: View) -> Self {
-        RenderOptions { width, height, view, ..Default::default() }
+        RenderOptions {
+            width,
+            height,
+            view,
+            ..Default::default()
+        }
     }
 }
 
@@ -197,7 +202,10 @@ impl Fit {
             }
         }
         if !(lo[0] <= hi[0] && lo[1] <= hi[1]) {
-            return Fit { lo: [-1.0, -1.0], hi: [1.0, 1.0] };
+            return Fit {
+                lo: [-1.0, -1.0],
+                hi: [1.0, 1.0],
+            };
         }
         Fit { lo, hi }
     }
@@ -229,7 +237,11 @@ struct Canvas {
 impl Canvas {
     fn new(w: usize, h: usize, bg: Rgb) -> Self {
         let c = [bg[0] as f32, bg[1] as f32, bg[2] as f32];
-        Canvas { w, h, px: vec![c; w * h] }
+        Canvas {
+            w,
+            h,
+            px: vec![c; w * h],
+        }
     }
     #[inline]
     fn blend(&mut self, x: usize, y: usize, c: Rgb, a: f64) {
@@ -261,10 +273,20 @@ impl Canvas {
         for y in ys {
             for x in xs.clone() {
                 let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let t = if l2 > 0.0 { (((px - a[0]) * dx + (py - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                let t = if l2 > 0.0 {
+                    (((px - a[0]) * dx + (py - a[1]) * dy) / l2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
                 let (ex, ey) = (px - a[0] - t * dx, py - a[1] - t * dy);
                 let d = (ex * ex + ey * ey).sqrt();
-                let cov = if aa { (r + 0.5 - d).clamp(0.0, 1.0) } else if d <= r { 1.0 } else { 0.0 };
+                let cov = if aa {
+                    (r + 0.5 - d).clamp(0.0, 1.0)
+                } else if d <= r {
+                    1.0
+                } else {
+                    0.0
+                };
                 self.blend(x, y, c, cov);
             }
         }
@@ -276,7 +298,13 @@ impl Canvas {
             for x in xs.clone() {
                 let (dx, dy) = (x as f64 + 0.5 - p[0], y as f64 + 0.5 - p[1]);
                 let d = (dx * dx + dy * dy).sqrt();
-                let cov = if aa { (r + 0.5 - d).clamp(0.0, 1.0) } else if d <= r { 1.0 } else { 0.0 };
+                let cov = if aa {
+                    (r + 0.5 - d).clamp(0.0, 1.0)
+                } else if d <= r {
+                    1.0
+                } else {
+                    0.0
+                };
                 self.blend(x, y, c, cov);
             }
         }
@@ -288,12 +316,18 @@ impl Canvas {
         }
         let xs = Self::range(a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0]), self.w);
         let ys = Self::range(a[1].min(b[1]).min(c[1]), a[1].max(b[1]).max(c[1]), self.h);
-        let edge = |p: [f64; 2], q: [f64; 2], x: f64, y: f64| (q[0] - p[0]) * (y - p[1]) - (x - p[0]) * (q[1] - p[1]);
+        let edge = |p: [f64; 2], q: [f64; 2], x: f64, y: f64| {
+            (q[0] - p[0]) * (y - p[1]) - (x - p[0]) * (q[1] - p[1])
+        };
         for y in ys {
             for x in xs.clone() {
                 let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
                 let (w0, w1, w2) = (edge(b, c, px, py), edge(c, a, px, py), edge(a, b, px, py));
-                let inside = if area > 0.0 { w0 >= 0.0 && w1 >= 0.0 && w2 >= 0.0 } else { w0 <= 0.0 && w1 <= 0.0 && w2 <= 0.0 };
+                let inside = if area > 0.0 {
+                    w0 >= 0.0 && w1 >= 0.0 && w2 >= 0.0
+                } else {
+                    w0 <= 0.0 && w1 <= 0.0 && w2 <= 0.0
+                };
                 if inside {
                     self.blend(x, y, col, 1.0);
                 }
@@ -307,7 +341,11 @@ impl Canvas {
                 rgb.push(c.round().clamp(0.0, 255.0) as u8);
             }
         }
-        Picture { width: self.w as u32, height: self.h as u32, rgb }
+        Picture {
+            width: self.w as u32,
+            height: self.h as u32,
+            rgb,
+        }
     }
 }
 
@@ -335,18 +373,34 @@ pub fn render_with_fit(x: &[f64], dim: usize, topo: &Topology, opts: &RenderOpti
             let (a, b, c) = (point3(x, dim, t[0]), point3(x, dim, t[1]), point3(x, dim, t[2]));
             let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
             let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            let nrm = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+            let nrm = [
+                e1[1] * e2[2] - e1[2] * e2[1],
+                e1[2] * e2[0] - e1[0] * e2[2],
+                e1[0] * e2[1] - e1[1] * e2[0],
+            ];
             let len = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt();
-            let facing = if len > 0.0 { ((nrm[0] * eye[0] + nrm[1] * eye[1] + nrm[2] * eye[2]) / len).abs() } else { 0.0 };
+            let facing = if len > 0.0 {
+                ((nrm[0] * eye[0] + nrm[1] * eye[1] + nrm[2] * eye[2]) / len).abs()
+            } else {
+                0.0
+            };
             let shade = 0.55 + 0.45 * facing;
-            let col = opts.triangle_color.map(|c| (c as f64 * shade).round().clamp(0.0, 255.0) as u8);
+            let col = opts
+                .triangle_color
+                .map(|c| (c as f64 * shade).round().clamp(0.0, 255.0) as u8);
             cv.triangle(screen(t[0]), screen(t[1]), screen(t[2]), col);
         }
     }
     if opts.draw_lines {
         for l in &topo.lines {
             if ok(l[0]) && ok(l[1]) {
-                cv.segment(screen(l[0]), screen(l[1]), opts.line_width, opts.line_color, opts.antialias);
+                cv.segment(
+                    screen(l[0]),
+                    screen(l[1]),
+                    opts.line_width,
+                    opts.line_color,
+                    opts.antialias,
+                );
             }
         }
     }
@@ -383,15 +437,30 @@ pub fn render(x: &[f64], dim: usize, topo: &Topology, opts: &RenderOptions) -> P
 }
 
 /// Writes a PNG of positions `x` (`dim` per particle) with `topo` (see the module documentation).
-pub fn write_png(path: &Path, x: &[f64], dim: usize, topo: &Topology, opts: &RenderOptions) -> io::Result<()> {
+pub fn write_png(
+    path: &Path,
+    x: &[f64],
+    dim: usize,
+    topo: &Topology,
+    opts: &RenderOptions,
+) -> io::Result<()> {
     check_topology(topo, x.len() / dim)?;
     render(x, dim, topo, opts).write_png(path)
 }
 
 /// Writes a PNG of frame `r` of `frames` (for example the last frame of a run).
-pub fn write_png_frame(path: &Path, frames: &Frames, r: usize, topo: &Topology, opts: &RenderOptions) -> io::Result<()> {
+pub fn write_png_frame(
+    path: &Path,
+    frames: &Frames,
+    r: usize,
+    topo: &Topology,
+    opts: &RenderOptions,
+) -> io::Result<()> {
     if r >= frames.len() {
-        return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("frame {r} of {}", frames.len())));
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("frame {r} of {}", frames.len()),
+        ));
     }
     write_png(path, frames.frame(r), frames.dim, topo, opts)
 }
@@ -411,7 +480,12 @@ pub struct GifOptions {
 
 impl Default for GifOptions {
     fn default() -> Self {
-        GifOptions { every: 1, max_frames: 200, delay_cs: 4, repeat: true }
+        GifOptions {
+            every: 1,
+            max_frames: 200,
+            delay_cs: 4,
+            repeat: true,
+        }
     }
 }
 
@@ -438,7 +512,11 @@ fn quantize(c: &[u8]) -> u8 {
     let (r, g, b) = (q(c[0]), q(c[1]), q(c[2]));
     let cube = (r * 36 + g * 6 + b) as u8;
     let d_cube = {
-        let e = [c[0] as i32 - (r * 51) as i32, c[1] as i32 - (g * 51) as i32, c[2] as i32 - (b * 51) as i32];
+        let e = [
+            c[0] as i32 - (r * 51) as i32,
+            c[1] as i32 - (g * 51) as i32,
+            c[2] as i32 - (b * 51) as i32,
+        ];
         e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     };
     let mean = (c[0] as u32 + c[1] as u32 + c[2] as u32) / 3;
@@ -454,9 +532,18 @@ fn quantize(c: &[u8]) -> u8 {
 
 /// Writes an animated GIF of the frames `0, every, 2 every, ...` (at most `gif.max_frames`),
 /// all fitted to one box so the camera stays still; returns the number of frames written.
-pub fn write_gif(path: &Path, frames: &Frames, topo: &Topology, opts: &RenderOptions, gif: &GifOptions) -> io::Result<usize> {
+pub fn write_gif(
+    path: &Path,
+    frames: &Frames,
+    topo: &Topology,
+    opts: &RenderOptions,
+    gif: &GifOptions,
+) -> io::Result<usize> {
     if opts.width > u16::MAX as u32 || opts.height > u16::MAX as u32 {
-        return Err(io::Error::new(io::ErrorKind::InvalidInput, "a GIF is at most 65535 pixels wide and high"));
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "a GIF is at most 65535 pixels wide and high",
+        ));
     }
     let which = frames.selection(gif.every, gif.max_frames);
     if which.is_empty() {
@@ -468,7 +555,8 @@ pub fn write_gif(path: &Path, frames: &Frames, topo: &Topology, opts: &RenderOpt
     let file = BufWriter::new(fs::File::create(path)?);
     let mut enc = ::gif::Encoder::new(file, w, h, &gif_palette()).map_err(io::Error::other)?;
     if gif.repeat {
-        enc.set_repeat(::gif::Repeat::Infinite).map_err(io::Error::other)?;
+        enc.set_repeat(::gif::Repeat::Infinite)
+            .map_err(io::Error::other)?;
     }
     for &r in &which {
         let pic = render_with_fit(frames.frame(r), frames.dim, topo, opts, &fit);

@@ -23,7 +23,9 @@ pub fn write_run(dir: &Path, outcome: &Outcome, dim: usize) -> io::Result<()> {
         _ => std::path::PathBuf::from("."),
     };
     fs::create_dir_all(&parent)?;
-    let tmp = tempfile::Builder::new().prefix(".stiffbench-").tempdir_in(&parent)?;
+    let tmp = tempfile::Builder::new()
+        .prefix(".stiffbench-")
+        .tempdir_in(&parent)?;
     write_summary(&tmp.path().join("summary.json"), outcome)?;
     write_energy(&tmp.path().join("energy.csv"), outcome)?;
     write_trajectory(&tmp.path().join("trajectory.csv"), outcome, dim)?;
@@ -44,11 +46,18 @@ pub fn write_summary(path: &Path, outcome: &Outcome) -> io::Result<()> {
 pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
     let rec = &outcome.record;
     let mut w = csv::Writer::from_path(path)?;
-    let mut header: Vec<String> = ["t", "kinetic", "potential", "total"].iter().map(|s| s.to_string()).collect();
+    let mut header: Vec<String> = ["t", "kinetic", "potential", "total"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     header.extend(rec.terms.iter().cloned());
     header.extend(["px", "py", "pz", "lx", "ly", "lz"].iter().map(|s| s.to_string()));
     if rec.constraint_columns {
-        header.extend(["constraint_violation", "constraint_velocity", "constraint_force"].iter().map(|s| s.to_string()));
+        header.extend(
+            ["constraint_violation", "constraint_velocity", "constraint_force"]
+                .iter()
+                .map(|s| s.to_string()),
+        );
     }
     w.write_record(&header)?;
     let width = rec.energy_width();

@@ -38,12 +38,26 @@ pub struct Frames<'a> {
 impl<'a> Frames<'a> {
     /// The recorded states of a run (`Outcome.record`; the run must have recorded its trajectory).
     pub fn from_record(rec: &'a Record, dim: usize) -> Self {
-        let v = if rec.v.len() == rec.x.len() && !rec.v.is_empty() { Some(rec.v.as_slice()) } else { None };
-        Frames { dim, times: &rec.times, x: &rec.x, v }
+        let v = if rec.v.len() == rec.x.len() && !rec.v.is_empty() {
+            Some(rec.v.as_slice())
+        } else {
+            None
+        };
+        Frames {
+            dim,
+            times: &rec.times,
+            x: &rec.x,
+            v,
+        }
     }
     /// A single frame at time `t`.
     pub fn single(dim: usize, t: &'a [f64; 1], x: &'a [f64]) -> Self {
-        Frames { dim, times: t, x, v: None }
+        Frames {
+            dim,
+            times: t,
+            x,
+            v: None,
+        }
     }
     /// Number of frames.
     pub fn len(&self) -> usize {
@@ -100,7 +114,12 @@ pub fn point3(x: &[f64], dim: usize, p: usize) -> [f64; 3] {
 }
 
 pub(crate) fn check_topology(topo: &Topology, n: usize) -> io::Result<()> {
-    let bad = topo.lines.iter().flatten().chain(topo.triangles.iter().flatten()).find(|&&p| p >= n);
+    let bad = topo
+        .lines
+        .iter()
+        .flatten()
+        .chain(topo.triangles.iter().flatten())
+        .find(|&&p| p >= n);
     match bad {
         Some(p) => Err(io::Error::new(
             io::ErrorKind::InvalidInput,
@@ -116,7 +135,13 @@ pub fn write_obj(path: &Path, x: &[f64], dim: usize, topo: &Topology, comment: &
     check_topology(topo, n)?;
     let mut w = BufWriter::new(fs::File::create(path)?);
     writeln!(w, "# stiffbench frame: {comment}")?;
-    writeln!(w, "# {} vertices, {} lines, {} faces", n, topo.lines.len(), topo.triangles.len())?;
+    writeln!(
+        w,
+        "# {} vertices, {} lines, {} faces",
+        n,
+        topo.lines.len(),
+        topo.triangles.len()
+    )?;
     writeln!(w, "o stiffbench")?;
     for p in 0..n {
         let q = point3(x, dim, p);
@@ -151,7 +176,13 @@ pub fn write_obj_sequence(
     let mut out = Vec::new();
     for (k, r) in frames.selection(every, max).into_iter().enumerate() {
         let path = dir.join(frame_name(prefix, k, "obj"));
-        write_obj(&path, frames.frame(r), frames.dim, topo, &format!("record {r}, t = {} s", frames.times[r]))?;
+        write_obj(
+            &path,
+            frames.frame(r),
+            frames.dim,
+            topo,
+            &format!("record {r}, t = {} s", frames.times[r]),
+        )?;
         out.push(path);
     }
     Ok(out)

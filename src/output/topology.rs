@@ -45,5 +45,7 @@ pub fn topology_of(system: &System) -> Topology {
 
 /// The fixed particles of `system` (drawn highlighted).
 pub fn fixed_particles(system: &System) -> Vec<usize> {
-    (0..system.layout.n_bodies()).filter(|&b| system.layout.is_fixed(b)).collect()
+    (0..system.layout.n_bodies())
+        .filter(|&b| system.layout.is_fixed(b))
+        .collect()
 }

@@ -73,14 +73,22 @@ pub fn render_options(system: &System, view: View, size: (u32, u32)) -> RenderOp
 
 /// Writes what `vis` asks for of `outcome` (which must have recorded its trajectory); returns the
 /// files written (the frame folder counting as one entry per frame).
-pub fn write_visuals(outcome: &Outcome, system: &System, dim: usize, vis: &VisualOptions) -> io::Result<Vec<PathBuf>> {
+pub fn write_visuals(
+    outcome: &Outcome,
+    system: &System,
+    dim: usize,
+    vis: &VisualOptions,
+) -> io::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     if vis.frames.is_none() && vis.image.is_none() && vis.gif.is_none() {
         return Ok(written);
     }
     let frames = Frames::from_record(&outcome.record, dim);
     if frames.is_empty() || frames.nx() == 0 {
-        return Err(io::Error::new(io::ErrorKind::InvalidInput, "the run recorded no states"));
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "the run recorded no states",
+        ));
     }
     let topo: Topology = topology_of(system);
     let view = vis.view.unwrap_or_else(|| default_view(dim));
@@ -105,8 +113,23 @@ pub fn write_visuals(outcome: &Outcome, system: &System, dim: usize, vis: &Visua
         let shown = frames.len().div_ceil(every);
         // about real time, between 1/50 s and 1/2 s a frame
         let span = frames.times[frames.len() - 1] - frames.times[0];
-        let delay = if shown > 1 { (100.0 * span / (shown - 1) as f64).round().clamp(2.0, 50.0) as u16 } else { 10 };
-        write_gif(path, &frames, &topo, &opts, &GifOptions { every, max_frames: 0, delay_cs: delay, repeat: true })?;
+        let delay = if shown > 1 {
+            (100.0 * span / (shown - 1) as f64).round().clamp(2.0, 50.0) as u16
+        } else {
+            10
+        };
+        write_gif(
+            path,
+            &frames,
+            &topo,
+            &opts,
+            &GifOptions {
+                every,
+                max_frames: 0,
+                delay_cs: delay,
+                repeat: true,
+            },
+        )?;
         written.push(path.clone());
     }
     Ok(written)

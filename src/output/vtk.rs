@@ -12,7 +12,14 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// Writes one VTK frame at time `t`: positions `x` (`dim` per particle), velocities `v` if given.
-pub fn write_vtk(path: &Path, t: f64, x: &[f64], v: Option<&[f64]>, dim: usize, topo: &Topology) -> io::Result<()> {
+pub fn write_vtk(
+    path: &Path,
+    t: f64,
+    x: &[f64],
+    v: Option<&[f64]>,
+    dim: usize,
+    topo: &Topology,
+) -> io::Result<()> {
     let n = x.len() / dim;
     check_topology(topo, n)?;
     let mut w = BufWriter::new(fs::File::create(path)?);
@@ -41,7 +48,12 @@ pub fn write_vtk(path: &Path, t: f64, x: &[f64], v: Option<&[f64]>, dim: usize, 
         }
     }
     if !topo.triangles.is_empty() {
-        writeln!(w, "POLYGONS {} {}", topo.triangles.len(), 4 * topo.triangles.len())?;
+        writeln!(
+            w,
+            "POLYGONS {} {}",
+            topo.triangles.len(),
+            4 * topo.triangles.len()
+        )?;
         for t in &topo.triangles {
             writeln!(w, "3 {} {} {}", t[0], t[1], t[2])?;
         }
@@ -77,7 +89,14 @@ pub fn write_vtk_sequence(
     let mut out = Vec::new();
     for (k, r) in frames.selection(every, max).into_iter().enumerate() {
         let path = dir.join(frame_name(prefix, k, "vtk"));
-        write_vtk(&path, frames.times[r], frames.frame(r), frames.velocity(r), frames.dim, topo)?;
+        write_vtk(
+            &path,
+            frames.times[r],
+            frames.frame(r),
+            frames.velocity(r),
+            frames.dim,
+            topo,
+        )?;
         out.push(path);
     }
     Ok(out)

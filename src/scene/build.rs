@@ -57,8 +57,19 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
 
     // penalty: the constraints as a stiff soft energy (they stay in the set, to be measured)
     if spec.constraint_settings.method == Method::Penalty && !spec.constraints.is_empty() {
-        let (ks, kd) = (spec.constraint_settings.penalty_ks, spec.constraint_settings.penalty_kd);
-        let elements = spec.constraints.iter().map(|c| Element { cond: c.clone(), ks, kd }).collect();
+        let (ks, kd) = (
+            spec.constraint_settings.penalty_ks,
+            spec.constraint_settings.penalty_kd,
+        );
+        let elements = spec
+            .constraints
+            .iter()
+            .map(|c| Element {
+                cond: c.clone(),
+                ks,
+                kd,
+            })
+            .collect();
         forces.push(Box::new(SoftCondition::new("constraint-penalty", dim, elements)));
     }
 
@@ -76,8 +87,12 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
         limits: spec.limits.clone(),
         settings: spec.contact_settings,
     };
-    let system = System::new(Layout::particles(dim, fixed.clone()), Mass::particles(dim, &m, &fixed), forces)
-        .with_constraints(constraints)
-        .with_contacts(contacts);
+    let system = System::new(
+        Layout::particles(dim, fixed.clone()),
+        Mass::particles(dim, &m, &fixed),
+        forces,
+    )
+    .with_constraints(constraints)
+    .with_contacts(contacts);
     (system, State { t: 0.0, x, v }, counts)
 }

@@ -40,10 +40,18 @@ impl Stiff {
     /// Checks `ks, kd >= 0` (finite); the error names `{key}.ks` or `{key}.kd`.
     fn check(self, key: &str, file: &str) -> Result<(), InputError> {
         if !(self.ks.is_finite() && self.ks >= 0.0) {
-            return Err(bad(file, format!("{key}.ks"), format!("must be a finite number >= 0, found {}", self.ks)));
+            return Err(bad(
+                file,
+                format!("{key}.ks"),
+                format!("must be a finite number >= 0, found {}", self.ks),
+            ));
         }
         if !(self.kd.is_finite() && self.kd >= 0.0) {
-            return Err(bad(file, format!("{key}.kd"), format!("must be a finite number >= 0, found {}", self.kd)));
+            return Err(bad(
+                file,
+                format!("{key}.kd"),
+                format!("must be a finite number >= 0, found {}", self.kd),
+            ));
         }
         Ok(())
     }
@@ -197,7 +205,11 @@ fn table_array(doc: &mut toml::Table, name: &str, file: &str) -> Result<Vec<toml
     match doc.remove(name) {
         None => Ok(Vec::new()),
         Some(toml::Value::Array(a)) => Ok(a),
-        Some(_) => Err(bad(file, name, format!("expected an array of tables: write [[{name}]]"))),
+        Some(_) => Err(bad(
+            file,
+            name,
+            format!("expected an array of tables: write [[{name}]]"),
+        )),
     }
 }
 
@@ -210,7 +222,13 @@ fn typed<T: for<'de> Deserialize<'de>>(v: toml::Value, key: &str, file: &str) ->
     };
     let table = match &v {
         toml::Value::Table(t) => t,
-        other => return Err(bad(file, key, format!("expected a table, found {}", super::raw::type_name(other)))),
+        other => {
+            return Err(bad(
+                file,
+                key,
+                format!("expected a table, found {}", super::raw::type_name(other)),
+            ))
+        }
     };
     let quoted = |prefix: &str| -> Option<String> {
         let rest = &err[err.find(prefix)? + prefix.len()..];
@@ -219,19 +237,31 @@ fn typed<T: for<'de> Deserialize<'de>>(v: toml::Value, key: &str, file: &str) ->
     };
     if let Some(field) = quoted("unknown field ") {
         if table.contains_key(&field) {
-            return Err(bad(file, format!("{key}.{field}"), format!("unknown key ({err})")));
+            return Err(bad(
+                file,
+                format!("{key}.{field}"),
+                format!("unknown key ({err})"),
+            ));
         }
         for (name, sub) in table {
             if let toml::Value::Table(st) = sub {
                 if st.contains_key(&field) {
-                    return Err(bad(file, format!("{key}.{name}.{field}"), format!("unknown key ({err})")));
+                    return Err(bad(
+                        file,
+                        format!("{key}.{name}.{field}"),
+                        format!("unknown key ({err})"),
+                    ));
                 }
             }
         }
     }
     if let Some(field) = quoted("missing field ") {
         if !table.contains_key(&field) {
-            return Err(bad(file, format!("{key}.{field}"), format!("missing key ({err})")));
+            return Err(bad(
+                file,
+                format!("{key}.{field}"),
+                format!("missing key ({err})"),
+            ));
         }
     }
     // a value of the wrong type: the key whose removal changes the error
@@ -251,7 +281,11 @@ fn typed<T: for<'de> Deserialize<'de>>(v: toml::Value, key: &str, file: &str) ->
 
 fn vec3(v: &[f64], dim: usize, key: &str, file: &str) -> Result<[f64; 3], InputError> {
     if v.len() != dim {
-        return Err(bad(file, key, format!("expected {dim} numbers, found {}", v.len())));
+        return Err(bad(
+            file,
+            key,
+            format!("expected {dim} numbers, found {}", v.len()),
+        ));
     }
     if v.iter().any(|a| !a.is_finite()) {
         return Err(bad(file, key, "every number must be finite"));
@@ -272,7 +306,10 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
         Some(toml::Value::Integer(d)) if *d == 2 || *d == 3 => *d as usize,
         _ => 3, // the core validation reports a bad dim
     };
-    let mut extras = Extras { dim, ..Default::default() };
+    let mut extras = Extras {
+        dim,
+        ..Default::default()
+    };
     let tables: Vec<(&str, Vec<toml::Value>)> = TABLES
         .iter()
         .map(|name| table_array(root, name, file).map(|a| (*name, a)))
@@ -285,7 +322,10 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
         _ => 0,
     };
     let mut generated: Vec<toml::Value> = Vec::new();
-    let dir = std::path::Path::new(file).parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    let dir = std::path::Path::new(file)
+        .parent()
+        .map(|p| p.to_path_buf())
+        .unwrap_or_default();
     for (name, entries) in tables {
         for (i, entry) in entries.into_iter().enumerate() {
             let key = format!("{name}[{i}]");
@@ -293,7 +333,11 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
                 "chain" | "cloth" | "lattice" | "mesh" => {
                     let (structure, energies) = generate_one(name, entry, &key, file, dim, &dir)?;
                     if structure.dim != dim {
-                        return Err(bad(file, &key, format!("a {}D structure in a {dim}D scene", structure.dim)));
+                        return Err(bad(
+                            file,
+                            &key,
+                            format!("a {}D structure in a {dim}D scene", structure.dim),
+                        ));
                     }
                     let off = n_particles;
                     push_structure(&structure, off, &mut generated, &mut extras);
@@ -323,17 +367,36 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
         check_indices(&[e.0, e.1, e.2], &["a", "b", "c"], n_particles, &key, file)?;
         if let Some(r) = e.5 {
             if !r.is_finite() || (dim == 3 && r < 0.0) {
-                return Err(bad(file, format!("{key}.rest"), "must be a finite number (>= 0 in 3D)"));
+                return Err(bad(
+                    file,
+                    format!("{key}.rest"),
+                    "must be a finite number (>= 0 in 3D)",
+                ));
             }
         }
     }
     for (i, e) in extras.volume.iter().enumerate() {
-        check_indices(&[e.0, e.1, e.2, e.3], &["a", "b", "c", "d"], n_particles, &format!("volume[{i}]"), file)?;
+        check_indices(
+            &[e.0, e.1, e.2, e.3],
+            &["a", "b", "c", "d"],
+            n_particles,
+            &format!("volume[{i}]"),
+            file,
+        )?;
     }
     if !generated.is_empty() {
-        match root.entry("particle").or_insert_with(|| toml::Value::Array(Vec::new())) {
+        match root
+            .entry("particle")
+            .or_insert_with(|| toml::Value::Array(Vec::new()))
+        {
             toml::Value::Array(a) => a.extend(generated),
-            _ => return Err(bad(file, "particle", "expected an array of tables: write [[particle]]")),
+            _ => {
+                return Err(bad(
+                    file,
+                    "particle",
+                    "expected an array of tables: write [[particle]]",
+                ))
+            }
         }
     }
     Ok(extras)
@@ -365,10 +428,21 @@ fn check_indices(idx: &[usize], names: &[&str], n: usize, key: &str, file: &str)
     for (k, &p) in idx.iter().enumerate() {
         let at = format!("{key}.{}", names[k]);
         if p >= n {
-            return Err(bad(file, at, format!("particle index {p} out of range (the scene has {n} particles)")));
+            return Err(bad(
+                file,
+                at,
+                format!("particle index {p} out of range (the scene has {n} particles)"),
+            ));
         }
         if let Some(j) = idx[..k].iter().position(|&q| q == p) {
-            return Err(bad(file, at, format!("particle {p} is also `{}`: an element needs distinct particles", names[j])));
+            return Err(bad(
+                file,
+                at,
+                format!(
+                    "particle {p} is also `{}`: an element needs distinct particles",
+                    names[j]
+                ),
+            ));
         }
     }
     Ok(())
@@ -384,27 +458,52 @@ struct Energies {
 }
 
 impl Energies {
-    fn attach(&self, s: &Structure, off: usize, ex: &mut Extras, file: &str, key: &str) -> Result<(), InputError> {
+    fn attach(
+        &self,
+        s: &Structure,
+        off: usize,
+        ex: &mut Extras,
+        file: &str,
+        key: &str,
+    ) -> Result<(), InputError> {
         let dim = s.dim;
         if let Some(st) = &self.stretch {
             for (t, tri) in s.triangles.iter().enumerate() {
-                let rest = ClothRest::new(tri.uv).ok_or_else(|| bad(file, key, format!("triangle {t}: degenerate rest (u, v)")))?;
+                let rest = ClothRest::new(tri.uv)
+                    .ok_or_else(|| bad(file, key, format!("triangle {t}: degenerate rest (u, v)")))?;
                 let v = [tri.v[0] + off, tri.v[1] + off, tri.v[2] + off];
                 let b = [st.b_u, st.b_v];
-                ex.stretch.push(Element { cond: ClothStretch::new(dim, v, rest, b, StretchAxes::U), ks: st.ks_u, kd: st.kd });
-                ex.stretch.push(Element { cond: ClothStretch::new(dim, v, rest, b, StretchAxes::V), ks: st.ks_v, kd: st.kd });
+                ex.stretch.push(Element {
+                    cond: ClothStretch::new(dim, v, rest, b, StretchAxes::U),
+                    ks: st.ks_u,
+                    kd: st.kd,
+                });
+                ex.stretch.push(Element {
+                    cond: ClothStretch::new(dim, v, rest, b, StretchAxes::V),
+                    ks: st.ks_v,
+                    kd: st.kd,
+                });
             }
         }
         if let Some(sh) = self.shear {
             for (t, tri) in s.triangles.iter().enumerate() {
-                let rest = ClothRest::new(tri.uv).ok_or_else(|| bad(file, key, format!("triangle {t}: degenerate rest (u, v)")))?;
+                let rest = ClothRest::new(tri.uv)
+                    .ok_or_else(|| bad(file, key, format!("triangle {t}: degenerate rest (u, v)")))?;
                 let v = [tri.v[0] + off, tri.v[1] + off, tri.v[2] + off];
-                ex.cloth_shear.push(Element { cond: ClothShear::new(dim, v, rest), ks: sh.ks, kd: sh.kd });
+                ex.cloth_shear.push(Element {
+                    cond: ClothShear::new(dim, v, rest),
+                    ks: sh.ks,
+                    kd: sh.kd,
+                });
             }
         }
         if let Some(bd) = self.bend {
             if dim != 3 {
-                return Err(bad(file, format!("{key}.bend_energy"), "the dihedral bend energy needs dim = 3"));
+                return Err(bad(
+                    file,
+                    format!("{key}.bend_energy"),
+                    "the dihedral bend energy needs dim = 3",
+                ));
             }
             // inner edges: a directed edge (e0 -> e1) of one triangle with the opposite vertex p1,
             // and the reversed edge (e1 -> e0) of its neighbour with p2
@@ -422,12 +521,24 @@ impl Energies {
             pairs.sort_unstable();
             for (e0, e1, p1, p2) in pairs {
                 let cond = Bend::at_rest(e0 + off, e1 + off, p1 + off, p2 + off, &shifted(s, off));
-                ex.cloth_bend.push(Element { cond, ks: bd.ks, kd: bd.kd });
+                ex.cloth_bend.push(Element {
+                    cond,
+                    ks: bd.ks,
+                    kd: bd.kd,
+                });
             }
         }
         if let Some(vol) = self.volume {
             for t in &s.tetrahedra {
-                ex.volume.push((t[0] + off, t[1] + off, t[2] + off, t[3] + off, vol.ks, vol.kd, None));
+                ex.volume.push((
+                    t[0] + off,
+                    t[1] + off,
+                    t[2] + off,
+                    t[3] + off,
+                    vol.ks,
+                    vol.kd,
+                    None,
+                ));
             }
         }
         Ok(())
@@ -465,8 +576,18 @@ fn generate_one(
                     return Err(bad(file, format!("{key}.direction"), "must be a non-zero vector"));
                 }
             }
-            let down: Vec<f64> = if dim == 3 { vec![0.0, 0.0, -1.0] } else { vec![0.0, -1.0] };
-            let mut c = Chain::new(t.n, &t.start, t.direction.as_deref().unwrap_or(&down), t.spacing, t.mass);
+            let down: Vec<f64> = if dim == 3 {
+                vec![0.0, 0.0, -1.0]
+            } else {
+                vec![0.0, -1.0]
+            };
+            let mut c = Chain::new(
+                t.n,
+                &t.start,
+                t.direction.as_deref().unwrap_or(&down),
+                t.spacing,
+                t.mass,
+            );
             c.pin_first = t.pin_first;
             c.structural = SpringParams::new(t.ks, t.kd);
             if let Some(b) = t.bend {
@@ -490,7 +611,13 @@ fn generate_one(
                 Some("xy") => generate::cloth::Plane::XY,
                 Some("xz") => generate::cloth::Plane::XZ,
                 Some("yz") => generate::cloth::Plane::YZ,
-                Some(other) => return Err(bad(file, format!("{key}.plane"), format!("'{other}' is not one of xy, xz, yz"))),
+                Some(other) => {
+                    return Err(bad(
+                        file,
+                        format!("{key}.plane"),
+                        format!("'{other}' is not one of xy, xz, yz"),
+                    ))
+                }
             };
             if let Some(o) = &t.origin {
                 g.origin = vec3(o, dim, &format!("{key}.origin"), file)?;
@@ -515,7 +642,14 @@ fn generate_one(
                 })?;
                 if let Pin::Index(i) = pin {
                     if i >= t.nx * t.ny {
-                        return Err(bad(file, format!("{key}.pin[{k}]"), format!("particle {i} does not exist (the cloth has {} particles)", t.nx * t.ny)));
+                        return Err(bad(
+                            file,
+                            format!("{key}.pin[{k}]"),
+                            format!(
+                                "particle {i} does not exist (the cloth has {} particles)",
+                                t.nx * t.ny
+                            ),
+                        ));
                     }
                 }
                 g.pins.push(pin);
@@ -523,12 +657,20 @@ fn generate_one(
             if let Some(st) = &t.stretch_energy {
                 for (n, v) in [("ks_u", st.ks_u), ("ks_v", st.ks_v), ("kd", st.kd)] {
                     if !(v.is_finite() && v >= 0.0) {
-                        return Err(bad(file, format!("{key}.stretch_energy.{n}"), "must be a finite number >= 0"));
+                        return Err(bad(
+                            file,
+                            format!("{key}.stretch_energy.{n}"),
+                            "must be a finite number >= 0",
+                        ));
                     }
                 }
                 for (n, v) in [("b_u", st.b_u), ("b_v", st.b_v)] {
                     if !(v.is_finite() && v > 0.0) {
-                        return Err(bad(file, format!("{key}.stretch_energy.{n}"), "must be a number > 0"));
+                        return Err(bad(
+                            file,
+                            format!("{key}.stretch_energy.{n}"),
+                            "must be a number > 0",
+                        ));
                     }
                 }
             }
@@ -538,31 +680,60 @@ fn generate_one(
                 }
             }
             let s = g.build().map_err(gen_err)?;
-            Ok((s, Energies { stretch: t.stretch_energy, shear: t.shear_energy, bend: t.bend_energy, volume: None }))
+            Ok((
+                s,
+                Energies {
+                    stretch: t.stretch_energy,
+                    shear: t.shear_energy,
+                    bend: t.bend_energy,
+                    volume: None,
+                },
+            ))
         }
         "lattice" => {
             let t: LatticeTable = typed(entry, key, file)?;
             if dim != 3 {
-                return Err(bad(file, key, format!("a lattice needs dim = 3 (the scene has dim = {dim})")));
+                return Err(bad(
+                    file,
+                    key,
+                    format!("a lattice needs dim = 3 (the scene has dim = {dim})"),
+                ));
             }
             if t.n.iter().any(|&n| n < 2) {
-                return Err(bad(file, format!("{key}.n"), format!("every count must be at least 2, found {:?}", t.n)));
+                return Err(bad(
+                    file,
+                    format!("{key}.n"),
+                    format!("every count must be at least 2, found {:?}", t.n),
+                ));
             }
             if !t.size.iter().all(|s| s.is_finite() && *s > 0.0) {
-                return Err(bad(file, format!("{key}.size"), format!("every side must be a finite number > 0, found {:?}", t.size)));
+                return Err(bad(
+                    file,
+                    format!("{key}.size"),
+                    format!("every side must be a finite number > 0, found {:?}", t.size),
+                ));
             }
             positive(t.mass, &format!("{key}.mass"), file)?;
             let n_all = t.n[0] * t.n[1] * t.n[2];
             for (k, &p) in t.pin.iter().enumerate() {
                 if p >= n_all {
-                    return Err(bad(file, format!("{key}.pin[{k}]"), format!("particle {p} does not exist (the lattice has {n_all} particles)")));
+                    return Err(bad(
+                        file,
+                        format!("{key}.pin[{k}]"),
+                        format!("particle {p} does not exist (the lattice has {n_all} particles)"),
+                    ));
                 }
             }
             let mut l = Lattice::new(t.n, t.size, t.mass);
             if let Some(o) = t.origin {
                 l.origin = vec3(&o, 3, &format!("{key}.origin"), file)?;
             }
-            for (which, s) in [("structural", t.structural), ("braces", t.braces), ("bend", t.bend), ("volume_energy", t.volume_energy)] {
+            for (which, s) in [
+                ("structural", t.structural),
+                ("braces", t.braces),
+                ("bend", t.bend),
+                ("volume_energy", t.volume_energy),
+            ] {
                 if let Some(s) = s {
                     s.check(&format!("{key}.{which}"), file)?;
                 }
@@ -583,11 +754,23 @@ fn generate_one(
             l.tets = match t.split.as_deref() {
                 None | Some("five") => Some(TetSplit::Five),
                 Some("six") => Some(TetSplit::Six),
-                Some(other) => return Err(bad(file, format!("{key}.split"), format!("'{other}' is not five or six"))),
+                Some(other) => {
+                    return Err(bad(
+                        file,
+                        format!("{key}.split"),
+                        format!("'{other}' is not five or six"),
+                    ))
+                }
             };
             l.pins = t.pin;
             let s = l.build().map_err(gen_err)?;
-            Ok((s, Energies { volume: t.volume_energy, ..Default::default() }))
+            Ok((
+                s,
+                Energies {
+                    volume: t.volume_energy,
+                    ..Default::default()
+                },
+            ))
         }
         "mesh" => {
             let t: MeshTable = typed(entry, key, file)?;
@@ -596,11 +779,20 @@ fn generate_one(
             if let Some(b) = t.bend {
                 b.check(&format!("{key}.bend"), file)?;
             }
-            let opts = generate::obj::ObjOptions { density: t.density, structural: t.structural.params(), bend: t.bend.map(Stiff::params) };
+            let opts = generate::obj::ObjOptions {
+                density: t.density,
+                structural: t.structural.params(),
+                bend: t.bend.map(Stiff::params),
+            };
             let path = dir.join(&t.file);
-            let mut s = generate::obj::read_obj(&path, &opts).map_err(|e| bad(file, format!("{key}.file"), e.to_string()))?;
+            let mut s = generate::obj::read_obj(&path, &opts)
+                .map_err(|e| bad(file, format!("{key}.file"), e.to_string()))?;
             if s.dim != dim {
-                return Err(bad(file, key, format!("OBJ meshes are 3D; the scene has dim = {dim}")));
+                return Err(bad(
+                    file,
+                    key,
+                    format!("OBJ meshes are 3D; the scene has dim = {dim}"),
+                ));
             }
             if let Some(o) = &t.offset {
                 let o = vec3(o, 3, &format!("{key}.offset"), file)?;
@@ -612,7 +804,11 @@ fn generate_one(
             }
             for (k, &p) in t.pin.iter().enumerate() {
                 if p >= s.n_particles() {
-                    return Err(bad(file, format!("{key}.pin[{k}]"), format!("the mesh has {} vertices", s.n_particles())));
+                    return Err(bad(
+                        file,
+                        format!("{key}.pin[{k}]"),
+                        format!("the mesh has {} vertices", s.n_particles()),
+                    ));
                 }
                 s.pin(p);
             }
@@ -626,7 +822,10 @@ fn push_structure(s: &Structure, off: usize, particles: &mut Vec<toml::Value>, e
     let dim = s.dim;
     for p in 0..s.n_particles() {
         let mut t = toml::Table::new();
-        t.insert("x".into(), toml::Value::Array(s.point(p).iter().map(|&a| toml::Value::Float(a)).collect()));
+        t.insert(
+            "x".into(),
+            toml::Value::Array(s.point(p).iter().map(|&a| toml::Value::Float(a)).collect()),
+        );
         t.insert("mass".into(), toml::Value::Float(s.mass[p]));
         if s.fixed[p] {
             t.insert("fixed".into(), toml::Value::Boolean(true));
@@ -635,7 +834,11 @@ fn push_structure(s: &Structure, off: usize, particles: &mut Vec<toml::Value>, e
     }
     for l in &s.springs {
         let prm = s.param(l.kind);
-        ex.springs[l.kind.index()].push(Element { cond: Spring::between(dim, l.a + off, l.b + off, l.rest), ks: prm.ks, kd: prm.kd });
+        ex.springs[l.kind.index()].push(Element {
+            cond: Spring::between(dim, l.a + off, l.b + off, l.rest),
+            ks: prm.ks,
+            kd: prm.kd,
+        });
     }
 }
 
@@ -653,7 +856,11 @@ pub fn attach(extras: Extras, system: &mut System, x: &[f64]) -> Vec<(String, us
     let dim = extras.dim;
     let mut terms: Vec<Box<dyn Force>> = Vec::new();
     let [structural, shear, bend] = extras.springs;
-    for (kind, e) in [(SpringKind::Structural, structural), (SpringKind::Shear, shear), (SpringKind::Bend, bend)] {
+    for (kind, e) in [
+        (SpringKind::Structural, structural),
+        (SpringKind::Shear, shear),
+        (SpringKind::Bend, bend),
+    ] {
         terms.extend(term(kind.name(), dim, e));
     }
     terms.extend(term("stretch", dim, extras.stretch));

@@ -123,20 +123,30 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, InputError> {
 /// Like [`load`], after setting `table.key = value` for each of `settings` (the table created when
 /// the scene has none) and before the overrides: the command line's `--constraints M` is
 /// `("constraints", "method", "M")`, `--contact M` is `("contact", "method", "M")`.
-pub fn load_with(path: &Path, overrides: &[String], settings: &[(&str, &str, &str)]) -> Result<Scene, InputError> {
+pub fn load_with(
+    path: &Path,
+    overrides: &[String],
+    settings: &[(&str, &str, &str)],
+) -> Result<Scene, InputError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| InputError::new(&file, "file", format!("cannot read the scene: {e}")))?;
     let mut doc = parse(&text, &file)?;
     if let toml::Value::Table(t) = &mut doc {
         for (table, key, value) in settings {
-            let entry = t.entry(table.to_string()).or_insert_with(|| toml::Value::Table(Default::default()));
+            let entry = t
+                .entry(table.to_string())
+                .or_insert_with(|| toml::Value::Table(Default::default()));
             match entry {
                 toml::Value::Table(tt) => {
                     tt.insert(key.to_string(), toml::Value::String(value.to_string()));
                 }
                 other => {
-                    return Err(InputError::new(&file, *table, format!("expected a table, found {}", raw::type_name(other))))
+                    return Err(InputError::new(
+                        &file,
+                        *table,
+                        format!("expected a table, found {}", raw::type_name(other)),
+                    ))
                 }
             }
         }

@@ -3,9 +3,9 @@
 //! filled in. Every error names the key at fault.
 
 use super::raw::{
-    join, kind_of, type_name, Bad, RawAttractor, RawBead, RawConstraints, RawContact, RawDistance, RawDivergence,
-    RawDrag, RawIntegrator, RawLine, RawParticle, RawPin, RawPlane, RawScene, RawSlidePlane, RawSphere, RawSpring,
-    RawVortex, RawWind, R,
+    join, kind_of, type_name, Bad, RawAttractor, RawBead, RawConstraints, RawContact, RawDistance,
+    RawDivergence, RawDrag, RawIntegrator, RawLine, RawParticle, RawPin, RawPlane, RawScene, RawSlidePlane,
+    RawSphere, RawSpring, RawVortex, RawWind, R,
 };
 use super::IntegratorSection;
 use crate::constraint::distance::Distance;
@@ -56,7 +56,6 @@ pub(crate) struct FieldSpec {
     /// drag towards the field velocity (N s/m); zero for the attractor
     pub kd: f64,
 }
-
 
 /// A whole scene, checked, defaults filled in.
 #[derive(Clone, Debug)]
@@ -232,7 +231,15 @@ fn element(path: &str, i: usize) -> String {
 /// Checks every value of the scene document `doc` (overrides already applied).
 pub(crate) fn validate(doc: &Value) -> R<Spec> {
     if let Some(t) = doc.as_table() {
-        for key in ["particle", "spring", "drag", "field", "constraint", "plane", "sphere"] {
+        for key in [
+            "particle",
+            "spring",
+            "drag",
+            "field",
+            "constraint",
+            "plane",
+            "sphere",
+        ] {
             match t.get(key) {
                 None | Some(Value::Array(_)) => {}
                 Some(v) => {
@@ -403,10 +410,17 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
     for (i, v) in raw.constraint.iter().flatten().enumerate() {
         let path = element("constraint", i);
         let key = |k: &str| join(&path, k);
-        let kind = kind_of(v, &path, &["distance", "circle", "sphere", "line", "plane", "pin"])?;
+        let kind = kind_of(
+            v,
+            &path,
+            &["distance", "circle", "sphere", "line", "plane", "pin"],
+        )?;
         let moving = |a: usize, key_a: &str| -> R<()> {
             if particles[a].fixed {
-                Err(Bad::new(key_a, format!("particle {a} is fixed: a constraint on it alone cannot move it")))
+                Err(Bad::new(
+                    key_a,
+                    format!("particle {a} is fixed: a constraint on it alone cannot move it"),
+                ))
             } else {
                 Ok(())
             }
@@ -422,20 +436,30 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
             "distance" => {
                 let r = RawDistance::from_value(v, &path)?;
                 let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), &particles, dim)?;
-                let all_fixed = particles[a].fixed && matches!(end, End::Anchor(_) ) || particles[a].fixed && matches!(end, End::Particle(b) if particles[b].fixed);
+                let all_fixed = particles[a].fixed && matches!(end, End::Anchor(_))
+                    || particles[a].fixed && matches!(end, End::Particle(b) if particles[b].fixed);
                 if all_fixed {
-                    return Err(Bad::new(path.clone(), "every particle of the constraint is fixed"));
+                    return Err(Bad::new(
+                        path.clone(),
+                        "every particle of the constraint is fixed",
+                    ));
                 }
                 let limit = r.min.is_some() || r.max.is_some();
                 if limit {
                     if r.length.is_some() {
-                        return Err(Bad::new(key("length"), "give either `length` (a rigid rod) or `min`/`max` (limits), not both"));
+                        return Err(Bad::new(
+                            key("length"),
+                            "give either `length` (a rigid rod) or `min`/`max` (limits), not both",
+                        ));
                     }
                     let min = r.min.map(|m| at_least(&key("min"), m, 0.0, "m")).transpose()?;
                     let max = r.max.map(|m| above(&key("max"), m, 0.0, "m")).transpose()?;
                     if let (Some(lo), Some(hi)) = (min, max) {
                         if lo > hi {
-                            return Err(Bad::new(key("max"), format!("must be >= min ({lo} m), found {hi}")));
+                            return Err(Bad::new(
+                                key("max"),
+                                format!("must be >= min ({lo} m), found {hi}"),
+                            ));
                         }
                     }
                     let restitution = unit_interval(&key("restitution"), r.restitution.unwrap_or(0.0))?;
@@ -443,7 +467,14 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
                         End::Particle(b) => ([a, b], 2, [0.0; 3]),
                         End::Anchor(p) => ([a, a], 1, p),
                     };
-                    limits.push(Limit { parts, n_parts, anchor, min, max, restitution });
+                    limits.push(Limit {
+                        parts,
+                        n_parts,
+                        anchor,
+                        min,
+                        max,
+                        restitution,
+                    });
                     continue;
                 }
                 if r.restitution.is_some() {
@@ -454,7 +485,10 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
                     None => {
                         let l = initial_length(a, &end, &particles);
                         if l == 0.0 {
-                            return Err(Bad::new(key("length"), "the initial distance is zero: give a `length` > 0"));
+                            return Err(Bad::new(
+                                key("length"),
+                                "the initial distance is zero: give a `length` > 0",
+                            ));
                         }
                         l
                     }
@@ -474,15 +508,30 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
                     None => {
                         let l = distance(&particles[a].x, &centre);
                         if l == 0.0 {
-                            return Err(Bad::new(key("radius"), "the particle is at the centre: give a `radius` > 0"));
+                            return Err(Bad::new(
+                                key("radius"),
+                                "the particle is at the centre: give a `radius` > 0",
+                            ));
                         }
                         l
                     }
                 };
                 let axis = match (&r.axis, kind, dim) {
-                    (None, "circle", 3) => return Err(Bad::new(key("axis"), "missing (required for a circle in 3D: the normal of its plane)")),
-                    (Some(_), "sphere", _) => return Err(Bad::new(key("axis"), "only for kind = \"circle\"")),
-                    (Some(_), _, 2) => return Err(Bad::new(key("axis"), "only for dim = 3 (in 2D the circle is in the plane)")),
+                    (None, "circle", 3) => {
+                        return Err(Bad::new(
+                            key("axis"),
+                            "missing (required for a circle in 3D: the normal of its plane)",
+                        ))
+                    }
+                    (Some(_), "sphere", _) => {
+                        return Err(Bad::new(key("axis"), "only for kind = \"circle\""))
+                    }
+                    (Some(_), _, 2) => {
+                        return Err(Bad::new(
+                            key("axis"),
+                            "only for dim = 3 (in 2D the circle is in the plane)",
+                        ))
+                    }
                     (Some(ax), _, _) => Some(nonzero_unit(&key("axis"), ax, dim)?),
                     (None, _, _) => None,
                 };
@@ -543,7 +592,10 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         }
         if let Some(n) = r.max_iter {
             if n < 1 {
-                return Err(Bad::new("constraints.max_iter", format!("must be >= 1, found {n}")));
+                return Err(Bad::new(
+                    "constraints.max_iter",
+                    format!("must be >= 1, found {n}"),
+                ));
             }
             constraint_settings.max_iter = n as usize;
         }
@@ -589,14 +641,22 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         let r = RawContact::from_value(v, "contact")?;
         if let Some(m) = &r.method {
             contact_settings.method = ContactMethod::from_name(m).ok_or_else(|| {
-                Bad::new("contact.method", format!("unknown method \"{m}\" (expected \"qp\" or \"simple\")"))
+                Bad::new(
+                    "contact.method",
+                    format!("unknown method \"{m}\" (expected \"qp\" or \"simple\")"),
+                )
             })?;
         }
         if let Some(p) = &r.penetration {
             contact_settings.penetration = match p.as_str() {
                 "push" => Penetration::Push,
                 "interpolate" => Penetration::Interpolate,
-                _ => return Err(Bad::new("contact.penetration", format!("unknown \"{p}\" (expected \"push\" or \"interpolate\")"))),
+                _ => {
+                    return Err(Bad::new(
+                        "contact.penetration",
+                        format!("unknown \"{p}\" (expected \"push\" or \"interpolate\")"),
+                    ))
+                }
             };
         }
         if let Some(x) = r.margin {

@@ -14,7 +14,11 @@ use stiffbench::system::{Energies, Mass, System};
 
 /// Builds a system of particles with masses `m` (and `fixed` flags) in `dim` dimensions.
 pub fn particles(dim: usize, m: &[f64], fixed: &[bool], forces: Vec<Box<dyn Force>>) -> System {
-    System::new(Layout::particles(dim, fixed.to_vec()), Mass::particles(dim, m, fixed), forces)
+    System::new(
+        Layout::particles(dim, fixed.to_vec()),
+        Mass::particles(dim, m, fixed),
+        forces,
+    )
 }
 
 /// A linear oscillator in 2D: one free particle of mass `m` on a zero-rest-length spring to the
@@ -24,7 +28,11 @@ pub fn oscillator(m: f64, ks: f64, kd: f64) -> System {
     let spring = SoftCondition::new(
         "spring",
         dim,
-        vec![Element { cond: Spring::anchored(dim, 0, &[0.0, 0.0], 0.0), ks, kd }],
+        vec![Element {
+            cond: Spring::anchored(dim, 0, &[0.0, 0.0], 0.0),
+            ks,
+            kd,
+        }],
     );
     particles(dim, &[m], &[false], vec![Box::new(spring)])
 }
@@ -53,7 +61,13 @@ pub fn make(name: &str, sys: &System, opts: &Options) -> Box<dyn Integrator> {
 }
 
 /// Takes `n` steps of `h`, returning the summed statistics (or the first error).
-pub fn run(integ: &mut dyn Integrator, sys: &System, s: &mut State, h: f64, n: usize) -> Result<StepStats, StepError> {
+pub fn run(
+    integ: &mut dyn Integrator,
+    sys: &System,
+    s: &mut State,
+    h: f64,
+    n: usize,
+) -> Result<StepStats, StepError> {
     let mut total = StepStats::default();
     for _ in 0..n {
         total += integ.step(sys, s, h)?;
@@ -78,7 +92,11 @@ pub fn hanging_chain(n: usize, m: f64, spacing: f64, ks: f64, kd: f64) -> (Syste
     let mut fixed = vec![false; np];
     fixed[0] = true;
     let springs = (0..n)
-        .map(|i| Element { cond: Spring::between(dim, i, i + 1, spacing), ks, kd })
+        .map(|i| Element {
+            cond: Spring::between(dim, i, i + 1, spacing),
+            ks,
+            kd,
+        })
         .collect();
     let forces: Vec<Box<dyn Force>> = vec![
         Box::new(SoftCondition::new("springs", dim, springs)),
@@ -89,7 +107,11 @@ pub fn hanging_chain(n: usize, m: f64, spacing: f64, ks: f64, kd: f64) -> (Syste
     for p in 0..np {
         x[p * dim + 2] = -(p as f64) * spacing;
     }
-    let state = State { t: 0.0, x, v: vec![0.0; np * dim] };
+    let state = State {
+        t: 0.0,
+        x,
+        v: vec![0.0; np * dim],
+    };
     (sys, state)
 }
 
@@ -100,8 +122,16 @@ pub fn with_fixed_particle() -> (System, State) {
     let m = [2.0, 1.0, 0.5];
     let fixed = [true, false, false];
     let springs = vec![
-        Element { cond: Spring::between(dim, 0, 1, 0.5), ks: 40.0, kd: 0.3 },
-        Element { cond: Spring::between(dim, 1, 2, 0.0), ks: 25.0, kd: 0.1 },
+        Element {
+            cond: Spring::between(dim, 0, 1, 0.5),
+            ks: 40.0,
+            kd: 0.3,
+        },
+        Element {
+            cond: Spring::between(dim, 1, 2, 0.0),
+            ks: 25.0,
+            kd: 0.1,
+        },
     ];
     let forces: Vec<Box<dyn Force>> = vec![
         Box::new(SoftCondition::new("springs", dim, springs)),
