@@ -89,6 +89,7 @@ struct VisualArgs {
 }
 
 #[derive(Subcommand)]
+#[allow(clippy::large_enum_variant)]
 enum Command {
     /// Run one scene with one integrator and step
     Run {

@@ -11,6 +11,7 @@
 //!   forms of `src/model/spring.rs` and to the eigenvalue-clamped projection computed by nalgebra.
 //!
 //! Particle `p` occupies `x[p*dim .. p*dim+dim]`.
+#![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};

@@ -228,6 +228,7 @@ impl Multipliers {
 
     /// Adds the constraint force to `f` (the unconstrained force at `(x, v)`), with Baumgarte
     /// feedback `ks` (1/s^2) and `kd` (1/s).
+    #[allow(clippy::too_many_arguments)]
     pub fn add_force(
         &mut self,
         set: &ConstraintSet,

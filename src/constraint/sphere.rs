@@ -30,6 +30,7 @@ pub struct Sphere {
 
 impl Sphere {
     /// Particle `a` on the sphere (2D: circle) of `radius` around `centre`.
+    #[allow(clippy::self_named_constructors)]
     pub fn sphere(dim: usize, a: usize, centre: &[f64], radius: f64) -> Self {
         let mut c = [0.0; 3];
         c[..dim].copy_from_slice(&centre[..dim]);

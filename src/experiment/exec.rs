@@ -701,7 +701,7 @@ impl Progress {
             b.inc(1);
         } else if !quiet {
             let step = (self.total / 100).max(1);
-            if k % step == 0 || k == self.total {
+            if k.is_multiple_of(step) || k == self.total {
                 let _g = self.lock.lock();
                 eprintln!("{} {k}/{}: {msg}", self.what, self.total);
             }
@@ -729,7 +729,7 @@ pub struct Produced {
 
 /// Runs the runs and stability tasks of `shard` (all without a shard) on the current rayon pool.
 pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quiet: bool) -> Produced {
-    let in_shard = |i: usize| shard.map_or(true, |(k, n)| i % n == k);
+    let in_shard = |i: usize| shard.is_none_or(|(k, n)| i % n == k);
     let n_runs = spec.n_runs();
     let run_ids: Vec<usize> = (0..n_runs).filter(|&i| in_shard(i)).collect();
     let n_combo = prep.scenes.len();

@@ -150,7 +150,7 @@ fn target_error(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Option<f64> 
         return None;
     }
     mins.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let k = ((spec.integrators.len() + 1) / 2).max(2).min(mins.len());
+    let k = spec.integrators.len().div_ceil(2).max(2).min(mins.len());
     Some(10f64.powf(mins[k - 1].log10().ceil()))
 }
 

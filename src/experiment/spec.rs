@@ -530,12 +530,14 @@ impl Spec {
                 "final-rms" => ErrorNorm::FinalRms,
                 "max-sampled" => ErrorNorm::MaxSampled,
                 "energy" => ErrorNorm::Energy,
-                s => return Err(cx.bad(
-                    "error_norm",
-                    format!(
+                s => {
+                    return Err(cx.bad(
+                        "error_norm",
+                        format!(
                         "unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\")"
                     ),
-                )),
+                    ))
+                }
             },
         };
         let stability = match doc.get("stability") {
@@ -822,7 +824,7 @@ impl Spec {
             .plot
             .energy_integrators
             .as_ref()
-            .map_or(true, |l| l.contains(&self.integrators[i]));
+            .is_none_or(|l| l.contains(&self.integrators[i]));
         let all = super::constraint_metrics::keeps_all_energy(&self.constraint_metrics);
         (all || (c == self.energy_combination() && Some(self.dt[d]) == self.energy_dt())) && names_ok
     }

@@ -348,13 +348,16 @@ impl KktMatrix {
         self.b.copy_from_slice(rhs);
         self.solve_current(rhs);
         let mut rel = self.residual(rhs);
-        if !(rel <= self.residual_tol) && !self.use_lu {
+        // `!(rel <= tol)` is also true for a NaN residual
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        let inaccurate = |rel: f64, tol: f64| !(rel <= tol);
+        if inaccurate(rel, self.residual_tol) && !self.use_lu {
             self.factor_lu()?;
             rhs.copy_from_slice(&self.b);
             self.solve_current(rhs);
             rel = self.residual(rhs);
         }
-        if !(rel <= self.residual_tol) {
+        if inaccurate(rel, self.residual_tol) {
             return Err(LinalgError::Inaccurate(rel));
         }
         Ok(())

@@ -304,7 +304,7 @@ impl Force for Field {
                 }
                 &kx[..d * d]
             });
-            sink.add_block(&dofs[..d], dfdx.map(|a| &a[..]), dfdv);
+            sink.add_block(&dofs[..d], dfdx, dfdv);
         }
     }
 

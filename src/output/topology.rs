@@ -17,7 +17,7 @@ pub fn topology_of(system: &System) -> Topology {
     let mut tris: HashSet<[usize; 3]> = HashSet::new();
     for force in &system.forces {
         force.jacobian_pattern(&mut |dofs: &[usize]| {
-            if dim == 0 || dofs.len() % dim != 0 {
+            if dim == 0 || !dofs.len().is_multiple_of(dim) {
                 return;
             }
             // one particle per group of `dim` coordinates, each group starting at p * dim

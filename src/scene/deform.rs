@@ -171,6 +171,11 @@ struct VolumeTable {
     rest: Option<f64>,
 }
 
+/// An area element: (a, b, c, ks, kd, rest).
+type AreaElement = (usize, usize, usize, f64, f64, Option<f64>);
+/// A volume element: (a, b, c, d, ks, kd, rest).
+type VolumeElement = (usize, usize, usize, usize, f64, f64, Option<f64>);
+
 /// What [`expand`] took out of the document, ready to become force terms.
 #[derive(Default)]
 pub struct Extras {
@@ -180,9 +185,9 @@ pub struct Extras {
     cloth_shear: Vec<Element<ClothShear>>,
     cloth_bend: Vec<Element<Bend>>,
     /// explicit area elements: (a, b, c, ks, kd, rest)
-    area: Vec<(usize, usize, usize, f64, f64, Option<f64>)>,
+    area: Vec<AreaElement>,
     /// explicit and generated volume elements: (a, b, c, d, ks, kd, rest)
-    volume: Vec<(usize, usize, usize, usize, f64, f64, Option<f64>)>,
+    volume: Vec<VolumeElement>,
 }
 
 impl Extras {

@@ -436,8 +436,9 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
             "distance" => {
                 let r = RawDistance::from_value(v, &path)?;
                 let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), &particles, dim)?;
-                let all_fixed = particles[a].fixed && matches!(end, End::Anchor(_))
-                    || particles[a].fixed && matches!(end, End::Particle(b) if particles[b].fixed);
+                let all_fixed = particles[a].fixed
+                    && (matches!(end, End::Anchor(_))
+                        || matches!(end, End::Particle(b) if particles[b].fixed));
                 if all_fixed {
                     return Err(Bad::new(
                         path.clone(),
