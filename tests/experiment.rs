@@ -453,3 +453,50 @@ closed_form = "small-angle-pendulum"
     let e = experiment::run_text(&text, &file, &quiet(&dir.path().join("out2"), None, None)).unwrap_err();
     assert!(e.to_string().contains("spring"), "{e}");
 }
+
+#[test]
+fn phase_norm_matches_the_modified_frequency_of_verlet() {
+    // velocity Verlet on x'' = -x turns at cos(w h) = 1 - h^2/2: after t the phase lags by
+    // (acos(1 - h^2/2)/h - 1) t (plus an O(h^2) distortion of its elliptic orbit, < 1.3e-3 rad here)
+    let (dir, file) = setup(
+        r#"
+scene = "scenes/osc.toml"
+integrators = ["velocity-verlet"]
+dt = [0.1, 0.05]
+t_end = 100.0
+error_norm = "phase"
+[reference]
+closed_form = "harmonic-oscillator"
+"#,
+    );
+    let out = run(&file, &dir.path().join("out"), Some(1), None);
+    let (h, rows) = read_csv(&out.join("results.csv"));
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    for r in &rows {
+        let dt: f64 = r[col("dt")].parse().unwrap();
+        let e: f64 = r[col("error")].parse().unwrap();
+        let theory = ((1.0 - dt * dt / 2.0).acos() / dt - 1.0) * 100.0;
+        assert!(
+            (e - theory).abs() < 0.05 * theory,
+            "dt {dt}: phase error {e} vs {theory}"
+        );
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("`phase`"), "the report names the norm");
+    // the phase norm needs an oscillating closed form
+    let (dir2, file2) = setup(
+        r#"
+scene = "scenes/osc.toml"
+integrators = ["rk4"]
+dt = [0.1]
+t_end = 1.0
+error_norm = "phase"
+[reference]
+integrator = "rk45"
+rtol = 1e-10
+"#,
+    );
+    let text = std::fs::read_to_string(&file2).unwrap();
+    let e = experiment::run_text(&text, &file2, &quiet(&dir2.path().join("out"), None, None)).unwrap_err();
+    assert!(e.to_string().contains("error_norm"), "{e}");
+}

@@ -103,6 +103,51 @@ impl ClosedData {
         (self.ks / self.m).sqrt()
     }
 
+    /// The phase (rad) of the oscillation at `(x, v)` along its initial direction:
+    /// `atan2(-(v + gamma y)/omega_d, y)` with `y` the displacement from equilibrium (for the
+    /// pendulum `atan2(-theta'/omega, theta)`); `None` when the motion does not oscillate
+    /// (overdamped) or has no amplitude.
+    pub fn phase(&self, x: &[f64], v: &[f64]) -> Option<f64> {
+        let d = self.dim;
+        if self.kind == ClosedForm::SmallAnglePendulum {
+            let (_, _, _, down, across) = self.pendulum();
+            let r: Vec<f64> = (0..d).map(|k| x[k] - self.anchor[k]).collect();
+            let (ra, rd): (f64, f64) =
+                (0..d).fold((0.0, 0.0), |(a, b), k| (a + r[k] * across[k], b + r[k] * down[k]));
+            let theta = ra.atan2(rd);
+            let l = (ra * ra + rd * rd).sqrt();
+            let tangential: f64 = (0..d)
+                .map(|k| v[k] * (theta.cos() * across[k] - theta.sin() * down[k]))
+                .sum();
+            return Some((-(tangential / l) / self.omega()).atan2(theta));
+        }
+        let w0sq = self.ks / self.m;
+        let gamma = self.c / (2.0 * self.m);
+        let wd2 = w0sq - gamma * gamma;
+        if wd2.is_nan() || wd2 <= 0.0 {
+            return None;
+        }
+        let wd = wd2.sqrt();
+        let xeq: Vec<f64> = (0..d)
+            .map(|k| self.anchor[k] + self.m * self.g[k] / self.ks)
+            .collect();
+        // the initial direction of the motion (displacement, or velocity when it starts at rest at xeq)
+        let y0: Vec<f64> = (0..d).map(|k| self.x0[k] - xeq[k]).collect();
+        let n0 = y0.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let dir: Vec<f64> = if n0 > 0.0 {
+            y0.iter().map(|a| a / n0).collect()
+        } else {
+            let nv = (0..d).map(|k| self.v0[k] * self.v0[k]).sum::<f64>().sqrt();
+            if nv == 0.0 {
+                return None;
+            }
+            (0..d).map(|k| self.v0[k] / nv).collect()
+        };
+        let y: f64 = (0..d).map(|k| (x[k] - xeq[k]) * dir[k]).sum();
+        let vy: f64 = (0..d).map(|k| v[k] * dir[k]).sum();
+        Some((-(vy + gamma * y) / wd).atan2(y))
+    }
+
     /// The pendulum's length, initial angle and angular velocity, and the unit vectors down (along
     /// gravity) and across (the horizontal direction of the initial offset).
     fn pendulum(&self) -> (f64, f64, f64, [f64; 3], [f64; 3]) {
@@ -597,6 +642,19 @@ impl RefSolution {
                 Some(worst)
             }
             ErrorNorm::Energy => Some((o.summary.energy.final_ - self.final_energy(sc, t_end)?).abs()),
+            ErrorNorm::Phase => match self {
+                RefSolution::Closed(d) => {
+                    let (xr, vr) = d.state(t_end);
+                    let run = d.phase(&o.state.x, &o.state.v)?;
+                    let reference = d.phase(&xr, &vr)?;
+                    let mut e = (run - reference).rem_euclid(2.0 * std::f64::consts::PI);
+                    if e > std::f64::consts::PI {
+                        e = 2.0 * std::f64::consts::PI - e;
+                    }
+                    Some(e)
+                }
+                _ => None,
+            },
         }
     }
 }

@@ -17,6 +17,8 @@ pub enum ErrorNorm {
     MaxSampled,
     /// |E(t_end) - E_ref(t_end)| (J)
     Energy,
+    /// |phase(t_end) - phase_ref(t_end)| (rad) of an oscillating closed form
+    Phase,
 }
 
 impl ErrorNorm {
@@ -26,12 +28,14 @@ impl ErrorNorm {
             ErrorNorm::FinalRms => "final-rms",
             ErrorNorm::MaxSampled => "max-sampled",
             ErrorNorm::Energy => "energy",
+            ErrorNorm::Phase => "phase",
         }
     }
     /// Unit of the error.
     pub fn unit(self) -> &'static str {
         match self {
             ErrorNorm::Energy => "J",
+            ErrorNorm::Phase => "rad",
             _ => "m",
         }
     }
@@ -45,6 +49,9 @@ impl ErrorNorm {
                 "`max-sampled`: the largest, over the recorded times t, of the root mean square over the moving particles of |x(t) - x_ref(t)| (m)"
             }
             ErrorNorm::Energy => "`energy`: |E(t_end) - E_ref(t_end)| (J), the error of the total energy at the end",
+            ErrorNorm::Phase => {
+                "`phase`: |phi(t_end) - phi_ref(t_end)| (rad, wrapped to [0, pi]), the phase of the oscillation along its initial direction, phi = atan2(-(v + gamma y)/omega_d, y) (for the pendulum, of theta and theta'/omega)"
+            }
         }
     }
 }
@@ -530,16 +537,32 @@ impl Spec {
                 "final-rms" => ErrorNorm::FinalRms,
                 "max-sampled" => ErrorNorm::MaxSampled,
                 "energy" => ErrorNorm::Energy,
+                "phase" => ErrorNorm::Phase,
                 s => {
                     return Err(cx.bad(
                         "error_norm",
                         format!(
-                        "unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\")"
+                        "unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\", \"phase\")"
                     ),
                     ))
                 }
             },
         };
+        if error_norm == ErrorNorm::Phase
+            && !matches!(
+                reference,
+                Reference::Closed(
+                    ClosedForm::HarmonicOscillator
+                        | ClosedForm::DampedOscillator
+                        | ClosedForm::SmallAnglePendulum
+                )
+            )
+        {
+            return Err(cx.bad(
+                "error_norm",
+                "the phase norm needs an oscillating closed-form reference: closed_form = \"harmonic-oscillator\", \"damped-oscillator\" or \"small-angle-pendulum\"",
+            ));
+        }
         let stability = match doc.get("stability") {
             None => None,
             Some(v) => {
