@@ -20,6 +20,25 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     p
 }
 
+/// `stiffbench run SCENE ARGS --out OUT_DIR`, asserting exit 0; returns the parsed `summary.json`.
+fn run_ok(scene: &Path, args: &[&str], out_dir: &Path) -> serde_json::Value {
+    let out = bin()
+        .arg("run")
+        .arg(scene)
+        .args(args)
+        .arg("--out")
+        .arg(out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// The numbers of one CSV row.
+fn numbers(row: &str) -> Vec<f64> {
+    row.split(',').map(|s| s.parse().unwrap()).collect()
+}
+
 const OSC: &str = r#"
 dim = 2
 [integrator]
@@ -81,16 +100,7 @@ fn run_writes_the_contract_files() {
     let d = tmp("run");
     let scene = write(&d, "osc.toml", OSC);
     let out_dir = d.join("out");
-    let out = bin()
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+    let summary = run_ok(&scene, &[], &out_dir);
     assert_eq!(summary["status"], "completed");
     assert!(summary["reason"].is_null());
     assert_eq!(summary["integrator"], "symplectic-euler");
@@ -123,13 +133,7 @@ fn run_writes_the_contract_files() {
     assert_eq!(traj.lines().next().unwrap(), "t,particle,x,y,z,vx,vy,vz");
     assert_eq!(traj.lines().count(), 1 + 11);
     // first row is the initial state; 2D rows have z = vz = 0
-    let first: Vec<f64> = traj
-        .lines()
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .map(|s| s.parse().unwrap())
-        .collect();
+    let first = numbers(traj.lines().nth(1).unwrap());
     assert_eq!(first, vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
 }
 
@@ -138,10 +142,9 @@ fn flags_override_the_scene_and_every_thins_the_output() {
     let d = tmp("flags");
     let scene = write(&d, "osc.toml", OSC);
     let out_dir = d.join("out");
-    let out = bin()
-        .arg("run")
-        .arg(&scene)
-        .args([
+    let summary = run_ok(
+        &scene,
+        &[
             "--integrator",
             "implicit-midpoint",
             "--dt",
@@ -150,14 +153,11 @@ fn flags_override_the_scene_and_every_thins_the_output() {
             "2",
             "--every",
             "50",
-        ])
-        .args(["--set", "spring.0.ks=4.0", "--out"])
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+            "--set",
+            "spring.0.ks=4.0",
+        ],
+        &out_dir,
+    );
     assert_eq!(summary["integrator"], "implicit-midpoint");
     assert_eq!(summary["steps"], 200);
     // ks = 4: E0 = 1/2 * 4 * 1^2 = 2, conserved by the midpoint rule
@@ -167,13 +167,7 @@ fn flags_override_the_scene_and_every_thins_the_output() {
     // steps 0, 50, 100, 150, 200
     assert_eq!(traj.lines().count(), 1 + 5);
     // x(2) = cos(omega t) with omega = 2
-    let last: Vec<f64> = traj
-        .lines()
-        .last()
-        .unwrap()
-        .split(',')
-        .map(|s| s.parse().unwrap())
-        .collect();
+    let last = numbers(traj.lines().last().unwrap());
     assert!((last[0] - 2.0).abs() < 1e-12);
     assert!((last[2] - (4.0f64).cos()).abs() < 1e-3, "{}", last[2]);
 }
@@ -184,16 +178,7 @@ fn a_diverged_run_is_a_result_with_exit_zero() {
     let scene = write(&d, "osc.toml", OSC);
     let out_dir = d.join("out");
     // h omega = 3 > 2: symplectic Euler is unstable
-    let out = bin()
-        .arg("run")
-        .arg(&scene)
-        .args(["--dt", "3", "--t-end", "3000", "--out"])
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+    let summary = run_ok(&scene, &["--dt", "3", "--t-end", "3000"], &out_dir);
     assert_eq!(summary["status"], "diverged");
     let reason = summary["reason"].as_str().unwrap();
     assert!(reason.contains("step") && reason.contains("t ="), "{reason}");

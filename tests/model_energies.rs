@@ -16,9 +16,15 @@
 //! `+-pi` and coplanar) give finite values without panicking, and closed forms are checked: areas,
 //! volumes, the angle of known hinges, and a stretched square cloth patch `C = a (s - 1)`.
 
+mod common;
+
+use common::fd::{
+    all_finite, assert_close, assert_psd, clamp_psd, fd_dfdv, fd_dfdx, fd_gradient, force, jacobians,
+    min_eigenvalue, rand_vec, rel_err, rng,
+};
 use core::f64::consts::PI;
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use stiffbench::model::bend::Bend;
 use stiffbench::model::cloth::{ClothRest, ClothShear, ClothStretch, StretchAxes};
@@ -26,7 +32,6 @@ use stiffbench::model::soft::{Condition, Element, SoftCondition};
 use stiffbench::model::tetra::Tetra;
 use stiffbench::model::triangle::{Triangle2, Triangle3};
 use stiffbench::model::{Force, Stiffness};
-use stiffbench::system::DenseJacobians;
 
 /// Finite-difference step.
 const H: f64 = 1e-6;
@@ -36,90 +41,6 @@ const TOL_GRAD: f64 = 1e-6;
 const TOL_HESS: f64 = 1e-5;
 /// Number of random configurations per case.
 const N_CONFIGS: usize = 16;
-
-// ---------------------------------------------------------------------------------------------------
-// Helpers
-// ---------------------------------------------------------------------------------------------------
-
-fn rng(seed: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(seed)
-}
-
-fn rand_vec(r: &mut ChaCha8Rng, n: usize, lo: f64, hi: f64) -> Vec<f64> {
-    (0..n).map(|_| r.gen_range(lo..hi)).collect()
-}
-
-fn all_finite(a: &DMatrix<f64>) -> bool {
-    a.iter().all(|e| e.is_finite())
-}
-
-/// `|a - b| / max(|a|, |b|)` (Frobenius), zero when both are zero.
-fn rel_err(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
-    let den = a.norm().max(b.norm());
-    if den == 0.0 {
-        0.0
-    } else {
-        (a - b).norm() / den
-    }
-}
-
-/// Asserts `analytic ~ fd` to `tol` and, when the analytic value is not zero, that the two are not
-/// bit-identical. Returns the relative error.
-fn assert_close(label: &str, analytic: &DMatrix<f64>, fd: &DMatrix<f64>, tol: f64) -> f64 {
-    assert!(
-        all_finite(analytic),
-        "{label}: analytic value not finite: {analytic}"
-    );
-    assert!(all_finite(fd), "{label}: finite difference not finite: {fd}");
-    let e = rel_err(analytic, fd);
-    assert!(
-        e < tol,
-        "{label}: relative error {e:e} >= {tol:e}\nanalytic {analytic}\nfd {fd}"
-    );
-    if analytic.norm() > 0.0 {
-        assert!(
-            analytic
-                .iter()
-                .zip(fd.iter())
-                .any(|(a, b)| a.to_bits() != b.to_bits()),
-            "{label}: analytic and finite-difference values are bit-identical"
-        );
-    }
-    e
-}
-
-fn min_eigenvalue(a: &DMatrix<f64>) -> f64 {
-    let s = (a + a.transpose()) * 0.5;
-    s.symmetric_eigen()
-        .eigenvalues
-        .iter()
-        .cloned()
-        .fold(f64::INFINITY, f64::min)
-}
-
-/// Symmetric part, eigenvalues clamped at zero, by nalgebra.
-fn clamp_psd(a: &DMatrix<f64>) -> DMatrix<f64> {
-    let s = (a + a.transpose()) * 0.5;
-    let eig = s.symmetric_eigen();
-    let lam = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)));
-    &eig.eigenvectors * lam * eig.eigenvectors.transpose()
-}
-
-/// Symmetric, and min eigenvalue >= -1e-9 |a|.
-fn assert_psd(label: &str, a: &DMatrix<f64>) {
-    assert!(all_finite(a), "{label}: not finite {a}");
-    let n = a.norm();
-    let asym = (a - a.transpose()).norm();
-    assert!(
-        asym <= 1e-13 * n.max(1e-300),
-        "{label}: not symmetric (asymmetry {asym:e}, norm {n:e})"
-    );
-    let lmin = min_eigenvalue(a);
-    assert!(
-        lmin >= -1e-9 * n,
-        "{label}: not PSD, min eigenvalue {lmin:e} (norm {n:e})"
-    );
-}
 
 // ---------------------------------------------------------------------------------------------------
 // The condition alone: c, jac, hessian
@@ -216,81 +137,23 @@ fn check_finite<C: Condition + Clone>(label: &str, dim: usize, cond: &C, xl: &[f
         }],
     );
     let v = vec![0.3; xl.len()];
-    let f = force(&term, xl, &v);
+    let f = force(&term, 0.0, xl, &v);
     assert!(f.iter().all(|a| a.is_finite()), "{label}: force not finite {f}");
     assert!(term.potential(xl).unwrap().is_finite());
     for mode in [Stiffness::Exact, Stiffness::Projected] {
-        let (dfdx, dfdv) = jacobians(&term, xl, &v, mode);
+        let (dfdx, dfdv) = jacobians(&term, 0.0, xl, &v, mode);
         assert!(
             all_finite(&dfdx) && all_finite(&dfdv),
             "{label}: Jacobians not finite ({mode:?})"
         );
     }
-    let (dfdx, _) = jacobians(&term, xl, &v, Stiffness::Projected);
+    let (dfdx, _) = jacobians(&term, 0.0, xl, &v, Stiffness::Projected);
     assert_psd(&format!("{label}: projected"), &(-dfdx));
 }
 
 // ---------------------------------------------------------------------------------------------------
 // The condition as a soft energy
 // ---------------------------------------------------------------------------------------------------
-
-fn force<C: Condition>(term: &SoftCondition<C>, x: &[f64], v: &[f64]) -> DVector<f64> {
-    let mut f = vec![0.0; v.len()];
-    term.add_force(0.0, x, v, &mut f);
-    DVector::from_vec(f)
-}
-
-fn jacobians<C: Condition>(
-    term: &SoftCondition<C>,
-    x: &[f64],
-    v: &[f64],
-    mode: Stiffness,
-) -> (DMatrix<f64>, DMatrix<f64>) {
-    let n = v.len();
-    let mut dj = DenseJacobians::new(n);
-    term.add_jacobians(0.0, x, v, mode, &mut dj);
-    (
-        DMatrix::from_row_slice(n, n, &dj.dfdx),
-        DMatrix::from_row_slice(n, n, &dj.dfdv),
-    )
-}
-
-fn fd_gradient<C: Condition>(term: &SoftCondition<C>, x: &[f64]) -> DVector<f64> {
-    let mut g = DVector::zeros(x.len());
-    for j in 0..x.len() {
-        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-        xp[j] += H;
-        xm[j] -= H;
-        g[j] = (term.potential(&xp).unwrap() - term.potential(&xm).unwrap()) / (xp[j] - xm[j]);
-    }
-    g
-}
-
-fn fd_dfdx<C: Condition>(term: &SoftCondition<C>, x: &[f64], v: &[f64]) -> DMatrix<f64> {
-    let n = x.len();
-    let mut m = DMatrix::zeros(n, n);
-    for j in 0..n {
-        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
-        xp[j] += H;
-        xm[j] -= H;
-        let col = (force(term, &xp, v) - force(term, &xm, v)) / (xp[j] - xm[j]);
-        m.set_column(j, &col);
-    }
-    m
-}
-
-fn fd_dfdv<C: Condition>(term: &SoftCondition<C>, x: &[f64], v: &[f64]) -> DMatrix<f64> {
-    let n = v.len();
-    let mut m = DMatrix::zeros(n, n);
-    for j in 0..n {
-        let (mut vp, mut vm) = (v.to_vec(), v.to_vec());
-        vp[j] += H;
-        vm[j] -= H;
-        let col = (force(term, x, &vp) - force(term, x, &vm)) / (vp[j] - vm[j]);
-        m.set_column(j, &col);
-    }
-    m
-}
 
 /// A condition seen through a renumbering of its particles to `0..particles`: lets a single element
 /// be checked as a system whose coordinates are exactly its stencil.
@@ -365,13 +228,13 @@ fn check_soft<C: Condition + Clone>(
             .collect(),
     );
     // force vs -grad E (the damping vanishes at v = 0)
-    let f = force(&damped, x, &zero);
-    let g = fd_gradient(&damped, x);
+    let f = force(&damped, 0.0, x, &zero);
+    let g = fd_gradient(&damped, x, H);
     let fm = DMatrix::from_column_slice(f.len(), 1, f.as_slice());
     let gm = DMatrix::from_column_slice(g.len(), 1, (-g).as_slice());
     // at (or very near) equilibrium the force vanishes and the differences of E are rounding and
     // O(h^2) terms: the error is then measured against a force scale |K| * 1e-4 (m)
-    let (k_exact, _) = jacobians(&undamped, x, &zero, Stiffness::Exact);
+    let (k_exact, _) = jacobians(&undamped, 0.0, x, &zero, Stiffness::Exact);
     let floor = 1e-4 * k_exact.norm();
     if fm.norm().max(gm.norm()) >= floor {
         st.grad = assert_close(&format!("{label}: force vs -grad E"), &fm, &gm, TOL_GRAD);
@@ -384,30 +247,30 @@ fn check_soft<C: Condition + Clone>(
         );
     }
     // exact dfdx: undamped at v, damped at v = 0
-    let (dfdx, _) = jacobians(&undamped, x, v, Stiffness::Exact);
+    let (dfdx, _) = jacobians(&undamped, 0.0, x, v, Stiffness::Exact);
     st.dfdx = assert_close(
         &format!("{label}: dfdx kd=0"),
         &dfdx,
-        &fd_dfdx(&undamped, x, v),
+        &fd_dfdx(&undamped, 0.0, x, v, H),
         TOL_HESS,
     );
-    let (dfdx, _) = jacobians(&damped, x, &zero, Stiffness::Exact);
+    let (dfdx, _) = jacobians(&damped, 0.0, x, &zero, Stiffness::Exact);
     st.dfdx = st.dfdx.max(assert_close(
         &format!("{label}: dfdx kd>0 v=0"),
         &dfdx,
-        &fd_dfdx(&damped, x, &zero),
+        &fd_dfdx(&damped, 0.0, x, &zero, H),
         TOL_HESS,
     ));
     // dfdv
-    let (_, dfdv) = jacobians(&damped, x, v, Stiffness::Exact);
+    let (_, dfdv) = jacobians(&damped, 0.0, x, v, Stiffness::Exact);
     st.dfdv = assert_close(
         &format!("{label}: dfdv"),
         &dfdv,
-        &fd_dfdv(&damped, x, v),
+        &fd_dfdv(&damped, 0.0, x, v, H),
         TOL_HESS,
     );
     // projected: PSD globally, and each element's block is the clamp of its exact block
-    let (pr, _) = jacobians(&damped, x, v, Stiffness::Projected);
+    let (pr, _) = jacobians(&damped, 0.0, x, v, Stiffness::Projected);
     assert_psd(&format!("{label}: projected -dfdx"), &(-pr));
     for (i, e) in elements.iter().enumerate() {
         let xl = gather(&e.cond, dim, x);
@@ -421,8 +284,8 @@ fn check_soft<C: Condition + Clone>(
             }],
         );
         let vl = vec![0.0; xl.len()];
-        let (ex, _) = jacobians(&one, &xl, &vl, Stiffness::Exact);
-        let (pr, _) = jacobians(&one, &xl, &vl, Stiffness::Projected);
+        let (ex, _) = jacobians(&one, 0.0, &xl, &vl, Stiffness::Exact);
+        let (pr, _) = jacobians(&one, 0.0, &xl, &vl, Stiffness::Projected);
         let (ex, pr) = (-ex, -pr);
         assert_psd(&format!("{label} element {i}: projected"), &pr);
         let scale = ex.norm().max(1e-300);
@@ -435,6 +298,17 @@ fn check_soft<C: Condition + Clone>(
         st.min_exact_eig = st.min_exact_eig.min(min_eigenvalue(&ex) / scale);
     }
     st
+}
+
+/// [`check_condition`] on each element alone, at its stencil's positions in `x` (labelled
+/// `"{label} el {i}"`); returns the worst `(jac, hessian)` errors.
+fn check_each<C: Condition>(label: &str, dim: usize, x: &[f64], els: &[Element<C>]) -> (f64, f64) {
+    let mut worst = (0.0f64, 0.0f64);
+    for (i, e) in els.iter().enumerate() {
+        let (a, b) = check_condition(&format!("{label} el {i}"), &e.cond, &gather(&e.cond, dim, x));
+        worst = (worst.0.max(a), worst.1.max(b));
+    }
+    worst
 }
 
 /// Picks `m` distinct particles out of `n`.
@@ -497,15 +371,10 @@ fn triangle2_random_derivatives() {
             let t = Triangle2::at_rest(s[0], s[1], s[2], &x);
             Some(Triangle2::new(s[0], s[1], s[2], t.rest * r.gen_range(-1.5..1.5)))
         });
-        for (i, e) in els.iter().enumerate() {
-            let (a, b) = check_condition(
-                &format!("tri2 cfg {cfg} el {i}"),
-                &e.cond,
-                &gather(&e.cond, 2, &x),
-            );
-            worst = (worst.0.max(a), worst.1.max(b));
-        }
-        let st = check_soft(&format!("tri2 cfg {cfg}"), 2, &x, &v, &els);
+        let label = format!("tri2 cfg {cfg}");
+        let (a, b) = check_each(&label, 2, &x, &els);
+        worst = (worst.0.max(a), worst.1.max(b));
+        let st = check_soft(&label, 2, &x, &v, &els);
         indefinite |= st.min_exact_eig < -1e-6;
     }
     assert!(
@@ -606,8 +475,8 @@ fn triangle2_degenerate() {
             kd: 0.0,
         }],
     );
-    assert_eq!(force(&term, &xl, &[0.0; 6]).norm(), 0.0);
-    let (dfdx, _) = jacobians(&term, &xl, &[0.0; 6], Stiffness::Exact);
+    assert_eq!(force(&term, 0.0, &xl, &[0.0; 6]).norm(), 0.0);
+    let (dfdx, _) = jacobians(&term, 0.0, &xl, &[0.0; 6], Stiffness::Exact);
     assert_eq!(-dfdx, hessian(&t, &xl, 0) * (-20.0 * 0.8));
     // the inverted triangle has a negative cross product; with a positive rest the force pushes it
     // back: the energy decreases along the force
@@ -623,7 +492,7 @@ fn triangle2_degenerate() {
             kd: 0.0,
         }],
     );
-    let f = force(&term, &xl, &[0.0; 6]);
+    let f = force(&term, 0.0, &xl, &[0.0; 6]);
     let x2: Vec<f64> = xl.iter().zip(f.iter()).map(|(x, f)| x + 1e-4 * f).collect();
     assert!(term.potential(&x2).unwrap() < term.potential(&xl).unwrap());
 }
@@ -653,14 +522,9 @@ fn triangle3_random_derivatives() {
                 Triangle3::new(s[0], s[1], s[2], t.rest * r.gen_range(0.5..1.5))
             })
         });
-        for (i, e) in els.iter().enumerate() {
-            check_condition(
-                &format!("tri3 cfg {cfg} el {i}"),
-                &e.cond,
-                &gather(&e.cond, 3, &x),
-            );
-        }
-        let st = check_soft(&format!("tri3 cfg {cfg}"), 3, &x, &v, &els);
+        let label = format!("tri3 cfg {cfg}");
+        check_each(&label, 3, &x, &els);
+        let st = check_soft(&label, 3, &x, &v, &els);
         indefinite |= st.min_exact_eig < -1e-6;
     }
     assert!(indefinite);
@@ -746,14 +610,9 @@ fn tetra_random_derivatives() {
                 t.rest * r.gen_range(-1.5..1.5),
             ))
         });
-        for (i, e) in els.iter().enumerate() {
-            check_condition(
-                &format!("tetra cfg {cfg} el {i}"),
-                &e.cond,
-                &gather(&e.cond, 3, &x),
-            );
-        }
-        let st = check_soft(&format!("tetra cfg {cfg}"), 3, &x, &v, &els);
+        let label = format!("tetra cfg {cfg}");
+        check_each(&label, 3, &x, &els);
+        let st = check_soft(&label, 3, &x, &v, &els);
         indefinite |= st.min_exact_eig < -1e-6;
     }
     assert!(indefinite);
@@ -930,9 +789,7 @@ fn cloth_shear_random_derivatives() {
                 Some(ClothShear::new(dim, [s[0], s[1], s[2]], random_rest(r)))
             });
             let label = format!("shear dim {dim} cfg {cfg}");
-            for (i, e) in els.iter().enumerate() {
-                check_condition(&format!("{label} el {i}"), &e.cond, &gather(&e.cond, dim, &x));
-            }
+            check_each(&label, dim, &x, &els);
             let st = check_soft(&label, dim, &x, &v, &els);
             indefinite |= st.min_exact_eig < -1e-6;
         }
@@ -1054,10 +911,10 @@ fn cloth_separate_stiffness_along_u_and_v() {
         SoftCondition::new("both", 3, both),
     );
     let zero = vec![0.0; x.len()];
-    let (fa, fb) = (force(&t_same, &x, &zero), force(&t_both, &x, &zero));
+    let (fa, fb) = (force(&t_same, 0.0, &x, &zero), force(&t_both, 0.0, &x, &zero));
     assert!((&fa - &fb).norm() < 1e-12 * fb.norm());
-    let (ja, _) = jacobians(&t_same, &x, &zero, Stiffness::Exact);
-    let (jb, _) = jacobians(&t_both, &x, &zero, Stiffness::Exact);
+    let (ja, _) = jacobians(&t_same, 0.0, &x, &zero, Stiffness::Exact);
+    let (jb, _) = jacobians(&t_both, 0.0, &x, &zero, Stiffness::Exact);
     assert!(rel_err(&ja, &jb) < 1e-12);
 }
 
@@ -1084,8 +941,8 @@ fn cloth_stretch_projected_closed_form() {
                         kd: 0.0,
                     }],
                 );
-                let (ex, _) = jacobians(&term, &xl, &[0.0; 9], Stiffness::Exact);
-                let (pr, _) = jacobians(&term, &xl, &[0.0; 9], Stiffness::Projected);
+                let (ex, _) = jacobians(&term, 0.0, &xl, &[0.0; 9], Stiffness::Exact);
+                let (pr, _) = jacobians(&term, 0.0, &xl, &[0.0; 9], Stiffness::Projected);
                 if stretched {
                     assert!(
                         rel_err(&ex, &pr) < 1e-14,
@@ -1326,7 +1183,7 @@ fn bend_known_hinges() {
                 kd: 0.0,
             }],
         );
-        let (ex, _) = jacobians(&term, &xl, &[0.0; 12], Stiffness::Exact);
+        let (ex, _) = jacobians(&term, 0.0, &xl, &[0.0; 12], Stiffness::Exact);
         assert!(min_eigenvalue(&(-ex)) > -1e-10);
     }
     // exactly the 90-degree hinge of the documentation, no rotation

@@ -3,6 +3,7 @@
 //! energies of a cloth, meshes read relative to the scene file, bad input naming the file and the
 //! key, and `--set` overrides on generator keys.
 
+use stiffbench::model::Force;
 use stiffbench::scene::{self, InputError, Scene};
 
 const FILE: &str = "deform.toml";
@@ -40,11 +41,39 @@ fn has_term(s: &Scene, name: &str) -> bool {
     s.counts.terms.iter().any(|(n, _)| n == name)
 }
 
+/// The force term named `name`.
+fn named<'a>(s: &'a Scene, name: &str) -> &'a dyn Force {
+    s.system
+        .forces
+        .iter()
+        .find(|f| f.name() == name)
+        .unwrap_or_else(|| panic!("no term {name}"))
+        .as_ref()
+}
+
 fn fixed(s: &Scene) -> Vec<usize> {
     (0..s.counts.particles)
         .filter(|&p| s.system.layout.is_fixed(p))
         .collect()
 }
+
+/// Three particles of unit mass at the corners of a right triangle of area 0.5 m^2 (2D), and the
+/// start of an `[[area]]` table over them: append its `ks` and any other keys.
+const TRIANGLE: &str = r#"dim = 2
+[[particle]]
+x = [0.0, 0.0]
+mass = 1.0
+[[particle]]
+x = [1.0, 0.0]
+mass = 1.0
+[[particle]]
+x = [0.0, 1.0]
+mass = 1.0
+[[area]]
+a = 0
+b = 1
+c = 2
+"#;
 
 const CLOTH: &str = r#"
 dim = 3
@@ -184,7 +213,7 @@ fn cloth_baraff_witkin_energies() {
     }
     // b_u, b_v > 1 stretch the rest: a positive energy at the initial state
     let s = ok(&text.replace("kd = 1.0 }", "kd = 1.0, b_u = 0.9, b_v = 0.9 }"));
-    let f = s.system.forces.iter().find(|f| f.name() == "stretch").unwrap();
+    let f = named(&s, "stretch");
     assert!(f.potential(&s.state.x).unwrap() > 0.0);
 }
 
@@ -217,7 +246,7 @@ pin = [0, 2]
         (nx - 2) * ny * nz + nx * (ny - 2) * nz + nx * ny * (nz.saturating_sub(2))
     );
     assert_eq!(term(&s, "volume"), 5 * cells);
-    let vol = s.system.forces.iter().find(|f| f.name() == "volume").unwrap();
+    let vol = named(&s, "volume");
     assert!(vol.potential(&s.state.x).unwrap().abs() < 1e-12);
 
     // six tetrahedra a cell, no braces: no shear term
@@ -253,47 +282,13 @@ face_diagonals = false
 
 #[test]
 fn area_and_volume_tables() {
-    let s = ok(r#"
-dim = 2
-[[particle]]
-x = [0.0, 0.0]
-mass = 1.0
-[[particle]]
-x = [1.0, 0.0]
-mass = 1.0
-[[particle]]
-x = [0.0, 1.0]
-mass = 1.0
-[[area]]
-a = 0
-b = 1
-c = 2
-ks = 1e4
-kd = 1.0
-"#);
+    let s = ok(&format!("{TRIANGLE}ks = 1e4\nkd = 1.0\n"));
     assert_eq!(term(&s, "area"), 1);
-    let f = s.system.forces.iter().find(|f| f.name() == "area").unwrap();
+    let f = named(&s, "area");
     assert!(f.potential(&s.state.x).unwrap().abs() < 1e-12);
     // rest given: the area of the triangle is 0.5 m^2, a rest of 0.25 m^2 strains it
-    let s = ok(r#"
-dim = 2
-[[particle]]
-x = [0.0, 0.0]
-mass = 1.0
-[[particle]]
-x = [1.0, 0.0]
-mass = 1.0
-[[particle]]
-x = [0.0, 1.0]
-mass = 1.0
-[[area]]
-a = 0
-b = 1
-c = 2
-ks = 2.0
-rest = 0.25
-"#);
-    let f = s.system.forces.iter().find(|f| f.name() == "area").unwrap();
+    let s = ok(&format!("{TRIANGLE}ks = 2.0\nrest = 0.25\n"));
+    let f = named(&s, "area");
     let e = f.potential(&s.state.x).unwrap();
     assert!(e > 0.0, "{e}");
 
@@ -479,7 +474,7 @@ fn bad_input_names_the_file_and_the_key() {
         "lattice[0].braces.ks",
     );
     // a bad index in [[area]]
-    let tri = "dim = 2\n[[particle]]\nx = [0.0, 0.0]\nmass = 1.0\n[[particle]]\nx = [1.0, 0.0]\nmass = 1.0\n[[particle]]\nx = [0.0, 1.0]\nmass = 1.0\n[[area]]\na = 0\nb = 1\nc = 2\nks = 10.0\n";
+    let tri = format!("{TRIANGLE}ks = 10.0\n");
     let e = bad(&tri.replace("c = 2", "c = 3"), "area[0].c");
     assert!(e.message.contains('3'), "{e}");
     bad(&tri.replace("c = 2", "c = 1"), "area[0].c");

@@ -134,6 +134,18 @@ fn row_of<'a>(rows: &'a [Row], s: &EnergySeries) -> Option<&'a Row> {
     rows.iter().find(|r| r.run_index == s.run_index)
 }
 
+/// A point `(x, y)` of a trend.
+type Point = (f64, f64);
+
+/// The [`slope`] of `points` with the points of least and greatest x (`None` when there is no
+/// slope).
+fn trend(points: &[Point]) -> Option<(f64, Point, Point)> {
+    let s = slope(points)?;
+    let lo = points.iter().min_by(|a, b| a.0.total_cmp(&b.0))?;
+    let hi = points.iter().max_by(|a, b| a.0.total_cmp(&b.0))?;
+    Some((s, *lo, *hi))
+}
+
 /// Least-squares slope of log y against log x.
 fn slope(points: &[(f64, f64)]) -> Option<f64> {
     let p: Vec<(f64, f64)> = points
@@ -284,11 +296,7 @@ fn penalty(inp: &Input, keys: &[String]) -> Vec<String> {
             .filter(|r| r.integrator == name && r.completed())
             .filter_map(|r| ks_of(r).map(|k| (k, r.max_constraint_violation)))
             .collect();
-        if let (Some(s), Some(lo), Some(hi)) = (
-            slope(&pts),
-            pts.iter().min_by(|a, b| a.0.total_cmp(&b.0)),
-            pts.iter().max_by(|a, b| a.0.total_cmp(&b.0)),
-        ) {
+        if let Some((s, lo, hi)) = trend(&pts) {
             out.push(format!(
                 "- {name}: the constraint error falls as penalty_ks^{s:.2} (from {} m at ks = {} to {} m at ks = {}): stiffer penalties hold the rod better, as |C| ~ force / ks.",
                 e3(lo.1),
@@ -303,11 +311,7 @@ fn penalty(inp: &Input, keys: &[String]) -> Vec<String> {
             .filter(|s| s.integrator == name && s.limit == "bisection")
             .filter_map(|s| s.h_max_stable.map(|h| (s.stiffness, h)))
             .collect();
-        if let (Some(s), Some(lo), Some(hi)) = (
-            slope(&st),
-            st.iter().min_by(|a, b| a.0.total_cmp(&b.0)),
-            st.iter().max_by(|a, b| a.0.total_cmp(&b.0)),
-        ) {
+        if let Some((s, lo, hi)) = trend(&st) {
             out.push(format!(
                 "- {name}: the largest stable step falls as penalty_ks^{s:.2} (from {} s at ks = {} to {} s at ks = {}), so each tenfold gain in accuracy costs a factor {:.2} in step.",
                 e3(lo.1),

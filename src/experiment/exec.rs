@@ -204,6 +204,33 @@ fn get_num(doc: &toml::Value, key: &str) -> Option<f64> {
     }
 }
 
+/// The first top-level key of `doc` not in `allowed`.
+fn unexpected_key<'a>(doc: &'a toml::Value, allowed: &[&str]) -> Option<&'a str> {
+    doc.as_table()?
+        .keys()
+        .map(|k| k.as_str())
+        .find(|k| !allowed.contains(k))
+}
+
+/// The array of tables `key` of `doc` (empty when absent).
+fn array_of(doc: &toml::Value, key: &str) -> Vec<toml::Value> {
+    doc.get(key)
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// `(x, v, mass)` of a particle.
+type ParticleState = ([f64; 3], [f64; 3], f64);
+
+/// `(x, v, mass)` of the closed form's particle table `p` (`particle[0]`).
+fn particle_state(p: &toml::Value, dim: usize) -> Result<ParticleState, (String, String)> {
+    let x0 = get_vec(p, "x", dim).ok_or(("particle[0].x".to_string(), "expected a vector".to_string()))?;
+    let v0 = get_vec(p, "v", dim).unwrap_or([0.0; 3]);
+    let m = get_num(p, "mass").ok_or(("particle[0].mass".to_string(), "expected a number".to_string()))?;
+    Ok((x0, v0, m))
+}
+
 /// Reads the closed-form data from the (overridden) scene document; the scene was checked already,
 /// so only the shape (one particle, one anchored zero-rest spring, ...) is checked here.
 /// Errors are `(key, message)`.
@@ -226,31 +253,22 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
             );
         }
     }
-    if let Some(t) = doc.as_table() {
-        for key in t.keys() {
-            if ![
-                "dim",
-                "gravity",
-                "integrator",
-                "particle",
-                "spring",
-                "drag",
-                "divergence",
-            ]
-            .contains(&key.as_str())
-            {
-                return bad(
-                    key,
-                    format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
-                );
-            }
-        }
+    let allowed = [
+        "dim",
+        "gravity",
+        "integrator",
+        "particle",
+        "spring",
+        "drag",
+        "divergence",
+    ];
+    if let Some(key) = unexpected_key(doc, &allowed) {
+        return bad(
+            key,
+            format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
+        );
     }
-    let parts = doc
-        .get("particle")
-        .and_then(|v| v.as_array())
-        .cloned()
-        .unwrap_or_default();
+    let parts = array_of(doc, "particle");
     if parts.len() != 1 {
         return bad(
             "particle",
@@ -267,15 +285,9 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
             format!("the closed form \"{name}\" needs a moving particle"),
         );
     }
-    let x0 = get_vec(p, "x", dim).ok_or(("particle[0].x".to_string(), "expected a vector".to_string()))?;
-    let v0 = get_vec(p, "v", dim).unwrap_or([0.0; 3]);
-    let m = get_num(p, "mass").ok_or(("particle[0].mass".to_string(), "expected a number".to_string()))?;
+    let (x0, v0, m) = particle_state(p, dim)?;
     let g = get_vec(doc, "gravity", dim).unwrap_or([0.0; 3]);
-    let springs = doc
-        .get("spring")
-        .and_then(|v| v.as_array())
-        .cloned()
-        .unwrap_or_default();
+    let springs = array_of(doc, "spring");
     let drag: f64 = doc
         .get("drag")
         .and_then(|v| v.as_array())
@@ -355,47 +367,32 @@ fn pendulum_data(doc: &toml::Value, sc: &Scene) -> Result<ClosedData, (String, S
             format!("the closed form \"small-angle-pendulum\" {m}"),
         ))
     };
-    if let Some(t) = doc.as_table() {
-        for key in t.keys() {
-            if ![
-                "dim",
-                "gravity",
-                "integrator",
-                "particle",
-                "constraint",
-                "constraints",
-                "divergence",
-            ]
-            .contains(&key.as_str())
-            {
-                return bad(
-                    key,
-                    "takes only a particle, a distance constraint to an anchor and gravity",
-                );
-            }
-        }
+    let allowed = [
+        "dim",
+        "gravity",
+        "integrator",
+        "particle",
+        "constraint",
+        "constraints",
+        "divergence",
+    ];
+    if let Some(key) = unexpected_key(doc, &allowed) {
+        return bad(
+            key,
+            "takes only a particle, a distance constraint to an anchor and gravity",
+        );
     }
-    let parts = doc
-        .get("particle")
-        .and_then(|v| v.as_array())
-        .cloned()
-        .unwrap_or_default();
+    let parts = array_of(doc, "particle");
     if parts.len() != 1 || parts[0].get("fixed").and_then(|v| v.as_bool()) == Some(true) {
         return bad("particle", "needs exactly one moving particle");
     }
     let p = &parts[0];
-    let x0 = get_vec(p, "x", dim).ok_or(("particle[0].x".to_string(), "expected a vector".to_string()))?;
-    let v0 = get_vec(p, "v", dim).unwrap_or([0.0; 3]);
-    let m = get_num(p, "mass").ok_or(("particle[0].mass".to_string(), "expected a number".to_string()))?;
+    let (x0, v0, m) = particle_state(p, dim)?;
     let g = get_vec(doc, "gravity", dim).unwrap_or([0.0; 3]);
     if g.iter().all(|a| *a == 0.0) {
         return bad("gravity", "needs gravity");
     }
-    let cons = doc
-        .get("constraint")
-        .and_then(|v| v.as_array())
-        .cloned()
-        .unwrap_or_default();
+    let cons = array_of(doc, "constraint");
     if cons.len() != 1 || cons[0].get("kind").and_then(|v| v.as_str()) != Some("distance") {
         return bad(
             "constraint",

@@ -120,6 +120,11 @@ impl Field {
     }
 }
 
+/// The wind's gust factor at time `t`: `1 + gust sin(2 pi frequency t)`.
+fn gust_factor(gust: f64, frequency: f64, t: f64) -> f64 {
+    1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin()
+}
+
 impl Force for Field {
     fn name(&self) -> &str {
         &self.name
@@ -139,7 +144,7 @@ impl Force for Field {
                 gust,
                 frequency,
             } => {
-                let s = 1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin();
+                let s = gust_factor(*gust, *frequency, t);
                 for &(p, _) in &self.moving {
                     for k in 0..d {
                         f[p * d + k] += self.kd * (velocity[k] * s - v[p * d + k]);
@@ -206,7 +211,7 @@ impl Force for Field {
                 gust,
                 frequency,
             } => {
-                let s = 1.0 + gust * (2.0 * std::f64::consts::PI * frequency * t).sin();
+                let s = gust_factor(*gust, *frequency, t);
                 let mut psi = 0.0;
                 for &(p, _) in &self.moving {
                     for k in 0..d {

@@ -228,6 +228,18 @@ impl Fit {
     }
 }
 
+/// The coverage of a pixel whose centre is at distance `d` from a shape of radius `r`: a one-pixel
+/// ramp when antialiased (`aa`), else all or nothing.
+fn coverage(d: f64, r: f64, aa: bool) -> f64 {
+    if aa {
+        (r + 0.5 - d).clamp(0.0, 1.0)
+    } else if d <= r {
+        1.0
+    } else {
+        0.0
+    }
+}
+
 struct Canvas {
     w: usize,
     h: usize,
@@ -280,14 +292,7 @@ impl Canvas {
                 };
                 let (ex, ey) = (px - a[0] - t * dx, py - a[1] - t * dy);
                 let d = (ex * ex + ey * ey).sqrt();
-                let cov = if aa {
-                    (r + 0.5 - d).clamp(0.0, 1.0)
-                } else if d <= r {
-                    1.0
-                } else {
-                    0.0
-                };
-                self.blend(x, y, c, cov);
+                self.blend(x, y, c, coverage(d, r, aa));
             }
         }
     }
@@ -298,14 +303,7 @@ impl Canvas {
             for x in xs.clone() {
                 let (dx, dy) = (x as f64 + 0.5 - p[0], y as f64 + 0.5 - p[1]);
                 let d = (dx * dx + dy * dy).sqrt();
-                let cov = if aa {
-                    (r + 0.5 - d).clamp(0.0, 1.0)
-                } else if d <= r {
-                    1.0
-                } else {
-                    0.0
-                };
-                self.blend(x, y, c, cov);
+                self.blend(x, y, c, coverage(d, r, aa));
             }
         }
     }

@@ -172,17 +172,34 @@ pub fn write_obj_sequence(
     every: usize,
     max: usize,
 ) -> io::Result<Vec<PathBuf>> {
-    fs::create_dir_all(dir)?;
-    let mut out = Vec::new();
-    for (k, r) in frames.selection(every, max).into_iter().enumerate() {
-        let path = dir.join(frame_name(prefix, k, "obj"));
+    write_sequence(dir, prefix, "obj", frames, every, max, |path, r| {
         write_obj(
-            &path,
+            path,
             frames.frame(r),
             frames.dim,
             topo,
             &format!("record {r}, t = {} s", frames.times[r]),
-        )?;
+        )
+    })
+}
+
+/// Writes the frames `0, every, 2 every, ...` (at most `max`, 0 for all) into `dir` (created if
+/// needed) as `{prefix}_00000.{ext}`, `{prefix}_00001.{ext}`, ... (numbered consecutively), record
+/// `r` by `write(path, r)`, and returns their paths.
+pub(crate) fn write_sequence(
+    dir: &Path,
+    prefix: &str,
+    ext: &str,
+    frames: &Frames,
+    every: usize,
+    max: usize,
+    mut write: impl FnMut(&Path, usize) -> io::Result<()>,
+) -> io::Result<Vec<PathBuf>> {
+    fs::create_dir_all(dir)?;
+    let mut out = Vec::new();
+    for (k, r) in frames.selection(every, max).into_iter().enumerate() {
+        let path = dir.join(frame_name(prefix, k, ext));
+        write(&path, r)?;
         out.push(path);
     }
     Ok(out)

@@ -6,7 +6,7 @@
 //! velocities, `POINT_DATA` with the vectors `velocity` and the scalars `speed`. ParaView opens the
 //! numbered files `{prefix}_00000.vtk, ...` as one time series.
 
-use super::obj::{check_topology, frame_name, point3, Frames, Topology};
+use super::obj::{check_topology, point3, write_sequence, Frames, Topology};
 use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -85,19 +85,14 @@ pub fn write_vtk_sequence(
     every: usize,
     max: usize,
 ) -> io::Result<Vec<PathBuf>> {
-    fs::create_dir_all(dir)?;
-    let mut out = Vec::new();
-    for (k, r) in frames.selection(every, max).into_iter().enumerate() {
-        let path = dir.join(frame_name(prefix, k, "vtk"));
+    write_sequence(dir, prefix, "vtk", frames, every, max, |path, r| {
         write_vtk(
-            &path,
+            path,
             frames.times[r],
             frames.frame(r),
             frames.velocity(r),
             frames.dim,
             topo,
-        )?;
-        out.push(path);
-    }
-    Ok(out)
+        )
+    })
 }
