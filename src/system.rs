@@ -196,10 +196,8 @@ impl System {
 
     /// Whether the force derives from potentials and Rayleigh dissipation functions
     /// (`f = -dU/dx - dPsi/dv`), so that implicit steps minimise an incremental potential.
-    pub fn variational(&self, t: f64, x: &[f64], v: &[f64]) -> bool {
-        self.forces
-            .iter()
-            .all(|f| f.dissipation(t, x, v).is_some() && (f.potential(x).is_some() || f.velocity_dependent()))
+    pub fn variational(&self) -> bool {
+        self.forces.iter().all(|f| f.variational())
     }
 
     /// `sum_i U_i(x) + g sum_i Psi_i(t, x, v)`: the force part of the incremental potential of an

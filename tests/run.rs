@@ -263,3 +263,86 @@ fn steps_end_exactly_at_t_end() {
     assert_eq!(o.state.t, 1.0);
     assert!((o.state.x[0] - 1f64.cos()).abs() < 1e-3);
 }
+
+#[test]
+fn variational_flags_agree_with_what_the_terms_provide() {
+    // a term that says it is variational must provide a dissipation function and, if it depends on
+    // position, a potential; the vortex (w(x) is not a gradient field) is the one that is not
+    use stiffbench::model::drag::Drag;
+    use stiffbench::model::field::{Field, FieldKind};
+    let dim = 3;
+    let m = [1.0, 2.0];
+    let fixed = [false, false];
+    let x = [0.1, 0.2, 0.3, 1.0, -0.5, 0.4];
+    let v = [0.3, -0.1, 0.2, 0.0, 0.5, -0.2];
+    let terms: Vec<(Box<dyn Force>, bool)> = vec![
+        (
+            Box::new(SoftCondition::new(
+                "s",
+                dim,
+                vec![Element {
+                    cond: Spring::between(dim, 0, 1, 0.5),
+                    ks: 3.0,
+                    kd: 0.2,
+                }],
+            )),
+            true,
+        ),
+        (Box::new(Gravity::new(dim, &[0.0, 0.0, -9.81], &m, &fixed)), true),
+        (Box::new(Drag::new(dim, 0.3, &fixed)), true),
+        (
+            Box::new(Field::new(
+                dim,
+                FieldKind::Wind {
+                    velocity: [1.0, 0.0, 0.0],
+                    gust: 0.2,
+                    frequency: 1.0,
+                },
+                0.5,
+                &m,
+                &fixed,
+            )),
+            true,
+        ),
+        (
+            Box::new(Field::new(
+                dim,
+                FieldKind::Attractor {
+                    centre: [0.0; 3],
+                    strength: 1.0,
+                    eps: 0.1,
+                },
+                0.0,
+                &m,
+                &fixed,
+            )),
+            true,
+        ),
+        (
+            Box::new(Field::new(
+                dim,
+                FieldKind::Vortex {
+                    centre: [0.0; 3],
+                    axis: [0.0, 0.0, 1.0],
+                    strength: 1.0,
+                    core: 0.1,
+                },
+                0.5,
+                &m,
+                &fixed,
+            )),
+            false,
+        ),
+    ];
+    for (t, expected) in &terms {
+        assert_eq!(t.variational(), *expected, "{}", t.name());
+        if t.variational() {
+            assert!(t.dissipation(0.3, &x, &v).is_some(), "{}", t.name());
+            assert!(
+                t.potential(&x).is_some() || t.velocity_dependent(),
+                "{}",
+                t.name()
+            );
+        }
+    }
+}

@@ -517,7 +517,7 @@ impl Newton {
             Self::residual(sys, t1, xb, vb, g, v, &mut self.x, &mut self.f, &mut self.r);
         stats.force_evals += 1;
         let vmax = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-        let variational = sys.variational(t1, &self.x, v);
+        let variational = sys.variational();
         let phi = |sys: &System, x: &[f64], v: &[f64]| -> f64 {
             let mut kin = 0.0;
             for i in 0..v.len() {

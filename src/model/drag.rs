@@ -44,6 +44,9 @@ impl Force for Drag {
         }
     }
     /// `Psi = kd/2 |v|^2`
+    fn variational(&self) -> bool {
+        true
+    }
     fn dissipation(&self, _t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
         let d = self.dim;
         let mut psi = 0.0;

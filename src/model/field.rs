@@ -201,6 +201,10 @@ impl Force for Field {
         }
     }
 
+    /// The vortex's `w(x)` is not a gradient field: not variational.
+    fn variational(&self) -> bool {
+        !matches!(self.kind, FieldKind::Vortex { .. })
+    }
     /// Wind: `Psi = kd/2 |v - w(t)|^2`; the vortex's `w(x)` makes it non-variational (`None`); the
     /// attractor does not depend on velocity (`Some(0)`).
     fn dissipation(&self, t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {

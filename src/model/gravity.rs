@@ -53,6 +53,9 @@ impl Force for Gravity {
         }
         Some(e)
     }
+    fn variational(&self) -> bool {
+        true
+    }
     fn dissipation(&self, _t: f64, _x: &[f64], _v: &[f64]) -> Option<f64> {
         Some(0.0)
     }

@@ -83,6 +83,12 @@ pub trait Force: Send + Sync {
     fn dissipation(&self, _t: f64, _x: &[f64], _v: &[f64]) -> Option<f64> {
         None
     }
+    /// Whether the force is `-dU/dx - dPsi/dv` with the term's [`Force::potential`] `U` (zero when
+    /// it has none) and [`Force::dissipation`] `Psi` (zero when it has none): a property of the
+    /// term, known without evaluating it. The default is the safe `false`.
+    fn variational(&self) -> bool {
+        false
+    }
     /// A scale of the energy this term can put into the system (J), used by divergence detection
     /// when the initial energy is zero (for example `1/2 m |w|^2` for a wind).
     fn energy_scale(&self, _x: &[f64]) -> f64 {

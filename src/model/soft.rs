@@ -190,6 +190,9 @@ impl<C: Condition> Force for SoftCondition<C> {
 
     /// `Psi = sum kd/2 |jac v|^2` (the position derivative of the damping is not part of it, as it
     /// is left out of `dfdx`).
+    fn variational(&self) -> bool {
+        true
+    }
     fn dissipation(&self, _t: f64, x: &[f64], v: &[f64]) -> Option<f64> {
         let mut xl = [0.0; MAX_K];
         let mut vl = [0.0; MAX_K];
