@@ -8,16 +8,15 @@
 //! inaccurate, or the matrix is not symmetric, it uses a sparse LU (which allocates: a fallback path).
 //! When every attempt fails the error is returned, typed, for the run to record.
 
+use super::lu::LuFallback;
 use super::{mul_csc, ordering, ImplicitMatrix, LinalgError, Ordering, SolverSettings};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::linalg::solvers::Solve;
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
-use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::{ColMut, Conj, Par, Side};
 
 /// Which factorization the last `factor` produced.
@@ -37,8 +36,7 @@ pub struct DirectSolver {
     l_values: Vec<f64>,
     mem: MemBuffer,
     par: Par,
-    lu_symbolic: Option<SymbolicLu<usize>>,
-    lu: Option<Lu<usize, f64>>,
+    lu: LuFallback,
     /// the factorization in use
     pub current: Factorization,
     b: Vec<f64>,
@@ -120,8 +118,7 @@ impl DirectSolver {
             l_values,
             mem,
             par,
-            lu_symbolic: None,
-            lu: None,
+            lu: LuFallback::default(),
             current: Factorization::Llt,
             b: vec![0.0; n],
             r: vec![0.0; n],
@@ -192,26 +189,18 @@ impl DirectSolver {
     }
 
     fn factor_lu(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
-        if self.lu_symbolic.is_none() {
-            self.lu_symbolic = Some(
-                SymbolicLu::try_new(m.a.symbolic())
-                    .map_err(|e| LinalgError::Factorization(format!("LU: {e:?}")))?,
-            );
-        }
-        let sym = self.lu_symbolic.clone().expect("set above");
-        match Lu::try_new_with_symbolic(sym, m.a.as_ref()) {
-            Ok(lu) => {
-                self.lu = Some(lu);
-                self.current = Factorization::Lu;
-                Ok(())
-            }
-            Err(e) => Err(LinalgError::Factorization(format!(
-                "Cholesky, LDL^T and LU all failed (LU: {e:?})"
-            ))),
-        }
+        self.lu
+            .factor(&m.a)
+            .map_err(|e| LinalgError::Factorization(format!("Cholesky, LDL^T and LU all failed ({e})")))?;
+        self.current = Factorization::Lu;
+        Ok(())
     }
 
     fn solve_with_current(&mut self, rhs: &mut [f64]) {
+        if self.current == Factorization::Lu {
+            self.lu.solve(rhs);
+            return;
+        }
         let col = ColMut::from_slice_mut(rhs).as_mat_mut();
         match self.current {
             Factorization::Llt => {
@@ -232,9 +221,7 @@ impl DirectSolver {
                     MemStack::new(&mut self.mem),
                 );
             }
-            Factorization::Lu => {
-                self.lu.as_ref().expect("factored").solve_in_place(col);
-            }
+            Factorization::Lu => unreachable!("handled above"),
         }
     }
 

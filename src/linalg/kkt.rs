@@ -28,17 +28,16 @@
 //! residual is checked, and when it is too large (an indefinite `A`, with `--stiffness exact`) the
 //! solve is redone with a sparse LU (which allocates: a fallback path). No allocation otherwise.
 
+use super::lu::LuFallback;
 use super::{mul_csc, ImplicitMatrix, LinalgError, NONE};
 use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::soft::Condition;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-use faer::linalg::solvers::Solve;
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LdltRef, SymbolicCholesky, SymmetricOrdering,
 };
-use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{ColMut, Conj, Par, Side};
 
@@ -69,8 +68,7 @@ pub struct KktMatrix {
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
     mem: MemBuffer,
-    lu_symbolic: Option<SymbolicLu<usize>>,
-    lu: Option<Lu<usize, f64>>,
+    lu: LuFallback,
     use_lu: bool,
     b: Vec<f64>,
     r: Vec<f64>,
@@ -219,8 +217,7 @@ impl KktMatrix {
             l_values: vec![0.0; symbolic.len_val()],
             symbolic,
             mem,
-            lu_symbolic: None,
-            lu: None,
+            lu: LuFallback::default(),
             use_lu: false,
             b: vec![0.0; size],
             r: vec![0.0; size],
@@ -304,34 +301,23 @@ impl KktMatrix {
     }
 
     fn factor_lu(&mut self) -> Result<(), LinalgError> {
-        if self.lu_symbolic.is_none() {
-            self.lu_symbolic = Some(
-                SymbolicLu::try_new(self.k.symbolic())
-                    .map_err(|e| LinalgError::Factorization(format!("KKT LU: {e:?}")))?,
-            );
-        }
-        let sym = self.lu_symbolic.clone().expect("set above");
         self.lu_fallbacks += 1;
-        match Lu::try_new_with_symbolic(sym, self.k.as_ref()) {
-            Ok(lu) => {
-                self.lu = Some(lu);
-                self.use_lu = true;
-                Ok(())
-            }
-            Err(e) => Err(LinalgError::Factorization(format!(
-                "the KKT matrix of the constrained step is singular: LDL^T and LU failed (LU: {e:?}); conflicting or degenerate constraints"
-            ))),
-        }
+        self.lu.factor(&self.k).map_err(|e| {
+            LinalgError::Factorization(format!(
+                "the KKT matrix of the constrained step is singular: LDL^T and LU failed ({e}); conflicting or degenerate constraints"
+            ))
+        })?;
+        self.use_lu = true;
+        Ok(())
     }
 
     fn solve_current(&mut self, rhs: &mut [f64]) {
-        let col = ColMut::from_slice_mut(rhs).as_mat_mut();
         if self.use_lu {
-            self.lu.as_ref().expect("factored").solve_in_place(col);
+            self.lu.solve(rhs);
         } else {
             LdltRef::<usize, f64>::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
                 Conj::No,
-                col,
+                ColMut::from_slice_mut(rhs).as_mat_mut(),
                 Par::Seq,
                 MemStack::new(&mut self.mem),
             );

@@ -12,6 +12,7 @@
 pub mod cg;
 pub mod direct;
 pub mod kkt;
+pub mod lu;
 pub mod ordering;
 
 use crate::model::{JacobianSink, Stiffness};
