@@ -9,7 +9,8 @@
 //! ```
 //! Prints the size, nnz(L), the set-up time (pattern, ordering and symbolic analysis) and each
 //! step's time; with `--compare` also runs the same steps with fresh factorizations and reports the
-//! relative difference of the positions (the accuracy of `--refactor-every`).
+//! relative difference of the positions (the accuracy of `--refactor-every`, or of the two-domain
+//! solver of `--par`, against sequential fresh factorizations).
 
 use std::time::Instant;
 use stiffbench::bench::{p1_cloth, P1_H};
@@ -47,9 +48,9 @@ fn main() {
     let m = ImplicitMatrix::new(&sys, Stiffness::Projected).expect("pattern");
     let solver = LinearSolver::new(&m, settings).expect("symbolic");
     let setup = t0.elapsed().as_secs_f64() * 1e3;
-    let nnz_l = match &solver {
-        LinearSolver::Direct(d) => d.nnz_l(),
-        LinearSolver::Cg(_) => 0,
+    let (nnz_l, split) = match &solver {
+        LinearSolver::Direct(d) => (d.nnz_l(), d.split().map(|s| s.sizes())),
+        LinearSolver::Cg(_) => (0, None),
     };
     drop(solver);
     drop(m);
@@ -59,6 +60,9 @@ fn main() {
         nnz_l as f64 * 8e-6,
         settings.ordering.name()
     );
+    if let Some([n1, n2, ns]) = split {
+        println!("two domains: interiors {n1} and {n2}, separator {ns} coordinates");
+    }
     let run = |settings: SolverSettings, label: &str| {
         let opts = Options {
             stiffness: Stiffness::Projected,
@@ -100,6 +104,7 @@ fn main() {
         let fresh = run(
             SolverSettings {
                 refactor_every: 1,
+                parallel: false,
                 ..settings
             },
             "fresh",

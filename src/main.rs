@@ -55,7 +55,8 @@ struct SolveArgs {
     /// linear solver for implicit integrators
     #[arg(long, value_enum, default_value = "direct")]
     solver: SolverArg,
-    /// use faer's parallel factorization (sequential is faster on small machines)
+    /// split the sparse Cholesky over two threads (two domains and a separator) when the system
+    /// has at least 2000 free coordinates and a small separator; sequential otherwise
     #[arg(long)]
     parallel: bool,
     /// relative tolerance of rk45

@@ -281,7 +281,19 @@ fn record(
 /// Runs `cfg` from `state`. Never panics on divergence: a failed step, a non-finite state or an
 /// energy blow-up ends the run with status "diverged". An unknown integrator name is a caller error
 /// (checked by scene validation) and is reported as a divergence at step 0.
-pub fn simulate(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
+pub fn simulate(sys: &System, state: State, cfg: &RunConfig) -> Outcome {
+    if cfg.opts.solver.parallel && rayon::current_thread_index().is_none() {
+        // on one of rayon's workers, the parallel solver's `join`s use that worker's deque; from
+        // outside the pool each would go through rayon's global injector, which allocates
+        let mut out = None;
+        rayon::scope(|_| out = Some(simulate_here(sys, state, cfg)));
+        return out.expect("the scope ran");
+    }
+    simulate_here(sys, state, cfg)
+}
+
+/// [`simulate`] on the calling thread.
+fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let n = cfg.n_steps();
     let every = cfg.every.max(1);
     let has_constraints = !sys.constraints.is_empty() || !sys.contacts.is_empty();

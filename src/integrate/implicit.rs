@@ -159,19 +159,19 @@ impl Implicit {
         h: f64,
         stats: &mut StepStats,
     ) -> Result<(), StepError> {
-        sys.force(s.t, &s.x, &s.v, &mut self.f);
         self.y.iter_mut().for_each(|e| *e = 0.0);
+        let parallel = self.newton.parallel();
         let m = &mut self.newton.matrix;
-        m.assemble(
-            sys,
-            s.t,
-            &s.x,
-            &s.v,
-            self.stiffness,
-            h,
-            h * h,
-            Some((&s.v, &mut self.y)),
-        );
+        let (f, y, stiffness) = (&mut self.f, &mut self.y, self.stiffness);
+        let mut assemble = || m.assemble(sys, s.t, &s.x, &s.v, stiffness, h, h * h, Some((&s.v, y)));
+        if parallel {
+            // the force and the matrix are independent: on two threads
+            rayon::join(|| sys.force(s.t, &s.x, &s.v, f), assemble);
+        } else {
+            sys.force(s.t, &s.x, &s.v, f);
+            assemble();
+        }
+        let m = &self.newton.matrix;
         for (o, &d) in self.rhs.iter_mut().zip(&m.dof_of) {
             *o = h * (self.f[d] + h * self.y[d]);
         }

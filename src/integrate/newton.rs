@@ -187,6 +187,11 @@ pub struct Newton {
 }
 
 impl Newton {
+    /// Whether the linear solver runs on several threads (`SolverSettings::parallel`).
+    pub fn parallel(&self) -> bool {
+        self.opts.solver.parallel
+    }
+
     /// Builds the matrix pattern and the solver for `sys`; with `kkt` (and hard constraints) also
     /// the bordered KKT matrix of the constraint rows, its ordering and symbolic factorization.
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {

@@ -9,6 +9,7 @@
 //! When every attempt fails the error is returned, typed, for the run to record.
 
 use super::lu::LuFallback;
+use super::split::SplitSolver;
 use super::{mul_csc, ordering, ImplicitMatrix, LinalgError, Ordering, SolverSettings};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
@@ -28,14 +29,19 @@ pub enum Factorization {
     Ldlt,
     /// sparse LU with partial pivoting
     Lu,
+    /// Cholesky split over two threads by a separator ([`super::split`])
+    Split,
 }
 
 /// Sparse direct solver with a reused symbolic factorization.
 pub struct DirectSolver {
+    /// the two-domain solver (`parallel` on a system large enough to split)
+    split: Option<Box<SplitSolver>>,
+    /// whole-matrix symbolic factorization (built on first need when `split` is used)
     symbolic: Option<SymbolicCholesky<usize>>,
+    ordering: Ordering,
     l_values: Vec<f64>,
     mem: MemBuffer,
-    par: Par,
     lu: LuFallback,
     /// the factorization in use
     pub current: Factorization,
@@ -85,39 +91,26 @@ impl DirectSolver {
     /// Symbolic analysis of `m`'s pattern with `settings.ordering`; `settings.parallel` and
     /// `settings.refactor_every` (with `cg_tol`) set the numeric phase.
     pub fn with_settings(m: &ImplicitMatrix, settings: &SolverSettings) -> Result<Self, LinalgError> {
-        let par = if settings.parallel {
-            Par::rayon(0)
-        } else {
-            Par::Seq
-        };
+        // `parallel`: the two-domain split when the system splits; otherwise (and in the fallback
+        // factorizations) sequential, since faer's own parallel factorization was slower at every
+        // size on 2 cores (docs/performance.md)
         let n = m.n();
-        let (symbolic, l_values, mem) = if m.symmetric {
-            let nd = match settings.ordering {
-                Ordering::NestedDissection => Some(ordering::nested_dissection(m)),
-                Ordering::Amd => None,
-            };
-            let ord = match &nd {
-                Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
-                None => SymmetricOrdering::Amd,
-            };
-            let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, Default::default())
-                .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
-            let req = StackReq::any_of(&[
-                sym.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-                sym.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
-                sym.solve_in_place_scratch::<f64>(1, par),
-            ]);
-            let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Build(format!("{e:?}")))?;
-            let len = sym.len_val();
-            (Some(sym), vec![0.0; len], mem)
+        let split = if settings.parallel {
+            SplitSolver::try_new(m)?.map(Box::new)
+        } else {
+            None
+        };
+        let (symbolic, l_values, mem) = if m.symmetric && split.is_none() {
+            Self::symbolic(m, settings.ordering)?
         } else {
             (None, Vec::new(), MemBuffer::new(StackReq::empty()))
         };
         Ok(DirectSolver {
+            split,
             symbolic,
+            ordering: settings.ordering,
             l_values,
             mem,
-            par,
             lu: LuFallback::default(),
             current: Factorization::Llt,
             b: vec![0.0; n],
@@ -137,16 +130,54 @@ impl DirectSolver {
         })
     }
 
+    /// The whole-matrix symbolic analysis with `ordering`, its value array and its scratch.
+    #[allow(clippy::type_complexity)]
+    fn symbolic(
+        m: &ImplicitMatrix,
+        order: Ordering,
+    ) -> Result<(Option<SymbolicCholesky<usize>>, Vec<f64>, MemBuffer), LinalgError> {
+        let n = m.n();
+        Ok({
+            let nd = match order {
+                Ordering::NestedDissection => Some(ordering::nested_dissection(m)),
+                Ordering::Amd => None,
+            };
+            let ord = match &nd {
+                Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
+                None => SymmetricOrdering::Amd,
+            };
+            let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, Default::default())
+                .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+            let req = StackReq::any_of(&[
+                sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+                sym.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
+                sym.solve_in_place_scratch::<f64>(1, Par::Seq),
+            ]);
+            let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+            let len = sym.len_val();
+            (Some(sym), vec![0.0; len], mem)
+        })
+    }
+
     /// Number of stored values of the Cholesky factor `L` (0 when not symmetric).
     pub fn nnz_l(&self) -> usize {
-        self.l_values.len()
+        match &self.split {
+            Some(split) if self.symbolic.is_none() => split.nnz_l(),
+            _ => self.l_values.len(),
+        }
+    }
+
+    /// The two-domain solver, when this solver splits the system over two threads.
+    pub fn split(&self) -> Option<&SplitSolver> {
+        self.split.as_deref()
     }
 
     /// Numeric factorization of the current values of `m` (with `refactor_every = k > 1`, only every
     /// `k`-th call factorizes; the others mark the Cholesky factor stale for [`Self::solve`]).
     pub fn factor(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
         let r = &mut self.reuse;
-        if r.every > 1 && self.current == Factorization::Llt && r.since + 1 < r.every {
+        let cholesky = matches!(self.current, Factorization::Llt | Factorization::Split);
+        if r.every > 1 && cholesky && r.since + 1 < r.every {
             r.since += 1;
             r.stale = true;
             return Ok(());
@@ -157,13 +188,23 @@ impl DirectSolver {
     }
 
     fn factor_fresh(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
+        if let Some(split) = &mut self.split {
+            if split.factor(m).is_ok() {
+                self.current = Factorization::Split;
+                return Ok(());
+            }
+            // not positive definite: the whole-matrix LDL^T and LU below (built on first need)
+            if self.symbolic.is_none() && m.symmetric {
+                (self.symbolic, self.l_values, self.mem) = Self::symbolic(m, self.ordering)?;
+            }
+        }
         if let Some(sym) = &self.symbolic {
             let llt = sym.factorize_numeric_llt::<f64>(
                 &mut self.l_values,
                 m.a.as_ref(),
                 Side::Lower,
                 LltRegularization::default(),
-                self.par,
+                Par::Seq,
                 MemStack::new(&mut self.mem),
                 Default::default(),
             );
@@ -176,7 +217,7 @@ impl DirectSolver {
                 m.a.as_ref(),
                 Side::Lower,
                 LdltRegularization::default(),
-                self.par,
+                Par::Seq,
                 MemStack::new(&mut self.mem),
                 Default::default(),
             );
@@ -201,6 +242,10 @@ impl DirectSolver {
             self.lu.solve(rhs);
             return;
         }
+        if self.current == Factorization::Split {
+            self.split.as_mut().expect("split factor").solve(rhs);
+            return;
+        }
         let col = ColMut::from_slice_mut(rhs).as_mat_mut();
         match self.current {
             Factorization::Llt => {
@@ -208,7 +253,7 @@ impl DirectSolver {
                 LltRef::<usize, f64>::new(sym, &self.l_values).solve_in_place_with_conj(
                     Conj::No,
                     col,
-                    self.par,
+                    Par::Seq,
                     MemStack::new(&mut self.mem),
                 );
             }
@@ -217,11 +262,11 @@ impl DirectSolver {
                 LdltRef::<usize, f64>::new(sym, &self.l_values).solve_in_place_with_conj(
                     Conj::No,
                     col,
-                    self.par,
+                    Par::Seq,
                     MemStack::new(&mut self.mem),
                 );
             }
-            Factorization::Lu => unreachable!("handled above"),
+            Factorization::Lu | Factorization::Split => unreachable!("handled above"),
         }
     }
 
@@ -239,7 +284,7 @@ impl DirectSolver {
             self.reuse.last_refactored = true;
             self.factor_fresh(m)?;
         }
-        if self.current == Factorization::Llt {
+        if matches!(self.current, Factorization::Llt | Factorization::Split) {
             self.solve_with_current(rhs);
             return if rhs.iter().all(|z| z.is_finite()) {
                 Ok(())

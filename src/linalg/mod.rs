@@ -14,6 +14,7 @@ pub mod direct;
 pub mod kkt;
 pub mod lu;
 pub mod ordering;
+pub mod split;
 
 use crate::model::{JacobianSink, Stiffness};
 use crate::system::System;
@@ -297,7 +298,7 @@ impl SolverKind {
 pub struct SolverSettings {
     /// direct or CG
     pub kind: SolverKind,
-    /// faer's parallelism for the factorization (sequential is faster on small machines)
+    /// split the direct solver's Cholesky over two threads ([`split`]) when the system splits
     pub parallel: bool,
     /// CG relative residual tolerance
     pub cg_tol: f64,

@@ -193,6 +193,98 @@ pub fn nested_dissection_nodes(g: &Graph) -> Vec<u32> {
     order
 }
 
+/// A two-way vertex partition of the whole node graph, for the two-domain solver
+/// ([`super::split`]): `side[u]` is 0 or 1 (the two domains) or 2 (the separator); no edge joins
+/// side 0 and side 1. Connected components are dealt to the lighter side, heaviest first; when one
+/// component outweighs [`MAX_IMBALANCE`] of the total it is bisected by [`separator`] (multilevel
+/// edge bisection, then the boundary of one side) and the others fill the lighter side.
+pub(crate) fn two_domains(g: &Graph) -> Vec<u8> {
+    let n = g.n();
+    let mut side = vec![0u8; n];
+    let weight = |c: &[u32]| c.iter().map(|&u| g.vw[u as usize] as u64).sum::<u64>();
+    let mut comps = components(g);
+    comps.sort_by_key(|c| std::cmp::Reverse(weight(c)));
+    let total: u64 = weight(&(0..n as u32).collect::<Vec<_>>());
+    let mut w = [0u64; 2];
+    let mut rest = &comps[..];
+    if let Some(big) = comps.first() {
+        if (weight(big) as f64) > MAX_IMBALANCE * total as f64 && big.len() > 1 {
+            let mut local = vec![u32::MAX; n];
+            let sub = subgraph(g, big, &mut local);
+            let s = separator(&sub, &mut Rng(0x9E37_79B9_7F4A_7C15));
+            for (k, &u) in big.iter().enumerate() {
+                side[u as usize] = s[k];
+                if s[k] < 2 {
+                    w[s[k] as usize] += g.vw[u as usize] as u64;
+                }
+            }
+            rest = &comps[1..];
+        }
+    }
+    for c in rest {
+        let t = usize::from(w[1] < w[0]);
+        for &u in c {
+            side[u as usize] = t as u8;
+        }
+        w[t] += weight(c);
+    }
+    balance_separator(g, &mut side);
+    side
+}
+
+/// Greedy refinement of a vertex separator toward equal side weights (a vertex Fiduccia-Mattheyses
+/// pass without hill climbing): a separator node `v` moves to side `t` when its neighbours on the
+/// other side, which then enter the separator, weigh less than `v` (the separator shrinks), or as
+/// much when the move makes the sides more equal. A one-sided separator (the boundary of one side
+/// of an edge cut) leaves that side lighter by the separator's width; these moves shift it over.
+fn balance_separator(g: &Graph, side: &mut [u8]) {
+    let n = g.n();
+    let mut w = [0i64; 2];
+    for u in 0..n {
+        if side[u] < 2 {
+            w[side[u] as usize] += g.vw[u] as i64;
+        }
+    }
+    for _ in 0..8 {
+        let mut moved = 0;
+        for v in 0..n {
+            if side[v] != 2 {
+                continue;
+            }
+            let light = usize::from(w[1] < w[0]);
+            for t in [light, 1 - light] {
+                let o = (1 - t) as u8;
+                let pulled: i64 = g
+                    .nbrs(v)
+                    .filter(|&e| side[g.adj[e] as usize] == o)
+                    .map(|e| g.vw[g.adj[e] as usize] as i64)
+                    .sum();
+                let wv = g.vw[v] as i64;
+                let (mut w2, diff) = (w, (w[0] - w[1]).abs());
+                w2[t] += wv;
+                w2[1 - t] -= pulled;
+                let better = pulled < wv || (pulled == wv && (w2[0] - w2[1]).abs() < diff);
+                if !better || w2[1 - t] <= 0 {
+                    continue;
+                }
+                side[v] = t as u8;
+                for e in g.nbrs(v) {
+                    let u = g.adj[e] as usize;
+                    if side[u] == o {
+                        side[u] = 2;
+                    }
+                }
+                w = w2;
+                moved += 1;
+                break;
+            }
+        }
+        if moved == 0 {
+            break;
+        }
+    }
+}
+
 /// The subgraph induced by `nodes` (local numbering in the order of `nodes`).
 fn subgraph(g: &Graph, nodes: &[u32], local: &mut [u32]) -> Graph {
     for (k, &u) in nodes.iter().enumerate() {
@@ -279,7 +371,7 @@ fn halo_amd(g: &Graph, nodes: &[u32], local: &mut [u32]) -> Vec<u32> {
 }
 
 /// faer's AMD on a (small) node graph: the elimination order of its nodes.
-fn amd_order(g: &Graph) -> Vec<u32> {
+pub(crate) fn amd_order(g: &Graph) -> Vec<u32> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::sparse::linalg::amd;
     let n = g.n();
