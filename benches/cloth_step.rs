@@ -7,8 +7,9 @@
 //! - `solve`: `LinearSolver::solve` (two triangular solves)
 //! - `step`: the whole step through `integrate::make("implicit-euler-linearized", ..)`
 //!
-//! each with `SolverSettings.parallel` false (`seq`, `Par::Seq`) and true (`par`, faer's rayon
-//! parallelism on all threads). Assembly does not read the flag: its `seq`/`par` pair runs the same
+//! each with `SolverSettings.parallel` false (`seq`: one factorization on one thread) and true
+//! (`par`: the two-domain Cholesky of `linalg::split` on rayon's threads; in the whole step also
+//! the force beside the assembly). Assembly does not read the flag: its `seq`/`par` pair runs the same
 //! code and shows the noise. A last group, `assembly-parts` (sequential only), splits the assembly
 //! into zeroing the values, the element kernels alone (a sink that drops the blocks), the assembly
 //! without the product term, the force evaluation of the step, and the full assembly with the

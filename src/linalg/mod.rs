@@ -6,7 +6,8 @@
 //! values in place through precomputed slots, without allocation. Both triangles are stored (the
 //! Cholesky factorization reads the lower one; CG and residual checks need the whole matrix).
 //! [`LinearSolver`] solves with it: a sparse Cholesky with its symbolic factorization reused
-//! ([`direct`]), or a Jacobi-preconditioned conjugate gradient ([`cg`]). With hard constraints kept
+//! ([`direct`]; with `parallel`, split over two threads by a separator, [`split`]), or a
+//! Jacobi-preconditioned conjugate gradient ([`cg`]). With hard constraints kept
 //! inside the implicit step, [`kkt::KktMatrix`] borders `A` with the constraint rows.
 
 pub mod cg;
