@@ -272,6 +272,42 @@ impl JacobianSink for AssemblySink<'_> {
             }
         }
     }
+
+    /// The pair form `[[B, -B], [-B, B]]`: the same `4 d^2` slots, from `d^2` values; the product
+    /// `y_a += Bx (w_a - w_b)`, `y_b -= Bx (w_a - w_b)`.
+    #[inline]
+    fn add_pair_block(&mut self, dofs: &[usize], bx: &[f64; 9], bv: Option<&[f64; 9]>) {
+        let k = dofs.len();
+        let d = k / 2;
+        let slots = &self.slots[self.cursor..self.cursor + k * k];
+        self.cursor += k * k;
+        for i in 0..d {
+            for j in 0..d {
+                let b = self.cx * bx[i * 3 + j] + bv.map_or(0.0, |bv| self.cv * bv[i * 3 + j]);
+                for (sign, r, c) in [
+                    (1.0, i, j),
+                    (-1.0, i, d + j),
+                    (-1.0, d + i, j),
+                    (1.0, d + i, d + j),
+                ] {
+                    let s = slots[r * k + c];
+                    if s != NONE {
+                        self.vals[s as usize] += sign * b;
+                    }
+                }
+            }
+        }
+        if let Some((w, y)) = self.product.as_mut() {
+            for i in 0..d {
+                let mut s = 0.0;
+                for j in 0..d {
+                    s += bx[i * 3 + j] * (w[dofs[j]] - w[dofs[d + j]]);
+                }
+                y[dofs[i]] += s;
+                y[dofs[d + i]] -= s;
+            }
+        }
+    }
 }
 
 /// Which linear solver implicit integrators use.

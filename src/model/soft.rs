@@ -39,6 +39,20 @@ pub trait Condition: Send + Sync {
     fn projected_stiffness(&self, _xl: &[f64], _s: &[f64], _jac: &[f64], _ks: f64, _out: &mut [f64]) -> bool {
         false
     }
+    /// For a two-particle condition whose Jacobian is `[Ja, -Ja]` and whose stiffness has the pair
+    /// form `[[B, -B], [-B, B]]` (springs): writes the `d x d` block `B` (row-major, stride 3) of
+    /// the projected stiffness (`projected`) or of the exact one, and returns true. The default
+    /// (false) sends the element through the general `k x k` path.
+    fn pair_stiffness(
+        &self,
+        _xl: &[f64],
+        _s: &[f64],
+        _ks: f64,
+        _projected: bool,
+        _out: &mut [f64; 9],
+    ) -> bool {
+        false
+    }
 }
 
 /// One soft element: a condition with its stiffness and damping.
@@ -232,6 +246,9 @@ impl<C: Condition> Force for SoftCondition<C> {
         let mut dofs = [0; MAX_K];
         let mut kx = [0.0; MAX_K * MAX_K];
         let mut kv = [0.0; MAX_K * MAX_K];
+        let mut bx = [0.0; 9];
+        let mut bv = [0.0; 9];
+        let d = self.dim;
         for e in &self.elements {
             let k = self.gather(&e.cond, x, &mut xl);
             self.dofs(&e.cond, &mut dofs);
@@ -248,6 +265,28 @@ impl<C: Condition> Force for SoftCondition<C> {
                     0.0
                 };
                 srow[r] = e.ks * c[r] + e.kd * cdot;
+            }
+            // two-particle pair form: dfdx = -[[K, -K], [-K, K]], dfdv = -kd [[G, -G], [-G, G]]
+            // with G = Ja^T Ja
+            let projected = mode == Stiffness::Projected;
+            if k == 2 * d
+                && e.cond
+                    .pair_stiffness(&xl[..k], &srow[..rows], e.ks, projected, &mut bx)
+            {
+                bx.iter_mut().for_each(|b| *b = -*b);
+                let dfdv = if e.kd != 0.0 {
+                    for i in 0..d {
+                        for j in 0..d {
+                            let g: f64 = (0..rows).map(|r| jac[r * k + i] * jac[r * k + j]).sum();
+                            bv[i * 3 + j] = -e.kd * g;
+                        }
+                    }
+                    Some(&bv)
+                } else {
+                    None
+                };
+                sink.add_pair_block(&dofs[..k], &bx, dfdv);
+                continue;
             }
             let kk = k * k;
             let closed = mode == Stiffness::Projected

@@ -162,11 +162,31 @@ impl Condition for Spring {
 
     fn projected_stiffness(&self, xl: &[f64], s: &[f64], _jac: &[f64], ks: f64, out: &mut [f64]) -> bool {
         let mut blk = [0.0; 9];
+        self.stiffness_block(xl, s, ks, true, &mut blk);
+        self.write_blocks(&blk, out);
+        true
+    }
+
+    fn pair_stiffness(&self, xl: &[f64], s: &[f64], ks: f64, projected: bool, out: &mut [f64; 9]) -> bool {
+        if self.n_parts != 2 {
+            return false;
+        }
+        self.stiffness_block(xl, s, ks, projected, out);
+        true
+    }
+}
+
+impl Spring {
+    /// The block `K = ks u u^T + (T / l) (I - u u^T)` (clamped `max(0, T / l)` when `projected`;
+    /// `ks I` for a zero rest length), with the tension `T = s[0]`.
+    fn stiffness_block(&self, xl: &[f64], s: &[f64], ks: f64, projected: bool, blk: &mut [f64; 9]) {
+        *blk = [0.0; 9];
         if self.rest > 0.0 {
             let (l, u) = self.length_and_dir(xl);
-            // transverse stiffness: the tension over the length, clamped at zero
-            // (s = ks (l - L) + kd ldot; without damping max(0, ks (1 - L/l)))
-            let tr = if l > 0.0 { (s[0] / l).max(0.0) } else { 0.0 };
+            // transverse stiffness: the tension over the length, clamped at zero when projected
+            // (s = ks (l - L) + kd ldot; without damping ks (1 - L/l))
+            let t = if l > 0.0 { s[0] / l } else { 0.0 };
+            let tr = if projected { t.max(0.0) } else { t };
             for i in 0..self.dim {
                 for j in 0..self.dim {
                     let id = if i == j { 1.0 } else { 0.0 };
@@ -178,7 +198,5 @@ impl Condition for Spring {
                 blk[i * 3 + i] = ks;
             }
         }
-        self.write_blocks(&blk, out);
-        true
     }
 }
