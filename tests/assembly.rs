@@ -89,9 +89,9 @@ fn sparse_assembly_matches_the_dense_jacobians() {
         assert!(worst < 1e-13, "{mode:?}: A differs by {worst:e}");
         // the product over all coordinates
         let mut worst_y: f64 = 0.0;
-        for i in 0..np * dim {
+        for (i, yi) in y.iter().enumerate() {
             let want: f64 = (0..np * dim).map(|j| dense.dfdx[i * dense.n + j] * w[j]).sum();
-            worst_y = worst_y.max((y[i] - want).abs());
+            worst_y = worst_y.max((yi - want).abs());
         }
         assert!(worst_y < 1e-12, "{mode:?}: dfdx w differs by {worst_y:e}");
         // the modes differ where a spring is compressed (the clamp), so the check is not vacuous
