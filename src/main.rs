@@ -164,6 +164,13 @@ enum Command {
 struct BadInput(String);
 
 fn main() -> ExitCode {
+    // a closed stdout (`stiffbench list | head -1`) ends the process quietly, as for other Unix
+    // tools, instead of a panic in `println!` (Rust ignores SIGPIPE by default)
+    #[cfg(unix)]
+    // SAFETY: resetting one signal's disposition to its default before any thread is started
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         None => showcase(),

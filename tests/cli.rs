@@ -236,3 +236,19 @@ fn bad_input_exits_2_names_file_and_key_and_writes_nothing() {
     assert_bad_input(&["--every", "0"], Some(OSC), &["every"]);
     assert_bad_input(&[], Some("dim = 2\n[[particle]\n"), &["scene.toml", "line"]);
 }
+
+#[test]
+fn a_closed_stdout_ends_the_output_without_a_panic() {
+    // `stiffbench list | head -0`: the reader is gone before the first line is written
+    use std::process::Stdio;
+    let mut child = bin()
+        .arg("list")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "stderr: {err}");
+}
