@@ -146,6 +146,10 @@ impl JacobianSink for NullSink {
             self.0 += x[0] + dofs[0] as f64;
         }
     }
+    #[inline(never)]
+    fn add_pair_block(&mut self, dofs: &[usize], bx: &[f64; 9], _bv: Option<&[f64; 9]>) {
+        self.0 += bx[0] + dofs[0] as f64;
+    }
 }
 
 fn print_sizes() {
