@@ -108,3 +108,45 @@ fn sparse_assembly_matches_the_dense_jacobians() {
         }
     }
 }
+
+#[test]
+fn the_two_thread_assembly_equals_the_sequential_one() {
+    use stiffbench::bench::{p1_cloth, P1_H};
+    use stiffbench::linalg::split::SplitSolver;
+    use stiffbench::model::drag::Drag;
+    // the P1 cloth (pair blocks, two fixed corners) plus drag (a term without subsets: its blocks
+    // go on the second, one-thread pass at their own slots)
+    let (mut sys, s0) = p1_cloth(40);
+    let fixed: Vec<bool> = (0..1600).map(|p| p == 0 || p == 39).collect();
+    sys.forces.push(Box::new(Drag::new(3, 0.02, &fixed)));
+    let mut seed = 7u64;
+    let x: Vec<f64> = s0.x.iter().map(|&q| q + 0.01 * lcg(&mut seed)).collect();
+    let v: Vec<f64> = s0.x.iter().map(|_| lcg(&mut seed)).collect();
+    let w: Vec<f64> = s0.x.iter().map(|_| lcg(&mut seed)).collect();
+    for mode in [Stiffness::Projected, Stiffness::Exact] {
+        let mut seq = ImplicitMatrix::new(&sys, mode).unwrap();
+        let mut par = ImplicitMatrix::new(&sys, mode).unwrap();
+        let split = SplitSolver::try_new(&par).unwrap().expect("splits");
+        assert!(par.plan_parallel(&sys, &split.sides(par.n())));
+        let (mut y_seq, mut y_par) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        // twice: the second fill must not see the first
+        for _ in 0..2 {
+            y_seq.iter_mut().for_each(|y| *y = 0.0);
+            y_par.iter_mut().for_each(|y| *y = 0.0);
+            seq.assemble(&sys, 0.0, &x, &v, mode, P1_H, P1_H * P1_H, Some((&w, &mut y_seq)));
+            par.assemble(&sys, 0.0, &x, &v, mode, P1_H, P1_H * P1_H, Some((&w, &mut y_par)));
+        }
+        let scale = seq.a.val().iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        let worst = seq
+            .a
+            .val()
+            .iter()
+            .zip(par.a.val())
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-14 * scale, "{mode:?}: A differs by {worst:e} (scale {scale:e})");
+        let yscale = y_seq.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        let worst_y = y_seq.iter().zip(&y_par).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst_y <= 1e-13 * yscale, "{mode:?}: y differs by {worst_y:e}");
+        assert!(yscale > 0.0 && scale > 0.0);
+    }
+}
