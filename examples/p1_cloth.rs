@@ -89,7 +89,7 @@ fn main() {
         let mut sorted = times.clone();
         sorted.sort_by(f64::total_cmp);
         println!(
-            "{label}: {steps} steps, median {:.1} ms, CG iterations {cg}; steps (ms): {}",
+            "{label}: {steps} steps, median {:.3} ms, CG iterations {cg}; steps (ms): {}",
             sorted[steps / 2],
             times
                 .iter()

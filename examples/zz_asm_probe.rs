@@ -14,11 +14,24 @@ fn main() {
     let mut y = vec![0.0; s0.x.len()];
     rayon::scope(|_| {
         for r in 0..4 {
-            let (name, m) = if r % 2 == 0 { ("seq", &mut seq) } else { ("par", &mut par) };
+            let (name, m) = if r % 2 == 0 {
+                ("seq", &mut seq)
+            } else {
+                ("par", &mut par)
+            };
             let mut ts = vec![];
             for _ in 0..50 {
                 let t = Instant::now();
-                m.assemble(&sys, 0.0, &s0.x, &s0.v, mode, P1_H, P1_H * P1_H, Some((&s0.v, &mut y)));
+                m.assemble(
+                    &sys,
+                    0.0,
+                    &s0.x,
+                    &s0.v,
+                    mode,
+                    P1_H,
+                    P1_H * P1_H,
+                    Some((&s0.v, &mut y)),
+                );
                 ts.push(t.elapsed().as_secs_f64() * 1e3);
             }
             ts.sort_by(f64::total_cmp);

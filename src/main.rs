@@ -56,7 +56,7 @@ struct SolveArgs {
     #[arg(long, value_enum, default_value = "direct")]
     solver: SolverArg,
     /// split the sparse Cholesky over two threads (two domains and a separator) when the system
-    /// has at least 2000 free coordinates and a small separator; sequential otherwise
+    /// has at least 1500 free coordinates and a small separator; sequential otherwise
     #[arg(long)]
     parallel: bool,
     /// relative tolerance of rk45

@@ -143,9 +143,15 @@ fn the_two_thread_assembly_equals_the_sequential_one() {
             .iter()
             .zip(par.a.val())
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        assert!(worst <= 1e-14 * scale, "{mode:?}: A differs by {worst:e} (scale {scale:e})");
+        assert!(
+            worst <= 1e-14 * scale,
+            "{mode:?}: A differs by {worst:e} (scale {scale:e})"
+        );
         let yscale = y_seq.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-        let worst_y = y_seq.iter().zip(&y_par).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let worst_y = y_seq
+            .iter()
+            .zip(&y_par)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         assert!(worst_y <= 1e-13 * yscale, "{mode:?}: y differs by {worst_y:e}");
         assert!(yscale > 0.0 && scale > 0.0);
     }

@@ -122,7 +122,7 @@ impl RowSolver {
             k.symbolic(),
             Side::Lower,
             SymmetricOrdering::Amd,
-            Default::default(),
+            crate::linalg::cholesky_params(),
         )
         .map_err(|e| RowError::Build(format!("{e:?}")))?;
         let par = Par::Seq;

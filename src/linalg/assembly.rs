@@ -153,7 +153,12 @@ impl<V: Accumulate, Y: Accumulate> JacobianSink for AssemblySink<'_, V, Y> {
         for i in 0..d {
             for j in 0..d {
                 let b = self.cx * bx[i * 3 + j] + bv.map_or(0.0, |bv| self.cv * bv[i * 3 + j]);
-                for (sign, r, c) in [(1.0, i, j), (-1.0, i, d + j), (-1.0, d + i, j), (1.0, d + i, d + j)] {
+                for (sign, r, c) in [
+                    (1.0, i, j),
+                    (-1.0, i, d + j),
+                    (-1.0, d + i, j),
+                    (1.0, d + i, d + j),
+                ] {
                     let s = slots[r * k + c];
                     if s != NONE {
                         self.vals.add(s as usize, sign * b);
@@ -220,7 +225,11 @@ impl ParallelPlan {
             return None;
         }
         // the check that makes `Shared` sound: no slot and no coordinate added by both threads
-        let nnz = block_slots.iter().filter(|&&s| s != NONE).map(|&s| s as usize + 1).max()?;
+        let nnz = block_slots
+            .iter()
+            .filter(|&&s| s != NONE)
+            .map(|&s| s as usize + 1)
+            .max()?;
         let mut owner = vec![0u8; nnz];
         let mut first_block = 0usize;
         for (term, l) in sys.forces.iter().zip(&lists) {
@@ -267,7 +276,8 @@ impl ParallelPlan {
             None => (None, None),
         };
         let product = w.zip(y);
-        let sink = |subset: Option<(&'a [u32], usize)>| shared_sink(slots, starts, subset, vals, (cv, cx), product);
+        let sink =
+            |subset: Option<(&'a [u32], usize)>| shared_sink(slots, starts, subset, vals, (cv, cx), product);
         let domain = |d: usize| {
             for (k, term) in sys.forces.iter().enumerate() {
                 if let Some(l) = &self.lists[k] {

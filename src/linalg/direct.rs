@@ -146,7 +146,7 @@ impl DirectSolver {
                 Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
                 None => SymmetricOrdering::Amd,
             };
-            let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, Default::default())
+            let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, super::cholesky_params())
                 .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
             let req = StackReq::any_of(&[
                 sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),

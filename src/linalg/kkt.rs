@@ -193,7 +193,7 @@ impl KktMatrix {
             k.symbolic(),
             Side::Lower,
             SymmetricOrdering::Custom(perm),
-            Default::default(),
+            super::cholesky_params(),
         )
         .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         let par = Par::Seq;

@@ -19,8 +19,8 @@ pub mod ordering;
 pub mod split;
 
 use crate::model::Stiffness;
-use assembly::{AssemblySink, ParallelPlan};
 use crate::system::System;
+use assembly::{AssemblySink, ParallelPlan};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 
 pub use direct::{DirectSolver, Factorization};
@@ -28,6 +28,19 @@ pub use kkt::KktMatrix;
 pub use ordering::Ordering;
 
 pub(crate) const NONE: u32 = u32::MAX;
+
+/// Symbolic Cholesky parameters for every sparse factorization here: always supernodal. faer's
+/// automatic choice (a flop-ratio threshold) picks its simplicial factorization for small systems,
+/// which measured 1.6x to 4x slower than the supernodal one on the P1 cloth from 186 to 762
+/// unknowns (N = 8 to 16: 0.27 against 0.10-0.16 ms, 0.77-1.15 against 0.34-0.54 ms, 2.0-3.1
+/// against 0.72 ms) and the same from N = 20 on, where it picks supernodal itself
+/// (docs/performance.md).
+pub(crate) fn cholesky_params() -> faer::sparse::linalg::cholesky::CholeskySymbolicParams<'static> {
+    faer::sparse::linalg::cholesky::CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
+        ..Default::default()
+    }
+}
 
 /// Errors of the linear solvers: typed, so that a run can record them.
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
@@ -205,8 +218,8 @@ impl ImplicitMatrix {
     /// a term that cannot assemble subsets) on one. Returns whether the plan was made (the two
     /// threads' entries are checked to be disjoint).
     pub fn plan_parallel(&mut self, sys: &System, side: &[u8]) -> bool {
-        self.plan = ParallelPlan::new(sys, side, &self.free_of, &self.block_slots, &self.block_start)
-            .map(Box::new);
+        self.plan =
+            ParallelPlan::new(sys, side, &self.free_of, &self.block_slots, &self.block_start).map(Box::new);
         self.plan.is_some()
     }
 

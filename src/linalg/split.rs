@@ -39,15 +39,13 @@ use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_s
 use faer::linalg::matmul::triangular::{matmul as triangular_matmul, BlockStructure};
 use faer::sparse::linalg::cholesky::supernodal::{SupernodalLltRef, SymbolicSupernodalCholesky};
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw,
-    SymmetricOrdering,
+    factorize_symbolic_cholesky, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
-use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Accum, ColMut, Conj, Mat, Par, Side};
 
 /// Systems with fewer free coordinates are not split (one thread is faster there).
-pub const MIN_UNKNOWNS: usize = 2000;
+pub const MIN_UNKNOWNS: usize = 1500;
 /// Separators larger than this fraction of the unknowns are not worth splitting over.
 pub const MAX_SEPARATOR_FRACTION: f64 = 0.1;
 /// Separators larger than this many coordinates are not split over (the dense `S` would dominate).
@@ -272,12 +270,13 @@ impl Domain {
         let vals = vec![0.0; row_idx.len()];
         let pattern = SymbolicSparseColMat::new_checked(nl, nl, col_ptr, None, row_idx);
         let b = SparseColMat::new(pattern, vals);
-        let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
-            ..Default::default()
-        };
-        let sym = factorize_symbolic_cholesky(b.symbolic(), Side::Lower, SymmetricOrdering::Identity, params)
-            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let sym = factorize_symbolic_cholesky(
+            b.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Identity,
+            super::cholesky_params(),
+        )
+        .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         let SymbolicCholeskyRaw::Supernodal(sn) = sym.raw() else {
             return Err(LinalgError::Build(
                 "two-domain solver: no supernodal factor".into(),
