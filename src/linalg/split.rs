@@ -42,7 +42,7 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use faer::{Accum, ColMut, Conj, Mat, Par, Side};
+use faer::{Accum, ColMut, Conj, Mat, MatRef, Par, Side};
 
 /// Systems with fewer free coordinates are not split (one thread is faster there).
 pub const MIN_UNKNOWNS: usize = 1500;
@@ -377,14 +377,10 @@ impl Domain {
         let sn = Self::supernodal(&self.sym);
         let llt = SupernodalLltRef::new(sn, &self.l);
         for k in 0..sn.n_supernodes() {
-            let node = llt.supernode(k);
-            let (start, lv, pattern) = (node.start(), node.val(), node.pattern());
-            if start >= ni {
+            let Some((start, lv, pattern, kk)) = interior_supernode(llt, k, ni) else {
                 break;
-            }
-            let ncols = lv.ncols();
-            let nrows = lv.nrows();
-            let kk = (start + ncols).min(ni) - start;
+            };
+            let (ncols, nrows) = (lv.ncols(), lv.nrows());
             let y = &mut self.y[..nrows];
             y[..kk].copy_from_slice(&self.x[start..start + kk]);
             y[kk..].iter_mut().for_each(|v| *v = 0.0);
@@ -411,14 +407,10 @@ impl Domain {
         let sn = Self::supernodal(&self.sym);
         let llt = SupernodalLltRef::new(sn, &self.l);
         for k in (0..sn.n_supernodes()).rev() {
-            let node = llt.supernode(k);
-            let (start, lv, pattern) = (node.start(), node.val(), node.pattern());
-            if start >= ni {
+            let Some((start, lv, pattern, kk)) = interior_supernode(llt, k, ni) else {
                 continue;
-            }
-            let ncols = lv.ncols();
-            let nrows = lv.nrows();
-            let kk = (start + ncols).min(ni) - start;
+            };
+            let (ncols, nrows) = (lv.ncols(), lv.nrows());
             let y = &mut self.y[..nrows];
             for r in kk..nrows {
                 let row = if r < ncols { start + r } else { pattern[r - ncols] };
@@ -432,4 +424,21 @@ impl Domain {
             self.x[start..start + kk].copy_from_slice(&y[..kk]);
         }
     }
+}
+
+/// Supernode `k` of a domain's factor when it has interior columns (its first column is below the
+/// interior size `ni`; the supernodes are in column order): its first column, its values (the
+/// diagonal block's rows, then the rows of `pattern`) and the number of its interior columns.
+fn interior_supernode(
+    llt: SupernodalLltRef<'_, usize, f64>,
+    k: usize,
+    ni: usize,
+) -> Option<(usize, MatRef<'_, f64>, &[usize], usize)> {
+    let node = llt.supernode(k);
+    let start = node.start();
+    if start >= ni {
+        return None;
+    }
+    let lv = node.val();
+    Some((start, lv, node.pattern(), (start + lv.ncols()).min(ni) - start))
 }
