@@ -203,14 +203,8 @@ impl Newton {
                     .into(),
             ));
         }
-        let mut matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
+        let matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
         let solver = LinearSolver::new(&matrix, opts.solver)?;
-        // with the two-domain solver, the assembly runs on two threads over the same domains
-        if let LinearSolver::Direct(d) = &solver {
-            if let Some(split) = d.split().filter(|_| std::env::var("NO_PAR_ASM").is_err()) {
-                matrix.plan_parallel(sys, &split.sides(matrix.n()));
-            }
-        }
         let rows = if kkt {
             Some(Box::new(KktRows::new(sys, &matrix)?))
         } else {

@@ -10,7 +10,6 @@
 //! Jacobi-preconditioned conjugate gradient ([`cg`]). With hard constraints kept
 //! inside the implicit step, [`kkt::KktMatrix`] borders `A` with the constraint rows.
 
-pub mod assembly;
 pub mod cg;
 pub mod direct;
 pub mod kkt;
@@ -18,9 +17,8 @@ pub mod lu;
 pub mod ordering;
 pub mod split;
 
-use crate::model::Stiffness;
+use crate::model::{JacobianSink, Stiffness};
 use crate::system::System;
-use assembly::{AssemblySink, ParallelPlan};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 
 pub use direct::{DirectSolver, Factorization};
@@ -77,13 +75,6 @@ pub struct ImplicitMatrix {
     pub dof_of: Vec<usize>,
     diag_slots: Vec<u32>,
     block_slots: Vec<u32>,
-    /// where each block's slots start in `block_slots` (blocks in declared order; one past the
-    /// last at the end)
-    block_start: Vec<u32>,
-    /// the first block of each force term
-    term_block: Vec<u32>,
-    /// the two-thread assembly, when planned ([`Self::plan_parallel`])
-    plan: Option<Box<ParallelPlan>>,
     /// whether every block is symmetric (set from the system and stiffness mode)
     pub symmetric: bool,
 }
@@ -104,12 +95,8 @@ impl ImplicitMatrix {
         // every (row, col) entry: diagonal first, then the blocks in declared order
         let mut entries: Vec<(u32, u32)> = (0..n as u32).map(|i| (i, i)).collect();
         let mut block_entries: Vec<(u32, u32)> = Vec::new();
-        let mut block_start = Vec::new();
-        let mut term_block = Vec::with_capacity(sys.forces.len());
         for term in &sys.forces {
-            term_block.push(block_start.len() as u32);
             term.jacobian_pattern(&mut |dofs: &[usize]| {
-                block_start.push(block_entries.len() as u32);
                 for &gi in dofs {
                     for &gj in dofs {
                         block_entries.push((free_of[gi], free_of[gj]));
@@ -117,7 +104,6 @@ impl ImplicitMatrix {
                 }
             });
         }
-        block_start.push(block_entries.len() as u32);
         entries.extend(block_entries.iter().filter(|(i, j)| *i != NONE && *j != NONE));
         // CSC: sort by (col, row), dedup
         entries.sort_unstable_by_key(|&(i, j)| ((j as u64) << 32) | i as u64);
@@ -161,9 +147,6 @@ impl ImplicitMatrix {
             dof_of,
             diag_slots,
             block_slots,
-            block_start,
-            term_block,
-            plan: None,
             symmetric: sys.symmetric(mode),
         })
     }
@@ -196,31 +179,16 @@ impl ImplicitMatrix {
         for (i, &s) in self.diag_slots.iter().enumerate() {
             vals[s as usize] = sys.mass.m[self.dof_of[i]];
         }
-        if let Some(plan) = &self.plan {
-            plan.assemble(
-                sys,
-                (t, x, v, mode),
-                (&self.block_slots, &self.block_start, &self.term_block),
-                vals,
-                (cv, cx),
-                product,
-            );
-            return;
-        }
-        let mut sink = AssemblySink::sequential(&self.block_slots, vals, cv, cx, product);
+        let mut sink = AssemblySink {
+            slots: &self.block_slots,
+            cursor: 0,
+            vals,
+            cv: -cv,
+            cx: -cx,
+            product,
+        };
         sys.add_jacobians(t, x, v, mode, &mut sink);
-        debug_assert_eq!(sink.cursor(), self.block_slots.len(), "pattern and fill disagree");
-    }
-
-    /// Plans the assembly on two threads for the split `side` of the free coordinates (0 and 1:
-    /// the two domains, 2: the separator): afterwards [`Self::assemble`] adds the elements inside
-    /// each domain on two threads, then the others (touching the separator or a fixed body, or of
-    /// a term that cannot assemble subsets) on one. Returns whether the plan was made (the two
-    /// threads' entries are checked to be disjoint).
-    pub fn plan_parallel(&mut self, sys: &System, side: &[u8]) -> bool {
-        self.plan =
-            ParallelPlan::new(sys, side, &self.free_of, &self.block_slots, &self.block_start).map(Box::new);
-        self.plan.is_some()
+        debug_assert_eq!(sink.cursor, self.block_slots.len(), "pattern and fill disagree");
     }
 
     /// The diagonal entry `A_ii` (free index `i`).
@@ -261,6 +229,96 @@ pub fn mul_csc(a: &SparseColMat<usize, f64>, w: &[f64], y: &mut [f64]) {
         }
         for k in col_ptr[j]..col_ptr[j + 1] {
             y[row_idx[k]] += vals[k] * wj;
+        }
+    }
+}
+
+struct AssemblySink<'a> {
+    slots: &'a [u32],
+    cursor: usize,
+    vals: &'a mut [f64],
+    cv: f64,
+    cx: f64,
+    product: Option<(&'a [f64], &'a mut [f64])>,
+}
+
+impl JacobianSink for AssemblySink<'_> {
+    #[inline]
+    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>) {
+        let k = dofs.len();
+        let slots = &self.slots[self.cursor..self.cursor + k * k];
+        self.cursor += k * k;
+        match (dfdx, dfdv) {
+            (Some(x), Some(v)) => {
+                for e in 0..k * k {
+                    let s = slots[e];
+                    if s != NONE {
+                        self.vals[s as usize] += self.cx * x[e] + self.cv * v[e];
+                    }
+                }
+            }
+            (Some(x), None) => {
+                for e in 0..k * k {
+                    let s = slots[e];
+                    if s != NONE {
+                        self.vals[s as usize] += self.cx * x[e];
+                    }
+                }
+            }
+            (None, Some(v)) => {
+                for e in 0..k * k {
+                    let s = slots[e];
+                    if s != NONE {
+                        self.vals[s as usize] += self.cv * v[e];
+                    }
+                }
+            }
+            (None, None) => {}
+        }
+        if let (Some(x), Some((w, y))) = (dfdx, self.product.as_mut()) {
+            for i in 0..k {
+                let mut s = 0.0;
+                for j in 0..k {
+                    s += x[i * k + j] * w[dofs[j]];
+                }
+                y[dofs[i]] += s;
+            }
+        }
+    }
+
+    /// The pair form `[[B, -B], [-B, B]]`: the same `4 d^2` slots, from `d^2` values; the product
+    /// `y_a += Bx (w_a - w_b)`, `y_b -= Bx (w_a - w_b)`.
+    #[inline]
+    fn add_pair_block(&mut self, dofs: &[usize], bx: &[f64; 9], bv: Option<&[f64; 9]>) {
+        let k = dofs.len();
+        let d = k / 2;
+        let slots = &self.slots[self.cursor..self.cursor + k * k];
+        self.cursor += k * k;
+        for i in 0..d {
+            for j in 0..d {
+                let b = self.cx * bx[i * 3 + j] + bv.map_or(0.0, |bv| self.cv * bv[i * 3 + j]);
+                for (sign, r, c) in [
+                    (1.0, i, j),
+                    (-1.0, i, d + j),
+                    (-1.0, d + i, j),
+                    (1.0, d + i, d + j),
+                ] {
+                    let s = slots[r * k + c];
+                    if s != NONE {
+                        self.vals[s as usize] += sign * b;
+                    }
+                }
+            }
+        }
+        if let Some((w, y)) = self.product.as_mut() {
+            for i in 0..d {
+                let mut s = 0.0;
+                for j in 0..d {
+                    s += bx[i * 3 + j] * (w[dofs[j]] - w[dofs[d + j]]);
+                }
+                y[dofs[i]] += s;
+                y[dofs[d + i]] -= s;
+            }
         }
     }
 }

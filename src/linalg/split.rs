@@ -169,18 +169,6 @@ impl SplitSolver {
         ]
     }
 
-    /// The side of each of the `n` free coordinates: 0 or 1 (the domains' interiors) or 2 (the
-    /// separator).
-    pub fn sides(&self, n: usize) -> Vec<u8> {
-        let mut side = vec![2u8; n];
-        for (d, dom) in self.domains.iter().enumerate() {
-            for &c in &dom.interior {
-                side[c] = d as u8;
-            }
-        }
-        side
-    }
-
     /// Numeric factorization of the current values of `m` (same pattern as at construction).
     pub fn factor(&mut self, m: &ImplicitMatrix) -> Result<(), LinalgError> {
         let a = m.a.val();

@@ -127,24 +127,6 @@ pub trait Force: Send + Sync {
     /// Adds the Jacobian blocks at `(t, x, v)`.
     fn add_jacobians(&self, _t: f64, _x: &[f64], _v: &[f64], _mode: Stiffness, _sink: &mut dyn JacobianSink) {
     }
-    /// Whether the term can assemble any subset of its elements ([`Force::add_jacobians_of`]):
-    /// element `e` adds exactly one block, the `e`-th of [`Force::jacobian_pattern`]. Lets the
-    /// assembly run on two threads, each over the elements of one domain.
-    fn assembles_subsets(&self) -> bool {
-        false
-    }
-    /// Adds the blocks of the elements `elements` only (increasing indices), when
-    /// [`Force::assembles_subsets`]; the default adds nothing.
-    fn add_jacobians_of(
-        &self,
-        _t: f64,
-        _x: &[f64],
-        _v: &[f64],
-        _mode: Stiffness,
-        _elements: &[u32],
-        _sink: &mut dyn JacobianSink,
-    ) {
-    }
     /// Whether the force depends on the velocities (damping, drag, wind).
     fn velocity_dependent(&self) -> bool {
         false

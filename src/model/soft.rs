@@ -238,159 +238,90 @@ impl<C: Condition> Force for SoftCondition<C> {
     }
 
     fn add_jacobians(&self, _t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
-        let mut w = Scratch::new();
-        for e in &self.elements {
-            self.element_jacobian(e, x, v, mode, &mut w, sink);
-        }
-    }
-
-    fn assembles_subsets(&self) -> bool {
-        true
-    }
-
-    fn add_jacobians_of(
-        &self,
-        _t: f64,
-        x: &[f64],
-        v: &[f64],
-        mode: Stiffness,
-        elements: &[u32],
-        sink: &mut dyn JacobianSink,
-    ) {
-        let mut w = Scratch::new();
-        for &e in elements {
-            self.element_jacobian(&self.elements[e as usize], x, v, mode, &mut w, sink);
-        }
-    }
-}
-
-/// Per-element work arrays of [`SoftCondition::element_jacobian`].
-struct Scratch {
-    vl: [f64; MAX_K],
-    srow: [f64; MAX_ROWS],
-    xl: [f64; MAX_K],
-    c: [f64; MAX_ROWS],
-    jac: [f64; MAX_ROWS * MAX_K],
-    dofs: [usize; MAX_K],
-    kx: [f64; MAX_K * MAX_K],
-    kv: [f64; MAX_K * MAX_K],
-    bx: [f64; 9],
-    bv: [f64; 9],
-}
-
-impl Scratch {
-    fn new() -> Self {
-        Scratch {
-            vl: [0.0; MAX_K],
-            srow: [0.0; MAX_ROWS],
-            xl: [0.0; MAX_K],
-            c: [0.0; MAX_ROWS],
-            jac: [0.0; MAX_ROWS * MAX_K],
-            dofs: [0; MAX_K],
-            kx: [0.0; MAX_K * MAX_K],
-            kv: [0.0; MAX_K * MAX_K],
-            bx: [0.0; 9],
-            bv: [0.0; 9],
-        }
-    }
-}
-
-impl<C: Condition> SoftCondition<C> {
-    /// The Jacobian block of one element into `sink` (one block an element, in the order of
-    /// `jacobian_pattern`).
-    fn element_jacobian(
-        &self,
-        e: &Element<C>,
-        x: &[f64],
-        v: &[f64],
-        mode: Stiffness,
-        w: &mut Scratch,
-        sink: &mut dyn JacobianSink,
-    ) {
-        let Scratch {
-            vl,
-            srow,
-            xl,
-            c,
-            jac,
-            dofs,
-            kx,
-            kv,
-            bx,
-            bv,
-        } = w;
+        let mut vl = [0.0; MAX_K];
+        let mut srow = [0.0; MAX_ROWS];
+        let mut xl = [0.0; MAX_K];
+        let mut c = [0.0; MAX_ROWS];
+        let mut jac = [0.0; MAX_ROWS * MAX_K];
+        let mut dofs = [0; MAX_K];
+        let mut kx = [0.0; MAX_K * MAX_K];
+        let mut kv = [0.0; MAX_K * MAX_K];
+        let mut bx = [0.0; 9];
+        let mut bv = [0.0; 9];
         let d = self.dim;
-        let k = self.gather(&e.cond, x, xl);
-        self.dofs(&e.cond, dofs);
-        let rows = e.cond.rows();
-        e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
-        // row forces s = ks c + kd cdot
-        if e.kd != 0.0 {
-            self.gather(&e.cond, v, vl);
-        }
-        for r in 0..rows {
-            let cdot: f64 = if e.kd != 0.0 {
-                (0..k).map(|i| jac[r * k + i] * vl[i]).sum()
-            } else {
-                0.0
-            };
-            srow[r] = e.ks * c[r] + e.kd * cdot;
-        }
-        // two-particle pair form: dfdx = -[[K, -K], [-K, K]], dfdv = -kd [[G, -G], [-G, G]]
-        // with G = Ja^T Ja
-        let projected = mode == Stiffness::Projected;
-        if k == 2 * d
-            && e.cond
-                .pair_stiffness(&xl[..k], &srow[..rows], e.ks, projected, bx)
-        {
-            bx.iter_mut().for_each(|b| *b = -*b);
+        for e in &self.elements {
+            let k = self.gather(&e.cond, x, &mut xl);
+            self.dofs(&e.cond, &mut dofs);
+            let rows = e.cond.rows();
+            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            // row forces s = ks c + kd cdot
+            if e.kd != 0.0 {
+                self.gather(&e.cond, v, &mut vl);
+            }
+            for r in 0..rows {
+                let cdot: f64 = if e.kd != 0.0 {
+                    (0..k).map(|i| jac[r * k + i] * vl[i]).sum()
+                } else {
+                    0.0
+                };
+                srow[r] = e.ks * c[r] + e.kd * cdot;
+            }
+            // two-particle pair form: dfdx = -[[K, -K], [-K, K]], dfdv = -kd [[G, -G], [-G, G]]
+            // with G = Ja^T Ja
+            let projected = mode == Stiffness::Projected;
+            if k == 2 * d
+                && e.cond
+                    .pair_stiffness(&xl[..k], &srow[..rows], e.ks, projected, &mut bx)
+            {
+                bx.iter_mut().for_each(|b| *b = -*b);
+                let dfdv = if e.kd != 0.0 {
+                    for i in 0..d {
+                        for j in 0..d {
+                            let g: f64 = (0..rows).map(|r| jac[r * k + i] * jac[r * k + j]).sum();
+                            bv[i * 3 + j] = -e.kd * g;
+                        }
+                    }
+                    Some(&bv)
+                } else {
+                    None
+                };
+                sink.add_pair_block(&dofs[..k], &bx, dfdv);
+                continue;
+            }
+            let kk = k * k;
+            let closed = mode == Stiffness::Projected
+                && e.cond
+                    .projected_stiffness(&xl[..k], &srow[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
+            if !closed {
+                exact_stiffness(
+                    &e.cond,
+                    &xl[..k],
+                    &srow[..rows],
+                    &jac[..rows * k],
+                    e.ks,
+                    k,
+                    &mut kx[..kk],
+                );
+                if mode == Stiffness::Projected {
+                    super::project_psd(&mut kx[..kk], k);
+                }
+            }
+            kx[..kk].iter_mut().for_each(|a| *a = -*a);
             let dfdv = if e.kd != 0.0 {
-                for i in 0..d {
-                    for j in 0..d {
-                        let g: f64 = (0..rows).map(|r| jac[r * k + i] * jac[r * k + j]).sum();
-                        bv[i * 3 + j] = -e.kd * g;
+                for i in 0..k {
+                    for j in 0..k {
+                        let mut s = 0.0;
+                        for r in 0..rows {
+                            s += jac[r * k + i] * jac[r * k + j];
+                        }
+                        kv[i * k + j] = -e.kd * s;
                     }
                 }
-                Some(&*bv)
+                Some(&kv[..kk])
             } else {
                 None
             };
-            sink.add_pair_block(&dofs[..k], bx, dfdv);
-            return;
+            sink.add_block(&dofs[..k], Some(&kx[..kk]), dfdv);
         }
-        let kk = k * k;
-        let closed = mode == Stiffness::Projected
-            && e.cond
-                .projected_stiffness(&xl[..k], &srow[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
-        if !closed {
-            exact_stiffness(
-                &e.cond,
-                &xl[..k],
-                &srow[..rows],
-                &jac[..rows * k],
-                e.ks,
-                k,
-                &mut kx[..kk],
-            );
-            if mode == Stiffness::Projected {
-                super::project_psd(&mut kx[..kk], k);
-            }
-        }
-        kx[..kk].iter_mut().for_each(|a| *a = -*a);
-        let dfdv = if e.kd != 0.0 {
-            for i in 0..k {
-                for j in 0..k {
-                    let mut s = 0.0;
-                    for r in 0..rows {
-                        s += jac[r * k + i] * jac[r * k + j];
-                    }
-                    kv[i * k + j] = -e.kd * s;
-                }
-            }
-            Some(&kv[..kk])
-        } else {
-            None
-        };
-        sink.add_block(&dofs[..k], Some(&kx[..kk]), dfdv);
     }
 }
