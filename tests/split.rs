@@ -157,3 +157,77 @@ fn parallel_steps_match_sequential_steps() {
         assert!(d < 1e-10, "{name}: {d:e}");
     }
 }
+
+fn scene(text: &str) -> stiffbench::scene::Scene {
+    stiffbench::scene::load_str(text, "split.toml", &[]).unwrap()
+}
+
+#[test]
+fn a_jelly_cube_and_a_long_hair_split_and_step_like_the_sequential_solver() {
+    // a 12^3 lattice with braces and tetrahedron volume energy (four-particle elements), pinned by
+    // one face, and a 1000-particle chain pinned at one end
+    let pins: Vec<String> = (0..144).map(|p| p.to_string()).collect();
+    let jelly = format!(
+        r#"
+dim = 3
+gravity = [0.0, 0.0, -9.81]
+[[lattice]]
+n = [12, 12, 12]
+size = [0.3, 0.3, 0.3]
+mass = 1.0
+structural = {{ ks = 300.0, kd = 0.5 }}
+braces = {{ ks = 150.0, kd = 0.25 }}
+volume_energy = {{ ks = 1e4, kd = 1.0 }}
+pin = [{}]
+"#,
+        pins.join(", ")
+    );
+    let hair = r#"
+dim = 3
+gravity = [0.0, 0.0, -9.81]
+[[chain]]
+n = 1000
+start = [0.0, 0.0, 0.0]
+direction = [1.0, 0.0, 0.0]
+spacing = 0.001
+mass = 0.5
+ks = 1e4
+kd = 0.1
+bend = { ks = 100.0, kd = 0.01 }
+"#;
+    for (name, text, h) in [("jelly", jelly.as_str(), 0.01), ("hair", hair, 1.0 / 60.0)] {
+        let sc = scene(text);
+        let m = ImplicitMatrix::new(&sc.system, Stiffness::Projected).unwrap();
+        let split = SplitSolver::try_new(&m).unwrap().expect("splits");
+        let [n1, n2, ns] = split.sizes();
+        println!(
+            "{name}: {} unknowns, interiors {n1} and {n2}, separator {ns}",
+            m.n()
+        );
+        assert!(ns * 10 <= m.n(), "{name}: separator {ns}");
+        let mut finals = Vec::new();
+        for parallel in [false, true] {
+            let opts = Options {
+                stiffness: Stiffness::Projected,
+                solver: SolverSettings {
+                    parallel,
+                    ..SolverSettings::default()
+                },
+                ..Options::default()
+            };
+            let mut it = integrate::make("implicit-euler", &sc.system, &opts)
+                .unwrap()
+                .unwrap();
+            let mut s = sc.state.clone();
+            for _ in 0..4 {
+                it.step(&sc.system, &mut s, h).unwrap();
+            }
+            finals.push(s);
+        }
+        let d = rel_diff(&finals[1].x, &finals[0].x);
+        let moved = rel_diff(&finals[0].x, &sc.state.x);
+        println!("{name}: positions after 4 steps differ by {d:.2e} (moved {moved:.2e})");
+        assert!(moved > 1e-6, "{name}: the scene should move");
+        assert!(d < 1e-10, "{name}: {d:e}");
+    }
+}
