@@ -367,6 +367,11 @@ fn list() {
         "direct"
     );
     println!("  {:<27} Jacobi-preconditioned conjugate gradient", "cg");
+    println!(
+        "  {:<27} direct, split by a separator into two domains factored on two threads (from {} unknowns)",
+        "direct --parallel",
+        stiffbench::linalg::split::MIN_UNKNOWNS
+    );
     println!("stiffness (--stiffness):");
     println!(
         "  {:<27} each element's stiffness projected to PSD (default)",
