@@ -110,13 +110,13 @@ impl Layout {
         out
     }
 
-    /// `x <- x (+) h v`: move every free body along its velocity for a time `h`.
-    /// For particles this is `x += h v`; fixed bodies never move.
+    /// `x <- x (+) h v`: move every body along its velocity for a time `h`.
+    /// For particles this is `x += h v`. Fixed bodies have zero velocity and never move; prescribed
+    /// bodies (also out of the free set) keep their constant velocity and move with it.
     pub fn advance(&self, x: &mut [f64], v: &[f64], h: f64) {
+        // every body, the fixed ones too: a fixed body's velocity is zero, a prescribed one moves
+        // at its constant velocity (no force changes it, its inverse mass being zero)
         for b in 0..self.n_bodies() {
-            if self.fixed[b] {
-                continue;
-            }
             match self.kinds[b] {
                 BodyKind::Particle => {
                     let (xo, vo) = (self.x_offset[b], self.v_offset[b]);

@@ -185,6 +185,18 @@ impl System {
     /// changes with it, so a scene with zero initial energy is still judged sensibly.
     pub fn energy_scale(&self, x: &[f64], v: &[f64]) -> f64 {
         let mut s = self.mass.kinetic(v);
+        // prescribed bodies can drag the whole system along: its kinetic energy at their speed
+        let dim = self.layout.dim;
+        let fixed = self.layout.fixed_dofs();
+        let (mut mass, mut u2) = (0.0, 0.0f64);
+        for b in 0..self.layout.n_bodies() {
+            let o = self.layout.v_offset(b);
+            mass += self.mass.m[o];
+            if fixed[o] {
+                u2 = u2.max(v[o..o + dim].iter().map(|c| c * c).sum());
+            }
+        }
+        s += 0.5 * mass * u2;
         for t in &self.forces {
             if let Some(e) = t.potential(x) {
                 s += e.abs();

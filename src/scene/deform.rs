@@ -336,6 +336,16 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
             let key = format!("{name}[{i}]");
             match name {
                 "chain" | "cloth" | "lattice" | "mesh" => {
+                    // `pin_velocity` (any generator): the pinned particles move at it instead
+                    let mut entry = entry;
+                    let pin_velocity = match entry.as_table_mut().and_then(|t| t.remove("pin_velocity")) {
+                        None => None,
+                        Some(v) => {
+                            let pkey = format!("{key}.pin_velocity");
+                            let nums: Vec<f64> = typed(v, &pkey, file)?;
+                            Some(vec3(&nums, dim, &pkey, file)?)
+                        }
+                    };
                     let (structure, energies) = generate_one(name, entry, &key, file, dim, &dir)?;
                     if structure.dim != dim {
                         return Err(bad(
@@ -345,7 +355,7 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
                         ));
                     }
                     let off = n_particles;
-                    push_structure(&structure, off, &mut generated, &mut extras);
+                    push_structure(&structure, off, pin_velocity, &mut generated, &mut extras);
                     energies.attach(&structure, off, &mut extras, file, &key)?;
                     n_particles += structure.n_particles();
                 }
@@ -823,7 +833,13 @@ fn generate_one(
     }
 }
 
-fn push_structure(s: &Structure, off: usize, particles: &mut Vec<toml::Value>, ex: &mut Extras) {
+fn push_structure(
+    s: &Structure,
+    off: usize,
+    pin_velocity: Option<[f64; 3]>,
+    particles: &mut Vec<toml::Value>,
+    ex: &mut Extras,
+) {
     let dim = s.dim;
     for p in 0..s.n_particles() {
         let mut t = toml::Table::new();
@@ -832,8 +848,15 @@ fn push_structure(s: &Structure, off: usize, particles: &mut Vec<toml::Value>, e
             toml::Value::Array(s.point(p).iter().map(|&a| toml::Value::Float(a)).collect()),
         );
         t.insert("mass".into(), toml::Value::Float(s.mass[p]));
-        if s.fixed[p] {
-            t.insert("fixed".into(), toml::Value::Boolean(true));
+        match (s.fixed[p], pin_velocity) {
+            (true, Some(u)) => {
+                let u = u[..dim].iter().map(|&a| toml::Value::Float(a)).collect();
+                t.insert("prescribed_velocity".into(), toml::Value::Array(u));
+            }
+            (true, None) => {
+                t.insert("fixed".into(), toml::Value::Boolean(true));
+            }
+            (false, _) => {}
         }
         particles.push(toml::Value::Table(t));
     }

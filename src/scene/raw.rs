@@ -153,6 +153,7 @@ table! {
         v: Option<Vec<f64>>,
         mass: f64,
         fixed: Option<bool>,
+        prescribed_velocity: Option<Vec<f64>>,
     }
 }
 

@@ -22,10 +22,11 @@ use toml::Value;
 pub(crate) struct ParticleSpec {
     /// position (m), `dim` numbers then zeros
     pub x: [f64; 3],
-    /// velocity (m/s); zero for a fixed particle
+    /// velocity (m/s); zero for a fixed particle, the prescribed one for a prescribed particle
     pub v: [f64; 3],
     /// mass (kg), > 0
     pub mass: f64,
+    /// not moved by forces: fixed (at rest) or prescribed (at a constant velocity)
     pub fixed: bool,
 }
 
@@ -308,11 +309,31 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         };
         let mass = above(&join(&path, "mass"), r.mass, 0.0, "kg")?;
         let fixed = r.fixed.unwrap_or(false);
+        let v = match &r.prescribed_velocity {
+            None if fixed => [0.0; 3],
+            None => vel,
+            Some(pv) => {
+                let key = join(&path, "prescribed_velocity");
+                if fixed {
+                    return Err(Bad::new(
+                        &key,
+                        "a particle is either fixed (at rest) or prescribed (moving at a constant velocity), not both",
+                    ));
+                }
+                if r.v.is_some() {
+                    return Err(Bad::new(
+                        &key,
+                        "give the velocity once: `prescribed_velocity` is also the initial velocity (drop `v`)",
+                    ));
+                }
+                vector(&key, pv, dim)?
+            }
+        };
         particles.push(ParticleSpec {
             x,
-            v: if fixed { [0.0; 3] } else { vel },
+            v,
             mass,
-            fixed,
+            fixed: fixed || r.prescribed_velocity.is_some(),
         });
     }
     if particles.is_empty() {
