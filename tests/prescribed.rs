@@ -36,15 +36,15 @@ kd = 0.5
         let mut it = common::make(info.name, &sc.system, &Options::default());
         let mut s = sc.state.clone();
         common::run(it.as_mut(), &sc.system, &mut s, 1e-3, 500).unwrap();
-        for k in 0..3 {
-            let want = u[k] * s.t;
+        for (k, &uk) in u.iter().enumerate() {
+            let want = uk * s.t;
             assert!(
                 (s.x[k] - want).abs() < 1e-12,
                 "{}: handle at {} instead of {want}",
                 info.name,
                 s.x[k]
             );
-            assert_eq!(s.v[k], u[k], "{}: the handle's velocity changed", info.name);
+            assert_eq!(s.v[k], uk, "{}: the handle's velocity changed", info.name);
         }
         // and the hanging particle followed it (it moved along x)
         assert!(
