@@ -200,3 +200,47 @@ bend = { ks = 5.0, kd = 0.01 }
     let err = load_str(&bad, "bad.toml", &[]).err().unwrap().to_string();
     assert!(err.contains("cloth[0].pin_velocity"), "{err}");
 }
+
+#[test]
+fn a_rod_hanging_from_a_moving_handle_keeps_its_length() {
+    // the particle starts with the handle's velocity (consistent: Cdot(0) = 0); the
+    // acceleration-level multipliers keep Cdot, they do not correct an inconsistent start
+    let text = r#"
+dim = 3
+gravity = [0.0, 0.0, -9.81]
+[[particle]]
+x = [0.0, 0.0, 0.0]
+mass = 0.1
+prescribed_velocity = [0.5, 0.0, 0.2]
+[[particle]]
+x = [0.3, 0.0, -0.4]
+v = [0.5, 0.0, 0.2]
+mass = 0.1
+[[constraint]]
+kind = "distance"
+a = 0
+b = 1
+"#;
+    for (method, integrator) in [
+        ("multipliers", "rk4"),
+        ("projection", "velocity-verlet"),
+        ("projection", "symplectic-euler"),
+        ("kkt", "implicit-euler"),
+        ("kkt", "bdf2"),
+    ] {
+        let sc = scene(text);
+        let mut sys = sc.system;
+        sys.constraints.settings.method = stiffbench::constraint::Method::from_name(method).unwrap();
+        let mut it = common::make(integrator, &sys, &Options::default());
+        let mut s = sc.state.clone();
+        let mut worst: f64 = 0.0;
+        for _ in 0..2000 {
+            it.step(&sys, &mut s, 1e-3).unwrap();
+            let l: f64 = (0..3).map(|k| (s.x[3 + k] - s.x[k]).powi(2)).sum::<f64>().sqrt();
+            worst = worst.max((l - 0.5).abs());
+        }
+        println!("{method} in {integrator}: max |C| = {worst:.2e}");
+        assert!(worst < 1e-8, "{method} in {integrator}: |C| reached {worst:e}");
+        assert!((s.x[0] - 1.0).abs() < 1e-12, "the handle moved to {}", s.x[0]);
+    }
+}
