@@ -244,3 +244,26 @@ b = 1
         assert!((s.x[0] - 1.0).abs() < 1e-12, "the handle moved to {}", s.x[0]);
     }
 }
+
+#[test]
+fn every_shipped_scene_loads_and_the_cloth_pull_has_two_moving_pins() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/scenes");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            stiffbench::scene::load(&p, &[]).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 11, "{n} scenes");
+    let sc = stiffbench::scene::load(&dir.join("cloth-pull.toml"), &[]).unwrap();
+    let moving_pins: Vec<usize> = (0..sc.system.layout.n_bodies())
+        .filter(|&b| sc.system.layout.is_fixed(b) && sc.state.v[3 * b + 1] == 1.0)
+        .collect();
+    assert_eq!(
+        moving_pins,
+        vec![380, 399],
+        "the two top corners of the 20 x 20 grid"
+    );
+}
