@@ -12,20 +12,28 @@ use stiffbench::system::System;
 
 /// The P1 cloth after `steps` sequential steps (falling, springs stretched), with `A` assembled there.
 fn deformed(sys: &System, state: &State, steps: usize, mode: Stiffness) -> (State, ImplicitMatrix) {
-    let opts = Options {
-        stiffness: Stiffness::Projected,
-        ..Options::default()
-    };
-    let mut it = integrate::make("implicit-euler-linearized", sys, &opts)
-        .unwrap()
-        .unwrap();
-    let mut s = state.clone();
-    for _ in 0..steps {
-        it.step(sys, &mut s, P1_H).unwrap();
-    }
+    let s = stepped(sys, state, "implicit-euler-linearized", false, steps, P1_H);
     let mut m = ImplicitMatrix::new(sys, mode).unwrap();
     m.assemble(sys, s.t, &s.x, &s.v, mode, P1_H, P1_H * P1_H, None);
     (s, m)
+}
+
+/// The state after `steps` steps of `h` with `name`, sequential or split (`parallel`).
+fn stepped(sys: &System, s0: &State, name: &str, parallel: bool, steps: usize, h: f64) -> State {
+    let opts = Options {
+        stiffness: Stiffness::Projected,
+        solver: SolverSettings {
+            parallel,
+            ..SolverSettings::default()
+        },
+        ..Options::default()
+    };
+    let mut it = integrate::make(name, sys, &opts).unwrap().unwrap();
+    let mut s = s0.clone();
+    for _ in 0..steps {
+        it.step(sys, &mut s, h).unwrap();
+    }
+    s
 }
 
 fn rhs(n: usize) -> Vec<f64> {
@@ -135,23 +143,10 @@ fn an_indefinite_matrix_falls_back_to_the_whole_matrix_ldlt() {
 fn parallel_steps_match_sequential_steps() {
     let (sys, s0) = p1_cloth(32);
     for name in ["implicit-euler-linearized", "implicit-euler", "bdf2"] {
-        let mut finals = Vec::new();
-        for parallel in [false, true] {
-            let opts = Options {
-                stiffness: Stiffness::Projected,
-                solver: SolverSettings {
-                    parallel,
-                    ..SolverSettings::default()
-                },
-                ..Options::default()
-            };
-            let mut it = integrate::make(name, &sys, &opts).unwrap().unwrap();
-            let mut s = s0.clone();
-            for _ in 0..20 {
-                it.step(&sys, &mut s, P1_H).unwrap();
-            }
-            finals.push(s);
-        }
+        let finals: Vec<State> = [false, true]
+            .iter()
+            .map(|&parallel| stepped(&sys, &s0, name, parallel, 20, P1_H))
+            .collect();
         let d = rel_diff(&finals[1].x, &finals[0].x);
         println!("{name}: positions after 20 steps differ by {d:.2e}");
         assert!(d < 1e-10, "{name}: {d:e}");
@@ -205,25 +200,10 @@ bend = { ks = 100.0, kd = 0.01 }
             m.n()
         );
         assert!(ns * 10 <= m.n(), "{name}: separator {ns}");
-        let mut finals = Vec::new();
-        for parallel in [false, true] {
-            let opts = Options {
-                stiffness: Stiffness::Projected,
-                solver: SolverSettings {
-                    parallel,
-                    ..SolverSettings::default()
-                },
-                ..Options::default()
-            };
-            let mut it = integrate::make("implicit-euler", &sc.system, &opts)
-                .unwrap()
-                .unwrap();
-            let mut s = sc.state.clone();
-            for _ in 0..4 {
-                it.step(&sc.system, &mut s, h).unwrap();
-            }
-            finals.push(s);
-        }
+        let finals: Vec<State> = [false, true]
+            .iter()
+            .map(|&parallel| stepped(&sc.system, &sc.state, "implicit-euler", parallel, 4, h))
+            .collect();
         let d = rel_diff(&finals[1].x, &finals[0].x);
         let moved = rel_diff(&finals[0].x, &sc.state.x);
         println!("{name}: positions after 4 steps differ by {d:.2e} (moved {moved:.2e})");

@@ -101,7 +101,8 @@ impl DirectSolver {
             None
         };
         let (symbolic, l_values, mem) = if m.symmetric && split.is_none() {
-            Self::symbolic(m, settings.ordering)?
+            let (sym, l, mem) = Self::symbolic(m, settings.ordering)?;
+            (Some(sym), l, mem)
         } else {
             (None, Vec::new(), MemBuffer::new(StackReq::empty()))
         };
@@ -130,33 +131,29 @@ impl DirectSolver {
         })
     }
 
-    /// The whole-matrix symbolic analysis with `ordering`, its value array and its scratch.
-    #[allow(clippy::type_complexity)]
+    /// The whole-matrix symbolic analysis with `order`, its value array and its scratch.
     fn symbolic(
         m: &ImplicitMatrix,
         order: Ordering,
-    ) -> Result<(Option<SymbolicCholesky<usize>>, Vec<f64>, MemBuffer), LinalgError> {
-        let n = m.n();
-        Ok({
-            let nd = match order {
-                Ordering::NestedDissection => Some(ordering::nested_dissection(m)),
-                Ordering::Amd => None,
-            };
-            let ord = match &nd {
-                Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, n)),
-                None => SymmetricOrdering::Amd,
-            };
-            let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, super::cholesky_params())
-                .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
-            let req = StackReq::any_of(&[
-                sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-                sym.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
-                sym.solve_in_place_scratch::<f64>(1, Par::Seq),
-            ]);
-            let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Build(format!("{e:?}")))?;
-            let len = sym.len_val();
-            (Some(sym), vec![0.0; len], mem)
-        })
+    ) -> Result<(SymbolicCholesky<usize>, Vec<f64>, MemBuffer), LinalgError> {
+        let nd = match order {
+            Ordering::NestedDissection => Some(ordering::nested_dissection(m)),
+            Ordering::Amd => None,
+        };
+        let ord = match &nd {
+            Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, m.n())),
+            None => SymmetricOrdering::Amd,
+        };
+        let sym = factorize_symbolic_cholesky(m.a.symbolic(), Side::Lower, ord, super::cholesky_params())
+            .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let req = StackReq::any_of(&[
+            sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            sym.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
+            sym.solve_in_place_scratch::<f64>(1, Par::Seq),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Build(format!("{e:?}")))?;
+        let len = sym.len_val();
+        Ok((sym, vec![0.0; len], mem))
     }
 
     /// Number of stored values of the Cholesky factor `L` (0 when not symmetric).
@@ -195,7 +192,8 @@ impl DirectSolver {
             }
             // not positive definite: the whole-matrix LDL^T and LU below (built on first need)
             if self.symbolic.is_none() && m.symmetric {
-                (self.symbolic, self.l_values, self.mem) = Self::symbolic(m, self.ordering)?;
+                let (sym, l, mem) = Self::symbolic(m, self.ordering)?;
+                (self.symbolic, self.l_values, self.mem) = (Some(sym), l, mem);
             }
         }
         if let Some(sym) = &self.symbolic {
