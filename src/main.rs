@@ -65,9 +65,16 @@ struct SolveArgs {
     /// absolute tolerance of rk45
     #[arg(long)]
     atol: Option<f64>,
-    /// Newton tolerance of the implicit integrators (scaled residual, m/s)
-    #[arg(long)]
+    /// Newton tolerance of the implicit integrators (scaled residual, m/s): sets both the absolute
+    /// and the relative tolerance to T, stopping at max|R_i/m_i| <= T (1 + max|v|)
+    #[arg(long, value_name = "T")]
     newton_tol: Option<f64>,
+    /// Newton's absolute tolerance (m/s; default 1e-10): stop at max|R_i/m_i| <= atol + rtol max|v|
+    #[arg(long, value_name = "ATOL")]
+    newton_atol: Option<f64>,
+    /// Newton's relative tolerance (default 1e-10; see --newton-atol)
+    #[arg(long, value_name = "RTOL")]
+    newton_rtol: Option<f64>,
     /// Newton iteration limit
     #[arg(long)]
     newton_max_iter: Option<usize>,
@@ -584,7 +591,9 @@ fn apply_solve_args(
     }
     if let Some(t) = positive(solve.newton_tol, "--newton-tol")? {
         cfg.opts.newton_tol = t;
+        cfg.opts.newton_rtol = None;
     }
+    apply_newton_tolerances(cfg, solve, path)?;
     if let Some(n) = solve.newton_max_iter {
         if n == 0 {
             return Err(bad(path, "--newton-max-iter", "must be at least 1"));
@@ -593,6 +602,34 @@ fn apply_solve_args(
     }
     if let Some(f) = sc.divergence_energy_factor {
         cfg.energy_factor = f;
+    }
+    Ok(())
+}
+
+/// `--newton-atol` and `--newton-rtol` (after `--newton-tol`, whose parts they replace): numbers
+/// >= 0, not both 0.
+fn apply_newton_tolerances(cfg: &mut RunConfig, solve: &SolveArgs, path: &Path) -> Result<(), Failure> {
+    let nonnegative = |v: Option<f64>, key: &str| -> Result<Option<f64>, Failure> {
+        match v {
+            Some(x) if !(x.is_finite() && x >= 0.0) => Err(bad(path, key, "must be a number >= 0")),
+            other => Ok(other),
+        }
+    };
+    let o = &mut cfg.opts;
+    if let Some(a) = nonnegative(solve.newton_atol, "--newton-atol")? {
+        // keep the relative part as it was
+        o.newton_rtol = Some(o.newton_rtol.unwrap_or(o.newton_tol));
+        o.newton_tol = a;
+    }
+    if let Some(r) = nonnegative(solve.newton_rtol, "--newton-rtol")? {
+        o.newton_rtol = Some(r);
+    }
+    if o.newton_tol == 0.0 && o.newton_rtol == Some(0.0) {
+        return Err(bad(
+            path,
+            "--newton-atol",
+            "--newton-atol and --newton-rtol cannot both be 0",
+        ));
     }
     Ok(())
 }

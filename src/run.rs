@@ -351,6 +351,8 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
                 match integrator.step(sys, &mut state, h) {
                     Ok(st) => stats += st,
                     Err(e) => {
+                        // the failed step's work counts too
+                        stats += e.work();
                         divergence = Some(Divergence {
                             step: i + 1,
                             t: t_start,

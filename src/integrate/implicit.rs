@@ -202,30 +202,38 @@ impl Integrator for Implicit {
         }
     }
 
+    /// A failed step's error carries the work it did ([`StepError::with_work`]).
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
-        let mut stats = StepStats {
-            accepted_steps: 1,
-            ..Default::default()
-        };
+        let mut stats = StepStats::default();
+        match self.advance(sys, s, h, &mut stats) {
+            Ok(()) => {
+                stats.accepted_steps = 1;
+                Ok(stats)
+            }
+            Err(e) => Err(e.with_work(stats)),
+        }
+    }
+}
+
+impl Implicit {
+    /// One step of the method, counting its work into `stats` also when it fails.
+    fn advance(
+        &mut self,
+        sys: &System,
+        s: &mut State,
+        h: f64,
+        stats: &mut StepStats,
+    ) -> Result<(), StepError> {
         match self.method {
             Method::Euler => {
                 self.v.copy_from_slice(&s.v);
-                self.newton.solve(
-                    sys,
-                    s.t + h,
-                    &s.x,
-                    &s.v,
-                    h,
-                    h,
-                    &mut self.v,
-                    &mut self.x1,
-                    &mut stats,
-                )?;
+                self.newton
+                    .solve(sys, s.t + h, &s.x, &s.v, h, h, &mut self.v, &mut self.x1, stats)?;
                 s.v.copy_from_slice(&self.v);
                 s.x.copy_from_slice(&self.x1);
             }
-            Method::Linearized => self.linearized(sys, s, h, &mut stats)?,
-            Method::Midpoint => self.midpoint(sys, s, h, &mut stats)?,
+            Method::Linearized => self.linearized(sys, s, h, stats)?,
+            Method::Midpoint => self.midpoint(sys, s, h, stats)?,
             Method::Bdf2 => {
                 let usable = matches!(self.history, Some((t, hp)) if t == s.t && (hp - h).abs() <= 1e-12 * h);
                 // remember the state this step starts from
@@ -255,7 +263,7 @@ impl Integrator for Implicit {
                         g,
                         &mut self.v,
                         &mut x_new,
-                        &mut stats,
+                        stats,
                     );
                     self.x1 = xhat;
                     self.x_prev = x_new;
@@ -267,7 +275,7 @@ impl Integrator for Implicit {
                     s.x.copy_from_slice(&self.x_prev);
                     s.v.copy_from_slice(&self.v);
                 } else {
-                    self.midpoint(sys, s, h, &mut stats)?;
+                    self.midpoint(sys, s, h, stats)?;
                 }
                 self.x_prev.copy_from_slice(&self.xb);
                 self.v_prev.copy_from_slice(&self.vb);
@@ -275,6 +283,6 @@ impl Integrator for Implicit {
             }
         }
         s.t += h;
-        Ok(stats)
+        Ok(())
     }
 }

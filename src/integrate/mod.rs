@@ -81,6 +81,10 @@ pub struct StepStats {
     pub contact_solves: usize,
     /// interior-point iterations of the contact QPs
     pub qp_iterations: usize,
+    /// Newton solves that ended without a solution (not converged in the iteration limit, no
+    /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A run
+    /// stops at its first failed step, so a run reports 0 or 1
+    pub newton_failures: usize,
 }
 
 impl AddAssign for StepStats {
@@ -96,6 +100,7 @@ impl AddAssign for StepStats {
         self.projection_sweeps += o.projection_sweeps;
         self.contact_solves += o.contact_solves;
         self.qp_iterations += o.qp_iterations;
+        self.newton_failures += o.newton_failures;
     }
 }
 
@@ -134,6 +139,48 @@ pub enum StepError {
     /// the contact resolution failed (an infeasible or failed QP)
     #[error("{0}")]
     Contact(String),
+    /// a step that failed after doing work: the cause, and the work done before it failed (so a
+    /// failed run still reports what it cost; see [`StepError::work`])
+    #[error("{cause}")]
+    AfterWork {
+        /// why the step failed
+        cause: Box<StepError>,
+        /// the work the failed step did
+        work: StepStats,
+    },
+}
+
+impl StepError {
+    /// Attaches the work a failed step did (added to work attached before).
+    pub fn with_work(self, work: StepStats) -> Self {
+        match self {
+            StepError::AfterWork { cause, work: mut w } => {
+                w += work;
+                StepError::AfterWork { cause, work: w }
+            }
+            e if work == StepStats::default() => e,
+            e => StepError::AfterWork {
+                cause: Box::new(e),
+                work,
+            },
+        }
+    }
+
+    /// The work the failed step did before it failed (zero when none was attached).
+    pub fn work(&self) -> StepStats {
+        match self {
+            StepError::AfterWork { work, .. } => *work,
+            _ => StepStats::default(),
+        }
+    }
+
+    /// Why the step failed, without the attached work.
+    pub fn cause(&self) -> &StepError {
+        match self {
+            StepError::AfterWork { cause, .. } => cause.cause(),
+            e => e,
+        }
+    }
 }
 
 /// Settings shared by the integrators.
@@ -149,8 +196,12 @@ pub struct Options {
     pub atol: f64,
     /// rk45 adapts its step (true) or takes one Dormand-Prince step of `h` (false)
     pub adaptive: bool,
-    /// Newton tolerance on the scaled residual `max |M^-1 R| / (1 + max |v|)` (m/s)
+    /// Newton's absolute tolerance `atol` (m/s): Newton stops when the scaled residual
+    /// `max_i |R_i / m_i| <= atol + rtol max |v|` (see [`Options::newton_tolerance`])
     pub newton_tol: f64,
+    /// Newton's relative tolerance `rtol`; `None` means `rtol = atol`, today's criterion
+    /// `newton_tol (1 + max |v|)` (`--newton-tol T` sets both to `T`)
+    pub newton_rtol: Option<f64>,
     /// Newton iteration limit
     pub newton_max_iter: usize,
 }
@@ -164,8 +215,17 @@ impl Default for Options {
             atol: 1e-9,
             adaptive: true,
             newton_tol: 1e-10,
+            newton_rtol: None,
             newton_max_iter: 50,
         }
+    }
+}
+
+impl Options {
+    /// Newton's tolerance on the scaled residual `max_i |R_i / m_i|` (m/s) at a velocity whose
+    /// largest component is `vmax`: the mixed `atol + rtol vmax`.
+    pub fn newton_tolerance(&self, vmax: f64) -> f64 {
+        self.newton_tol + self.newton_rtol.unwrap_or(self.newton_tol) * vmax
     }
 }
 

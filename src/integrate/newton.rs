@@ -32,8 +32,12 @@
 //! the solve if an exact step finds no descent. This changes only how fast Newton converges, not
 //! the solution; the linearized step always uses the stiffness it is given.
 //!
-//! It stops when `max_i |R_i / m_i| <= max(tol (1 + max |v|), floor)`, `floor` the round-off level of
-//! the residual ([`Newton::roundoff_floor`]), or when the update is that small; otherwise it fails with `NewtonNotConverged` after `max_iter` iterations.
+//! It stops when `max_i |R_i / m_i| <= max(atol + rtol max |v|, floor)`
+//! ([`super::Options::newton_tolerance`]; `rtol = atol = newton_tol` unless set apart, today's
+//! `newton_tol (1 + max |v|)`), `floor` the round-off level of the residual
+//! ([`Newton::roundoff_floor`]), or when the update is that small; otherwise it fails with
+//! `NewtonNotConverged` after `max_iter` iterations. A failed solve counts one `newton_failures`,
+//! and its work stays in the step's statistics (the step's error carries them).
 
 use super::{Options, StepError, StepStats};
 use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
@@ -60,9 +64,14 @@ use crate::system::System;
 /// `J` at `x` and `C` at `xc`,
 ///
 /// ```text
-/// [ A   J^T  ] [ dv     ]   [ -R0     ]        C(xc + gc dv) ~ C + gc J dv = 0,
-/// [ J  -eps I] [ -mu_new] = [ -C / gc ]        so J dv = -C/gc: the drift of C is corrected
+/// [ A   J^T  ] [ dv     ]   [ -R0              ]    C(xc + gc dv) ~ C + gc J dv = 0,
+/// [ J  -eps I] [ -mu_new] = [ -C / gc + eps mu ]    so J dv = -C/gc: the drift of C is corrected
 /// ```
+/// (the lower rows are `J dv + eps (mu_new - mu) = -C/gc`, in increments of `mu`, so that at the
+/// fixed point `dv = 0, mu_new = mu` the condition holds exactly: with `-C/gc` alone the
+/// compliance `eps` of [`KktMatrix`] biased the solution to `C = -gc eps mu`, about 1e-13 m on a
+/// 1 kg pendulum at h = 0.01, a scaled residual of 1e-11 m/s that a tolerance below it never
+/// reached)
 /// (the linearization of the position-level condition, not `J v = 0`, so that constraint drift
 /// does not accumulate; for the midpoint rule `J(xm)` stands in for `J(x1)` in the lower block,
 /// which keeps the matrix symmetric and costs a linear rate `~ |v| h / (2 l)` of convergence, the
@@ -71,7 +80,10 @@ use crate::system::System;
 /// `J^T mu` with respect to `v` (the constraints' geometric stiffness, `gc sum mu_r H_r`) is left
 /// out of `A`: it is of relative size `g^2 |lambda| / (m l)`, so Newton converges linearly at that
 /// rate (two to four iterations at the steps of interest). It stops when both
-/// `max |R_i / m_i|` and `max |C_r| / gc` are below `tol (1 + max |v|)` (or their round-off).
+/// `max |R_i / m_i|` and `max |C_r| / gc` are below `atol + rtol max |v|` or their round-off
+/// floors: for `R`, the plain floor ([`Newton::roundoff_floor`]) plus the constraint force's
+/// `64 eps max_i |(J^T mu)_i| / m_i` (`R = R0 - J^T mu` cancels near the solution); for `C`,
+/// `64 eps (1 + max |xc|) / gc` (the evaluation of `C` at positions of size `|xc|`).
 pub struct KktRows {
     /// the bordered matrix and its factorization
     pub kkt: KktMatrix,
@@ -128,6 +140,20 @@ fn row_weights(set: &ConstraintSet, vals: &RowValues, inv_m: &[f64], w: &mut [f6
             w[set.offset(e) + r] = s;
         }
     }
+}
+
+/// Round-off floor of the constraint force in the scaled residual (m/s):
+/// `64 eps max_i |(J^T mu)_i| / m_i`. Near the solution `R_i = R0_i - (J^T mu)_i` is the difference
+/// of two nearly equal terms, each computed to a relative `eps`; `jt` is scratch.
+fn force_floor(sys: &System, vals: &RowValues, mu: &[f64], jt: &mut [f64]) -> f64 {
+    jt.iter_mut().for_each(|a| *a = 0.0);
+    sys.constraints.add_jt(vals, mu, jt);
+    let inv_m = &sys.mass.inv_m;
+    let max = jt
+        .iter()
+        .zip(inv_m)
+        .fold(0.0f64, |m, (f, im)| m.max((f * im).abs()));
+    64.0 * f64::EPSILON * max
 }
 
 /// The constrained merit at one iterate: `(merit, max |R_i / m_i|, max |C_r| / gc)` with
@@ -306,6 +332,9 @@ impl Newton {
             self.iterate(sys, t1, xb, vb, g, v, stats, &mut counts)
         };
         stats.add_solves(&counts);
+        if result.is_err() {
+            stats.newton_failures += 1;
+        }
         x_out.copy_from_slice(&self.x);
         result
     }
@@ -400,7 +429,7 @@ impl Newton {
             if !merit.is_finite() {
                 return Err(StepError::NonFinite);
             }
-            let tolv = self.opts.newton_tol * (1.0 + vmax(v));
+            let tolv = self.opts.newton_tolerance(vmax(v));
             if sr <= tolv.max(floor) && sc <= tolv.max(cfloor(&rows.xc)) {
                 return Ok(());
             }
@@ -408,15 +437,20 @@ impl Newton {
             stats.jacobian_evals += 1;
             self.matrix
                 .assemble(sys, t1, &self.x, v, self.opts.stiffness, g, g * g, None);
-            floor = Self::floor_of(&self.matrix, &self.x, sys, g);
+            floor = Self::floor_of(&self.matrix, &self.x, sys, g)
+                + force_floor(sys, &rows.vals, &rows.mu, &mut rows.jt);
             rows.kkt.fill(&self.matrix, &rows.vals, inv_m);
             counts.factorizations += 1;
             rows.kkt.factor()?;
             for (o, &d) in rows.z[..n].iter_mut().zip(&self.matrix.dof_of) {
                 *o = -self.r[d];
             }
+            // the lower rows in increments of mu: J dv + eps (mu_new - mu) = -C/gc, so that the
+            // compliance eps of the matrix does not bias the solution (C = -gc eps mu)
+            let eps = rows.kkt.eps;
             for r in 0..m {
-                rows.z[n + r] = -(if split { rows.cvals.c[r] } else { rows.vals.c[r] }) / gc;
+                let c = if split { rows.cvals.c[r] } else { rows.vals.c[r] };
+                rows.z[n + r] = -c / gc + eps * rows.mu[r];
             }
             counts.solves += 1;
             rows.kkt.solve(&mut rows.z)?;
@@ -482,7 +516,7 @@ impl Newton {
                 }
                 alpha *= 0.5;
             }
-            let step_small = alpha * vmax(&self.dv) <= self.opts.newton_tol * (1.0 + vmax(v));
+            let step_small = alpha * vmax(&self.dv) <= self.opts.newton_tolerance(vmax(v));
             if !accepted {
                 if step_small {
                     return Ok(());
@@ -492,11 +526,11 @@ impl Newton {
                     residual: sr.max(sc),
                 });
             }
-            if step_small && sc <= (self.opts.newton_tol * (1.0 + vmax(v))).max(cfloor(&rows.xc)) {
+            if step_small && sc <= (self.opts.newton_tolerance(vmax(v))).max(cfloor(&rows.xc)) {
                 return Ok(());
             }
         }
-        let tolv = self.opts.newton_tol * (1.0 + vmax(v));
+        let tolv = self.opts.newton_tolerance(vmax(v));
         if sr <= tolv.max(floor) && sc <= tolv.max(cfloor(&rows.xc)) {
             return Ok(());
         }
@@ -543,7 +577,7 @@ impl Newton {
             if !merit.is_finite() {
                 return Err(StepError::NonFinite);
             }
-            if scaled <= (self.opts.newton_tol * (1.0 + vmax(v))).max(floor) {
+            if scaled <= (self.opts.newton_tolerance(vmax(v))).max(floor) {
                 return Ok(());
             }
             stats.newton_iterations += 1;
@@ -609,7 +643,7 @@ impl Newton {
                 }
                 alpha *= 0.5;
             }
-            let step_small = alpha * vmax(&self.dv) <= self.opts.newton_tol * (1.0 + vmax(v));
+            let step_small = alpha * vmax(&self.dv) <= self.opts.newton_tolerance(vmax(v));
             if !accepted {
                 if step_small {
                     // no further decrease is possible at this precision: converged to round-off
@@ -639,7 +673,7 @@ impl Newton {
                 use_exact = true;
             }
         }
-        if scaled <= (self.opts.newton_tol * (1.0 + vmax(v))).max(floor) {
+        if scaled <= (self.opts.newton_tolerance(vmax(v))).max(floor) {
             return Ok(());
         }
         Err(StepError::NewtonNotConverged {
