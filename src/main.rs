@@ -313,9 +313,22 @@ fn list() {
             i.summary
         );
     }
-    println!("models:");
-    for (name, what) in stiffbench::model::MODELS {
-        println!("  {name:<27} {what}");
+    println!("models (force terms, as `check` names them; where a scene names them):");
+    for m in stiffbench::model::MODELS {
+        println!("  {:<27} {}: {}", m.term, m.table, m.what);
+    }
+    println!("generators and element tables (docs/scene.md, docs/generators.md):");
+    for t in stiffbench::scene::deform::TABLES {
+        let what = match t {
+            "chain" => "[[chain]]: a hanging chain (hair) of n particles with structural and bend springs",
+            "cloth" => "[[cloth]]: an nx x ny cloth grid, springs and/or the Baraff-Witkin energies",
+            "lattice" => "[[lattice]]: a 3D lattice (jelly cube), springs, braces and tetrahedral volume",
+            "mesh" => "[[mesh]]: a triangle mesh from an OBJ file, edge and bend springs",
+            "area" => "[[area]]: one triangle area element on three particles",
+            "volume" => "[[volume]]: one tetrahedron volume element on four particles",
+            _ => "(see docs/scene.md)",
+        };
+        println!("  {t:<27} {what}");
     }
     println!("constraints ([[constraint]] kind):");
     for (k, what) in [
@@ -384,10 +397,20 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     let sc = scene::load(path, set)?;
     let c = &sc.counts;
     println!("scene {}: dim {}", path.display(), sc.dim);
+    // not moved by forces: at rest (fixed) or at a prescribed non-zero velocity (moving handles)
+    let layout = &sc.system.layout;
+    let handles = (0..c.particles)
+        .filter(|&p| layout.is_fixed(p))
+        .filter(|&p| {
+            let o = layout.v_offset(p);
+            sc.state.v[o..o + sc.dim].iter().any(|&u| u != 0.0)
+        })
+        .count();
     println!(
-        "  particles: {} ({} fixed, {} moving)",
+        "  particles: {} ({} fixed, {} moving handles, {} free)",
         c.particles,
-        c.fixed,
+        c.fixed - handles,
+        handles,
         c.particles - c.fixed
     );
     println!(

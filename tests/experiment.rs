@@ -500,3 +500,66 @@ rtol = 1e-10
     let e = experiment::run_text(&text, &file2, &quiet(&dir2.path().join("out"), None, None)).unwrap_err();
     assert!(e.to_string().contains("error_norm"), "{e}");
 }
+
+/// Issue 10: docs/integrators.md promised `jacobian_evals`, `accepted_steps` and `cg_iterations`
+/// in every run's statistics, but results.csv held only five of them. Every field of the summary's
+/// `stats` is now a column, after the contract's columns, the swept keys and the older ones.
+#[test]
+fn results_csv_has_every_summary_statistic() {
+    let (dir, file) = setup(
+        r#"
+scene = "scenes/osc.toml"
+integrators = ["rk45", "implicit-euler", "symplectic-euler"]
+dt = [0.1, 0.05]
+t_end = 1.0
+[reference]
+closed_form = "harmonic-oscillator"
+"#,
+    );
+    let out = run(&file, &dir.path().join("out"), Some(1), None);
+    let (h, rows) = read_csv(&out.join("results.csv"));
+    // the statistics as summary.json names them (serde), independently of how data.rs finds them
+    let stats = serde_json::to_value(stiffbench::integrate::StepStats::default()).unwrap();
+    let names: Vec<&String> = stats.as_object().unwrap().keys().collect();
+    assert!(names.len() >= 11, "{names:?}");
+    for n in &names {
+        assert_eq!(h.iter().filter(|c| c == n).count(), 1, "column {n} once in {h:?}");
+    }
+    // the older columns keep their places: the new ones come after `t_reached`
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    for n in [
+        "jacobian_evals",
+        "cg_iterations",
+        "accepted_steps",
+        "qp_iterations",
+    ] {
+        assert!(col(n) > col("t_reached"), "{n} after the older columns");
+    }
+    assert_eq!(rows.len(), 6);
+    let num = |r: &Vec<String>, n: &str| -> usize {
+        r[col(n)].parse().unwrap_or_else(|_| panic!("{n}: {}", r[col(n)]))
+    };
+    for r in &rows {
+        let steps = num(r, "steps");
+        assert!(steps >= 10, "{steps}");
+        match r[col("integrator")].as_str() {
+            "rk45" => {
+                // at least one accepted substep per output step; 6 stages each (FSAL saves one)
+                assert!(num(r, "accepted_steps") >= steps, "{r:?}");
+                assert!(num(r, "force_evals") >= 5 * num(r, "accepted_steps"), "{r:?}");
+                assert_eq!(num(r, "jacobian_evals"), 0, "{r:?}");
+            }
+            "implicit-euler" => {
+                assert!(num(r, "newton_iterations") >= steps, "{r:?}");
+                assert!(num(r, "jacobian_evals") >= steps, "{r:?}");
+                assert_eq!(num(r, "accepted_steps"), steps, "{r:?}");
+                assert_eq!(num(r, "cg_iterations"), 0, "direct solver: {r:?}");
+            }
+            _ => {
+                assert_eq!(num(r, "accepted_steps"), steps, "{r:?}");
+                assert_eq!(num(r, "newton_iterations"), 0, "{r:?}");
+                assert_eq!(num(r, "jacobian_evals"), 0, "{r:?}");
+            }
+        }
+    }
+}

@@ -1,7 +1,14 @@
 //! The tables an experiment writes (results.csv, stability.csv, energy/run_N.csv), with readers so
 //! that `merge` rebuilds exactly what an unsharded run holds in memory. Floats are written in Rust's
 //! shortest round-trip form, so reading them back gives the same numbers.
+//!
+//! results.csv holds every solver statistic of the run summary's `stats`
+//! ([`crate::integrate::StepStats`]): the ones named in [`RESULT_TAIL`] as typed columns, and after
+//! them every other field of the struct, in its declaration order ([`more_stat_names`]). Those
+//! columns are derived from the struct by serializing it, so a statistic added to `StepStats`
+//! appears in results.csv without further edits.
 
+use crate::integrate::StepStats;
 use crate::run::Outcome;
 use std::path::Path;
 
@@ -74,6 +81,46 @@ pub struct Row {
     pub energy_max_abs_drift: f64,
     /// time reached (s)
     pub t_reached: f64,
+    /// the other statistics of `stats`, rendered, in the order of [`more_stat_names`]
+    pub more_stats: Vec<String>,
+}
+
+/// Every field of `stats` as (name, value) in the struct's declaration order, read off its serde
+/// serialization (a csv record with headers), so that new fields need no edit here.
+pub fn stat_fields(stats: &StepStats) -> Vec<(String, String)> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // serializing a struct of numbers into memory cannot fail; an empty list is the fallback
+    if w.serialize(stats).is_err() {
+        return Vec::new();
+    }
+    let bytes = w.into_inner().unwrap_or_default();
+    let mut r = csv::Reader::from_reader(bytes.as_slice());
+    let names: Vec<String> = match r.headers() {
+        Ok(h) => h.iter().map(str::to_string).collect(),
+        Err(_) => return Vec::new(),
+    };
+    let values: Vec<String> = match r.records().next() {
+        Some(Ok(rec)) => rec.iter().map(str::to_string).collect(),
+        _ => return Vec::new(),
+    };
+    names.into_iter().zip(values).collect()
+}
+
+/// The statistics of `stats` not already in [`RESULT_TAIL`], as (name, value), in declaration order.
+fn more_stat_fields(stats: &StepStats) -> Vec<(String, String)> {
+    stat_fields(stats)
+        .into_iter()
+        .filter(|(n, _)| !RESULT_TAIL.contains(&n.as_str()))
+        .collect()
+}
+
+/// Names of the last columns of results.csv: the fields of `StepStats` not in [`RESULT_TAIL`], in
+/// declaration order (`jacobian_evals`, `cg_iterations`, `accepted_steps`, ...).
+pub fn more_stat_names() -> Vec<String> {
+    more_stat_fields(&StepStats::default())
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect()
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -119,6 +166,7 @@ impl Row {
             energy_final: s.energy.final_,
             energy_max_abs_drift: s.energy.max_abs_drift,
             t_reached: s.t_reached,
+            more_stats: more_stat_fields(&s.stats).into_iter().map(|(_, v)| v).collect(),
         }
     }
 
@@ -152,6 +200,7 @@ impl Row {
             self.energy_max_abs_drift.to_string(),
             self.t_reached.to_string(),
         ]);
+        c.extend(self.more_stats.iter().cloned());
         c
     }
 }
@@ -161,6 +210,7 @@ pub fn results_header(keys: &[String]) -> Vec<String> {
     let mut h: Vec<String> = RESULT_HEAD.iter().map(|s| s.to_string()).collect();
     h.extend(keys.iter().cloned());
     h.extend(RESULT_TAIL.iter().map(|s| s.to_string()));
+    h.extend(more_stat_names());
     h
 }
 
@@ -190,6 +240,7 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
         ));
     }
     let nk = keys.len();
+    let n_more = more_stat_names().len();
     let mut rows = Vec::new();
     for (line, rec) in r.records().enumerate() {
         let rec = rec.map_err(|e| format!("{file}: {e}"))?;
@@ -217,6 +268,13 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
             energy_final: parse(f(t + 8), &w("energy_final"))?,
             energy_max_abs_drift: parse(f(t + 9), &w("energy_max_abs_drift"))?,
             t_reached: parse(f(t + 10), &w("t_reached"))?,
+            more_stats: (0..n_more)
+                .map(|k| {
+                    let v = f(t + 11 + k);
+                    let name = format!("column {}", t + 12 + k);
+                    parse::<f64>(v, &w(&name)).map(|_| v.to_string())
+                })
+                .collect::<Result<_, _>>()?,
         });
     }
     Ok(rows)

@@ -221,28 +221,38 @@ pub fn dofs_of(p: usize, dim: usize) -> core::ops::Range<usize> {
     p * dim..p * dim + dim
 }
 
-/// The models a scene can name, for `stiffbench list`: (scene table, what it is).
-pub const MODELS: [(&str, &str); 7] = [
-    ("gravity", "uniform gravity m g, any direction; E = -m g.x"),
-    (
-        "spring",
-        "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0)",
-    ),
-    ("drag", "viscous drag f = -kd v"),
-    (
-        "field kind=wind",
-        "uniform, optionally gusting wind: f = kd (w(t) - v)",
-    ),
-    (
-        "field kind=vortex",
-        "swirl around an axis: f = kd (w(x) - v), w = s (a x r) / (|r_perp|^2 + core^2)",
-    ),
-    (
-        "field kind=attractor",
-        "point attractor/repeller: E = -m s / sqrt(|r|^2 + eps^2)",
-    ),
-    (
-        "particle",
-        "point mass; fixed particles never move and leave the linear systems",
-    ),
+/// A model a scene can name, for `stiffbench list`.
+#[derive(Clone, Copy, Debug)]
+pub struct ModelInfo {
+    /// the name of its force term (as `stiffbench check` prints it); "particle" for the point mass
+    pub term: &'static str,
+    /// where a scene names it
+    pub table: &'static str,
+    /// what it is
+    pub what: &'static str,
+}
+
+const fn model(term: &'static str, table: &'static str, what: &'static str) -> ModelInfo {
+    ModelInfo { term, table, what }
+}
+
+/// Every model a scene can name, for `stiffbench list`: one entry per force term a scene can build
+/// (`tests/list_check.rs` checks that every term of a scene using every table is listed).
+pub const MODELS: [ModelInfo; 16] = [
+    model("particle", "[[particle]]", "point mass; fixed particles never move and leave the linear systems, prescribed ones move at their velocity"),
+    model("gravity", "gravity = [..]", "uniform gravity m g, any direction; E = -m g.x"),
+    model("spring", "[[spring]]", "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0)"),
+    model("drag", "[[drag]]", "viscous drag f = -kd v"),
+    model("wind", "[[field]] kind = \"wind\"", "uniform, optionally gusting wind: f = kd (w(t) - v)"),
+    model("vortex", "[[field]] kind = \"vortex\"", "swirl around an axis: f = kd (w(x) - v), w = s (a x r) / (|r_perp|^2 + core^2)"),
+    model("attractor", "[[field]] kind = \"attractor\"", "point attractor/repeller: E = -m s / sqrt(|r|^2 + eps^2)"),
+    model("structural", "generators' `structural`", "springs along the edges of a chain, cloth, lattice or mesh"),
+    model("shear", "cloth `shear`, lattice `braces`", "springs across the cell diagonals (cloth) and face/body diagonals (lattice)"),
+    model("bend", "generators' `bend`", "springs between second neighbours or across a shared edge"),
+    model("area", "[[area]]", "triangle area: C = (b - a) x (c - a) - A in 2D (twice the signed area), C = |n|/2 - A in 3D"),
+    model("volume", "[[volume]], lattice `volume_energy`", "tetrahedron volume: C = (b - a).((c - a) x (d - a))/6 - V0 (signed)"),
+    model("stretch", "cloth `stretch_energy`", "Baraff-Witkin stretch: C = a (|w_u| - b_u, |w_v| - b_v)"),
+    model("cloth-shear", "cloth `shear_energy`", "Baraff-Witkin shear: C = a w_u.w_v"),
+    model("cloth-bend", "cloth `bend_energy`", "dihedral bending across an inner edge: C = theta - theta0"),
+    model("constraint-penalty", "[constraints] method = \"penalty\"", "the hard constraints as a stiff energy penalty_ks/2 |C|^2"),
 ];

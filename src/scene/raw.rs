@@ -78,9 +78,19 @@ pub(crate) fn check_field<T: for<'de> Deserialize<'de>>(value: Option<&Value>, k
     }
 }
 
-/// Declares a table of the scene file.
+/// The message for an unknown key: every accepted key, from the table's own `KEYS` and the
+/// `extra` keys read elsewhere (the top level's generator and element tables).
+pub(crate) fn unknown_key_message(keys: &[&str], extra: &[&str]) -> String {
+    let known: Vec<String> = keys.iter().chain(extra).map(|k| format!("`{k}`")).collect();
+    format!("unknown key (expected one of {})", known.join(", "))
+}
+
+/// Declares a table of the scene file; `Name + EXTRA { .. }` also accepts (and names in the
+/// unknown-key message) the keys in `EXTRA`, tables another module reads and removes first.
 macro_rules! table {
-    ($(#[$m:meta])* $name:ident { $($(#[$fm:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+    (@extra) => { &[] };
+    (@extra $extra:path) => { &$extra };
+    ($(#[$m:meta])* $name:ident $(+ $extra:path)? { $($(#[$fm:meta])* $field:ident : $ty:ty),* $(,)? }) => {
         $(#[$m])*
         #[derive(Clone, Debug, serde::Deserialize)]
         #[serde(deny_unknown_fields)]
@@ -91,6 +101,8 @@ macro_rules! table {
         impl $name {
             /// The keys of this table, in declaration order.
             pub const KEYS: &'static [&'static str] = &[$(stringify!($field)),*];
+            /// The keys accepted beside [`Self::KEYS`] (read by another module before this table).
+            pub const EXTRA_KEYS: &'static [&'static str] = table!(@extra $($extra)?);
 
             /// Reads the table at `path` (`""` for the top level), naming the key of any error.
             pub fn from_value(value: &toml::Value, path: &str) -> $crate::scene::raw::R<Self> {
@@ -100,11 +112,10 @@ macro_rules! table {
                     Bad::new(what, format!("expected a table, found {}", type_name(value)))
                 })?;
                 for key in table.keys() {
-                    if !Self::KEYS.contains(&key.as_str()) {
-                        let known: Vec<String> = Self::KEYS.iter().map(|k| format!("`{k}`")).collect();
+                    if !Self::KEYS.contains(&key.as_str()) && !Self::EXTRA_KEYS.contains(&key.as_str()) {
                         return Err(Bad::new(
                             join(path, key),
-                            format!("unknown key (expected one of {})", known.join(", ")),
+                            $crate::scene::raw::unknown_key_message(Self::KEYS, Self::EXTRA_KEYS),
                         ));
                     }
                 }
@@ -117,8 +128,9 @@ macro_rules! table {
 }
 
 table! {
-    /// The top level of a scene file.
-    RawScene {
+    /// The top level of a scene file (the generator and element tables of
+    /// [`crate::scene::deform::TABLES`] are read and removed before it).
+    RawScene + crate::scene::deform::TABLES {
         dim: Option<i64>,
         gravity: Option<Vec<f64>>,
         integrator: Option<Value>,
