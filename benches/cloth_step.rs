@@ -1,4 +1,4 @@
-//! The P1 cloth step (`../shared/peers/README.md`): one `implicit-euler-linearized` step, h = 1/60,
+//! The P1 cloth step (`benches/peers/README.md`): one `implicit-euler-linearized` step, h = 1/60,
 //! projected stiffness, at N = 32, 64, 128, 256 (`CLOTH_SIZES=32,64,128` to restrict), split into
 //! its phases:
 //!

@@ -1,4 +1,4 @@
-//! Shared set-up of the benchmarks: the P1 cloth of `../shared/peers/README.md`, built exactly as
+//! Shared set-up of the benchmarks: the P1 cloth of `benches/peers/README.md`, built exactly as
 //! the numpy + CHOLMOD peer (`cloth.py`) builds it, so that stiffbench can be timed against the
 //! peer on the same problem.
 //!
