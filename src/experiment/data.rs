@@ -240,7 +240,7 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
         ));
     }
     let nk = keys.len();
-    let n_more = more_stat_names().len();
+    let more = more_stat_names();
     let mut rows = Vec::new();
     for (line, rec) in r.records().enumerate() {
         let rec = rec.map_err(|e| format!("{file}: {e}"))?;
@@ -268,11 +268,12 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
             energy_final: parse(f(t + 8), &w("energy_final"))?,
             energy_max_abs_drift: parse(f(t + 9), &w("energy_max_abs_drift"))?,
             t_reached: parse(f(t + 10), &w("t_reached"))?,
-            more_stats: (0..n_more)
-                .map(|k| {
+            more_stats: more
+                .iter()
+                .enumerate()
+                .map(|(k, name)| {
                     let v = f(t + 11 + k);
-                    let name = format!("column {}", t + 12 + k);
-                    parse::<f64>(v, &w(&name)).map(|_| v.to_string())
+                    parse::<f64>(v, &w(name)).map(|_| v.to_string())
                 })
                 .collect::<Result<_, _>>()?,
         });
