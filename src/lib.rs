@@ -21,6 +21,7 @@ pub mod integrate;
 pub mod linalg;
 pub mod model;
 pub mod output;
+pub mod provenance;
 pub mod run;
 pub mod scene;
 pub mod showcase;

@@ -6,6 +6,9 @@ use std::process::ExitCode;
 use stiffbench::integrate::{self, INTEGRATORS};
 use stiffbench::linalg::SolverKind;
 use stiffbench::model::Stiffness;
+use stiffbench::output::folder::{self, FolderError};
+use stiffbench::output::visual::VisualOptions;
+use stiffbench::provenance::Provenance;
 use stiffbench::run::{simulate, RunConfig};
 use stiffbench::scene;
 
@@ -60,16 +63,16 @@ struct SolveArgs {
     #[arg(long)]
     parallel: bool,
     /// relative tolerance of rk45
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     rtol: Option<f64>,
     /// absolute tolerance of rk45
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     atol: Option<f64>,
     /// Newton tolerance of the implicit integrators (scaled residual, m/s)
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     newton_tol: Option<f64>,
     /// Newton iteration limit
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     newton_max_iter: Option<usize>,
 }
 
@@ -89,42 +92,50 @@ struct VisualArgs {
     view: Option<String>,
 }
 
+/// `stiffbench run`
+#[derive(clap::Args)]
+struct RunArgs {
+    /// scene file (TOML)
+    scene: PathBuf,
+    /// integrator (overrides the scene's [integrator] name)
+    #[arg(long)]
+    integrator: Option<String>,
+    /// time step in s
+    #[arg(long, allow_hyphen_values = true)]
+    dt: Option<f64>,
+    /// end time in s
+    #[arg(long, allow_hyphen_values = true)]
+    t_end: Option<f64>,
+    /// override a scene value by dotted path: spring.0.ks=1e6, spring.*.ks=1e6, gravity=[0,0,-1]
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// write every K-th step (the first and last always)
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
+    every: usize,
+    /// output folder (default results/<scene>-<integrator>-dt<dt>)
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// write into an --out that holds other files (they are kept; only stiffbench's own files
+    /// there are replaced), and replace an existing --image/--gif file
+    #[arg(long)]
+    force: bool,
+    /// how hard constraints are kept (overrides the scene's [constraints] method)
+    #[arg(long, value_enum)]
+    constraints: Option<ConstraintsArg>,
+    /// how contacts are resolved (overrides the scene's [contact] method)
+    #[arg(long, value_enum)]
+    contact: Option<ContactArg>,
+    #[command(flatten)]
+    solve: SolveArgs,
+    #[command(flatten)]
+    visual: VisualArgs,
+}
+
 #[derive(Subcommand)]
 #[allow(clippy::large_enum_variant)]
 enum Command {
     /// Run one scene with one integrator and step
-    Run {
-        /// scene file (TOML)
-        scene: PathBuf,
-        /// integrator (overrides the scene's [integrator] name)
-        #[arg(long)]
-        integrator: Option<String>,
-        /// time step in s
-        #[arg(long)]
-        dt: Option<f64>,
-        /// end time in s
-        #[arg(long)]
-        t_end: Option<f64>,
-        /// override a scene value by dotted path: spring.0.ks=1e6, spring.*.ks=1e6, gravity=[0,0,-1]
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// write every K-th step (the first and last always)
-        #[arg(long, default_value_t = 1)]
-        every: usize,
-        /// output folder (default results/<scene>-<integrator>)
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// how hard constraints are kept (overrides the scene's [constraints] method)
-        #[arg(long, value_enum)]
-        constraints: Option<ConstraintsArg>,
-        /// how contacts are resolved (overrides the scene's [contact] method)
-        #[arg(long, value_enum)]
-        contact: Option<ContactArg>,
-        #[command(flatten)]
-        solve: SolveArgs,
-        #[command(flatten)]
-        visual: VisualArgs,
-    },
+    Run(RunArgs),
     /// Run an experiment: integrators x steps x swept values, with a report
     Experiment {
         /// experiment file (TOML)
@@ -133,11 +144,15 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// parallel runs (default: all cores)
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         jobs: Option<usize>,
         /// run only shard I of N (0-based: runs whose index % N == I)
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
+        /// write into an --out that holds other files (they are kept; only stiffbench's own
+        /// files there are replaced)
+        #[arg(long)]
+        force: bool,
     },
     /// Join the results of shards into one results.csv and report
     Merge {
@@ -147,6 +162,10 @@ enum Command {
         /// output folder
         #[arg(long)]
         out: PathBuf,
+        /// write into an --out that holds other files (they are kept; only stiffbench's own
+        /// files there are replaced)
+        #[arg(long)]
+        force: bool,
     },
     /// Validate a scene and print what it contains
     Check {
@@ -171,6 +190,10 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // SIGINT/SIGTERM: remove the unfinished output folders, exit 130/143
+    if let Err(e) = stiffbench::output::folder::install_signal_cleanup() {
+        eprintln!("stiffbench: warning: cannot catch SIGINT/SIGTERM: {e}");
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         None => showcase(),
@@ -184,48 +207,12 @@ fn main() -> ExitCode {
             out,
             jobs,
             shard,
-        }) => experiment(&file, out.as_deref(), jobs, shard.as_deref()),
-        Some(Command::Merge { dirs, out }) => {
-            stiffbench::experiment::merge(&dirs, &out).map_err(Failure::from)
+            force,
+        }) => experiment(&file, out.as_deref(), jobs, shard.as_deref(), force),
+        Some(Command::Merge { dirs, out, force }) => {
+            stiffbench::experiment::merge_with(&dirs, &out, force).map_err(Failure::from)
         }
-        Some(Command::Run {
-            scene,
-            integrator,
-            dt,
-            t_end,
-            set,
-            every,
-            out,
-            constraints,
-            contact,
-            solve,
-            visual,
-        }) => {
-            let mut tables: Vec<(&str, &str, &str)> = Vec::new();
-            if let Some(c) = constraints {
-                let m = match c {
-                    ConstraintsArg::Auto => "auto",
-                    ConstraintsArg::Multipliers => "multipliers",
-                    ConstraintsArg::Projection => "projection",
-                    ConstraintsArg::Penalty => "penalty",
-                    ConstraintsArg::Kkt => "kkt",
-                };
-                tables.push(("constraints", "method", m));
-            }
-            if let Some(c) = contact {
-                tables.push((
-                    "contact",
-                    "method",
-                    match c {
-                        ContactArg::Qp => "qp",
-                        ContactArg::Simple => "simple",
-                    },
-                ));
-            }
-            run(
-                &scene, integrator, dt, t_end, &set, &tables, every, out, &solve, &visual,
-            )
-        }
+        Some(Command::Run(args)) => run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -251,6 +238,15 @@ impl From<scene::InputError> for Failure {
     }
 }
 
+impl From<FolderError> for Failure {
+    fn from(e: FolderError) -> Self {
+        match e {
+            FolderError::Input(m) => Failure::Input(BadInput(m)),
+            FolderError::Io(m) => Failure::Internal(m),
+        }
+    }
+}
+
 impl From<stiffbench::experiment::ExperimentError> for Failure {
     fn from(e: stiffbench::experiment::ExperimentError) -> Self {
         match e {
@@ -265,6 +261,7 @@ fn experiment(
     out: Option<&Path>,
     jobs: Option<usize>,
     shard: Option<&str>,
+    force: bool,
 ) -> Result<(), Failure> {
     let shard = match shard {
         None => None,
@@ -284,11 +281,10 @@ fn experiment(
             }
         }
     };
-    if jobs == Some(0) {
-        return Err(bad(file, "--jobs", "must be at least 1"));
-    }
+    stiffbench::experiment::check_jobs(jobs)
+        .map_err(|e| Failure::Input(BadInput(format!("{}: {e}", file.display()))))?;
     // run_file says where it wrote the report
-    stiffbench::experiment::run_file(file, out, jobs, shard)?;
+    stiffbench::experiment::run_file(file, out, jobs, shard, force)?;
     Ok(())
 }
 
@@ -426,27 +422,43 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run(
-    path: &Path,
-    integrator: Option<String>,
-    dt: Option<f64>,
-    t_end: Option<f64>,
-    set: &[String],
-    tables: &[(&str, &str, &str)],
-    every: usize,
-    out: Option<PathBuf>,
-    solve: &SolveArgs,
-    visual: &VisualArgs,
-) -> Result<(), Failure> {
-    let sc = scene::load_with(path, set, tables)?;
-    let name = integrator.or(sc.integrator.name.clone()).ok_or_else(|| {
-        bad(
-            path,
-            "integrator.name",
-            "no integrator: give --integrator or [integrator] name",
-        )
-    })?;
+/// `--constraints` and `--contact` as scene table overrides.
+fn method_tables(a: &RunArgs) -> Vec<(&'static str, &'static str, &'static str)> {
+    let mut tables = Vec::new();
+    if let Some(c) = a.constraints {
+        let m = match c {
+            ConstraintsArg::Auto => "auto",
+            ConstraintsArg::Multipliers => "multipliers",
+            ConstraintsArg::Projection => "projection",
+            ConstraintsArg::Penalty => "penalty",
+            ConstraintsArg::Kkt => "kkt",
+        };
+        tables.push(("constraints", "method", m));
+    }
+    if let Some(c) = a.contact {
+        let m = match c {
+            ContactArg::Qp => "qp",
+            ContactArg::Simple => "simple",
+        };
+        tables.push(("contact", "method", m));
+    }
+    tables
+}
+
+/// The run's configuration from the flags and the scene's `[integrator]` table, validated.
+fn run_config(a: &RunArgs, sc: &scene::Scene) -> Result<RunConfig, Failure> {
+    let path = a.scene.as_path();
+    let name = a
+        .integrator
+        .clone()
+        .or(sc.integrator.name.clone())
+        .ok_or_else(|| {
+            bad(
+                path,
+                "integrator.name",
+                "no integrator: give --integrator or [integrator] name",
+            )
+        })?;
     if integrate::info(&name).is_none() {
         let names: Vec<_> = INTEGRATORS.iter().map(|i| i.name).collect();
         return Err(bad(
@@ -455,14 +467,14 @@ fn run(
             &format!("unknown integrator '{name}' (known: {})", names.join(", ")),
         ));
     }
-    let dt = dt.or(sc.integrator.dt).ok_or_else(|| {
+    let dt = a.dt.or(sc.integrator.dt).ok_or_else(|| {
         bad(
             path,
             "integrator.dt",
             "no time step: give --dt or [integrator] dt",
         )
     })?;
-    let t_end = t_end.or(sc.integrator.t_end).ok_or_else(|| {
+    let t_end = a.t_end.or(sc.integrator.t_end).ok_or_else(|| {
         bad(
             path,
             "integrator.t_end",
@@ -475,22 +487,46 @@ fn run(
     if !(t_end.is_finite() && t_end > 0.0) {
         return Err(bad(path, "--t-end", "the end time must be a positive number"));
     }
-    if every == 0 {
+    if a.every == 0 {
         return Err(bad(path, "--every", "must be at least 1"));
     }
     let mut cfg = RunConfig::new(&name, dt, t_end);
-    cfg.every = every;
-    apply_solve_args(&mut cfg, solve, &sc, path)?;
-    let stem = path
+    cfg.every = a.every;
+    apply_solve_args(&mut cfg, &a.solve, sc, path)?;
+    Ok(cfg)
+}
+
+/// The default run folder: `results/<scene>-<integrator>-dt<dt>`, so that runs at different
+/// steps do not share a folder.
+fn default_run_dir(scene: &Path, cfg: &RunConfig) -> PathBuf {
+    let stem = scene
         .file_stem()
         .map_or("scene".into(), |s| s.to_string_lossy().to_string());
-    let dir = out.unwrap_or_else(|| PathBuf::from("results").join(format!("{stem}-{name}")));
-    let vis = visual_options(visual, &dir, path)?;
-    let outcome = simulate(&sc.system, sc.state.clone(), &cfg);
-    stiffbench::output::write_run(&dir, &outcome, sc.dim)
+    PathBuf::from("results").join(format!("{stem}-{}-dt{}", cfg.integrator, cfg.dt))
+}
+
+fn run(a: &RunArgs) -> Result<(), Failure> {
+    let path = a.scene.as_path();
+    let tables = method_tables(a);
+    let sc = scene::load_with(path, &a.set, &tables)?;
+    let cfg = run_config(a, &sc)?;
+    let dir = a.out.clone().unwrap_or_else(|| default_run_dir(path, &cfg));
+    let mut staged = folder::stage(&dir, "run", &[path], &stiffbench::output::RUN_FILES, a.force)
+        .map_err(|e| in_file(path, e))?;
+    let (inside, outside) = visual_options(&a.visual, &mut staged, path)?;
+    let mut outcome = simulate(&sc.system, sc.state.clone(), &cfg);
+    let options = stiffbench::provenance::run_options(&cfg, &sc.system);
+    outcome.summary.provenance = Some(Provenance::new(path, &a.set, options));
+    stiffbench::output::write_run_files(staged.dir(), &outcome, sc.dim)
         .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
-    let pictures = stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, &vis)
-        .map_err(|e| Failure::Internal(format!("writing the frames and pictures: {e}")))?;
+    let visuals = |vis| {
+        stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, vis)
+            .map_err(|e| Failure::Internal(format!("writing the frames and pictures: {e}")))
+    };
+    let frames = visuals(&inside)?;
+    let tmp_frames = staged.dir().join("frames");
+    staged.commit().map_err(|e| in_file(path, e))?;
+    visuals(&outside)?;
     let s = &outcome.summary;
     println!(
         "{}: {} steps of {} s with {} in {:.3} s; energy {:.6e} -> {:.6e} J{}",
@@ -504,55 +540,75 @@ fn run(
         s.reason.as_ref().map_or(String::new(), |r| format!(" ({r})"))
     );
     println!("wrote {}", dir.display());
-    if let Some((frames, _)) = &vis.frames {
-        let n = pictures.iter().filter(|p| p.starts_with(frames)).count();
-        println!("wrote {n} frames into {}", frames.display());
+    if inside.frames.is_some() {
+        let n = frames.iter().filter(|p| p.starts_with(&tmp_frames)).count();
+        println!("wrote {n} frames into {}", dir.join("frames").display());
     }
-    for p in [&vis.image, &vis.gif].into_iter().flatten() {
+    for p in [&a.visual.image, &a.visual.gif].into_iter().flatten() {
         println!("wrote {}", p.display());
     }
     Ok(())
 }
 
-/// Checks the visual flags (bad input names the flag) before the run starts.
+/// A folder error of a run on `path`: bad input names the scene file too.
+fn in_file(path: &Path, e: FolderError) -> Failure {
+    match e {
+        FolderError::Input(m) => Failure::Input(BadInput(format!("{}: {m}", path.display()))),
+        other => Failure::from(other),
+    }
+}
+
+/// Checks the visual flags (bad input names the flag) before the run starts. Returns what to
+/// write into the staged folder (frames, pictures inside `--out`) and what to write after it is
+/// in place (pictures elsewhere, checked not to replace a file stiffbench did not write).
 fn visual_options(
     v: &VisualArgs,
-    dir: &Path,
+    staged: &mut folder::Staged,
     path: &Path,
-) -> Result<stiffbench::output::visual::VisualOptions, Failure> {
+) -> Result<(VisualOptions, VisualOptions), Failure> {
     use stiffbench::output::image::View;
-    use stiffbench::output::visual::{FrameFormat, VisualOptions};
-    let mut vis = VisualOptions::default();
+    use stiffbench::output::visual::FrameFormat;
+    let mut inside = VisualOptions::default();
     if let Some(f) = &v.frames {
         let format = FrameFormat::parse(f)
             .ok_or_else(|| bad(path, "--frames", &format!("'{f}' is not obj or vtk")))?;
-        vis.frames = Some((dir.join("frames"), format));
+        inside.frames = Some((staged.dir().join("frames"), format));
     }
     if let Some(name) = &v.view {
-        vis.view = Some(
+        inside.view = Some(
             View::parse(name)
                 .ok_or_else(|| bad(path, "--view", &format!("'{name}' is not one of xy, xz, yz, iso")))?,
         );
     }
-    let ext = |p: &Path, want: &str, key: &str| -> Result<(), Failure> {
-        match p.extension().and_then(|e| e.to_str()) {
-            Some(e) if e.eq_ignore_ascii_case(want) => Ok(()),
-            _ => Err(bad(
-                path,
-                key,
-                &format!("'{}' must name a .{want} file", p.display()),
-            )),
-        }
+    let mut outside = VisualOptions {
+        view: inside.view,
+        ..VisualOptions::default()
     };
-    if let Some(p) = &v.image {
-        ext(p, "png", "--image")?;
-        vis.image = Some(p.clone());
+    for (p, want, key) in [(&v.image, "png", "--image"), (&v.gif, "gif", "--gif")] {
+        let Some(p) = p else { continue };
+        match p.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case(want) => {}
+            _ => {
+                return Err(bad(
+                    path,
+                    key,
+                    &format!("'{}' must name a .{want} file", p.display()),
+                ))
+            }
+        }
+        let target = staged.place(p, key).map_err(|e| in_file(path, e))?;
+        let set = if target.starts_with(staged.dir()) {
+            &mut inside
+        } else {
+            &mut outside
+        };
+        if key == "--image" {
+            set.image = Some(target);
+        } else {
+            set.gif = Some(target);
+        }
     }
-    if let Some(p) = &v.gif {
-        ext(p, "gif", "--gif")?;
-        vis.gif = Some(p.clone());
-    }
-    Ok(vis)
+    Ok((inside, outside))
 }
 
 fn apply_solve_args(

@@ -127,6 +127,8 @@ pub struct Summary {
     pub stiffness: String,
     /// linear solver
     pub solver: String,
+    /// how the run was made (filled by the command line; null when not recorded)
+    pub provenance: Option<crate::provenance::Provenance>,
 }
 
 /// Recorded rows.
@@ -421,6 +423,7 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         divergence,
         stiffness: cfg.opts.stiffness.name().to_string(),
         solver: cfg.opts.solver.kind.name().to_string(),
+        provenance: None,
     };
     Outcome {
         summary,

@@ -8,7 +8,9 @@
 //! ```
 //! All bad input (the experiment file, the scene, every swept override, the closed form's
 //! requirements) is found before anything runs, and nothing is written then. Outputs are written
-//! into a temporary folder beside the destination and renamed into place at the end.
+//! into a temporary folder beside the destination and moved into place at the end; the folder
+//! rules of [`crate::output::folder`] apply: an `--out` that holds files stiffbench did not write is
+//! refused unless `--force`, and even then those files are kept; `--out` never holds the inputs.
 //!
 //! Sharding: `--shard I/N` runs the runs (and stability tasks) whose index `i` has `i % N == I`,
 //! and writes the same files without the report; [`merge`] joins the shards' rows sorted by index
@@ -29,6 +31,8 @@ pub mod spec;
 pub use data::{EnergySeries, Row, StabRow};
 pub use spec::{ErrorNorm, Reference, Spec};
 
+use crate::output::folder::{self, FolderError};
+use crate::provenance::{sha256_hex, Provenance};
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -87,6 +91,36 @@ pub struct Meta {
     pub reference_notes: Vec<String>,
     /// run indices whose energy series are stored in energy/
     pub energy_runs: Vec<usize>,
+    /// how the results were made (scene and experiment sha256, machine, version); `merge`
+    /// refuses shards whose scene or experiment differ
+    #[serde(default)]
+    pub provenance: Option<Provenance>,
+}
+
+/// The largest `--jobs`: 256, or four threads a core on larger machines.
+pub fn max_jobs() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    256.max(4 * cores)
+}
+
+/// Checks `--jobs` against `1..=max_jobs()`.
+pub fn check_jobs(jobs: Option<usize>) -> Result<(), ExperimentError> {
+    match jobs {
+        Some(j) if j == 0 || j > max_jobs() => Err(ExperimentError::Input(format!(
+            "--jobs: expected a number of threads from 1 to {}, found {j}",
+            max_jobs()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+impl From<FolderError> for ExperimentError {
+    fn from(e: FolderError) -> Self {
+        match e {
+            FolderError::Input(m) => ExperimentError::Input(m),
+            FolderError::Io(m) => ExperimentError::Internal(m),
+        }
+    }
 }
 
 /// Options of [`run_spec`] beyond the file.
@@ -103,12 +137,13 @@ pub struct RunOptions {
 }
 
 /// Runs the experiment file at `path`: `stiffbench experiment FILE [--out DIR] [--jobs N]
-/// [--shard I/N]`. Returns the output folder.
+/// [--shard I/N] [--force]`. Returns the output folder.
 pub fn run_file(
     path: &Path,
     out: Option<&Path>,
     jobs: Option<usize>,
     shard: Option<(usize, usize)>,
+    force: bool,
 ) -> Result<PathBuf, ExperimentError> {
     let text = fs::read_to_string(path).map_err(|e| {
         ExperimentError::Input(format!(
@@ -122,12 +157,23 @@ pub fn run_file(
         shard,
         quiet: false,
     };
-    run_text(&text, path, &opts)
+    run_text_with(&text, path, &opts, force)
 }
 
 /// Like [`run_file`], from the text of an experiment file named `path` (its folder resolves the
-/// scene path).
+/// scene path), without `--force`.
 pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, ExperimentError> {
+    run_text_with(text, path, opts, false)
+}
+
+/// [`run_text`] with `--force` (`force`): write beside files in `--out` that stiffbench did not
+/// write (they are kept).
+pub fn run_text_with(
+    text: &str,
+    path: &Path,
+    opts: &RunOptions,
+    force: bool,
+) -> Result<PathBuf, ExperimentError> {
     let spec = Spec::parse(text, path)?;
     if let Some((i, n)) = opts.shard {
         if n == 0 || i >= n {
@@ -136,11 +182,7 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
             )));
         }
     }
-    if opts.jobs == Some(0) {
-        return Err(ExperimentError::Input(
-            "--jobs: expected a number of threads >= 1, found 0".into(),
-        ));
-    }
+    check_jobs(opts.jobs)?;
     let prep = exec::prepare(&spec)?;
     // [output]: final-frame pictures and shape errors (frames.rs), checked before any run; not in shards
     let frames_out = frames::parse(text, &spec)?.filter(|_| opts.shard.is_none());
@@ -151,6 +193,17 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
             Some((i, n)) => PathBuf::from("results").join(format!("{}-shard-{i}-of-{n}", spec.name)),
         },
     };
+    let staged = folder::stage(
+        &out,
+        "experiment",
+        &[path, spec.scene.as_path()],
+        &["results.csv", "meta.json"],
+        force,
+    )
+    .map_err(|e| match e {
+        FolderError::Input(m) => ExperimentError::Input(format!("{}: {m}", path.display())),
+        other => other.into(),
+    })?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.unwrap_or(0))
         .build()
@@ -169,6 +222,7 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         t_end: prep.t_end,
         reference_notes: produced.reference_notes.clone(),
         energy_runs: produced.energy.iter().map(|s| s.run_index).collect(),
+        provenance: Some(experiment_provenance(&spec, path, text, opts)),
     };
     let input = report::Input {
         spec: &spec,
@@ -177,12 +231,12 @@ pub fn run_text(text: &str, path: &Path, opts: &RunOptions) -> Result<PathBuf, E
         stability: &produced.stability,
         energy: &produced.energy,
     };
-    write_atomically(&out, |dir| {
-        write_folder(dir, &input, opts.shard.is_none())?;
-        frames_made.as_ref().map_or(Ok(()), |m| {
-            frames::write(dir, &spec, &produced.rows, m).map_err(internal)
-        })
-    })?;
+    let dir = staged.dir();
+    write_folder(dir, &input, opts.shard.is_none())?;
+    if let Some(m) = frames_made.as_ref() {
+        frames::write(dir, &spec, &produced.rows, m).map_err(internal)?;
+    }
+    staged.commit()?;
     if !opts.quiet {
         match opts.shard {
             None => eprintln!("wrote {}", out.join("report.md").display()),
@@ -217,33 +271,51 @@ fn write_folder(dir: &Path, input: &report::Input, with_report: bool) -> Result<
     Ok(())
 }
 
-/// Writes into a fresh temporary folder beside `out`, then renames it to `out` (replacing an
-/// older `out`).
-fn write_atomically(
-    out: &Path,
-    fill: impl FnOnce(&Path) -> Result<(), ExperimentError>,
-) -> Result<(), ExperimentError> {
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
+/// The provenance of an experiment: its scene and experiment file with their sha256, the
+/// threads and shard, the machine and the binary.
+fn experiment_provenance(spec: &Spec, path: &Path, text: &str, opts: &RunOptions) -> Provenance {
+    let mut options = std::collections::BTreeMap::new();
+    options.insert("jobs".to_string(), serde_json::json!(opts.jobs));
+    options.insert("shard".to_string(), serde_json::json!(opts.shard));
+    let mut p = Provenance::new(&spec.scene, &[], options);
+    p.experiment = Some(path.display().to_string());
+    p.experiment_sha256 = Some(sha256_hex(text.as_bytes()));
+    p
+}
+
+/// Refuses shards made from different scene or experiment files (their sha256 in meta.json).
+fn check_same_inputs(dirs: &[PathBuf], metas: &[Meta]) -> Result<(), ExperimentError> {
+    let hashes = |m: &Meta| {
+        m.provenance
+            .as_ref()
+            .map(|p| (p.scene_sha256.clone(), p.experiment_sha256.clone()))
     };
-    fs::create_dir_all(&parent).map_err(|e| internal(format!("{}: {e}", parent.display())))?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".stiffbench-experiment-")
-        .tempdir_in(&parent)
-        .map_err(|e| internal(format!("{}: {e}", parent.display())))?;
-    fill(tmp.path())?;
-    if out.exists() {
-        let old = tempfile::Builder::new()
-            .prefix(".stiffbench-old-")
-            .tempdir_in(&parent)
-            .map_err(internal)?;
-        let old_path = old.path().join("old");
-        fs::rename(out, &old_path).map_err(|e| internal(format!("{}: {e}", out.display())))?;
-        fs::rename(tmp.path(), out).map_err(|e| internal(format!("{}: {e}", out.display())))?;
-        drop(old);
-    } else {
-        fs::rename(tmp.path(), out).map_err(|e| internal(format!("{}: {e}", out.display())))?;
+    let first = hashes(&metas[0]);
+    for (d, m) in dirs.iter().zip(metas) {
+        let bad = |m: String| ExperimentError::Input(format!("{}: meta.json: {m}", d.display()));
+        let Some((scene, exp)) = hashes(m) else {
+            return Err(bad(
+                "provenance: missing (written by an older stiffbench, without the scene's \
+                 sha256); run this shard again"
+                    .into(),
+            ));
+        };
+        let (scene0, exp0) = first.clone().unwrap_or_default();
+        if scene != scene0 {
+            return Err(bad(format!(
+                "provenance.scene_sha256: computed from a different scene file than {} \
+                 ({} against {}); refusing to mix the shards",
+                dirs[0].display(),
+                scene.as_deref().unwrap_or("null"),
+                scene0.as_deref().unwrap_or("null")
+            )));
+        }
+        if exp != exp0 {
+            return Err(bad(format!(
+                "provenance.experiment_sha256: computed from a different experiment file than {}",
+                dirs[0].display()
+            )));
+        }
     }
     Ok(())
 }
@@ -252,9 +324,16 @@ fn write_atomically(
 /// run index, checked to come from the same experiment and to cover every run exactly once; then
 /// writes results.csv, stability.csv, the energy series and the report, as an unsharded run would.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
+    merge_with(dirs, out, false)
+}
+
+/// [`merge`] with `--force` (`force`): write beside files in `--out` that stiffbench did not write.
+pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), ExperimentError> {
     if dirs.is_empty() {
         return Err(ExperimentError::Input("merge: no folders given".into()));
     }
+    let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+    let staged = folder::stage(out, "merge", &inputs, &["results.csv", "meta.json"], force)?;
     let bad = |d: &Path, m: String| ExperimentError::Input(format!("{}: {m}", d.display()));
     let mut metas = Vec::new();
     for d in dirs {
@@ -283,6 +362,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
             return Err(bad(d, "meta.json: n_runs: shards of different expansions".into()));
         }
     }
+    check_same_inputs(dirs, &metas)?;
     let spec = Spec::parse(&first.experiment_text, Path::new(&first.experiment_file))?;
     let keys: Vec<String> = spec.sweep.iter().map(|(k, _)| k.clone()).collect();
     let mut rows = Vec::new();
@@ -355,6 +435,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
         t_end: first.t_end,
         reference_notes: notes,
         energy_runs: energy.iter().map(|s| s.run_index).collect(),
+        provenance: first.provenance.clone().map(|mut p| {
+            p.options.insert("shard".into(), serde_json::Value::Null);
+            p.options.insert(
+                "merged_from".into(),
+                serde_json::json!(dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>()),
+            );
+            p
+        }),
     };
     let input = report::Input {
         spec: &spec,
@@ -363,7 +451,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
         stability: &stab,
         energy: &energy,
     };
-    write_atomically(out, |dir| write_folder(dir, &input, true))?;
+    write_folder(staged.dir(), &input, true)?;
+    staged.commit()?;
     eprintln!("wrote {}", out.join("report.md").display());
     Ok(())
 }

@@ -1,8 +1,10 @@
 //! Run outputs: summary.json, energy.csv and trajectory.csv (the contract's columns).
 //!
 //! Files are written into a temporary folder beside the destination and moved into place at the
-//! end, so a failed or refused run leaves nothing half-written.
+//! end ([`folder`]), so a failed or refused run leaves nothing half-written, and nothing that
+//! stiffbench did not write is replaced.
 
+pub mod folder;
 pub mod image;
 pub mod obj;
 pub mod topology;
@@ -16,24 +18,23 @@ use std::fs;
 use std::io::{self, Write};
 use std::path::Path;
 
-/// Writes the three files of a run into `dir` (created if needed).
-pub fn write_run(dir: &Path, outcome: &Outcome, dim: usize) -> io::Result<()> {
-    let parent = match dir.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    fs::create_dir_all(&parent)?;
-    let tmp = tempfile::Builder::new()
-        .prefix(".stiffbench-")
-        .tempdir_in(&parent)?;
-    write_summary(&tmp.path().join("summary.json"), outcome)?;
-    write_energy(&tmp.path().join("energy.csv"), outcome)?;
-    write_trajectory(&tmp.path().join("trajectory.csv"), outcome, dim)?;
-    fs::create_dir_all(dir)?;
-    for name in ["summary.json", "energy.csv", "trajectory.csv"] {
-        fs::rename(tmp.path().join(name), dir.join(name))?;
-    }
-    Ok(())
+/// The files of a run's folder (the frames, when asked for, go into `frames/`).
+pub const RUN_FILES: [&str; 3] = ["summary.json", "energy.csv", "trajectory.csv"];
+
+/// Writes the three files of a run into the folder `dir` (stiffbench's own output of `run`, or a
+/// fresh or empty folder; anything else is refused, see [`folder::stage`]).
+pub fn write_run(dir: &Path, outcome: &Outcome, dim: usize) -> Result<(), folder::FolderError> {
+    let staged = folder::stage(dir, "run", &[], &RUN_FILES, false)?;
+    write_run_files(staged.dir(), outcome, dim)
+        .map_err(|e| folder::FolderError::Io(format!("{}: {e}", dir.display())))?;
+    staged.commit()
+}
+
+/// Writes summary.json, energy.csv and trajectory.csv into the existing folder `dir`.
+pub fn write_run_files(dir: &Path, outcome: &Outcome, dim: usize) -> io::Result<()> {
+    write_summary(&dir.join("summary.json"), outcome)?;
+    write_energy(&dir.join("energy.csv"), outcome)?;
+    write_trajectory(&dir.join("trajectory.csv"), outcome, dim)
 }
 
 /// summary.json
