@@ -446,7 +446,11 @@ fn interrupt(name: &str, sig: i32) -> (i32, Vec<String>) {
     while temp().is_empty() && t.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert!(!temp().is_empty(), "no temporary folder appeared");
+    if temp().is_empty() {
+        let _ = child.kill();
+        let _ = child.wait();
+        panic!("no temporary folder appeared");
+    }
     std::thread::sleep(Duration::from_millis(300));
     // SAFETY: sending a signal to our own child process
     unsafe {

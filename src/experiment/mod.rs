@@ -320,20 +320,9 @@ fn check_same_inputs(dirs: &[PathBuf], metas: &[Meta]) -> Result<(), ExperimentE
     Ok(())
 }
 
-/// Joins the result folders of shards (`stiffbench merge DIR... --out DIR`): rows sorted by
-/// run index, checked to come from the same experiment and to cover every run exactly once; then
-/// writes results.csv, stability.csv, the energy series and the report, as an unsharded run would.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
-    merge_with(dirs, out, false)
-}
-
-/// [`merge`] with `--force` (`force`): write beside files in `--out` that stiffbench did not write.
-pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), ExperimentError> {
-    if dirs.is_empty() {
-        return Err(ExperimentError::Input("merge: no folders given".into()));
-    }
-    let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
-    let staged = folder::stage(out, "merge", &inputs, &["results.csv", "meta.json"], force)?;
+/// The meta.json of every shard folder, checked to be of one experiment (the same text, counts and
+/// input hashes).
+fn read_metas(dirs: &[PathBuf]) -> Result<Vec<Meta>, ExperimentError> {
     let bad = |d: &Path, m: String| ExperimentError::Input(format!("{}: {m}", d.display()));
     let mut metas = Vec::new();
     for d in dirs {
@@ -347,7 +336,7 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
         let m: Meta = serde_json::from_str(&text).map_err(|e| bad(d, format!("meta.json: {e}")))?;
         metas.push(m);
     }
-    let first = metas[0].clone();
+    let first = &metas[0];
     for (d, m) in dirs.iter().zip(&metas) {
         if m.experiment_text != first.experiment_text {
             return Err(bad(
@@ -363,6 +352,25 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
         }
     }
     check_same_inputs(dirs, &metas)?;
+    Ok(metas)
+}
+
+/// Joins the result folders of shards (`stiffbench merge DIR... --out DIR`): rows sorted by
+/// run index, checked to come from the same experiment and to cover every run exactly once; then
+/// writes results.csv, stability.csv, the energy series and the report, as an unsharded run would.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
+    merge_with(dirs, out, false)
+}
+
+/// [`merge`] with `--force` (`force`): write beside files in `--out` that stiffbench did not write.
+pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), ExperimentError> {
+    if dirs.is_empty() {
+        return Err(ExperimentError::Input("merge: no folders given".into()));
+    }
+    let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+    let staged = folder::stage(out, "merge", &inputs, &["results.csv", "meta.json"], force)?;
+    let metas = read_metas(dirs)?;
+    let first = metas[0].clone();
     let spec = Spec::parse(&first.experiment_text, Path::new(&first.experiment_file))?;
     let keys: Vec<String> = spec.sweep.iter().map(|(k, _)| k.clone()).collect();
     let mut rows = Vec::new();

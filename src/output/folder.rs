@@ -204,6 +204,55 @@ fn some_of(files: &[&String]) -> String {
     s.join(", ")
 }
 
+/// stiffbench's own files in the existing folder `out` (and outside it), from its manifest;
+/// refuses a folder that is not an earlier output of `command` (unless `force`), or that holds a
+/// file of someone else's at one of the `expected` names.
+fn existing_own(
+    out: &Path,
+    command: &str,
+    expected: &[&str],
+    force: bool,
+) -> Result<(BTreeSet<String>, BTreeSet<String>), FolderError> {
+    let shown = out.display();
+    let bad = |m: String| FolderError::Input(format!("--out: '{shown}' {m}"));
+    let mut own = BTreeSet::new();
+    let mut own_outside = BTreeSet::new();
+    if !out.is_dir() {
+        return Ok((own, own_outside));
+    }
+    let files = list_files(out).map_err(|e| io_err(out, e))?;
+    let manifest = read_manifest(out);
+    if let Some(m) = &manifest {
+        if m.command != command && !force {
+            return Err(bad(format!(
+                "holds the output of `stiffbench {}`, not of `stiffbench {command}`; give \
+                 --force to replace stiffbench's files there, or choose another folder",
+                m.command
+            )));
+        }
+        own = m.files.iter().cloned().collect();
+        own_outside = m.outside.iter().cloned().collect();
+    }
+    let foreign: Vec<&String> = files.iter().filter(|f| !own.contains(*f)).collect();
+    if manifest.is_none() && !foreign.is_empty() && !force {
+        return Err(bad(format!(
+            "is not empty and is not an earlier stiffbench output (it holds {}); give \
+             --force to write beside these files (they are kept), or choose another folder",
+            some_of(&foreign)
+        )));
+    }
+    for name in expected {
+        let hit = foreign.iter().find(|f| f.as_str() == *name);
+        if let Some(f) = hit {
+            return Err(bad(format!(
+                "holds '{f}', which stiffbench did not write and would replace; move it \
+                 away or choose another folder"
+            )));
+        }
+    }
+    Ok((own, own_outside))
+}
+
 /// Checks `out` for `command` and opens a temporary folder beside it. `inputs` are the files
 /// (or folders) the command reads: `out` must not be or contain any of them. `expected` are
 /// names (relative paths) the command surely writes: a file there that is not stiffbench's own
@@ -233,40 +282,7 @@ pub fn stage(
             )));
         }
     }
-    let mut own = BTreeSet::new();
-    let mut own_outside = BTreeSet::new();
-    if out.is_dir() {
-        let files = list_files(out).map_err(|e| io_err(out, e))?;
-        let manifest = read_manifest(out);
-        if let Some(m) = &manifest {
-            if m.command != command && !force {
-                return Err(bad(format!(
-                    "holds the output of `stiffbench {}`, not of `stiffbench {command}`; give \
-                     --force to replace stiffbench's files there, or choose another folder",
-                    m.command
-                )));
-            }
-            own = m.files.iter().cloned().collect();
-            own_outside = m.outside.iter().cloned().collect();
-        }
-        let foreign: Vec<&String> = files.iter().filter(|f| !own.contains(*f)).collect();
-        if manifest.is_none() && !foreign.is_empty() && !force {
-            return Err(bad(format!(
-                "is not empty and is not an earlier stiffbench output (it holds {}); give \
-                 --force to write beside these files (they are kept), or choose another folder",
-                some_of(&foreign)
-            )));
-        }
-        for name in expected {
-            let hit = foreign.iter().find(|f| f.as_str() == *name);
-            if let Some(f) = hit {
-                return Err(bad(format!(
-                    "holds '{f}', which stiffbench did not write and would replace; move it \
-                     away or choose another folder"
-                )));
-            }
-        }
-    }
+    let (own, own_outside) = existing_own(out, command, expected, force)?;
     let parent = match out.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
