@@ -353,7 +353,8 @@ fn provenance_records_the_scene_sha256_and_options() {
     assert_eq!(p["overrides"], serde_json::json!(["spring.0.ks=2"]));
     let opts = &p["options"];
     assert_eq!(opts["integrator"], "implicit-euler");
-    assert_eq!(opts["newton_tol"], 1e-9);
+    assert_eq!(opts["newton_atol"], 1e-9);
+    assert_eq!(opts["newton_rtol"], 1e-9);
     assert_eq!(opts["newton_max_iter"], 50);
     assert_eq!(opts["solver"]["kind"], "direct");
     assert_eq!(opts["stiffness"], "projected");
