@@ -61,7 +61,9 @@ pub struct ContactQp {
 const NONE: usize = usize::MAX;
 
 impl ContactQp {
-    /// Resolves the contacts of the step from `(x0, v0)` that produced `(x, v)`.
+    /// Resolves the contacts of the step from `(x0, v0)` that produced `(x, v)`; `w` is the
+    /// integrator's position weight (the friction impulse's velocity change `dv` moves the
+    /// particles by `w h dv`).
     pub fn resolve(
         &mut self,
         sys: &System,
@@ -69,6 +71,7 @@ impl ContactQp {
         x: &mut [f64],
         v: &mut [f64],
         h: f64,
+        w: f64,
     ) -> Result<QpStats, ContactError> {
         let set = &sys.contacts;
         let inv_m = &sys.mass.inv_m;
@@ -139,8 +142,10 @@ impl ContactQp {
             }
         }
         // the friction impulse acted during the step: move the particles it stopped or slowed by
-        // h times their tangential velocity change, so that a sticking particle does not creep
-        // (normal components are left to the push-out, which keeps impacts exact)
+        // what the integrator would have moved them under it, w h times their tangential velocity
+        // change, so that a sticking particle does not creep and a sliding one slides as far as a
+        // constant friction force makes it (normal components are left to the push-out, which
+        // keeps impacts exact)
         if friction {
             for r in self
                 .rows
@@ -164,7 +169,7 @@ impl ContactQp {
                     }
                 }
                 for a in 0..d {
-                    x[p * d + a] += h * dv[a];
+                    x[p * d + a] += w * h * dv[a];
                 }
             }
             set.push_out(&self.rows, inv_m, x, 100);

@@ -9,6 +9,20 @@
 //! the method its order beyond two in the constrained directions; with implicit methods it serves
 //! `projection` (`kkt`, the default there, solves the constraints inside Newton instead; see
 //! docs/constraints.md).
+//!
+//! The contact impulse `M dv` acts during the step, as a constant force `M dv / h` would: each
+//! integrator then moves the end position by `w h dv`, with its position weight `w`
+//! ([`position_weight`]), and the contact stage moves the positions by as much (docs/constraints.md):
+//!
+//! ```text
+//! a constant extra acceleration a over the step:   dv1 = c h a,   dx1 = w h dv1
+//! explicit-euler        x1 = x0 + h v0                         w = 0
+//! symplectic-euler, implicit-euler(-linearized)  x1 = x0 + h v1  w = 1
+//! velocity-verlet, rk4, rk45, implicit-midpoint  dx1 = h^2/2 a   w = 1/2  (sum b_i c_i = 1/2)
+//! bdf2                  x1 = 4/3 x0 - 1/3 x_-1 + 2h/3 v1      w = 2/3  (1/2 in its midpoint start)
+//! ```
+//! A step whose projection or contact resolution fails leaves the state as it was at the step's
+//! start, so that a run's recorded end (`steps`, `t_reached`) is the last completed step.
 
 use super::{Integrator, IntegratorInfo, StepError, StepStats};
 use crate::constraint::projection::Projector;
@@ -55,13 +69,38 @@ impl Integrator for Constrained {
         self.inner.info()
     }
 
+    fn position_weight(&self) -> f64 {
+        self.inner.position_weight()
+    }
+
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
         self.x0.copy_from_slice(&s.x);
         self.v0.copy_from_slice(&s.v);
+        let t0 = s.t;
         if let Some(p) = &mut self.projector {
             p.begin(&sys.constraints, &s.x);
         }
-        let mut stats = self.inner.step(sys, s, h)?;
+        let stats = self.inner.step(sys, s, h)?;
+        let r = self.after(sys, s, h, stats);
+        if r.is_err() {
+            // the step did not complete: back to where it started
+            s.x.copy_from_slice(&self.x0);
+            s.v.copy_from_slice(&self.v0);
+            s.t = t0;
+        }
+        r
+    }
+}
+
+impl Constrained {
+    /// The projection and the contacts after the inner step.
+    fn after(
+        &mut self,
+        sys: &System,
+        s: &mut State,
+        h: f64,
+        mut stats: StepStats,
+    ) -> Result<StepStats, StepError> {
         let inv_m = &sys.mass.inv_m;
         if let Some(p) = &mut self.projector {
             let sweeps = p
@@ -76,7 +115,7 @@ impl Integrator for Constrained {
                 ContactMethod::Qp => {
                     let q = self
                         .qp
-                        .resolve(sys, &self.v0, &mut s.x, &mut s.v, h)
+                        .resolve(sys, &self.v0, &mut s.x, &mut s.v, h, self.inner.position_weight())
                         .map_err(|e| StepError::Contact(e.to_string()))?;
                     stats.contact_solves += q.solves;
                     stats.qp_iterations += q.iterations;
@@ -88,5 +127,18 @@ impl Integrator for Constrained {
             }
         }
         Ok(stats)
+    }
+}
+
+/// The position weight `w` of integrator `name` (see the module's doc): the end position's change
+/// `dx1 = w h dv1` under a constant extra acceleration that changes the end velocity by `dv1`.
+/// 1 (`x1 = x0 + h v1`) for a name it does not know. BDF2's own weight depends on whether its
+/// step used its history ([`Integrator::position_weight`]); this gives its multistep value.
+pub fn position_weight(name: &str) -> f64 {
+    match name {
+        "explicit-euler" => 0.0,
+        "velocity-verlet" | "rk4" | "rk45" | "implicit-midpoint" => 0.5,
+        "bdf2" => 2.0 / 3.0,
+        _ => 1.0,
     }
 }

@@ -98,6 +98,8 @@ pub struct Implicit {
     v_prev: Vec<f64>,
     history: Option<(f64, f64)>,
     diff: Vec<f64>,
+    // the position weight of the last BDF2 step: 2/3, or 1/2 for a midpoint (re)start
+    bdf2_weight: f64,
 }
 
 impl Implicit {
@@ -123,6 +125,7 @@ impl Implicit {
             v_prev: vec![0.0; nv],
             history: None,
             diff: vec![0.0; nv],
+            bdf2_weight: 0.5,
         })
     }
 
@@ -202,6 +205,13 @@ impl Integrator for Implicit {
         }
     }
 
+    fn position_weight(&self) -> f64 {
+        match self.method {
+            Method::Bdf2 => self.bdf2_weight,
+            _ => super::constrained::position_weight(self.info().name),
+        }
+    }
+
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
         let mut stats = StepStats {
             accepted_steps: 1,
@@ -228,6 +238,7 @@ impl Integrator for Implicit {
             Method::Midpoint => self.midpoint(sys, s, h, &mut stats)?,
             Method::Bdf2 => {
                 let usable = matches!(self.history, Some((t, hp)) if t == s.t && (hp - h).abs() <= 1e-12 * h);
+                self.bdf2_weight = if usable { 2.0 / 3.0 } else { 0.5 };
                 // remember the state this step starts from
                 self.xb.copy_from_slice(&s.x);
                 self.vb.copy_from_slice(&s.v);

@@ -175,6 +175,12 @@ pub trait Integrator: Send {
     fn info(&self) -> IntegratorInfo;
     /// Advances `state` by `h`.
     fn step(&mut self, sys: &System, state: &mut State, h: f64) -> Result<StepStats, StepError>;
+    /// The position weight `w` of the last step: a constant extra acceleration over that step
+    /// changes its end velocity by `dv` and its end position by `w h dv`. The contact stage moves
+    /// positions by it ([`constrained::position_weight`], docs/constraints.md).
+    fn position_weight(&self) -> f64 {
+        constrained::position_weight(self.info().name)
+    }
 }
 
 /// Builds the integrator `name` for `sys`. Returns `None` for an unknown name, `Some(Err)` when
