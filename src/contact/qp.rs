@@ -9,10 +9,13 @@
 //! s.t.   J_n,i v >= target_i                        (normal rows, NonnegativeConeT)
 //!        (s_i, T_i v) in SOC(dim)                  (friction rows: s_i >= |T_i v|, SecondOrderConeT)
 //!        J_eq v = J_eq v*                          (the hard constraints' rows, ZeroConeT)
-//! target_i = -e_i J_n,i v*     when the row is an impact (Newton's law of restitution)
+//! target_i = max(-e_i J_n,i v*, -phi_i / h)   when the row is an impact (Newton's law of
+//!                                               restitution)
 //!          = -phi_i / h        otherwise (resting or sliding: close at most the gap; a penetration
 //!                              the push-out could not remove asks for a separating velocity)
 //! ```
+//! The unknowns are the velocities of the moving particles; a row's fixed or prescribed particle
+//! (a limit to a moving handle) enters with its own velocity, `J_n,known v_known` on the right.
 //! A row is an impact when its normal velocity at the step's start exceeds what the step's own
 //! acceleration explains, `-vn0 > |vn* - vn0|` (a particle resting under gravity gains
 //! `vn* - vn0 = -g h` each step and is not bounced, so resting contact rests).
@@ -23,6 +26,12 @@
 //! QP, and the QP is re-solved with the new `lambda` until it settles (staggered projections,
 //! Kaufman, Sueda, James & Pai 2008). Unlike the one-shot cone complementarity relaxation
 //! (Anitescu 2006: `J_n v - target >= mu |T v|`), a sliding particle does not lift off.
+//!
+//! The friction impulse acts during the step: the particles it slows are moved by `w h` times
+//! their tangential velocity change, `w` the integrator's position weight (the end position's
+//! response to a constant extra acceleration, per unit of the end velocity's:
+//! [`crate::integrate::constrained::position_weight`]), so that sticking and sliding are exact
+//! for every integrator that is exact for constant acceleration (docs/constraints.md).
 //!
 //! An infeasible or failed QP is returned as [`ContactError::Qp`], which a run records as its
 //! divergence. The QP is built each step (clarabel allocates): contact steps are not
@@ -46,6 +55,8 @@ pub struct QpStats {
     pub iterations: usize,
     /// sum of the normal impulses (N s)
     pub impulse: f64,
+    /// rows that were impacts (a velocity jump the step's forces do not explain)
+    pub impacts: usize,
 }
 
 /// The contact QP with its scratch.
@@ -92,7 +103,15 @@ impl ContactQp {
         for r in &self.rows {
             let (vn1, vn0) = (set.jn(r, v), set.jn(r, v0));
             let impact = vn1 < 0.0 && -vn0 > (vn1 - vn0).abs();
-            self.target.push(if impact { -r.e * vn1 } else { -r.phi / h });
+            // a penetration the push-out left (rows that contradict each other) asks for a
+            // separating velocity, impact or not
+            let recover = -r.phi / h;
+            stats.impacts += impact as usize;
+            self.target.push(if impact {
+                (-r.e * vn1).max(recover)
+            } else {
+                recover
+            });
         }
         // the unknowns: velocities of the particles in contact (all moving ones with hard constraints)
         let n_part = inv_m.len() / d;
@@ -247,18 +266,22 @@ impl ContactQp {
         }
         let first_normal = m;
         for (i, r) in self.rows.iter().enumerate() {
+            // J_n v >= target over the unknowns; a particle that is not one (fixed, or a prescribed
+            // handle) moves at its own velocity: J_n,known v_known moves to the right-hand side
+            let mut known = 0.0;
             for j in 0..r.np {
                 let p = r.parts[j];
-                if self.var_of[p] == NONE {
-                    continue;
-                }
                 for a in 0..d {
-                    ai.push(m);
-                    aj.push(self.var_of[p] + a);
-                    av.push(-r.jac[j * d + a]);
+                    if self.var_of[p] == NONE {
+                        known += r.jac[j * d + a] * v[p * d + a];
+                    } else {
+                        ai.push(m);
+                        aj.push(self.var_of[p] + a);
+                        av.push(-r.jac[j * d + a]);
+                    }
                 }
             }
-            b.push(-self.target[i]);
+            b.push(known - self.target[i]);
             m += 1;
         }
         cones.push(SupportedConeT::NonnegativeConeT(self.rows.len()));

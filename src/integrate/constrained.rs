@@ -21,6 +21,10 @@
 //! velocity-verlet, rk4, rk45, implicit-midpoint  dx1 = h^2/2 a   w = 1/2  (sum b_i c_i = 1/2)
 //! bdf2                  x1 = 4/3 x0 - 1/3 x_-1 + 2h/3 v1      w = 2/3  (1/2 in its midpoint start)
 //! ```
+//! An impact (a velocity jump that the step's forces do not explain) is no force: a multistep
+//! method (BDF2) would read it from its history as one and keep accelerating (a ball dropped from
+//! 1 m with `e = 0.5` rose to 1.56 m), so it restarts ([`Integrator::restart`]).
+//!
 //! A step whose projection or contact resolution fails leaves the state as it was at the step's
 //! start, so that a run's recorded end (`steps`, `t_reached`) is the last completed step.
 
@@ -73,6 +77,10 @@ impl Integrator for Constrained {
         self.inner.position_weight()
     }
 
+    fn restart(&mut self) {
+        self.inner.restart();
+    }
+
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
         self.x0.copy_from_slice(&s.x);
         self.v0.copy_from_slice(&s.v);
@@ -119,10 +127,18 @@ impl Constrained {
                         .map_err(|e| StepError::Contact(e.to_string()))?;
                     stats.contact_solves += q.solves;
                     stats.qp_iterations += q.iterations;
+                    if q.impacts > 0 {
+                        self.inner.restart();
+                    }
                 }
                 ContactMethod::Simple => {
-                    self.simple
+                    let rows = self
+                        .simple
                         .resolve(sys, &self.x0, &self.v0, &mut s.x, &mut s.v, h);
+                    if rows > 0 {
+                        // it reflects velocities and moves positions without a force model
+                        self.inner.restart();
+                    }
                 }
             }
         }

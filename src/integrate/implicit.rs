@@ -212,6 +212,10 @@ impl Integrator for Implicit {
         }
     }
 
+    fn restart(&mut self) {
+        self.history = None;
+    }
+
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
         let mut stats = StepStats {
             accepted_steps: 1,

@@ -181,6 +181,9 @@ pub trait Integrator: Send {
     fn position_weight(&self) -> f64 {
         constrained::position_weight(self.info().name)
     }
+    /// The state was changed discontinuously after the last step (an impact): a multistep method
+    /// forgets its history and restarts. Nothing for one-step methods.
+    fn restart(&mut self) {}
 }
 
 /// Builds the integrator `name` for `sys`. Returns `None` for an unknown name, `Some(Err)` when
