@@ -235,6 +235,15 @@ pub trait Integrator: Send {
     fn info(&self) -> IntegratorInfo;
     /// Advances `state` by `h`.
     fn step(&mut self, sys: &System, state: &mut State, h: f64) -> Result<StepStats, StepError>;
+    /// The position weight `w` of the last step: a constant extra acceleration over that step
+    /// changes its end velocity by `dv` and its end position by `w h dv`. The contact stage moves
+    /// positions by it ([`constrained::position_weight`], docs/constraints.md).
+    fn position_weight(&self) -> f64 {
+        constrained::position_weight(self.info().name)
+    }
+    /// The state was changed discontinuously after the last step (an impact): a multistep method
+    /// forgets its history and restarts. Nothing for one-step methods.
+    fn restart(&mut self) {}
 }
 
 /// Builds the integrator `name` for `sys`. Returns `None` for an unknown name, `Some(Err)` when
