@@ -101,7 +101,7 @@ impl Integrator for Constrained {
 }
 
 impl Constrained {
-    /// The projection and the contacts after the inner step.
+    /// The projection and the contacts after the inner step; a failure carries the step's work.
     fn after(
         &mut self,
         sys: &System,
@@ -113,9 +113,9 @@ impl Constrained {
         if let Some(p) = &mut self.projector {
             let sweeps = p
                 .positions(&sys.constraints, inv_m, &mut s.x, Some((&mut s.v, h)))
-                .map_err(|e| StepError::Constraint(e.to_string()))?;
+                .map_err(|e| StepError::Constraint(e.to_string()).with_work(stats))?;
             p.velocities(&sys.constraints, inv_m, &s.x, &mut s.v)
-                .map_err(|e| StepError::Constraint(e.to_string()))?;
+                .map_err(|e| StepError::Constraint(e.to_string()).with_work(stats))?;
             stats.projection_sweeps += sweeps;
         }
         if !sys.contacts.is_empty() {
@@ -124,7 +124,7 @@ impl Constrained {
                     let q = self
                         .qp
                         .resolve(sys, &self.v0, &mut s.x, &mut s.v, h, self.inner.position_weight())
-                        .map_err(|e| StepError::Contact(e.to_string()))?;
+                        .map_err(|e| StepError::Contact(e.to_string()).with_work(stats))?;
                     stats.contact_solves += q.solves;
                     stats.qp_iterations += q.iterations;
                     if q.impacts > 0 {

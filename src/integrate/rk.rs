@@ -282,7 +282,7 @@ impl Integrator for ExplicitRk {
         while s.t < t_end {
             guard += 1;
             if guard > 10_000_000 {
-                return Err(StepError::StepSizeTooSmall(hs));
+                return Err(StepError::StepSizeTooSmall(hs).with_work(stats));
             }
             let remaining = t_end - s.t;
             // take the rest of the interval when it fits, or when stopping short would leave a
@@ -290,7 +290,7 @@ impl Integrator for ExplicitRk {
             let final_sub = hs >= remaining * (1.0 - 1e-12) || remaining - hs < 0.01 * hs;
             let hh = if final_sub { remaining } else { hs };
             if hh <= 1e-14 * s.t.abs().max(1.0) {
-                return Err(StepError::StepSizeTooSmall(hh));
+                return Err(StepError::StepSizeTooSmall(hh).with_work(stats));
             }
             let first_known = self.fsal == Some(s.t);
             let x = std::mem::take(&mut s.x);
