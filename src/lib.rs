@@ -17,6 +17,7 @@ pub mod contact;
 pub mod diagnostics;
 pub mod experiment;
 pub mod generate;
+pub mod limits;
 pub mod integrate;
 pub mod linalg;
 pub mod model;

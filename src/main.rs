@@ -18,6 +18,13 @@ use stiffbench::scene;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// (run, check, experiment) memory limit in bytes for generated scenes and a run's records,
+    /// e.g. 4000000000, 512M, 16G (default: the machine's memory)
+    #[arg(long, global = true, value_name = "BYTES", value_parser = stiffbench::limits::parse_bytes)]
+    max_memory: Option<u64>,
+    /// (run, experiment) the most steps one run may take (default 1e9)
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    max_steps: Option<u64>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -172,6 +179,8 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
+    stiffbench::limits::set_max_memory(cli.max_memory);
+    stiffbench::limits::set_max_steps(cli.max_steps);
     let result = match cli.command {
         None => showcase(),
         Some(Command::List) => {
@@ -481,6 +490,11 @@ fn run(
     let mut cfg = RunConfig::new(&name, dt, t_end);
     cfg.every = every;
     apply_solve_args(&mut cfg, solve, &sc, path)?;
+    cfg.check_budget(&sc.system, &sc.state).map_err(|e| match e {
+        stiffbench::run::BudgetError::Steps { .. } => bad(path, "--dt", &e.to_string()),
+        stiffbench::run::BudgetError::Records { .. } => bad(path, "--every", &e.to_string()),
+    })?;
+    cfg.progress = true;
     let stem = path
         .file_stem()
         .map_or("scene".into(), |s| s.to_string_lossy().to_string());

@@ -1,8 +1,11 @@
 //! One run: a scene's system stepped by one integrator with one step size, to `t_end`.
 //!
 //! The loop computes the energy every step (for the drift and the blow-up test), and records the
-//! energies, momenta and states every `every`-th step and at the first and last. Nothing in the loop
-//! allocates: the integrator owns its scratch and the records are reserved before the loop.
+//! energies, momenta and states every `every`-th step and at the first and last. The integrator
+//! owns its scratch, so its steps never allocate; the records are reserved before the loop for at
+//! most [`RESERVE_BYTES`] and grow (amortized doubling) beyond. [`RunConfig::check_budget`] refuses
+//! a run whose step count exceeds the step budget or whose records would not fit in memory
+//! ([`crate::limits`]).
 //! Step `i` runs from `t0 + i dt` to `t0 + (i+1) dt`, the last one ending exactly at `t_end` (it is
 //! shorter when `t_end` is not a multiple of `dt`).
 
@@ -33,6 +36,47 @@ pub struct RunConfig {
     pub energy_factor: f64,
     /// record states for trajectory.csv
     pub trajectory: bool,
+    /// show progress on stderr when the run is long (a bar on a terminal, else a line every
+    /// [`PROGRESS_EVERY_S`] seconds after the first [`PROGRESS_AFTER_S`])
+    pub progress: bool,
+}
+
+/// The records reserved before the loop take at most this many bytes (64 MiB); they grow beyond.
+pub const RESERVE_BYTES: usize = 64 << 20;
+
+/// A run shows progress once it has taken this long (s).
+pub const PROGRESS_AFTER_S: f64 = 3.0;
+
+/// Without a terminal, a progress line is printed this often (s).
+pub const PROGRESS_EVERY_S: f64 = 10.0;
+
+/// A run that cannot start within the limits: its message names what to change.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum BudgetError {
+    /// `t_end / dt` steps exceed the step budget
+    #[error("t_end / dt = {} s / {} s makes {steps:.3e} steps, over the step budget of {max} (--max-steps N to raise it, or a larger dt or smaller t_end)", crate::limits::fmt_num(*t_end), crate::limits::fmt_num(*dt))]
+    Steps {
+        /// the step (s)
+        dt: f64,
+        /// the end time (s)
+        t_end: f64,
+        /// the number of steps, as a float (it may not fit an integer)
+        steps: f64,
+        /// the budget
+        max: u64,
+    },
+    /// the records (energy rows, and states for trajectory.csv) would not fit in memory
+    #[error("{records:.3e} recorded steps of {row} bytes each need {}, over {} (a larger --every, a larger dt or a smaller t_end)", crate::limits::fmt_bytes(*bytes), crate::limits::memory_limit_text(*limit))]
+    Records {
+        /// the number of records
+        records: f64,
+        /// bytes per record
+        row: usize,
+        /// bytes in all
+        bytes: f64,
+        /// the memory limit (bytes)
+        limit: u64,
+    },
 }
 
 impl RunConfig {
@@ -46,9 +90,59 @@ impl RunConfig {
             opts: Options::default(),
             energy_factor: DEFAULT_ENERGY_FACTOR,
             trajectory: true,
+            progress: false,
         }
     }
-    /// Number of steps: `ceil(t_end / dt)`, ignoring a remainder below 1e-9 of a step.
+    /// `t_end / dt`, the number of steps before rounding, as a float (it may exceed any integer).
+    pub fn steps_f64(&self) -> f64 {
+        self.t_end / self.dt
+    }
+
+    /// Checks this run against the step budget [`crate::limits::max_steps`] and, for the records
+    /// of `sys` from `state` (`n_steps / every + 2` energy rows, and states when `trajectory`),
+    /// against the memory limit [`crate::limits::max_memory`].
+    pub fn check_budget(&self, sys: &System, state: &State) -> Result<(), BudgetError> {
+        self.check_limits(
+            sys.potential_terms(&state.x).len(),
+            state.x.len() + state.v.len(),
+            crate::limits::max_steps(),
+            crate::limits::max_memory(),
+        )
+    }
+
+    /// [`RunConfig::check_budget`] with the numbers given: `terms` potential terms, `state_len`
+    /// numbers in a state (x and v), at most `max_steps` steps and `max_memory` bytes.
+    pub fn check_limits(
+        &self,
+        terms: usize,
+        state_len: usize,
+        max_steps: u64,
+        max_memory: u64,
+    ) -> Result<(), BudgetError> {
+        let r = self.steps_f64();
+        if !(r.is_finite() && r.ceil() <= max_steps as f64) {
+            return Err(BudgetError::Steps {
+                dt: self.dt,
+                t_end: self.t_end,
+                steps: r,
+                max: max_steps,
+            });
+        }
+        let records = (self.n_steps() / self.every.max(1) + 2) as f64;
+        let row = record_bytes(terms, state_len, self.trajectory);
+        let bytes = records * row as f64;
+        if bytes > max_memory as f64 {
+            return Err(BudgetError::Records {
+                records,
+                row,
+                bytes,
+                limit: max_memory,
+            });
+        }
+        Ok(())
+    }
+    /// Number of steps: `ceil(t_end / dt)`, ignoring a remainder below 1e-9 of a step (saturating
+    /// at `usize::MAX`: check [`RunConfig::check_budget`] first).
     pub fn n_steps(&self) -> usize {
         let r = self.t_end / self.dt;
         let n = r.round();
@@ -144,6 +238,18 @@ pub struct Record {
     pub v: Vec<f64>,
     /// energy rows end with `constraint_violation, constraint_velocity, constraint_force`
     pub constraint_columns: bool,
+}
+
+/// Bytes of one record: an energy row (`4 + terms + 6 + 3` numbers at most) and, with
+/// `trajectory`, the time and the state (`state_len` numbers).
+pub fn record_bytes(terms: usize, state_len: usize, trajectory: bool) -> usize {
+    let energy = 13usize.saturating_add(terms);
+    let states = if trajectory {
+        state_len.saturating_add(1)
+    } else {
+        0
+    };
+    energy.saturating_add(states).saturating_mul(8)
 }
 
 impl Record {
@@ -307,13 +413,16 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     if has_constraints {
         mon.observe(sys, &state);
     }
-    let n_rec = n / every + 2;
+    // reserve what `every` gives, at most RESERVE_BYTES; beyond, the records grow
+    let row = record_bytes(rec.terms.len(), state.x.len() + state.v.len(), cfg.trajectory);
+    let n_rec = (n / every).saturating_add(2).min((RESERVE_BYTES / row).max(2));
     rec.energy.reserve(n_rec * rec.energy_width());
     if cfg.trajectory {
         rec.times.reserve(n_rec);
         rec.x.reserve(n_rec * state.x.len());
         rec.v.reserve(n_rec * state.v.len());
     }
+    let mut progress = Progress::new(cfg.progress, n);
     let mut watch = EnergyWatch::new(sys, &state.x, &state.v, cfg.energy_factor);
     record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
     let setup_start = Instant::now();
@@ -384,9 +493,13 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
                 if steps % every == 0 || steps == n {
                     record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
                 }
+                if steps % PROGRESS_STRIDE == 0 {
+                    progress.update(steps, state.t, &loop_start);
+                }
             }
         }
     }
+    progress.finish();
     let wall_s = loop_start.elapsed().as_secs_f64();
     let reason = divergence
         .as_ref()
@@ -426,5 +539,64 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         summary,
         state,
         record: rec,
+    }
+}
+
+/// The loop looks at the clock every this many steps.
+const PROGRESS_STRIDE: usize = 1024;
+
+/// Progress of a long run on stderr: an indicatif bar on a terminal, otherwise a plain line every
+/// [`PROGRESS_EVERY_S`]; nothing before [`PROGRESS_AFTER_S`], nothing when not asked for.
+struct Progress {
+    on: bool,
+    total: usize,
+    bar: Option<indicatif::ProgressBar>,
+    last_line: f64,
+}
+
+impl Progress {
+    fn new(on: bool, total: usize) -> Self {
+        Progress {
+            on,
+            total,
+            bar: None,
+            last_line: 0.0,
+        }
+    }
+
+    fn update(&mut self, steps: usize, t: f64, start: &Instant) {
+        if !self.on {
+            return;
+        }
+        let el = start.elapsed().as_secs_f64();
+        if el < PROGRESS_AFTER_S {
+            return;
+        }
+        use std::io::IsTerminal;
+        if let Some(b) = &self.bar {
+            b.set_position(steps as u64);
+        } else if std::io::stderr().is_terminal() {
+            let b = indicatif::ProgressBar::new(self.total as u64);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "steps [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})",
+            ) {
+                b.set_style(style.progress_chars("=> "));
+            }
+            b.set_position(steps as u64);
+            self.bar = Some(b);
+        } else if el - self.last_line >= PROGRESS_EVERY_S || self.last_line == 0.0 {
+            self.last_line = el;
+            eprintln!(
+                "step {steps} of {} ({:.1} %), t = {t} s, {el:.0} s",
+                self.total,
+                100.0 * steps as f64 / self.total.max(1) as f64
+            );
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
     }
 }
