@@ -503,11 +503,52 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
             )))
         }
     };
+    check_budgets(spec, &scenes, t_end)?;
     Ok(Prepared {
         scenes,
         closed,
         t_end,
     })
+}
+
+/// Refuses, before anything runs, a run (of any `dt`, or the reference) whose steps exceed the
+/// step budget or whose records exceed the memory limit; the error names the experiment's key.
+fn check_budgets(spec: &Spec, scenes: &[Scene], t_end: f64) -> Result<(), ExperimentError> {
+    if spec.dt.is_empty() {
+        return Ok(());
+    }
+    let mut steps: Vec<(String, f64, bool)> = spec
+        .dt
+        .iter()
+        .enumerate()
+        .map(|(d, &h)| (format!("dt[{d}]"), h, false))
+        .collect();
+    if let Reference::Run { dt, .. } = &spec.reference {
+        let key = if dt.is_some() {
+            "reference.dt"
+        } else {
+            "dt (the reference's default step is a tenth of the smallest dt)"
+        };
+        let h = dt.unwrap_or_else(|| reference_dt(spec, t_end));
+        steps.push((key.to_string(), h, true));
+    }
+    for (key, h, is_reference) in steps {
+        let mut cfg = RunConfig::new("", h, t_end);
+        cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+        let bad = |e: crate::run::BudgetError| ExperimentError::Input(format!("{}: {key}: {e}", spec.label));
+        cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX).map_err(bad)?;
+        // as the runs record: the reference every step for max-sampled, the others every_for
+        let n = cfg.n_steps();
+        cfg.every = match (is_reference, cfg.trajectory) {
+            (true, true) => 1,
+            (true, false) => n,
+            (false, _) => every_for(spec, n),
+        };
+        for sc in scenes {
+            cfg.check_budget(&sc.system, &sc.state).map_err(bad)?;
+        }
+    }
+    Ok(())
 }
 
 /// A reference solution of one combination.
