@@ -4,7 +4,7 @@
 //! `mass / n`. Springs: `n - 1` structural (`i, i+1`) and, when asked for, `n - 2` bend springs
 //! (`i, i+2`), every one at rest at its initial length.
 
-use super::{SpringKind, SpringParams, Structure};
+use super::{Size, SpringKind, SpringParams, Structure};
 
 /// The description of a chain; build it with [`Chain::build`].
 #[derive(Clone, Debug, PartialEq)]
@@ -43,7 +43,23 @@ impl Chain {
         }
     }
 
-    /// Builds the structure, or says what is wrong with the description.
+    /// What the chain makes: `n` particles, `n - 1` structural and (with bend) `n - 2` bend
+    /// springs (`None` on overflow).
+    pub fn size(&self) -> Option<Size> {
+        let bend = if self.bend.is_some() {
+            self.n.saturating_sub(2)
+        } else {
+            0
+        };
+        Some(Size {
+            particles: self.n,
+            springs: self.n.saturating_sub(1).checked_add(bend)?,
+            ..Size::default()
+        })
+    }
+
+    /// Builds the structure, or says what is wrong with the description (also a chain over the
+    /// memory limit).
     pub fn build(&self) -> Result<Structure, String> {
         let dim = self.start.len();
         if dim != 2 && dim != 3 {
@@ -64,10 +80,16 @@ impl Chain {
         if !(self.mass.is_finite() && self.mass > 0.0) {
             return Err(format!("chain: mass must be > 0, found {}", self.mass));
         }
-        let len = self.direction.iter().map(|c| c * c).sum::<f64>().sqrt();
+        let len = super::scaled_norm(&self.direction);
         if !(len.is_finite() && len > 0.0) {
-            return Err("chain: direction must be non-zero".into());
+            return Err("chain: direction must be non-zero (and finite)".into());
         }
+        Size::check(
+            self.size(),
+            &format!("a chain of {} particles", self.n),
+            0.0,
+            crate::limits::max_memory(),
+        )?;
         let mut s = Structure::new(dim);
         s.set_param(SpringKind::Structural, self.structural);
         if let Some(b) = self.bend {

@@ -14,7 +14,7 @@
 //! Triangles: two per cell, `(i, j), (i+1, j), (i+1, j+1)` and `(i, j), (i+1, j+1), (i, j+1)`,
 //! counter-clockwise in `(u, v)`: `2 (nx - 1)(ny - 1)`.
 
-use super::{cross, dot, norm, SpringKind, SpringParams, Structure, Tri};
+use super::{cross, dot, norm, sum_of_products, Size, SpringKind, SpringParams, Structure, Tri};
 
 /// The orientation of the cloth: the directions of its width (`u`) and height (`v`) axes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -183,7 +183,33 @@ impl ClothGrid {
         j * self.nx + i
     }
 
-    /// Builds the structure, or says what is wrong with the description.
+    /// What the grid makes, by the counts of the module documentation (`None` on overflow;
+    /// both counts at least 2).
+    pub fn size(&self) -> Option<Size> {
+        let (nx, ny) = (self.nx, self.ny);
+        let (ax, ay) = (nx.checked_sub(1)?, ny.checked_sub(1)?);
+        let cells = ax.checked_mul(ay)?;
+        let mut springs = 0usize;
+        if self.structural.is_some() {
+            springs = sum_of_products(&[&[ny, ax], &[nx, ay]])?;
+        }
+        if self.shear.is_some() {
+            springs = springs.checked_add(cells.checked_mul(2)?)?;
+        }
+        if self.bend.is_some() {
+            let (bx, by) = (nx.saturating_sub(2), ny.saturating_sub(2));
+            springs = springs.checked_add(sum_of_products(&[&[ny, bx], &[nx, by]])?)?;
+        }
+        Some(Size {
+            particles: nx.checked_mul(ny)?,
+            springs,
+            triangles: cells.checked_mul(2)?,
+            tetrahedra: 0,
+        })
+    }
+
+    /// Builds the structure, or says what is wrong with the description (also a grid over the
+    /// memory limit).
     pub fn build(&self) -> Result<Structure, String> {
         let (nx, ny) = (self.nx, self.ny);
         if nx < 2 || ny < 2 {
@@ -191,6 +217,12 @@ impl ClothGrid {
                 "cloth: resolution must be at least 2 x 2, found {nx} x {ny}"
             ));
         }
+        Size::check(
+            self.size(),
+            &format!("a cloth of {nx} x {ny}"),
+            0.0,
+            crate::limits::max_memory(),
+        )?;
         if !(self.width.is_finite() && self.width > 0.0 && self.height.is_finite() && self.height > 0.0) {
             return Err(format!(
                 "cloth: size must be > 0, found {} x {}",

@@ -10,7 +10,7 @@
 //! - bend springs `(i, i+2)` along each axis: `(nx-2) ny nz + nx (ny-2) nz + nx ny (nz-2)`;
 //! - tetrahedra: `5 C` or `6 C` ([`TetSplit`]), positively oriented, filling the box exactly.
 
-use super::{cross, dot, sub, SpringKind, SpringParams, Structure};
+use super::{cross, dot, sub, sum_of_products, Size, SpringKind, SpringParams, Structure};
 
 /// How each cell is cut into tetrahedra.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -76,7 +76,42 @@ impl Lattice {
         (k * self.n[1] + j) * self.n[0] + i
     }
 
-    /// Builds the structure, or says what is wrong with the description.
+    /// What the lattice makes, by the counts of the module documentation (`None` on overflow;
+    /// every count at least 2).
+    pub fn size(&self) -> Option<Size> {
+        let [nx, ny, nz] = self.n;
+        let (ax, ay, az) = (nx.checked_sub(1)?, ny.checked_sub(1)?, nz.checked_sub(1)?);
+        let cells = crate::limits::product(&[ax, ay, az])?;
+        let mut springs = 0usize;
+        if self.structural.is_some() {
+            springs = sum_of_products(&[&[ax, ny, nz], &[nx, ay, nz], &[nx, ny, az]])?;
+        }
+        if self.face_diagonals {
+            let faces = sum_of_products(&[&[ax, ay, nz], &[ax, ny, az], &[nx, ay, az]])?;
+            springs = springs.checked_add(faces.checked_mul(2)?)?;
+        }
+        if self.body_diagonals {
+            springs = springs.checked_add(cells.checked_mul(4)?)?;
+        }
+        if self.bend.is_some() {
+            let (bx, by, bz) = (nx.saturating_sub(2), ny.saturating_sub(2), nz.saturating_sub(2));
+            springs = springs.checked_add(sum_of_products(&[&[bx, ny, nz], &[nx, by, nz], &[nx, ny, bz]])?)?;
+        }
+        let tetrahedra = match self.tets {
+            None => 0,
+            Some(TetSplit::Five) => cells.checked_mul(5)?,
+            Some(TetSplit::Six) => cells.checked_mul(6)?,
+        };
+        Some(Size {
+            particles: crate::limits::product(&self.n)?,
+            springs,
+            triangles: 0,
+            tetrahedra,
+        })
+    }
+
+    /// Builds the structure, or says what is wrong with the description (also a lattice over the
+    /// memory limit).
     pub fn build(&self) -> Result<Structure, String> {
         let [nx, ny, nz] = self.n;
         if nx < 2 || ny < 2 || nz < 2 {
@@ -84,6 +119,12 @@ impl Lattice {
                 "lattice: resolution must be at least 2 x 2 x 2, found {nx} x {ny} x {nz}"
             ));
         }
+        Size::check(
+            self.size(),
+            &format!("a lattice of {nx} x {ny} x {nz}"),
+            0.0,
+            crate::limits::max_memory(),
+        )?;
         if self.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(format!("lattice: size must be > 0, found {:?}", self.size));
         }

@@ -7,6 +7,11 @@
 //! volume models). Nothing here depends on the scene file: [`Structure::to_system`] turns a
 //! structure into a [`System`] and a [`State`] with one spring term per kind, and scene wiring can
 //! do the same from the same data. The exact counts of every generator are in docs/generators.md.
+//!
+//! Sizes are limited: each generator counts what it would make with checked arithmetic
+//! ([`Size`], `size()` of each description) and refuses, before allocating anything, a structure
+//! whose counts overflow or whose estimated memory ([`Size::bytes`]) exceeds the memory limit
+//! ([`crate::limits::max_memory`]).
 
 pub mod chain;
 pub mod cloth;
@@ -24,6 +29,104 @@ use crate::model::spring::Spring;
 use crate::model::{Force, SoftCondition};
 use crate::state::{Layout, State};
 use crate::system::{Mass, System};
+
+/// Estimated bytes a generated particle takes while a scene is loaded (its table in the scene
+/// document, the checked particle, the state and mass vectors): measured about 1.8-2.0 kB.
+pub const BYTES_PER_PARTICLE: f64 = 2000.0;
+/// Estimated bytes of a spring (its link, its element in a force term): measured about 170 B.
+pub const BYTES_PER_SPRING: f64 = 150.0;
+/// Estimated bytes of a triangle (vertices, rest coordinates, an element when an energy uses it).
+pub const BYTES_PER_TRIANGLE: f64 = 100.0;
+/// Estimated bytes of a tetrahedron.
+pub const BYTES_PER_TETRAHEDRON: f64 = 50.0;
+
+/// What a generator makes, counted before it builds anything.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Size {
+    /// particles
+    pub particles: usize,
+    /// springs of every kind
+    pub springs: usize,
+    /// triangles
+    pub triangles: usize,
+    /// tetrahedra
+    pub tetrahedra: usize,
+}
+
+impl Size {
+    /// The estimated memory (bytes) of a scene holding this structure, from the `BYTES_PER_*`
+    /// estimates. A run needs more: its records, and for implicit integrators the matrix and its
+    /// factor (several times the scene's own memory).
+    pub fn bytes(&self) -> f64 {
+        self.particles as f64 * BYTES_PER_PARTICLE
+            + self.springs as f64 * BYTES_PER_SPRING
+            + self.triangles as f64 * BYTES_PER_TRIANGLE
+            + self.tetrahedra as f64 * BYTES_PER_TETRAHEDRON
+    }
+
+    /// What the structure holds, for a message: "1.0e10 particles, 6.0e10 springs, 2.0e10
+    /// triangles".
+    pub fn describe(&self) -> String {
+        let mut parts = vec![format!("{} particles", big(self.particles))];
+        for (n, what) in [
+            (self.springs, "springs"),
+            (self.triangles, "triangles"),
+            (self.tetrahedra, "tetrahedra"),
+        ] {
+            if n > 0 {
+                parts.push(format!("{} {what}", big(n)));
+            }
+        }
+        parts.join(", ")
+    }
+
+    /// Refuses `size` (`None`: counts that overflow) when it would need more than `limit` bytes
+    /// (after `used` bytes taken by other structures of the same scene); `what` names the
+    /// structure ("a cloth of 100000 x 100000").
+    pub fn check(size: Option<Size>, what: &str, used: f64, limit: u64) -> Result<Size, String> {
+        let Some(s) = size else {
+            return Err(format!(
+                "{what} is too large: its particle or element counts overflow a {}-bit integer",
+                usize::BITS
+            ));
+        };
+        let need = s.bytes();
+        if need + used > limit as f64 {
+            return Err(format!(
+                "{what} would have {}: about {} (estimated at {} B a particle, {} B a spring, {} B a triangle, {} B a tetrahedron){}, over {}",
+                s.describe(),
+                crate::limits::fmt_bytes(need),
+                BYTES_PER_PARTICLE,
+                BYTES_PER_SPRING,
+                BYTES_PER_TRIANGLE,
+                BYTES_PER_TETRAHEDRON,
+                if used > 0.0 {
+                    format!(" besides {} for the scene's other structures", crate::limits::fmt_bytes(used))
+                } else {
+                    String::new()
+                },
+                crate::limits::memory_limit_text(limit)
+            ));
+        }
+        Ok(s)
+    }
+}
+
+/// A count for a message: exact below 1e6, `1.0e10` above.
+fn big(n: usize) -> String {
+    if n < 1_000_000 {
+        n.to_string()
+    } else {
+        format!("{:.1e}", n as f64)
+    }
+}
+
+/// `a * b + c * d + ...` of sizes, `None` on overflow.
+pub(crate) fn sum_of_products(terms: &[&[usize]]) -> Option<usize> {
+    terms
+        .iter()
+        .try_fold(0usize, |acc, t| acc.checked_add(crate::limits::product(t)?))
+}
 
 /// What a spring of a structure stands for; each kind has its own stiffness and damping.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -360,4 +463,14 @@ pub(crate) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 #[inline]
 pub(crate) fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
+}
+
+/// The Euclidean norm of `v` without underflow or overflow: `m |v / m|` with `m = max |v_i|`
+/// (`1e-320` along an axis has norm `1e-320`, not 0).
+pub fn scaled_norm(v: &[f64]) -> f64 {
+    let m = v.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    if m == 0.0 || !m.is_finite() {
+        return m;
+    }
+    m * v.iter().map(|c| (c / m) * (c / m)).sum::<f64>().sqrt()
 }

@@ -93,6 +93,14 @@ pub enum ObjError {
         /// file name
         file: String,
     },
+    /// the file or the structure it describes would not fit in memory
+    #[error("{file}: {message}")]
+    TooLarge {
+        /// file name
+        file: String,
+        /// what is too large
+        message: String,
+    },
     /// a bad option (density)
     #[error("{file}: {message}")]
     Options {
@@ -141,6 +149,20 @@ impl Default for ObjOptions {
 /// Reads the OBJ file at `path` (see the module documentation).
 pub fn read_obj(path: &Path, opts: &ObjOptions) -> Result<Structure, ObjError> {
     let file = path.display().to_string();
+    let limit = crate::limits::max_memory();
+    if let Ok(m) = std::fs::metadata(path) {
+        // the text, its vertices and triangles take several times the file's size
+        if m.len().saturating_mul(4) > limit {
+            return Err(ObjError::TooLarge {
+                file,
+                message: format!(
+                    "the file has {}: reading it needs about 4 times that, over {}",
+                    crate::limits::fmt_bytes(m.len() as f64),
+                    crate::limits::memory_limit_text(limit)
+                ),
+            });
+        }
+    }
     let text = std::fs::read_to_string(path).map_err(|source| ObjError::Io {
         file: file.clone(),
         source,
@@ -290,6 +312,29 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
             entry.1.push(opp);
         }
     }
+    // an edge shared by k triangles gives k(k-1)/2 bend springs: count them before making them
+    let bends = if opts.bend.is_some() {
+        edges.iter().try_fold(0usize, |acc, e| {
+            let k = edge_tris[e].1.len();
+            acc.checked_add(k.checked_mul(k.saturating_sub(1))? / 2)
+        })
+    } else {
+        Some(0)
+    };
+    let size = bends.and_then(|b| {
+        Some(super::Size {
+            particles: s.n_particles(),
+            springs: edges.len().checked_add(b)?,
+            triangles: s.triangles.len(),
+            tetrahedra: 0,
+        })
+    });
+    super::Size::check(size, "the mesh", 0.0, crate::limits::max_memory()).map_err(|message| {
+        ObjError::TooLarge {
+            file: fname(),
+            message,
+        }
+    })?;
     for e in &edges {
         s.push_spring(e[0], e[1], SpringKind::Structural);
     }

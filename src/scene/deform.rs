@@ -327,6 +327,8 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
         _ => 0,
     };
     let mut generated: Vec<toml::Value> = Vec::new();
+    // estimated bytes of the structures generated so far, against the memory limit
+    let mut used = 0.0;
     let dir = std::path::Path::new(file)
         .parent()
         .map(|p| p.to_path_buf())
@@ -346,7 +348,8 @@ pub fn expand(doc: &mut toml::Value, file: &str) -> Result<Extras, InputError> {
                             Some(vec3(&nums, dim, &pkey, file)?)
                         }
                     };
-                    let (structure, energies) = generate_one(name, entry, &key, file, dim, &dir)?;
+                    whole_sizes(name, &entry, &key, file)?;
+                    let (structure, energies) = generate_one(name, entry, &key, file, dim, &dir, &mut used)?;
                     if structure.dim != dim {
                         return Err(bad(
                             file,
@@ -568,6 +571,60 @@ fn shifted(s: &Structure, off: usize) -> Vec<f64> {
     x
 }
 
+/// The size keys of a generator table (`chain.n`, `cloth.nx`, `cloth.ny`, `lattice.n[k]`) must
+/// be whole numbers of at least 2 written as integers; checked before the table is read, so that
+/// `nx = 2.5`, `nx = -3` or `n = 1e12` get a clear message.
+fn whole_sizes(name: &str, entry: &toml::Value, key: &str, file: &str) -> Result<(), InputError> {
+    let Some(t) = entry.as_table() else {
+        return Ok(()); // typed() reports it
+    };
+    let one = |v: &toml::Value, at: String| -> Result<(), InputError> {
+        let why = match v {
+            toml::Value::Integer(i) if *i >= 2 => return Ok(()),
+            toml::Value::Integer(i) => format!("found {i}"),
+            toml::Value::Float(f) if f.is_finite() && f.fract() == 0.0 && *f >= 2.0 => {
+                format!("found {f:e}, a float: write it as an integer ({f:.0})")
+            }
+            toml::Value::Float(f) => format!("found {f}"),
+            _ => return Ok(()), // a wrong type: typed() names it
+        };
+        Err(bad(file, at, format!("must be a whole number >= 2, {why}")))
+    };
+    let keys: &[&str] = match name {
+        "chain" | "lattice" => &["n"],
+        "cloth" => &["nx", "ny"],
+        _ => &[],
+    };
+    for k in keys {
+        match t.get(*k) {
+            Some(toml::Value::Array(a)) => {
+                for (i, v) in a.iter().enumerate() {
+                    one(v, format!("{key}.{k}[{i}]"))?;
+                }
+            }
+            Some(v) => one(v, format!("{key}.{k}"))?,
+            None => {}
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a structure of `size` (`None`: counts that overflow) over the memory limit, the error
+/// at `key`; adds its estimate to `used`.
+fn within_memory(
+    size: Option<generate::Size>,
+    what: &str,
+    key: String,
+    file: &str,
+    used: &mut f64,
+) -> Result<(), InputError> {
+    let s = generate::Size::check(size, what, *used, crate::limits::max_memory())
+        .map_err(|m| bad(file, key, m))?;
+    *used += s.bytes();
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
 fn generate_one(
     name: &str,
     entry: toml::Value,
@@ -575,6 +632,7 @@ fn generate_one(
     file: &str,
     dim: usize,
     dir: &std::path::Path,
+    used: &mut f64,
 ) -> Result<(Structure, Energies), InputError> {
     let gen_err = |m: String| bad(file, key, m);
     match name {
@@ -609,6 +667,8 @@ fn generate_one(
                 b.check(&format!("{key}.bend"), file)?;
                 c.bend = Some(b.params());
             }
+            let what = format!("a chain of {} particles", t.n);
+            within_memory(c.size(), &what, format!("{key}.n"), file, used)?;
             Ok((c.build().map_err(gen_err)?, Energies::default()))
         }
         "cloth" => {
@@ -645,6 +705,9 @@ fn generate_one(
             g.structural = t.structural.map(Stiff::params);
             g.shear = t.shear.map(Stiff::params);
             g.bend = t.bend.map(Stiff::params);
+            let big = if t.ny >= t.nx { "ny" } else { "nx" };
+            let what = format!("a cloth of {} x {}", t.nx, t.ny);
+            within_memory(g.size(), &what, format!("{key}.{big}"), file, used)?;
             g.pins = Vec::new();
             for (k, p) in t.pin.iter().enumerate() {
                 let pin = match p {
@@ -729,6 +792,14 @@ fn generate_one(
                 ));
             }
             positive(t.mass, &format!("{key}.mass"), file)?;
+            let mut probe = Lattice::new(t.n, t.size, t.mass);
+            probe.structural = t.structural.map(Stiff::params);
+            probe.face_diagonals = t.braces.is_some() && t.face_diagonals;
+            probe.body_diagonals = t.braces.is_some() && t.body_diagonals;
+            probe.bend = t.bend.map(Stiff::params);
+            let [nx, ny, nz] = t.n;
+            let what = format!("a lattice of {nx} x {ny} x {nz}");
+            within_memory(probe.size(), &what, format!("{key}.n"), file, used)?;
             let n_all = t.n[0] * t.n[1] * t.n[2];
             for (k, &p) in t.pin.iter().enumerate() {
                 if p >= n_all {
@@ -802,6 +873,13 @@ fn generate_one(
             let path = dir.join(&t.file);
             let mut s = generate::obj::read_obj(&path, &opts)
                 .map_err(|e| bad(file, format!("{key}.file"), e.to_string()))?;
+            let size = generate::Size {
+                particles: s.n_particles(),
+                springs: s.springs.len(),
+                triangles: s.triangles.len(),
+                tetrahedra: 0,
+            };
+            within_memory(Some(size), "the mesh", format!("{key}.file"), file, used)?;
             if s.dim != dim {
                 return Err(bad(
                     file,
