@@ -212,7 +212,8 @@ fn write_folder(dir: &Path, input: &report::Input, with_report: bool) -> Result<
     let meta = serde_json::to_string_pretty(input.meta).map_err(internal)?;
     fs::write(dir.join("meta.json"), meta + "\n").map_err(internal)?;
     if with_report {
-        report::write(dir, input).map_err(internal)?;
+        // written after the results: a failed plot or report is a warning, not a lost experiment
+        plot::finish_report(dir, report::write(dir, input));
     }
     Ok(())
 }

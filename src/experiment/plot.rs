@@ -1,4 +1,11 @@
 //! SVG plots with plotters: every plot has a title, axis labels with units and a legend.
+//!
+//! Axis ranges are guarded ([`axis_range`]): only finite values (positive on log axes) count, a log
+//! axis spans at most [`MAX_DECADES`] decades (the top ones; the points below are left out and
+//! the title says how many), a linear axis at most `[-1e300, 1e300]`, and a degenerate range is
+//! widened. A plot that still fails (an error or a panic in the plotting library) does not fail
+//! the report: [`draw`] writes a placeholder SVG that says why, and the failure becomes a warning
+//! appended to report.md ([`finish_report`]).
 
 use plotters::prelude::*;
 use std::path::Path;
@@ -76,24 +83,40 @@ pub fn color(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
-fn range(vals: impl Iterator<Item = f64>, scale: Scale) -> (f64, f64) {
+/// A log axis spans at most this many decades.
+pub const MAX_DECADES: f64 = 40.0;
+
+/// Values of a linear axis are kept within +-this.
+pub const MAX_LINEAR: f64 = 1e300;
+
+/// The drawn range of an axis of `scale` over the values `vals` (see the module documentation):
+/// always finite, `lo < hi`, positive on a log axis, at most [`MAX_DECADES`] decades.
+pub fn axis_range(vals: impl Iterator<Item = f64>, scale: Scale) -> (f64, f64) {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for v in vals {
-        if !v.is_finite() || (scale == Scale::Log && v <= 0.0) {
+        let usable = match scale {
+            Scale::Log => v.is_finite() && v >= 1e-300 && v <= 1e300,
+            _ => v.is_finite() && v.abs() <= MAX_LINEAR,
+        };
+        if !usable {
             continue;
         }
         lo = lo.min(v);
         hi = hi.max(v);
     }
     match scale {
-        Scale::Fixed(a, b) => (a, b),
+        Scale::Fixed(a, b) if a.is_finite() && b.is_finite() && a < b && b - a < f64::INFINITY => {
+            (a, b)
+        }
+        Scale::Fixed(..) => axis_range(std::iter::empty(), Scale::Linear),
         Scale::Log => {
             if !lo.is_finite() {
                 (0.1, 10.0)
             } else if hi / lo < 1.0001 {
                 (lo / 10.0, hi * 10.0)
             } else {
+                let lo = lo.max(hi / 10f64.powf(MAX_DECADES));
                 let pad = (hi / lo).powf(0.05);
                 (lo / pad, hi * pad)
             }
@@ -312,10 +335,26 @@ fn render<DB: DrawingBackend>(
     root_all: DrawingArea<DB, plotters::coord::Shift>,
     p: &Plot,
 ) -> Result<(), String> {
-    let (x0, x1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)), p.x);
-    let (y0, y1) = range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)), p.y);
+    let (x0, x1) = axis_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)), p.x);
+    let (y0, y1) = axis_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)), p.y);
     let inside = move |q: &(f64, f64)| {
         q.0.is_finite() && q.1.is_finite() && q.0 >= x0 && q.0 <= x1 && q.1 >= y0 && q.1 <= y1
+    };
+    let left_out = p
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter())
+        .filter(|q| q.0.is_finite() && q.1.is_finite() && !inside(q))
+        .count();
+    let titled;
+    let p = if left_out > 0 {
+        titled = Plot {
+            title: format!("{} ({left_out} points outside the axis range not drawn)", p.title),
+            ..p.clone()
+        };
+        &titled
+    } else {
+        p
     };
     root_all.fill(&WHITE).map_err(|e| e.to_string())?;
     let (root, legend) = root_all.split_horizontally(800);
@@ -342,7 +381,67 @@ fn render<DB: DrawingBackend>(
 
 /// Draws `p` into the SVG file `path` (and, under [`png_while`]`(true)`, into the PNG file beside
 /// it, same name with `.png`).
+///
+/// A plot that fails is not an error: the SVG then says why, the failure is kept as a warning
+/// for [`finish_report`], and `Ok` is returned. `Err` only when not even that file can be written.
 pub fn draw(path: &Path, p: &Plot) -> Result<(), String> {
+    let attempt = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| draw_plot(path, p)));
+    let why = match attempt {
+        Ok(Ok(())) => return Ok(()),
+        Ok(Err(e)) => e,
+        Err(panic) => panic
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "the plotting library panicked".into()),
+    };
+    let name = path.file_name().map_or(String::new(), |n| n.to_string_lossy().to_string());
+    WARNINGS.with(|w| w.borrow_mut().push(format!("the plot {name} (\"{}\") failed: {why}", p.title)));
+    let svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"80\"><text x=\"10\" y=\"40\" font-family=\"sans-serif\" font-size=\"14\">{}: the plot failed: {}</text></svg>\n",
+        SIZE.0,
+        xml_escape(&p.title),
+        xml_escape(&why)
+    );
+    std::fs::write(path, svg).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+thread_local! {
+    static WARNINGS: std::cell::RefCell<Vec<String>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// Ends a report written into `dir` with `result`: the failed plots of this thread (and a failed
+/// report) become a "Warnings" section at the end of report.md and lines on stderr; they never
+/// fail the experiment, whose results are already written.
+pub fn finish_report(dir: &Path, result: Result<(), String>) {
+    let mut warnings = WARNINGS.with(|w| std::mem::take(&mut *w.borrow_mut()));
+    if let Err(e) = result {
+        warnings.push(format!("the report could not be completed: {e}"));
+    }
+    if warnings.is_empty() {
+        return;
+    }
+    let mut md = String::from("\n## Warnings\n\n");
+    for w in &warnings {
+        eprintln!("stiffbench: warning: {w}");
+        md += &format!("- {w}\n");
+    }
+    use std::io::Write;
+    let appended = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join("report.md"))
+        .and_then(|mut f| f.write_all(md.as_bytes()));
+    if let Err(e) = appended {
+        eprintln!("stiffbench: warning: report.md: {e}");
+    }
+}
+
+fn draw_plot(path: &Path, p: &Plot) -> Result<(), String> {
     register_font()?;
     render(SVGBackend::new(path, SIZE).into_drawing_area(), p)?;
     if ALSO_PNG.with(|c| c.get()) {
