@@ -208,6 +208,16 @@ pub fn override_value(v: &Value) -> String {
     }
 }
 
+/// False for a NaN or an infinity, also inside an array or a table.
+fn finite_numbers(v: &Value) -> bool {
+    match v {
+        Value::Float(f) => f.is_finite(),
+        Value::Array(a) => a.iter().all(finite_numbers),
+        Value::Table(t) => t.values().all(finite_numbers),
+        _ => true,
+    }
+}
+
 /// Shortest round-trip display of a float.
 pub fn fmt_f64(f: f64) -> String {
     format!("{f}")
@@ -461,6 +471,12 @@ impl Spec {
                 })?;
                 if arr.is_empty() {
                     return Err(cx.bad(&key, "needs at least one value"));
+                }
+                if let Some(i) = arr.iter().position(|v| !finite_numbers(v)) {
+                    return Err(cx.bad(
+                        &format!("{key}[{i}]"),
+                        format!("sweep values must be finite numbers, found {}", arr[i]),
+                    ));
                 }
                 sweep.push((k.clone(), arr.clone()));
             }

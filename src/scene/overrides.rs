@@ -41,12 +41,47 @@ pub(crate) fn apply(doc: &mut Value, assignment: &str) -> Result<(), (String, St
 }
 
 fn set(doc: &mut Value, key: &str, value: Value) -> Result<(), String> {
-    let normal = key.replace('[', ".").replace(']', "");
-    let segments: Vec<&str> = normal.split('.').collect();
-    if segments.iter().any(|s| s.is_empty()) {
-        return Err("empty key in the path".to_string());
-    }
+    let segments = parse_path(key)?;
+    let segments: Vec<&str> = segments.iter().map(String::as_str).collect();
     set_in(doc, &segments, 0, &value)
+}
+
+/// The segments of a `--set` path: `a.b.0.c`, `a.*.c`, `a[0].c`, `a[*].c`, `a.x[2]`. Anything
+/// else (an empty segment, an unclosed or stray bracket, a bracket after a dot, a character other
+/// than letters, digits, `_`, `-`) is an error that says what is wrong.
+pub fn parse_path(key: &str) -> Result<Vec<String>, String> {
+    const FORMS: &str = "expected a dotted path such as spring.0.ks, spring.*.ks or spring[0].ks";
+    let bare = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+    let mut out = Vec::new();
+    for part in key.split('.') {
+        let (name, mut rest) = part.split_at(part.find('[').unwrap_or(part.len()));
+        if name.is_empty() {
+            return Err(format!("malformed key: an empty name ({FORMS})"));
+        }
+        if name != "*" && !name.chars().all(bare) {
+            return Err(format!("malformed key: `{name}` is not a name ({FORMS})"));
+        }
+        out.push(name.to_string());
+        while !rest.is_empty() {
+            let close = rest
+                .find(']')
+                .ok_or_else(|| format!("malformed key: `[` without `]` ({FORMS})"))?;
+            let inner = &rest[1..close];
+            if !(inner == "*" || (!inner.is_empty() && inner.chars().all(|c| c.is_ascii_digit()))) {
+                return Err(format!(
+                    "malformed key: `[{inner}]` is not an index or `[*]` ({FORMS})"
+                ));
+            }
+            out.push(inner.to_string());
+            rest = &rest[close + 1..];
+            if !rest.is_empty() && !rest.starts_with('[') {
+                return Err(format!(
+                    "malformed key: `{rest}` after `]` (a `.` or another `[index]` must follow; {FORMS})"
+                ));
+            }
+        }
+    }
+    Ok(out)
 }
 
 fn set_in(cur: &mut Value, segments: &[&str], depth: usize, value: &Value) -> Result<(), String> {
@@ -103,5 +138,45 @@ fn set_in(cur: &mut Value, segments: &[&str], depth: usize, value: &Value) -> Re
             super::raw::type_name(other),
             segments[..=depth].join(".")
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_path;
+
+    #[test]
+    fn accepts_the_documented_forms() {
+        for (key, want) in [
+            ("spring.0.ks", vec!["spring", "0", "ks"]),
+            ("spring.*.ks", vec!["spring", "*", "ks"]),
+            ("spring[0].ks", vec!["spring", "0", "ks"]),
+            ("spring[*].ks", vec!["spring", "*", "ks"]),
+            ("particle[1].x[2]", vec!["particle", "1", "x", "2"]),
+            ("gravity", vec!["gravity"]),
+            ("cloth.0.stretch_energy.ks_u", vec!["cloth", "0", "stretch_energy", "ks_u"]),
+        ] {
+            assert_eq!(parse_path(key).unwrap(), want, "{key}");
+        }
+    }
+
+    #[test]
+    fn set_malformed_keys_are_refused() {
+        for key in [
+            "spring[0.ks",
+            "spring[0]]].ks",
+            "spring]0[.ks",
+            "spring[].ks",
+            "spring[a].ks",
+            "spring.[0].ks",
+            "[0].ks",
+            "spring..ks",
+            "spring.0.ks.",
+            "spring[0]x.ks",
+            "spr ing.0.ks",
+            "",
+        ] {
+            assert!(parse_path(key).is_err(), "{key} was accepted as {:?}", parse_path(key));
+        }
     }
 }

@@ -218,11 +218,31 @@ fn unit_interval(key: &str, x: f64) -> R<f64> {
 /// A non-zero vector of `dim` numbers, normalised.
 fn nonzero_unit(key: &str, v: &[f64], dim: usize) -> R<[f64; 3]> {
     let a = vector(key, v, dim)?;
-    let n = norm(&a);
-    if n == 0.0 {
+    Ok(unit_vector(key, &a)?.0)
+}
+
+/// `a / |a|` and `|a|`, computed as `(a / m) / |a / m|` with `m = max |a_i|`, so that tiny or huge
+/// vectors (a normal of `1e-320`, of `1e300`) normalize without underflow or overflow. Refused:
+/// the zero vector ("must be non-zero"), and a vector of several non-zero components of which one
+/// is a subnormal number so small (below 2.2e-312, fewer than 12 digits) that its direction is
+/// not known accurately ("too small to normalize").
+fn unit_vector(key: &str, a: &[f64; 3]) -> R<([f64; 3], f64)> {
+    let m = a.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    if m == 0.0 {
         return Err(Bad::new(key, "must be non-zero"));
     }
-    Ok([a[0] / n, a[1] / n, a[2] / n])
+    let nonzero = a.iter().filter(|c| **c != 0.0).count();
+    // a subnormal c = k 2^-1074 is known to 1/k: at least 1e12 for 12 digits
+    let coarse = a.iter().any(|c| *c != 0.0 && c.abs() < 1e12 * f64::from_bits(1));
+    if nonzero > 1 && coarse {
+        return Err(Bad::new(
+            key,
+            format!("{a:?} is too small to normalize accurately (components below 2.2e-312 have fewer than 12 digits); scale it up"),
+        ));
+    }
+    let s = [a[0] / m, a[1] / m, a[2] / m];
+    let n = norm(&s);
+    Ok(([s[0] / n, s[1] / n, s[2] / n], m * n))
 }
 
 fn element(path: &str, i: usize) -> String {
@@ -394,11 +414,7 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
                     (_, None) => [0.0, 0.0, 1.0],
                     (_, Some(a)) => {
                         let a = vector(&key("axis"), a, dim)?;
-                        let n = norm(&a);
-                        if n == 0.0 {
-                            return Err(Bad::new(key("axis"), "must be non-zero"));
-                        }
-                        [a[0] / n, a[1] / n, a[2] / n]
+                        unit_vector(&key("axis"), &a)?.0
                     }
                 };
                 FieldSpec {
@@ -628,17 +644,21 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         let path = element("plane", i);
         let r = RawPlane::from_value(v, &path)?;
         let normal = vector(&join(&path, "normal"), &r.normal, dim)?;
-        let n = norm(&normal);
-        if n == 0.0 {
-            return Err(Bad::new(join(&path, "normal"), "must be non-zero"));
+        let (normal, n) = unit_vector(&join(&path, "normal"), &normal)?;
+        let offset = finite(&join(&path, "offset"), r.offset.unwrap_or(0.0))? / n;
+        if !offset.is_finite() {
+            return Err(Bad::new(
+                join(&path, "offset"),
+                format!("offset / |normal| = {} / {n:e} overflows: scale the normal up", r.offset.unwrap_or(0.0)),
+            ));
         }
         let restitution = unit_interval(&join(&path, "restitution"), r.restitution.unwrap_or(0.0))?;
         let friction = at_least(&join(&path, "friction"), r.friction.unwrap_or(0.0), 0.0, "")?;
         obstacles.push(Obstacle {
             shape: Shape::Plane {
-                normal: [normal[0] / n, normal[1] / n, normal[2] / n],
+                normal,
                 // `normal . x >= offset` with the given normal; scale the offset with the normal
-                offset: finite(&join(&path, "offset"), r.offset.unwrap_or(0.0))? / n,
+                offset,
             },
             restitution,
             friction,
