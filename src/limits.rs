@@ -114,7 +114,11 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
         "m" | "mb" | "mib" => 1024.0f64.powi(2),
         "g" | "gb" | "gib" => 1024.0f64.powi(3),
         "t" | "tb" | "tib" => 1024.0f64.powi(4),
-        _ => return Err(format!("'{text}' is not a byte count (such as 4000000000, 512M or 16G)")),
+        _ => {
+            return Err(format!(
+                "'{text}' is not a byte count (such as 4000000000, 512M or 16G)"
+            ))
+        }
     };
     let v: f64 = num
         .parse()

@@ -577,9 +577,9 @@ impl Progress {
             b.set_position(steps as u64);
         } else if std::io::stderr().is_terminal() {
             let b = indicatif::ProgressBar::new(self.total as u64);
-            if let Ok(style) = indicatif::ProgressStyle::with_template(
-                "steps [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})",
-            ) {
+            if let Ok(style) =
+                indicatif::ProgressStyle::with_template("steps [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})")
+            {
                 b.set_style(style.progress_chars("=> "));
             }
             b.set_position(steps as u64);

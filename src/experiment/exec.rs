@@ -536,7 +536,8 @@ fn check_budgets(spec: &Spec, scenes: &[Scene], t_end: f64) -> Result<(), Experi
         let mut cfg = RunConfig::new("", h, t_end);
         cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
         let bad = |e: crate::run::BudgetError| ExperimentError::Input(format!("{}: {key}: {e}", spec.label));
-        cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX).map_err(bad)?;
+        cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX)
+            .map_err(bad)?;
         // as the runs record: the reference every step for max-sampled, the others every_for
         let n = cfg.n_steps();
         cfg.every = match (is_reference, cfg.trajectory) {

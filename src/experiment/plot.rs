@@ -106,9 +106,7 @@ pub fn axis_range(vals: impl Iterator<Item = f64>, scale: Scale) -> (f64, f64) {
         hi = hi.max(v);
     }
     match scale {
-        Scale::Fixed(a, b) if a.is_finite() && b.is_finite() && a < b && b - a < f64::INFINITY => {
-            (a, b)
-        }
+        Scale::Fixed(a, b) if a.is_finite() && b.is_finite() && a < b && b - a < f64::INFINITY => (a, b),
         Scale::Fixed(..) => axis_range(std::iter::empty(), Scale::Linear),
         Scale::Log => {
             if !lo.is_finite() {
@@ -125,7 +123,11 @@ pub fn axis_range(vals: impl Iterator<Item = f64>, scale: Scale) -> (f64, f64) {
             if !lo.is_finite() {
                 (0.0, 1.0)
             } else if hi - lo <= 1e-12 * hi.abs().max(lo.abs()).max(1e-300) {
-                let d = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+                let d = if lo == 0.0 {
+                    1.0
+                } else {
+                    (0.1 * lo.abs()).max(1e-300)
+                };
                 (lo - d, hi + d)
             } else {
                 let pad = 0.05 * (hi - lo);
@@ -395,8 +397,13 @@ pub fn draw(path: &Path, p: &Plot) -> Result<(), String> {
             .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
             .unwrap_or_else(|| "the plotting library panicked".into()),
     };
-    let name = path.file_name().map_or(String::new(), |n| n.to_string_lossy().to_string());
-    WARNINGS.with(|w| w.borrow_mut().push(format!("the plot {name} (\"{}\") failed: {why}", p.title)));
+    let name = path
+        .file_name()
+        .map_or(String::new(), |n| n.to_string_lossy().to_string());
+    WARNINGS.with(|w| {
+        w.borrow_mut()
+            .push(format!("the plot {name} (\"{}\") failed: {why}", p.title))
+    });
     let svg = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"80\"><text x=\"10\" y=\"40\" font-family=\"sans-serif\" font-size=\"14\">{}: the plot failed: {}</text></svg>\n",
         SIZE.0,

@@ -95,7 +95,8 @@ impl Lattice {
         }
         if self.bend.is_some() {
             let (bx, by, bz) = (nx.saturating_sub(2), ny.saturating_sub(2), nz.saturating_sub(2));
-            springs = springs.checked_add(sum_of_products(&[&[bx, ny, nz], &[nx, by, nz], &[nx, ny, bz]])?)?;
+            springs =
+                springs.checked_add(sum_of_products(&[&[bx, ny, nz], &[nx, by, nz], &[nx, ny, bz]])?)?;
         }
         let tetrahedra = match self.tets {
             None => 0,

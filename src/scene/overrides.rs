@@ -154,7 +154,10 @@ mod tests {
             ("spring[*].ks", vec!["spring", "*", "ks"]),
             ("particle[1].x[2]", vec!["particle", "1", "x", "2"]),
             ("gravity", vec!["gravity"]),
-            ("cloth.0.stretch_energy.ks_u", vec!["cloth", "0", "stretch_energy", "ks_u"]),
+            (
+                "cloth.0.stretch_energy.ks_u",
+                vec!["cloth", "0", "stretch_energy", "ks_u"],
+            ),
         ] {
             assert_eq!(parse_path(key).unwrap(), want, "{key}");
         }
@@ -176,7 +179,11 @@ mod tests {
             "spr ing.0.ks",
             "",
         ] {
-            assert!(parse_path(key).is_err(), "{key} was accepted as {:?}", parse_path(key));
+            assert!(
+                parse_path(key).is_err(),
+                "{key} was accepted as {:?}",
+                parse_path(key)
+            );
         }
     }
 }

@@ -649,7 +649,10 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
         if !offset.is_finite() {
             return Err(Bad::new(
                 join(&path, "offset"),
-                format!("offset / |normal| = {} / {n:e} overflows: scale the normal up", r.offset.unwrap_or(0.0)),
+                format!(
+                    "offset / |normal| = {} / {n:e} overflows: scale the normal up",
+                    r.offset.unwrap_or(0.0)
+                ),
             ));
         }
         let restitution = unit_interval(&join(&path, "restitution"), r.restitution.unwrap_or(0.0))?;
