@@ -913,7 +913,10 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
                 .par_iter()
                 .map(|&k| {
                     let r = frontier(spec, prep, k);
-                    progress.tick(&format!("{} ks={}", r.integrator, r.stiffness), quiet);
+                    progress.tick(
+                        &format!("{} ks={}", r.integrator, crate::limits::fmt_num(r.stiffness)),
+                        quiet,
+                    );
                     r
                 })
                 .collect();
