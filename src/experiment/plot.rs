@@ -96,7 +96,7 @@ pub fn axis_range(vals: impl Iterator<Item = f64>, scale: Scale) -> (f64, f64) {
     let mut hi = f64::NEG_INFINITY;
     for v in vals {
         let usable = match scale {
-            Scale::Log => v.is_finite() && v >= 1e-300 && v <= 1e300,
+            Scale::Log => (1e-300..=1e300).contains(&v),
             _ => v.is_finite() && v.abs() <= MAX_LINEAR,
         };
         if !usable {
