@@ -18,6 +18,7 @@ pub mod diagnostics;
 pub mod experiment;
 pub mod generate;
 pub mod integrate;
+pub mod limits;
 pub mod linalg;
 pub mod model;
 pub mod output;

@@ -21,6 +21,13 @@ use stiffbench::scene;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// (run, check, experiment) memory limit in bytes for generated scenes and a run's records,
+    /// e.g. 4000000000, 512M, 16G (default: the machine's memory)
+    #[arg(long, global = true, value_name = "BYTES", value_parser = stiffbench::limits::parse_bytes)]
+    max_memory: Option<u64>,
+    /// (run, experiment) the most steps one run may take (default 1e9)
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    max_steps: Option<u64>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -202,6 +209,8 @@ fn main() -> ExitCode {
         eprintln!("stiffbench: warning: cannot catch SIGINT/SIGTERM: {e}");
     }
     let cli = Cli::parse();
+    stiffbench::limits::set_max_memory(cli.max_memory);
+    stiffbench::limits::set_max_steps(cli.max_steps);
     let result = match cli.command {
         None => showcase(),
         Some(Command::List) => {
@@ -523,6 +532,11 @@ fn run_config(a: &RunArgs, sc: &scene::Scene) -> Result<RunConfig, Failure> {
     let mut cfg = RunConfig::new(&name, dt, t_end);
     cfg.every = a.every;
     apply_solve_args(&mut cfg, &a.solve, sc, path)?;
+    cfg.check_budget(&sc.system, &sc.state).map_err(|e| match e {
+        stiffbench::run::BudgetError::Steps { .. } => bad(path, "--dt", &e.to_string()),
+        stiffbench::run::BudgetError::Records { .. } => bad(path, "--every", &e.to_string()),
+    })?;
+    cfg.progress = true;
     Ok(cfg)
 }
 
