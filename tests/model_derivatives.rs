@@ -26,7 +26,7 @@ use stiffbench::model::drag::Drag;
 use stiffbench::model::field::{Field, FieldKind};
 use stiffbench::model::gravity::Gravity;
 use stiffbench::model::soft::{Element, SoftCondition};
-use stiffbench::model::spring::Spring;
+use stiffbench::model::spring::{Damping, Spring};
 use stiffbench::model::{project_psd, Force, JacobianSink, Stiffness};
 
 /// Finite-difference step.
@@ -152,6 +152,7 @@ struct Spec {
     rest: f64,
     ks: f64,
     kd: f64,
+    damping: Damping,
 }
 
 impl Spec {
@@ -175,6 +176,10 @@ impl Spec {
             Some(b) => Spring::between(dim, self.a, b, self.rest),
             None => Spring::anchored(dim, self.a, &self.anchor[..dim], self.rest),
         }
+        .with_damping(self.damping)
+    }
+    fn along(&self) -> bool {
+        self.damping == Damping::Along
     }
 }
 
@@ -205,7 +210,8 @@ enum Rest {
 }
 
 /// `n` particles in `[-1, 1]^dim`, `n_between` springs between distinct particles and `n_anchored`
-/// anchored ones, each at least 0.2 long (so finite differences resolve the curvature `1/l`).
+/// anchored ones, each at least 0.2 long (so finite differences resolve the curvature `1/l`);
+/// every third one damped isotropically, the others along their length.
 fn random_springs(
     r: &mut ChaCha8Rng,
     dim: usize,
@@ -238,6 +244,11 @@ fn random_springs(
             rest: 0.0,
             ks: r.gen_range(1.0..100.0),
             kd: if damped { r.gen_range(0.1..5.0) } else { 0.0 },
+            damping: if specs.len() % 3 == 2 {
+                Damping::Isotropic
+            } else {
+                Damping::Along
+            },
         };
         let l = s.length(dim, &x);
         if l < 0.2 {
@@ -262,10 +273,11 @@ fn random_springs(
 
 /// The spring's `dim x dim` stiffness block `K` (`-dfdx = [[K, -K], [-K, K]]`), in closed form:
 /// `ks u u^T + tr (I - u u^T)` with the tension over the length `tr = T / l`,
-/// `T = ks (l - L) + kd u.(v_a - v_b)` (exact) or `max(0, T / l)` (projected), and `ks I` for a
-/// zero-length spring.
+/// `T = ks (l - L) + kd u.(v_a - v_b)` (damped along; `T = ks (l - L)` damped isotropically)
+/// (exact) or `max(0, T / l)` (projected), for every `L`; `ks I` for an isotropic zero-length
+/// spring.
 fn spring_block(s: &Spec, dim: usize, x: &[f64], v: &[f64], projected: bool) -> DMatrix<f64> {
-    if s.rest == 0.0 {
+    if s.rest == 0.0 && !s.along() {
         return DMatrix::identity(dim, dim) * s.ks;
     }
     let d = DVector::from_vec(s.d(dim, x));
@@ -273,7 +285,8 @@ fn spring_block(s: &Spec, dim: usize, x: &[f64], v: &[f64], projected: bool) -> 
     let u = &d / l;
     let uu = &u * u.transpose();
     let ldot = u.dot(&DVector::from_vec(s.vrel(dim, v)));
-    let mut tr = (s.ks * (l - s.rest) + s.kd * ldot) / l;
+    let damping = if s.along() { s.kd * ldot } else { 0.0 };
+    let mut tr = (s.ks * (l - s.rest) + damping) / l;
     if projected {
         tr = tr.max(0.0);
     }
@@ -281,9 +294,10 @@ fn spring_block(s: &Spec, dim: usize, x: &[f64], v: &[f64], projected: bool) -> 
 }
 
 /// The part of the damping's position derivative that `dfdx` leaves out (not symmetric):
-/// on the `a` block `-kd/l u (P v_rel)^T`, `P = I - u u^T` (zero for a zero-length spring).
+/// on the `a` block `-kd/l u (P v_rel)^T`, `P = I - u u^T`, for a spring damped along its length
+/// (any `L`); zero for isotropic damping (no position derivative).
 fn spring_damping_left_out(s: &Spec, dim: usize, x: &[f64], v: &[f64]) -> DMatrix<f64> {
-    if s.rest == 0.0 {
+    if !s.along() {
         return DMatrix::zeros(dim, dim);
     }
     let d = DVector::from_vec(s.d(dim, x));
@@ -292,6 +306,18 @@ fn spring_damping_left_out(s: &Spec, dim: usize, x: &[f64], v: &[f64]) -> DMatri
     let p = DMatrix::identity(dim, dim) - &u * u.transpose();
     let pv = &p * DVector::from_vec(s.vrel(dim, v));
     &u * pv.transpose() * (-s.kd / l)
+}
+
+/// The spring's damping block `C` (`-dfdv = [[C, -C], [-C, C]]`): `kd u u^T` along the length,
+/// `kd I` isotropic.
+fn spring_damping_block(s: &Spec, dim: usize, x: &[f64]) -> DMatrix<f64> {
+    if s.along() {
+        let d = DVector::from_vec(s.d(dim, x));
+        let u = &d / d.norm();
+        &u * u.transpose() * s.kd
+    } else {
+        DMatrix::identity(dim, dim) * s.kd
+    }
 }
 
 /// Assembles the blocks of `specs` into the global `n x n` stiffness.
@@ -337,7 +363,8 @@ fn spring_energy_and_force_match_closed_form() {
                     (e - e_closed).abs() <= 1e-12 * e_closed,
                     "dim {dim} {rest:?} cfg {cfg}: energy {e} vs closed form {e_closed}"
                 );
-                // f_a = -ks (l - L) u - kd u (u . (v_a - v_b)),  f_b = -f_a
+                // f_a = -ks (l - L) u - kd u (u . (v_a - v_b)) (along) or - kd (v_a - v_b)
+                // (isotropic),  f_b = -f_a
                 let mut f_closed = DVector::zeros(n);
                 for s in &specs {
                     let d = DVector::from_vec(s.d(dim, &x));
@@ -347,11 +374,11 @@ fn spring_energy_and_force_match_closed_form() {
                     if let Some(b) = s.b {
                         dv -= DVector::from_vec(v[b * dim..b * dim + dim].to_vec());
                     }
-                    // for L = 0 the force is -ks d - kd dv (C = d, jac = [I, -I])
-                    let fa = if s.rest > 0.0 {
-                        &u * (-s.ks * (l - s.rest) - s.kd * u.dot(&dv))
+                    let elastic = &u * (-s.ks * (l - s.rest));
+                    let fa = if s.along() {
+                        elastic - &u * (s.kd * u.dot(&dv))
                     } else {
-                        &d * (-s.ks) - &dv * s.kd
+                        elastic - &dv * s.kd
                     };
                     for k in 0..dim {
                         f_closed[s.a * dim + k] += fa[k];
@@ -375,8 +402,9 @@ fn spring_energy_and_force_match_closed_form() {
 fn spring_exact_stiffness_matches_closed_form() {
     for dim in [2, 3] {
         let mut r = rng(200 + dim as u64);
-        for cfg in 0..N_CONFIGS {
-            let (specs, x, v) = random_springs(&mut r, dim, 5, 5, 2, Rest::Mixed, true);
+        for cfg in 0..2 * N_CONFIGS {
+            let rest = if cfg % 2 == 0 { Rest::Mixed } else { Rest::Zero };
+            let (specs, x, v) = random_springs(&mut r, dim, 5, 5, 2, rest, true);
             let term = soft(dim, &specs);
             let (dfdx, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
             let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, &v, false));
@@ -385,16 +413,8 @@ fn spring_exact_stiffness_matches_closed_form() {
                 e < 1e-12,
                 "dim {dim} cfg {cfg}: exact stiffness vs closed form {e:e}"
             );
-            // dfdv = -kd jac^T jac: blocks kd u u^T (L > 0) or kd I (L = 0)
-            let c_closed = assemble(&specs, dim, x.len(), |s| {
-                if s.rest == 0.0 {
-                    DMatrix::identity(dim, dim) * s.kd
-                } else {
-                    let d = DVector::from_vec(s.d(dim, &x));
-                    let u = &d / d.norm();
-                    &u * u.transpose() * s.kd
-                }
-            });
+            // dfdv = -kd D^T D: blocks kd u u^T (along, any L) or kd I (isotropic, any L)
+            let c_closed = assemble(&specs, dim, x.len(), |s| spring_damping_block(s, dim, &x));
             let e = rel_err(&(-dfdv), &c_closed);
             assert!(
                 e < 1e-12,
@@ -477,9 +497,10 @@ fn spring_dfdv_matches_finite_differences() {
     }
 }
 
-/// `dfdx` leaves out the position derivative of the damping force by design (src/model/soft.rs):
-/// it does not depend on `kd` or `v`; for `L > 0` the full derivative differs from it by that term,
-/// and for `L = 0` (constant `jac`) the damping has no position derivative at all.
+/// `dfdx` keeps the symmetric part of the position derivative of the damping force and leaves out
+/// the rest by design (src/model/soft.rs): for a spring damped along its length (any `L`, zero
+/// included) the full derivative differs from it by that term; isotropic damping has no position
+/// derivative at all.
 #[test]
 fn spring_dfdx_keeps_the_symmetric_damping_derivative() {
     // dfdx = -(ks J^T J + T H) with the whole tension T = ks (l - L) + kd ldot: the full finite
@@ -488,31 +509,42 @@ fn spring_dfdx_keeps_the_symmetric_damping_derivative() {
     for dim in [2, 3] {
         let mut r = rng(600 + dim as u64);
         for cfg in 0..N_CONFIGS {
-            let (specs, x, v) = random_springs(&mut r, dim, 4, 4, 2, Rest::Ratio(0.5, 1.5), true);
-            let undamped: Vec<Spec> = specs.iter().map(|s| Spec { kd: 0.0, ..s.clone() }).collect();
-            let (t_d, t_u) = (soft(dim, &specs), soft(dim, &undamped));
-            let (dfdx_d, _) = jacobians(&t_d, 0.0, &x, &v, Stiffness::Exact);
-            let (dfdx_u, _) = jacobians(&t_u, 0.0, &x, &v, Stiffness::Exact);
-            assert!(
-                (&dfdx_d - &dfdx_u).norm() > 1e-6 * dfdx_u.norm(),
-                "dim {dim} cfg {cfg}: dfdx ignores kd"
-            );
-            let left_out = assemble(&specs, dim, x.len(), |s| spring_damping_left_out(s, dim, &x, &v));
-            let fd = fd_dfdx(&t_d, 0.0, &x, &v, H);
-            assert_close(
-                &format!("damped dfdx + left-out part, dim {dim} cfg {cfg}"),
-                &(&dfdx_d + &left_out),
-                &fd,
-                1e-5,
-            );
-            // the part left out is genuinely there, and not symmetric
-            assert!(left_out.norm() > 1e-3 * dfdx_d.norm());
-            assert!((&left_out - left_out.transpose()).norm() > 1e-6 * left_out.norm());
+            for rest in [Rest::Ratio(0.5, 1.5), Rest::Zero] {
+                let label = format!("dim {dim} {rest:?} cfg {cfg}");
+                let (specs, x, v) = random_springs(&mut r, dim, 4, 4, 2, rest, true);
+                let undamped: Vec<Spec> = specs.iter().map(|s| Spec { kd: 0.0, ..s.clone() }).collect();
+                let (t_d, t_u) = (soft(dim, &specs), soft(dim, &undamped));
+                let (dfdx_d, _) = jacobians(&t_d, 0.0, &x, &v, Stiffness::Exact);
+                let (dfdx_u, _) = jacobians(&t_u, 0.0, &x, &v, Stiffness::Exact);
+                assert!(
+                    (&dfdx_d - &dfdx_u).norm() > 1e-6 * dfdx_u.norm(),
+                    "{label}: dfdx ignores kd"
+                );
+                let left_out = assemble(&specs, dim, x.len(), |s| spring_damping_left_out(s, dim, &x, &v));
+                let fd = fd_dfdx(&t_d, 0.0, &x, &v, H);
+                assert_close(
+                    &format!("damped dfdx + left-out part, {label}"),
+                    &(&dfdx_d + &left_out),
+                    &fd,
+                    1e-5,
+                );
+                // the part left out is genuinely there, and not symmetric
+                assert!(left_out.norm() > 1e-3 * dfdx_d.norm());
+                assert!((&left_out - left_out.transpose()).norm() > 1e-6 * left_out.norm());
+            }
 
-            let (specs0, x0, v0) = random_springs(&mut r, dim, 4, 4, 2, Rest::Zero, true);
-            let t0 = soft(dim, &specs0);
+            // isotropic damping (the old zero-length spring, and L > 0): dfdx is the whole derivative
+            let (specs0, x0, v0) = random_springs(&mut r, dim, 4, 4, 2, Rest::Mixed, true);
+            let iso: Vec<Spec> = specs0
+                .into_iter()
+                .map(|s| Spec {
+                    damping: Damping::Isotropic,
+                    ..s
+                })
+                .collect();
+            let t0 = soft(dim, &iso);
             check_dfdx(
-                &format!("zero-length damped dim {dim} cfg {cfg}"),
+                &format!("isotropic damped dim {dim} cfg {cfg}"),
                 &t0,
                 0.0,
                 &x0,
@@ -598,8 +630,15 @@ fn spring_projected_equals_exact_when_stretched() {
             );
             assert_psd(&format!("dim {dim} cfg {cfg}: stretched exact"), &(-ex));
         }
-        // zero-length springs: K = ks I, already PSD
+        // zero-length springs damped isotropically (or undamped): K = ks I, already PSD
         let (specs, x, v) = random_springs(&mut r, dim, 5, 6, 2, Rest::Zero, true);
+        let specs: Vec<Spec> = specs
+            .into_iter()
+            .map(|s| match s.damping {
+                Damping::Along => Spec { kd: 0.0, ..s },
+                Damping::Isotropic => s,
+            })
+            .collect();
         let term = soft(dim, &specs);
         let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
         let (pr, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Projected);
@@ -654,6 +693,11 @@ fn spring_projected_clamps_when_compressed() {
 
 /// Two particles (0, 1) and an anchored spring on particle 2, all at the given offsets.
 fn degenerate_specs(dim: usize, rest: f64, kd: f64) -> Vec<Spec> {
+    degenerate_specs_with(dim, rest, kd, Damping::Along)
+}
+
+/// [`degenerate_specs`] with the damping `mode`.
+fn degenerate_specs_with(dim: usize, rest: f64, kd: f64, mode: Damping) -> Vec<Spec> {
     vec![
         Spec {
             a: 0,
@@ -662,6 +706,7 @@ fn degenerate_specs(dim: usize, rest: f64, kd: f64) -> Vec<Spec> {
             rest,
             ks: 30.0,
             kd,
+            damping: mode,
         },
         Spec {
             a: 2,
@@ -670,6 +715,7 @@ fn degenerate_specs(dim: usize, rest: f64, kd: f64) -> Vec<Spec> {
             rest,
             ks: 7.0,
             kd,
+            damping: mode,
         },
     ]
     .into_iter()
@@ -697,29 +743,53 @@ fn degenerate_x(dim: usize, base: &[f64], sep: &[f64]) -> Vec<f64> {
 #[test]
 fn spring_coincident_rest_zero_is_smooth_and_exact() {
     for dim in [2, 3] {
-        let specs = degenerate_specs(dim, 0.0, 1.5);
-        let term = soft(dim, &specs);
-        let x = degenerate_x(dim, &[0.3, -0.2, 0.1], &[0.0; 3]);
-        let mut r = rng(1000 + dim as u64);
-        let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
-        assert_eq!(term.potential(&x).unwrap(), 0.0);
-        let f0 = force(&term, 0.0, &x, &vec![0.0; x.len()]);
-        assert_eq!(
-            f0.norm(),
-            0.0,
-            "coincident zero-length spring at rest exerts a force"
-        );
-        // FD across the coincidence: the force is linear, the Jacobian constant
-        let label = format!("coincident L=0 dim {dim}");
-        check_dfdx(&label, &term, 0.0, &x, &v, H);
-        check_dfdv(&label, &term, 0.0, &x, &v);
-        let g = fd_gradient(&term, &x, H);
-        assert!(g.norm() < 1e-9, "{label}: gradient at the minimum {}", g.norm());
-        let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
-        let k_closed = assemble(&specs, dim, x.len(), |s| DMatrix::identity(dim, dim) * s.ks);
-        assert_eq!(kp, k_closed, "{label}: projected stiffness is not ks I blocks");
-        let (ex, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
-        assert_eq!(-ex, k_closed, "{label}: exact stiffness is not ks I blocks");
+        for mode in [Damping::Along, Damping::Isotropic] {
+            let specs = degenerate_specs_with(dim, 0.0, 1.5, mode);
+            let term = soft(dim, &specs);
+            let x = degenerate_x(dim, &[0.3, -0.2, 0.1], &[0.0; 3]);
+            let mut r = rng(1000 + dim as u64);
+            let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+            assert_eq!(term.potential(&x).unwrap(), 0.0);
+            let f0 = force(&term, 0.0, &x, &vec![0.0; x.len()]);
+            assert_eq!(
+                f0.norm(),
+                0.0,
+                "coincident zero-length spring at rest exerts a force"
+            );
+            // with velocities: damped along the spring, u is undefined and taken as zero (no
+            // force); isotropically, -kd (v_a - v_b)
+            let f = force(&term, 0.0, &x, &v);
+            let mut f_closed = DVector::zeros(x.len());
+            if mode == Damping::Isotropic {
+                for s in &specs {
+                    let dv = s.vrel(dim, &v);
+                    for k in 0..dim {
+                        f_closed[s.a * dim + k] -= s.kd * dv[k];
+                        if let Some(b) = s.b {
+                            f_closed[b * dim + k] += s.kd * dv[k];
+                        }
+                    }
+                }
+            }
+            assert!((&f - &f_closed).norm() <= 1e-15, "{mode:?}: force {f}");
+            // FD across the coincidence: the elastic force is linear, the Jacobian constant; the
+            // along-damping -kd u (u.v_rel) is even in u, so its differences across cancel
+            let label = format!("coincident L=0 dim {dim} {mode:?}");
+            check_dfdx(&label, &term, 0.0, &x, &v, H);
+            check_dfdv(&label, &term, 0.0, &x, &v);
+            let g = fd_gradient(&term, &x, H);
+            assert!(g.norm() < 1e-9, "{label}: gradient at the minimum {}", g.norm());
+            let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
+            let k_closed = assemble(&specs, dim, x.len(), |s| DMatrix::identity(dim, dim) * s.ks);
+            assert_eq!(kp, k_closed, "{label}: projected stiffness is not ks I blocks");
+            let (ex, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+            assert_eq!(-ex, k_closed, "{label}: exact stiffness is not ks I blocks");
+            let c_closed = match mode {
+                Damping::Along => DMatrix::zeros(x.len(), x.len()),
+                Damping::Isotropic => assemble(&specs, dim, x.len(), |s| DMatrix::identity(dim, dim) * s.kd),
+            };
+            assert_eq!(-dfdv, c_closed, "{label}: damping Jacobian");
+        }
     }
 }
 
@@ -766,8 +836,8 @@ fn spring_nearly_coincident() {
             let dir = rand_unit(&mut r, dim);
             let sep: Vec<f64> = dir[..dim].iter().map(|a| a * sep_len).collect();
 
-            // zero-length: smooth, usual FD step
-            let specs = degenerate_specs(dim, 0.0, 1.5);
+            // zero-length, damped isotropically: smooth, usual FD step
+            let specs = degenerate_specs_with(dim, 0.0, 1.5, Damping::Isotropic);
             let term = soft(dim, &specs);
             let base = rand_vec(&mut r, dim, -1.0, 1.0);
             let x = degenerate_x(dim, &base, &sep);
@@ -788,6 +858,7 @@ fn spring_nearly_coincident() {
                 rest,
                 ks: 30.0,
                 kd: 0.0,
+                damping: Damping::Along,
             }];
             let term = soft(dim, &specs);
             let base: Vec<f64> = rand_vec(&mut r, dim, -1.0, 1.0)
@@ -846,6 +917,115 @@ fn spring_nearly_coincident() {
     }
 }
 
+/// A zero-length spring damped along itself, nearly coincident (`l = 1e-7` and `1e-12`, near the
+/// origin so that `x_a - x_b` has no cancellation), and both modes: the force is the course's
+/// `-ks d - kd u (u . v_rel)`, bounded, tending to `-kd e (e . v_rel)` along the direction `e`; the
+/// transverse damping term `kd ldot / l` grows like `1/l` and finite differences with a step much
+/// smaller than `l` resolve it.
+#[test]
+fn spring_zero_rest_damping_near_coincidence() {
+    for dim in [2, 3] {
+        let mut r = rng(1300 + dim as u64);
+        for cfg in 0..N_CONFIGS {
+            let l = if cfg % 2 == 0 { 1e-7 } else { 1e-12 };
+            let dir = rand_unit(&mut r, dim);
+            let base: Vec<f64> = rand_vec(&mut r, dim, -1.0, 1.0).iter().map(|a| a * l).collect();
+            // particle 0 at base + l dir, particle 1 at base; particle 2 at l dir from the origin
+            let mut x = vec![0.0; 3 * dim];
+            for k in 0..dim {
+                x[k] = base[k] + l * dir[k];
+                x[dim + k] = base[k];
+                x[2 * dim + k] = l * dir[k];
+            }
+            let v = rand_vec(&mut r, x.len(), -1.0, 1.0);
+            for mode in [Damping::Along, Damping::Isotropic] {
+                let specs = vec![
+                    Spec {
+                        a: 0,
+                        b: Some(1),
+                        anchor: [0.0; 3],
+                        rest: 0.0,
+                        ks: 30.0,
+                        kd: 1.5,
+                        damping: mode,
+                    },
+                    Spec {
+                        a: 2,
+                        b: None,
+                        anchor: [0.0; 3],
+                        rest: 0.0,
+                        ks: 7.0,
+                        kd: 0.5,
+                        damping: mode,
+                    },
+                ];
+                let term = soft(dim, &specs);
+                let label = format!("zero-length l={l:e} dim {dim} cfg {cfg} {mode:?}");
+                let f = force(&term, 0.0, &x, &v);
+                for s in &specs {
+                    let d = DVector::from_vec(s.d(dim, &x));
+                    let dv = DVector::from_vec(s.vrel(dim, &v));
+                    let e = DVector::from_vec(dir[..dim].to_vec());
+                    let damp = match mode {
+                        Damping::Along => &e * (s.kd * e.dot(&dv)),
+                        Damping::Isotropic => &dv * s.kd,
+                    };
+                    let fa = &d * (-s.ks) - damp;
+                    for k in 0..dim {
+                        assert!(
+                            (f[s.a * dim + k] - fa[k]).abs() <= 1e-9 * s.kd,
+                            "{label}: force {f} vs {fa}"
+                        );
+                    }
+                }
+                let left_out = assemble(&specs, dim, x.len(), |s| spring_damping_left_out(s, dim, &x, &v));
+                let (dfdx, _) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+                // along: the derivative is ~ kd |v| / l, resolved by a step much smaller than l;
+                // isotropic: the force is linear in x, the usual step
+                let step = if mode == Damping::Along { 1e-4 * l } else { H };
+                let fd = fd_dfdx(&term, 0.0, &x, &v, step);
+                assert_close(
+                    &format!("{label}: dfdx + left-out"),
+                    &(&dfdx + &left_out),
+                    &fd,
+                    TOL_JAC,
+                );
+                if mode == Damping::Along {
+                    assert!(
+                        dfdx.norm() > 1e-2 / l,
+                        "{label}: transverse damping term not resolved"
+                    );
+                }
+                let k_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, &v, false));
+                assert!(
+                    rel_err(&(-&dfdx), &k_closed) < 1e-12,
+                    "{label}: exact vs closed form"
+                );
+                let (_, dfdv) = jacobians(&term, 0.0, &x, &v, Stiffness::Exact);
+                let c_closed = assemble(&specs, dim, x.len(), |s| spring_damping_block(s, dim, &x));
+                assert!(
+                    rel_err(&(-&dfdv), &c_closed) < 1e-14,
+                    "{label}: dfdv vs closed form"
+                );
+                if mode == Damping::Along {
+                    check_dfdv(&label, &term, 0.0, &x, &v);
+                } else {
+                    // linear in v: the finite difference may be bit-identical to kd I
+                    assert!(rel_err(&dfdv, &fd_dfdv(&term, 0.0, &x, &v, H)) < TOL_JAC);
+                }
+                check_pattern_and_symmetry(&label, &term, 0.0, &x, &v);
+                let kp = check_projected_psd(&label, &term, 0.0, &x, &v);
+                let kp_closed = assemble(&specs, dim, x.len(), |s| spring_block(s, dim, &x, &v, true));
+                assert!(
+                    rel_err(&kp, &kp_closed) < 1e-12,
+                    "{label}: projected vs closed form"
+                );
+                check_gradient_with_step(&label, &term, &x, 1e-2 * l);
+            }
+        }
+    }
+}
+
 /// Like [`check_gradient`] with a fourth-order stencil of step `h`: where the energy curves on the
 /// scale `l ~ 1e-7`, the central difference cannot balance truncation and rounding to 1e-6.
 fn check_gradient_with_step(label: &str, term: &dyn Force, x: &[f64], h: f64) {
@@ -883,6 +1063,7 @@ fn spring_at_rest_length() {
                 rest,
                 ks,
                 kd: 0.0,
+                damping: Damping::Along,
             },
             Spec {
                 a: 2,
@@ -891,6 +1072,7 @@ fn spring_at_rest_length() {
                 rest,
                 ks,
                 kd: 0.0,
+                damping: Damping::Along,
             },
         ];
         let term = soft(dim, &specs);

@@ -40,18 +40,31 @@ pub trait Condition: Send + Sync {
         false
     }
     /// For a two-particle condition whose Jacobian is `[Ja, -Ja]` and whose stiffness has the pair
-    /// form `[[B, -B], [-B, B]]` (springs): writes the `d x d` block `B` (row-major, stride 3) of
-    /// the projected stiffness (`projected`) or of the exact one, and returns true. The default
-    /// (false) sends the element through the general `k x k` path.
+    /// form `[[B, -B], [-B, B]]` (springs), or a one-particle condition whose stiffness is `B`
+    /// alone (anchored springs): writes the `d x d` block `B` (row-major, stride 3) of the
+    /// projected stiffness (`projected`) or of the exact one, and returns true. `s` holds the row
+    /// forces, `sd` the damped rates `kd D v` of the condition's own damping rows
+    /// ([`Self::damping_rows`]; empty when it has none). The default (false) sends the element
+    /// through the general `k x k` path.
     fn pair_stiffness(
         &self,
         _xl: &[f64],
         _s: &[f64],
+        _sd: &[f64],
         _ks: f64,
         _projected: bool,
         _out: &mut [f64; 9],
     ) -> bool {
         false
+    }
+    /// The rows `D` of the damped rates `D v`, when the condition is not damped along its own rows:
+    /// writes `D` (`m x k`, row-major, `m <= MAX_ROWS`) at `xl` and returns `Some(m)`. The damping
+    /// is then `f = -kd D^T D v`, `dfdv = -kd D^T D`, `Psi = kd/2 |D v|^2`; the row forces `s`
+    /// hold only `ks c`, and the position derivative of the damping is the condition's to supply
+    /// through [`Self::pair_stiffness`] (the general path leaves it out). `None` (the default):
+    /// `D = jac`, the damping along the rows.
+    fn damping_rows(&self, _xl: &[f64], _out: &mut [f64]) -> Option<usize> {
+        None
     }
 }
 
@@ -142,6 +155,104 @@ pub fn exact_stiffness<C: Condition>(
     }
 }
 
+/// One element's local values on the stack: positions, velocities, `C`, `jac`, the damping rows
+/// and the row forces.
+struct Local {
+    k: usize,
+    rows: usize,
+    xl: [f64; MAX_K],
+    vl: [f64; MAX_K],
+    c: [f64; MAX_ROWS],
+    jac: [f64; MAX_ROWS * MAX_K],
+    dofs: [usize; MAX_K],
+    /// the condition's own damping rows `D` (`nd x k`), when `nd > 0`
+    drows: [f64; MAX_ROWS * MAX_K],
+    /// number of own damping rows; 0 when damped along `jac`
+    nd: usize,
+    /// the damped rates `D v` (`jac v` when `nd == 0`); zero without damping
+    rate: [f64; MAX_ROWS],
+    /// row forces `ks c + kd jac v` (only `ks c` with own damping rows)
+    s: [f64; MAX_ROWS],
+    /// `kd D v` for own damping rows
+    sd: [f64; MAX_ROWS],
+}
+
+impl Local {
+    fn new() -> Self {
+        Local {
+            k: 0,
+            rows: 0,
+            xl: [0.0; MAX_K],
+            vl: [0.0; MAX_K],
+            c: [0.0; MAX_ROWS],
+            jac: [0.0; MAX_ROWS * MAX_K],
+            dofs: [0; MAX_K],
+            drows: [0.0; MAX_ROWS * MAX_K],
+            nd: 0,
+            rate: [0.0; MAX_ROWS],
+            s: [0.0; MAX_ROWS],
+            sd: [0.0; MAX_ROWS],
+        }
+    }
+
+    /// The damping rows: the condition's own, or `jac`; and their number.
+    fn damping(&self) -> (&[f64], usize) {
+        if self.nd > 0 {
+            (&self.drows[..self.nd * self.k], self.nd)
+        } else {
+            (&self.jac[..self.rows * self.k], self.rows)
+        }
+    }
+
+    /// Loads element `e` at `(x, v)`; `v` is read only when `kd != 0`.
+    fn load<C: Condition>(&mut self, sc: &SoftCondition<C>, e: &Element<C>, x: &[f64], v: &[f64]) {
+        let k = sc.gather(&e.cond, x, &mut self.xl);
+        sc.dofs(&e.cond, &mut self.dofs);
+        let rows = e.cond.rows();
+        (self.k, self.rows) = (k, rows);
+        e.cond
+            .eval(&self.xl[..k], &mut self.c[..rows], &mut self.jac[..rows * k]);
+        self.nd = e.cond.damping_rows(&self.xl[..k], &mut self.drows).unwrap_or(0);
+        let damped = e.kd != 0.0;
+        if damped {
+            sc.gather(&e.cond, v, &mut self.vl);
+        }
+        let (dr, m) = self.damping();
+        let mut rate = [0.0; MAX_ROWS];
+        for r in 0..m {
+            if damped {
+                for i in 0..k {
+                    rate[r] += dr[r * k + i] * self.vl[i];
+                }
+            }
+        }
+        self.rate = rate;
+        let along = self.nd == 0;
+        for r in 0..rows {
+            let cdot = if along { self.rate[r] } else { 0.0 };
+            self.s[r] = e.ks * self.c[r] + e.kd * cdot;
+        }
+        for r in 0..self.nd {
+            self.sd[r] = e.kd * self.rate[r];
+        }
+    }
+
+    /// `out[i * stride + j] = -kd sum_r D_ri D_rj` for `i, j < n`: the damping Jacobian `dfdv`.
+    fn dfdv(&self, kd: f64, n: usize, stride: usize, out: &mut [f64]) {
+        let (dr, m) = self.damping();
+        let k = self.k;
+        for i in 0..n {
+            for j in 0..n {
+                let mut g = 0.0;
+                for r in 0..m {
+                    g += dr[r * k + i] * dr[r * k + j];
+                }
+                out[i * stride + j] = -kd * g;
+            }
+        }
+    }
+}
+
 impl<C: Condition> Force for SoftCondition<C> {
     fn name(&self) -> &str {
         &self.name
@@ -154,36 +265,20 @@ impl<C: Condition> Force for SoftCondition<C> {
         self.elements.iter().any(|e| e.kd != 0.0)
     }
     fn add_force(&self, _t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
-        let mut xl = [0.0; MAX_K];
-        let mut vl = [0.0; MAX_K];
-        let mut c = [0.0; MAX_ROWS];
-        let mut jac = [0.0; MAX_ROWS * MAX_K];
-        let mut dofs = [0; MAX_K];
+        let mut l = Local::new();
         for e in &self.elements {
-            let k = self.gather(&e.cond, x, &mut xl);
-            let rows = e.cond.rows();
-            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
-            // s_r = ks c_r + kd cdot_r ; f_l = -jac^T s
-            let mut s = [0.0; MAX_ROWS];
-            if e.kd != 0.0 {
-                self.gather(&e.cond, v, &mut vl);
-            }
-            for r in 0..rows {
-                let mut cdot = 0.0;
-                if e.kd != 0.0 {
-                    for i in 0..k {
-                        cdot += jac[r * k + i] * vl[i];
-                    }
-                }
-                s[r] = e.ks * c[r] + e.kd * cdot;
-            }
-            self.dofs(&e.cond, &mut dofs);
+            l.load(self, e, x, v);
+            // f_l = -jac^T s - D^T sd
+            let (k, rows, nd) = (l.k, l.rows, l.nd);
             for i in 0..k {
                 let mut fi = 0.0;
                 for r in 0..rows {
-                    fi -= jac[r * k + i] * s[r];
+                    fi -= l.jac[r * k + i] * l.s[r];
                 }
-                f[dofs[i]] += fi;
+                for r in 0..nd {
+                    fi -= l.drows[r * k + i] * l.sd[r];
+                }
+                f[l.dofs[i]] += fi;
             }
         }
     }
@@ -202,28 +297,23 @@ impl<C: Condition> Force for SoftCondition<C> {
         Some(e_total)
     }
 
-    /// `Psi = sum kd/2 |jac v|^2` (the position derivative of the damping is not part of it, as it
-    /// is left out of `dfdx`).
+    /// `Psi = sum kd/2 |D v|^2` with the damping rows `D` (`jac` unless the condition has its
+    /// own; the position derivative of the damping is not part of it, as the non-symmetric part
+    /// of it is left out of `dfdx`).
     fn variational(&self) -> bool {
         true
     }
     fn dissipation(&self, _t: f64, x: &[f64], v: &[f64]) -> Option<f64> {
-        let mut xl = [0.0; MAX_K];
-        let mut vl = [0.0; MAX_K];
-        let mut c = [0.0; MAX_ROWS];
-        let mut jac = [0.0; MAX_ROWS * MAX_K];
+        let mut l = Local::new();
         let mut psi = 0.0;
         for e in &self.elements {
             if e.kd == 0.0 {
                 continue;
             }
-            let k = self.gather(&e.cond, x, &mut xl);
-            self.gather(&e.cond, v, &mut vl);
-            let rows = e.cond.rows();
-            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
-            for r in 0..rows {
-                let cdot: f64 = (0..k).map(|i| jac[r * k + i] * vl[i]).sum();
-                psi += 0.5 * e.kd * cdot * cdot;
+            l.load(self, e, x, v);
+            let m = l.damping().1;
+            for r in 0..m {
+                psi += 0.5 * e.kd * l.rate[r] * l.rate[r];
             }
         }
         Some(psi)
@@ -238,90 +328,81 @@ impl<C: Condition> Force for SoftCondition<C> {
     }
 
     fn add_jacobians(&self, _t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
-        let mut vl = [0.0; MAX_K];
-        let mut srow = [0.0; MAX_ROWS];
-        let mut xl = [0.0; MAX_K];
-        let mut c = [0.0; MAX_ROWS];
-        let mut jac = [0.0; MAX_ROWS * MAX_K];
-        let mut dofs = [0; MAX_K];
+        let mut l = Local::new();
+        for e in &self.elements {
+            l.load(self, e, x, v);
+            if !self.closed_form_block(e, &l, mode, sink) {
+                self.general_block(e, &l, mode, sink);
+            }
+        }
+    }
+}
+
+impl<C: Condition> SoftCondition<C> {
+    /// The pair form (two particles: `dfdx = -[[K, -K], [-K, K]]`, `dfdv = -kd [[G, -G], [-G, G]]`
+    /// with `G = Da^T Da`) or the one-particle block `K` alone, when the condition gives `K` in
+    /// closed form; returns whether it did.
+    fn closed_form_block(
+        &self,
+        e: &Element<C>,
+        l: &Local,
+        mode: Stiffness,
+        sink: &mut dyn JacobianSink,
+    ) -> bool {
+        let (d, k, rows) = (self.dim, l.k, l.rows);
+        let mut bx = [0.0; 9];
+        let projected = mode == Stiffness::Projected;
+        if !((k == 2 * d || k == d)
+            && e.cond
+                .pair_stiffness(&l.xl[..k], &l.s[..rows], &l.sd[..l.nd], e.ks, projected, &mut bx))
+        {
+            return false;
+        }
+        bx.iter_mut().for_each(|b| *b = -*b);
+        let mut bv = [0.0; 9];
+        if e.kd != 0.0 {
+            l.dfdv(e.kd, d, 3, &mut bv);
+        }
+        let dfdv = (e.kd != 0.0).then_some(&bv);
+        if k == 2 * d {
+            sink.add_pair_block(&l.dofs[..k], &bx, dfdv);
+        } else {
+            // one particle: the d x d blocks, compacted from stride 3 to stride d
+            let (mut kx, mut kv) = ([0.0; 9], [0.0; 9]);
+            for i in 0..d {
+                for j in 0..d {
+                    kx[i * d + j] = bx[i * 3 + j];
+                    kv[i * d + j] = bv[i * 3 + j];
+                }
+            }
+            sink.add_block(&l.dofs[..d], Some(&kx[..d * d]), dfdv.map(|_| &kv[..d * d]));
+        }
+        true
+    }
+
+    /// The general `k x k` block: the closed-form projection or the exact stiffness (projected
+    /// numerically in projected mode), and the damping Jacobian.
+    fn general_block(&self, e: &Element<C>, l: &Local, mode: Stiffness, sink: &mut dyn JacobianSink) {
+        let (k, rows) = (l.k, l.rows);
+        let kk = k * k;
         let mut kx = [0.0; MAX_K * MAX_K];
         let mut kv = [0.0; MAX_K * MAX_K];
-        let mut bx = [0.0; 9];
-        let mut bv = [0.0; 9];
-        let d = self.dim;
-        for e in &self.elements {
-            let k = self.gather(&e.cond, x, &mut xl);
-            self.dofs(&e.cond, &mut dofs);
-            let rows = e.cond.rows();
-            e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
-            // row forces s = ks c + kd cdot
-            if e.kd != 0.0 {
-                self.gather(&e.cond, v, &mut vl);
+        let (xl, s, jac) = (&l.xl[..k], &l.s[..rows], &l.jac[..rows * k]);
+        let closed =
+            mode == Stiffness::Projected && e.cond.projected_stiffness(xl, s, jac, e.ks, &mut kx[..kk]);
+        if !closed {
+            exact_stiffness(&e.cond, xl, s, jac, e.ks, k, &mut kx[..kk]);
+            if mode == Stiffness::Projected {
+                super::project_psd(&mut kx[..kk], k);
             }
-            for r in 0..rows {
-                let cdot: f64 = if e.kd != 0.0 {
-                    (0..k).map(|i| jac[r * k + i] * vl[i]).sum()
-                } else {
-                    0.0
-                };
-                srow[r] = e.ks * c[r] + e.kd * cdot;
-            }
-            // two-particle pair form: dfdx = -[[K, -K], [-K, K]], dfdv = -kd [[G, -G], [-G, G]]
-            // with G = Ja^T Ja
-            let projected = mode == Stiffness::Projected;
-            if k == 2 * d
-                && e.cond
-                    .pair_stiffness(&xl[..k], &srow[..rows], e.ks, projected, &mut bx)
-            {
-                bx.iter_mut().for_each(|b| *b = -*b);
-                let dfdv = if e.kd != 0.0 {
-                    for i in 0..d {
-                        for j in 0..d {
-                            let g: f64 = (0..rows).map(|r| jac[r * k + i] * jac[r * k + j]).sum();
-                            bv[i * 3 + j] = -e.kd * g;
-                        }
-                    }
-                    Some(&bv)
-                } else {
-                    None
-                };
-                sink.add_pair_block(&dofs[..k], &bx, dfdv);
-                continue;
-            }
-            let kk = k * k;
-            let closed = mode == Stiffness::Projected
-                && e.cond
-                    .projected_stiffness(&xl[..k], &srow[..rows], &jac[..rows * k], e.ks, &mut kx[..kk]);
-            if !closed {
-                exact_stiffness(
-                    &e.cond,
-                    &xl[..k],
-                    &srow[..rows],
-                    &jac[..rows * k],
-                    e.ks,
-                    k,
-                    &mut kx[..kk],
-                );
-                if mode == Stiffness::Projected {
-                    super::project_psd(&mut kx[..kk], k);
-                }
-            }
-            kx[..kk].iter_mut().for_each(|a| *a = -*a);
-            let dfdv = if e.kd != 0.0 {
-                for i in 0..k {
-                    for j in 0..k {
-                        let mut s = 0.0;
-                        for r in 0..rows {
-                            s += jac[r * k + i] * jac[r * k + j];
-                        }
-                        kv[i * k + j] = -e.kd * s;
-                    }
-                }
-                Some(&kv[..kk])
-            } else {
-                None
-            };
-            sink.add_block(&dofs[..k], Some(&kx[..kk]), dfdv);
         }
+        kx[..kk].iter_mut().for_each(|a| *a = -*a);
+        let dfdv = if e.kd != 0.0 {
+            l.dfdv(e.kd, k, k, &mut kv[..kk]);
+            Some(&kv[..kk])
+        } else {
+            None
+        };
+        sink.add_block(&l.dofs[..k], Some(&kx[..kk]), dfdv);
     }
 }

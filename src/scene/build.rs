@@ -41,7 +41,8 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
                 cond: match &s.end {
                     End::Particle(b) => Spring::between(dim, s.a, *b, s.rest),
                     End::Anchor(p) => Spring::anchored(dim, s.a, &p[..dim], s.rest),
-                },
+                }
+                .with_damping(s.damping),
                 ks: s.ks,
                 kd: s.kd,
             })

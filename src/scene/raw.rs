@@ -166,6 +166,7 @@ table! {
         ks: f64,
         kd: Option<f64>,
         rest: Option<f64>,
+        damping: Option<String>,
     }
 }
 

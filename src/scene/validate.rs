@@ -15,6 +15,7 @@ use crate::constraint::sphere::Sphere;
 use crate::constraint::{Hard, Method, Settings};
 use crate::contact::{ContactMethod, ContactSettings, Limit, Obstacle, Penetration, Shape};
 use crate::model::field::FieldKind;
+use crate::model::spring::Damping;
 use toml::Value;
 
 /// A particle, checked.
@@ -48,6 +49,8 @@ pub(crate) struct SpringSpec {
     pub kd: f64,
     /// m, >= 0 (default: the initial length)
     pub rest: f64,
+    /// what the damper acts on (default: along the spring)
+    pub damping: Damping,
 }
 
 /// A field, checked.
@@ -100,6 +103,19 @@ fn unit(u: &str) -> String {
 }
 
 /// `x >= lo`, finite.
+/// `[[spring]] damping`: "along" (the default) or "isotropic".
+fn spring_damping(path: &str, name: Option<&str>) -> R<Damping> {
+    match name {
+        None => Ok(Damping::default()),
+        Some(n) => Damping::parse(n).ok_or_else(|| {
+            Bad::new(
+                join(path, "damping"),
+                format!("unknown damping \"{n}\" (expected one of \"along\", \"isotropic\")"),
+            )
+        }),
+    }
+}
+
 fn at_least(key: &str, x: f64, lo: f64, u: &str) -> R<f64> {
     finite(key, x)?;
     if x >= lo {
@@ -354,7 +370,15 @@ pub(crate) fn validate(doc: &Value) -> R<Spec> {
             Some(l) => at_least(&join(&path, "rest"), l, 0.0, "m")?,
             None => initial_length(a, &end, &particles),
         };
-        springs.push(SpringSpec { a, end, ks, kd, rest });
+        let damping = spring_damping(&path, r.damping.as_deref())?;
+        springs.push(SpringSpec {
+            a,
+            end,
+            ks,
+            kd,
+            rest,
+            damping,
+        });
     }
 
     let mut drags = Vec::new();

@@ -9,7 +9,7 @@ use stiffbench::integrate::{self, Integrator, Options, StepError, StepStats};
 use stiffbench::model::drag::Drag;
 use stiffbench::model::gravity::Gravity;
 use stiffbench::model::soft::Element;
-use stiffbench::model::spring::Spring;
+use stiffbench::model::spring::{Damping, Spring};
 use stiffbench::model::{Force, SoftCondition};
 use stiffbench::state::{Layout, State};
 use stiffbench::system::{Energies, Mass, System};
@@ -24,14 +24,14 @@ pub fn particles(dim: usize, m: &[f64], fixed: &[bool], forces: Vec<Box<dyn Forc
 }
 
 /// A linear oscillator in 2D: one free particle of mass `m` on a zero-rest-length spring to the
-/// origin (`f = -ks x - kd v`, componentwise).
+/// origin, damped isotropically (`f = -ks x - kd v`, componentwise).
 pub fn oscillator(m: f64, ks: f64, kd: f64) -> System {
     let dim = 2;
     let spring = SoftCondition::new(
         "spring",
         dim,
         vec![Element {
-            cond: Spring::anchored(dim, 0, &[0.0, 0.0], 0.0),
+            cond: Spring::anchored(dim, 0, &[0.0, 0.0], 0.0).with_damping(Damping::Isotropic),
             ks,
             kd,
         }],
