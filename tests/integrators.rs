@@ -103,12 +103,9 @@ fn convergence_order_undamped() {
 #[test]
 fn convergence_order_damped() {
     for info in INTEGRATORS {
-        // velocity Verlet's second half-kick uses the half-step velocity: order 1 with damping
-        let expected = if info.name == "velocity-verlet" {
-            1
-        } else {
-            info.order
-        };
+        // every integrator keeps its order with damping; velocity Verlet too, since its second
+        // half kick is implicit in the damping (it was 1.01 with the kick at the half-step velocity)
+        let expected = info.order;
         let (errs, orders) = observed_orders(info.name, info.order, 1.0, 4.0, 0.4);
         eprintln!(
             "damped   {:28} expected {} errors {} observed {:.3?}",
@@ -758,12 +755,8 @@ fn make_knows_every_integrator() {
 fn convergence_order_nonlinear() {
     let opts = order_opts();
     for info in INTEGRATORS {
-        // velocity Verlet: order 1 with velocity-dependent forces (damping, drag)
-        let expected = if info.name == "velocity-verlet" {
-            1
-        } else {
-            info.order
-        };
+        // velocity Verlet too: its second half kick is implicit in the damping and the drag
+        let expected = info.order;
         // the system's fastest frequency is about 10 rad/s; a little margin for the nonlinearity
         let h0 = steps_for(info.order)[0] / 15.0;
         let finals: Vec<State> = (0..4)

@@ -4,17 +4,36 @@
 //! explicit-euler    x1 = x0 (+) h v0,        v1 = v0 + h a(x0, v0)                 order 1
 //! symplectic-euler  v1 = v0 + h a(x0, v0),   x1 = x0 (+) h v1   (kick, then drift) order 1, symplectic
 //! velocity-verlet   v_half = v0 + h/2 a(x0, v0),  x1 = x0 (+) h v_half,
-//!                   v1 = v_half + h/2 a(x1, v_half)                                order 2, symplectic
+//!                   v1 = v_half + h/2 a(x1, v1)                                    order 2, symplectic
 //! ```
 //! On the harmonic oscillator (m = k = 1): explicit Euler multiplies `E` by exactly `1 + h^2` each
 //! step; symplectic Euler conserves `E - h x v / 2`; velocity Verlet conserves
 //! `v^2/2 + (1 - h^2/4) x^2/2`; both symplectic methods are stable for `h omega < 2`.
-//! With velocity-dependent forces Verlet's second half-kick uses `v_half` (it stays explicit), and
-//! its order drops to one in the damping terms.
+//!
+//! Velocity Verlet's second half kick is implicit in the velocity when a force depends on it (drag,
+//! spring damping, wind, vortex), as in molecular dynamics codes with friction. Every such force
+//! here is affine in `v` with a Jacobian `dfdv(x)` that does not depend on `v`, so
+//! `v1 = v_half + h/2 M^-1 f(x1, v1)` is one linear solve:
+//!
+//! ```text
+//! (M - h/2 dfdv(x1)) (v1 - v_half) = h/2 f(t1, x1, v_half)
+//! ```
+//! (`dfdv` assembled as the implicit integrators assemble it, `M - h/2 dfdv` symmetric positive
+//! definite, solved by Jacobi-preconditioned CG: one iteration when `dfdv` is diagonal, as for drag).
+//! The step is then the composition of symplectic Euler over `h/2` and its adjoint, symmetric and of
+//! order 2 with damping too (an explicit second half kick, at `v_half`, is of order 1). Without
+//! velocity-dependent forces nothing is solved and the step is the usual one, bit for bit. A force
+//! not affine in `v` would be linearized at `v_half` (one Newton step: the error is of the size of
+//! its curvature in `v` times `h^3`); none exists today. The multiplier force of hard constraints
+//! (its `Jdot v` and `kd Cdot` terms) stays evaluated at `v_half`, so with velocity-dependent
+//! constraint terms the order in them is one.
 
 use super::dynamics::Dynamics;
 use super::{Integrator, IntegratorInfo, StepError, StepStats};
 use crate::constraint::projection::Projector;
+use crate::linalg::cg::CgSolver;
+use crate::linalg::ImplicitMatrix;
+use crate::model::Stiffness;
 use crate::state::State;
 use crate::system::System;
 
@@ -46,7 +65,8 @@ pub const VELOCITY_VERLET: IntegratorInfo = IntegratorInfo {
     symplectic: true,
     stability: "conditional",
     adaptive: false,
-    summary: "half kick, drift, half kick (Stormer-Verlet); stable for h omega < 2",
+    summary:
+        "half kick, drift, half kick (Stormer-Verlet), the second implicit in damping; stable for h omega < 2",
 };
 
 struct Scratch {
@@ -166,6 +186,66 @@ impl Integrator for SymplecticEuler {
     }
 }
 
+/// The second half kick of velocity Verlet, implicit in the velocity-dependent forces:
+/// `(M - h/2 dfdv) dv = h/2 M a` on the free coordinates, `v += dv` (see the module documentation).
+struct ImplicitKick {
+    matrix: ImplicitMatrix,
+    cg: CgSolver,
+    rhs: Vec<f64>,
+}
+
+impl ImplicitKick {
+    /// Relative residual of the CG solve: far below the step's local error.
+    const TOL: f64 = 1e-13;
+
+    /// For `sys`, when one of its forces depends on the velocity.
+    fn new(sys: &System) -> Result<Option<Self>, StepError> {
+        if !sys.forces.iter().any(|f| f.velocity_dependent()) {
+            return Ok(None);
+        }
+        let matrix = ImplicitMatrix::new(sys, Stiffness::Projected)?;
+        let n = matrix.n();
+        Ok(Some(ImplicitKick {
+            cg: CgSolver::new(n, Self::TOL, 100 + n),
+            rhs: vec![0.0; n],
+            matrix,
+        }))
+    }
+
+    /// `v += dv` with `(M - h/2 dfdv(t, x)) dv = h/2 M a`, `a` the acceleration at `(t, x, v)`.
+    fn kick(
+        &mut self,
+        sys: &System,
+        t: f64,
+        x: &[f64],
+        v: &mut [f64],
+        a: &[f64],
+        h: f64,
+    ) -> Result<StepStats, StepError> {
+        let g = 0.5 * h;
+        // dfdv does not depend on v (affine forces); the stiffness enters with weight zero
+        self.matrix
+            .assemble(sys, t, x, v, Stiffness::Projected, g, 0.0, None);
+        self.cg.prepare(&self.matrix);
+        for (r, &d) in self.rhs.iter_mut().zip(&self.matrix.dof_of) {
+            *r = sys.mass.m[d] * (g * a[d]);
+        }
+        let iterations = self.cg.solve(&self.matrix, &mut self.rhs)?;
+        for (dv, &d) in self.rhs.iter().zip(&self.matrix.dof_of) {
+            v[d] += dv;
+        }
+        if self.rhs.iter().any(|dv| !dv.is_finite()) {
+            return Err(StepError::NonFinite);
+        }
+        Ok(StepStats {
+            jacobian_evals: 1,
+            linear_solves: 1,
+            cg_iterations: iterations,
+            ..Default::default()
+        })
+    }
+}
+
 /// Velocity Verlet. When no force depends on velocity the acceleration at the end of a step is
 /// reused at the start of the next (one force evaluation per step). With projection this is
 /// RATTLE (Andersen 1983): SHAKE after the drift (the half-step velocity takes the correction),
@@ -174,6 +254,8 @@ pub struct VelocityVerlet {
     w: Scratch,
     cached: Option<(f64, Vec<f64>)>,
     x_cached: Vec<f64>,
+    /// the implicit second half kick, when a force depends on the velocity
+    kick: Option<ImplicitKick>,
 }
 impl VelocityVerlet {
     /// For `sys`; `multipliers` or `projection` keep the hard constraints.
@@ -182,6 +264,7 @@ impl VelocityVerlet {
             w: Scratch::new(sys, multipliers, projection)?,
             cached: None,
             x_cached: vec![0.0; sys.layout.nx()],
+            kick: ImplicitKick::new(sys)?,
         })
     }
 }
@@ -206,8 +289,14 @@ impl Integrator for VelocityVerlet {
         let sweeps = self.w.shake(sys, &mut s.x, &mut s.v, h)?;
         self.w.acceleration(sys, s.t + h, &s.x, &s.v)?;
         evals += 1;
-        for (v, a) in s.v.iter_mut().zip(&self.w.a) {
-            *v += 0.5 * h * a;
+        let mut stats = StepStats::default();
+        match &mut self.kick {
+            Some(k) => stats = k.kick(sys, s.t + h, &s.x, &mut s.v, &self.w.a, h)?,
+            None => {
+                for (v, a) in s.v.iter_mut().zip(&self.w.a) {
+                    *v += 0.5 * h * a;
+                }
+            }
         }
         self.w.rattle(sys, &s.x, &mut s.v)?;
         s.t += h;
@@ -230,7 +319,7 @@ impl Integrator for VelocityVerlet {
             force_evals: evals,
             accepted_steps: 1,
             projection_sweeps: sweeps,
-            ..Default::default()
+            ..stats
         })
     }
 }

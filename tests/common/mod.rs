@@ -118,7 +118,9 @@ pub fn hanging_chain(n: usize, m: f64, spacing: f64, ks: f64, kd: f64) -> (Syste
 }
 
 /// A small 2D system with a fixed particle: particle 0 fixed at `(0, 1)`, particles 1 and 2 hanging
-/// from it by damped springs (one of zero rest length), under gravity and drag.
+/// from it by damped springs (one of zero rest length, damped isotropically: particles 1 and 2 head
+/// for each other, and damping along a zero-length spring turns fast near coincidence, which
+/// would spoil the smoothness the order tests rely on), under gravity and drag.
 pub fn with_fixed_particle() -> (System, State) {
     let dim = 2;
     let m = [2.0, 1.0, 0.5];
@@ -130,7 +132,7 @@ pub fn with_fixed_particle() -> (System, State) {
             kd: 0.3,
         },
         Element {
-            cond: Spring::between(dim, 1, 2, 0.0),
+            cond: Spring::between(dim, 1, 2, 0.0).with_damping(Damping::Isotropic),
             ks: 25.0,
             kd: 0.1,
         },
