@@ -20,6 +20,12 @@
 //! out-of-plane directions (Newton then oscillated and stalled). The second part,
 //! `-kd jac^T d(jac v)/dx`, is not symmetric and is left out (a spring: `-kd/l u v_rel^T (I - u u^T)`).
 //! With `kd = 0` everything is exact.
+//!
+//! A condition may damp other rates than its rows' (`Condition::damping_rows`, springs whose damping
+//! does not act along `C`): with damping rows `D`, `f = -ks jac^T C - kd D^T D v`,
+//! `dfdv = -kd D^T D`, `Psi = kd/2 |D v|^2`, the row forces `s = ks C`, and the damped rates
+//! `kd D v` go to the condition's closed-form stiffness, which adds the symmetric part of their
+//! position derivative itself.
 
 use super::{Force, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
 
