@@ -203,7 +203,8 @@ impl ImplicitKick {
         if !sys.forces.iter().any(|f| f.velocity_dependent()) {
             return Ok(None);
         }
-        let matrix = ImplicitMatrix::new(sys, Stiffness::Projected)?;
+        // the stiffness enters with weight zero: exact blocks, which cost no projection
+        let matrix = ImplicitMatrix::new(sys, Stiffness::Exact)?;
         let n = matrix.n();
         Ok(Some(ImplicitKick {
             cg: CgSolver::new(n, Self::TOL, 100 + n),
@@ -224,8 +225,7 @@ impl ImplicitKick {
     ) -> Result<StepStats, StepError> {
         let g = 0.5 * h;
         // dfdv does not depend on v (affine forces); the stiffness enters with weight zero
-        self.matrix
-            .assemble(sys, t, x, v, Stiffness::Projected, g, 0.0, None);
+        self.matrix.assemble(sys, t, x, v, Stiffness::Exact, g, 0.0, None);
         self.cg.prepare(&self.matrix);
         for (r, &d) in self.rhs.iter_mut().zip(&self.matrix.dof_of) {
             *r = sys.mass.m[d] * (g * a[d]);
