@@ -247,6 +247,14 @@ impl SceneSpec {
     }
 }
 
+/// The fixed number of cases, or `PROPTEST_CASES` for a longer search by hand.
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
 /// The run's contract: completed, or diverged with a reason.
 fn check_status(status: &str, reason: Option<&str>, what: &str) -> Result<(), TestCaseError> {
     prop_assert!(
@@ -257,7 +265,7 @@ fn check_status(status: &str, reason: Option<&str>, what: &str) -> Result<(), Te
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, max_shrink_iters: 200, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(96), max_shrink_iters: 200, ..ProptestConfig::default() })]
 
     #[test]
     fn prop_random_scenes_run_under_every_integrator(spec in scene_spec()) {
@@ -291,7 +299,7 @@ fn tmp(name: &str) -> PathBuf {
 const BREAKERS: [&str; 4] = ["mass = -1.0", "mass = nan", "colour = 1", "mass = \"heavy\""];
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 8, max_shrink_iters: 20, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(8), max_shrink_iters: 20, ..ProptestConfig::default() })]
 
     #[test]
     fn prop_random_scenes_through_the_binary(spec in scene_spec(), which in 0usize..INTEGRATORS.len(), breaker in 0usize..BREAKERS.len()) {
