@@ -2,7 +2,8 @@
 //!
 //! A scene is drawn from particles (some fixed), springs (between particles or to anchors, rest
 //! length given, zero or the initial length), drag, gravity, a plane obstacle below every
-//! particle, a distance constraint (a rod to an anchor) and a small cloth grid. Only the contract
+//! particle (with restitution and friction), a distance constraint (a rod to an anchor), a small
+//! cloth grid, and the constraint and contact methods. Only the contract
 //! is checked, never a number of the physics:
 //! - the scene loads (`scene::load_str`: a valid scene is never refused);
 //! - `run::simulate` under every integrator neither panics nor hangs, and ends `completed`, or
@@ -64,12 +65,20 @@ struct SceneSpec {
     springs: Vec<SpringSpec>,
     drag: Option<f64>,
     gravity: Option<Vec<f64>>,
-    plane: Option<(Vec<f64>, f64)>,
+    /// normal, restitution, friction coefficient
+    plane: Option<(Vec<f64>, f64, f64)>,
     rod: Option<(usize, Vec<f64>)>,
     cloth: Option<ClothSpec>,
+    /// `[constraints] method` (an index into [`CONSTRAINT_METHODS`], none: the default)
+    constraint_method: Option<usize>,
+    /// `[contact] method` (an index into [`CONTACT_METHODS`], none: the default)
+    contact_method: Option<usize>,
     dt: f64,
     steps: usize,
 }
+
+const CONSTRAINT_METHODS: [&str; 5] = ["auto", "multipliers", "projection", "penalty", "kkt"];
+const CONTACT_METHODS: [&str; 2] = ["qp", "simple"];
 
 fn vector(dim: usize, r: f64) -> impl Strategy<Value = Vec<f64>> {
     prop::collection::vec(-r..r, dim)
@@ -90,32 +99,65 @@ fn spring(dim: usize) -> impl Strategy<Value = SpringSpec> {
         Just(Rest::Zero),
         (0.01f64..2.0).prop_map(Rest::Given)
     ];
-    (0usize..8, end, stiffness(), prop_oneof![Just(0.0), 0.0f64..2.0], rest)
+    (
+        0usize..8,
+        end,
+        stiffness(),
+        prop_oneof![Just(0.0), 0.0f64..2.0],
+        rest,
+    )
         .prop_map(|(a, end, ks, kd, rest)| SpringSpec { a, end, ks, kd, rest })
 }
 
 fn cloth() -> impl Strategy<Value = ClothSpec> {
-    (2usize..=4, 2usize..=4, stiffness(), 0.0f64..1.0, any::<bool>(), any::<bool>())
-        .prop_map(|(nx, ny, ks, kd, shear, bend)| ClothSpec { nx, ny, ks, kd, shear, bend })
+    (
+        2usize..=4,
+        2usize..=4,
+        stiffness(),
+        0.0f64..1.0,
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_map(|(nx, ny, ks, kd, shear, bend)| ClothSpec {
+            nx,
+            ny,
+            ks,
+            kd,
+            shear,
+            bend,
+        })
 }
 
 fn scene_spec() -> impl Strategy<Value = SceneSpec> {
     (2usize..=3).prop_flat_map(|dim| {
-        let particle = (vector(dim, 1.0), vector(dim, 1.0), 0.1f64..10.0, prop::bool::weighted(0.2));
+        let particle = (
+            vector(dim, 1.0),
+            vector(dim, 1.0),
+            0.1f64..10.0,
+            prop::bool::weighted(0.2),
+        );
         (
             Just(dim),
             prop::collection::vec(particle, 1..=5),
             prop::collection::vec(spring(dim), 0..=4),
             prop::option::of(0.0f64..2.0),
             prop::option::of(vector(dim, 10.0)),
-            prop::option::of((vector(dim, 1.0), 0.0f64..=1.0)),
+            prop::option::of((
+                vector(dim, 1.0),
+                0.0f64..=1.0,
+                prop_oneof![Just(0.0), 0.0f64..1.0],
+            )),
             prop::option::of((0usize..8, vector(dim, 2.0))),
             prop::option::weighted(0.3, cloth()),
-            (-4.0f64..-2.0).prop_map(|e| 10f64.powf(e)),
-            1usize..=6,
+            (
+                prop::option::of(0..CONSTRAINT_METHODS.len()),
+                prop::option::of(0..CONTACT_METHODS.len()),
+                (-4.0f64..-2.0).prop_map(|e| 10f64.powf(e)),
+                1usize..=6,
+            ),
         )
             .prop_map(
-                |(dim, particles, springs, drag, gravity, plane, rod, cloth, dt, steps)| SceneSpec {
+                |(
                     dim,
                     particles,
                     springs,
@@ -124,6 +166,18 @@ fn scene_spec() -> impl Strategy<Value = SceneSpec> {
                     plane,
                     rod,
                     cloth,
+                    (constraint_method, contact_method, dt, steps),
+                )| SceneSpec {
+                    dim,
+                    particles,
+                    springs,
+                    drag,
+                    gravity,
+                    plane,
+                    rod,
+                    cloth,
+                    constraint_method,
+                    contact_method,
                     dt,
                     steps,
                 },
@@ -141,7 +195,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 impl SceneSpec {
@@ -153,7 +211,12 @@ impl SceneSpec {
         if let Some(g) = &self.gravity {
             let _ = writeln!(s, "gravity = {}", vec_text(g));
         }
-        let _ = writeln!(s, "[integrator]\ndt = {:?}\nt_end = {:?}", self.dt, self.dt * self.steps as f64);
+        let _ = writeln!(
+            s,
+            "[integrator]\ndt = {:?}\nt_end = {:?}",
+            self.dt,
+            self.dt * self.steps as f64
+        );
         for (x, v, m, fixed) in &self.particles {
             let _ = writeln!(s, "[[particle]]\nx = {}\nmass = {m:?}", vec_text(x));
             if *fixed {
@@ -171,6 +234,12 @@ impl SceneSpec {
         self.write_rod(&mut s, n);
         self.write_cloth(&mut s);
         self.write_plane(&mut s);
+        if let Some(m) = self.constraint_method {
+            let _ = writeln!(s, "[constraints]\nmethod = \"{}\"", CONSTRAINT_METHODS[m]);
+        }
+        if let Some(m) = self.contact_method {
+            let _ = writeln!(s, "[contact]\nmethod = \"{}\"", CONTACT_METHODS[m]);
+        }
         s
     }
 
@@ -179,7 +248,9 @@ impl SceneSpec {
         let a = sp.a % n;
         let xa = &self.particles[a].0;
         let (end, xb) = match &sp.end {
-            End::Particle(b) if n > 1 && *b % n != a => (format!("b = {}", b % n), self.particles[b % n].0.clone()),
+            End::Particle(b) if n > 1 && *b % n != a => {
+                (format!("b = {}", b % n), self.particles[b % n].0.clone())
+            }
             End::Particle(_) => return,
             End::Anchor(p) => (format!("anchor = {}", vec_text(p)), p.clone()),
         };
@@ -189,7 +260,11 @@ impl SceneSpec {
             Rest::Zero => "rest = 0.0\n".to_string(),
             Rest::Given(r) => format!("rest = {r:?}\n"),
         };
-        let _ = write!(s, "[[spring]]\na = {a}\n{end}\nks = {:?}\nkd = {:?}\n{rest}", sp.ks, sp.kd);
+        let _ = write!(
+            s,
+            "[[spring]]\na = {a}\n{end}\nks = {:?}\nkd = {:?}\n{rest}",
+            sp.ks, sp.kd
+        );
     }
 
     /// A rod from a moving particle to an anchor at least 1 cm away.
@@ -200,7 +275,11 @@ impl SceneSpec {
         if *fixed || distance(x, anchor) < 1e-2 {
             return;
         }
-        let _ = writeln!(s, "[[constraint]]\nkind = \"distance\"\na = {a}\nanchor = {}", vec_text(anchor));
+        let _ = writeln!(
+            s,
+            "[[constraint]]\nkind = \"distance\"\na = {a}\nanchor = {}",
+            vec_text(anchor)
+        );
     }
 
     fn write_cloth(&self, s: &mut String) {
@@ -227,12 +306,18 @@ impl SceneSpec {
     /// A plane obstacle 5 cm below every particle (the cloth's included), with a non-degenerate
     /// normal.
     fn write_plane(&self, s: &mut String) {
-        let Some((normal, restitution)) = &self.plane else { return };
+        let Some((normal, restitution, friction)) = &self.plane else {
+            return;
+        };
         let norm = dot(normal, normal).sqrt();
         if norm < 0.1 {
             return;
         }
-        let mut lowest = self.particles.iter().map(|p| dot(normal, &p.0)).fold(f64::INFINITY, f64::min);
+        let mut lowest = self
+            .particles
+            .iter()
+            .map(|p| dot(normal, &p.0))
+            .fold(f64::INFINITY, f64::min);
         if self.cloth.is_some() {
             // the cloth lies in the box [2, 2.5]^dim
             let corner: f64 = normal.iter().map(|c| 2.0 * c + 0.5 * c.min(0.0)).sum();
@@ -241,7 +326,7 @@ impl SceneSpec {
         let offset = lowest - 0.05 * norm;
         let _ = writeln!(
             s,
-            "[[plane]]\nnormal = {}\noffset = {offset:?}\nrestitution = {restitution:?}",
+            "[[plane]]\nnormal = {}\noffset = {offset:?}\nrestitution = {restitution:?}\nfriction = {friction:?}",
             vec_text(normal)
         );
     }
