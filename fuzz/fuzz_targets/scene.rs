@@ -32,7 +32,9 @@ fuzz_target!(|data: &[u8]| {
     if sc.counts.dofs > MAX_STEPPED_DOFS || sc.state.x.len() > 3 * MAX_STEPPED_DOFS {
         return;
     }
-    let pick = data.iter().fold(0usize, |h, &b| h.wrapping_mul(31).wrapping_add(b as usize));
+    let pick = data
+        .iter()
+        .fold(0usize, |h, &b| h.wrapping_mul(31).wrapping_add(b as usize));
     let name = sc
         .integrator
         .name
