@@ -729,5 +729,5 @@ fn apply_newton_tolerances(cfg: &mut RunConfig, solve: &SolveArgs, path: &Path) 
 
 /// `cargo run --release` with no arguments: the built-in showcase.
 fn showcase() -> Result<(), Failure> {
-    stiffbench::showcase::run(Path::new("results/showcase")).map_err(Failure::Internal)
+    stiffbench::showcase::run(Path::new("results/showcase")).map_err(Failure::from)
 }

@@ -4,14 +4,17 @@
 //! against step, energy against time) and finds their stability frontier, in a few seconds, and
 //! writes `report.md` with its plots into the given folder.
 
-use crate::experiment::{self, RunOptions};
+use crate::experiment::{self, ExperimentError, RunOptions};
 use std::path::Path;
 
 /// The showcase experiment file.
 pub const EXPERIMENT: &str = include_str!("../experiments/showcase.toml");
 
 /// Runs the showcase into `dir` (for example `results/showcase`) and prints where to look.
-pub fn run(dir: &Path) -> Result<(), String> {
+///
+/// A `dir` that holds files stiffbench did not write (or that an older stiffbench wrote without
+/// a manifest) is bad input: the showcase has no `--force`, so the message says to move it away.
+pub fn run(dir: &Path) -> Result<(), ExperimentError> {
     let t = std::time::Instant::now();
     eprintln!("stiffbench showcase: 6 integrators x 5 steps x 3 stiffnesses on the built-in stiff chain, plus the stability frontier");
     let opts = RunOptions {
@@ -20,10 +23,16 @@ pub fn run(dir: &Path) -> Result<(), String> {
         shard: None,
         quiet: false,
     };
-    let out =
-        experiment::run_text(EXPERIMENT, Path::new("showcase.toml"), &opts).map_err(|e| e.to_string())?;
+    let out = experiment::run_text(EXPERIMENT, Path::new("showcase.toml"), &opts).map_err(|e| match e {
+        ExperimentError::Input(m) => ExperimentError::Input(format!(
+            "{m}\n(the showcase always writes into '{}': move that folder away to run it again)",
+            dir.display()
+        )),
+        e => e,
+    })?;
     let report = out.join("report.md");
-    let text = std::fs::read_to_string(&report).map_err(|e| format!("{}: {e}", report.display()))?;
+    let text = std::fs::read_to_string(&report)
+        .map_err(|e| ExperimentError::Internal(format!("{}: {e}", report.display())))?;
     // print the findings section
     let mut on = false;
     for line in text.lines() {
