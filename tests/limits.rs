@@ -532,3 +532,32 @@ fn axis_ranges_are_finite_bounded_and_never_degenerate() {
     let (lo, hi) = axis_range(std::iter::empty(), Scale::Fixed(f64::NAN, 1.0));
     assert!(lo.is_finite() && hi.is_finite() && lo < hi);
 }
+
+/// A scene, experiment or mesh path naming a device or a FIFO (`/dev/zero` never ends) is refused
+/// at once, not read until memory runs out.
+#[test]
+fn input_paths_that_are_not_regular_files_are_refused_not_read_forever() {
+    if !Path::new("/dev/zero").exists() {
+        return;
+    }
+    let err = refused(&["check", "/dev/zero"], "file", &["not a regular file"]);
+    assert!(err.contains("/dev/zero"), "{err}");
+    let out = stiffbench(&["experiment", "/dev/zero"], 20);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("/dev/zero") && err.contains("not a regular file"),
+        "{err}"
+    );
+    let d = tmp("devzero");
+    let s = d.join("mesh.toml");
+    std::fs::write(
+        &s,
+        "[[mesh]]\nfile = \"/dev/zero\"\ndensity = 1.0\nstructural = { ks = 10.0 }\n\n[integrator]\nname = \"rk4\"\ndt = 0.01\nt_end = 0.1\n",
+    )
+    .unwrap();
+    let out = stiffbench(&["check", s.to_str().unwrap()], 20);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("not a regular file"), "{err}");
+}

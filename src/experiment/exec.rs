@@ -445,7 +445,7 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
     let scene_file = spec.scene.display().to_string();
     let text = match spec.scene_label.strip_prefix("builtin:") {
         Some(name) => scene::builtin(name).expect("checked by the parser").to_string(),
-        None => std::fs::read_to_string(&spec.scene).map_err(|e| {
+        None => crate::limits::read_input(&spec.scene).map_err(|e| {
             ExperimentError::Input(format!(
                 "{}: scene: cannot read the scene \"{}\": {e}",
                 spec.label, scene_file

@@ -145,7 +145,7 @@ pub fn run_file(
     shard: Option<(usize, usize)>,
     force: bool,
 ) -> Result<PathBuf, ExperimentError> {
-    let text = fs::read_to_string(path).map_err(|e| {
+    let text = crate::limits::read_input(path).map_err(|e| {
         ExperimentError::Input(format!(
             "{}: cannot read the experiment file: {e}",
             path.display()

@@ -330,7 +330,7 @@ impl Spec {
     /// Reads and checks the experiment file at `path`.
     pub fn load(path: &Path) -> Result<Spec, ExperimentError> {
         let label = path.display().to_string();
-        let text = std::fs::read_to_string(path)
+        let text = crate::limits::read_input(path)
             .map_err(|e| ExperimentError::Input(format!("{label}: cannot read the experiment file: {e}")))?;
         Spec::parse(&text, path)
     }

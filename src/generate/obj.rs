@@ -163,7 +163,7 @@ pub fn read_obj(path: &Path, opts: &ObjOptions) -> Result<Structure, ObjError> {
             });
         }
     }
-    let text = std::fs::read_to_string(path).map_err(|source| ObjError::Io {
+    let text = crate::limits::read_input(path).map_err(|source| ObjError::Io {
         file: file.clone(),
         source,
     })?;

@@ -113,7 +113,7 @@ impl std::fmt::Debug for Scene {
 /// Reads, overrides (`KEY=VALUE` each), checks and builds the scene file at `path`.
 pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, InputError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
+    let text = crate::limits::read_input(path)
         .map_err(|e| InputError::new(&file, "file", format!("cannot read the scene: {e}")))?;
     let mut scene = load_str(&text, &file, overrides)?;
     scene.path = path.to_path_buf();
@@ -129,7 +129,7 @@ pub fn load_with(
     settings: &[(&str, &str, &str)],
 ) -> Result<Scene, InputError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
+    let text = crate::limits::read_input(path)
         .map_err(|e| InputError::new(&file, "file", format!("cannot read the scene: {e}")))?;
     let mut doc = parse(&text, &file)?;
     if let toml::Value::Table(t) = &mut doc {
