@@ -241,7 +241,7 @@ const fn model(term: &'static str, table: &'static str, what: &'static str) -> M
 pub const MODELS: [ModelInfo; 16] = [
     model("particle", "[[particle]]", "point mass; fixed particles never move and leave the linear systems, prescribed ones move at their velocity"),
     model("gravity", "gravity = [..]", "uniform gravity m g, any direction; E = -m g.x"),
-    model("spring", "[[spring]]", "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0)"),
+    model("spring", "[[spring]]", "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0); damping along the spring (default) or isotropic (damping = ...)"),
     model("drag", "[[drag]]", "viscous drag f = -kd v"),
     model("wind", "[[field]] kind = \"wind\"", "uniform, optionally gusting wind: f = kd (w(t) - v)"),
     model("vortex", "[[field]] kind = \"vortex\"", "swirl around an axis: f = kd (w(x) - v), w = s (a x r) / (|r_perp|^2 + core^2)"),
