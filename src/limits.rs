@@ -178,6 +178,32 @@ pub fn product(factors: &[usize]) -> Option<usize> {
     factors.iter().try_fold(1usize, |acc, &f| acc.checked_mul(f))
 }
 
+/// Reads a user's input file (a scene, an experiment, an OBJ mesh) as text, refusing what is not
+/// a regular file (a FIFO, `/dev/zero`, a folder: reading those may never end) and files larger
+/// than a quarter of the memory limit, read through a bounded reader so that a size the metadata
+/// does not tell is bounded too.
+pub fn read_input(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    let file = std::fs::File::open(path)?;
+    if !file.metadata()?.is_file() {
+        return Err(Error::new(ErrorKind::InvalidInput, "not a regular file"));
+    }
+    let max = max_memory() / 4;
+    let mut text = String::new();
+    file.take(max.saturating_add(1)).read_to_string(&mut text)?;
+    if text.len() as u64 > max {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            format!(
+                "larger than {}, a quarter of {}",
+                fmt_bytes(max as f64),
+                memory_limit_text(max_memory())
+            ),
+        ));
+    }
+    Ok(text)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,30 +240,4 @@ mod tests {
         assert_eq!(product(&[1 << 31, 1 << 31, 4]), None);
         assert_eq!(product(&[usize::MAX, 2]), None);
     }
-}
-
-/// Reads a user's input file (a scene, an experiment, an OBJ mesh) as text, refusing what is not
-/// a regular file (a FIFO, `/dev/zero`, a folder: reading those may never end) and files larger
-/// than a quarter of the memory limit, read through a bounded reader so that a size the metadata
-/// does not tell is bounded too.
-pub fn read_input(path: &std::path::Path) -> std::io::Result<String> {
-    use std::io::{Error, ErrorKind, Read};
-    let file = std::fs::File::open(path)?;
-    if !file.metadata()?.is_file() {
-        return Err(Error::new(ErrorKind::InvalidInput, "not a regular file"));
-    }
-    let max = max_memory() / 4;
-    let mut text = String::new();
-    file.take(max.saturating_add(1)).read_to_string(&mut text)?;
-    if text.len() as u64 > max {
-        return Err(Error::new(
-            ErrorKind::InvalidInput,
-            format!(
-                "larger than {}, a quarter of {}",
-                fmt_bytes(max as f64),
-                memory_limit_text(max_memory())
-            ),
-        ));
-    }
-    Ok(text)
 }
