@@ -559,7 +559,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
         .map_err(|e| in_file(path, e))?;
     let (inside, outside) = visual_options(&a.visual, &mut staged, path)?;
     let mut outcome = simulate(&sc.system, sc.state.clone(), &cfg);
-    let options = stiffbench::provenance::run_options(&cfg, &sc.system);
+    let options = cfg.options_record(&sc.system);
     outcome.summary.provenance = Some(Provenance::new(path, &a.set, options));
     stiffbench::output::write_run_files(staged.dir(), &outcome, sc.dim)
         .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;

@@ -10,10 +10,8 @@
 //! when built outside a git checkout). `scene_sha256` is the SHA-256 of the scene file's bytes (null
 //! for a built-in scene). An experiment's meta.json adds `experiment` and `experiment_sha256`.
 
-use crate::run::RunConfig;
-use crate::system::System;
 use serde::{Deserialize, Serialize};
-use serde_json::{json, Value};
+use serde_json::Value;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -105,49 +103,6 @@ impl Provenance {
             machine: machine(),
         }
     }
-}
-
-/// Every option of a run: the integrator settings, tolerances, Newton limits, linear solver,
-/// stiffness mode, constraint and contact methods (as set and as used), the parallel switch,
-/// the output stride and the blow-up factor.
-pub fn run_options(cfg: &RunConfig, sys: &System) -> BTreeMap<String, Value> {
-    let o = &cfg.opts;
-    let s = &o.solver;
-    let c = &sys.constraints.settings;
-    let k = &sys.contacts.settings;
-    let pairs = [
-        ("integrator", json!(cfg.integrator)),
-        ("dt", json!(cfg.dt)),
-        ("t_end", json!(cfg.t_end)),
-        ("every", json!(cfg.every)),
-        ("energy_factor", json!(cfg.energy_factor)),
-        ("stiffness", json!(o.stiffness.name())),
-        ("rtol", json!(o.rtol)),
-        ("atol", json!(o.atol)),
-        ("adaptive", json!(o.adaptive)),
-        ("newton_atol", json!(o.newton_tol)),
-        ("newton_rtol", json!(o.newton_rtol.unwrap_or(o.newton_tol))),
-        ("newton_max_iter", json!(o.newton_max_iter)),
-        (
-            "solver",
-            json!({"kind": s.kind.name(), "parallel": s.parallel, "cg_tol": s.cg_tol,
-                   "cg_max_iter": s.cg_max_iter, "ordering": s.ordering.name(),
-                   "refactor_every": s.refactor_every}),
-        ),
-        ("parallel", json!(s.parallel)),
-        (
-            "constraints",
-            json!({"method": c.method.name(), "used": c.method.resolve(&cfg.integrator).name(),
-                   "ks": c.ks, "kd": c.kd, "penalty_ks": c.penalty_ks, "penalty_kd": c.penalty_kd,
-                   "tol": c.tol, "max_iter": c.max_iter}),
-        ),
-        (
-            "contact",
-            json!({"method": k.method.name(), "penetration": k.penetration.name(),
-                   "margin": k.margin}),
-        ),
-    ];
-    pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
 }
 
 #[cfg(test)]

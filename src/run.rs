@@ -17,6 +17,8 @@ use crate::integrate::{self, Options, StepStats};
 use crate::state::State;
 use crate::system::System;
 use serde::Serialize;
+use serde_json::json;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// What a run does.
@@ -141,6 +143,50 @@ impl RunConfig {
         }
         Ok(())
     }
+    /// Every option of a run: the integrator settings, tolerances, Newton limits, linear solver,
+    /// stiffness mode, constraint and contact methods (as set and as used), the parallel switch,
+    /// the output stride and the blow-up factor.
+    pub fn options_record(&self, sys: &System) -> BTreeMap<String, serde_json::Value> {
+        let cfg = self;
+        let o = &cfg.opts;
+        let s = &o.solver;
+        let c = &sys.constraints.settings;
+        let k = &sys.contacts.settings;
+        let pairs = [
+            ("integrator", json!(cfg.integrator)),
+            ("dt", json!(cfg.dt)),
+            ("t_end", json!(cfg.t_end)),
+            ("every", json!(cfg.every)),
+            ("energy_factor", json!(cfg.energy_factor)),
+            ("stiffness", json!(o.stiffness.name())),
+            ("rtol", json!(o.rtol)),
+            ("atol", json!(o.atol)),
+            ("adaptive", json!(o.adaptive)),
+            ("newton_atol", json!(o.newton_tol)),
+            ("newton_rtol", json!(o.newton_rtol.unwrap_or(o.newton_tol))),
+            ("newton_max_iter", json!(o.newton_max_iter)),
+            (
+                "solver",
+                json!({"kind": s.kind.name(), "parallel": s.parallel, "cg_tol": s.cg_tol,
+                       "cg_max_iter": s.cg_max_iter, "ordering": s.ordering.name(),
+                       "refactor_every": s.refactor_every}),
+            ),
+            ("parallel", json!(s.parallel)),
+            (
+                "constraints",
+                json!({"method": c.method.name(), "used": c.method.resolve(&cfg.integrator).name(),
+                       "ks": c.ks, "kd": c.kd, "penalty_ks": c.penalty_ks, "penalty_kd": c.penalty_kd,
+                       "tol": c.tol, "max_iter": c.max_iter}),
+            ),
+            (
+                "contact",
+                json!({"method": k.method.name(), "penetration": k.penetration.name(),
+                       "margin": k.margin}),
+            ),
+        ];
+        pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+    }
+
     /// Number of steps: `ceil(t_end / dt)`, ignoring a remainder below 1e-9 of a step (saturating
     /// at `usize::MAX`: check [`RunConfig::check_budget`] first).
     pub fn n_steps(&self) -> usize {
