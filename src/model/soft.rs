@@ -218,8 +218,13 @@ impl Local {
         (self.k, self.rows) = (k, rows);
         e.cond
             .eval(&self.xl[..k], &mut self.c[..rows], &mut self.jac[..rows * k]);
-        self.nd = e.cond.damping_rows(&self.xl[..k], &mut self.drows).unwrap_or(0);
         let damped = e.kd != 0.0;
+        // an undamped element needs no damping rows (they would only be multiplied by kd = 0)
+        self.nd = if damped {
+            e.cond.damping_rows(&self.xl[..k], &mut self.drows).unwrap_or(0)
+        } else {
+            0
+        };
         if damped {
             sc.gather(&e.cond, v, &mut self.vl);
         }
