@@ -111,9 +111,8 @@ impl Lattice {
         })
     }
 
-    /// Builds the structure, or says what is wrong with the description (also a lattice over the
-    /// memory limit).
-    pub fn build(&self) -> Result<Structure, String> {
+    /// The description's own checks: resolution, memory, size and mass.
+    fn check(&self) -> Result<(), String> {
         let [nx, ny, nz] = self.n;
         if nx < 2 || ny < 2 || nz < 2 {
             return Err(format!(
@@ -132,6 +131,14 @@ impl Lattice {
         if !(self.mass.is_finite() && self.mass > 0.0) {
             return Err(format!("lattice: mass must be > 0, found {}", self.mass));
         }
+        Ok(())
+    }
+
+    /// Builds the structure, or says what is wrong with the description (also a lattice over the
+    /// memory limit).
+    pub fn build(&self) -> Result<Structure, String> {
+        self.check()?;
+        let [nx, ny, nz] = self.n;
         let mut s = Structure::new(3);
         if let Some(p) = self.structural {
             s.set_param(SpringKind::Structural, p);
