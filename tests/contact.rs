@@ -1,27 +1,12 @@
 //! Contact: bouncing, resting, friction on an incline, and recorded failures.
 
+mod common;
+
+use common::{load_scene as load, run_completed as run};
 use stiffbench::run::{simulate, Outcome, RunConfig};
-use stiffbench::scene::{self, Scene};
+use stiffbench::scene::Scene;
 
 const G: f64 = 9.81;
-
-fn load(text: &str) -> Scene {
-    scene::load_str(text, "test.toml", &[]).unwrap_or_else(|e| panic!("{e}\n{text}"))
-}
-
-fn run(sc: &Scene, integrator: &str, dt: f64, t_end: f64) -> Outcome {
-    let o = simulate(
-        &sc.system,
-        sc.state.clone(),
-        &RunConfig::new(integrator, dt, t_end),
-    );
-    assert_eq!(
-        o.summary.status, "completed",
-        "{integrator}: {:?}",
-        o.summary.reason
-    );
-    o
-}
 
 fn ball(method: &str, penetration: &str) -> String {
     format!(

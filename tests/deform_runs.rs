@@ -2,20 +2,11 @@
 //! triangle keeps its area under a load, a hanging cloth comes to rest with its energy never
 //! increasing, a jelly cube hanging by its top face keeps its volume.
 
+mod common;
+
+use common::{load_scene as load, run_completed as run};
 use stiffbench::generate::Lattice;
-use stiffbench::run::{simulate, Outcome, RunConfig};
-use stiffbench::scene::{self, Scene};
-
-fn load(text: &str) -> Scene {
-    scene::load_str(text, "deform-run.toml", &[]).unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn run(sc: &Scene, integrator: &str, dt: f64, t_end: f64) -> Outcome {
-    let cfg = RunConfig::new(integrator, dt, t_end);
-    let o = simulate(&sc.system, sc.state.clone(), &cfg);
-    assert_eq!(o.summary.status, "completed", "{:?}", o.summary.reason);
-    o
-}
+use stiffbench::run::Outcome;
 
 fn frames(o: &Outcome) -> impl Iterator<Item = &[f64]> {
     let nx = o.state.x.len();

@@ -20,30 +20,13 @@
 //! to `h / t = 1e-3` for the Euler methods and `1e-8` for the others. Sticking is held to
 //! `1e-9` m over 1000 steps (4e-12 m reached, 3e-11 m under BDF2).
 
+mod common;
+
+use common::{load_scene as load, run_completed as run};
 use stiffbench::integrate::INTEGRATORS;
-use stiffbench::run::{simulate, Outcome, RunConfig};
-use stiffbench::scene::{self, Scene};
 
 const G: f64 = 9.81;
 const DT: f64 = 1e-3;
-
-fn load(text: &str) -> Scene {
-    scene::load_str(text, "test.toml", &[]).unwrap_or_else(|e| panic!("{e}\n{text}"))
-}
-
-fn run(sc: &Scene, integrator: &str, dt: f64, t_end: f64) -> Outcome {
-    let o = simulate(
-        &sc.system,
-        sc.state.clone(),
-        &RunConfig::new(integrator, dt, t_end),
-    );
-    assert_eq!(
-        o.summary.status, "completed",
-        "{integrator}: {:?}",
-        o.summary.reason
-    );
-    o
-}
 
 /// A particle of 1 kg at rest at the origin on a plane through it inclined at `theta`, in `dim`
 /// dimensions (the slope rises towards -x; "up" is z in 3D, y in 2D).

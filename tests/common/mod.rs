@@ -150,3 +150,58 @@ pub fn with_fixed_particle() -> (System, State) {
     };
     (sys, state)
 }
+
+/// Loads a scene from `text` (named `test.toml` in messages), panicking with the message and the
+/// text on bad input.
+pub fn load_scene(text: &str) -> stiffbench::scene::Scene {
+    stiffbench::scene::load_str(text, "test.toml", &[]).unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+/// Runs `sc` under `integrator` at step `dt` to `t_end` with default settings, asserting that the
+/// run completed.
+pub fn run_completed(
+    sc: &stiffbench::scene::Scene,
+    integrator: &str,
+    dt: f64,
+    t_end: f64,
+) -> stiffbench::run::Outcome {
+    let cfg = stiffbench::run::RunConfig::new(integrator, dt, t_end);
+    let o = stiffbench::run::simulate(&sc.system, sc.state.clone(), &cfg);
+    assert_eq!(
+        o.summary.status, "completed",
+        "{integrator}: {:?}",
+        o.summary.reason
+    );
+    o
+}
+
+/// The command-line tests' scene file: a unit oscillator in 2D (a particle of 1 kg on a
+/// zero-rest spring of 1 N/m to the origin), symplectic Euler at 0.1 s to 1 s.
+pub const OSC_SCENE: &str = r#"
+dim = 2
+[integrator]
+name = "symplectic-euler"
+dt = 0.1
+t_end = 1.0
+[[particle]]
+x = [1.0, 0.0]
+mass = 1.0
+[[spring]]
+a = 0
+anchor = [0.0, 0.0]
+ks = 1.0
+rest = 0.0
+"#;
+
+/// The stiffbench binary, as a command to add arguments to.
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_stiffbench"))
+}
+
+/// A fresh, empty folder `stiffbench-<prefix>-<pid>-<name>` in the temporary directory.
+pub fn tmp_dir(prefix: &str, name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("stiffbench-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
