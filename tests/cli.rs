@@ -1,17 +1,12 @@
 //! The command line: the contract's commands, outputs and exit statuses.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stiffbench"))
-}
+use common::bin;
+use std::path::{Path, PathBuf};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stiffbench-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp_dir("cli", name)
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -39,21 +34,7 @@ fn numbers(row: &str) -> Vec<f64> {
     row.split(',').map(|s| s.parse().unwrap()).collect()
 }
 
-const OSC: &str = r#"
-dim = 2
-[integrator]
-name = "symplectic-euler"
-dt = 0.1
-t_end = 1.0
-[[particle]]
-x = [1.0, 0.0]
-mass = 1.0
-[[spring]]
-a = 0
-anchor = [0.0, 0.0]
-ks = 1.0
-rest = 0.0
-"#;
+const OSC: &str = common::OSC_SCENE;
 
 #[test]
 fn list_prints_every_integrator_with_its_order() {

@@ -1,38 +1,20 @@
 //! Output folders never lose a user's file (issue 10, "Data loss"), signals clean up, shards of
 //! different scenes are not mixed, and results carry their provenance.
 
+mod common;
+
+use common::bin;
 use sha2::{Digest, Sha256};
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::time::{Duration, Instant};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_stiffbench"))
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stiffbench-safety-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&d);
-    fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp_dir("safety", name)
 }
 
-const SCENE: &str = r#"
-dim = 2
-[integrator]
-name = "symplectic-euler"
-dt = 0.1
-t_end = 1.0
-[[particle]]
-x = [1.0, 0.0]
-mass = 1.0
-[[spring]]
-a = 0
-anchor = [0.0, 0.0]
-ks = 1.0
-rest = 0.0
-"#;
+const SCENE: &str = common::OSC_SCENE;
 
 const EXPERIMENT: &str = r#"
 scene = "scene.toml"
