@@ -149,20 +149,6 @@ impl Default for ObjOptions {
 /// Reads the OBJ file at `path` (see the module documentation).
 pub fn read_obj(path: &Path, opts: &ObjOptions) -> Result<Structure, ObjError> {
     let file = path.display().to_string();
-    let limit = crate::limits::max_memory();
-    if let Ok(m) = std::fs::metadata(path) {
-        // the text, its vertices and triangles take several times the file's size
-        if m.len().saturating_mul(4) > limit {
-            return Err(ObjError::TooLarge {
-                file,
-                message: format!(
-                    "the file has {}: reading it needs about 4 times that, over {}",
-                    crate::limits::fmt_bytes(m.len() as f64),
-                    crate::limits::memory_limit_text(limit)
-                ),
-            });
-        }
-    }
     let text = crate::limits::read_input(path).map_err(|source| ObjError::Io {
         file: file.clone(),
         source,
@@ -312,7 +298,34 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
             entry.1.push(opp);
         }
     }
-    // an edge shared by k triangles gives k(k-1)/2 bend springs: count them before making them
+    check_size(&s, &edges, &edge_tris, opts, file)?;
+    for e in &edges {
+        s.push_spring(e[0], e[1], SpringKind::Structural);
+    }
+    if opts.bend.is_some() {
+        for e in &edges {
+            let opp = &edge_tris[e].1;
+            for i in 0..opp.len() {
+                for j in i + 1..opp.len() {
+                    if opp[i] != opp[j] {
+                        s.push_spring(opp[i], opp[j], SpringKind::Bend);
+                    }
+                }
+            }
+        }
+    }
+    Ok(s)
+}
+
+/// Refuses a mesh whose structure would not fit in memory, counted before it is made: an edge
+/// shared by `k` triangles gives `k (k - 1) / 2` bend springs.
+fn check_size(
+    s: &Structure,
+    edges: &[[usize; 2]],
+    edge_tris: &HashMap<[usize; 2], (usize, Vec<usize>)>,
+    opts: &ObjOptions,
+    file: &str,
+) -> Result<(), ObjError> {
     let bends = if opts.bend.is_some() {
         edges.iter().try_fold(0usize, |acc, e| {
             let k = edge_tris[e].1.len();
@@ -331,24 +344,9 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
     });
     super::Size::check(size, "the mesh", 0.0, crate::limits::max_memory()).map_err(|message| {
         ObjError::TooLarge {
-            file: fname(),
+            file: file.to_string(),
             message,
         }
     })?;
-    for e in &edges {
-        s.push_spring(e[0], e[1], SpringKind::Structural);
-    }
-    if opts.bend.is_some() {
-        for e in &edges {
-            let opp = &edge_tris[e].1;
-            for i in 0..opp.len() {
-                for j in i + 1..opp.len() {
-                    if opp[i] != opp[j] {
-                        s.push_spring(opp[i], opp[j], SpringKind::Bend);
-                    }
-                }
-            }
-        }
-    }
-    Ok(s)
+    Ok(())
 }
