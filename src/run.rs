@@ -147,17 +147,16 @@ impl RunConfig {
     /// stiffness mode, constraint and contact methods (as set and as used), the parallel switch,
     /// the output stride and the blow-up factor.
     pub fn options_record(&self, sys: &System) -> BTreeMap<String, serde_json::Value> {
-        let cfg = self;
-        let o = &cfg.opts;
+        let o = &self.opts;
         let s = &o.solver;
         let c = &sys.constraints.settings;
         let k = &sys.contacts.settings;
         let pairs = [
-            ("integrator", json!(cfg.integrator)),
-            ("dt", json!(cfg.dt)),
-            ("t_end", json!(cfg.t_end)),
-            ("every", json!(cfg.every)),
-            ("energy_factor", json!(cfg.energy_factor)),
+            ("integrator", json!(self.integrator)),
+            ("dt", json!(self.dt)),
+            ("t_end", json!(self.t_end)),
+            ("every", json!(self.every)),
+            ("energy_factor", json!(self.energy_factor)),
             ("stiffness", json!(o.stiffness.name())),
             ("rtol", json!(o.rtol)),
             ("atol", json!(o.atol)),
@@ -174,7 +173,7 @@ impl RunConfig {
             ("parallel", json!(s.parallel)),
             (
                 "constraints",
-                json!({"method": c.method.name(), "used": c.method.resolve(&cfg.integrator).name(),
+                json!({"method": c.method.name(), "used": c.method.resolve(&self.integrator).name(),
                        "ks": c.ks, "kd": c.kd, "penalty_ks": c.penalty_ks, "penalty_kd": c.penalty_kd,
                        "tol": c.tol, "max_iter": c.max_iter}),
             ),
