@@ -6,6 +6,14 @@
 //! `dim` position and `dim` velocity coordinates; a rigid body (a later issue) will have 7 position
 //! coordinates (a point and a unit quaternion) and 6 velocity coordinates, with `advance` applying the
 //! exponential map. Nothing outside this file assumes `x.len() == v.len()`.
+//!
+//! Particles always come first, in both `x` and `v`: particle `p` owns `x[p d .. p d + d]` and
+//! `v[p d .. p d + d]`. That is the one place this arithmetic is written: models, constraints and
+//! contacts find particle coordinates through [`ParticleCoords`] (or [`Layout::dofs`] and
+//! [`Layout::positions`] for any body), so bodies of other kinds can follow the particles.
+//!
+//! The diagonal [`Mass`] of the velocity coordinates lives here too: a body's mass is part of how
+//! its coordinates are laid out (`m` and `inv_m` are `nv` long; `inv_m = 0` on fixed bodies).
 
 /// Time, generalized positions and velocities.
 #[derive(Clone, Debug, PartialEq)]
@@ -30,6 +38,150 @@ impl State {
 pub enum BodyKind {
     /// a point mass: `dim` positions, `dim` velocities
     Particle,
+    /// a rigid body in 3D: 7 positions (the centre of mass, then the unit quaternion
+    /// `(w, x, y, z)` of its orientation) and 6 velocities (the centre's velocity, then the angular
+    /// velocity `omega` in world axes); [`Layout::advance`] applies the exponential map
+    /// `q <- exp(h omega / 2) q`
+    Rigid,
+}
+
+impl BodyKind {
+    /// Number of position coordinates of a body of this kind in `dim` dimensions.
+    pub fn nx(self, dim: usize) -> usize {
+        match self {
+            BodyKind::Particle => dim,
+            BodyKind::Rigid => 7,
+        }
+    }
+    /// Number of velocity coordinates of a body of this kind in `dim` dimensions.
+    pub fn nv(self, dim: usize) -> usize {
+        match self {
+            BodyKind::Particle => dim,
+            BodyKind::Rigid => 6,
+        }
+    }
+}
+
+/// Where the particles' coordinates are: particle `p` owns `x[p d .. p d + d]` and
+/// `v[p d .. p d + d]` (particles come first in every [`Layout`]). Models, constraints and
+/// contacts hold one instead of doing this arithmetic themselves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ParticleCoords {
+    dim: usize,
+}
+
+impl ParticleCoords {
+    /// The particle coordinates of a layout in `dim` dimensions.
+    pub const fn new(dim: usize) -> Self {
+        ParticleCoords { dim }
+    }
+    /// Spatial dimension (coordinates per particle).
+    #[inline]
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// The position coordinates of particle `p` (a range of `x`).
+    #[inline]
+    pub fn x(&self, p: usize) -> core::ops::Range<usize> {
+        p * self.dim..p * self.dim + self.dim
+    }
+    /// The velocity coordinates of particle `p` (a range of `v`, `f` and the matrices' rows).
+    #[inline]
+    pub fn v(&self, p: usize) -> core::ops::Range<usize> {
+        p * self.dim..p * self.dim + self.dim
+    }
+    /// Velocity coordinate `a` (0 .. dim) of particle `p`.
+    #[inline]
+    pub fn v_dof(&self, p: usize, a: usize) -> usize {
+        p * self.dim + a
+    }
+    /// Position coordinate `a` (0 .. dim) of particle `p`.
+    #[inline]
+    pub fn x_dof(&self, p: usize, a: usize) -> usize {
+        p * self.dim + a
+    }
+    /// Copies the positions of `particles` from `x` into `out` (a stencil's local coordinates,
+    /// `particles.len() * dim` of them); returns that count.
+    #[inline]
+    pub fn gather_x(&self, particles: &[usize], x: &[f64], out: &mut [f64]) -> usize {
+        let d = self.dim;
+        for (i, &p) in particles.iter().enumerate() {
+            out[i * d..i * d + d].copy_from_slice(&x[self.x(p)]);
+        }
+        particles.len() * d
+    }
+    /// Copies the velocities (or any `v`-shaped vector: forces, accelerations) of `particles`
+    /// into `out`; returns the count.
+    #[inline]
+    pub fn gather_v(&self, particles: &[usize], v: &[f64], out: &mut [f64]) -> usize {
+        let d = self.dim;
+        for (i, &p) in particles.iter().enumerate() {
+            out[i * d..i * d + d].copy_from_slice(&v[self.v(p)]);
+        }
+        particles.len() * d
+    }
+    /// Adds the local `v`-shaped vector `local` of a stencil over `particles` into `out`.
+    #[inline]
+    pub fn scatter_add_v(&self, particles: &[usize], local: &[f64], out: &mut [f64]) {
+        let d = self.dim;
+        for (i, &p) in particles.iter().enumerate() {
+            for a in 0..d {
+                out[self.v_dof(p, a)] += local[i * d + a];
+            }
+        }
+    }
+    /// Writes the velocity coordinates of a stencil over `particles` into `out`; returns the count.
+    #[inline]
+    pub fn stencil_dofs(&self, particles: &[usize], out: &mut [usize]) -> usize {
+        let d = self.dim;
+        for (i, &p) in particles.iter().enumerate() {
+            for a in 0..d {
+                out[i * d + a] = self.v_dof(p, a);
+            }
+        }
+        particles.len() * d
+    }
+}
+
+/// Diagonal mass of the velocity coordinates (particles; a rigid body's entries are its mass
+/// three times, then its principal moments of inertia).
+#[derive(Clone, Debug)]
+pub struct Mass {
+    /// mass of each velocity coordinate (kg)
+    pub m: Vec<f64>,
+    /// inverse mass of each velocity coordinate; zero for fixed bodies
+    pub inv_m: Vec<f64>,
+}
+
+impl Mass {
+    /// Diagonal mass of particles with masses `m_particle` in `dim` dimensions.
+    pub fn particles(dim: usize, m_particle: &[f64], fixed: &[bool]) -> Self {
+        let mut m = Vec::with_capacity(m_particle.len() * dim);
+        let mut inv_m = Vec::with_capacity(m_particle.len() * dim);
+        for (p, &mp) in m_particle.iter().enumerate() {
+            for _ in 0..dim {
+                m.push(mp);
+                inv_m.push(if fixed[p] { 0.0 } else { 1.0 / mp });
+            }
+        }
+        Mass { m, inv_m }
+    }
+    /// `out = M v`
+    pub fn mul(&self, v: &[f64], out: &mut [f64]) {
+        for i in 0..v.len() {
+            out[i] = self.m[i] * v[i];
+        }
+    }
+    /// `a = M^-1 f` (zero on fixed coordinates)
+    pub fn solve(&self, f: &[f64], a: &mut [f64]) {
+        for i in 0..f.len() {
+            a[i] = self.inv_m[i] * f[i];
+        }
+    }
+    /// kinetic energy `1/2 v^T M v` (J)
+    pub fn kinetic(&self, v: &[f64]) -> f64 {
+        0.5 * v.iter().zip(&self.m).map(|(vi, mi)| mi * vi * vi).sum::<f64>()
+    }
 }
 
 /// Where each body's coordinates live in `x` and `v`.
@@ -60,6 +212,32 @@ impl Layout {
             nx: n * dim,
             nv: n * dim,
         }
+    }
+    /// The same layout with a rigid body appended (3D only; after every particle, so particle
+    /// coordinates keep their places). Returns its body index.
+    pub fn push_rigid(&mut self, fixed: bool) -> usize {
+        assert_eq!(self.dim, 3, "rigid bodies live in 3D");
+        self.kinds.push(BodyKind::Rigid);
+        self.fixed.push(fixed);
+        self.x_offset.push(self.nx);
+        self.v_offset.push(self.nv);
+        self.nx += BodyKind::Rigid.nx(3);
+        self.nv += BodyKind::Rigid.nv(3);
+        self.kinds.len() - 1
+    }
+    /// Where the particles' coordinates are (particles come first).
+    pub fn particle_coords(&self) -> ParticleCoords {
+        ParticleCoords::new(self.dim)
+    }
+    /// The velocity coordinates of body `b` (a range of `v`, `f` and the matrices' rows).
+    pub fn dofs(&self, b: usize) -> core::ops::Range<usize> {
+        let o = self.v_offset[b];
+        o..o + self.kinds[b].nv(self.dim)
+    }
+    /// The position coordinates of body `b` (a range of `x`).
+    pub fn positions(&self, b: usize) -> core::ops::Range<usize> {
+        let o = self.x_offset[b];
+        o..o + self.kinds[b].nx(self.dim)
     }
     /// number of bodies
     pub fn n_bodies(&self) -> usize {
@@ -93,7 +271,7 @@ impl Layout {
     pub fn v_offset(&self, b: usize) -> usize {
         self.v_offset[b]
     }
-    /// Position of particle `p` (a `dim`-slice of `x`).
+    /// Position of body `p` (a particle's point, a rigid body's centre: a `dim`-slice of `x`).
     pub fn point<'a>(&self, x: &'a [f64], p: usize) -> &'a [f64] {
         let o = self.x_offset[p];
         &x[o..o + self.dim]
@@ -103,8 +281,7 @@ impl Layout {
         let mut out = vec![false; self.nv];
         for b in 0..self.n_bodies() {
             if self.fixed[b] {
-                let o = self.v_offset[b];
-                out[o..o + self.dim].iter_mut().for_each(|f| *f = true);
+                out[self.dofs(b)].iter_mut().for_each(|f| *f = true);
             }
         }
         out
@@ -124,6 +301,10 @@ impl Layout {
                         x[xo + k] += h * v[vo + k];
                     }
                 }
+                BodyKind::Rigid => {
+                    let (xo, vo) = (self.x_offset[b], self.v_offset[b]);
+                    rigid_advance(&mut x[xo..xo + 7], &v[vo..vo + 6], h);
+                }
             }
         }
     }
@@ -139,7 +320,93 @@ impl Layout {
                         out[vo + k] = (a[xo + k] - b[xo + k]) / h;
                     }
                 }
+                BodyKind::Rigid => {
+                    let (xo, vo) = (self.x_offset[body], self.v_offset[body]);
+                    rigid_difference(&a[xo..xo + 7], &b[xo..xo + 7], h, &mut out[vo..vo + 6]);
+                }
             }
+        }
+    }
+}
+
+fn quaternion(q: &[f64]) -> nalgebra::UnitQuaternion<f64> {
+    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+}
+
+/// A rigid body's `x <- x (+) h v`: the centre moves by `h v`, the orientation turns by the
+/// rotation vector `h omega` in world axes, `q <- exp(h omega / 2) q` (renormalised).
+fn rigid_advance(x: &mut [f64], v: &[f64], h: f64) {
+    for k in 0..3 {
+        x[k] += h * v[k];
+    }
+    let turn = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(v[3], v[4], v[5]) * h);
+    let q = turn * quaternion(&x[3..7]);
+    x[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+}
+
+/// The inverse of [`rigid_advance`]: the velocity and world angular velocity that carry `b` to `a`
+/// in a time `h` (`omega = log(q_a q_b^-1) / h`, the shorter rotation).
+fn rigid_difference(a: &[f64], b: &[f64], h: f64, out: &mut [f64]) {
+    for k in 0..3 {
+        out[k] = (a[k] - b[k]) / h;
+    }
+    let w = (quaternion(&a[3..7]) * quaternion(&b[3..7]).inverse()).scaled_axis() / h;
+    out[3..6].copy_from_slice(w.as_slice());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A layout of two particles then a rigid body: x is 2*3 + 7 long, v 2*3 + 6.
+    fn mixed() -> Layout {
+        let mut l = Layout::particles(3, vec![false, true]);
+        l.push_rigid(false);
+        l
+    }
+
+    #[test]
+    fn particles_come_first_and_a_rigid_body_has_seven_positions_and_six_velocities() {
+        let l = mixed();
+        assert_eq!((l.nx(), l.nv()), (13, 12));
+        let pc = l.particle_coords();
+        for p in 0..2 {
+            assert_eq!(l.dofs(p), pc.v(p));
+            assert_eq!(l.positions(p), pc.x(p));
+        }
+        assert_eq!((l.positions(2), l.dofs(2)), (6..13, 6..12));
+        assert_eq!(l.fixed_dofs().iter().filter(|f| **f).count(), 3);
+    }
+
+    /// A constant angular velocity about z turns the body by `h |omega|` per step (closed form
+    /// `q = (cos(theta/2), 0, 0, sin(theta/2))`), and `difference` recovers the velocity exactly.
+    #[test]
+    fn rigid_advance_is_the_exponential_map_and_difference_its_inverse() {
+        let l = mixed();
+        let mut x = vec![0.0; l.nx()];
+        x[6 + 3] = 1.0; // identity orientation
+        let mut v = vec![0.0; l.nv()];
+        v[6..12].copy_from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.7]);
+        let (h, n) = (0.1, 25);
+        let x0 = x.clone();
+        let mut prev = x.clone();
+        for _ in 0..n {
+            prev.copy_from_slice(&x);
+            l.advance(&mut x, &v, h);
+        }
+        let theta = 0.7 * h * n as f64;
+        assert!((x[6] - h * n as f64).abs() < 1e-12);
+        assert!((x[9] - (theta / 2.0).cos()).abs() < 1e-12 && (x[12] - (theta / 2.0).sin()).abs() < 1e-12);
+        assert_eq!(&x[..6], &x0[..6], "particles without velocity stay");
+        let mut back = vec![0.0; l.nv()];
+        l.difference(&x, &prev, h, &mut back);
+        for k in 6..12 {
+            assert!(
+                (back[k] - v[k]).abs() < 1e-12,
+                "{k}: {} against {}",
+                back[k],
+                v[k]
+            );
         }
     }
 }

@@ -4,46 +4,7 @@ use crate::constraint::ConstraintSet;
 use crate::contact::ContactSet;
 use crate::model::{Force, JacobianSink, Stiffness};
 use crate::state::Layout;
-
-/// Diagonal mass (particles). Rigid bodies will add 3x3 inertia blocks.
-#[derive(Clone, Debug)]
-pub struct Mass {
-    /// mass of each velocity coordinate (kg)
-    pub m: Vec<f64>,
-    /// inverse mass of each velocity coordinate; zero for fixed bodies
-    pub inv_m: Vec<f64>,
-}
-
-impl Mass {
-    /// Diagonal mass of particles with masses `m_particle` in `dim` dimensions.
-    pub fn particles(dim: usize, m_particle: &[f64], fixed: &[bool]) -> Self {
-        let mut m = Vec::with_capacity(m_particle.len() * dim);
-        let mut inv_m = Vec::with_capacity(m_particle.len() * dim);
-        for (p, &mp) in m_particle.iter().enumerate() {
-            for _ in 0..dim {
-                m.push(mp);
-                inv_m.push(if fixed[p] { 0.0 } else { 1.0 / mp });
-            }
-        }
-        Mass { m, inv_m }
-    }
-    /// `out = M v`
-    pub fn mul(&self, v: &[f64], out: &mut [f64]) {
-        for i in 0..v.len() {
-            out[i] = self.m[i] * v[i];
-        }
-    }
-    /// `a = M^-1 f` (zero on fixed coordinates)
-    pub fn solve(&self, f: &[f64], a: &mut [f64]) {
-        for i in 0..f.len() {
-            a[i] = self.inv_m[i] * f[i];
-        }
-    }
-    /// kinetic energy `1/2 v^T M v` (J)
-    pub fn kinetic(&self, v: &[f64]) -> f64 {
-        0.5 * v.iter().zip(&self.m).map(|(vi, mi)| mi * vi * vi).sum::<f64>()
-    }
-}
+pub use crate::state::Mass;
 
 /// A mechanical system: what the integrators see.
 pub struct System {
