@@ -1,16 +1,29 @@
 //! stiffbench: a workbench for numerical experiments on stiff mechanical systems.
 //!
-//! The pipeline: a scene file is parsed and validated ([`scene`]) and built into a [`system::System`]
-//! (layout, mass and only the force terms the scene names, [`model`]) and an initial
-//! [`state::State`]; a run ([`run`]) steps an [`integrate::Integrator`] over it, recording energies,
-//! momenta and divergence ([`diagnostics`]), and writes the contract's files ([`output`]).
-//! Implicit integrators assemble the sparse matrix `M - h dfdv - h^2 dfdx` with a pattern built once
-//! and factorize it with faer ([`linalg`]).
+//! The pipeline, in the order a run takes it (each stage knows only the ones before it):
+//!
+//! ```text
+//! scene file --scene::load--> System (+ State) --step::Stepper--> run::simulate --> output
+//!                                                                       |
+//!                                          experiment: sweeps of runs --+--> reports, plots
+//! ```
+//! - [`scene`] parses, validates and builds a scene (with [`generate`] for chains, cloths,
+//!   lattices and meshes) into a [`system::System`]: the [`state::Layout`] of the bodies'
+//!   coordinates, their [`state::Mass`], only the force terms the scene names ([`model`]), hard
+//!   constraints ([`constraint`]) and contacts ([`contact`]); and the initial [`state::State`].
+//! - [`step`] runs one step as a list of stages: the integrator ([`integrate`]), then the
+//!   projection of the hard constraints, then the contact resolution. Implicit integrators build
+//!   and factor sparse matrices with [`linalg`], which knows matrices and solvers only.
+//! - [`run`] steps a system to its end time, watching energies and divergence ([`diagnostics`]);
+//!   [`output`] writes the contract's files, with [`provenance`] and the [`limits`] on sizes.
+//! - [`experiment`] sweeps runs over integrators, steps and parameters, against references, and
+//!   writes reports and plots.
 #![warn(missing_docs)]
 // Numerical kernels index several arrays with one loop variable (x, v, f, jac rows); iterator
 // chains over zipped slices would hide the math, so the lint is off crate-wide.
 #![allow(clippy::needless_range_loop)]
 
+#[doc(hidden)]
 pub mod bench;
 pub mod constraint;
 pub mod contact;
@@ -25,6 +38,7 @@ pub mod output;
 pub mod provenance;
 pub mod run;
 pub mod scene;
+#[doc(hidden)]
 pub mod showcase;
 pub mod state;
 pub mod system;
