@@ -196,6 +196,40 @@ impl System {
     }
 }
 
+/// The structure of the implicit matrix `M - a dfdv - b dfdx` (linear algebra knows a system
+/// only through this): the velocity coordinates, the free ones (nonzero inverse mass), the
+/// force terms' Jacobian stencils and blocks.
+impl crate::linalg::BlockStructure for System {
+    type Mode = Stiffness;
+    #[inline]
+    fn n_coords(&self) -> usize {
+        self.nv()
+    }
+    #[inline]
+    fn is_free(&self, i: usize) -> bool {
+        self.mass.inv_m[i] != 0.0
+    }
+    #[inline]
+    fn mass_diag(&self) -> &[f64] {
+        &self.mass.m
+    }
+    fn declare_blocks(&self, block: &mut dyn FnMut(&[usize])) {
+        // the models' stencils fit the sinks' default pair block
+        const _: () = assert!(crate::model::MAX_K <= crate::linalg::MAX_BLOCK);
+        for term in &self.forces {
+            term.jacobian_pattern(block);
+        }
+    }
+    #[inline]
+    fn blocks_symmetric(&self, mode: Stiffness) -> bool {
+        self.symmetric(mode)
+    }
+    #[inline]
+    fn add_blocks(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+        self.add_jacobians(t, x, v, mode, sink);
+    }
+}
+
 /// A dense Jacobian sink, for tests and small systems: accumulates `dfdx` and `dfdv` (n x n,
 /// row-major).
 pub struct DenseJacobians {

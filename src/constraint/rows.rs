@@ -1,8 +1,8 @@
 //! The constraint-space matrix `K = J W J^T` (W = M^-1) and its sparse Cholesky.
 //!
 //! Rows `i` and `j` couple when their conditions share a moving particle, so the pattern of `K` is
-//! known from the stencils alone: it is built once per scene, lower triangle only (what the
-//! Cholesky reads), with a slot for every (row pair, particle) product. Each solve refills the
+//! known from the stencils alone: it is built once per scene ([`crate::linalg::pattern`]), lower
+//! triangle only (what the Cholesky reads), with a slot for every (row pair, particle) product. Each solve refills the
 //! values in place and factorizes with faer's low-level sparse `L L^T` on the symbolic analysis
 //! made once (AMD ordering): no allocation per step.
 //!
@@ -10,20 +10,27 @@
 //! constraints (a pin and a rod to the same point) make `K` singular; with it the solve returns
 //! the minimum-norm multipliers instead of failing, while changing `C` by a relative 1e-12.
 //! A non-positive pivot or a non-finite solution is still reported (a typed error).
+//!
+//! The same rows enter the KKT matrix of a constrained implicit step as plain data
+//! ([`border_rows`]: each Jacobian entry's row, velocity coordinate and place in
+//! [`RowValues::jac`]), with their weights `J_r W J_r^T` ([`row_weights`]).
 
 use super::{ConstraintSet, RowValues, JAC_STRIDE};
+use crate::linalg::pattern::PatternBuilder;
+use crate::linalg::{BorderEntry, BorderRows, LinalgError};
 use crate::model::soft::Condition;
+use crate::state::ParticleCoords;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
-use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::sparse::SparseColMat;
 use faer::{ColMut, Conj, Par, Side};
 
 /// One product `J[ra, p] W_p J[rb, p]^T` that adds to `K[slot]`.
 #[derive(Clone, Copy, Debug)]
-struct Pair {
+struct RowPairProduct {
     slot: u32,
     /// offsets of the two rows' entries for particle p in `RowValues::jac`
     ja: u32,
@@ -35,7 +42,7 @@ struct Pair {
 /// `K = J W J^T + eps I` with a fixed pattern and its factorization.
 pub struct RowSolver {
     k: SparseColMat<usize, f64>,
-    pairs: Vec<Pair>,
+    pairs: Vec<RowPairProduct>,
     diag: Vec<u32>,
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
@@ -57,67 +64,116 @@ pub enum RowError {
     /// the set-up failed
     #[error("constraint set-up failed: {0}")]
     Build(String),
+    /// the KKT system (constraints inside an implicit step) was asked of the CG solver
+    #[error(
+        "constraints kept inside an implicit step (kkt) need --solver direct: the KKT matrix is indefinite, \
+         which CG cannot solve (or use --constraints projection or penalty)"
+    )]
+    KktNeedsDirect,
+}
+
+/// The rows of `set` as the plain data of the KKT matrix ([`crate::linalg::kkt`]): every entry of
+/// every row's Jacobian block, with its velocity coordinate and its place in [`RowValues::jac`].
+pub fn border_rows(set: &ConstraintSet) -> BorderRows {
+    let pc = ParticleCoords::new(set.dim);
+    let mut entries = Vec::new();
+    for (e, it) in set.items.iter().enumerate() {
+        let k = it.particles().len() * set.dim;
+        for r in 0..it.rows() {
+            let row = set.offset(e) + r;
+            let base = e * JAC_STRIDE + r * k;
+            let mut col = 0;
+            for &p in it.particles() {
+                for coord in pc.v(p) {
+                    entries.push(BorderEntry {
+                        row,
+                        coord,
+                        value: base + col,
+                    });
+                    col += 1;
+                }
+            }
+        }
+    }
+    BorderRows {
+        m: set.n_rows(),
+        entries,
+    }
+}
+
+/// `w_r = J_r W J_r^T` for every row of `rows`, with the Jacobian values `jac` (a
+/// [`RowValues::jac`]) and the inverse masses `inv_m` of the velocity coordinates.
+pub fn row_weights(rows: &BorderRows, jac: &[f64], inv_m: &[f64], w: &mut [f64]) {
+    w.iter_mut().for_each(|w| *w = 0.0);
+    for e in &rows.entries {
+        w[e.row] += jac[e.value].powi(2) * inv_m[e.coord];
+    }
+}
+
+/// For each moving particle of `set`: the (global row, offset of the row's block for that
+/// particle in [`RowValues::jac`]) of every row it is in. A particle moves when its velocity
+/// coordinates have a nonzero inverse mass.
+fn rows_of_particles(set: &ConstraintSet, inv_m: &[f64]) -> Vec<Vec<(usize, usize)>> {
+    let pc = ParticleCoords::new(set.dim);
+    let n_particles = set
+        .items
+        .iter()
+        .flat_map(|it| it.particles())
+        .max()
+        .map_or(0, |&p| p + 1);
+    let mut touch: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_particles];
+    for (e, it) in set.items.iter().enumerate() {
+        let k = it.particles().len() * set.dim;
+        let mut col = 0;
+        for &p in it.particles() {
+            if pc.v(p).any(|i| inv_m[i] != 0.0) {
+                for r in 0..it.rows() {
+                    touch[p].push((set.offset(e) + r, e * JAC_STRIDE + r * k + col));
+                }
+            }
+            col += set.dim;
+        }
+    }
+    touch
 }
 
 impl RowSolver {
     /// Builds the pattern for `set` with inverse masses `inv_m` (zero on fixed coordinates).
     pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
-        let d = set.dim;
+        let pc = ParticleCoords::new(set.dim);
         let n = set.n_rows();
-        // for each moving particle: (global row, jac offset of the row's block for that particle)
-        let n_particles = inv_m.len() / d.max(1);
-        let mut touch: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_particles];
-        for (e, it) in set.items.iter().enumerate() {
-            let k = it.particles().len() * d;
-            for (lp, &p) in it.particles().iter().enumerate() {
-                if inv_m[p * d] == 0.0 {
-                    continue;
-                }
-                for r in 0..it.rows() {
-                    touch[p].push((set.offset(e) + r, e * JAC_STRIDE + r * k + lp * d));
-                }
-            }
+        let build = |e: LinalgError| match e {
+            LinalgError::Build(s) => RowError::Build(s),
+            e => RowError::Build(e.to_string()),
+        };
+        // the lower triangle: the diagonal first, then every (row pair, particle) product
+        let mut pattern = PatternBuilder::new(n, n).map_err(build)?;
+        for i in 0..n as u32 {
+            pattern.push(i, i);
         }
-        let mut entries: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
         let mut raw_pairs = Vec::new();
-        for (p, list) in touch.iter().enumerate() {
+        for (p, list) in rows_of_particles(set, inv_m).iter().enumerate() {
             for &(ra, ja) in list {
                 for &(rb, jb) in list {
                     if ra >= rb {
-                        entries.push((ra, rb));
-                        raw_pairs.push((ra, rb, ja, jb, p * d));
+                        pattern.push(ra as u32, rb as u32);
+                        raw_pairs.push((ja, jb, pc.v(p).start));
                     }
                 }
             }
         }
-        entries.sort_unstable_by_key(|&(i, j)| (j, i));
-        entries.dedup();
-        let mut col_ptr = vec![0usize; n + 1];
-        let mut row_idx = Vec::with_capacity(entries.len());
-        for &(i, j) in &entries {
-            col_ptr[j + 1] += 1;
-            row_idx.push(i);
-        }
-        for j in 0..n {
-            col_ptr[j + 1] += col_ptr[j];
-        }
-        let slot = |i: usize, j: usize| -> u32 {
-            let (s, e) = (col_ptr[j], col_ptr[j + 1]);
-            (s + row_idx[s..e].binary_search(&i).expect("entry in pattern")) as u32
-        };
-        let diag = (0..n).map(|i| slot(i, i)).collect();
+        let (k, mut diag) = pattern.build().map_err(build)?.into_matrix();
+        let pair_slots = diag.split_off(n);
         let pairs = raw_pairs
             .iter()
-            .map(|&(ra, rb, ja, jb, dof)| Pair {
-                slot: slot(ra, rb),
+            .zip(pair_slots)
+            .map(|(&(ja, jb, dof), slot)| RowPairProduct {
+                slot,
                 ja: ja as u32,
                 jb: jb as u32,
                 dof: dof as u32,
             })
             .collect();
-        let nnz = row_idx.len();
-        let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let k = SparseColMat::new(sym, vec![0.0; nnz]);
         let symbolic = factorize_symbolic_cholesky(
             k.symbolic(),
             Side::Lower,
@@ -139,7 +195,7 @@ impl RowSolver {
             symbolic,
             l_values,
             mem,
-            dim: d,
+            dim: set.dim,
         })
     }
 

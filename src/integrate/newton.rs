@@ -35,16 +35,343 @@
 //! It stops when `max_i |R_i / m_i| <= max(atol + rtol max |v|, floor)`
 //! ([`super::Options::newton_tolerance`]; `rtol = atol = newton_tol` unless set apart, today's
 //! `newton_tol (1 + max |v|)`), `floor` the round-off level of the residual
-//! ([`Newton::roundoff_floor`]), or when the update is that small; otherwise it fails with
+//! (`roundoff_floor`), or when the update is that small; otherwise it fails with
 //! `NewtonNotConverged` after `max_iter` iterations. A failed solve counts one `newton_failures`,
 //! and its work stays in the step's statistics (the step's error carries them).
+//!
+//! One loop (`iterate`) runs every solve; what differs between the unconstrained solve and the
+//! constrained one (the KKT system of [`KktRows`]) is its `Strategy`: the merit function, the
+//! convergence test and the linear solve of each iteration (`Plain`: the implicit matrix and its
+//! [`LinearSolver`], merit `Phi` or `|M^-1/2 R|^2`; `Constrained`: the KKT matrix, merit on
+//! `(R, C)`).
 
 use super::{Options, StepError, StepStats};
-use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
-use crate::linalg::{ImplicitMatrix, KktMatrix, LinearSolver, SolveCounts, SolverKind};
-use crate::model::soft::Condition;
+use crate::constraint::rows::{border_rows, row_weights, RowError};
+use crate::constraint::RowValues;
+use crate::linalg::{BorderRows, ImplicitMatrix, KktMatrix, LinearSolver, SolveCounts, SolverKind};
 use crate::model::Stiffness;
 use crate::system::System;
+
+/// One Newton problem `R(v) = M (v - vb) - g f(t1, xb (+) g v, v) = 0`, the constraints (if kept)
+/// imposed at `xb (+) gc v`.
+#[derive(Clone, Copy)]
+struct Problem<'a> {
+    sys: &'a System,
+    t1: f64,
+    xb: &'a [f64],
+    vb: &'a [f64],
+    g: f64,
+    gc: f64,
+}
+
+impl Problem<'_> {
+    /// `r = M (v - vb) - g f(t1, xb (+) g v, v)` with `x` set to `xb (+) g v`; returns the merit
+    /// `sum r_i^2 / m_i` and the scaled residual `max |r_i / m_i|`.
+    fn residual(&self, v: &[f64], x: &mut [f64], f: &mut [f64], r: &mut [f64]) -> (f64, f64) {
+        let sys = self.sys;
+        x.copy_from_slice(self.xb);
+        sys.layout.advance(x, v, self.g);
+        sys.force(self.t1, x, v, f);
+        let mut merit = 0.0;
+        let mut scaled = 0.0f64;
+        for i in 0..v.len() {
+            let im = sys.mass.inv_m[i];
+            r[i] = if im == 0.0 {
+                0.0
+            } else {
+                sys.mass.m[i] * (v[i] - self.vb[i]) - self.g * f[i]
+            };
+            merit += r[i] * r[i] * im;
+            scaled = scaled.max((r[i] * im).abs());
+        }
+        (merit, scaled)
+    }
+
+    /// The incremental potential `Phi(v) = 1/2 (v - vb)^T M (v - vb) + U(x) + g Psi(x, v)`.
+    fn phi(&self, x: &[f64], v: &[f64]) -> f64 {
+        let sys = self.sys;
+        let mut kin = 0.0;
+        for i in 0..v.len() {
+            if sys.mass.inv_m[i] != 0.0 {
+                kin += 0.5 * sys.mass.m[i] * (v[i] - self.vb[i]).powi(2);
+            }
+        }
+        kin + sys.potential_and_dissipation(self.t1, x, v, self.g)
+    }
+}
+
+/// `max_i |a_i|`
+#[inline]
+fn vmax(a: &[f64]) -> f64 {
+    a.iter().fold(0.0f64, |m, a| m.max(a.abs()))
+}
+
+/// Round-off floor of the scaled residual (m/s): `R_i = m_i (v_i - vb_i) - g f_i` is computed
+/// with an error of about `eps g K_ii |x|`, `K_ii = (A_ii - m_i)/g^2` the stiffness on the
+/// diagonal. Without this floor a very stiff system (ks = 1e10 N/m on 1 g) could never meet an
+/// absolute tolerance of 1e-10 m/s, and Newton would report a failure that is only round-off.
+fn roundoff_floor(matrix: &ImplicitMatrix, x: &[f64], sys: &System, g: f64) -> f64 {
+    let xscale = 1.0 + vmax(x);
+    let mut floor = 0.0f64;
+    for (i, &d) in matrix.dof_of.iter().enumerate() {
+        let m = sys.mass.m[d];
+        let k_g = (matrix.diag(i) - m).abs() / g;
+        floor = floor.max(64.0 * f64::EPSILON * k_g * xscale / m);
+    }
+    floor
+}
+
+/// The iterate's vectors, shared by every strategy: `x = xb (+) g v`, the force `f`, the
+/// residual `r`, the update `dv` and the line search's trial point.
+struct Work {
+    x: Vec<f64>,
+    f: Vec<f64>,
+    r: Vec<f64>,
+    dv: Vec<f64>,
+    v_try: Vec<f64>,
+    x_try: Vec<f64>,
+    r_try: Vec<f64>,
+}
+
+/// What one kind of Newton solve brings to [`iterate`]: its merit function (and convergence
+/// test) and its linear solve.
+trait Strategy {
+    /// The stiffness of the next assembly.
+    fn mode(&self, opts: &Options) -> Stiffness;
+    /// Takes `(x, v)` with residual `r` (merit and scaled residual `rm`) as the current iterate.
+    fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], r: &[f64], rm: (f64, f64));
+    /// The current merit (a non-finite one fails the solve).
+    fn merit(&self) -> f64;
+    /// Whether the current iterate meets the tolerance `tolv` (m/s) above the residual floor.
+    fn converged(&self, tolv: f64, floor: f64) -> bool;
+    /// The residual a failure reports.
+    fn residual(&self) -> f64;
+    /// With `m` assembled at the current iterate: factorizes and solves for the update `w.dv`;
+    /// returns the round-off floor of the residual.
+    fn direction(
+        &mut self,
+        p: &Problem,
+        m: &ImplicitMatrix,
+        w: &mut Work,
+        counts: &mut SolveCounts,
+    ) -> Result<f64, StepError>;
+    /// The trial point `(w.x_try, w.v_try)` at step `alpha`, with residual `w.r_try` (`rm`): when
+    /// it decreases the merit, takes it as current (the strategy's own state) and returns true.
+    fn try_step(&mut self, p: &Problem, w: &Work, alpha: f64, rm: (f64, f64)) -> bool;
+    /// No step decreased the merit: whether to retry the iteration (another Jacobian).
+    fn retry(&mut self) -> bool;
+    /// Whether an accepted step below the tolerance ends the solve.
+    fn small_step_converged(&self, tolv: f64) -> bool;
+    /// After an accepted step that did not end the solve.
+    fn after_step(&mut self, m: &ImplicitMatrix, opts: &Options);
+}
+
+/// Newton's loop: assemble, solve (the strategy's), backtrack (halving, at most 12 times) until
+/// the strategy's merit decreases, until its convergence test holds.
+#[allow(clippy::too_many_arguments)]
+fn iterate<S: Strategy>(
+    s: &mut S,
+    p: &Problem,
+    opts: &Options,
+    m: &mut ImplicitMatrix,
+    w: &mut Work,
+    v: &mut [f64],
+    stats: &mut StepStats,
+    counts: &mut SolveCounts,
+) -> Result<(), StepError> {
+    let rm = p.residual(v, &mut w.x, &mut w.f, &mut w.r);
+    stats.force_evals += 1;
+    s.evaluate(p, &w.x, v, &w.r, rm);
+    // the residual cannot be resolved below the round-off of the force evaluation
+    let mut floor = 0.0f64;
+    for it in 0..opts.newton_max_iter {
+        if !s.merit().is_finite() {
+            return Err(StepError::NonFinite);
+        }
+        if s.converged(opts.newton_tolerance(vmax(v)), floor) {
+            return Ok(());
+        }
+        stats.newton_iterations += 1;
+        stats.jacobian_evals += 1;
+        m.assemble(p.sys, p.t1, &w.x, v, s.mode(opts), p.g, p.g * p.g, None);
+        floor = s.direction(p, m, w, counts)?;
+        let (accepted, alpha) = line_search(s, p, w, v, stats);
+        let tolv = opts.newton_tolerance(vmax(v));
+        let step_small = alpha * vmax(&w.dv) <= tolv;
+        if !accepted {
+            if step_small {
+                // no further decrease is possible at this precision: converged to round-off
+                return Ok(());
+            }
+            if s.retry() {
+                continue;
+            }
+            return Err(StepError::NewtonNotConverged {
+                iterations: it + 1,
+                residual: s.residual(),
+            });
+        }
+        if step_small && s.small_step_converged(tolv) {
+            return Ok(());
+        }
+        s.after_step(m, opts);
+    }
+    if s.converged(opts.newton_tolerance(vmax(v)), floor) {
+        return Ok(());
+    }
+    Err(StepError::NewtonNotConverged {
+        iterations: opts.newton_max_iter,
+        residual: s.residual(),
+    })
+}
+
+/// Backtracking from `v` along `w.dv`: returns whether a step was accepted (then `v`, `w.x` and
+/// `w.r` are the new iterate's) and the last step length.
+fn line_search<S: Strategy>(
+    s: &mut S,
+    p: &Problem,
+    w: &mut Work,
+    v: &mut [f64],
+    stats: &mut StepStats,
+) -> (bool, f64) {
+    let mut alpha = 1.0;
+    for _ in 0..12 {
+        for i in 0..v.len() {
+            w.v_try[i] = v[i] + alpha * w.dv[i];
+        }
+        let rm = p.residual(&w.v_try, &mut w.x_try, &mut w.f, &mut w.r_try);
+        stats.force_evals += 1;
+        if s.try_step(p, w, alpha, rm) {
+            v.copy_from_slice(&w.v_try);
+            std::mem::swap(&mut w.x, &mut w.x_try);
+            std::mem::swap(&mut w.r, &mut w.r_try);
+            return (true, alpha);
+        }
+        alpha *= 0.5;
+    }
+    (false, alpha)
+}
+
+/// The unconstrained solve: the implicit matrix and its [`LinearSolver`]; a step is accepted
+/// when the incremental potential `Phi` (variational forces) or the residual merit decreases by
+/// Armijo; with projected stiffness, slow convergence switches to the exact Jacobian (see the
+/// module documentation).
+struct Plain<'a> {
+    solver: &'a mut LinearSolver,
+    r_free: &'a mut [f64],
+    variational: bool,
+    merit: f64,
+    scaled: f64,
+    phi0: f64,
+    slope: f64,
+    scaled_before: f64,
+    use_exact: bool,
+    exact_failed: bool,
+}
+
+impl<'a> Plain<'a> {
+    fn new(solver: &'a mut LinearSolver, r_free: &'a mut [f64], variational: bool) -> Self {
+        Plain {
+            solver,
+            r_free,
+            variational,
+            merit: 0.0,
+            scaled: 0.0,
+            phi0: 0.0,
+            slope: 0.0,
+            scaled_before: 0.0,
+            use_exact: false,
+            exact_failed: false,
+        }
+    }
+}
+
+impl Strategy for Plain<'_> {
+    fn mode(&self, opts: &Options) -> Stiffness {
+        if self.use_exact {
+            Stiffness::Exact
+        } else {
+            opts.stiffness
+        }
+    }
+    fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], _r: &[f64], rm: (f64, f64)) {
+        (self.merit, self.scaled) = rm;
+        self.phi0 = if self.variational { p.phi(x, v) } else { 0.0 };
+    }
+    fn merit(&self) -> f64 {
+        self.merit
+    }
+    fn converged(&self, tolv: f64, floor: f64) -> bool {
+        self.scaled <= tolv.max(floor)
+    }
+    fn residual(&self) -> f64 {
+        self.scaled
+    }
+    fn direction(
+        &mut self,
+        p: &Problem,
+        m: &ImplicitMatrix,
+        w: &mut Work,
+        counts: &mut SolveCounts,
+    ) -> Result<f64, StepError> {
+        let floor = roundoff_floor(m, &w.x, p.sys, p.g);
+        self.solver.factor(m, counts)?;
+        self.scaled_before = self.scaled;
+        for (o, &d) in self.r_free.iter_mut().zip(&m.dof_of) {
+            *o = -w.r[d];
+        }
+        self.solver.solve(m, self.r_free, counts)?;
+        m.scatter(self.r_free, &mut w.dv);
+        // the line search is on the incremental potential Phi, or on |M^-1/2 R|^2
+        self.slope = w.r.iter().zip(&w.dv).map(|(r, d)| r * d).sum();
+        Ok(floor)
+    }
+    fn try_step(&mut self, p: &Problem, w: &Work, alpha: f64, rm: (f64, f64)) -> bool {
+        let (m_try, s_try) = rm;
+        let phi_try = if self.variational && self.slope < 0.0 {
+            p.phi(&w.x_try, &w.v_try)
+        } else {
+            f64::NAN
+        };
+        let phi_ok = phi_try.is_finite() && phi_try <= self.phi0 + 1e-4 * alpha * self.slope;
+        let res_ok = m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * self.merit;
+        if !(phi_ok || res_ok) {
+            return false;
+        }
+        self.phi0 = if !self.variational {
+            0.0
+        } else if phi_try.is_finite() {
+            phi_try
+        } else {
+            p.phi(&w.x_try, &w.v_try)
+        };
+        (self.merit, self.scaled) = (m_try, s_try);
+        true
+    }
+    fn retry(&mut self) -> bool {
+        // the exact (possibly indefinite) Jacobian gave no descent: back to projected
+        let retry = self.use_exact;
+        if retry {
+            self.use_exact = false;
+            self.exact_failed = true;
+        }
+        retry
+    }
+    fn small_step_converged(&self, _tolv: f64) -> bool {
+        true
+    }
+    fn after_step(&mut self, m: &ImplicitMatrix, opts: &Options) {
+        if opts.stiffness == Stiffness::Projected
+            && !self.use_exact
+            && !self.exact_failed
+            && m.symmetric
+            && matches!(self.solver, LinearSolver::Direct(_))
+            && self.scaled > 0.25 * self.scaled_before
+        {
+            self.use_exact = true;
+        }
+    }
+}
 
 /// The velocity-level constraint rows of a constrained Newton solve (the KKT system).
 ///
@@ -81,18 +408,17 @@ use crate::system::System;
 /// out of `A`: it is of relative size `g^2 |lambda| / (m l)`, so Newton converges linearly at that
 /// rate (two to four iterations at the steps of interest). It stops when both
 /// `max |R_i / m_i|` and `max |C_r| / gc` are below `atol + rtol max |v|` or their round-off
-/// floors: for `R`, the plain floor ([`Newton::roundoff_floor`]) plus the constraint force's
+/// floors: for `R`, the plain floor (`roundoff_floor`) plus the constraint force's
 /// `64 eps max_i |(J^T mu)_i| / m_i` (`R = R0 - J^T mu` cancels near the solution); for `C`,
 /// `64 eps (1 + max |xc|) / gc` (the evaluation of `C` at positions of size `|xc|`).
 pub struct KktRows {
     /// the bordered matrix and its factorization
     pub kkt: KktMatrix,
-    vals: RowValues,
-    vals_try: RowValues,
-    cvals: RowValues,
-    cvals_try: RowValues,
-    xc: Vec<f64>,
-    xc_try: Vec<f64>,
+    /// the rows as the KKT matrix's plain data
+    border: BorderRows,
+    /// the rows at the current iterate and at the line search's trial point
+    now: RowPoint,
+    trial: RowPoint,
     z: Vec<f64>,
     /// the impulses of the last step (N s); a warm start for the next
     pub mu: Vec<f64>,
@@ -102,18 +428,51 @@ pub struct KktRows {
     jt: Vec<f64>,
 }
 
+/// The constraint rows at one iterate: `J` (and `C`) at the force point `x`, `C` at `xc`.
+struct RowPoint {
+    vals: RowValues,
+    cvals: RowValues,
+    xc: Vec<f64>,
+}
+
+impl RowPoint {
+    /// `J` at `x` and `C` at `xc = xb (+) gc v` (the same point unless `gc != g`).
+    fn eval(&mut self, p: &Problem, x: &[f64], v: &[f64]) {
+        let set = &p.sys.constraints;
+        set.eval(x, None, &mut self.vals);
+        if p.gc != p.g {
+            self.xc.copy_from_slice(p.xb);
+            p.sys.layout.advance(&mut self.xc, v, p.gc);
+            set.eval(&self.xc, None, &mut self.cvals);
+        } else {
+            self.xc.copy_from_slice(x);
+        }
+    }
+    /// `C` at `xc`.
+    fn c(&self, p: &Problem) -> &[f64] {
+        if p.gc != p.g {
+            &self.cvals.c
+        } else {
+            &self.vals.c
+        }
+    }
+}
+
 impl KktRows {
     fn new(sys: &System, matrix: &ImplicitMatrix) -> Result<Self, StepError> {
         let set = &sys.constraints;
         let (m, nx, nv) = (set.n_rows(), sys.layout.nx(), sys.nv());
-        Ok(KktRows {
-            kkt: KktMatrix::new(matrix, set)?,
+        let border = border_rows(set);
+        let point = || RowPoint {
             vals: set.values(),
-            vals_try: set.values(),
             cvals: set.values(),
-            cvals_try: set.values(),
             xc: vec![0.0; nx],
-            xc_try: vec![0.0; nx],
+        };
+        Ok(KktRows {
+            kkt: KktMatrix::new(matrix, &border)?,
+            border,
+            now: point(),
+            trial: point(),
             z: vec![0.0; matrix.n() + m],
             mu: vec![0.0; m],
             mu_new: vec![0.0; m],
@@ -122,75 +481,140 @@ impl KktRows {
             jt: vec![0.0; nv],
         })
     }
-}
 
-/// `w_r = J_r W J_r^T` for every row of `vals`.
-fn row_weights(set: &ConstraintSet, vals: &RowValues, inv_m: &[f64], w: &mut [f64]) {
-    let d = set.dim;
-    for (e, it) in set.items.iter().enumerate() {
-        let k = it.particles().len() * d;
-        let jac = &vals.jac[e * JAC_STRIDE..];
-        for r in 0..it.rows() {
-            let mut s = 0.0;
-            for (lp, &p) in it.particles().iter().enumerate() {
-                for a in 0..d {
-                    s += jac[r * k + lp * d + a].powi(2) * inv_m[p * d + a];
-                }
+    /// Round-off floor of the constraint force in the scaled residual (m/s):
+    /// `64 eps max_i |(J^T mu)_i| / m_i` (`J` at the current iterate). Near the solution
+    /// `R_i = R0_i - (J^T mu)_i` is the difference of two nearly equal terms, each computed to a
+    /// relative `eps`.
+    fn force_floor(&mut self, sys: &System) -> f64 {
+        self.jt.iter_mut().for_each(|a| *a = 0.0);
+        sys.constraints.add_jt(&self.now.vals, &self.mu, &mut self.jt);
+        let inv_m = &sys.mass.inv_m;
+        let max = self
+            .jt
+            .iter()
+            .zip(inv_m)
+            .fold(0.0f64, |m, (f, im)| m.max((f * im).abs()));
+        64.0 * f64::EPSILON * max
+    }
+
+    /// The constrained merit at the current (`trial` false) or trial point: `(merit,
+    /// max |R_i / m_i|, max |C_r| / gc)` with `R = r0 - J^T mu`.
+    fn merit(&mut self, p: &Problem, r0: &[f64], trial: bool) -> (f64, f64, f64) {
+        let (pt, mu) = if trial {
+            (&self.trial, &self.mu_try)
+        } else {
+            (&self.now, &self.mu)
+        };
+        let inv_m = &p.sys.mass.inv_m;
+        self.jt.iter_mut().for_each(|a| *a = 0.0);
+        p.sys.constraints.add_jt(&pt.vals, mu, &mut self.jt);
+        let (mut merit, mut sr, mut sc) = (0.0, 0.0f64, 0.0f64);
+        for i in 0..r0.len() {
+            let im = inv_m[i];
+            if im != 0.0 {
+                let r = r0[i] - self.jt[i];
+                merit += r * r * im;
+                sr = sr.max((r * im).abs());
             }
-            w[set.offset(e) + r] = s;
         }
+        row_weights(&self.border, &pt.vals.jac, inv_m, &mut self.w);
+        for (r, &c) in pt.c(p).iter().enumerate() {
+            if self.w[r] > 0.0 {
+                let e = c / p.gc;
+                merit += e * e / self.w[r];
+                sc = sc.max(e.abs());
+            }
+        }
+        (merit, sr, sc)
     }
 }
 
-/// Round-off floor of the constraint force in the scaled residual (m/s):
-/// `64 eps max_i |(J^T mu)_i| / m_i`. Near the solution `R_i = R0_i - (J^T mu)_i` is the difference
-/// of two nearly equal terms, each computed to a relative `eps`; `jt` is scratch.
-fn force_floor(sys: &System, vals: &RowValues, mu: &[f64], jt: &mut [f64]) -> f64 {
-    jt.iter_mut().for_each(|a| *a = 0.0);
-    sys.constraints.add_jt(vals, mu, jt);
-    let inv_m = &sys.mass.inv_m;
-    let max = jt
-        .iter()
-        .zip(inv_m)
-        .fold(0.0f64, |m, (f, im)| m.max((f * im).abs()));
-    64.0 * f64::EPSILON * max
-}
-
-/// The constrained merit at one iterate: `(merit, max |R_i / m_i|, max |C_r| / gc)` with
-/// `R = r0 - J^T mu` (`J` from `vals`, `jt` scratch) and the values `c` of the conditions.
-#[allow(clippy::too_many_arguments)]
-fn kkt_merit(
-    sys: &System,
-    r0: &[f64],
-    vals: &RowValues,
-    c: &[f64],
-    mu: &[f64],
+/// The constrained solve on `(v, mu)` with the KKT system (see [`KktRows`]).
+struct Constrained<'a> {
+    rows: &'a mut KktRows,
     gc: f64,
-    w: &mut [f64],
-    jt: &mut [f64],
-) -> (f64, f64, f64) {
-    let set = &sys.constraints;
-    let inv_m = &sys.mass.inv_m;
-    jt.iter_mut().for_each(|a| *a = 0.0);
-    set.add_jt(vals, mu, jt);
-    let (mut merit, mut sr, mut sc) = (0.0, 0.0f64, 0.0f64);
-    for i in 0..r0.len() {
-        let im = inv_m[i];
-        if im != 0.0 {
-            let r = r0[i] - jt[i];
-            merit += r * r * im;
-            sr = sr.max((r * im).abs());
-        }
+    merit: f64,
+    sr: f64,
+    sc: f64,
+}
+
+impl Constrained<'_> {
+    /// Round-off floor of `max |C_r| / gc` at the current iterate.
+    fn cfloor(&self) -> f64 {
+        64.0 * f64::EPSILON * (1.0 + vmax(&self.rows.now.xc)) / self.gc
     }
-    row_weights(set, vals, inv_m, w);
-    for (r, &c) in c.iter().enumerate() {
-        if w[r] > 0.0 {
-            let e = c / gc;
-            merit += e * e / w[r];
-            sc = sc.max(e.abs());
-        }
+}
+
+impl Strategy for Constrained<'_> {
+    fn mode(&self, opts: &Options) -> Stiffness {
+        opts.stiffness
     }
-    (merit, sr, sc)
+    fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], r: &[f64], _rm: (f64, f64)) {
+        self.rows.now.eval(p, x, v);
+        (self.merit, self.sr, self.sc) = self.rows.merit(p, r, false);
+    }
+    fn merit(&self) -> f64 {
+        self.merit
+    }
+    fn converged(&self, tolv: f64, floor: f64) -> bool {
+        self.sr <= tolv.max(floor) && self.sc <= tolv.max(self.cfloor())
+    }
+    fn residual(&self) -> f64 {
+        self.sr.max(self.sc)
+    }
+    fn direction(
+        &mut self,
+        p: &Problem,
+        m: &ImplicitMatrix,
+        w: &mut Work,
+        counts: &mut SolveCounts,
+    ) -> Result<f64, StepError> {
+        let rows = &mut *self.rows;
+        let floor = roundoff_floor(m, &w.x, p.sys, p.g) + rows.force_floor(p.sys);
+        rows.kkt.fill(m, &rows.now.vals.jac, &p.sys.mass.inv_m);
+        counts.factorizations += 1;
+        rows.kkt.factor()?;
+        let n = m.n();
+        for (o, &d) in rows.z[..n].iter_mut().zip(&m.dof_of) {
+            *o = -w.r[d];
+        }
+        // the lower rows in increments of mu: J dv + eps (mu_new - mu) = -C/gc, so that the
+        // compliance eps of the matrix does not bias the solution (C = -gc eps mu)
+        let eps = rows.kkt.eps;
+        for (r, &c) in rows.now.c(p).iter().enumerate() {
+            rows.z[n + r] = -c / p.gc + eps * rows.mu[r];
+        }
+        counts.solves += 1;
+        rows.kkt.solve(&mut rows.z)?;
+        m.scatter(&rows.z[..n], &mut w.dv);
+        for (mu, z) in rows.mu_new.iter_mut().zip(&rows.z[n..]) {
+            *mu = -z;
+        }
+        Ok(floor)
+    }
+    fn try_step(&mut self, p: &Problem, w: &Work, alpha: f64, _rm: (f64, f64)) -> bool {
+        let rows = &mut *self.rows;
+        for r in 0..rows.mu.len() {
+            rows.mu_try[r] = rows.mu[r] + alpha * (rows.mu_new[r] - rows.mu[r]);
+        }
+        rows.trial.eval(p, &w.x_try, &w.v_try);
+        let (m_try, sr_try, sc_try) = rows.merit(p, &w.r_try, true);
+        if !(m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * self.merit) {
+            return false;
+        }
+        std::mem::swap(&mut rows.now, &mut rows.trial);
+        std::mem::swap(&mut rows.mu, &mut rows.mu_try);
+        (self.merit, self.sr, self.sc) = (m_try, sr_try, sc_try);
+        true
+    }
+    fn retry(&mut self) -> bool {
+        false
+    }
+    fn small_step_converged(&self, tolv: f64) -> bool {
+        self.sc <= tolv.max(self.cfloor())
+    }
+    fn after_step(&mut self, _m: &ImplicitMatrix, _opts: &Options) {}
 }
 
 /// Newton's method with its matrix, factorization and scratch vectors.
@@ -200,14 +624,8 @@ pub struct Newton {
     /// the linear solver bound to its pattern
     pub solver: LinearSolver,
     opts: Options,
-    x: Vec<f64>,
-    f: Vec<f64>,
-    r: Vec<f64>,
+    work: Work,
     r_free: Vec<f64>,
-    dv: Vec<f64>,
-    v_try: Vec<f64>,
-    x_try: Vec<f64>,
-    r_try: Vec<f64>,
     /// the constraint rows, when the hard constraints are kept inside the step (the KKT system)
     pub rows: Option<Box<KktRows>>,
 }
@@ -223,11 +641,7 @@ impl Newton {
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
         let kkt = kkt && !sys.constraints.is_empty();
         if kkt && opts.solver.kind == SolverKind::Cg {
-            return Err(StepError::Constraint(
-                "constraints kept inside an implicit step (kkt) need --solver direct: the KKT matrix is indefinite, \
-                 which CG cannot solve (or use --constraints projection or penalty)"
-                    .into(),
-            ));
+            return Err(StepError::Constraint(RowError::KktNeedsDirect.to_string()));
         }
         let matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
         let solver = LinearSolver::new(&matrix, opts.solver)?;
@@ -241,14 +655,16 @@ impl Newton {
             matrix,
             solver,
             opts: *opts,
-            x: vec![0.0; nx],
-            f: vec![0.0; nv],
-            r: vec![0.0; nv],
+            work: Work {
+                x: vec![0.0; nx],
+                f: vec![0.0; nv],
+                r: vec![0.0; nv],
+                dv: vec![0.0; nv],
+                v_try: vec![0.0; nv],
+                x_try: vec![0.0; nx],
+                r_try: vec![0.0; nv],
+            },
             r_free: vec![0.0; n],
-            dv: vec![0.0; nv],
-            v_try: vec![0.0; nv],
-            x_try: vec![0.0; nx],
-            r_try: vec![0.0; nv],
             rows,
         })
     }
@@ -256,57 +672,6 @@ impl Newton {
     /// Whether the hard constraints are solved inside (the KKT system).
     pub fn constrained(&self) -> bool {
         self.rows.is_some()
-    }
-
-    /// `r = M (v - vb) - g f(t1, xb (+) g v, v)` with `x` set to `xb (+) g v`; returns the merit
-    /// `sum r_i^2 / m_i` and the scaled residual `max |r_i / m_i|`.
-    #[allow(clippy::too_many_arguments)]
-    fn residual(
-        sys: &System,
-        t1: f64,
-        xb: &[f64],
-        vb: &[f64],
-        g: f64,
-        v: &[f64],
-        x: &mut [f64],
-        f: &mut [f64],
-        r: &mut [f64],
-    ) -> (f64, f64) {
-        x.copy_from_slice(xb);
-        sys.layout.advance(x, v, g);
-        sys.force(t1, x, v, f);
-        let mut merit = 0.0;
-        let mut scaled = 0.0f64;
-        for i in 0..v.len() {
-            let im = sys.mass.inv_m[i];
-            r[i] = if im == 0.0 {
-                0.0
-            } else {
-                sys.mass.m[i] * (v[i] - vb[i]) - g * f[i]
-            };
-            merit += r[i] * r[i] * im;
-            scaled = scaled.max((r[i] * im).abs());
-        }
-        (merit, scaled)
-    }
-
-    /// Round-off floor of the scaled residual (m/s): `R_i = m_i (v_i - vb_i) - g f_i` is computed
-    /// with an error of about `eps g K_ii |x|`, `K_ii = (A_ii - m_i)/g^2` the stiffness on the
-    /// diagonal. Without this floor a very stiff system (ks = 1e10 N/m on 1 g) could never meet an
-    /// absolute tolerance of 1e-10 m/s, and Newton would report a failure that is only round-off.
-    fn roundoff_floor(&self, sys: &System, g: f64) -> f64 {
-        Self::floor_of(&self.matrix, &self.x, sys, g)
-    }
-
-    fn floor_of(matrix: &ImplicitMatrix, x: &[f64], sys: &System, g: f64) -> f64 {
-        let xscale = 1.0 + x.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-        let mut floor = 0.0f64;
-        for (i, &d) in matrix.dof_of.iter().enumerate() {
-            let m = sys.mass.m[d];
-            let k_g = (matrix.diag(i) - m).abs() / g;
-            floor = floor.max(64.0 * f64::EPSILON * k_g * xscale / m);
-        }
-        floor
     }
 
     /// Solves `R(v) = 0` starting from the guess in `v`; leaves the solution in `v` and the
@@ -326,16 +691,43 @@ impl Newton {
         stats: &mut StepStats,
     ) -> Result<(), StepError> {
         let mut counts = SolveCounts::default();
-        let result = if self.rows.is_some() {
-            self.iterate_kkt(sys, t1, xb, vb, g, gc, v, stats, &mut counts)
-        } else {
-            self.iterate(sys, t1, xb, vb, g, v, stats, &mut counts)
+        let p = Problem {
+            sys,
+            t1,
+            xb,
+            vb,
+            g,
+            gc,
+        };
+        let Newton {
+            matrix,
+            solver,
+            opts,
+            work,
+            r_free,
+            rows,
+        } = self;
+        let result = match rows.as_deref_mut() {
+            Some(rows) => {
+                let mut s = Constrained {
+                    rows,
+                    gc,
+                    merit: 0.0,
+                    sr: 0.0,
+                    sc: 0.0,
+                };
+                iterate(&mut s, &p, opts, matrix, work, v, stats, &mut counts)
+            }
+            None => {
+                let mut s = Plain::new(solver, r_free, sys.variational());
+                iterate(&mut s, &p, opts, matrix, work, v, stats, &mut counts)
+            }
         };
         stats.add_solves(&counts);
         if result.is_err() {
             stats.newton_failures += 1;
         }
-        x_out.copy_from_slice(&self.x);
+        x_out.copy_from_slice(&work.x);
         result
     }
 
@@ -358,327 +750,22 @@ impl Newton {
             self.solver.solve(&self.matrix, rhs, counts)?;
             return Ok(());
         };
-        let set = &sys.constraints;
-        set.eval(x0, Some(v0), &mut rows.vals);
-        rows.kkt.fill(&self.matrix, &rows.vals, &sys.mass.inv_m);
+        let vals = &mut rows.now.vals;
+        sys.constraints.eval(x0, Some(v0), vals);
+        rows.kkt.fill(&self.matrix, &vals.jac, &sys.mass.inv_m);
         counts.factorizations += 1;
         rows.kkt.factor()?;
         let n = self.matrix.n();
         rows.z[..n].copy_from_slice(rhs);
-        for r in 0..set.n_rows() {
-            rows.z[n + r] = -(rows.vals.c[r] / h + rows.vals.cdot[r] + 0.5 * h * rows.vals.jdot_v[r]);
+        for r in 0..rows.mu.len() {
+            rows.z[n + r] = -(vals.c[r] / h + vals.cdot[r] + 0.5 * h * vals.jdot_v[r]);
         }
         counts.solves += 1;
         rows.kkt.solve(&mut rows.z)?;
         rhs.copy_from_slice(&rows.z[..n]);
-        for r in 0..set.n_rows() {
+        for r in 0..rows.mu.len() {
             rows.mu[r] = -rows.z[n + r];
         }
         Ok(())
-    }
-
-    /// Newton on `(v, mu)` with the KKT system (see [`KktRows`]).
-    #[allow(clippy::too_many_arguments)]
-    fn iterate_kkt(
-        &mut self,
-        sys: &System,
-        t1: f64,
-        xb: &[f64],
-        vb: &[f64],
-        g: f64,
-        gc: f64,
-        v: &mut [f64],
-        stats: &mut StepStats,
-        counts: &mut SolveCounts,
-    ) -> Result<(), StepError> {
-        let rows = self.rows.as_deref_mut().expect("constrained");
-        let set = &sys.constraints;
-        let inv_m = &sys.mass.inv_m;
-        let n = self.matrix.n();
-        let m = set.n_rows();
-        let vmax = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-        let xc_at = |xc: &mut [f64], v: &[f64]| {
-            xc.copy_from_slice(xb);
-            sys.layout.advance(xc, v, gc);
-        };
-        let cfloor = |xc: &[f64]| 64.0 * f64::EPSILON * (1.0 + vmax(xc)) / gc;
-        // J at x (the force point), C at xc (the step's end; the same point unless gc != g)
-        let split = gc != g;
-        Self::residual(sys, t1, xb, vb, g, v, &mut self.x, &mut self.f, &mut self.r);
-        stats.force_evals += 1;
-        set.eval(&self.x, None, &mut rows.vals);
-        if split {
-            xc_at(&mut rows.xc, v);
-            set.eval(&rows.xc, None, &mut rows.cvals);
-        } else {
-            rows.xc.copy_from_slice(&self.x);
-        }
-        let c_now = if split { &rows.cvals.c } else { &rows.vals.c };
-        let (mut merit, mut sr, mut sc) = kkt_merit(
-            sys,
-            &self.r,
-            &rows.vals,
-            c_now,
-            &rows.mu,
-            gc,
-            &mut rows.w,
-            &mut rows.jt,
-        );
-        let mut floor = 0.0f64;
-        for it in 0..self.opts.newton_max_iter {
-            if !merit.is_finite() {
-                return Err(StepError::NonFinite);
-            }
-            let tolv = self.opts.newton_tolerance(vmax(v));
-            if sr <= tolv.max(floor) && sc <= tolv.max(cfloor(&rows.xc)) {
-                return Ok(());
-            }
-            stats.newton_iterations += 1;
-            stats.jacobian_evals += 1;
-            self.matrix
-                .assemble(sys, t1, &self.x, v, self.opts.stiffness, g, g * g, None);
-            floor = Self::floor_of(&self.matrix, &self.x, sys, g)
-                + force_floor(sys, &rows.vals, &rows.mu, &mut rows.jt);
-            rows.kkt.fill(&self.matrix, &rows.vals, inv_m);
-            counts.factorizations += 1;
-            rows.kkt.factor()?;
-            for (o, &d) in rows.z[..n].iter_mut().zip(&self.matrix.dof_of) {
-                *o = -self.r[d];
-            }
-            // the lower rows in increments of mu: J dv + eps (mu_new - mu) = -C/gc, so that the
-            // compliance eps of the matrix does not bias the solution (C = -gc eps mu)
-            let eps = rows.kkt.eps;
-            for r in 0..m {
-                let c = if split { rows.cvals.c[r] } else { rows.vals.c[r] };
-                rows.z[n + r] = -c / gc + eps * rows.mu[r];
-            }
-            counts.solves += 1;
-            rows.kkt.solve(&mut rows.z)?;
-            self.matrix.scatter(&rows.z[..n], &mut self.dv);
-            for r in 0..m {
-                rows.mu_new[r] = -rows.z[n + r];
-            }
-            // backtracking on the constrained residual merit
-            let mut alpha = 1.0;
-            let mut accepted = false;
-            for _ in 0..12 {
-                for i in 0..v.len() {
-                    self.v_try[i] = v[i] + alpha * self.dv[i];
-                }
-                for r in 0..m {
-                    rows.mu_try[r] = rows.mu[r] + alpha * (rows.mu_new[r] - rows.mu[r]);
-                }
-                Self::residual(
-                    sys,
-                    t1,
-                    xb,
-                    vb,
-                    g,
-                    &self.v_try,
-                    &mut self.x_try,
-                    &mut self.f,
-                    &mut self.r_try,
-                );
-                stats.force_evals += 1;
-                set.eval(&self.x_try, None, &mut rows.vals_try);
-                if split {
-                    xc_at(&mut rows.xc_try, &self.v_try);
-                    set.eval(&rows.xc_try, None, &mut rows.cvals_try);
-                } else {
-                    rows.xc_try.copy_from_slice(&self.x_try);
-                }
-                let c_try = if split {
-                    &rows.cvals_try.c
-                } else {
-                    &rows.vals_try.c
-                };
-                let (m_try, sr_try, sc_try) = kkt_merit(
-                    sys,
-                    &self.r_try,
-                    &rows.vals_try,
-                    c_try,
-                    &rows.mu_try,
-                    gc,
-                    &mut rows.w,
-                    &mut rows.jt,
-                );
-                if m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * merit {
-                    v.copy_from_slice(&self.v_try);
-                    std::mem::swap(&mut self.x, &mut self.x_try);
-                    std::mem::swap(&mut self.r, &mut self.r_try);
-                    std::mem::swap(&mut rows.xc, &mut rows.xc_try);
-                    std::mem::swap(&mut rows.vals, &mut rows.vals_try);
-                    std::mem::swap(&mut rows.cvals, &mut rows.cvals_try);
-                    std::mem::swap(&mut rows.mu, &mut rows.mu_try);
-                    (merit, sr, sc) = (m_try, sr_try, sc_try);
-                    accepted = true;
-                    break;
-                }
-                alpha *= 0.5;
-            }
-            let step_small = alpha * vmax(&self.dv) <= self.opts.newton_tolerance(vmax(v));
-            if !accepted {
-                if step_small {
-                    return Ok(());
-                }
-                return Err(StepError::NewtonNotConverged {
-                    iterations: it + 1,
-                    residual: sr.max(sc),
-                });
-            }
-            if step_small && sc <= (self.opts.newton_tolerance(vmax(v))).max(cfloor(&rows.xc)) {
-                return Ok(());
-            }
-        }
-        let tolv = self.opts.newton_tolerance(vmax(v));
-        if sr <= tolv.max(floor) && sc <= tolv.max(cfloor(&rows.xc)) {
-            return Ok(());
-        }
-        Err(StepError::NewtonNotConverged {
-            iterations: self.opts.newton_max_iter,
-            residual: sr.max(sc),
-        })
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn iterate(
-        &mut self,
-        sys: &System,
-        t1: f64,
-        xb: &[f64],
-        vb: &[f64],
-        g: f64,
-        v: &mut [f64],
-        stats: &mut StepStats,
-        counts: &mut SolveCounts,
-    ) -> Result<(), StepError> {
-        let (mut merit, mut scaled) =
-            Self::residual(sys, t1, xb, vb, g, v, &mut self.x, &mut self.f, &mut self.r);
-        stats.force_evals += 1;
-        let vmax = |v: &[f64]| v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
-        let variational = sys.variational();
-        let phi = |sys: &System, x: &[f64], v: &[f64]| -> f64 {
-            let mut kin = 0.0;
-            for i in 0..v.len() {
-                if sys.mass.inv_m[i] != 0.0 {
-                    kin += 0.5 * sys.mass.m[i] * (v[i] - vb[i]).powi(2);
-                }
-            }
-            kin + sys.potential_and_dissipation(t1, x, v, g)
-        };
-        // the residual cannot be resolved below the round-off of the force evaluation
-        let mut floor = 0.0f64;
-        let mut phi0 = if variational { phi(sys, &self.x, v) } else { 0.0 };
-        // with projected stiffness, switch to the exact Jacobian when convergence is slow and the
-        // exact matrix is positive definite (see the module documentation)
-        let mut use_exact = false;
-        let mut exact_failed = false;
-        for it in 0..self.opts.newton_max_iter {
-            if !merit.is_finite() {
-                return Err(StepError::NonFinite);
-            }
-            if scaled <= (self.opts.newton_tolerance(vmax(v))).max(floor) {
-                return Ok(());
-            }
-            stats.newton_iterations += 1;
-            stats.jacobian_evals += 1;
-            let mode = if use_exact {
-                Stiffness::Exact
-            } else {
-                self.opts.stiffness
-            };
-            self.matrix.assemble(sys, t1, &self.x, v, mode, g, g * g, None);
-            floor = self.roundoff_floor(sys, g);
-            self.solver.factor(&self.matrix, counts)?;
-            let scaled_before = scaled;
-            for (o, &d) in self.r_free.iter_mut().zip(&self.matrix.dof_of) {
-                *o = -self.r[d];
-            }
-            self.solver.solve(&self.matrix, &mut self.r_free, counts)?;
-            self.matrix.scatter(&self.r_free, &mut self.dv);
-            // backtracking line search on the incremental potential Phi, or on |M^-1/2 R|^2
-            let slope: f64 = self.r.iter().zip(&self.dv).map(|(r, d)| r * d).sum();
-            let mut alpha = 1.0;
-            let mut accepted = false;
-            for _ in 0..12 {
-                for i in 0..v.len() {
-                    self.v_try[i] = v[i] + alpha * self.dv[i];
-                }
-                let (m_try, s_try) = Self::residual(
-                    sys,
-                    t1,
-                    xb,
-                    vb,
-                    g,
-                    &self.v_try,
-                    &mut self.x_try,
-                    &mut self.f,
-                    &mut self.r_try,
-                );
-                stats.force_evals += 1;
-                let phi_try = if variational && slope < 0.0 {
-                    phi(sys, &self.x_try, &self.v_try)
-                } else {
-                    f64::NAN
-                };
-                let phi_ok = phi_try.is_finite() && phi_try <= phi0 + 1e-4 * alpha * slope;
-                let res_ok = m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * merit;
-                if phi_ok || res_ok {
-                    phi0 = if variational {
-                        if phi_try.is_finite() {
-                            phi_try
-                        } else {
-                            phi(sys, &self.x_try, &self.v_try)
-                        }
-                    } else {
-                        0.0
-                    };
-                    v.copy_from_slice(&self.v_try);
-                    std::mem::swap(&mut self.x, &mut self.x_try);
-                    std::mem::swap(&mut self.r, &mut self.r_try);
-                    merit = m_try;
-                    scaled = s_try;
-                    accepted = true;
-                    break;
-                }
-                alpha *= 0.5;
-            }
-            let step_small = alpha * vmax(&self.dv) <= self.opts.newton_tolerance(vmax(v));
-            if !accepted {
-                if step_small {
-                    // no further decrease is possible at this precision: converged to round-off
-                    return Ok(());
-                }
-                if use_exact {
-                    // the exact (possibly indefinite) Jacobian gave no descent: back to projected
-                    use_exact = false;
-                    exact_failed = true;
-                    continue;
-                }
-                return Err(StepError::NewtonNotConverged {
-                    iterations: it + 1,
-                    residual: scaled,
-                });
-            }
-            if step_small {
-                return Ok(());
-            }
-            if self.opts.stiffness == Stiffness::Projected
-                && !use_exact
-                && !exact_failed
-                && self.matrix.symmetric
-                && matches!(self.solver, crate::linalg::LinearSolver::Direct(_))
-                && scaled > 0.25 * scaled_before
-            {
-                use_exact = true;
-            }
-        }
-        if scaled <= (self.opts.newton_tolerance(vmax(v))).max(floor) {
-            return Ok(());
-        }
-        Err(StepError::NewtonNotConverged {
-            iterations: self.opts.newton_max_iter,
-            residual: scaled,
-        })
     }
 }

@@ -8,6 +8,7 @@
 //! inaccurate, or the matrix is not symmetric, it uses a sparse LU (which allocates: a fallback path).
 //! When every attempt fails the error is returned, typed, for the run to record.
 
+use super::cg::{Pcg, PcgOutcome, PcgSettings, PcgStart, Preconditioner};
 use super::lu::LuFallback;
 use super::split::SplitSolver;
 use super::{mul_csc, ordering, ImplicitMatrix, LinalgError, Ordering, SolverSettings};
@@ -73,7 +74,9 @@ pub struct Reuse {
     pub last_residual: f64,
     /// whether the last solve gave up on CG and refactorized
     pub last_refactored: bool,
-    work: [Vec<f64>; 4],
+    /// the refinement's PCG and the saved right side (empty unless `every > 1`)
+    pcg: Pcg,
+    b: Vec<f64>,
 }
 
 impl DirectSolver {
@@ -100,6 +103,7 @@ impl DirectSolver {
         } else {
             None
         };
+        let reuse_n = if settings.refactor_every > 1 { n } else { 0 };
         let (symbolic, l_values, mem) = if m.symmetric && split.is_none() {
             let (sym, l, mem) = Self::symbolic(m, settings.ordering)?;
             (Some(sym), l, mem)
@@ -126,7 +130,8 @@ impl DirectSolver {
                 last_iterations: 0,
                 last_residual: 0.0,
                 last_refactored: false,
-                work: std::array::from_fn(|_| vec![0.0; if settings.refactor_every > 1 { n } else { 0 }]),
+                pcg: Pcg::new(reuse_n),
+                b: vec![0.0; reuse_n],
             },
         })
     }
@@ -305,55 +310,30 @@ impl DirectSolver {
         Ok(())
     }
 
-    /// CG on `A z = rhs` preconditioned by the (stale) Cholesky factor, from `z0 = (L L^T)^-1 rhs`;
-    /// `rhs` becomes `z`. Returns whether the relative residual reached `reuse.tol`.
+    /// CG on `A z = rhs` preconditioned by the (stale) Cholesky factor, from `z0 = (L L^T)^-1 rhs`
+    /// ([`Pcg`]); `rhs` becomes `z`, or stays as it was when the relative residual does not reach
+    /// `reuse.tol`. Returns whether it did.
     fn refine(&mut self, m: &ImplicitMatrix, rhs: &mut [f64]) -> bool {
-        let [b, r, p, q] = std::mem::take(&mut self.reuse.work);
-        let (mut b, mut r, mut p, mut q) = (b, r, p, q);
+        let mut pcg = std::mem::take(&mut self.reuse.pcg);
+        let mut b = std::mem::take(&mut self.reuse.b);
         b.copy_from_slice(rhs);
-        let bnorm = dot(&b, &b).sqrt();
-        let mut ok = bnorm == 0.0;
-        let mut it = 0;
-        let mut rel = 0.0;
+        let settings = PcgSettings {
+            tol: self.reuse.tol,
+            max_iter: self.reuse.max_iter,
+            start: PcgStart::Preconditioned,
+            stop_on_breakdown: false,
+        };
+        let (ok, it, rel) = match pcg.solve(m, self, &b, rhs, &settings) {
+            PcgOutcome::ZeroRhs => (true, 0, 0.0),
+            PcgOutcome::Converged { iterations, residual } => (true, iterations, residual),
+            PcgOutcome::NotConverged { iterations, residual }
+            | PcgOutcome::Breakdown { iterations, residual } => (false, iterations, residual),
+        };
         if !ok {
-            // z0 = M^-1 b; r = b - A z0
-            self.solve_with_current(rhs);
-            mul_csc(&m.a, rhs, &mut q);
-            for i in 0..r.len() {
-                r[i] = b[i] - q[i];
-            }
-            rel = dot(&r, &r).sqrt() / bnorm;
-            p.copy_from_slice(&r);
-            self.solve_with_current(&mut p); // p = M^-1 r
-            let mut rz = dot(&r, &p);
-            while rel > self.reuse.tol && it < self.reuse.max_iter && rel.is_finite() {
-                mul_csc(&m.a, &p, &mut q);
-                let alpha = rz / dot(&p, &q);
-                for i in 0..r.len() {
-                    rhs[i] += alpha * p[i];
-                    r[i] -= alpha * q[i];
-                }
-                it += 1;
-                rel = dot(&r, &r).sqrt() / bnorm;
-                if rel <= self.reuse.tol {
-                    break;
-                }
-                // q = M^-1 r
-                q.copy_from_slice(&r);
-                self.solve_with_current(&mut q);
-                let rz_new = dot(&r, &q);
-                let beta = rz_new / rz;
-                rz = rz_new;
-                for i in 0..p.len() {
-                    p[i] = q[i] + beta * p[i];
-                }
-            }
-            ok = rel <= self.reuse.tol;
-            if !ok {
-                rhs.copy_from_slice(&b);
-            }
+            rhs.copy_from_slice(&b);
         }
-        self.reuse.work = [b, r, p, q];
+        self.reuse.pcg = pcg;
+        self.reuse.b = b;
         self.reuse.last_iterations = it;
         self.reuse.last_residual = rel;
         ok
@@ -374,6 +354,15 @@ impl DirectSolver {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// The last factorization as the preconditioner of the refinement.
+impl Preconditioner for DirectSolver {
+    #[inline]
+    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        z.copy_from_slice(r);
+        self.solve_with_current(z);
+    }
+    #[inline]
+    fn apply_in_place(&mut self, z: &mut [f64]) {
+        self.solve_with_current(z);
+    }
 }

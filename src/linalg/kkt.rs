@@ -4,8 +4,9 @@
 //! K = [ A   J^T  ]      A = M - cv dfdv - cx dfdx on the n free coordinates,
 //!     [ J  -eps I]      J the m constraint rows' Jacobian on those coordinates
 //! ```
-//! The pattern is built once from the force stencils (the pattern of [`ImplicitMatrix`]) and the
-//! constraint stencils; both triangles are stored (LDL^T reads the lower one, the residual check
+//! The pattern is built once ([`super::pattern`]) from the force stencils (the pattern of
+//! [`ImplicitMatrix`]) and the constraint rows, given as plain data ([`BorderRows`]: each row's
+//! velocity coordinates and where their values are); both triangles are stored (LDL^T reads the lower one, the residual check
 //! and the LU fallback need the whole). Each Newton iteration refills the values in place through
 //! precomputed slots: `A`'s values are copied, `J`'s entries written from the constraint
 //! Jacobians, and the diagonal of the lower-right block set to `-eps`.
@@ -29,17 +30,39 @@
 //! solve is redone with a sparse LU (which allocates: a fallback path). No allocation otherwise.
 
 use super::lu::LuFallback;
+use super::pattern::PatternBuilder;
 use super::{mul_csc, ImplicitMatrix, LinalgError, NONE};
-use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
-use crate::model::soft::Condition;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LdltRef, SymbolicCholesky, SymmetricOrdering,
 };
-use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::sparse::SparseColMat;
 use faer::{ColMut, Conj, Par, Side};
+
+/// One nonzero of the constraint Jacobian `J`: its row, its velocity coordinate (full numbering;
+/// a fixed coordinate is dropped), and where its value is in the value array of every
+/// [`KktMatrix::fill`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BorderEntry {
+    /// constraint row (0 .. m)
+    pub row: usize,
+    /// velocity coordinate
+    pub coord: usize,
+    /// index of its value in the array given to [`KktMatrix::fill`]
+    pub value: usize,
+}
+
+/// The constraint rows that border `A`, as plain data: `m` rows and the nonzeros of `J` (within a
+/// row, in the order in which its weight `J_r W J_r^T` is summed).
+#[derive(Clone, Debug, Default)]
+pub struct BorderRows {
+    /// number of rows
+    pub m: usize,
+    /// the nonzeros
+    pub entries: Vec<BorderEntry>,
+}
 
 /// One constraint Jacobian entry: its two slots (lower and upper triangle) and where its value is.
 #[derive(Clone, Copy, Debug)]
@@ -61,7 +84,7 @@ pub struct KktMatrix {
     a_slots: Vec<u32>,
     j_entries: Vec<JEntry>,
     row_diag: Vec<u32>,
-    /// rows whose particles are all fixed (no free coordinate): kept out of the solve
+    /// rows whose coordinates are all fixed (no free coordinate): kept out of the solve
     pub inert: Vec<bool>,
     row_w: Vec<f64>,
     signs: Vec<i8>,
@@ -80,88 +103,70 @@ pub struct KktMatrix {
     pub lu_fallbacks: usize,
 }
 
-impl KktMatrix {
-    /// Builds the pattern of `K` from `a`'s pattern and the stencils of `set`.
-    pub fn new(a: &ImplicitMatrix, set: &ConstraintSet) -> Result<Self, LinalgError> {
-        let n = a.n();
-        let m = set.n_rows();
-        let d = set.dim;
-        let size = n + m;
-        // (row, col) entries of K, with a tag for where each value comes from
+/// The pattern of `K` with its slots: what [`KktMatrix::new`] builds before the ordering.
+struct Bordered {
+    k: SparseColMat<usize, f64>,
+    a_slots: Vec<u32>,
+    j_entries: Vec<JEntry>,
+    row_diag: Vec<u32>,
+    inert: Vec<bool>,
+    /// (free index, row) of every entry of `J` kept
+    j_free: Vec<(usize, usize)>,
+}
+
+impl Bordered {
+    /// The entries of `K`: `A`'s, then `J`'s (lower, upper) and the rows' diagonal.
+    fn new(a: &ImplicitMatrix, rows: &BorderRows) -> Result<Self, LinalgError> {
+        let (n, m) = (a.n(), rows.m);
         let (a_sym, _) = a.a.parts();
-        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(a_sym.row_idx().len() + size);
+        let a_nnz = a_sym.row_idx().len();
+        let mut pattern = PatternBuilder::new(n + m, a_nnz + 2 * rows.entries.len() + m)?;
         for j in 0..n {
             for p in a_sym.col_ptr()[j]..a_sym.col_ptr()[j + 1] {
-                entries.push((a_sym.row_idx()[p], j));
+                pattern.push(a_sym.row_idx()[p] as u32, j as u32);
             }
         }
-        let mut raw_j = Vec::new();
+        let mut kept = Vec::with_capacity(rows.entries.len());
         let mut inert = vec![true; m];
-        for (e, it) in set.items.iter().enumerate() {
-            let k = it.particles().len() * d;
-            for r in 0..it.rows() {
-                let row = set.offset(e) + r;
-                for (lp, &p) in it.particles().iter().enumerate() {
-                    for c in 0..d {
-                        let free = a.free_of[p * d + c];
-                        if free == NONE {
-                            continue;
-                        }
-                        inert[row] = false;
-                        let jac = e * JAC_STRIDE + r * k + lp * d + c;
-                        raw_j.push((n + row, free as usize, jac, p * d + c, row));
-                        entries.push((n + row, free as usize));
-                        entries.push((free as usize, n + row));
-                    }
-                }
+        for e in &rows.entries {
+            let free = a.free_of[e.coord];
+            if free == NONE {
+                continue;
             }
+            inert[e.row] = false;
+            kept.push((free as usize, *e));
+            pattern.push((n + e.row) as u32, free);
+            pattern.push(free, (n + e.row) as u32);
         }
         for r in 0..m {
-            entries.push((n + r, n + r));
+            pattern.push((n + r) as u32, (n + r) as u32);
         }
-        entries.sort_unstable_by_key(|&(i, j)| (j, i));
-        entries.dedup();
-        let mut col_ptr = vec![0usize; size + 1];
-        let mut row_idx = Vec::with_capacity(entries.len());
-        for &(i, j) in &entries {
-            col_ptr[j + 1] += 1;
-            row_idx.push(i);
-        }
-        for j in 0..size {
-            col_ptr[j + 1] += col_ptr[j];
-        }
-        drop(entries);
-        let slot = |i: usize, j: usize| -> u32 {
-            let (s, e) = (col_ptr[j], col_ptr[j + 1]);
-            (s + row_idx[s..e].binary_search(&i).expect("entry in pattern")) as u32
-        };
-        let mut a_slots = Vec::with_capacity(a_sym.row_idx().len());
-        for j in 0..n {
-            for p in a_sym.col_ptr()[j]..a_sym.col_ptr()[j + 1] {
-                a_slots.push(slot(a_sym.row_idx()[p], j));
-            }
-        }
-        let j_entries = raw_j
+        let (k, slots) = pattern.build()?.into_matrix();
+        let j_entries = kept
             .iter()
-            .map(|&(i, j, jac, dof, row)| JEntry {
-                lower: slot(i, j),
-                upper: slot(j, i),
-                jac: jac as u32,
-                dof: dof as u32,
-                row: row as u32,
+            .enumerate()
+            .map(|(q, &(_, e))| JEntry {
+                lower: slots[a_nnz + 2 * q],
+                upper: slots[a_nnz + 2 * q + 1],
+                jac: e.value as u32,
+                dof: e.coord as u32,
+                row: e.row as u32,
             })
             .collect();
-        let row_diag = (0..m).map(|r| slot(n + r, n + r)).collect();
-        let nnz = row_idx.len();
-        if nnz >= u32::MAX as usize {
-            return Err(LinalgError::Build(format!(
-                "{nnz} nonzeros do not fit 32-bit slots"
-            )));
-        }
-        let sym = SymbolicSparseColMat::new_checked(size, size, col_ptr, None, row_idx);
-        let k = SparseColMat::new(sym, vec![0.0; nnz]);
+        Ok(Bordered {
+            k,
+            a_slots: slots[..a_nnz].to_vec(),
+            j_entries,
+            row_diag: slots[a_nnz + 2 * kept.len()..].to_vec(),
+            inert,
+            j_free: kept.iter().map(|&(free, e)| (free, e.row)).collect(),
+        })
+    }
 
-        // ordering: AMD on A, then the constraint rows by their first primal position
+    /// The ordering of `K`: AMD on `A`, then the constraint rows by their first primal position;
+    /// `(forward, inverse)` permutation arrays.
+    fn ordering(&self, a: &ImplicitMatrix, m: usize) -> Result<(Vec<usize>, Vec<usize>), LinalgError> {
+        let n = a.n();
         let a_order = factorize_symbolic_cholesky(
             a.a.symbolic(),
             Side::Lower,
@@ -178,19 +183,31 @@ impl KktMatrix {
             pos_a[o] = i;
         }
         let mut first = vec![usize::MAX; m];
-        for &(_, free, _, _, row) in &raw_j {
+        for &(free, row) in &self.j_free {
             first[row] = first[row].min(pos_a[free]);
         }
-        let mut rows: Vec<usize> = (0..m).collect();
-        rows.sort_by_key(|&r| (first[r], r));
-        fwd.extend(rows.iter().map(|&r| n + r));
-        let mut inv = vec![0usize; size];
+        let mut order: Vec<usize> = (0..m).collect();
+        order.sort_by_key(|&r| (first[r], r));
+        fwd.extend(order.iter().map(|&r| n + r));
+        let mut inv = vec![0usize; n + m];
         for (i, &o) in fwd.iter().enumerate() {
             inv[o] = i;
         }
+        Ok((fwd, inv))
+    }
+}
+
+impl KktMatrix {
+    /// Builds the pattern of `K` from `a`'s pattern and the constraint rows `rows`, its ordering
+    /// and its symbolic factorization.
+    pub fn new(a: &ImplicitMatrix, rows: &BorderRows) -> Result<Self, LinalgError> {
+        let (n, m) = (a.n(), rows.m);
+        let size = n + m;
+        let bordered = Bordered::new(a, rows)?;
+        let (fwd, inv) = bordered.ordering(a, m)?;
         let perm = PermRef::<usize>::new_checked(&fwd, &inv, size);
         let symbolic = factorize_symbolic_cholesky(
-            k.symbolic(),
+            bordered.k.symbolic(),
             Side::Lower,
             SymmetricOrdering::Custom(perm),
             super::cholesky_params(),
@@ -205,13 +222,13 @@ impl KktMatrix {
         let mut signs = vec![1i8; size];
         signs[n..].iter_mut().for_each(|s| *s = -1);
         Ok(KktMatrix {
-            k,
+            k: bordered.k,
             n,
             m,
-            a_slots,
-            j_entries,
-            row_diag,
-            inert,
+            a_slots: bordered.a_slots,
+            j_entries: bordered.j_entries,
+            row_diag: bordered.row_diag,
+            inert: bordered.inert,
             row_w: vec![0.0; m],
             signs,
             l_values: vec![0.0; symbolic.len_val()],
@@ -249,9 +266,10 @@ impl KktMatrix {
         &self.row_w
     }
 
-    /// Refills `K` from `a`'s current values and the Jacobians in `vals`; `inv_m` the inverse
-    /// masses (for the compliance scale).
-    pub fn fill(&mut self, a: &ImplicitMatrix, vals: &RowValues, inv_m: &[f64]) {
+    /// Refills `K` from `a`'s current values and the Jacobian values `jac` (addressed by
+    /// [`BorderEntry::value`]); `inv_m` the inverse masses of the velocity coordinates (for the
+    /// compliance scale).
+    pub fn fill(&mut self, a: &ImplicitMatrix, jac: &[f64], inv_m: &[f64]) {
         let kv = self.k.val_mut();
         kv.iter_mut().for_each(|x| *x = 0.0);
         for (&s, &v) in self.a_slots.iter().zip(a.a.val()) {
@@ -259,7 +277,7 @@ impl KktMatrix {
         }
         self.row_w.iter_mut().for_each(|w| *w = 0.0);
         for e in &self.j_entries {
-            let j = vals.jac[e.jac as usize];
+            let j = jac[e.jac as usize];
             kv[e.lower as usize] += j;
             kv[e.upper as usize] += j;
             self.row_w[e.row as usize] += j * j * inv_m[e.dof as usize];

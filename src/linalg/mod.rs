@@ -1,29 +1,105 @@
-//! Sparse linear algebra for implicit steps.
+//! Sparse linear algebra for implicit steps: matrices, patterns and solvers, knowing nothing of
+//! the mechanics (a leaf of the crate: it imports no other module of it).
 //!
-//! [`ImplicitMatrix`] holds `A = M - a dfdv - b dfdx` over the free coordinates (fixed bodies are
-//! removed) in faer's CSC format. Its pattern is built once per scene from the terms' stencils
-//! ([`crate::model::Force::jacobian_pattern`]); each step [`ImplicitMatrix::assemble`] refills the
-//! values in place through precomputed slots, without allocation. Both triangles are stored (the
-//! Cholesky factorization reads the lower one; CG and residual checks need the whole matrix).
-//! [`LinearSolver`] solves with it: a sparse Cholesky with its symbolic factorization reused
-//! ([`direct`]; with `parallel`, split over two threads by a separator, [`split`]), or a
-//! Jacobi-preconditioned conjugate gradient ([`cg`]). With hard constraints kept
-//! inside the implicit step, [`kkt::KktMatrix`] borders `A` with the constraint rows.
+//! Files:
+//! - `mod.rs` (this file): [`ImplicitMatrix`], `A = M - a dfdv - b dfdx` over the free
+//!   coordinates (fixed ones removed) in faer's CSC format, built from any [`BlockStructure`]
+//!   (the system's stencils and masses; `crate::system::System` is one) and refilled each step in
+//!   place through precomputed slots by [`ImplicitMatrix::assemble`], without allocation; the
+//!   [`JacobianSink`] the force terms write their blocks into; [`LinearSolver`] with its
+//!   [`SolverSettings`] and [`SolveCounts`]; the errors [`LinalgError`]. Both triangles of `A` are
+//!   stored (the Cholesky factorization reads the lower one; CG and residual checks need the
+//!   whole matrix).
+//! - [`pattern`]: the one builder from entry lists to a CSC pattern with value slots, used by the
+//!   implicit matrix, the KKT matrix and the constraint rows' `J W J^T`.
+//! - [`cg`]: the one preconditioned conjugate gradient ([`cg::Pcg`], operator and preconditioner
+//!   as parameters) and the Jacobi-preconditioned solver on `A` ([`cg::CgSolver`]).
+//! - [`direct`]: the sparse Cholesky with its symbolic factorization reused ([`DirectSolver`];
+//!   LDL^T and LU fallbacks; factorization reuse through the PCG preconditioned by a stale factor).
+//! - [`split`]: the two-domain Cholesky split over two threads by a separator (`parallel`).
+//! - [`ordering`]: fill-reducing orderings (AMD, nested dissection).
+//! - [`kkt`]: [`KktMatrix`], `A` bordered by the constraint rows (given as plain data,
+//!   [`kkt::BorderRows`]), and its quasi-definite LDL^T.
+//! - [`lu`]: the sparse LU fallback shared by the direct and KKT solvers.
 
 pub mod cg;
 pub mod direct;
 pub mod kkt;
 pub mod lu;
 pub mod ordering;
+pub mod pattern;
 pub mod split;
 
-use crate::model::{JacobianSink, Stiffness};
-use crate::system::System;
-use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::sparse::SparseColMat;
+use pattern::PatternBuilder;
 
 pub use direct::{DirectSolver, Factorization};
-pub use kkt::KktMatrix;
+pub use kkt::{BorderEntry, BorderRows, KktMatrix};
 pub use ordering::Ordering;
+
+/// The largest block a [`JacobianSink`] receives through its default
+/// [`JacobianSink::add_pair_block`] (`k = dofs.len() <= MAX_BLOCK`: 4 particles in 3D).
+pub const MAX_BLOCK: usize = 12;
+
+/// Receives local Jacobian blocks in the order in which they were declared
+/// ([`BlockStructure::declare_blocks`]; a force term's `jacobian_pattern`).
+///
+/// A block covers `dofs` (velocity coordinates, `k = dofs.len()`); `dfdx` and `dfdv` are `k x k`,
+/// row-major: entry `i*k + j` is `d f[dofs[i]] / d q[dofs[j]]`. `None` means zero.
+pub trait JacobianSink {
+    /// Adds one block.
+    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>);
+
+    /// Adds one two-particle block of the pair form `[[B, -B], [-B, B]]` (springs): `dofs` are the
+    /// `2 d` coordinates of the two particles, `bx` and `bv` the `d x d` blocks `B` of `dfdx` and
+    /// `dfdv` (row-major with stride 3). The same as [`Self::add_block`] with the expanded blocks
+    /// (this default; `dofs.len() <= MAX_BLOCK`); a sink may use the form to do a quarter of the
+    /// work.
+    fn add_pair_block(&mut self, dofs: &[usize], bx: &[f64; 9], bv: Option<&[f64; 9]>) {
+        let k = dofs.len();
+        let d = k / 2;
+        let mut x = [0.0; MAX_BLOCK * MAX_BLOCK];
+        let mut v = [0.0; MAX_BLOCK * MAX_BLOCK];
+        for i in 0..d {
+            for j in 0..d {
+                for (sign, r, c) in [
+                    (1.0, i, j),
+                    (-1.0, i, d + j),
+                    (-1.0, d + i, j),
+                    (1.0, d + i, d + j),
+                ] {
+                    x[r * k + c] = sign * bx[i * 3 + j];
+                    if let Some(bv) = bv {
+                        v[r * k + c] = sign * bv[i * 3 + j];
+                    }
+                }
+            }
+        }
+        self.add_block(dofs, Some(&x[..k * k]), bv.map(|_| &v[..k * k]));
+    }
+}
+
+/// What [`ImplicitMatrix`] needs of a mechanical system: the structure of `M - a dfdv - b dfdx`
+/// (the number of coordinates, which of them are free, the stencils of the Jacobian blocks and
+/// whether they are symmetric) and its values (the diagonal mass, the blocks at a state).
+/// `crate::system::System` implements it; `Mode` is how its blocks are formed (the stiffness
+/// mode, projected or exact).
+pub trait BlockStructure {
+    /// How the blocks are formed (`crate::model::Stiffness` for a system).
+    type Mode: Copy;
+    /// Number of coordinates (velocity coordinates): the size of the full matrix.
+    fn n_coords(&self) -> usize;
+    /// Whether coordinate `i` is free (kept in the matrix; fixed ones are removed).
+    fn is_free(&self, i: usize) -> bool;
+    /// The diagonal mass of every coordinate (`n_coords` long).
+    fn mass_diag(&self) -> &[f64];
+    /// Declares the stencil of every block, once, in the order [`Self::add_blocks`] fills them.
+    fn declare_blocks(&self, block: &mut dyn FnMut(&[usize]));
+    /// Whether every block is symmetric in `mode`.
+    fn blocks_symmetric(&self, mode: Self::Mode) -> bool;
+    /// Adds every block at `(t, x, v)` to `sink`, in declared order.
+    fn add_blocks(&self, t: f64, x: &[f64], v: &[f64], mode: Self::Mode, sink: &mut dyn JacobianSink);
+}
 
 pub(crate) const NONE: u32 = u32::MAX;
 
@@ -80,74 +156,39 @@ pub struct ImplicitMatrix {
 }
 
 impl ImplicitMatrix {
-    /// Builds the pattern of `M - a dfdv - b dfdx` for `sys`.
-    pub fn new(sys: &System, mode: Stiffness) -> Result<Self, LinalgError> {
-        let nv = sys.nv();
+    /// Builds the pattern of `M - a dfdv - b dfdx` for `sys` (the blocks of `mode`).
+    pub fn new<S: BlockStructure + ?Sized>(sys: &S, mode: S::Mode) -> Result<Self, LinalgError> {
+        let nv = sys.n_coords();
         let mut free_of = vec![NONE; nv];
         let mut dof_of = Vec::new();
         for i in 0..nv {
-            if sys.mass.inv_m[i] != 0.0 {
+            if sys.is_free(i) {
                 free_of[i] = dof_of.len() as u32;
                 dof_of.push(i);
             }
         }
         let n = dof_of.len();
-        // every (row, col) entry: diagonal first, then the blocks in declared order
-        let mut entries: Vec<(u32, u32)> = (0..n as u32).map(|i| (i, i)).collect();
-        let mut block_entries: Vec<(u32, u32)> = Vec::new();
-        for term in &sys.forces {
-            term.jacobian_pattern(&mut |dofs: &[usize]| {
-                for &gi in dofs {
-                    for &gj in dofs {
-                        block_entries.push((free_of[gi], free_of[gj]));
-                    }
+        // every (row, col) entry: the diagonal first, then the blocks in declared order
+        let mut pattern = PatternBuilder::new(n, n)?;
+        for i in 0..n as u32 {
+            pattern.push(i, i);
+        }
+        sys.declare_blocks(&mut |dofs: &[usize]| {
+            for &gi in dofs {
+                for &gj in dofs {
+                    pattern.push(free_of[gi], free_of[gj]);
                 }
-            });
-        }
-        entries.extend(block_entries.iter().filter(|(i, j)| *i != NONE && *j != NONE));
-        // CSC: sort by (col, row), dedup
-        entries.sort_unstable_by_key(|&(i, j)| ((j as u64) << 32) | i as u64);
-        entries.dedup();
-        let mut col_ptr = vec![0usize; n + 1];
-        let mut row_idx = Vec::with_capacity(entries.len());
-        for &(i, j) in &entries {
-            col_ptr[j as usize + 1] += 1;
-            row_idx.push(i as usize);
-        }
-        for j in 0..n {
-            col_ptr[j + 1] += col_ptr[j];
-        }
-        drop(entries);
-        let slot = |i: u32, j: u32, col_ptr: &[usize], row_idx: &[usize]| -> u32 {
-            if i == NONE || j == NONE {
-                return NONE;
             }
-            let (s, e) = (col_ptr[j as usize], col_ptr[j as usize + 1]);
-            let k = row_idx[s..e]
-                .binary_search(&(i as usize))
-                .expect("entry in pattern");
-            (s + k) as u32
-        };
-        let diag_slots = (0..n as u32).map(|i| slot(i, i, &col_ptr, &row_idx)).collect();
-        let block_slots = block_entries
-            .iter()
-            .map(|&(i, j)| slot(i, j, &col_ptr, &row_idx))
-            .collect();
-        let nnz = row_idx.len();
-        if nnz >= u32::MAX as usize {
-            return Err(LinalgError::Build(format!(
-                "{nnz} nonzeros do not fit 32-bit slots"
-            )));
-        }
-        let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let a = SparseColMat::new(symbolic, vec![0.0; nnz]);
+        });
+        let (a, mut diag_slots) = pattern.build()?.into_matrix();
+        let block_slots = diag_slots.split_off(n);
         Ok(ImplicitMatrix {
             a,
             free_of,
             dof_of,
             diag_slots,
             block_slots,
-            symmetric: sys.symmetric(mode),
+            symmetric: sys.blocks_symmetric(mode),
         })
     }
 
@@ -163,21 +204,22 @@ impl ImplicitMatrix {
     /// Refills `A = M - cv dfdv - cx dfdx` at `(t, x, v)` in place. When `product` is
     /// `Some((w, y))`, also accumulates `y += dfdx w` (full-length vectors), in the same pass.
     #[allow(clippy::too_many_arguments)]
-    pub fn assemble(
+    pub fn assemble<S: BlockStructure + ?Sized>(
         &mut self,
-        sys: &System,
+        sys: &S,
         t: f64,
         x: &[f64],
         v: &[f64],
-        mode: Stiffness,
+        mode: S::Mode,
         cv: f64,
         cx: f64,
         product: Option<(&[f64], &mut [f64])>,
     ) {
         let vals = self.a.val_mut();
         vals.iter_mut().for_each(|a| *a = 0.0);
+        let mass = sys.mass_diag();
         for (i, &s) in self.diag_slots.iter().enumerate() {
-            vals[s as usize] = sys.mass.m[self.dof_of[i]];
+            vals[s as usize] = mass[self.dof_of[i]];
         }
         let mut sink = AssemblySink {
             slots: &self.block_slots,
@@ -187,7 +229,7 @@ impl ImplicitMatrix {
             cx: -cx,
             product,
         };
-        sys.add_jacobians(t, x, v, mode, &mut sink);
+        sys.add_blocks(t, x, v, mode, &mut sink);
         debug_assert_eq!(sink.cursor, self.block_slots.len(), "pattern and fill disagree");
     }
 

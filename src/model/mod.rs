@@ -52,41 +52,7 @@ impl Stiffness {
     }
 }
 
-/// Receives local Jacobian blocks in the order in which [`Force::jacobian_pattern`] declared them.
-///
-/// A block covers `dofs` (velocity coordinates, `k = dofs.len()`); `dfdx` and `dfdv` are `k x k`,
-/// row-major: entry `i*k + j` is `d f[dofs[i]] / d q[dofs[j]]`. `None` means zero.
-pub trait JacobianSink {
-    /// Adds one block.
-    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>);
-
-    /// Adds one two-particle block of the pair form `[[B, -B], [-B, B]]` (springs): `dofs` are the
-    /// `2 d` coordinates of the two particles, `bx` and `bv` the `d x d` blocks `B` of `dfdx` and
-    /// `dfdv` (row-major with stride 3). The same as [`Self::add_block`] with the expanded blocks
-    /// (this default); a sink may use the form to do a quarter of the work.
-    fn add_pair_block(&mut self, dofs: &[usize], bx: &[f64; 9], bv: Option<&[f64; 9]>) {
-        let k = dofs.len();
-        let d = k / 2;
-        let mut x = [0.0; MAX_K * MAX_K];
-        let mut v = [0.0; MAX_K * MAX_K];
-        for i in 0..d {
-            for j in 0..d {
-                for (sign, r, c) in [
-                    (1.0, i, j),
-                    (-1.0, i, d + j),
-                    (-1.0, d + i, j),
-                    (1.0, d + i, d + j),
-                ] {
-                    x[r * k + c] = sign * bx[i * 3 + j];
-                    if let Some(bv) = bv {
-                        v[r * k + c] = sign * bv[i * 3 + j];
-                    }
-                }
-            }
-        }
-        self.add_block(dofs, Some(&x[..k * k]), bv.map(|_| &v[..k * k]));
-    }
-}
+pub use crate::linalg::JacobianSink;
 
 /// A term of the force.
 pub trait Force: Send + Sync {
