@@ -278,3 +278,273 @@ impl CgSolver {
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
+
+#[cfg(test)]
+mod tests {
+    //! The PCG against the two loops it replaced (the Jacobi CG of this file and the stale-factor
+    //! refinement of `direct.rs`, copied here as they were): the same iterates bit for bit, the same
+    //! iteration counts and residuals, also when they fail.
+    use super::*;
+
+    /// A dense symmetric matrix, row-major.
+    struct Dense {
+        n: usize,
+        a: Vec<f64>,
+    }
+    impl LinearOperator for Dense {
+        fn mul(&self, w: &[f64], y: &mut [f64]) {
+            for i in 0..self.n {
+                y[i] = (0..self.n).map(|j| self.a[i * self.n + j] * w[j]).sum();
+            }
+        }
+    }
+    /// `P^-1` given as a dense matrix (a stale factor stands in as the inverse of a nearby matrix).
+    struct DenseInverse(Dense);
+    impl Preconditioner for DenseInverse {
+        fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+            self.0.mul(r, z);
+        }
+        fn apply_in_place(&mut self, z: &mut [f64]) {
+            let r = z.to_vec();
+            self.0.mul(&r, z);
+        }
+    }
+
+    /// `A = B B^T + shift I` for a pseudo-random `B` (indefinite for a negative shift).
+    fn matrix(n: usize, seed: u64, shift: f64) -> Dense {
+        let mut s = seed;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let b: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = (0..n).map(|k| b[i * n + k] * b[j * n + k]).sum::<f64>();
+            }
+            a[i * n + i] += shift;
+        }
+        Dense { n, a }
+    }
+
+    /// The inverse of `a` by Gauss-Jordan (small, well-conditioned test matrices).
+    fn inverse(a: &Dense) -> Dense {
+        let n = a.n;
+        let mut m = a.a.clone();
+        let mut inv: Vec<f64> = (0..n * n).map(|k| f64::from(u8::from(k / n == k % n))).collect();
+        for c in 0..n {
+            let p = m[c * n + c];
+            for j in 0..n {
+                m[c * n + j] /= p;
+                inv[c * n + j] /= p;
+            }
+            for r in (0..n).filter(|&r| r != c) {
+                let f = m[r * n + c];
+                for j in 0..n {
+                    m[r * n + j] -= f * m[c * n + j];
+                    inv[r * n + j] -= f * inv[c * n + j];
+                }
+            }
+        }
+        Dense { n, a: inv }
+    }
+
+    /// The Jacobi CG as it was: `(z, Ok(iterations) | Err((iterations, residual)))`.
+    fn old_cg(
+        a: &Dense,
+        inv_diag: &[f64],
+        b: &[f64],
+        tol: f64,
+        max_iter: usize,
+    ) -> (Vec<f64>, Result<usize, (usize, f64)>) {
+        let n = b.len();
+        let bnorm = dot(b, b).sqrt();
+        let (mut z, mut r, mut p, mut q, mut s) =
+            (vec![0.0; n], b.to_vec(), vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        if bnorm == 0.0 {
+            return (z, Ok(0));
+        }
+        for i in 0..n {
+            s[i] = inv_diag[i] * r[i];
+        }
+        p.copy_from_slice(&s);
+        let mut rs = dot(&r, &s);
+        let mut res = 1.0;
+        for it in 1..=max_iter {
+            a.mul(&p, &mut q);
+            let pq = dot(&p, &q);
+            if pq <= 0.0 || !pq.is_finite() {
+                return (z, Err((it, res)));
+            }
+            let alpha = rs / pq;
+            for i in 0..n {
+                z[i] += alpha * p[i];
+                r[i] -= alpha * q[i];
+            }
+            res = dot(&r, &r).sqrt() / bnorm;
+            if res <= tol {
+                return (z, Ok(it));
+            }
+            for i in 0..n {
+                s[i] = inv_diag[i] * r[i];
+            }
+            let rs_new = dot(&r, &s);
+            let beta = rs_new / rs;
+            rs = rs_new;
+            for i in 0..n {
+                p[i] = s[i] + beta * p[i];
+            }
+        }
+        (z, Err((max_iter, res)))
+    }
+
+    /// The stale-factor refinement as it was: `(z, ok, iterations, residual)`.
+    fn old_refine(
+        a: &Dense,
+        pinv: &Dense,
+        rhs: &[f64],
+        tol: f64,
+        max_iter: usize,
+    ) -> (Vec<f64>, bool, usize, f64) {
+        let n = rhs.len();
+        let b = rhs.to_vec();
+        let (mut z, mut r, mut p, mut q) = (rhs.to_vec(), vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let bnorm = dot(&b, &b).sqrt();
+        let (mut ok, mut it, mut rel) = (bnorm == 0.0, 0, 0.0);
+        if !ok {
+            pinv.mul(&b, &mut z);
+            a.mul(&z, &mut q);
+            for i in 0..n {
+                r[i] = b[i] - q[i];
+            }
+            rel = dot(&r, &r).sqrt() / bnorm;
+            pinv.mul(&r, &mut p);
+            let mut rz = dot(&r, &p);
+            while rel > tol && it < max_iter && rel.is_finite() {
+                a.mul(&p, &mut q);
+                let alpha = rz / dot(&p, &q);
+                for i in 0..n {
+                    z[i] += alpha * p[i];
+                    r[i] -= alpha * q[i];
+                }
+                it += 1;
+                rel = dot(&r, &r).sqrt() / bnorm;
+                if rel <= tol {
+                    break;
+                }
+                pinv.mul(&r, &mut q);
+                let rz_new = dot(&r, &q);
+                let beta = rz_new / rz;
+                rz = rz_new;
+                for i in 0..n {
+                    p[i] = q[i] + beta * p[i];
+                }
+            }
+            ok = rel <= tol;
+        }
+        (z, ok, it, rel)
+    }
+
+    fn bits(a: &[f64]) -> Vec<u64> {
+        a.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn jacobi_start_matches_the_old_cg_bit_for_bit() {
+        let n = 30;
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+        // converged, iteration limit, breakdown (indefinite)
+        for (shift, max_iter, expect_ok) in [(0.5, 200, true), (0.5, 5, false), (-2.0, 200, false)] {
+            let a = matrix(n, 7, shift);
+            let inv_diag: Vec<f64> = (0..n)
+                .map(|i| a.a[i * n + i])
+                .map(|d| if d > 0.0 { 1.0 / d } else { 1.0 })
+                .collect();
+            let (z_old, old) = old_cg(&a, &inv_diag, &b, 1e-12, max_iter);
+            let mut jacobi = Jacobi { inv_diag };
+            let mut z = vec![f64::NAN; n];
+            let s = PcgSettings {
+                tol: 1e-12,
+                max_iter,
+                start: PcgStart::Zero,
+                stop_on_breakdown: true,
+            };
+            let new = Pcg::new(n).solve(&a, &mut jacobi, &b, &mut z, &s);
+            match (old, new) {
+                (Ok(i0), PcgOutcome::Converged { iterations, .. }) => {
+                    assert!(expect_ok);
+                    assert_eq!(i0, iterations);
+                    assert!(i0 > 5, "{i0} iterations");
+                }
+                (Err((i0, r0)), PcgOutcome::NotConverged { iterations, residual })
+                | (Err((i0, r0)), PcgOutcome::Breakdown { iterations, residual }) => {
+                    assert!(!expect_ok);
+                    assert_eq!((i0, r0.to_bits()), (iterations, residual.to_bits()));
+                }
+                (old, new) => panic!("shift {shift}: old {old:?}, new {new:?}"),
+            }
+            assert_eq!(bits(&z_old), bits(&z), "shift {shift}, max_iter {max_iter}");
+        }
+    }
+
+    #[test]
+    fn preconditioned_start_matches_the_old_refinement_bit_for_bit() {
+        let n = 30;
+        let a = matrix(n, 11, 0.3);
+        // the stale factor: the inverse of a nearby matrix
+        let mut near = matrix(n, 11, 0.3);
+        near.a
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, v)| *v *= 1.0 + 0.02 * ((k % 7) as f64 - 3.0) / 3.0);
+        let sym: Vec<f64> = (0..n * n)
+            .map(|k| 0.5 * (near.a[k] + near.a[(k % n) * n + k / n]))
+            .collect();
+        let pinv = inverse(&Dense { n, a: sym });
+        let b: Vec<f64> = (0..n).map(|i| 1.0 + (i as f64).cos()).collect();
+        for (tol, max_iter) in [(1e-12, 50), (1e-14, 2), (1e-12, 0)] {
+            let (z_old, ok, it, rel) = old_refine(&a, &pinv, &b, tol, max_iter);
+            let mut z = b.clone();
+            let s = PcgSettings {
+                tol,
+                max_iter,
+                start: PcgStart::Preconditioned,
+                stop_on_breakdown: false,
+            };
+            let mut pre = DenseInverse(Dense { n, a: pinv.a.clone() });
+            let new = Pcg::new(n).solve(&a, &mut pre, &b, &mut z, &s);
+            let (ok_new, it_new, rel_new) = match new {
+                PcgOutcome::Converged { iterations, residual } => (true, iterations, residual),
+                PcgOutcome::NotConverged { iterations, residual } => (false, iterations, residual),
+                other => panic!("{other:?}"),
+            };
+            assert_eq!(
+                (ok, it, rel.to_bits()),
+                (ok_new, it_new, rel_new.to_bits()),
+                "tol {tol}, max_iter {max_iter}"
+            );
+            assert_eq!(bits(&z_old), bits(&z), "tol {tol}, max_iter {max_iter}");
+        }
+        // the first case converges in a few iterations, the second stops at its limit
+        assert!(old_refine(&a, &pinv, &b, 1e-12, 50).1);
+        assert!(!old_refine(&a, &pinv, &b, 1e-14, 2).1);
+    }
+
+    #[test]
+    fn zero_right_side_leaves_the_iterate_alone() {
+        let a = matrix(4, 3, 1.0);
+        let mut z = vec![7.0; 4];
+        let s = PcgSettings {
+            tol: 1e-12,
+            max_iter: 10,
+            start: PcgStart::Zero,
+            stop_on_breakdown: true,
+        };
+        let out = Pcg::new(4).solve(&a, &mut Jacobi::new(4), &[0.0; 4], &mut z, &s);
+        assert_eq!(out, PcgOutcome::ZeroRhs);
+        assert_eq!(z, vec![7.0; 4]);
+    }
+}
