@@ -6,10 +6,11 @@
 //! ```
 //! The pattern is built once ([`super::pattern`]) from the force stencils (the pattern of
 //! [`ImplicitMatrix`]) and the constraint rows, given as plain data ([`BorderRows`]: each row's
-//! velocity coordinates and where their values are); both triangles are stored (LDL^T reads the lower one, the residual check
-//! and the LU fallback need the whole). Each Newton iteration refills the values in place through
-//! precomputed slots: `A`'s values are copied, `J`'s entries written from the constraint
-//! Jacobians, and the diagonal of the lower-right block set to `-eps`.
+//! velocity coordinates and where their values are; this module knows no constraint set); both
+//! triangles are stored (LDL^T reads the lower one, the residual check and the LU fallback need
+//! the whole). Each Newton iteration refills the values in place through precomputed slots: `A`'s
+//! values are copied, `J`'s entries written from the Jacobian values the caller passes, and the
+//! diagonal of the lower-right block set to `-eps`.
 //!
 //! With `A` positive definite (the PSD-projected stiffness) and `eps > 0`, `K` is symmetric
 //! quasi-definite, so `L D L^T` exists without pivoting for every symmetric ordering
