@@ -147,13 +147,14 @@ impl System {
     pub fn energy_scale(&self, x: &[f64], v: &[f64]) -> f64 {
         let mut s = self.mass.kinetic(v);
         // prescribed bodies can drag the whole system along: its kinetic energy at their speed
+        // (a body's first `dim` velocity coordinates are its point's: a particle's, a rigid
+        // body's centre)
         let dim = self.layout.dim;
-        let fixed = self.layout.fixed_dofs();
         let (mut mass, mut u2) = (0.0, 0.0f64);
         for b in 0..self.layout.n_bodies() {
-            let o = self.layout.v_offset(b);
+            let o = self.layout.dofs(b).start;
             mass += self.mass.m[o];
-            if fixed[o] {
+            if self.layout.is_fixed(b) {
                 u2 = u2.max(v[o..o + dim].iter().map(|c| c * c).sum());
             }
         }
@@ -168,9 +169,10 @@ impl System {
     }
 
     /// Whether the force derives from potentials and Rayleigh dissipation functions
-    /// (`f = -dU/dx - dPsi/dv`), so that implicit steps minimise an incremental potential.
+    /// (`f = -dU/dx - dPsi/dv`), so that implicit steps minimise an incremental potential: every
+    /// term declares so ([`crate::model::ForceDecl::variational`]).
     pub fn variational(&self) -> bool {
-        self.forces.iter().all(|f| f.variational())
+        self.forces.iter().all(|f| f.declared().variational)
     }
 
     /// `sum_i U_i(x) + g sum_i Psi_i(t, x, v)`: the force part of the incremental potential of an
@@ -183,15 +185,18 @@ impl System {
         e
     }
 
-    /// Whether every Jacobian block is symmetric in `mode`.
+    /// Whether every Jacobian block is symmetric in `mode` (as every term declares).
     pub fn symmetric(&self, mode: Stiffness) -> bool {
-        self.forces.iter().all(|t| t.symmetric(mode))
+        self.forces.iter().all(|t| t.declared().symmetric(mode))
     }
 
-    /// Adds every term's Jacobian blocks to `sink`.
+    /// Adds the Jacobian blocks of every term that has a Jacobian to `sink` (one
+    /// [`Force::jacobian`] look-up per term; a term without one contributes zero).
     pub fn add_jacobians(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
         for term in &self.forces {
-            term.add_jacobians(t, x, v, mode, sink);
+            if let Some(jac) = term.jacobian() {
+                jac.add_blocks(t, x, v, mode, sink);
+            }
         }
     }
 }

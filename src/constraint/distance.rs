@@ -15,7 +15,7 @@
 //! Source: Witkin, "Physically Based Modeling: Constrained Dynamics" (SIGGRAPH 2001 course), the
 //! bead-on-a-wire and tinkertoy examples.
 
-use crate::model::soft::Condition;
+use crate::model::condition::Condition;
 use crate::model::spring::Spring;
 
 /// A rigid rod of length `length` (m).

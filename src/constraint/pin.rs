@@ -8,7 +8,7 @@
 //! reaction force, so the force that holds the point is measured, and it can be kept by any method
 //! (multipliers, projection or penalty).
 
-use crate::model::soft::Condition;
+use crate::model::condition::Condition;
 
 /// A particle pinned at a point.
 #[derive(Clone, Debug)]

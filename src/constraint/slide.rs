@@ -10,7 +10,7 @@
 //! A plane has one normal (given); a line of direction `u` has `dim - 1` normals, built orthonormal to
 //! `u` (in 2D the line is a "plane" of the plane, with one normal).
 
-use crate::model::soft::Condition;
+use crate::model::condition::Condition;
 
 /// A particle on a line or plane.
 #[derive(Clone, Debug)]

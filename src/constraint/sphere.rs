@@ -14,7 +14,7 @@
 //!
 //! Source: Witkin, "Physically Based Modeling: Constrained Dynamics" (SIGGRAPH 2001), section 5.
 
-use crate::model::soft::Condition;
+use crate::model::condition::Condition;
 
 /// A bead on a sphere or circle.
 #[derive(Clone, Debug)]

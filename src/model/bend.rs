@@ -56,8 +56,9 @@
 //! `L = 0`): the angle is undefined; `theta` is taken as 0 and the gradient and Hessian as zero, so
 //! every value stays finite. Near them the gradient grows like `1/h_i` and the Hessian like `1/h_i^2`.
 
-use super::soft::Condition;
+use super::condition::Condition;
 use super::triangle::{cross3, dot3, scale3, skew, sub3};
+use crate::state::ParticleCoords;
 use core::f64::consts::PI;
 
 /// The dihedral-angle condition `C = theta - theta0` (see the module documentation).
@@ -139,9 +140,7 @@ impl Bend {
     /// The hinge at rest in the configuration `x` (global 3D positions).
     pub fn at_rest(e0: usize, e1: usize, p1: usize, p2: usize, x: &[f64]) -> Self {
         let mut xl = [0.0; 12];
-        for (s, &p) in [e0, e1, p1, p2].iter().enumerate() {
-            xl[3 * s..3 * s + 3].copy_from_slice(&x[3 * p..3 * p + 3]);
-        }
+        ParticleCoords::new(3).gather_x(&[e0, e1, p1, p2], x, &mut xl);
         Self::new(e0, e1, p1, p2, Self::angle(&xl))
     }
 

@@ -31,7 +31,7 @@
 //! A one-row stiffness is `(gamma gamma^T) (x) S` with `gamma gamma^T` PSD of rank one, so its exact
 //! PSD projection clamps the 3x3 factor `S` alone: that is the closed form above (the spring's
 //! Baraff–Witkin clamp). The two-row condition is the sum of two such terms, whose projection has no
-//! such form: it is projected numerically (`model::project_psd`), as the [`super::soft::Condition`]
+//! such form: it is projected numerically (`model::project_psd`), as the [`super::condition::Condition`]
 //! contract asks for the projection of the element's whole stiffness. When `|w| = 0` (the triangle is
 //! collapsed along that direction) `w^` is taken as zero: no force, zero Hessian, finite values.
 //!
@@ -58,7 +58,7 @@
 //! ([`ClothRest::from_positions`]: `u` along `x1 - x0`, `v` normal to it in the triangle's plane, so
 //! that the rest configuration is unstretched and unsheared).
 
-use super::soft::Condition;
+use super::condition::Condition;
 
 /// The rest data of a cloth triangle: the deformation-map coefficients `alpha`, `beta` and the rest
 /// area `a` (see the module documentation).

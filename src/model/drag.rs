@@ -5,11 +5,12 @@
 //! ```
 //! Source: Witkin 2001, "Particle System Dynamics", viscous drag.
 
-use super::{Force, JacobianSink, Stiffness};
+use super::{Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness};
+use crate::state::ParticleCoords;
 
 /// Viscous drag `f = -kd v` (kd in N s/m).
 pub struct Drag {
-    dim: usize,
+    coords: ParticleCoords,
     kd: f64,
     moving: Vec<usize>,
 }
@@ -18,66 +19,69 @@ impl Drag {
     /// Drag `kd` on the particles that are not `fixed`.
     pub fn new(dim: usize, kd: f64, fixed: &[bool]) -> Self {
         Drag {
-            dim,
+            coords: ParticleCoords::new(dim),
             kd,
             moving: (0..fixed.len()).filter(|&p| !fixed[p]).collect(),
         }
     }
 }
 
+super::derived_accessors!([] Drag);
+
 impl Force for Drag {
     fn name(&self) -> &str {
         "drag"
     }
-    fn len(&self) -> usize {
-        self.moving.len()
+    /// One element per moving particle; variational with `Psi = kd/2 |v|^2`.
+    fn declared(&self) -> ForceDecl {
+        ForceDecl {
+            elements: self.moving.len(),
+            variational: true,
+            velocity_dependent: true,
+            symmetric_exact: true,
+            symmetric_projected: true,
+        }
     }
-    fn velocity_dependent(&self) -> bool {
-        true
+    fn jacobian(&self) -> Option<&dyn ForceJacobian> {
+        Some(self)
     }
     fn add_force(&self, _t: f64, _x: &[f64], v: &[f64], f: &mut [f64]) {
-        let d = self.dim;
         for &p in &self.moving {
-            for k in 0..d {
-                f[p * d + k] -= self.kd * v[p * d + k];
+            let r = self.coords.v(p);
+            for (fk, vk) in f[r.clone()].iter_mut().zip(&v[r]) {
+                *fk -= self.kd * vk;
             }
         }
     }
     /// `Psi = kd/2 |v|^2`
-    fn variational(&self) -> bool {
-        true
-    }
     fn dissipation(&self, _t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
-        let d = self.dim;
         let mut psi = 0.0;
         for &p in &self.moving {
-            for k in 0..d {
-                psi += 0.5 * self.kd * v[p * d + k] * v[p * d + k];
+            for vk in &v[self.coords.v(p)] {
+                psi += 0.5 * self.kd * vk * vk;
             }
         }
         Some(psi)
     }
-    fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
-        let d = self.dim;
+}
+
+impl ForceJacobian for Drag {
+    fn pattern(&self, block: &mut dyn FnMut(&[usize])) {
         let mut dofs = [0usize; 3];
-        for &p in &self.moving {
-            for k in 0..d {
-                dofs[k] = p * d + k;
-            }
+        for p in &self.moving {
+            let d = self.coords.stencil_dofs(core::slice::from_ref(p), &mut dofs);
             block(&dofs[..d]);
         }
     }
-    fn add_jacobians(&self, _t: f64, _x: &[f64], _v: &[f64], _mode: Stiffness, sink: &mut dyn JacobianSink) {
-        let d = self.dim;
+    fn add_blocks(&self, _t: f64, _x: &[f64], _v: &[f64], _mode: Stiffness, sink: &mut dyn JacobianSink) {
+        let d = self.coords.dim();
         let mut kv = [0.0; 9];
         for k in 0..d {
             kv[k * d + k] = -self.kd;
         }
         let mut dofs = [0usize; 3];
-        for &p in &self.moving {
-            for k in 0..d {
-                dofs[k] = p * d + k;
-            }
+        for p in &self.moving {
+            self.coords.stencil_dofs(core::slice::from_ref(p), &mut dofs);
             sink.add_block(&dofs[..d], None, Some(&kv[..d * d]));
         }
     }

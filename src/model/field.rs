@@ -18,7 +18,8 @@
 //! ```
 //! With `--stiffness projected`, `-dfdx` is replaced by the PSD projection of its symmetric part.
 
-use super::{project_psd, Force, JacobianSink, Stiffness};
+use super::{project_psd, Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness};
+use crate::state::ParticleCoords;
 
 /// The shape of a field.
 #[derive(Clone, Debug)]
@@ -57,6 +58,7 @@ pub enum FieldKind {
 /// A field acting on the moving particles.
 pub struct Field {
     dim: usize,
+    coords: ParticleCoords,
     kind: FieldKind,
     /// drag coefficient towards the field velocity (wind, vortex), N s/m
     kd: f64,
@@ -74,6 +76,7 @@ impl Field {
         };
         Field {
             dim,
+            coords: ParticleCoords::new(dim),
             kind,
             kd,
             moving: (0..m.len()).filter(|&p| !fixed[p]).map(|p| (p, m[p])).collect(),
@@ -101,7 +104,7 @@ impl Field {
     fn rel(&self, x: &[f64], p: usize, c: &[f64; 3]) -> [f64; 3] {
         let mut r = [0.0; 3];
         for k in 0..self.dim {
-            r[k] = x[p * self.dim + k] - c[k];
+            r[k] = x[self.coords.x_dof(p, k)] - c[k];
         }
         r
     }
@@ -129,12 +132,21 @@ impl Force for Field {
     fn name(&self) -> &str {
         &self.name
     }
-    fn len(&self) -> usize {
-        self.moving.len()
+    /// One element per moving particle. Wind and vortex depend on the velocity, the attractor does
+    /// not. The vortex's `w(x)` is not a gradient field: not variational, and its exact `dfdx` is
+    /// not symmetric (its projection is).
+    fn declared(&self) -> ForceDecl {
+        let vortex = matches!(self.kind, FieldKind::Vortex { .. });
+        ForceDecl {
+            elements: self.moving.len(),
+            variational: !vortex,
+            velocity_dependent: !matches!(self.kind, FieldKind::Attractor { .. }),
+            symmetric_exact: !vortex,
+            symmetric_projected: true,
+        }
     }
-
-    fn velocity_dependent(&self) -> bool {
-        !matches!(self.kind, FieldKind::Attractor { .. })
+    fn jacobian(&self) -> Option<&dyn ForceJacobian> {
+        Some(self)
     }
     fn add_force(&self, t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
         let d = self.dim;
@@ -147,7 +159,8 @@ impl Force for Field {
                 let s = gust_factor(*gust, *frequency, t);
                 for &(p, _) in &self.moving {
                     for k in 0..d {
-                        f[p * d + k] += self.kd * (velocity[k] * s - v[p * d + k]);
+                        let i = self.coords.v_dof(p, k);
+                        f[i] += self.kd * (velocity[k] * s - v[i]);
                     }
                 }
             }
@@ -161,7 +174,8 @@ impl Force for Field {
                     let r = self.rel(x, p, centre);
                     let (sr, _, rho2, _) = self.vortex_parts(axis, *core, &r);
                     for k in 0..d {
-                        f[p * d + k] += self.kd * (strength * sr[k] / rho2 - v[p * d + k]);
+                        let i = self.coords.v_dof(p, k);
+                        f[i] += self.kd * (strength * sr[k] / rho2 - v[i]);
                     }
                 }
             }
@@ -175,7 +189,7 @@ impl Force for Field {
                     let rho2 = r.iter().map(|a| a * a).sum::<f64>() + eps * eps;
                     let s = m * strength / (rho2 * rho2.sqrt());
                     for k in 0..d {
-                        f[p * d + k] -= s * r[k];
+                        f[self.coords.v_dof(p, k)] -= s * r[k];
                     }
                 }
             }
@@ -201,10 +215,6 @@ impl Force for Field {
         }
     }
 
-    /// The vortex's `w(x)` is not a gradient field: not variational.
-    fn variational(&self) -> bool {
-        !matches!(self.kind, FieldKind::Vortex { .. })
-    }
     /// Wind: `Psi = kd/2 |v - w(t)|^2`; the vortex's `w(x)` makes it non-variational (`None`); the
     /// attractor does not depend on velocity (`Some(0)`).
     fn dissipation(&self, t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
@@ -219,7 +229,7 @@ impl Force for Field {
                 let mut psi = 0.0;
                 for &(p, _) in &self.moving {
                     for k in 0..d {
-                        psi += 0.5 * self.kd * (v[p * d + k] - velocity[k] * s).powi(2);
+                        psi += 0.5 * self.kd * (v[self.coords.v_dof(p, k)] - velocity[k] * s).powi(2);
                     }
                 }
                 Some(psi)
@@ -240,19 +250,18 @@ impl Force for Field {
             FieldKind::Attractor { strength, eps, .. } => mass * strength.abs() / eps,
         }
     }
+}
 
-    fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
-        let d = self.dim;
+impl ForceJacobian for Field {
+    fn pattern(&self, block: &mut dyn FnMut(&[usize])) {
         let mut dofs = [0usize; 3];
-        for &(p, _) in &self.moving {
-            for k in 0..d {
-                dofs[k] = p * d + k;
-            }
+        for (p, _) in &self.moving {
+            let d = self.coords.stencil_dofs(core::slice::from_ref(p), &mut dofs);
             block(&dofs[..d]);
         }
     }
 
-    fn add_jacobians(&self, _t: f64, x: &[f64], _v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+    fn add_blocks(&self, _t: f64, x: &[f64], _v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
         let d = self.dim;
         let mut dofs = [0usize; 3];
         let mut kv = [0.0; 9];
@@ -260,9 +269,7 @@ impl Force for Field {
             kv[k * d + k] = -self.kd;
         }
         for &(p, m) in &self.moving {
-            for k in 0..d {
-                dofs[k] = p * d + k;
-            }
+            self.coords.stencil_dofs(&[p], &mut dofs);
             let mut kx = [0.0; 9];
             let dfdv = match self.kind {
                 FieldKind::Attractor { .. } => None,
@@ -316,8 +323,6 @@ impl Force for Field {
             sink.add_block(&dofs[..d], dfdx, dfdv);
         }
     }
-
-    fn symmetric(&self, mode: Stiffness) -> bool {
-        !matches!(self.kind, FieldKind::Vortex { .. }) || mode == Stiffness::Projected
-    }
 }
+
+super::derived_accessors!([] Field);

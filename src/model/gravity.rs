@@ -5,11 +5,12 @@
 //! ```
 //! `g` may point anywhere (smoke and flames have it pointing up). Fixed particles feel no force.
 
-use super::Force;
+use super::{Force, ForceDecl, ForceJacobian};
+use crate::state::ParticleCoords;
 
 /// Uniform gravity `g` (m/s^2) on the moving particles.
 pub struct Gravity {
-    dim: usize,
+    coords: ParticleCoords,
     g: [f64; 3],
     /// (particle, mass) of each moving particle
     moving: Vec<(usize, f64)>,
@@ -21,7 +22,7 @@ impl Gravity {
         let mut gg = [0.0; 3];
         gg[..dim].copy_from_slice(&g[..dim]);
         Gravity {
-            dim,
+            coords: ParticleCoords::new(dim),
             g: gg,
             moving: (0..m.len()).filter(|&p| !fixed[p]).map(|p| (p, m[p])).collect(),
         }
@@ -32,44 +33,50 @@ impl Force for Gravity {
     fn name(&self) -> &str {
         "gravity"
     }
-    fn len(&self) -> usize {
-        self.moving.len()
+    /// One element per moving particle; variational (`E` above, `Psi = 0`).
+    fn declared(&self) -> ForceDecl {
+        ForceDecl {
+            elements: self.moving.len(),
+            variational: true,
+            velocity_dependent: false,
+            symmetric_exact: true,
+            symmetric_projected: true,
+        }
+    }
+    /// None: the force depends on neither `x` nor `v`, its Jacobians are zero.
+    fn jacobian(&self) -> Option<&dyn ForceJacobian> {
+        None
     }
     fn add_force(&self, _t: f64, _x: &[f64], _v: &[f64], f: &mut [f64]) {
-        let d = self.dim;
         for &(p, m) in &self.moving {
-            for k in 0..d {
-                f[p * d + k] += m * self.g[k];
+            for (fk, gk) in f[self.coords.v(p)].iter_mut().zip(&self.g) {
+                *fk += m * gk;
             }
         }
     }
     fn potential(&self, x: &[f64]) -> Option<f64> {
-        let d = self.dim;
         let mut e = 0.0;
         for &(p, m) in &self.moving {
-            for k in 0..d {
-                e -= m * self.g[k] * x[p * d + k];
+            for (xk, gk) in x[self.coords.x(p)].iter().zip(&self.g) {
+                e -= m * gk * xk;
             }
         }
         Some(e)
-    }
-    fn variational(&self) -> bool {
-        true
     }
     fn dissipation(&self, _t: f64, _x: &[f64], _v: &[f64]) -> Option<f64> {
         Some(0.0)
     }
     fn energy_scale(&self, x: &[f64]) -> f64 {
         // m |g| times the size of the scene (plus one metre): what a fall across the scene releases.
-        let d = self.dim;
+        let d = self.coords.dim();
         let g = (self.g.iter().map(|a| a * a).sum::<f64>()).sqrt();
         let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         let mut mass = 0.0;
         for &(p, m) in &self.moving {
             mass += m;
-            for k in 0..d {
-                lo[k] = lo[k].min(x[p * d + k]);
-                hi[k] = hi[k].max(x[p * d + k]);
+            for (k, &xk) in x[self.coords.x(p)].iter().enumerate() {
+                lo[k] = lo[k].min(xk);
+                hi[k] = hi[k].max(xk);
             }
         }
         let diag: f64 = (0..d)
@@ -79,3 +86,5 @@ impl Force for Gravity {
         mass * g * (diag + 1.0)
     }
 }
+
+super::derived_accessors!([] Gravity);

@@ -1,22 +1,42 @@
 //! Models: everything that adds to the force `f` and, for implicit steps, to the force Jacobians
 //! `dfdx` and `dfdv`.
 //!
-//! Two small interfaces:
-//! - [`Force`]: a term of the force, with its potential energy where it has one, and its Jacobian
-//!   blocks on small stencils of velocity coordinates (declared once, refilled each step).
-//! - [`Condition`]: a vector function `C(x)` on a stencil of particles with its Jacobian `jac = dC/dx`
-//!   and second derivatives. [`SoftCondition`] turns a list of conditions into a [`Force`] with the
-//!   energy `E = ks/2 |C|^2`.
+//! Three small interfaces:
+//! - [`Force`]: a term of the force (`add_force`), with its potential energy and Rayleigh
+//!   dissipation where it has them, and one [`ForceDecl`] stating its element count and whether it
+//!   is variational, velocity-dependent and symmetric (the flags the integrators read).
+//! - [`ForceJacobian`]: the term's Jacobian blocks on small stencils of velocity coordinates
+//!   (declared once, refilled each step), a separate capability reached by [`Force::jacobian`]; a
+//!   term without one says so (`None`).
+//! - [`Condition`]: a vector function `C(x)` on a stencil of particles with its Jacobian
+//!   `jac = dC/dx` and second derivatives. [`SoftCondition`] turns a list of conditions into a
+//!   [`Force`] with the energy `E = ks/2 |C|^2`; constraints and contacts use them hard.
+//!
+//! Files (one model a file, its math in the file's doc comment):
+//! - `mod.rs`: the interfaces above, [`Stiffness`], [`JacobianSink`], [`project_psd`], [`MODELS`];
+//! - `condition.rs`: the [`Condition`] trait and the exact stiffness of a condition;
+//! - `soft.rs`: [`SoftCondition`], conditions as damped soft energies;
+//! - `spring.rs`: the spring condition (rest length, anchors, damping along or isotropic);
+//! - `triangle.rs`: triangle area in 2D and 3D (and small 3-vector helpers);
+//! - `tetra.rs`: tetrahedron volume;
+//! - `cloth.rs`: Baraff-Witkin stretch and shear;
+//! - `bend.rs`: the dihedral bending angle;
+//! - `gravity.rs`, `drag.rs`, `field.rs`: forces on particles (gravity, viscous drag, wind,
+//!   vortex, attractor).
 //!
 //! Glossary (used in every file): `x` positions, `v` velocities, `f` forces, `m`/`inv_m` masses,
 //! `h` time step, `c` condition values, `jac` its Jacobian (rows of `C` by stencil coordinates,
 //! row-major), `ks`/`kd` stiffness and damping, `dfdx`/`dfdv` force Jacobians, `lambda` multipliers.
 //!
-//! Invariant: particle `p` owns `x[p*dim .. p*dim+dim]` and `v[p*dim .. p*dim+dim]` (particles come
-//! first in the [`crate::state::Layout`]; other bodies, when they exist, follow them).
+//! Coordinates: a model built with `dim` holds a [`crate::state::ParticleCoords`] and finds its
+//! particles' coordinates only through it (particles come first in every
+//! [`crate::state::Layout`]; other bodies, such as rigid ones, follow them and no model touches
+//! their coordinates). Local stencil vectors (`xl`, `jac`, blocks) hold the stencil's particles one
+//! after the other.
 
 pub mod bend;
 pub mod cloth;
+pub mod condition;
 pub mod drag;
 pub mod field;
 pub mod gravity;
@@ -25,7 +45,8 @@ pub mod spring;
 pub mod tetra;
 pub mod triangle;
 
-pub use soft::{Condition, SoftCondition};
+pub use condition::Condition;
+pub use soft::SoftCondition;
 
 /// The largest stencil a local block may have (4 particles in 3D).
 pub const MAX_K: usize = 12;
@@ -52,7 +73,7 @@ impl Stiffness {
     }
 }
 
-/// Receives local Jacobian blocks in the order in which [`Force::jacobian_pattern`] declared them.
+/// Receives local Jacobian blocks in the order in which [`ForceJacobian::pattern`] declared them.
 ///
 /// A block covers `dofs` (velocity coordinates, `k = dofs.len()`); `dfdx` and `dfdv` are `k x k`,
 /// row-major: entry `i*k + j` is `d f[dofs[i]] / d q[dofs[j]]`. `None` means zero.
@@ -88,17 +109,52 @@ pub trait JacobianSink {
     }
 }
 
-/// A term of the force.
+/// What a force term declares about itself: known without evaluating it, fixed when the term is
+/// built, returned whole by [`Force::declared`] (so there is one place to read and one to test:
+/// `tests/force_declarations.rs` checks every field against the term's behaviour).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ForceDecl {
+    /// number of elements (springs, particles, ...), as `stiffbench check` prints it
+    pub elements: usize,
+    /// whether the force is `-dU/dx - dPsi/dv` with the term's [`Force::potential`] `U` (zero when
+    /// it has none) and [`Force::dissipation`] `Psi` (zero when it has none), so that implicit
+    /// steps may minimise an incremental potential; `false` is the safe answer
+    pub variational: bool,
+    /// whether the force depends on the velocities (damping, drag, wind); when `false`, `add_force`
+    /// does not read `v` and the blocks have no `dfdv`
+    pub velocity_dependent: bool,
+    /// whether the Jacobian blocks are symmetric with [`Stiffness::Exact`]
+    pub symmetric_exact: bool,
+    /// whether the Jacobian blocks are symmetric with [`Stiffness::Projected`]
+    pub symmetric_projected: bool,
+}
+
+impl ForceDecl {
+    /// Whether the Jacobian blocks are symmetric in `mode`.
+    #[inline]
+    pub fn symmetric(&self, mode: Stiffness) -> bool {
+        match mode {
+            Stiffness::Exact => self.symmetric_exact,
+            Stiffness::Projected => self.symmetric_projected,
+        }
+    }
+}
+
+/// A term of the force: what every integrator needs. Its Jacobian, which implicit steps need, is
+/// the separate capability [`ForceJacobian`] (as diffsol's `NonLinearOp` and
+/// `NonLinearOpJacobian`), reached through [`Force::jacobian`].
+///
+/// `dyn Force` has the derived accessors `len`, `variational`, `velocity_dependent`,
+/// `symmetric(mode)` (read off [`Force::declared`]) and `jacobian_pattern`, `add_jacobians`
+/// (through [`Force::jacobian`]; nothing when the term has none), so they cannot disagree with the
+/// declaration.
 pub trait Force: Send + Sync {
     /// Name of the term (a column of energy.csv).
     fn name(&self) -> &str;
-    /// Number of elements (springs, particles, ...), for `stiffbench check`.
-    fn len(&self) -> usize;
-    /// True when the term has no elements.
-    fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// `f += f_term(t, x, v)`.
+    /// The term's declaration (see [`ForceDecl`]); cheap (no pass over the elements), as the
+    /// integrators read it every step.
+    fn declared(&self) -> ForceDecl;
+    /// `f += f_term(t, x, v)`; touches only the coordinates of the term's own particles.
     fn add_force(&self, t: f64, x: &[f64], v: &[f64], f: &mut [f64]);
     /// Potential energy (J), or `None` for a non-conservative term.
     fn potential(&self, _x: &[f64]) -> Option<f64> {
@@ -110,32 +166,122 @@ pub trait Force: Send + Sync {
     fn dissipation(&self, _t: f64, _x: &[f64], _v: &[f64]) -> Option<f64> {
         None
     }
-    /// Whether the force is `-dU/dx - dPsi/dv` with the term's [`Force::potential`] `U` (zero when
-    /// it has none) and [`Force::dissipation`] `Psi` (zero when it has none): a property of the
-    /// term, known without evaluating it. The default is the safe `false`.
-    fn variational(&self) -> bool {
-        false
-    }
-    /// A scale of the energy this term can put into the system (J), used by divergence detection
-    /// when the initial energy is zero (for example `1/2 m |w|^2` for a wind).
+    /// A scale of the energy this term can put into the system from outside (J), used by
+    /// divergence detection when the initial energy is zero (for example `1/2 m |w|^2` for a wind,
+    /// a fall across the scene for gravity). Zero (the default) for a term that only stores or
+    /// dissipates energy: its potential's magnitude is counted already
+    /// ([`crate::system::System::energy_scale`]). It stays here, beside `potential` and
+    /// `dissipation`, because it is the same kind of thing: energy bookkeeping at `x`, which only the
+    /// term can know and which is no flag.
     fn energy_scale(&self, _x: &[f64]) -> f64 {
         0.0
     }
-    /// Declares the stencils of the Jacobian blocks, once per scene, in the order in which
-    /// [`Force::add_jacobians`] fills them.
-    fn jacobian_pattern(&self, _block: &mut dyn FnMut(&[usize])) {}
-    /// Adds the Jacobian blocks at `(t, x, v)`.
-    fn add_jacobians(&self, _t: f64, _x: &[f64], _v: &[f64], _mode: Stiffness, _sink: &mut dyn JacobianSink) {
+    /// The term's Jacobian, or `None` when it has none: stated by every term, not defaulted.
+    /// Implicit steps then take the term's `dfdx` and `dfdv` as zero, which is right only for a
+    /// force that depends on neither `x` nor `v` (gravity); `tests/force_declarations.rs` checks it.
+    fn jacobian(&self) -> Option<&dyn ForceJacobian>;
+}
+
+/// The Jacobian capability of a [`Force`]: blocks `dfdx`, `dfdv` on small stencils of velocity
+/// coordinates, declared once per scene and refilled each step. Symmetry is declared with the
+/// term ([`ForceDecl::symmetric`]).
+pub trait ForceJacobian {
+    /// Declares the stencils of the blocks, once per scene, in the order in which
+    /// [`ForceJacobian::add_blocks`] fills them.
+    fn pattern(&self, block: &mut dyn FnMut(&[usize]));
+    /// Adds the blocks at `(t, x, v)` in `mode`, one [`JacobianSink`] call per declared stencil.
+    fn add_blocks(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink);
+}
+
+/// The accessors derived from [`Force::declared`] and [`Force::jacobian`] (the names callers and
+/// tests use), on every force term.
+impl<'a> dyn Force + 'a {
+    /// Number of elements ([`ForceDecl::elements`]).
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.declared().elements
     }
-    /// Whether the force depends on the velocities (damping, drag, wind).
-    fn velocity_dependent(&self) -> bool {
-        false
+    /// True when the term has no elements.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
-    /// Whether the blocks this term produces in `mode` are symmetric.
-    fn symmetric(&self, _mode: Stiffness) -> bool {
-        true
+    /// [`ForceDecl::variational`].
+    #[inline]
+    pub fn variational(&self) -> bool {
+        self.declared().variational
+    }
+    /// [`ForceDecl::velocity_dependent`].
+    #[inline]
+    pub fn velocity_dependent(&self) -> bool {
+        self.declared().velocity_dependent
+    }
+    /// [`ForceDecl::symmetric`].
+    #[inline]
+    pub fn symmetric(&self, mode: Stiffness) -> bool {
+        self.declared().symmetric(mode)
+    }
+    /// [`ForceJacobian::pattern`]; declares nothing for a term without a Jacobian.
+    #[inline]
+    pub fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
+        if let Some(j) = self.jacobian() {
+            j.pattern(block);
+        }
+    }
+    /// [`ForceJacobian::add_blocks`]; adds nothing for a term without a Jacobian.
+    #[inline]
+    pub fn add_jacobians(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+        if let Some(j) = self.jacobian() {
+            j.add_blocks(t, x, v, mode, sink);
+        }
     }
 }
+
+/// The same derived accessors as on `dyn Force`, as inherent methods of a concrete force type
+/// (so `term.velocity_dependent()` reads the same on a `Drag` as on a `Box<dyn Force>`): each one
+/// calls the `dyn Force` one.
+macro_rules! derived_accessors {
+    ([$($gen:tt)*] $ty:ty) => {
+        impl<$($gen)*> $ty {
+            /// Number of elements ([`crate::model::ForceDecl::elements`]).
+            pub fn len(&self) -> usize {
+                <dyn $crate::model::Force>::len(self)
+            }
+            /// True when the term has no elements.
+            pub fn is_empty(&self) -> bool {
+                <dyn $crate::model::Force>::is_empty(self)
+            }
+            /// [`crate::model::ForceDecl::variational`].
+            pub fn variational(&self) -> bool {
+                <dyn $crate::model::Force>::variational(self)
+            }
+            /// [`crate::model::ForceDecl::velocity_dependent`].
+            pub fn velocity_dependent(&self) -> bool {
+                <dyn $crate::model::Force>::velocity_dependent(self)
+            }
+            /// [`crate::model::ForceDecl::symmetric`].
+            pub fn symmetric(&self, mode: $crate::model::Stiffness) -> bool {
+                <dyn $crate::model::Force>::symmetric(self, mode)
+            }
+            /// [`crate::model::ForceJacobian::pattern`] (nothing without a Jacobian).
+            pub fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
+                <dyn $crate::model::Force>::jacobian_pattern(self, block)
+            }
+            /// [`crate::model::ForceJacobian::add_blocks`] (nothing without a Jacobian).
+            pub fn add_jacobians(
+                &self,
+                t: f64,
+                x: &[f64],
+                v: &[f64],
+                mode: $crate::model::Stiffness,
+                sink: &mut dyn $crate::model::JacobianSink,
+            ) {
+                <dyn $crate::model::Force>::add_jacobians(self, t, x, v, mode, sink)
+            }
+        }
+    };
+}
+pub(crate) use derived_accessors;
 
 /// Projects a symmetric `k x k` row-major matrix to positive semi-definite in place (eigenvalues
 /// clamped at zero), by cyclic Jacobi rotations on the stack: no allocation.
@@ -213,12 +359,6 @@ pub fn project_psd(a: &mut [f64], k: usize) {
             a[i * k + j] = s;
         }
     }
-}
-
-/// The velocity coordinates of particle `p` in `dim` dimensions.
-#[inline]
-pub fn dofs_of(p: usize, dim: usize) -> core::ops::Range<usize> {
-    p * dim..p * dim + dim
 }
 
 /// A model a scene can name, for `stiffbench list`.

@@ -1,9 +1,9 @@
-//! Conditions and their use as soft energies.
+//! Conditions used as soft energies.
 //!
-//! A condition is a vector function `C(x)` (`rows` values) of the positions of a few particles (its
-//! stencil, `k = particles * dim` coordinates), with its Jacobian `jac = dC/dx` (`rows x k`) and the
-//! second derivatives `d2C_i/dx2` (`k x k`). Used as a soft energy (Witkin 2001, "Physically Based
-//! Modeling", energy functions; Baraff & Witkin 1998, section 4):
+//! A [`Condition`] (see [`super::condition`]: `C(x)` on a stencil of particles, `k` local
+//! coordinates, its Jacobian `jac = dC/dx` and second derivatives `d2C_i/dx2`) used as a soft
+//! energy (Witkin 2001, "Physically Based Modeling", energy functions; Baraff & Witkin 1998,
+//! section 4):
 //!
 //! ```text
 //! E    = ks/2 |C|^2
@@ -27,52 +27,10 @@
 //! `kd D v` go to the condition's closed-form stiffness, which adds the symmetric part of their
 //! position derivative itself.
 
-use super::{Force, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
+use super::{Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
+use crate::state::ParticleCoords;
 
-/// A vector condition `C(x)` on a stencil of particles.
-pub trait Condition: Send + Sync {
-    /// Number of rows of `C` (at most [`MAX_ROWS`]).
-    fn rows(&self) -> usize;
-    /// The particles of the stencil, in the order of the local coordinates.
-    fn particles(&self) -> &[usize];
-    /// Writes `c` (`rows`) and `jac` (`rows x k`, row-major) at the stencil positions `xl` (`k`).
-    fn eval(&self, xl: &[f64], c: &mut [f64], jac: &mut [f64]);
-    /// Writes `d2C_row/dx2` (`k x k`, row-major) at `xl`.
-    fn hessian(&self, xl: &[f64], row: usize, out: &mut [f64]);
-    /// Writes the PSD projection of the stiffness `ks jac^T jac + sum_i s_i d2C_i/dx2` in closed
-    /// form and returns true, or returns false to let the caller project numerically; `s` holds the
-    /// row forces `ks c_i + kd cdot_i`.
-    fn projected_stiffness(&self, _xl: &[f64], _s: &[f64], _jac: &[f64], _ks: f64, _out: &mut [f64]) -> bool {
-        false
-    }
-    /// For a two-particle condition whose Jacobian is `[Ja, -Ja]` and whose stiffness has the pair
-    /// form `[[B, -B], [-B, B]]` (springs), or a one-particle condition whose stiffness is `B`
-    /// alone (anchored springs): writes the `d x d` block `B` (row-major, stride 3) of the
-    /// projected stiffness (`projected`) or of the exact one, and returns true. `s` holds the row
-    /// forces, `sd` the damped rates `kd D v` of the condition's own damping rows
-    /// ([`Self::damping_rows`]; empty when it has none). The default (false) sends the element
-    /// through the general `k x k` path.
-    fn pair_stiffness(
-        &self,
-        _xl: &[f64],
-        _s: &[f64],
-        _sd: &[f64],
-        _ks: f64,
-        _projected: bool,
-        _out: &mut [f64; 9],
-    ) -> bool {
-        false
-    }
-    /// The rows `D` of the damped rates `D v`, when the condition is not damped along its own rows:
-    /// writes `D` (`m x k`, row-major, `m <= MAX_ROWS`) at `xl` and returns `Some(m)`. The damping
-    /// is then `f = -kd D^T D v`, `dfdv = -kd D^T D`, `Psi = kd/2 |D v|^2`; the row forces `s`
-    /// hold only `ks c`, and the position derivative of the damping is the condition's to supply
-    /// through [`Self::pair_stiffness`] (the general path leaves it out). `None` (the default):
-    /// `D = jac`, the damping along the rows.
-    fn damping_rows(&self, _xl: &[f64], _out: &mut [f64]) -> Option<usize> {
-        None
-    }
-}
+pub use super::condition::{exact_stiffness, Condition};
 
 /// One soft element: a condition with its stiffness and damping.
 #[derive(Clone, Debug)]
@@ -88,9 +46,10 @@ pub struct Element<C> {
 /// A list of conditions used as the soft energy `E = ks/2 |C|^2` with damping `-kd jac^T Cdot`.
 pub struct SoftCondition<C> {
     name: String,
-    dim: usize,
-    /// the elements
-    pub elements: Vec<Element<C>>,
+    coords: ParticleCoords,
+    elements: Vec<Element<C>>,
+    /// whether some element is damped (`kd != 0`): the term depends on the velocities
+    damped: bool,
 }
 
 impl<C: Condition> SoftCondition<C> {
@@ -98,68 +57,24 @@ impl<C: Condition> SoftCondition<C> {
     pub fn new(name: impl Into<String>, dim: usize, elements: Vec<Element<C>>) -> Self {
         SoftCondition {
             name: name.into(),
-            dim,
+            coords: ParticleCoords::new(dim),
+            damped: elements.iter().any(|e| e.kd != 0.0),
             elements,
         }
     }
 
-    #[inline]
-    fn gather(&self, cond: &C, q: &[f64], out: &mut [f64; MAX_K]) -> usize {
-        let d = self.dim;
-        let mut k = 0;
-        for &p in cond.particles() {
-            out[k..k + d].copy_from_slice(&q[p * d..p * d + d]);
-            k += d;
-        }
-        k
+    /// The elements (fixed once built, so that the declaration stays true).
+    pub fn elements(&self) -> &[Element<C>] {
+        &self.elements
     }
 
     #[inline]
     fn dofs(&self, cond: &C, out: &mut [usize; MAX_K]) -> usize {
-        let d = self.dim;
-        let mut k = 0;
-        for &p in cond.particles() {
-            for a in 0..d {
-                out[k + a] = p * d + a;
-            }
-            k += d;
-        }
-        k
+        self.coords.stencil_dofs(cond.particles(), out)
     }
 }
 
-/// `out = ks jac^T jac + sum_i s_i H_i` (`k x k`): the stiffness with row forces `s` (`s = ks c`
-/// without damping: the exact Hessian of `ks/2 |C|^2`).
-pub fn exact_stiffness<C: Condition>(
-    cond: &C,
-    xl: &[f64],
-    s: &[f64],
-    jac: &[f64],
-    ks: f64,
-    k: usize,
-    out: &mut [f64],
-) {
-    let rows = cond.rows();
-    for i in 0..k {
-        for j in 0..k {
-            let mut acc = 0.0;
-            for r in 0..rows {
-                acc += jac[r * k + i] * jac[r * k + j];
-            }
-            out[i * k + j] = ks * acc;
-        }
-    }
-    let mut hess = [0.0; MAX_K * MAX_K];
-    for r in 0..rows {
-        if s[r] == 0.0 {
-            continue;
-        }
-        cond.hessian(xl, r, &mut hess[..k * k]);
-        for e in 0..k * k {
-            out[e] += s[r] * hess[e];
-        }
-    }
-}
+super::derived_accessors!([C: Condition] SoftCondition<C>);
 
 /// One element's local values on the stack: positions, velocities, `C`, `jac`, the damping rows
 /// and the row forces.
@@ -212,7 +127,7 @@ impl Local {
 
     /// Loads element `e` at `(x, v)`; `v` is read only when `kd != 0`.
     fn load<C: Condition>(&mut self, sc: &SoftCondition<C>, e: &Element<C>, x: &[f64], v: &[f64]) {
-        let k = sc.gather(&e.cond, x, &mut self.xl);
+        let k = sc.coords.gather_x(e.cond.particles(), x, &mut self.xl);
         sc.dofs(&e.cond, &mut self.dofs);
         let rows = e.cond.rows();
         (self.k, self.rows) = (k, rows);
@@ -226,7 +141,7 @@ impl Local {
             0
         };
         if damped {
-            sc.gather(&e.cond, v, &mut self.vl);
+            sc.coords.gather_v(e.cond.particles(), v, &mut self.vl);
         }
         let (dr, m) = self.damping();
         let mut rate = [0.0; MAX_ROWS];
@@ -268,12 +183,19 @@ impl<C: Condition> Force for SoftCondition<C> {
     fn name(&self) -> &str {
         &self.name
     }
-    fn len(&self) -> usize {
-        self.elements.len()
+    /// Variational with `Psi = sum kd/2 |D v|^2` (see [`Force::dissipation`] below); symmetric in
+    /// both modes (`jac^T jac`, symmetric Hessians, `D^T D`); velocity-dependent when damped.
+    fn declared(&self) -> ForceDecl {
+        ForceDecl {
+            elements: self.elements.len(),
+            variational: true,
+            velocity_dependent: self.damped,
+            symmetric_exact: true,
+            symmetric_projected: true,
+        }
     }
-
-    fn velocity_dependent(&self) -> bool {
-        self.elements.iter().any(|e| e.kd != 0.0)
+    fn jacobian(&self) -> Option<&dyn ForceJacobian> {
+        Some(self)
     }
     fn add_force(&self, _t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
         let mut l = Local::new();
@@ -300,7 +222,7 @@ impl<C: Condition> Force for SoftCondition<C> {
         let mut jac = [0.0; MAX_ROWS * MAX_K];
         let mut e_total = 0.0;
         for e in &self.elements {
-            let k = self.gather(&e.cond, x, &mut xl);
+            let k = self.coords.gather_x(e.cond.particles(), x, &mut xl);
             let rows = e.cond.rows();
             e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
             e_total += 0.5 * e.ks * c[..rows].iter().map(|ci| ci * ci).sum::<f64>();
@@ -311,9 +233,6 @@ impl<C: Condition> Force for SoftCondition<C> {
     /// `Psi = sum kd/2 |D v|^2` with the damping rows `D` (`jac` unless the condition has its
     /// own; the position derivative of the damping is not part of it, as the non-symmetric part
     /// of it is left out of `dfdx`).
-    fn variational(&self) -> bool {
-        true
-    }
     fn dissipation(&self, _t: f64, x: &[f64], v: &[f64]) -> Option<f64> {
         let mut l = Local::new();
         let mut psi = 0.0;
@@ -329,8 +248,10 @@ impl<C: Condition> Force for SoftCondition<C> {
         }
         Some(psi)
     }
+}
 
-    fn jacobian_pattern(&self, block: &mut dyn FnMut(&[usize])) {
+impl<C: Condition> ForceJacobian for SoftCondition<C> {
+    fn pattern(&self, block: &mut dyn FnMut(&[usize])) {
         let mut dofs = [0; MAX_K];
         for e in &self.elements {
             let k = self.dofs(&e.cond, &mut dofs);
@@ -338,7 +259,7 @@ impl<C: Condition> Force for SoftCondition<C> {
         }
     }
 
-    fn add_jacobians(&self, _t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+    fn add_blocks(&self, _t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
         let mut l = Local::new();
         for e in &self.elements {
             l.load(self, e, x, v);
@@ -360,7 +281,7 @@ impl<C: Condition> SoftCondition<C> {
         mode: Stiffness,
         sink: &mut dyn JacobianSink,
     ) -> bool {
-        let (d, k, rows) = (self.dim, l.k, l.rows);
+        let (d, k, rows) = (self.coords.dim(), l.k, l.rows);
         let mut bx = [0.0; 9];
         let projected = mode == Stiffness::Projected;
         if !((k == 2 * d || k == d)

@@ -42,7 +42,7 @@
 //! Source: Witkin, "Physically Based Modeling: Particle System Dynamics" (SIGGRAPH 2001 course), damped
 //! springs; Baraff & Witkin, "Large Steps in Cloth Simulation" (SIGGRAPH 1998), section 5.
 
-use super::soft::Condition;
+use super::condition::Condition;
 
 /// What a spring's damper acts on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -25,8 +25,9 @@
 //! volume constraint and its gradients. The Hessian is derived here (the determinant is trilinear in
 //! the edges) and checked against finite differences in `tests/model_energies.rs`.
 
-use super::soft::Condition;
+use super::condition::Condition;
 use super::triangle::{add_block3, cross3, dot3, skew, sub3};
+use crate::state::ParticleCoords;
 
 /// The volume condition `C = det[b - a, c - a, d - a] / 6 - V0` (see the module documentation).
 #[derive(Clone, Debug)]
@@ -48,9 +49,7 @@ impl Tetra {
     /// The tetrahedron `a, b, c, d` at rest in the configuration `x` (global 3D positions).
     pub fn at_rest(a: usize, b: usize, c: usize, d: usize, x: &[f64]) -> Self {
         let mut xl = [0.0; 12];
-        for (s, &p) in [a, b, c, d].iter().enumerate() {
-            xl[3 * s..3 * s + 3].copy_from_slice(&x[3 * p..3 * p + 3]);
-        }
+        ParticleCoords::new(3).gather_x(&[a, b, c, d], x, &mut xl);
         Self::new(a, b, c, d, Self::volume(&xl))
     }
 

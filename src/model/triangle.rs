@@ -48,7 +48,8 @@
 //! Complex Deformable Solids" (CGI 2004), area conservation; the Hessians are derived here and checked
 //! against finite differences in `tests/model_energies.rs`.
 
-use super::soft::Condition;
+use super::condition::Condition;
+use crate::state::ParticleCoords;
 
 // Small vector helpers shared by the area, volume and bending conditions.
 
@@ -123,7 +124,8 @@ impl Triangle2 {
 
     /// The triangle `a, b, c` at rest in the configuration `x` (global 2D positions).
     pub fn at_rest(a: usize, b: usize, c: usize, x: &[f64]) -> Self {
-        let p = |i: usize| [x[2 * i], x[2 * i + 1]];
+        let pc = ParticleCoords::new(2);
+        let p = |i: usize| [x[pc.x_dof(i, 0)], x[pc.x_dof(i, 1)]];
         Self::new(a, b, c, Self::cross(p(a), p(b), p(c)))
     }
 
@@ -194,9 +196,7 @@ impl Triangle3 {
     /// The triangle `a, b, c` at rest in the configuration `x` (global 3D positions).
     pub fn at_rest(a: usize, b: usize, c: usize, x: &[f64]) -> Self {
         let mut xl = [0.0; 9];
-        for (s, &p) in [a, b, c].iter().enumerate() {
-            xl[3 * s..3 * s + 3].copy_from_slice(&x[3 * p..3 * p + 3]);
-        }
+        ParticleCoords::new(3).gather_x(&[a, b, c], x, &mut xl);
         Self::new(a, b, c, Self::area(&xl))
     }
 
