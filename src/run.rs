@@ -11,7 +11,7 @@
 
 use crate::constraint::rows::Multipliers;
 use crate::constraint::{Method, RowValues};
-use crate::contact::Row;
+use crate::contact::ContactRow;
 use crate::diagnostics::{EnergyWatch, DEFAULT_ENERGY_FACTOR};
 use crate::integrate::{self, Options, StepStats};
 use crate::state::State;
@@ -312,7 +312,7 @@ impl Record {
 /// equation without feedback), and for penalty the penalty force `-J^T (ks C + kd Cdot)`.
 struct Monitor {
     vals: RowValues,
-    rows: Vec<Row>,
+    rows: Vec<ContactRow>,
     mult: Option<Multipliers>,
     f: Vec<f64>,
     lambda: Vec<f64>,
@@ -350,9 +350,7 @@ impl Monitor {
 
     fn observe(&mut self, sys: &System, s: &State) {
         let (c, cdot) = sys.constraints.violation(&s.x, &s.v, &mut self.vals);
-        let pen = sys
-            .contacts
-            .max_penetration(&s.x, &sys.mass.inv_m, &mut self.rows);
+        let pen = sys.contacts.max_penetration(&sys.layout, &s.x, &mut self.rows);
         let c = c.max(pen);
         self.max_c = self.max_c.max(c);
         self.max_cdot = self.max_cdot.max(cdot);

@@ -1,8 +1,8 @@
 //! Inequality constraints `C(x) >= 0`: particles against obstacles (planes, inside or outside
 //! spheres) and distance limits on rods (joint limits), with restitution and Coulomb friction.
 //!
-//! Each pair (particle, obstacle) or limit is a one-row condition, the gap `phi(x)` with its normal
-//! Jacobian `J_n = dphi/dx`:
+//! Each pair (particle, obstacle) or side of a limit is a one-row [`Condition`]
+//! (`crate::model::Condition`), the gap `phi(x)` with its normal Jacobian `J_n = dphi/dx`:
 //!
 //! ```text
 //! plane  n . x >= offset:        phi = n . x - offset,       J_n = n^T
@@ -10,12 +10,38 @@
 //! inside a sphere (c, R):        phi = R - |x - c|,          J_n = -u^T
 //! rod limit  min <= l <= max:    phi = l - min  or  max - l,  J_n = +-[u^T, -u^T]
 //! ```
-//! Contacts are resolved after each step of any integrator ([`crate::integrate::constrained`]),
-//! by the QP of [`qp`] (the default) or the simple response of [`simple`]; `docs/constraints.md`
-//! has the formulation and its sources.
+//! Contacts are resolved after each step of any integrator, by the QP of [`qp`] (the default) or
+//! the simple response of [`simple`]; both read only the [`ContactSet`], the [`Layout`] and the
+//! [`Mass`] (no `System`). `docs/constraints.md` has the formulation and its sources.
+//!
+//! Files:
+//! - `mod.rs`: the scene's data ([`Shape`], [`Obstacle`], [`Limit`]), the `[contact]` settings
+//!   ([`ContactMethod`], [`Penetration`], [`ContactSettings`]), the [`ContactSet`] and
+//!   [`ContactError`];
+//! - `obstacle.rs`: [`ObstacleGap`], the gap of a particle to a plane or sphere, as a condition;
+//! - `limit.rs`: [`LimitGap`], one side of a distance limit on the spring's rod geometry, as a
+//!   condition (with the choice at coincident points);
+//! - `row.rs`: [`ContactRow`] (a gap condition evaluated at a state, with friction tangents and the
+//!   products `J_n w`, `J_n W J_n^T`, `W J_n^T s`), [`Source`], and the set's active rows and
+//!   push-out;
+//! - `qp.rs`: [`ContactQp`], the velocity QP with friction (clarabel), and its [`ContactStats`];
+//! - `simple.rs`: [`SimpleResponse`], the course's reflection with push-back or interpolation.
+//!
+//! [`Condition`]: crate::model::Condition
+//! [`Layout`]: crate::state::Layout
+//! [`Mass`]: crate::state::Mass
 
+pub mod limit;
+pub mod obstacle;
 pub mod qp;
+pub mod row;
 pub mod simple;
+
+pub use limit::LimitGap;
+pub use obstacle::ObstacleGap;
+pub use qp::{ContactQp, ContactStats};
+pub use row::{ContactRow, Source};
+pub use simple::SimpleResponse;
 
 /// The shape of an obstacle.
 #[derive(Clone, Debug, PartialEq)]
@@ -135,36 +161,6 @@ impl Default for ContactSettings {
     }
 }
 
-/// Where a contact row comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Source {
-    /// obstacle `o` and particle `p`
-    Obstacle(usize, usize),
-    /// limit `l`: `false` for `min`, `true` for `max`
-    Limit(usize, bool),
-}
-
-/// One contact row: the gap, its normal Jacobian, and the tangent directions for friction.
-#[derive(Clone, Copy, Debug)]
-pub struct Row {
-    /// where it comes from
-    pub source: Source,
-    /// particles
-    pub parts: [usize; 2],
-    /// number of particles (1 or 2)
-    pub np: usize,
-    /// `J_n`, `dim` numbers per particle
-    pub jac: [f64; 6],
-    /// tangent directions (obstacles only), `dim - 1` of them
-    pub tangents: [[f64; 3]; 2],
-    /// gap (m)
-    pub phi: f64,
-    /// restitution
-    pub e: f64,
-    /// friction
-    pub mu: f64,
-}
-
 /// The obstacles and limits of a system.
 #[derive(Clone, Debug, Default)]
 pub struct ContactSet {
@@ -176,27 +172,6 @@ pub struct ContactSet {
     pub limits: Vec<Limit>,
     /// settings
     pub settings: ContactSettings,
-}
-
-fn tangents_of(n: &[f64; 3], dim: usize) -> [[f64; 3]; 2] {
-    if dim == 2 {
-        return [[-n[1], n[0], 0.0], [0.0; 3]];
-    }
-    let e = if n[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
-    } else {
-        [0.0, 1.0, 0.0]
-    };
-    let d = e[0] * n[0] + e[1] * n[1] + e[2] * n[2];
-    let t = [e[0] - d * n[0], e[1] - d * n[1], e[2] - d * n[2]];
-    let l = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
-    let t1 = [t[0] / l, t[1] / l, t[2] / l];
-    let t2 = [
-        n[1] * t1[2] - n[2] * t1[1],
-        n[2] * t1[0] - n[0] * t1[2],
-        n[0] * t1[1] - n[1] * t1[0],
-    ];
-    [t1, t2]
 }
 
 impl ContactSet {
@@ -211,205 +186,27 @@ impl ContactSet {
     pub fn is_empty(&self) -> bool {
         self.obstacles.is_empty() && self.limits.is_empty()
     }
-
-    /// The row from `source` at positions `x`.
-    pub fn row(&self, source: Source, x: &[f64]) -> Row {
-        let d = self.dim;
-        let mut row = Row {
-            source,
-            parts: [0; 2],
-            np: 1,
-            jac: [0.0; 6],
-            tangents: [[0.0; 3]; 2],
-            phi: 0.0,
-            e: 0.0,
-            mu: 0.0,
-        };
-        match source {
-            Source::Obstacle(o, p) => {
-                let ob = &self.obstacles[o];
-                row.parts = [p, p];
-                row.e = ob.restitution;
-                row.mu = ob.friction;
-                let xp = &x[p * d..p * d + d];
-                let n = match &ob.shape {
-                    Shape::Plane { normal, offset } => {
-                        row.phi = (0..d).map(|k| normal[k] * xp[k]).sum::<f64>() - offset;
-                        *normal
-                    }
-                    Shape::Sphere {
-                        centre,
-                        radius,
-                        inside,
-                    } => {
-                        let mut r = [0.0; 3];
-                        for k in 0..d {
-                            r[k] = xp[k] - centre[k];
-                        }
-                        let l = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                        // at the centre the direction is undefined: take the first axis
-                        let u = if l > 0.0 {
-                            [r[0] / l, r[1] / l, r[2] / l]
-                        } else {
-                            [1.0, 0.0, 0.0]
-                        };
-                        if *inside {
-                            row.phi = radius - l;
-                            [-u[0], -u[1], -u[2]]
-                        } else {
-                            row.phi = l - radius;
-                            u
-                        }
-                    }
-                };
-                row.jac[..d].copy_from_slice(&n[..d]);
-                row.tangents = tangents_of(&n, d);
-            }
-            Source::Limit(l, upper) => {
-                let lim = &self.limits[l];
-                row.parts = lim.parts;
-                row.np = lim.n_parts;
-                row.e = lim.restitution;
-                let a = lim.parts[0];
-                let mut r = [0.0; 3];
-                for k in 0..d {
-                    let other = if lim.n_parts == 2 {
-                        x[lim.parts[1] * d + k]
-                    } else {
-                        lim.anchor[k]
-                    };
-                    r[k] = x[a * d + k] - other;
-                }
-                let len = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
-                let u = if len > 0.0 {
-                    [r[0] / len, r[1] / len, r[2] / len]
-                } else {
-                    [1.0, 0.0, 0.0]
-                };
-                let s = if upper { -1.0 } else { 1.0 };
-                row.phi = if upper {
-                    lim.max.unwrap_or(f64::INFINITY) - len
-                } else {
-                    len - lim.min.unwrap_or(0.0)
-                };
-                for k in 0..d {
-                    row.jac[k] = s * u[k];
-                    if lim.n_parts == 2 {
-                        row.jac[d + k] = -s * u[k];
-                    }
-                }
-            }
-        }
-        row
-    }
-
-    /// Every row whose gap at `x` is below `margin`, for the moving particles (`inv_m` non-zero).
-    pub fn active(&self, x: &[f64], inv_m: &[f64], margin: f64, out: &mut Vec<Row>) {
-        out.clear();
-        let d = self.dim;
-        let n = inv_m.len() / d.max(1);
-        for o in 0..self.obstacles.len() {
-            for p in 0..n {
-                if inv_m[p * d] == 0.0 {
-                    continue;
-                }
-                let row = self.row(Source::Obstacle(o, p), x);
-                if row.phi < margin {
-                    out.push(row);
-                }
-            }
-        }
-        for (l, lim) in self.limits.iter().enumerate() {
-            let moving = lim.parts[..lim.n_parts].iter().any(|&p| inv_m[p * d] != 0.0);
-            if !moving {
-                continue;
-            }
-            for upper in [false, true] {
-                if (upper && lim.max.is_none()) || (!upper && lim.min.is_none()) {
-                    continue;
-                }
-                let row = self.row(Source::Limit(l, upper), x);
-                if row.phi < margin {
-                    out.push(row);
-                }
-            }
-        }
-    }
-
-    /// The deepest penetration `max(0, -phi)` over all rows at `x` (m).
-    pub fn max_penetration(&self, x: &[f64], inv_m: &[f64], buf: &mut Vec<Row>) -> f64 {
-        if self.is_empty() {
-            return 0.0;
-        }
-        self.active(x, inv_m, 0.0, buf);
-        buf.iter().fold(0.0f64, |m, r| m.max(-r.phi))
-    }
-
-    /// `J_n w` for one row.
-    pub fn jn(&self, row: &Row, w: &[f64]) -> f64 {
-        let d = self.dim;
-        let mut s = 0.0;
-        for i in 0..row.np {
-            for k in 0..d {
-                s += row.jac[i * d + k] * w[row.parts[i] * d + k];
-            }
-        }
-        s
-    }
-
-    /// `J_n W J_n^T` for one row.
-    pub fn jwj(&self, row: &Row, inv_m: &[f64]) -> f64 {
-        let d = self.dim;
-        let mut s = 0.0;
-        for i in 0..row.np {
-            for k in 0..d {
-                s += row.jac[i * d + k].powi(2) * inv_m[row.parts[i] * d + k];
-            }
-        }
-        s
-    }
-
-    /// `q += W J_n^T * s` for one row.
-    pub fn add_wjt(&self, row: &Row, inv_m: &[f64], s: f64, q: &mut [f64]) {
-        let d = self.dim;
-        for i in 0..row.np {
-            for k in 0..d {
-                let g = row.parts[i] * d + k;
-                q[g] += inv_m[g] * row.jac[i * d + k] * s;
-            }
-        }
-    }
-
-    /// Pushes the positions out of every penetrating row (`phi < 0`) along `W J_n^T`, by
-    /// Gauss-Seidel sweeps (at most `sweeps`), re-evaluating each row. Returns the remaining
-    /// deepest penetration.
-    pub fn push_out(&self, rows: &[Row], inv_m: &[f64], x: &mut [f64], sweeps: usize) -> f64 {
-        let mut worst = 0.0f64;
-        for _ in 0..sweeps {
-            worst = 0.0;
-            for r in rows {
-                let row = self.row(r.source, x);
-                if row.phi >= 0.0 {
-                    continue;
-                }
-                worst = worst.max(-row.phi);
-                let k = self.jwj(&row, inv_m);
-                if k > 0.0 {
-                    self.add_wjt(&row, inv_m, -row.phi / k, x);
-                }
-            }
-            if worst == 0.0 {
-                break;
-            }
-        }
-        worst
-    }
 }
 
-/// Failures of the contact resolution (recorded as a divergence).
+/// Failures of the contact resolution (recorded as a run's divergence, the Display text its
+/// reason).
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum ContactError {
-    /// the QP had no solution or the solver failed
-    #[error("contact QP failed: {0}")]
-    Qp(String),
+    /// clarabel refused the QP's settings
+    #[error("contact QP failed: settings: {0}")]
+    Settings(String),
+    /// clarabel could not set the QP up
+    #[error("contact QP failed: set-up: {0}")]
+    SetUp(String),
+    /// the QP ended without a solution (infeasible: rows that leave no room; iteration limit)
+    #[error("contact QP failed: {status:?} with {rows} active contact rows")]
+    Unsolved {
+        /// clarabel's status
+        status: clarabel::solver::SolverStatus,
+        /// the active contact rows
+        rows: usize,
+    },
+    /// the solution holds a NaN or an infinity
+    #[error("contact QP failed: non-finite solution")]
+    NonFinite,
 }

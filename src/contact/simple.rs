@@ -11,100 +11,123 @@
 //! resting particle from bouncing (a row that is not an impact gets `e = 0`). Rows are treated one
 //! at a time (no coupling between simultaneous contacts) and there is no friction.
 
-use super::{ContactSet, Penetration, Row};
-use crate::system::System;
+use super::{ContactRow, ContactSet, Penetration, Source};
+use crate::state::{Layout, Mass, ParticleCoords};
+
+/// The most stencil coordinates of a row (two particles in 3D).
+const K: usize = 6;
 
 /// The simple response with its scratch.
 #[derive(Default)]
 pub struct SimpleResponse {
-    rows: Vec<Row>,
+    rows: Vec<ContactRow>,
 }
 
 impl SimpleResponse {
-    /// Resolves the step from `(x0, v0)` that produced `(x, v)` over `h`; returns the active rows.
+    /// Resolves the contacts of `set` after the step from `(x0, v0)` that produced `(x, v)` over
+    /// `h`; returns the number of active rows.
+    #[allow(clippy::too_many_arguments)]
     pub fn resolve(
         &mut self,
-        sys: &System,
+        set: &ContactSet,
+        layout: &Layout,
+        mass: &Mass,
         x0: &[f64],
         v0: &[f64],
         x: &mut [f64],
         v: &mut [f64],
         h: f64,
     ) -> usize {
-        let set: &ContactSet = &sys.contacts;
-        let inv_m = &sys.mass.inv_m;
-        let d = set.dim;
-        set.active(x, inv_m, 0.0, &mut self.rows);
+        let coords = layout.particle_coords();
+        let inv_m = &mass.inv_m;
+        set.active(layout, x, 0.0, &mut self.rows);
         for i in 0..self.rows.len() {
             let src = self.rows[i].source;
-            let row = set.row(src, x);
+            let row = set.row(coords, src, x);
             if row.phi >= 0.0 {
                 continue;
             }
-            if set.settings.penetration == Penetration::Interpolate {
-                // bisection on s in [0, 1] for phi(x0 + s (x - x0)) = 0 over the row's particles
-                let parts: Vec<usize> = row.parts[..row.np].to_vec();
-                let mut xs = x.to_vec();
-                let at = |s: f64, xs: &mut Vec<f64>| {
-                    for &p in &parts {
-                        for k in 0..d {
-                            let g = p * d + k;
-                            xs[g] = x0[g] + s * (x[g] - x0[g]);
-                        }
-                    }
-                    set.row(src, xs).phi
-                };
-                if at(0.0, &mut xs) >= 0.0 {
-                    let (mut lo, mut hi) = (0.0, 1.0);
-                    for _ in 0..60 {
-                        let mid = 0.5 * (lo + hi);
-                        if at(mid, &mut xs) >= 0.0 {
-                            lo = mid;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    at(lo, &mut xs);
-                    let hit = set.row(src, &xs);
-                    reflect(set, &hit, inv_m, v0, v);
-                    // finish the step from the impact point with the reflected velocity
-                    for &p in &parts {
-                        for k in 0..d {
-                            let g = p * d + k;
-                            x[g] = xs[g] + (1.0 - lo) * h * v[g];
-                        }
-                    }
-                    let after = set.row(src, x);
-                    if after.phi < 0.0 {
-                        push(set, &after, inv_m, x);
-                    }
-                    continue;
-                }
+            if set.settings.penetration == Penetration::Interpolate
+                && interpolate(set, coords, inv_m, &row, x0, v0, x, v, h)
+            {
+                continue;
             }
-            push(set, &row, inv_m, x);
-            let row = set.row(src, x);
-            reflect(set, &row, inv_m, v0, v);
+            row.push(inv_m, x);
+            let row = set.row(coords, src, x);
+            reflect(&row, inv_m, v0, v);
         }
         self.rows.len()
     }
 }
 
-fn push(set: &ContactSet, row: &Row, inv_m: &[f64], x: &mut [f64]) {
-    let k = set.jwj(row, inv_m);
-    if k > 0.0 {
-        set.add_wjt(row, inv_m, -row.phi / k, x);
+/// Goes back along the step to the impact time `s h` of the penetrating `row`
+/// (`phi(x0 + s (x - x0)) = 0` over the row's particles, by bisection), reflects there and
+/// finishes the step with the reflected velocity. Returns false (nothing done) when the row
+/// already penetrated at the step's start.
+#[allow(clippy::too_many_arguments)]
+fn interpolate(
+    set: &ContactSet,
+    coords: ParticleCoords,
+    inv_m: &[f64],
+    row: &ContactRow,
+    x0: &[f64],
+    v0: &[f64],
+    x: &mut [f64],
+    v: &mut [f64],
+    h: f64,
+) -> bool {
+    let src: Source = row.source;
+    let parts = &row.parts[..row.np];
+    let (mut a, mut b, mut xs) = ([0.0; K], [0.0; K], [0.0; K]);
+    let k = coords.gather_x(parts, x0, &mut a);
+    coords.gather_x(parts, x, &mut b);
+    // the row's stencil at s along the step
+    let at = |s: f64, xs: &mut [f64; K]| {
+        for j in 0..k {
+            xs[j] = a[j] + s * (b[j] - a[j]);
+        }
+        set.row_at(coords, src, &xs[..k]).phi
+    };
+    if at(0.0, &mut xs) < 0.0 {
+        return false;
     }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if at(mid, &mut xs) >= 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    at(lo, &mut xs);
+    let hit = set.row_at(coords, src, &xs[..k]);
+    reflect(&hit, inv_m, v0, v);
+    // finish the step from the impact point with the reflected velocity
+    let d = coords.dim();
+    for (i, &p) in parts.iter().enumerate() {
+        for c in 0..d {
+            x[coords.x_dof(p, c)] = xs[i * d + c] + (1.0 - lo) * h * v[coords.v_dof(p, c)];
+        }
+    }
+    let after = set.row(coords, src, x);
+    if after.phi < 0.0 {
+        after.push(inv_m, x);
+    }
+    true
 }
 
-fn reflect(set: &ContactSet, row: &Row, inv_m: &[f64], v0: &[f64], v: &mut [f64]) {
-    let (vn, vn0) = (set.jn(row, v), set.jn(row, v0));
+/// Reflects the normal velocity of `row` with restitution (`e = 0` when the row is not an
+/// impact), leaving the tangential velocity as it is.
+fn reflect(row: &ContactRow, inv_m: &[f64], v0: &[f64], v: &mut [f64]) {
+    let (vn, vn0) = (row.jn(v), row.jn(v0));
     if vn >= 0.0 {
         return;
     }
     let impact = -vn0 > (vn - vn0).abs();
     let e = if impact { row.e } else { 0.0 };
-    let k = set.jwj(row, inv_m);
+    let k = row.jwj(inv_m);
     if k > 0.0 {
-        set.add_wjt(row, inv_m, -(1.0 + e) * vn / k, v);
+        row.add_wjt_v(inv_m, -(1.0 + e) * vn / k, v);
     }
 }

@@ -60,7 +60,7 @@ impl Constrained {
         Ok(Constrained {
             inner,
             projector,
-            qp: ContactQp::default(),
+            qp: ContactQp::new(&sys.constraints),
             simple: SimpleResponse::default(),
             x0: vec![0.0; sys.layout.nx()],
             v0: vec![0.0; sys.nv()],
@@ -123,7 +123,16 @@ impl Constrained {
                 ContactMethod::Qp => {
                     let q = self
                         .qp
-                        .resolve(sys, &self.v0, &mut s.x, &mut s.v, h, self.inner.position_weight())
+                        .resolve(
+                            &sys.contacts,
+                            &sys.layout,
+                            &sys.mass,
+                            &self.v0,
+                            &mut s.x,
+                            &mut s.v,
+                            h,
+                            self.inner.position_weight(),
+                        )
                         .map_err(|e| StepError::Contact(e.to_string()).with_work(stats))?;
                     stats.contact_solves += q.solves;
                     stats.qp_iterations += q.iterations;
@@ -132,9 +141,16 @@ impl Constrained {
                     }
                 }
                 ContactMethod::Simple => {
-                    let rows = self
-                        .simple
-                        .resolve(sys, &self.x0, &self.v0, &mut s.x, &mut s.v, h);
+                    let rows = self.simple.resolve(
+                        &sys.contacts,
+                        &sys.layout,
+                        &sys.mass,
+                        &self.x0,
+                        &self.v0,
+                        &mut s.x,
+                        &mut s.v,
+                        h,
+                    );
                     if rows > 0 {
                         // it reflects velocities and moves positions without a force model
                         self.inner.restart();

@@ -154,7 +154,10 @@ impl Spring {
         }
     }
 
-    fn length_and_dir(&self, xl: &[f64]) -> (f64, [f64; 3]) {
+    /// The rod geometry at the stencil positions `xl`: the length `l = |d|` and the direction
+    /// `u = d / l` (zero at coincident points, `l = 0`). The distance limits of
+    /// [`crate::contact`] measure their gaps with it.
+    pub fn length_and_dir(&self, xl: &[f64]) -> (f64, [f64; 3]) {
         let d = self.d(xl);
         let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         if l > 0.0 {
