@@ -25,7 +25,9 @@
 //!   products `J_n w`, `J_n W J_n^T`, `W J_n^T s`), [`Source`], and the set's active rows and
 //!   push-out;
 //! - `qp.rs`: [`ContactQp`], the velocity QP with friction (clarabel), and its [`ContactStats`];
-//! - `simple.rs`: [`SimpleResponse`], the course's reflection with push-back or interpolation.
+//! - `simple.rs`: [`SimpleResponse`], the course's reflection with push-back or interpolation;
+//! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
+//!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
 //! [`Condition`]: crate::model::Condition
 //! [`Layout`]: crate::state::Layout
@@ -42,6 +44,9 @@ pub use obstacle::ObstacleGap;
 pub use qp::{ContactQp, ContactStats};
 pub use row::{ContactRow, Source};
 pub use simple::SimpleResponse;
+
+#[cfg(test)]
+mod tests;
 
 /// The shape of an obstacle.
 #[derive(Clone, Debug, PartialEq)]

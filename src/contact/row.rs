@@ -47,7 +47,7 @@ pub struct ContactRow {
 }
 
 /// Two (2D: one) unit tangents orthogonal to the unit normal `n`.
-fn tangents_of(n: &[f64; 3], dim: usize) -> [[f64; 3]; 2] {
+pub(super) fn tangents_of(n: &[f64; 3], dim: usize) -> [[f64; 3]; 2] {
     if dim == 2 {
         return [[-n[1], n[0], 0.0], [0.0; 3]];
     }
