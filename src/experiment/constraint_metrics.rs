@@ -21,7 +21,7 @@
 //! height of a particle above a plane through the origin is its gravity potential over `m g`, and
 //! on an incline the distance slid is `s = -dU / (m g sin theta)`, the speed `sqrt(2 K / m)`.
 
-use super::data::{EnergySeries, Row};
+use super::data::{EnergySeries, ResultRow};
 use super::report::Input;
 use super::ExperimentError;
 use std::fmt::Write as _;
@@ -122,7 +122,7 @@ fn e3(x: f64) -> String {
     format!("{x:.3e}")
 }
 
-fn combo_label(keys: &[String], row: &Row) -> String {
+fn combo_label(keys: &[String], row: &ResultRow) -> String {
     keys.iter()
         .zip(&row.sweep)
         .map(|(k, v)| format!("{k} = {v}"))
@@ -130,7 +130,7 @@ fn combo_label(keys: &[String], row: &Row) -> String {
         .join(", ")
 }
 
-fn row_of<'a>(rows: &'a [Row], s: &EnergySeries) -> Option<&'a Row> {
+fn row_of<'a>(rows: &'a [ResultRow], s: &EnergySeries) -> Option<&'a ResultRow> {
     rows.iter().find(|r| r.run_index == s.run_index)
 }
 
@@ -227,7 +227,7 @@ fn drift(inp: &Input, keys: &[String]) -> Vec<String> {
             continue;
         }
         seen.push(id);
-        let group: Vec<&Row> = rows
+        let group: Vec<&ResultRow> = rows
             .iter()
             .filter(|q| q.integrator == r.integrator && q.dt == r.dt && q.completed())
             .collect();
@@ -259,7 +259,7 @@ fn drift(inp: &Input, keys: &[String]) -> Vec<String> {
 fn penalty(inp: &Input, keys: &[String]) -> Vec<String> {
     let rows = inp.rows;
     let mut out = Vec::new();
-    let ks_of = |r: &Row| r.sweep.first().and_then(|s| s.parse::<f64>().ok());
+    let ks_of = |r: &ResultRow| r.sweep.first().and_then(|s| s.parse::<f64>().ok());
     let mut names: Vec<&str> = Vec::new();
     for r in rows {
         if !names.contains(&r.integrator.as_str()) {

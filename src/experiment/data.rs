@@ -40,7 +40,7 @@ pub const RESULT_TAIL: [&str; 11] = [
 
 /// One run: a row of results.csv.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Row {
+pub struct ResultRow {
     /// index of the run in the expansion (combination, integrator, dt)
     pub run_index: usize,
     /// integrator name
@@ -141,15 +141,15 @@ fn parse<T: std::str::FromStr>(s: &str, what: &str) -> Result<T, String> {
     s.parse().map_err(|_| format!("{what}: cannot read \"{s}\""))
 }
 
-impl Row {
+impl ResultRow {
     /// The row of a finished run.
-    pub fn from_outcome(run_index: usize, o: &Outcome, error: Option<f64>, sweep: Vec<String>) -> Row {
+    pub fn from_outcome(run_index: usize, o: &Outcome, error: Option<f64>, sweep: Vec<String>) -> ResultRow {
         let s = &o.summary;
-        Row {
+        ResultRow {
             run_index,
             integrator: s.integrator.clone(),
             dt: s.dt,
-            status: s.status.clone(),
+            status: super::lookup::status_text(o),
             steps: s.steps,
             wall_s: s.wall_s,
             error,
@@ -215,7 +215,7 @@ pub fn results_header(keys: &[String]) -> Vec<String> {
 }
 
 /// Writes results.csv.
-pub fn write_results(path: &Path, keys: &[String], rows: &[Row]) -> Result<(), String> {
+pub fn write_results(path: &Path, keys: &[String], rows: &[ResultRow]) -> Result<(), String> {
     let mut w = csv::Writer::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
     w.write_record(results_header(keys)).map_err(|e| e.to_string())?;
     for r in rows {
@@ -225,7 +225,7 @@ pub fn write_results(path: &Path, keys: &[String], rows: &[Row]) -> Result<(), S
 }
 
 /// Reads results.csv written by [`write_results`].
-pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
+pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<ResultRow>, String> {
     let file = path.display().to_string();
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{file}: {e}"))?;
     let header: Vec<String> = r
@@ -247,7 +247,7 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<Row>, String> {
         let f = |i: usize| rec.get(i).unwrap_or("");
         let w = |s: &str| format!("{file}: row {}: {s}", line + 1);
         let t = 8 + nk;
-        rows.push(Row {
+        rows.push(ResultRow {
             integrator: f(0).to_string(),
             dt: parse(f(1), &w("dt"))?,
             status: f(2).to_string(),

@@ -16,14 +16,16 @@
 //! Baraff-Witkin cloth elements), as in `stiffbench::output::topology_of`. Shards and `merge` do
 //! not produce these outputs.
 
-use super::data::Row;
+use super::data::ResultRow;
 use super::plot::{self, Kind, Plot, Scale, Series};
+use super::exec::run_config;
+use super::lookup;
 use super::spec::{render_value, values_equal, Spec};
 use super::ExperimentError;
 use crate::output::image::{write_png, View};
 use crate::output::topology_of;
 use crate::output::visual::{default_view, render_options};
-use crate::run::{simulate, RunConfig};
+use crate::run::simulate;
 use std::fmt::Write as _;
 use std::path::Path;
 use toml::Value;
@@ -207,7 +209,7 @@ pub fn parse(text: &str, spec: &Spec) -> Result<Option<Output>, ExperimentError>
 }
 
 /// What [`produce`] made, to be written by [`write`].
-pub struct Produced {
+pub struct FrameOutputs {
     images: Vec<(
         String,
         crate::output::obj::Topology,
@@ -217,20 +219,6 @@ pub struct Produced {
         String,
     )>,
     shape: Vec<(usize, f64)>,
-}
-
-fn config(spec: &Spec, sc: &crate::scene::Scene, name: &str, dt: f64, t_end: f64) -> RunConfig {
-    let mut cfg = RunConfig::new(name, dt, t_end);
-    if let Some(r) = spec.rtol.or(sc.integrator.rtol) {
-        cfg.opts.rtol = r;
-    }
-    if let Some(a) = spec.atol.or(sc.integrator.atol) {
-        cfg.opts.atol = a;
-    }
-    if let Some(f) = sc.divergence_energy_factor {
-        cfg.energy_factor = f;
-    }
-    cfg
 }
 
 /// The area of triangle `t` (signed in 2D).
@@ -252,7 +240,7 @@ fn area(x: &[f64], dim: usize, t: [usize; 3]) -> f64 {
 }
 
 /// Runs the runs `out` needs again (in parallel on the current pool) and draws the images.
-pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[Row]) -> Produced {
+pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[ResultRow]) -> FrameOutputs {
     use rayon::prelude::*;
     let t_end = prep.t_end;
     let images = out
@@ -262,7 +250,7 @@ pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[
         .map(|(k, im)| {
             let sc = &prep.scenes[im.combination];
             let o = simulate(&sc.system, sc.state.clone(), &{
-                let mut c = config(spec, sc, &im.integrator, im.dt, t_end);
+                let mut c = run_config(spec, sc, &im.integrator, im.dt, t_end);
                 c.trajectory = false;
                 c.every = c.n_steps().max(1);
                 c
@@ -286,7 +274,7 @@ pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[
                 } else {
                     format!(" ({combo})")
                 },
-                o.summary.status,
+                lookup::status_text(&o),
                 o.state.t,
                 o.summary.steps,
                 o.summary.wall_s
@@ -303,11 +291,11 @@ pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[
         .collect();
     let shape = if out.shape_error {
         rows.par_iter()
-            .filter(|r| r.status == "completed")
+            .filter(|r| r.completed())
             .map(|r| {
                 let (c, _, _) = spec.run_at(r.run_index);
                 let sc = &prep.scenes[c];
-                let mut cfg = config(spec, sc, &r.integrator, r.dt, t_end);
+                let mut cfg = run_config(spec, sc, &r.integrator, r.dt, t_end);
                 cfg.trajectory = true;
                 cfg.every = 1;
                 let o = simulate(&sc.system, sc.state.clone(), &cfg);
@@ -328,12 +316,12 @@ pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[
     } else {
         Vec::new()
     };
-    Produced { images, shape }
+    FrameOutputs { images, shape }
 }
 
 /// Writes the images, shape_error.csv and its plot into `dir`, and appends their section to
 /// `dir/report.md` when it exists.
-pub fn write(dir: &Path, spec: &Spec, rows: &[Row], p: &Produced) -> Result<(), String> {
+pub fn write(dir: &Path, spec: &Spec, rows: &[ResultRow], p: &FrameOutputs) -> Result<(), String> {
     let mut md = String::new();
     if !p.images.is_empty() {
         let _ = writeln!(md, "## Final frames\n");
@@ -390,11 +378,7 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[Row], p: &Produced) -> Result<(), 
                     match series.iter_mut().find(|s| s.label == label) {
                         Some(s) => s.points.push((x, *err)),
                         None => {
-                            let color = crate::integrate::INTEGRATORS
-                                .iter()
-                                .position(|i| i.name == r.integrator)
-                                .unwrap_or(0)
-                                + series.len();
+                            let color = lookup::integrator_color(&r.integrator) + series.len();
                             series.push(Series {
                                 label,
                                 points: vec![(x, *err)],

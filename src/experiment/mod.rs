@@ -22,13 +22,14 @@
 
 pub mod constraint_metrics;
 pub mod data;
+pub mod lookup;
 pub mod exec;
 pub mod frames;
 pub mod plot;
 pub mod report;
 pub mod spec;
 
-pub use data::{EnergySeries, Row, StabRow};
+pub use data::{EnergySeries, ResultRow, StabRow};
 pub use spec::{ErrorNorm, Reference, Spec};
 
 use crate::output::folder::{self, FolderError};

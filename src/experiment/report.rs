@@ -2,11 +2,11 @@
 //! one): work-precision, error against step with nominal slopes, energy against time, the
 //! stability map, observed orders, and sentences computed from the data.
 
-use super::data::{EnergySeries, Row, StabRow};
+use super::data::{EnergySeries, ResultRow, StabRow};
 use super::plot::{self, Kind, Plot, Scale, Series};
-use super::spec::{render_value, ErrorNorm, Reference, Spec};
+use super::lookup;
+use super::spec::{render_value, ErrorNorm, Reference, Spec, StabilitySpec};
 use super::Meta;
-use crate::integrate;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -17,7 +17,7 @@ pub struct Input<'a> {
     /// meta data (t_end, notes)
     pub meta: &'a Meta,
     /// all rows, by run index
-    pub rows: &'a [Row],
+    pub rows: &'a [ResultRow],
     /// all stability rows, by task index
     pub stability: &'a [StabRow],
     /// energy series of the chosen runs
@@ -28,10 +28,7 @@ pub struct Input<'a> {
 const MAX_COMBO_PLOTS: usize = 6;
 
 fn color_of(name: &str) -> usize {
-    integrate::INTEGRATORS
-        .iter()
-        .position(|i| i.name == name)
-        .unwrap_or(0)
+    lookup::integrator_color(name)
 }
 
 fn pct(x: f64) -> String {
@@ -80,7 +77,7 @@ pub fn loglog_slope(points: &[(f64, f64)]) -> Option<f64> {
 pub const ORDER_FLOOR: f64 = 1e-12;
 
 /// The (dt, error) points of one integrator in one combination used for the order fit.
-pub fn order_points(rows: &[Row], integrator: &str, combo_rows: &[usize]) -> Vec<(f64, f64)> {
+pub fn order_points(rows: &[ResultRow], integrator: &str, combo_rows: &[usize]) -> Vec<(f64, f64)> {
     let mut pts: Vec<(f64, f64)> = combo_rows
         .iter()
         .map(|&i| &rows[i])
@@ -103,7 +100,7 @@ struct Order {
     points: usize,
 }
 
-fn orders(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<Order> {
+fn orders(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize]) -> Vec<Order> {
     spec.integrators
         .iter()
         .map(|name| {
@@ -115,7 +112,7 @@ fn orders(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<Order> {
             };
             Order {
                 integrator: name.clone(),
-                nominal: integrate::info(name).map(|i| i.order).unwrap_or(0),
+                nominal: lookup::integrator_info(name).map(|i| i.order).unwrap_or(0),
                 all: loglog_slope(&pts),
                 local,
                 points: pts.len(),
@@ -126,14 +123,14 @@ fn orders(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<Order> {
 
 /// The target error of the cost comparison: given, or the smallest power of ten that at least
 /// half of the integrators (and at least two) reach.
-fn target_errors(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Vec<f64> {
+fn target_errors(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize]) -> Vec<f64> {
     if !spec.plot.target_error.is_empty() {
         return spec.plot.target_error.clone();
     }
     target_error(spec, rows, combo_rows).into_iter().collect()
 }
 
-fn target_error(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Option<f64> {
+fn target_error(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize]) -> Option<f64> {
     let mut mins: Vec<f64> = spec
         .integrators
         .iter()
@@ -155,7 +152,7 @@ fn target_error(spec: &Spec, rows: &[Row], combo_rows: &[usize]) -> Option<f64> 
 }
 
 /// The cheapest run of each integrator reaching `target`: (integrator, wall_s, force evals, dt).
-fn cost_at(spec: &Spec, rows: &[Row], combo_rows: &[usize], target: f64) -> Vec<(String, f64, usize, f64)> {
+fn cost_at(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize], target: f64) -> Vec<(String, f64, usize, f64)> {
     let mut out = Vec::new();
     for name in &spec.integrators {
         let best = combo_rows
@@ -194,7 +191,7 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
                 let m = spec.dt.iter().copied().fold(f64::INFINITY, f64::min).min(t_end) / 10.0;
                 format!("{} (a tenth of the smallest step)", g(m))
             });
-            let adaptive = integrate::info(integrator).is_some_and(|i| i.adaptive);
+            let adaptive = lookup::integrator_info(integrator).is_some_and(|i| i.adaptive);
             if adaptive {
                 let r = rtol.unwrap_or(1e-10);
                 format!(
@@ -209,18 +206,44 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
     }
 }
 
-/// Writes report.md and the plots into `dir`.
+/// Writes report.md and the plots into `dir`: the set-up, the findings, the constraint metrics,
+/// the sections of the body (per combination: work-precision, error against step and observed
+/// orders; energy against time; the stability frontier; the results table and why runs
+/// diverged), and the list of files.
 pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
     let spec = inp.spec;
     let _png = plot::png_while(spec.plot.png);
-    let rows = inp.rows;
-    let t_end = inp.meta.t_end;
-    let combos = spec.combinations();
     let per_combo = spec.integrators.len() * spec.dt.len();
-    let unit = spec.error_norm.unit();
-    let has_ref = !matches!(spec.reference, Reference::None);
     let mut md = String::new();
     let mut findings: Vec<String> = Vec::new();
+    setup_section(&mut md, inp);
+    let mut body = String::new();
+    if per_combo > 0 {
+        runs_sections(dir, inp, &mut body, &mut findings)?;
+    }
+    if !inp.energy.is_empty() {
+        energy_section(dir, inp, &mut body, &mut findings)?;
+    }
+    if let Some(st) = &spec.stability {
+        stability_section(dir, st, inp.stability, &mut body, &mut findings)?;
+    }
+    if per_combo > 0 {
+        results_section(&mut body, spec, inp.rows);
+    }
+    findings_section(&mut md, &findings);
+    md.push_str(&super::constraint_metrics::section(inp));
+    md.push_str(&body);
+    files_section(&mut md, spec);
+    std::fs::write(dir.join("report.md"), md).map_err(|e| e.to_string())
+}
+
+/// The title, the question and `## Set-up`: the files, integrators, steps, swept values, reference,
+/// error norm, run counts and missing references.
+fn setup_section(md: &mut String, inp: &Input) {
+    let spec = inp.spec;
+    let rows = inp.rows;
+    let t_end = inp.meta.t_end;
+    let per_combo = spec.integrators.len() * spec.dt.len();
     let _ = writeln!(md, "# Experiment: {}\n", spec.name);
     if let Some(q) = &spec.question {
         let _ = writeln!(md, "**Question.** {q}\n");
@@ -271,602 +294,730 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         let _ = writeln!(md, "- **reference missing**: {n}");
     }
     let _ = writeln!(md);
+}
 
-    let mut body = String::new();
-    // ---- runs: per combination plots and orders
-    if per_combo > 0 {
-        let shown = combos.len().min(MAX_COMBO_PLOTS);
-        for (c, combo) in combos.iter().enumerate() {
-            let combo_rows: Vec<usize> = (c * per_combo..(c + 1) * per_combo)
+/// One swept combination's rows, label and plot names.
+struct Combo<'a> {
+    /// the experiment
+    spec: &'a Spec,
+    /// all rows
+    rows: &'a [ResultRow],
+    /// indices into `rows` of this combination's runs
+    rows_of: Vec<usize>,
+    /// "k = v, ..." (empty without a sweep)
+    label: String,
+    /// "_c" with more than one combination, else empty (plot file names)
+    suffix: String,
+    /// " (label)" or empty (section titles)
+    title_tail: String,
+}
+
+impl Combo<'_> {
+    /// "With label: " or empty (findings).
+    fn prefix(&self) -> String {
+        if self.label.is_empty() {
+            String::new()
+        } else {
+            format!("With {}: ", self.label)
+        }
+    }
+}
+
+/// Per combination: the findings (observed orders, costs, divergences), and for the first
+/// [`MAX_COMBO_PLOTS`] the work-precision and error plots and the table of observed orders.
+fn runs_sections(dir: &Path, inp: &Input, body: &mut String, findings: &mut Vec<String>) -> Result<(), String> {
+    let spec = inp.spec;
+    let rows = inp.rows;
+    let combos = spec.combinations();
+    let per_combo = spec.integrators.len() * spec.dt.len();
+    let has_ref = !matches!(spec.reference, Reference::None);
+    let shown = combos.len().min(MAX_COMBO_PLOTS);
+    for (c, combo) in combos.iter().enumerate() {
+        let label = combo_label(spec, combo);
+        let cb = Combo {
+            spec,
+            rows,
+            rows_of: (c * per_combo..(c + 1) * per_combo)
                 .filter(|&i| i < rows.len())
-                .collect();
-            let label = combo_label(spec, combo);
-            let suffix = if combos.len() > 1 {
+                .collect(),
+            suffix: if combos.len() > 1 {
                 format!("_{c}")
             } else {
                 String::new()
-            };
-            let title_tail = if label.is_empty() {
+            },
+            title_tail: if label.is_empty() {
                 String::new()
             } else {
                 format!(" ({label})")
-            };
-            let ords = orders(spec, rows, &combo_rows);
-            // findings: orders and costs
-            if has_ref {
-                let prefix = if label.is_empty() {
-                    String::new()
-                } else {
-                    format!("With {label}: ")
-                };
-                let fitted: Vec<String> = ords
-                    .iter()
-                    .filter_map(|o| {
-                        o.all
-                            .map(|s| format!("{} {:.2} (nominal {})", o.integrator, s, o.nominal))
-                    })
-                    .collect();
-                if !fitted.is_empty() && spec.dt.len() >= 2 {
-                    findings.push(format!(
-                        "{prefix}observed orders (slope of log error against log dt): {}.",
-                        fitted.join(", ")
-                    ));
-                }
-                for target in target_errors(spec, rows, &combo_rows) {
-                    let costs = cost_at(spec, rows, &combo_rows, target);
-                    if let Some((best, t_best, f_best, h_best)) = costs.first() {
-                        let mut s = format!(
-                            "{prefix}at error ≤ {} {unit} the cheapest integrator is {best} ({} s wall time, {f_best} force evaluations, dt = {} s)",
-                            e3(target),
-                            e3(*t_best),
-                            g(*h_best)
-                        );
-                        if let Some((second, t2, f2, _)) = costs.get(1) {
-                            let _ = write!(
-                                s,
-                                ", {:.1} times faster than {second}, the next cheapest ({:.1} times fewer force evaluations)",
-                                t2 / t_best.max(1e-12),
-                                *f2 as f64 / (*f_best).max(1) as f64
-                            );
-                        }
-                        if costs.len() > 2 {
-                            let (last, tl, _, _) = costs.last().unwrap();
-                            let _ = write!(
-                                s,
-                                ", and {:.1} times faster than {last}, the most expensive",
-                                tl / t_best.max(1e-12)
-                            );
-                        }
-                        let missing: Vec<&String> = spec
-                            .integrators
-                            .iter()
-                            .filter(|n| !costs.iter().any(|c| &c.0 == *n))
-                            .collect();
-                        if !missing.is_empty() {
-                            let _ = write!(
-                                s,
-                                "; {} never reach{} it at these steps",
-                                missing.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
-                                if missing.len() == 1 { "es" } else { "" }
-                            );
-                        }
-                        findings.push(s + ".");
-                    }
-                }
-            }
-            for name in &spec.integrators {
-                let div: Vec<f64> = combo_rows
-                    .iter()
-                    .map(|&i| &rows[i])
-                    .filter(|r| r.integrator == *name && !r.completed())
-                    .map(|r| r.dt)
-                    .collect();
-                if !div.is_empty() {
-                    let prefix = if label.is_empty() {
-                        String::new()
-                    } else {
-                        format!("With {label}: ")
-                    };
-                    findings.push(format!(
-                        "{prefix}{name} diverged at dt = {} s ({} of the {} steps tried).",
-                        div.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "),
-                        div.len(),
-                        spec.dt.len()
-                    ));
-                }
-            }
-            if c >= shown || !has_ref {
-                continue;
-            }
-            // work-precision
-            let mut wp = Vec::new();
-            let mut eh = Vec::new();
-            for name in &spec.integrators {
-                let mut pts: Vec<(f64, f64, f64)> = combo_rows
-                    .iter()
-                    .map(|&i| &rows[i])
-                    .filter(|r| r.integrator == *name && r.completed())
-                    .filter_map(|r| {
-                        r.error
-                            .filter(|e| *e > 0.0 && e.is_finite())
-                            .map(|e| (r.dt, r.wall_s.max(1e-9), e))
-                    })
-                    .collect();
-                pts.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
-                if pts.is_empty() {
-                    continue;
-                }
-                wp.push(Series {
-                    label: name.clone(),
-                    points: pts.iter().map(|p| (p.1, p.2)).collect(),
-                    kind: Kind::LinePoints,
-                    color: color_of(name),
-                });
-                eh.push(Series {
-                    label: name.clone(),
-                    points: pts.iter().map(|p| (p.0, p.2)).collect(),
-                    kind: Kind::LinePoints,
-                    color: color_of(name),
-                });
-                let order = integrate::info(name).map(|i| i.order).unwrap_or(1) as f64;
-                let (h0, e0) = (pts.last().unwrap().0, pts.last().unwrap().2);
-                let h1 = pts.first().unwrap().0;
-                if h1 > h0 {
-                    eh.push(Series {
-                        label: String::new(),
-                        points: vec![(h0, e0), (h1, e0 * (h1 / h0).powf(order))],
-                        kind: Kind::Dashed,
-                        color: color_of(name),
-                    });
-                }
-            }
-            if !wp.is_empty() {
-                let f1 = format!("work_precision{suffix}.svg");
-                plot::draw(
-                    &dir.join(&f1),
-                    &Plot {
-                        title: format!("Work-precision: error against wall time{title_tail}"),
-                        xlabel: "wall time of the run (s)".into(),
-                        ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
-                        x: Scale::Log,
-                        y: Scale::Log,
-                        series: wp,
-                    },
-                )?;
-                eh.push(Series {
-                    label: "dashed: nominal order of the integrator of the same colour".into(),
-                    points: Vec::new(),
-                    kind: Kind::Dashed,
-                    color: 9,
-                });
-                let f2 = format!("error_vs_h{suffix}.svg");
-                plot::draw(
-                    &dir.join(&f2),
-                    &Plot {
-                        title: format!("Error against step, with nominal order slopes{title_tail}"),
-                        xlabel: "step dt (s)".into(),
-                        ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
-                        x: Scale::Log,
-                        y: Scale::Log,
-                        series: eh,
-                    },
-                )?;
-                let _ = writeln!(body, "## Work-precision{title_tail}\n");
-                let _ = writeln!(
-                    body,
-                    "Error against the wall time of each run (log-log; one line per integrator, one point per step, down and left is better).\n"
-                );
-                let _ = writeln!(body, "![work-precision]({f1})\n");
-                let _ = writeln!(body, "## Error against step{title_tail}\n");
-                let _ = writeln!(
-                    body,
-                    "Dashed lines: the nominal order of each integrator, drawn through its point at the smallest step.\n"
-                );
-                let _ = writeln!(body, "![error against step]({f2})\n");
-            }
-            if spec.dt.len() >= 2 {
-                let _ = writeln!(body, "### Observed orders{title_tail}\n");
-                let _ = writeln!(
-                    body,
-                    "Least-squares slope of log(error) against log(dt) over the completed runs with error > {ORDER_FLOOR:e} {unit}; \"local\" uses the two smallest steps only.\n"
-                );
-                let _ = writeln!(body, "| integrator | nominal order | observed (all points) | observed (two smallest dt) | points |");
-                let _ = writeln!(body, "|---|---|---|---|---|");
-                for o in &ords {
-                    let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
-                    let _ = writeln!(
-                        body,
-                        "| {} | {} | {} | {} | {} |",
-                        o.integrator,
-                        o.nominal,
-                        f(o.all),
-                        f(o.local),
-                        o.points
-                    );
-                }
-                let _ = writeln!(body);
-            }
-        }
-        if combos.len() > shown && has_ref {
-            let _ = writeln!(
-                body,
-                "(Plots are drawn for the first {shown} of {} combinations; results.csv holds all.)\n",
-                combos.len()
-            );
-        }
-    }
-    // ---- energy against time
-    if !inp.energy.is_empty() {
-        let relative = spec.plot.energy_axis.as_deref() == Some("relative");
-        let c = spec.energy_combination();
-        let label = combo_label(spec, &combos[c]);
-        let tail = if label.is_empty() {
-            String::new()
-        } else {
-            format!(", {label}")
+            },
+            label,
         };
-        let dt = spec.energy_dt().unwrap_or(0.0);
-        let mut series = Vec::new();
-        let e0 = inp.energy[0].rows.first().map(|r| r[3]).unwrap_or(0.0);
-        let mut clipped = false;
-        let scale_y;
-        if relative {
-            for s in inp.energy {
-                let e0 = s.rows.first().map(|r| r[3]).unwrap_or(0.0);
-                let d = if e0 != 0.0 { e0.abs() } else { 1.0 };
-                series.push(Series {
-                    label: s.integrator.clone(),
-                    points: s
-                        .rows
-                        .iter()
-                        .map(|r| (r[0], (r[3] - e0).abs() / d))
-                        .filter(|p| p.1 > 0.0)
-                        .collect(),
-                    kind: Kind::Line,
-                    color: color_of(&s.integrator),
-                });
-            }
-            scale_y = Scale::Log;
-        } else {
-            let all: Vec<f64> = inp
-                .energy
-                .iter()
-                .flat_map(|s| s.rows.iter().map(|r| r[3]))
-                .filter(|v| v.is_finite())
-                .collect();
-            let (mn, mx) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                (a.min(*v), b.max(*v))
-            });
-            let a = if e0 != 0.0 {
-                e0.abs()
-            } else {
-                mx.abs().max(mn.abs()).max(1e-12)
-            };
-            let (lo, hi) = (mn.max(e0 - 2.0 * a), mx.min(e0 + 2.0 * a));
-            clipped = lo > mn || hi < mx;
-            let pad = 0.05 * (hi - lo).max(1e-12 * a);
-            scale_y = Scale::Fixed(lo - pad, hi + pad);
-            for s in inp.energy {
-                series.push(Series {
-                    label: s.integrator.clone(),
-                    points: s.rows.iter().map(|r| (r[0], r[3])).collect(),
-                    kind: Kind::Line,
-                    color: color_of(&s.integrator),
-                });
-            }
+        let ords = orders(spec, rows, &cb.rows_of);
+        if has_ref {
+            reference_findings(&cb, &ords, findings);
         }
-        let f = "energy.svg";
-        plot::draw(
-            &dir.join(f),
-            &Plot {
-                title: if relative {
-                    format!(
-                        "Relative energy error |E(t) - E(0)| / |E(0)| (dt = {} s{tail})",
-                        g(dt)
-                    )
-                } else {
-                    format!(
-                        "Total energy against time (dt = {} s{tail}){}",
-                        g(dt),
-                        if clipped { ", clipped" } else { "" }
-                    )
-                },
-                xlabel: "time t (s)".into(),
-                ylabel: if relative {
-                    "|E(t) - E(0)| / |E(0)| (1)".into()
-                } else {
-                    "total energy E (J)".into()
-                },
-                x: Scale::Linear,
-                y: scale_y,
-                series,
-            },
-        )?;
-        let _ = writeln!(body, "## Energy against time\n");
-        let _ = writeln!(
-            body,
-            "Total energy (kinetic plus potential) of the runs with dt = {} s{tail}{}.\n",
-            g(dt),
-            if clipped {
-                "; the axis is clipped to E(0) ± 2|E(0)|, curves leaving it blew up"
-            } else {
-                ""
-            }
-        );
-        let _ = writeln!(body, "![energy against time]({f})\n");
-        // energy findings
-        let mut parts = Vec::new();
-        for s in inp.energy {
-            let row = rows.iter().find(|r| r.run_index == s.run_index);
-            let (Some(first), Some(last)) = (s.rows.first(), s.rows.last()) else {
-                continue;
-            };
-            let e0 = first[3];
-            if e0 == 0.0 {
-                continue;
-            }
-            let rel = (last[3] - e0) / e0.abs();
-            let status = row.map(|r| r.status.as_str()).unwrap_or("?");
-            let n = s.rows.len();
-            let mean = |a: &[[f64; 4]]| a.iter().map(|r| r[3]).sum::<f64>() / a.len().max(1) as f64;
-            let trend = if n >= 4 {
-                (mean(&s.rows[n / 2..]) - mean(&s.rows[..n / 2])) / e0.abs()
-            } else {
-                rel
-            };
-            let excursion = s.rows.iter().map(|r| (r[3] - e0).abs()).fold(0.0, f64::max) / e0.abs();
-            let what = if status != "completed" {
-                format!(
-                    "{} diverged (E went from {} J to {} J when it stopped at t = {} s)",
-                    s.integrator,
-                    e3(e0),
-                    e3(last[3]),
-                    g(last[0])
-                )
-            } else if excursion < 1e-10 {
-                format!(
-                    "{} conserves it to round-off (largest excursion {:.1e} of E(0))",
-                    s.integrator, excursion
-                )
-            } else if trend.abs() < 0.1 * excursion
-                && s.rows[n / 2..]
-                    .iter()
-                    .any(|r| (r[3] - e0).abs() < 0.5 * excursion * e0.abs())
-            {
-                format!(
-                    "{} keeps it bounded, oscillating within {:.2e} of E(0) with no trend",
-                    s.integrator, excursion
-                )
-            } else if rel > 0.0 {
-                format!(
-                    "{} gains {} of E(0) by t = {} s",
-                    s.integrator,
-                    pct(rel),
-                    g(last[0])
-                )
-            } else {
-                let ratio = last[3] / e0;
-                let mut w = format!(
-                    "{} loses {} of E(0) by t = {} s",
-                    s.integrator,
-                    pct(-rel),
-                    g(last[0])
-                );
-                if ratio > 0.0 && e0 > 0.0 && last[0] > 0.0 {
-                    let gamma = -ratio.ln() / (2.0 * last[0]);
-                    let _ = write!(w, " (on average like E(0) e^(-2γt) with γ = {:.3e} 1/s)", gamma);
-                }
-                w
-            };
-            parts.push(what);
+        divergence_findings(&cb, findings);
+        if c >= shown || !has_ref {
+            continue;
         }
-        if !parts.is_empty() {
-            findings.push(format!("Energy at dt = {} s{tail}: {}.", g(dt), parts.join("; ")));
+        combo_plots(dir, &cb, body)?;
+        if spec.dt.len() >= 2 {
+            orders_table(body, &ords, &cb.title_tail, spec.error_norm.unit());
         }
     }
-    // ---- stability
-    if let Some(st) = &spec.stability {
-        let stab = inp.stability;
-        let mut series = Vec::new();
-        for name in &st.integrators {
-            let mut pts: Vec<(f64, f64)> = stab
-                .iter()
-                .filter(|r| r.integrator == *name)
-                .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
-                .collect();
-            pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
-            let capped = stab.iter().any(|r| r.integrator == *name && r.limit == "h_max");
-            if !pts.is_empty() {
-                series.push(Series {
-                    label: if capped {
-                        format!("{name} (stable up to h_max where flat)")
-                    } else {
-                        name.clone()
-                    },
-                    points: pts,
-                    kind: Kind::LinePoints,
-                    color: color_of(name),
-                });
-            }
+    if combos.len() > shown && has_ref {
+        let _ = writeln!(
+            body,
+            "(Plots are drawn for the first {shown} of {} combinations; results.csv holds all.)\n",
+            combos.len()
+        );
+    }
+    Ok(())
+}
+
+/// The findings of a combination measured against a reference: the observed orders, and the
+/// cheapest integrators at each target error.
+fn reference_findings(cb: &Combo, ords: &[Order], findings: &mut Vec<String>) {
+    let spec = cb.spec;
+    let prefix = cb.prefix();
+    let fitted: Vec<String> = ords
+        .iter()
+        .filter_map(|o| {
+            o.all
+                .map(|s| format!("{} {:.2} (nominal {})", o.integrator, s, o.nominal))
+        })
+        .collect();
+    if !fitted.is_empty() && spec.dt.len() >= 2 {
+        findings.push(format!(
+            "{prefix}observed orders (slope of log error against log dt): {}.",
+            fitted.join(", ")
+        ));
+    }
+    for target in target_errors(spec, cb.rows, &cb.rows_of) {
+        let costs = cost_at(spec, cb.rows, &cb.rows_of, target);
+        if let Some(s) = cost_finding(spec, &prefix, target, &costs) {
+            findings.push(s);
         }
-        let mut bound: Vec<(f64, f64)> = stab.iter().map(|r| (r.stiffness, 2.0 / r.omega)).collect();
-        bound.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
-        bound.dedup();
-        if !bound.is_empty() {
-            series.push(Series {
-                label: "h = 2/ω, ω = sqrt(ks / m_min)".into(),
-                points: bound,
-                kind: Kind::Dashed,
-                color: 9,
-            });
-        }
-        // the limit of symplectic Euler and Verlet on the whole system: h = 2 / omega_max, the
-        // highest frequency of the linearization (for a chain about twice sqrt(ks / m))
-        let mut bound_max: Vec<(f64, f64)> = stab
+    }
+}
+
+/// The sentence on the cheapest integrator reaching `target` (None when none does).
+fn cost_finding(spec: &Spec, prefix: &str, target: f64, costs: &[(String, f64, usize, f64)]) -> Option<String> {
+    let unit = spec.error_norm.unit();
+    let (best, t_best, f_best, h_best) = costs.first()?;
+    let mut s = format!(
+        "{prefix}at error ≤ {} {unit} the cheapest integrator is {best} ({} s wall time, {f_best} force evaluations, dt = {} s)",
+        e3(target),
+        e3(*t_best),
+        g(*h_best)
+    );
+    if let Some((second, t2, f2, _)) = costs.get(1) {
+        let _ = write!(
+            s,
+            ", {:.1} times faster than {second}, the next cheapest ({:.1} times fewer force evaluations)",
+            t2 / t_best.max(1e-12),
+            *f2 as f64 / (*f_best).max(1) as f64
+        );
+    }
+    if costs.len() > 2 {
+        let (last, tl, _, _) = costs.last().unwrap();
+        let _ = write!(
+            s,
+            ", and {:.1} times faster than {last}, the most expensive",
+            tl / t_best.max(1e-12)
+        );
+    }
+    let missing: Vec<&String> = spec
+        .integrators
+        .iter()
+        .filter(|n| !costs.iter().any(|c| &c.0 == *n))
+        .collect();
+    if !missing.is_empty() {
+        let _ = write!(
+            s,
+            "; {} never reach{} it at these steps",
+            missing.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
+            if missing.len() == 1 { "es" } else { "" }
+        );
+    }
+    Some(s + ".")
+}
+
+/// For each integrator that diverged in the combination: at which steps.
+fn divergence_findings(cb: &Combo, findings: &mut Vec<String>) {
+    for name in &cb.spec.integrators {
+        let div: Vec<f64> = cb
+            .rows_of
             .iter()
-            .filter_map(|r| r.omega_max.map(|w| (r.stiffness, 2.0 / w)))
+            .map(|&i| &cb.rows[i])
+            .filter(|r| r.integrator == *name && !r.completed())
+            .map(|r| r.dt)
             .collect();
-        bound_max.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
-        bound_max.dedup();
-        if !bound_max.is_empty() {
-            series.push(Series {
-                label: "h = 2/ω_max (linearization)".into(),
-                points: bound_max,
+        if !div.is_empty() {
+            findings.push(format!(
+                "{}{name} diverged at dt = {} s ({} of the {} steps tried).",
+                cb.prefix(),
+                div.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "),
+                div.len(),
+                cb.spec.dt.len()
+            ));
+        }
+    }
+}
+
+/// The work-precision and error-against-step series of a combination: one line per integrator,
+/// and on the error plot a dashed line of its nominal order through its point at the smallest step.
+fn combo_series(cb: &Combo) -> (Vec<Series>, Vec<Series>) {
+    let mut wp = Vec::new();
+    let mut eh = Vec::new();
+    for name in &cb.spec.integrators {
+        let mut pts: Vec<(f64, f64, f64)> = cb
+            .rows_of
+            .iter()
+            .map(|&i| &cb.rows[i])
+            .filter(|r| r.integrator == *name && r.completed())
+            .filter_map(|r| {
+                r.error
+                    .filter(|e| *e > 0.0 && e.is_finite())
+                    .map(|e| (r.dt, r.wall_s.max(1e-9), e))
+            })
+            .collect();
+        pts.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
+        if pts.is_empty() {
+            continue;
+        }
+        wp.push(Series {
+            label: name.clone(),
+            points: pts.iter().map(|p| (p.1, p.2)).collect(),
+            kind: Kind::LinePoints,
+            color: color_of(name),
+        });
+        eh.push(Series {
+            label: name.clone(),
+            points: pts.iter().map(|p| (p.0, p.2)).collect(),
+            kind: Kind::LinePoints,
+            color: color_of(name),
+        });
+        let order = lookup::integrator_info(name).map(|i| i.order).unwrap_or(1) as f64;
+        let (h0, e0) = (pts.last().unwrap().0, pts.last().unwrap().2);
+        let h1 = pts.first().unwrap().0;
+        if h1 > h0 {
+            eh.push(Series {
+                label: String::new(),
+                points: vec![(h0, e0), (h1, e0 * (h1 / h0).powf(order))],
                 kind: Kind::Dashed,
-                color: 8,
+                color: color_of(name),
             });
         }
-        let f = "stability.svg";
-        plot::draw(
-            &dir.join(f),
-            &Plot {
-                title: format!(
-                    "Stability map: largest stable step over {} periods",
-                    g(st.periods)
-                ),
-                xlabel: format!("stiffness {} (N/m)", st.stiffness_key),
-                ylabel: "largest stable step h (s)".into(),
-                x: Scale::Log,
-                y: Scale::Log,
-                series,
-            },
-        )?;
-        let _ = writeln!(body, "## Stability frontier\n");
+    }
+    (wp, eh)
+}
+
+/// `## Work-precision` and `## Error against step` of a combination, with their plots.
+fn combo_plots(dir: &Path, cb: &Combo, body: &mut String) -> Result<(), String> {
+    let (wp, mut eh) = combo_series(cb);
+    if wp.is_empty() {
+        return Ok(());
+    }
+    let spec = cb.spec;
+    let unit = spec.error_norm.unit();
+    let (suffix, title_tail) = (&cb.suffix, &cb.title_tail);
+    let f1 = format!("work_precision{suffix}.svg");
+    plot::draw(
+        &dir.join(&f1),
+        &Plot {
+            title: format!("Work-precision: error against wall time{title_tail}"),
+            xlabel: "wall time of the run (s)".into(),
+            ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
+            x: Scale::Log,
+            y: Scale::Log,
+            series: wp,
+        },
+    )?;
+    eh.push(Series {
+        label: "dashed: nominal order of the integrator of the same colour".into(),
+        points: Vec::new(),
+        kind: Kind::Dashed,
+        color: 9,
+    });
+    let f2 = format!("error_vs_h{suffix}.svg");
+    plot::draw(
+        &dir.join(&f2),
+        &Plot {
+            title: format!("Error against step, with nominal order slopes{title_tail}"),
+            xlabel: "step dt (s)".into(),
+            ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
+            x: Scale::Log,
+            y: Scale::Log,
+            series: eh,
+        },
+    )?;
+    let _ = writeln!(body, "## Work-precision{title_tail}\n");
+    let _ = writeln!(
+        body,
+        "Error against the wall time of each run (log-log; one line per integrator, one point per step, down and left is better).\n"
+    );
+    let _ = writeln!(body, "![work-precision]({f1})\n");
+    let _ = writeln!(body, "## Error against step{title_tail}\n");
+    let _ = writeln!(
+        body,
+        "Dashed lines: the nominal order of each integrator, drawn through its point at the smallest step.\n"
+    );
+    let _ = writeln!(body, "![error against step]({f2})\n");
+    Ok(())
+}
+
+/// `### Observed orders` of a combination.
+fn orders_table(body: &mut String, ords: &[Order], title_tail: &str, unit: &str) {
+    let _ = writeln!(body, "### Observed orders{title_tail}\n");
+    let _ = writeln!(
+        body,
+        "Least-squares slope of log(error) against log(dt) over the completed runs with error > {ORDER_FLOOR:e} {unit}; \"local\" uses the two smallest steps only.\n"
+    );
+    let _ = writeln!(body, "| integrator | nominal order | observed (all points) | observed (two smallest dt) | points |");
+    let _ = writeln!(body, "|---|---|---|---|---|");
+    for o in ords {
+        let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
         let _ = writeln!(
             body,
-            "For each integrator and stiffness, the largest step h in [{}, {}] s for which a run over {} periods of the stiffest spring (ω = sqrt(ks / m_min), at least {} steps) neither diverges nor lets |E(t) - E(0)| exceed {} times the energy scale; found by geometric bisection to a relative width of {}. The dashed lines are h = 2/ω, the stability limit of symplectic Euler and velocity Verlet on a single spring of that stiffness, and h = 2/ω_max with ω_max the highest frequency of the scene's linearization at the start, their limit on the whole system (the column h ω_max below is then 2 for them).\n",
-            g(st.h_min), g(st.h_max), g(st.periods), st.min_steps, g(st.energy_factor), g(st.tolerance)
+            "| {} | {} | {} | {} | {} |",
+            o.integrator,
+            o.nominal,
+            f(o.all),
+            f(o.local),
+            o.points
         );
-        let _ = writeln!(body, "![stability map]({f})\n");
-        let _ = writeln!(body, "| integrator | ks (N/m) | ω (rad/s) | largest stable h (s) | h ω | bounded by | ω_max of the linearization (rad/s) | h ω_max |");
-        let _ = writeln!(body, "|---|---|---|---|---|---|---|---|");
-        for r in stab {
-            let h = r.h_max_stable.map(e3).unwrap_or_else(|| "–".into());
-            let hw = r
-                .h_max_stable
-                .map(|h| format!("{:.4}", h * r.omega))
-                .unwrap_or_else(|| "–".into());
-            let wm = r.omega_max.map(e3).unwrap_or_else(|| "–".into());
-            let hwm = r
-                .h_max_stable
-                .zip(r.omega_max)
-                .map(|(h, w)| format!("{:.4}", h * w))
-                .unwrap_or_else(|| "–".into());
-            let _ = writeln!(
-                body,
-                "| {} | {} | {} | {h} | {hw} | {} | {wm} | {hwm} |",
-                r.integrator,
-                g(r.stiffness),
-                e3(r.omega),
-                r.limit
-            );
+    }
+    let _ = writeln!(body);
+}
+
+/// `## Energy against time`: the plot of the chosen runs' energies (total, or relative error on a
+/// log axis), and the finding on how each run's energy behaves.
+fn energy_section(dir: &Path, inp: &Input, body: &mut String, findings: &mut Vec<String>) -> Result<(), String> {
+    let spec = inp.spec;
+    let relative = spec.plot.energy_axis.as_deref() == Some("relative");
+    let c = spec.energy_combination();
+    let label = combo_label(spec, &spec.combinations()[c]);
+    let tail = if label.is_empty() {
+        String::new()
+    } else {
+        format!(", {label}")
+    };
+    let dt = spec.energy_dt().unwrap_or(0.0);
+    let (series, scale_y, clipped) = if relative {
+        (relative_energy_series(inp.energy), Scale::Log, false)
+    } else {
+        total_energy_series(inp.energy)
+    };
+    let f = "energy.svg";
+    plot::draw(
+        &dir.join(f),
+        &Plot {
+            title: if relative {
+                format!(
+                    "Relative energy error |E(t) - E(0)| / |E(0)| (dt = {} s{tail})",
+                    g(dt)
+                )
+            } else {
+                format!(
+                    "Total energy against time (dt = {} s{tail}){}",
+                    g(dt),
+                    if clipped { ", clipped" } else { "" }
+                )
+            },
+            xlabel: "time t (s)".into(),
+            ylabel: if relative {
+                "|E(t) - E(0)| / |E(0)| (1)".into()
+            } else {
+                "total energy E (J)".into()
+            },
+            x: Scale::Linear,
+            y: scale_y,
+            series,
+        },
+    )?;
+    let _ = writeln!(body, "## Energy against time\n");
+    let _ = writeln!(
+        body,
+        "Total energy (kinetic plus potential) of the runs with dt = {} s{tail}{}.\n",
+        g(dt),
+        if clipped {
+            "; the axis is clipped to E(0) ± 2|E(0)|, curves leaving it blew up"
+        } else {
+            ""
         }
-        let _ = writeln!(body);
-        for name in &st.integrators {
-            let mine: Vec<&StabRow> = stab.iter().filter(|r| r.integrator == *name).collect();
-            if mine.is_empty() {
-                continue;
-            }
-            if mine.iter().all(|r| r.limit == "h_max") {
-                findings.push(format!(
-                    "{name} is stable at every stiffness up to the largest step tried, h_max = {} s.",
-                    g(st.h_max)
-                ));
-                continue;
-            }
-            let bis: Vec<&&StabRow> = mine.iter().filter(|r| r.limit == "bisection").collect();
-            if bis.is_empty() {
-                continue;
-            }
-            let mut hw: Vec<f64> = bis
+    );
+    let _ = writeln!(body, "![energy against time]({f})\n");
+    let parts: Vec<String> = inp
+        .energy
+        .iter()
+        .filter_map(|s| energy_behaviour(s, inp.rows))
+        .collect();
+    if !parts.is_empty() {
+        findings.push(format!("Energy at dt = {} s{tail}: {}.", g(dt), parts.join("; ")));
+    }
+    Ok(())
+}
+
+/// |E(t) - E(0)| / |E(0)| of each series (|E(t) - E(0)| when E(0) = 0), for a log axis.
+fn relative_energy_series(energy: &[EnergySeries]) -> Vec<Series> {
+    let mut series = Vec::new();
+    for s in energy {
+        let e0 = s.rows.first().map(|r| r[3]).unwrap_or(0.0);
+        let d = if e0 != 0.0 { e0.abs() } else { 1.0 };
+        series.push(Series {
+            label: s.integrator.clone(),
+            points: s
+                .rows
                 .iter()
-                .filter_map(|r| r.h_max_stable.map(|h| h * r.omega))
-                .collect();
-            hw.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            let med = hw[hw.len() / 2];
-            let slope = loglog_slope(
-                &bis.iter()
-                    .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
-                    .collect::<Vec<_>>(),
-            );
-            let mut s = format!(
-                "{name}: the largest stable step is h ≈ {:.3}/ω (median over {} stiffnesses, from {:.3} to {:.3})",
-                med,
-                hw.len(),
-                hw[0],
-                hw[hw.len() - 1]
-            );
-            if let Some(sl) = slope.filter(|_| bis.len() >= 3) {
-                let _ = write!(s, ", so it scales as ks^{sl:.2}");
-            }
-            let capped = mine.iter().filter(|r| r.limit == "h_max").count();
-            if capped > 0 {
-                let _ = write!(s, "; stable up to h_max at {capped} softer stiffnesses");
-            }
-            findings.push(s + ".");
+                .map(|r| (r[0], (r[3] - e0).abs() / d))
+                .filter(|p| p.1 > 0.0)
+                .collect(),
+            kind: Kind::Line,
+            color: color_of(&s.integrator),
+        });
+    }
+    series
+}
+
+/// The total energy of each series, on an axis clipped to E(0) ± 2|E(0)| (E(0) of the first
+/// series); returns the series, the axis and whether it clips.
+fn total_energy_series(energy: &[EnergySeries]) -> (Vec<Series>, Scale, bool) {
+    let e0 = energy[0].rows.first().map(|r| r[3]).unwrap_or(0.0);
+    let all: Vec<f64> = energy
+        .iter()
+        .flat_map(|s| s.rows.iter().map(|r| r[3]))
+        .filter(|v| v.is_finite())
+        .collect();
+    let (mn, mx) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(*v), b.max(*v))
+    });
+    let a = if e0 != 0.0 {
+        e0.abs()
+    } else {
+        mx.abs().max(mn.abs()).max(1e-12)
+    };
+    let (lo, hi) = (mn.max(e0 - 2.0 * a), mx.min(e0 + 2.0 * a));
+    let clipped = lo > mn || hi < mx;
+    let pad = 0.05 * (hi - lo).max(1e-12 * a);
+    let scale_y = Scale::Fixed(lo - pad, hi + pad);
+    let series = energy
+        .iter()
+        .map(|s| Series {
+            label: s.integrator.clone(),
+            points: s.rows.iter().map(|r| (r[0], r[3])).collect(),
+            kind: Kind::Line,
+            color: color_of(&s.integrator),
+        })
+        .collect();
+    (series, scale_y, clipped)
+}
+
+/// How the energy of the series `s` behaves: diverged, conserved to round-off, bounded, gained or
+/// lost (None without records or with E(0) = 0).
+fn energy_behaviour(s: &EnergySeries, rows: &[ResultRow]) -> Option<String> {
+    let row = rows.iter().find(|r| r.run_index == s.run_index);
+    let (first, last) = (s.rows.first()?, s.rows.last()?);
+    let e0 = first[3];
+    if e0 == 0.0 {
+        return None;
+    }
+    let rel = (last[3] - e0) / e0.abs();
+    let status = row.map(|r| r.status.as_str()).unwrap_or("?");
+    let n = s.rows.len();
+    let mean = |a: &[[f64; 4]]| a.iter().map(|r| r[3]).sum::<f64>() / a.len().max(1) as f64;
+    let trend = if n >= 4 {
+        (mean(&s.rows[n / 2..]) - mean(&s.rows[..n / 2])) / e0.abs()
+    } else {
+        rel
+    };
+    let excursion = s.rows.iter().map(|r| (r[3] - e0).abs()).fold(0.0, f64::max) / e0.abs();
+    let what = if status != "completed" {
+        format!(
+            "{} diverged (E went from {} J to {} J when it stopped at t = {} s)",
+            s.integrator,
+            e3(e0),
+            e3(last[3]),
+            g(last[0])
+        )
+    } else if excursion < 1e-10 {
+        format!(
+            "{} conserves it to round-off (largest excursion {:.1e} of E(0))",
+            s.integrator, excursion
+        )
+    } else if trend.abs() < 0.1 * excursion
+        && s.rows[n / 2..]
+            .iter()
+            .any(|r| (r[3] - e0).abs() < 0.5 * excursion * e0.abs())
+    {
+        format!(
+            "{} keeps it bounded, oscillating within {:.2e} of E(0) with no trend",
+            s.integrator, excursion
+        )
+    } else if rel > 0.0 {
+        format!(
+            "{} gains {} of E(0) by t = {} s",
+            s.integrator,
+            pct(rel),
+            g(last[0])
+        )
+    } else {
+        let ratio = last[3] / e0;
+        let mut w = format!(
+            "{} loses {} of E(0) by t = {} s",
+            s.integrator,
+            pct(-rel),
+            g(last[0])
+        );
+        if ratio > 0.0 && e0 > 0.0 && last[0] > 0.0 {
+            let gamma = -ratio.ln() / (2.0 * last[0]);
+            let _ = write!(w, " (on average like E(0) e^(-2γt) with γ = {:.3e} 1/s)", gamma);
+        }
+        w
+    };
+    Some(what)
+}
+
+/// `## Stability frontier`: the map, the table and one finding per integrator.
+fn stability_section(
+    dir: &Path,
+    st: &StabilitySpec,
+    stab: &[StabRow],
+    body: &mut String,
+    findings: &mut Vec<String>,
+) -> Result<(), String> {
+    let f = "stability.svg";
+    plot::draw(
+        &dir.join(f),
+        &Plot {
+            title: format!(
+                "Stability map: largest stable step over {} periods",
+                g(st.periods)
+            ),
+            xlabel: format!("stiffness {} (N/m)", st.stiffness_key),
+            ylabel: "largest stable step h (s)".into(),
+            x: Scale::Log,
+            y: Scale::Log,
+            series: stability_series(st, stab),
+        },
+    )?;
+    let _ = writeln!(body, "## Stability frontier\n");
+    let _ = writeln!(
+        body,
+        "For each integrator and stiffness, the largest step h in [{}, {}] s for which a run over {} periods of the stiffest spring (ω = sqrt(ks / m_min), at least {} steps) neither diverges nor lets |E(t) - E(0)| exceed {} times the energy scale; found by geometric bisection to a relative width of {}. The dashed lines are h = 2/ω, the stability limit of symplectic Euler and velocity Verlet on a single spring of that stiffness, and h = 2/ω_max with ω_max the highest frequency of the scene's linearization at the start, their limit on the whole system (the column h ω_max below is then 2 for them).\n",
+        g(st.h_min), g(st.h_max), g(st.periods), st.min_steps, g(st.energy_factor), g(st.tolerance)
+    );
+    let _ = writeln!(body, "![stability map]({f})\n");
+    stability_table(body, stab);
+    for name in &st.integrators {
+        if let Some(s) = stability_finding(st, stab, name) {
+            findings.push(s);
         }
     }
-    // ---- results table
-    if per_combo > 0 {
-        let _ = writeln!(body, "## Results\n");
-        let limit = 300;
-        let _ = write!(body, "| # | integrator | dt (s) |");
-        for (k, _) in &spec.sweep {
-            let _ = write!(body, " {k} |");
-        }
-        let _ = writeln!(body, " status | steps | wall (s) | error ({unit}) | max rel. energy drift | force evals | Newton its | factorizations |");
-        let _ = writeln!(body, "|{}", "---|".repeat(11 + spec.sweep.len()));
-        for r in rows.iter().take(limit) {
-            let _ = write!(body, "| {} | {} | {} |", r.run_index, r.integrator, g(r.dt));
-            for v in &r.sweep {
-                let _ = write!(body, " {v} |");
-            }
-            let _ = writeln!(
-                body,
-                " {} | {} | {} | {} | {} | {} | {} | {} |",
-                r.status,
-                r.steps,
-                e3(r.wall_s),
-                r.error.map(e3).unwrap_or_else(|| "–".into()),
-                r.energy_max_rel_drift.map(e3).unwrap_or_else(|| "–".into()),
-                r.force_evals,
-                r.newton_iterations,
-                r.factorizations
-            );
-        }
-        if rows.len() > limit {
-            let _ = writeln!(body, "\n({} more rows in results.csv.)", rows.len() - limit);
-        }
-        let _ = writeln!(body);
-        let div: Vec<&Row> = rows.iter().filter(|r| !r.completed()).collect();
-        if !div.is_empty() {
-            let _ = writeln!(body, "### Why runs diverged\n");
-            for r in div.iter().take(40) {
-                let _ = writeln!(
-                    body,
-                    "- run {} ({}, dt = {} s): {}",
-                    r.run_index,
-                    r.integrator,
-                    g(r.dt),
-                    r.reason
-                );
-            }
-            if div.len() > 40 {
-                let _ = writeln!(body, "- … and {} more (see results.csv)", div.len() - 40);
-            }
-            let _ = writeln!(body);
+    Ok(())
+}
+
+/// The stability map's series: the largest stable step of each integrator against stiffness, and
+/// the dashed bounds h = 2/ω and h = 2/ω_max.
+fn stability_series(st: &StabilitySpec, stab: &[StabRow]) -> Vec<Series> {
+    let mut series = Vec::new();
+    for name in &st.integrators {
+        let mut pts: Vec<(f64, f64)> = stab
+            .iter()
+            .filter(|r| r.integrator == *name)
+            .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
+            .collect();
+        pts.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+        let capped = stab.iter().any(|r| r.integrator == *name && r.limit == "h_max");
+        if !pts.is_empty() {
+            series.push(Series {
+                label: if capped {
+                    format!("{name} (stable up to h_max where flat)")
+                } else {
+                    name.clone()
+                },
+                points: pts,
+                kind: Kind::LinePoints,
+                color: color_of(name),
+            });
         }
     }
+    let mut bound: Vec<(f64, f64)> = stab.iter().map(|r| (r.stiffness, 2.0 / r.omega)).collect();
+    bound.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    bound.dedup();
+    if !bound.is_empty() {
+        series.push(Series {
+            label: "h = 2/ω, ω = sqrt(ks / m_min)".into(),
+            points: bound,
+            kind: Kind::Dashed,
+            color: 9,
+        });
+    }
+    // the limit of symplectic Euler and Verlet on the whole system: h = 2 / omega_max, the
+    // highest frequency of the linearization (for a chain about twice sqrt(ks / m))
+    let mut bound_max: Vec<(f64, f64)> = stab
+        .iter()
+        .filter_map(|r| r.omega_max.map(|w| (r.stiffness, 2.0 / w)))
+        .collect();
+    bound_max.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    bound_max.dedup();
+    if !bound_max.is_empty() {
+        series.push(Series {
+            label: "h = 2/ω_max (linearization)".into(),
+            points: bound_max,
+            kind: Kind::Dashed,
+            color: 8,
+        });
+    }
+    series
+}
+
+/// The table of the stability frontier, one row per task.
+fn stability_table(body: &mut String, stab: &[StabRow]) {
+    let _ = writeln!(body, "| integrator | ks (N/m) | ω (rad/s) | largest stable h (s) | h ω | bounded by | ω_max of the linearization (rad/s) | h ω_max |");
+    let _ = writeln!(body, "|---|---|---|---|---|---|---|---|");
+    for r in stab {
+        let h = r.h_max_stable.map(e3).unwrap_or_else(|| "–".into());
+        let hw = r
+            .h_max_stable
+            .map(|h| format!("{:.4}", h * r.omega))
+            .unwrap_or_else(|| "–".into());
+        let wm = r.omega_max.map(e3).unwrap_or_else(|| "–".into());
+        let hwm = r
+            .h_max_stable
+            .zip(r.omega_max)
+            .map(|(h, w)| format!("{:.4}", h * w))
+            .unwrap_or_else(|| "–".into());
+        let _ = writeln!(
+            body,
+            "| {} | {} | {} | {h} | {hw} | {} | {wm} | {hwm} |",
+            r.integrator,
+            g(r.stiffness),
+            e3(r.omega),
+            r.limit
+        );
+    }
+    let _ = writeln!(body);
+}
+
+/// The finding on the integrator `name`'s stability: stable everywhere up to h_max, or its
+/// largest stable step in units of 1/ω and how it scales with the stiffness.
+fn stability_finding(st: &StabilitySpec, stab: &[StabRow], name: &str) -> Option<String> {
+    let mine: Vec<&StabRow> = stab.iter().filter(|r| r.integrator == *name).collect();
+    if mine.is_empty() {
+        return None;
+    }
+    if mine.iter().all(|r| r.limit == "h_max") {
+        return Some(format!(
+            "{name} is stable at every stiffness up to the largest step tried, h_max = {} s.",
+            g(st.h_max)
+        ));
+    }
+    let bis: Vec<&&StabRow> = mine.iter().filter(|r| r.limit == "bisection").collect();
+    if bis.is_empty() {
+        return None;
+    }
+    let mut hw: Vec<f64> = bis
+        .iter()
+        .filter_map(|r| r.h_max_stable.map(|h| h * r.omega))
+        .collect();
+    hw.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let med = hw[hw.len() / 2];
+    let slope = loglog_slope(
+        &bis.iter()
+            .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
+            .collect::<Vec<_>>(),
+    );
+    let mut s = format!(
+        "{name}: the largest stable step is h ≈ {:.3}/ω (median over {} stiffnesses, from {:.3} to {:.3})",
+        med,
+        hw.len(),
+        hw[0],
+        hw[hw.len() - 1]
+    );
+    if let Some(sl) = slope.filter(|_| bis.len() >= 3) {
+        let _ = write!(s, ", so it scales as ks^{sl:.2}");
+    }
+    let capped = mine.iter().filter(|r| r.limit == "h_max").count();
+    if capped > 0 {
+        let _ = write!(s, "; stable up to h_max at {capped} softer stiffnesses");
+    }
+    Some(s + ".")
+}
+
+/// `## Results`: the first 300 rows, then `### Why runs diverged`.
+fn results_section(body: &mut String, spec: &Spec, rows: &[ResultRow]) {
+    let unit = spec.error_norm.unit();
+    let _ = writeln!(body, "## Results\n");
+    let limit = 300;
+    let _ = write!(body, "| # | integrator | dt (s) |");
+    for (k, _) in &spec.sweep {
+        let _ = write!(body, " {k} |");
+    }
+    let _ = writeln!(body, " status | steps | wall (s) | error ({unit}) | max rel. energy drift | force evals | Newton its | factorizations |");
+    let _ = writeln!(body, "|{}", "---|".repeat(11 + spec.sweep.len()));
+    for r in rows.iter().take(limit) {
+        let _ = write!(body, "| {} | {} | {} |", r.run_index, r.integrator, g(r.dt));
+        for v in &r.sweep {
+            let _ = write!(body, " {v} |");
+        }
+        let _ = writeln!(
+            body,
+            " {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.status,
+            r.steps,
+            e3(r.wall_s),
+            r.error.map(e3).unwrap_or_else(|| "–".into()),
+            r.energy_max_rel_drift.map(e3).unwrap_or_else(|| "–".into()),
+            r.force_evals,
+            r.newton_iterations,
+            r.factorizations
+        );
+    }
+    if rows.len() > limit {
+        let _ = writeln!(body, "\n({} more rows in results.csv.)", rows.len() - limit);
+    }
+    let _ = writeln!(body);
+    divergence_reasons(body, rows);
+}
+
+/// `### Why runs diverged`: the reasons of the first 40 diverged runs.
+fn divergence_reasons(body: &mut String, rows: &[ResultRow]) {
+    let div: Vec<&ResultRow> = rows.iter().filter(|r| !r.completed()).collect();
+    if div.is_empty() {
+        return;
+    }
+    let _ = writeln!(body, "### Why runs diverged\n");
+    for r in div.iter().take(40) {
+        let _ = writeln!(
+            body,
+            "- run {} ({}, dt = {} s): {}",
+            r.run_index,
+            r.integrator,
+            g(r.dt),
+            r.reason
+        );
+    }
+    if div.len() > 40 {
+        let _ = writeln!(body, "- … and {} more (see results.csv)", div.len() - 40);
+    }
+    let _ = writeln!(body);
+}
+
+/// `## Findings`.
+fn findings_section(md: &mut String, findings: &[String]) {
     let _ = writeln!(md, "## Findings\n");
     if findings.is_empty() {
         let _ = writeln!(md, "(no runs to compare)\n");
     }
-    for f in &findings {
+    for f in findings {
         let _ = writeln!(md, "- {f}");
     }
     let _ = writeln!(md);
-    md.push_str(&super::constraint_metrics::section(inp));
-    md.push_str(&body);
+}
+
+/// `## Files`.
+fn files_section(md: &mut String, spec: &Spec) {
     let _ = writeln!(md, "## Files\n");
     let _ = writeln!(
         md,
@@ -874,5 +1025,4 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
         if spec.error_norm == ErrorNorm::FinalRms { "" } else { "; `error` uses the norm named above" },
         if spec.stability.is_some() { "`stability.csv` (the frontier), " } else { "" }
     );
-    std::fs::write(dir.join("report.md"), md).map_err(|e| e.to_string())
 }

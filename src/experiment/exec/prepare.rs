@@ -1,0 +1,132 @@
+//! Loading an experiment before anything runs: the scene of every swept combination (with its
+//! overrides), the closed-form data, the end time, and the step and memory budgets of every run.
+
+use super::super::spec::{ErrorNorm, Reference, Spec};
+use super::super::ExperimentError;
+use super::closed::{closed_data, ClosedData};
+use super::config::{every_for, reference_dt};
+use crate::run::RunConfig;
+use crate::scene::{self, Scene};
+
+/// One swept combination, loaded.
+pub struct Prepared {
+    /// the scene of each combination
+    pub scenes: Vec<Scene>,
+    /// closed-form data of each combination (with a closed-form reference)
+    pub closed: Vec<Option<ClosedData>>,
+    /// end time of the runs (s)
+    pub t_end: f64,
+}
+
+/// Loads and checks the scene of every combination: all bad input is found here, before anything
+/// runs or is written.
+pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
+    let scene_file = spec.scene.display().to_string();
+    let text = match spec.scene_label.strip_prefix("builtin:") {
+        Some(name) => scene::builtin(name).expect("checked by the parser").to_string(),
+        None => crate::limits::read_input(&spec.scene).map_err(|e| {
+            ExperimentError::Input(format!(
+                "{}: scene: cannot read the scene \"{}\": {e}",
+                spec.label, scene_file
+            ))
+        })?,
+    };
+    let combos = spec.combinations();
+    let mut scenes = Vec::with_capacity(combos.len());
+    let mut closed = Vec::with_capacity(combos.len());
+    for combo in &combos {
+        let overrides = spec.overrides(combo);
+        let mut doc = scene::parse(&text, &scene_file)
+            .map_err(|e| ExperimentError::Input(format!("{}: scene: {e}", spec.label)))?;
+        for (o, (key, _)) in overrides.iter().zip(&spec.sweep) {
+            scene::apply_override(&mut doc, o).map_err(|e| {
+                ExperimentError::Input(format!(
+                    "{}: sweep.\"{key}\": cannot set it in the scene {scene_file}: {e}",
+                    spec.label
+                ))
+            })?;
+        }
+        let mut sc = scene::from_value(&doc, &scene_file).map_err(|e| {
+            if overrides.is_empty() {
+                ExperimentError::Input(format!("{}: scene: {e}", spec.label))
+            } else {
+                ExperimentError::Input(format!(
+                    "{}: sweep (with {}): {e}",
+                    spec.label,
+                    overrides.join(", ")
+                ))
+            }
+        })?;
+        sc.path = spec.scene.clone();
+        if let Reference::Closed(kind) = spec.reference {
+            let d = closed_data(kind, &doc, &sc).map_err(|(k, m)| {
+                ExperimentError::Input(format!(
+                    "{}: reference.closed_form: scene {scene_file}: {k}: {m}",
+                    spec.label
+                ))
+            })?;
+            closed.push(Some(d));
+        } else {
+            closed.push(None);
+        }
+        scenes.push(sc);
+    }
+    let t_end = match spec.t_end.or(scenes[0].integrator.t_end) {
+        Some(t) => t,
+        // a stability-only experiment has no runs to end
+        None if spec.dt.is_empty() => 0.0,
+        None => {
+            return Err(ExperimentError::Input(format!(
+                "{}: t_end: missing (required): the end time (s), here or in the scene's [integrator]",
+                spec.label
+            )))
+        }
+    };
+    check_budgets(spec, &scenes, t_end)?;
+    Ok(Prepared {
+        scenes,
+        closed,
+        t_end,
+    })
+}
+
+/// Refuses, before anything runs, a run (of any `dt`, or the reference) whose steps exceed the
+/// step budget or whose records exceed the memory limit; the error names the experiment's key.
+fn check_budgets(spec: &Spec, scenes: &[Scene], t_end: f64) -> Result<(), ExperimentError> {
+    if spec.dt.is_empty() {
+        return Ok(());
+    }
+    let mut steps: Vec<(String, f64, bool)> = spec
+        .dt
+        .iter()
+        .enumerate()
+        .map(|(d, &h)| (format!("dt[{d}]"), h, false))
+        .collect();
+    if let Reference::Run { dt, .. } = &spec.reference {
+        let key = if dt.is_some() {
+            "reference.dt"
+        } else {
+            "dt (the reference's default step is a tenth of the smallest dt)"
+        };
+        let h = dt.unwrap_or_else(|| reference_dt(spec, t_end));
+        steps.push((key.to_string(), h, true));
+    }
+    for (key, h, is_reference) in steps {
+        let mut cfg = RunConfig::new("", h, t_end);
+        cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+        let bad = |e: crate::run::BudgetError| ExperimentError::Input(format!("{}: {key}: {e}", spec.label));
+        cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX)
+            .map_err(bad)?;
+        // as the runs record: the reference every step for max-sampled, the others every_for
+        let n = cfg.n_steps();
+        cfg.every = match (is_reference, cfg.trajectory) {
+            (true, true) => 1,
+            (true, false) => n,
+            (false, _) => every_for(spec, n),
+        };
+        for sc in scenes {
+            cfg.check_budget(&sc.system, &sc.state).map_err(bad)?;
+        }
+    }
+    Ok(())
+}

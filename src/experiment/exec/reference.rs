@@ -1,0 +1,202 @@
+//! The references the runs are measured against: a high-accuracy run of the same scene (for each
+//! swept combination) or a closed form, and the error of a run against one under each norm.
+
+use super::super::spec::{ErrorNorm, Reference, Spec};
+use super::closed::ClosedData;
+use super::config::{reference_dt, run_config};
+use super::prepare::Prepared;
+use crate::experiment::lookup;
+use crate::run::{simulate, Outcome};
+use crate::scene::Scene;
+use crate::system::{Energies, System};
+
+/// A reference solution of one combination.
+pub enum RefSolution {
+    /// nothing to compare with (no reference, or it failed: the reason)
+    Missing(String),
+    /// a reference run: final state, final energy, and (for `max-sampled`) every step
+    Run {
+        /// the reference run
+        outcome: Box<Outcome>,
+    },
+    /// a closed form
+    Closed(ClosedData),
+}
+
+/// The root mean square over the moving particles of |x - xr| (m).
+fn moving_rms(sys: &System, x: &[f64], xr: &[f64]) -> f64 {
+    let lay = &sys.layout;
+    let mut sum = 0.0;
+    let mut n = 0usize;
+    for b in 0..lay.n_bodies() {
+        if lay.is_fixed(b) {
+            continue;
+        }
+        let mut s = 0.0;
+        for (xk, rk) in lay.point(x, b).iter().zip(lay.point(xr, b)) {
+            let e = xk - rk;
+            s += e * e;
+        }
+        sum += s;
+        n += 1;
+    }
+    if n == 0 {
+        0.0
+    } else {
+        (sum / n as f64).sqrt()
+    }
+}
+
+/// Record `k` of a run's recorded states, each `width` numbers long.
+#[inline]
+fn frame(data: &[f64], width: usize, k: usize) -> &[f64] {
+    &data[k * width..(k + 1) * width]
+}
+
+/// The positions of the reference run `outcome` of scene `sc` at `t`: a recorded state, or
+/// (between records) cubic Hermite interpolation with the recorded velocities when positions and
+/// velocities align, linear interpolation otherwise; None past the run's end.
+fn run_positions_at(outcome: &Outcome, sc: &Scene, t: f64) -> Option<Vec<f64>> {
+    let rec = &outcome.record;
+    let nx = sc.state.x.len();
+    let nv = sc.state.v.len();
+    if rec.times.is_empty() {
+        return if (t - outcome.state.t).abs() <= 1e-12 * t.abs().max(1.0) {
+            Some(outcome.state.x.clone())
+        } else {
+            None
+        };
+    }
+    let times = &rec.times;
+    let last = times.len() - 1;
+    if t >= times[last] - 1e-12 * t.abs().max(1.0) {
+        if t > times[last] + 1e-9 * t.abs().max(1.0) {
+            return None;
+        }
+        return Some(frame(&rec.x, nx, last).to_vec());
+    }
+    let k = match times.binary_search_by(|a| a.partial_cmp(&t).unwrap()) {
+        Ok(k) => return Some(frame(&rec.x, nx, k).to_vec()),
+        Err(0) => 0,
+        Err(k) => k - 1,
+    };
+    let (t0, t1) = (times[k], times[k + 1]);
+    let h = t1 - t0;
+    let s = (t - t0) / h;
+    let x0 = frame(&rec.x, nx, k);
+    let x1 = frame(&rec.x, nx, k + 1);
+    let mut out = vec![0.0; nx];
+    if nx == nv {
+        // cubic Hermite interpolation with the recorded velocities
+        let v0 = frame(&rec.v, nv, k);
+        let v1 = frame(&rec.v, nv, k + 1);
+        let (s2, s3) = (s * s, s * s * s);
+        let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+        let h10 = s3 - 2.0 * s2 + s;
+        let h01 = -2.0 * s3 + 3.0 * s2;
+        let h11 = s3 - s2;
+        for i in 0..nx {
+            out[i] = h00 * x0[i] + h10 * h * v0[i] + h01 * x1[i] + h11 * h * v1[i];
+        }
+    } else {
+        for i in 0..nx {
+            out[i] = (1.0 - s) * x0[i] + s * x1[i];
+        }
+    }
+    Some(out)
+}
+
+impl RefSolution {
+    /// Positions of the whole system at `t` (None when unavailable).
+    fn positions_at(&self, sc: &Scene, t: f64) -> Option<Vec<f64>> {
+        match self {
+            RefSolution::Missing(_) => None,
+            RefSolution::Closed(d) => {
+                let (x, _) = d.state(t);
+                Some(x)
+            }
+            RefSolution::Run { outcome } => run_positions_at(outcome, sc, t),
+        }
+    }
+
+    fn final_energy(&self, sc: &Scene, t_end: f64) -> Option<f64> {
+        match self {
+            RefSolution::Missing(_) => None,
+            RefSolution::Run { outcome } => Some(outcome.summary.energy.final_),
+            RefSolution::Closed(d) => {
+                let (x, v) = d.state(t_end);
+                let mut e = Energies::default();
+                sc.system.energies(&x, &v, &mut e);
+                Some(e.total())
+            }
+        }
+    }
+
+    /// The error of a completed run under `norm`.
+    pub fn error(&self, sc: &Scene, o: &Outcome, norm: ErrorNorm, t_end: f64) -> Option<f64> {
+        match norm {
+            ErrorNorm::FinalRms => {
+                let xr = self.positions_at(sc, t_end)?;
+                Some(moving_rms(&sc.system, &o.state.x, &xr))
+            }
+            ErrorNorm::MaxSampled => {
+                let nx = sc.state.x.len();
+                let mut worst: f64 = 0.0;
+                for (r, &t) in o.record.times.iter().enumerate() {
+                    let xr = self.positions_at(sc, t)?;
+                    worst = worst.max(moving_rms(&sc.system, frame(&o.record.x, nx, r), &xr));
+                }
+                Some(worst)
+            }
+            ErrorNorm::Energy => Some((o.summary.energy.final_ - self.final_energy(sc, t_end)?).abs()),
+            ErrorNorm::Phase => match self {
+                RefSolution::Closed(d) => {
+                    let (xr, vr) = d.state(t_end);
+                    let run = d.phase(&o.state.x, &o.state.v)?;
+                    let reference = d.phase(&xr, &vr)?;
+                    let mut e = (run - reference).rem_euclid(2.0 * std::f64::consts::PI);
+                    if e > std::f64::consts::PI {
+                        e = 2.0 * std::f64::consts::PI - e;
+                    }
+                    Some(e)
+                }
+                _ => None,
+            },
+        }
+    }
+}
+
+/// Computes the reference of combination `c`.
+pub fn reference(spec: &Spec, prep: &Prepared, c: usize) -> RefSolution {
+    let sc = &prep.scenes[c];
+    match &spec.reference {
+        Reference::None => RefSolution::Missing("the experiment has no [reference]".into()),
+        Reference::Closed(_) => RefSolution::Closed(prep.closed[c].clone().expect("prepared")),
+        Reference::Run {
+            integrator,
+            dt,
+            rtol,
+            atol,
+        } => {
+            let h = dt.unwrap_or_else(|| reference_dt(spec, prep.t_end));
+            let mut cfg = run_config(spec, sc, integrator, h, prep.t_end);
+            if let Some(r) = rtol {
+                cfg.opts.rtol = *r;
+            } else if lookup::integrator_info(integrator).is_some_and(|i| i.adaptive) {
+                cfg.opts.rtol = 1e-10;
+            }
+            cfg.opts.atol = atol.unwrap_or(cfg.opts.rtol * 1e-3);
+            cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+            cfg.every = if cfg.trajectory { 1 } else { cfg.n_steps() };
+            let o = simulate(&sc.system, sc.state.clone(), &cfg);
+            if !lookup::completed(&o) {
+                RefSolution::Missing(format!(
+                    "the reference run ({integrator}, dt = {h} s) diverged: {}",
+                    o.summary.reason.clone().unwrap_or_default()
+                ))
+            } else {
+                RefSolution::Run { outcome: Box::new(o) }
+            }
+        }
+    }
+}

@@ -1,0 +1,149 @@
+//! The runner: every run of the expansion (or of one shard) on the current rayon pool, each
+//! measured against its combination's reference, and the stability tasks; results in index order.
+
+use super::super::data::{EnergySeries, ResultRow, StabRow};
+use super::super::spec::{render_value, ErrorNorm, Reference, Spec};
+use super::config::{every_for, run_config};
+use super::prepare::Prepared;
+use super::progress::TaskProgress;
+use super::reference::{reference, RefSolution};
+use super::stability::frontier;
+use crate::experiment::lookup;
+use crate::run::simulate;
+use rayon::prelude::*;
+
+/// Everything an execution produced (for one shard or all).
+pub struct Executed {
+    /// rows of results.csv, by run index
+    pub rows: Vec<ResultRow>,
+    /// rows of stability.csv, by task index
+    pub stability: Vec<StabRow>,
+    /// energy series of the runs chosen for the energy plot
+    pub energy: Vec<EnergySeries>,
+    /// reasons references are missing, by combination
+    pub reference_notes: Vec<String>,
+}
+
+/// Runs the runs and stability tasks of `shard` (all without a shard) on the current rayon pool.
+pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quiet: bool) -> Executed {
+    let in_shard = |i: usize| shard.is_none_or(|(k, n)| i % n == k);
+    let run_ids: Vec<usize> = (0..spec.n_runs()).filter(|&i| in_shard(i)).collect();
+    let (refs, reference_notes) = references(spec, prep, &run_ids);
+    let ref_of = |c: usize| &refs.iter().find(|(k, _)| *k == c).expect("computed").1;
+    let progress = TaskProgress::new(run_ids.len(), "runs", quiet);
+    let combos = spec.combinations();
+    let results: Vec<(ResultRow, Option<EnergySeries>)> = run_ids
+        .par_iter()
+        .map(|&i| {
+            let (c, ii, d) = spec.run_at(i);
+            let (row, series) = run_one(spec, prep, i, ref_of(c), &combos[c]);
+            let status = if row.completed() { "completed" } else { "diverged" };
+            progress.tick(
+                &format!("{} dt={} {status}", spec.integrators[ii], spec.dt[d]),
+                quiet,
+            );
+            (row, series)
+        })
+        .collect();
+    progress.finish();
+    let mut rows = Vec::with_capacity(results.len());
+    let mut energy = Vec::new();
+    for (r, s) in results {
+        rows.push(r);
+        energy.extend(s);
+    }
+    let stability = match &spec.stability {
+        None => Vec::new(),
+        Some(_) => {
+            let ids: Vec<usize> = (0..spec.n_stability()).filter(|&k| in_shard(k)).collect();
+            stability_tasks(spec, prep, &ids, quiet)
+        }
+    };
+    Executed {
+        rows,
+        stability,
+        energy,
+        reference_notes,
+    }
+}
+
+/// The references of the combinations the runs `run_ids` need (in parallel), and the notes on the
+/// missing ones (by combination).
+fn references(spec: &Spec, prep: &Prepared, run_ids: &[usize]) -> (Vec<(usize, RefSolution)>, Vec<String>) {
+    let per_combo = spec.integrators.len() * spec.dt.len();
+    let needed: Vec<usize> = (0..prep.scenes.len())
+        .filter(|&c| per_combo > 0 && run_ids.iter().any(|&i| i / per_combo == c))
+        .collect();
+    let refs: Vec<(usize, RefSolution)> = needed
+        .par_iter()
+        .map(|&c| (c, reference(spec, prep, c)))
+        .collect();
+    let mut reference_notes = Vec::new();
+    for (c, r) in &refs {
+        if let RefSolution::Missing(why) = r {
+            if !matches!(spec.reference, Reference::None) {
+                let combo = spec.combinations()[*c]
+                    .iter()
+                    .map(render_value)
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                reference_notes.push(if combo.is_empty() {
+                    why.clone()
+                } else {
+                    format!("({combo}) {why}")
+                });
+            }
+        }
+    }
+    (refs, reference_notes)
+}
+
+/// Run `i` (of the swept combination `combo`), measured against `reference`: its row, and its
+/// energy series when it is plotted.
+fn run_one(
+    spec: &Spec,
+    prep: &Prepared,
+    i: usize,
+    reference: &RefSolution,
+    combo: &[toml::Value],
+) -> (ResultRow, Option<EnergySeries>) {
+    let (c, ii, d) = spec.run_at(i);
+    let sc = &prep.scenes[c];
+    let name = &spec.integrators[ii];
+    let mut cfg = run_config(spec, sc, name, spec.dt[d], prep.t_end);
+    let keep_energy = spec.records_energy(i);
+    cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+    let n = cfg.n_steps();
+    cfg.every = if keep_energy || cfg.trajectory {
+        every_for(spec, n)
+    } else {
+        n
+    };
+    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    let error = if lookup::completed(&o) {
+        reference.error(sc, &o, spec.error_norm, prep.t_end)
+    } else {
+        None
+    };
+    let row = ResultRow::from_outcome(i, &o, error, combo.iter().map(render_value).collect());
+    let series = keep_energy.then(|| EnergySeries::from_record(i, name, &o));
+    (row, series)
+}
+
+/// The stability tasks `ids` (in parallel), in index order.
+fn stability_tasks(spec: &Spec, prep: &Prepared, ids: &[usize], quiet: bool) -> Vec<StabRow> {
+    let progress = TaskProgress::new(ids.len(), "stability", quiet);
+    let out: Vec<StabRow> = ids
+        .par_iter()
+        .map(|&k| {
+            let r = frontier(spec, prep, k);
+            progress.tick(
+                &format!("{} ks={}", r.integrator, crate::limits::fmt_num(r.stiffness)),
+                quiet,
+            );
+            r
+        })
+        .collect();
+    progress.finish();
+    out
+}
