@@ -17,15 +17,16 @@
 //! not produce these outputs.
 
 use super::data::ResultRow;
-use super::plot::{self, Kind, Plot, Scale, Series};
-use super::exec::run_config;
+use super::exec::{run_config, Prepared};
 use super::lookup;
+use super::plot::{self, Kind, Plot, Scale, Series};
 use super::spec::{render_value, values_equal, Spec};
 use super::ExperimentError;
 use crate::output::image::{write_png, View};
 use crate::output::topology_of;
 use crate::output::visual::{default_view, render_options};
 use crate::run::simulate;
+use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 use toml::Value;
@@ -124,100 +125,122 @@ pub fn parse(text: &str, spec: &Spec) -> Result<Option<Output>, ExperimentError>
         })?;
         let combos = spec.combinations();
         for (i, item) in list.iter().enumerate() {
-            let key = format!("output.images[{i}]");
-            let it = item
-                .as_table()
-                .ok_or_else(|| bad(label, &key, "expected { integrator = \"...\", dt = ... }"))?;
-            for k in it.keys() {
-                if !["integrator", "dt", "at"].contains(&k.as_str()) {
-                    return Err(bad(
-                        label,
-                        &format!("{key}.{k}"),
-                        "unknown key (expected `integrator`, `dt`, `at`)",
-                    ));
-                }
-            }
-            let integrator = it.get("integrator").and_then(Value::as_str).ok_or_else(|| {
-                bad(
-                    label,
-                    &format!("{key}.integrator"),
-                    "missing (required): one of the experiment's integrators",
-                )
-            })?;
-            if !spec.integrators.iter().any(|n| n == integrator) {
-                return Err(bad(
-                    label,
-                    &format!("{key}.integrator"),
-                    format!("\"{integrator}\" is not one of the experiment's integrators"),
-                ));
-            }
-            let dt = match it.get("dt") {
-                Some(Value::Float(f)) => *f,
-                Some(Value::Integer(n)) => *n as f64,
-                _ => {
-                    return Err(bad(
-                        label,
-                        &format!("{key}.dt"),
-                        "missing (required): one of the experiment's steps",
-                    ))
-                }
-            };
-            let dt = *spec
-                .dt
-                .iter()
-                .find(|h| (**h - dt).abs() <= 1e-9 * dt.abs())
-                .ok_or_else(|| {
-                    bad(
-                        label,
-                        &format!("{key}.dt"),
-                        format!("{dt} is not one of the experiment's steps"),
-                    )
-                })?;
-            let mut combination = 0;
-            if let Some(at) = it.get("at") {
-                let at = at.as_table().ok_or_else(|| {
-                    bad(
-                        label,
-                        &format!("{key}.at"),
-                        "expected a table of swept key = value",
-                    )
-                })?;
-                let found = combos.iter().position(|c| {
-                    at.iter().all(|(k, v)| {
-                        spec.sweep
-                            .iter()
-                            .position(|(sk, _)| sk == k)
-                            .is_some_and(|j| values_equal(&c[j], v))
-                    })
-                });
-                combination = found.ok_or_else(|| {
-                    bad(
-                        label,
-                        &format!("{key}.at"),
-                        "no swept combination has these values",
-                    )
-                })?;
-            }
-            out.images.push(Image {
-                integrator: integrator.to_string(),
-                dt,
-                combination,
-            });
+            out.images.push(image(item, i, spec, &combos)?);
         }
     }
     Ok(Some(out))
 }
 
+/// `output.images[i]`: an integrator and a step of the experiment, and the swept combination `at`
+/// (default: the first).
+fn image(item: &Value, i: usize, spec: &Spec, combos: &[Vec<Value>]) -> Result<Image, ExperimentError> {
+    let label = &spec.label;
+    let key = format!("output.images[{i}]");
+    let it = item
+        .as_table()
+        .ok_or_else(|| bad(label, &key, "expected { integrator = \"...\", dt = ... }"))?;
+    for k in it.keys() {
+        if !["integrator", "dt", "at"].contains(&k.as_str()) {
+            return Err(bad(
+                label,
+                &format!("{key}.{k}"),
+                "unknown key (expected `integrator`, `dt`, `at`)",
+            ));
+        }
+    }
+    let integrator = it.get("integrator").and_then(Value::as_str).ok_or_else(|| {
+        bad(
+            label,
+            &format!("{key}.integrator"),
+            "missing (required): one of the experiment's integrators",
+        )
+    })?;
+    if !spec.integrators.iter().any(|n| n == integrator) {
+        return Err(bad(
+            label,
+            &format!("{key}.integrator"),
+            format!("\"{integrator}\" is not one of the experiment's integrators"),
+        ));
+    }
+    let dt = match it.get("dt") {
+        Some(Value::Float(f)) => *f,
+        Some(Value::Integer(n)) => *n as f64,
+        _ => {
+            return Err(bad(
+                label,
+                &format!("{key}.dt"),
+                "missing (required): one of the experiment's steps",
+            ))
+        }
+    };
+    let dt = *spec
+        .dt
+        .iter()
+        .find(|h| (**h - dt).abs() <= 1e-9 * dt.abs())
+        .ok_or_else(|| {
+            bad(
+                label,
+                &format!("{key}.dt"),
+                format!("{dt} is not one of the experiment's steps"),
+            )
+        })?;
+    let combination = match it.get("at") {
+        None => 0,
+        Some(at) => combination_at(at, &key, spec, combos)?,
+    };
+    Ok(Image {
+        integrator: integrator.to_string(),
+        dt,
+        combination,
+    })
+}
+
+/// The index of the swept combination `output.images[i].at` names.
+fn combination_at(at: &Value, key: &str, spec: &Spec, combos: &[Vec<Value>]) -> Result<usize, ExperimentError> {
+    let label = &spec.label;
+    let at = at.as_table().ok_or_else(|| {
+        bad(
+            label,
+            &format!("{key}.at"),
+            "expected a table of swept key = value",
+        )
+    })?;
+    let found = combos.iter().position(|c| {
+        at.iter().all(|(k, v)| {
+            spec.sweep
+                .iter()
+                .position(|(sk, _)| sk == k)
+                .is_some_and(|j| values_equal(&c[j], v))
+        })
+    });
+    found.ok_or_else(|| {
+        bad(
+            label,
+            &format!("{key}.at"),
+            "no swept combination has these values",
+        )
+    })
+}
+
+/// One final frame to draw: the picture's file, what to draw and its caption.
+struct FinalFrame {
+    /// `final_K.png`
+    file: String,
+    /// the triangles and edges drawn
+    topo: crate::output::obj::Topology,
+    /// the final positions
+    x: Vec<f64>,
+    /// spatial dimension
+    dim: usize,
+    /// projection and size
+    opts: crate::output::image::RenderOptions,
+    /// the run and how it ended
+    caption: String,
+}
+
 /// What [`produce`] made, to be written by [`write`].
 pub struct FrameOutputs {
-    images: Vec<(
-        String,
-        crate::output::obj::Topology,
-        Vec<f64>,
-        usize,
-        crate::output::image::RenderOptions,
-        String,
-    )>,
+    images: Vec<FinalFrame>,
     shape: Vec<(usize, f64)>,
 }
 
@@ -240,83 +263,92 @@ fn area(x: &[f64], dim: usize, t: [usize; 3]) -> f64 {
 }
 
 /// Runs the runs `out` needs again (in parallel on the current pool) and draws the images.
-pub fn produce(out: &Output, spec: &Spec, prep: &super::exec::Prepared, rows: &[ResultRow]) -> FrameOutputs {
-    use rayon::prelude::*;
-    let t_end = prep.t_end;
+pub fn produce(out: &Output, spec: &Spec, prep: &Prepared, rows: &[ResultRow]) -> FrameOutputs {
     let images = out
         .images
         .par_iter()
         .enumerate()
-        .map(|(k, im)| {
-            let sc = &prep.scenes[im.combination];
-            let o = simulate(&sc.system, sc.state.clone(), &{
-                let mut c = run_config(spec, sc, &im.integrator, im.dt, t_end);
-                c.trajectory = false;
-                c.every = c.n_steps().max(1);
-                c
-            });
-            let topo = topology_of(&sc.system);
-            let view = out.view.unwrap_or_else(|| default_view(sc.dim));
-            let opts = render_options(&sc.system, view, out.size);
-            let combo = spec
-                .sweep
-                .iter()
-                .zip(&spec.combinations()[im.combination])
-                .map(|((k, _), v)| format!("{k} = {}", render_value(v)))
-                .collect::<Vec<_>>()
-                .join(", ");
-            let caption = format!(
-                "{} at dt = {} s{}: {} at t = {} s ({} steps, {:.3} s wall)",
-                im.integrator,
-                im.dt,
-                if combo.is_empty() {
-                    String::new()
-                } else {
-                    format!(" ({combo})")
-                },
-                lookup::status_text(&o),
-                o.state.t,
-                o.summary.steps,
-                o.summary.wall_s
-            );
-            (
-                format!("final_{k}.png"),
-                topo,
-                o.state.x.clone(),
-                sc.dim,
-                opts,
-                caption,
-            )
-        })
+        .map(|(k, im)| final_frame(out, spec, prep, k, im))
         .collect();
     let shape = if out.shape_error {
         rows.par_iter()
             .filter(|r| r.completed())
-            .map(|r| {
-                let (c, _, _) = spec.run_at(r.run_index);
-                let sc = &prep.scenes[c];
-                let mut cfg = run_config(spec, sc, &r.integrator, r.dt, t_end);
-                cfg.trajectory = true;
-                cfg.every = 1;
-                let o = simulate(&sc.system, sc.state.clone(), &cfg);
-                let tris = topology_of(&sc.system).triangles;
-                let a0: Vec<f64> = tris.iter().map(|&t| area(&sc.state.x, sc.dim, t)).collect();
-                let nx = sc.state.x.len();
-                let mut worst: f64 = 0.0;
-                for x in o.record.x.chunks(nx) {
-                    for (t, a) in tris.iter().zip(&a0) {
-                        if *a != 0.0 {
-                            worst = worst.max((area(x, sc.dim, *t) - a).abs() / a.abs());
-                        }
-                    }
-                }
-                (r.run_index, if tris.is_empty() { f64::NAN } else { worst })
-            })
+            .map(|r| (r.run_index, shape_error(spec, prep, r)))
             .collect()
     } else {
         Vec::new()
     };
     FrameOutputs { images, shape }
+}
+
+/// The final frame of image `k`, `im`, run again.
+fn final_frame(out: &Output, spec: &Spec, prep: &Prepared, k: usize, im: &Image) -> FinalFrame {
+    let sc = &prep.scenes[im.combination];
+    let o = simulate(&sc.system, sc.state.clone(), &{
+        let mut c = run_config(spec, sc, &im.integrator, im.dt, prep.t_end);
+        c.trajectory = false;
+        c.every = c.n_steps().max(1);
+        c
+    });
+    let topo = topology_of(&sc.system);
+    let view = out.view.unwrap_or_else(|| default_view(sc.dim));
+    let opts = render_options(&sc.system, view, out.size);
+    let combo = spec
+        .sweep
+        .iter()
+        .zip(&spec.combinations()[im.combination])
+        .map(|((k, _), v)| format!("{k} = {}", render_value(v)))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let caption = format!(
+        "{} at dt = {} s{}: {} at t = {} s ({} steps, {:.3} s wall)",
+        im.integrator,
+        im.dt,
+        if combo.is_empty() {
+            String::new()
+        } else {
+            format!(" ({combo})")
+        },
+        lookup::status_text(&o),
+        o.state.t,
+        o.summary.steps,
+        o.summary.wall_s
+    );
+    FinalFrame {
+        file: format!("final_{k}.png"),
+        topo,
+        x: o.state.x.clone(),
+        dim: sc.dim,
+        opts,
+        caption,
+    }
+}
+
+/// The largest relative area change of any triangle over the recorded steps of the completed run
+/// `r`, run again recording every step (NaN without triangles).
+fn shape_error(spec: &Spec, prep: &Prepared, r: &ResultRow) -> f64 {
+    let (c, _, _) = spec.run_at(r.run_index);
+    let sc = &prep.scenes[c];
+    let mut cfg = run_config(spec, sc, &r.integrator, r.dt, prep.t_end);
+    cfg.trajectory = true;
+    cfg.every = 1;
+    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    let tris = topology_of(&sc.system).triangles;
+    let a0: Vec<f64> = tris.iter().map(|&t| area(&sc.state.x, sc.dim, t)).collect();
+    let nx = sc.state.x.len();
+    let mut worst: f64 = 0.0;
+    for x in o.record.x.chunks(nx) {
+        for (t, a) in tris.iter().zip(&a0) {
+            if *a != 0.0 {
+                worst = worst.max((area(x, sc.dim, *t) - a).abs() / a.abs());
+            }
+        }
+    }
+    if tris.is_empty() {
+        f64::NAN
+    } else {
+        worst
+    }
 }
 
 /// Writes the images, shape_error.csv and its plot into `dir`, and appends their section to
@@ -325,8 +357,9 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[ResultRow], p: &FrameOutputs) -> R
     let mut md = String::new();
     if !p.images.is_empty() {
         let _ = writeln!(md, "## Final frames\n");
-        for (file, topo, x, dim, opts, caption) in &p.images {
-            write_png(&dir.join(file), x, *dim, topo, opts).map_err(|e| format!("{file}: {e}"))?;
+        for f in &p.images {
+            let (file, caption) = (&f.file, &f.caption);
+            write_png(&dir.join(file), &f.x, f.dim, &f.topo, &f.opts).map_err(|e| format!("{file}: {e}"))?;
             let _ = writeln!(
                 md,
                 "![{caption}]({file})\n\n*{caption}* (fixed particles in red)\n"
@@ -334,87 +367,7 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[ResultRow], p: &FrameOutputs) -> R
         }
     }
     if !p.shape.is_empty() {
-        let keys: Vec<&str> = spec.sweep.iter().map(|(k, _)| k.as_str()).collect();
-        let mut csv = String::from("run_index,integrator,dt");
-        for k in &keys {
-            let _ = write!(csv, ",{k}");
-        }
-        csv.push_str(",max_rel_area_error\n");
-        let _ = writeln!(md, "## Shape error\n");
-        let _ = writeln!(
-            md,
-            "The largest relative change of any triangle's area, max over the recorded steps and the \
-             triangles of |A(t) - A(0)| / |A(0)|, of every completed run (triangles: the scene's \
-             three-particle elements).\n"
-        );
-        let _ = writeln!(
-            md,
-            "| integrator | dt (s) | {} | max relative area error |",
-            keys.join(" | ")
-        );
-        let _ = writeln!(md, "|---|---|{}---|", "---|".repeat(keys.len()));
-        let mut series: Vec<Series> = Vec::new();
-        for (run, err) in &p.shape {
-            let r = rows
-                .iter()
-                .find(|r| r.run_index == *run)
-                .expect("a run of the experiment");
-            let _ = write!(csv, "{run},{},{}", r.integrator, r.dt);
-            for s in &r.sweep {
-                let _ = write!(csv, ",{s}");
-            }
-            let _ = writeln!(csv, ",{err}");
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {:.3e} |",
-                r.integrator,
-                r.dt,
-                r.sweep.join(" | "),
-                err
-            );
-            if keys.len() == 1 {
-                if let Ok(x) = r.sweep[0].parse::<f64>() {
-                    let label = format!("{}, dt = {} s", r.integrator, r.dt);
-                    match series.iter_mut().find(|s| s.label == label) {
-                        Some(s) => s.points.push((x, *err)),
-                        None => {
-                            let color = lookup::integrator_color(&r.integrator) + series.len();
-                            series.push(Series {
-                                label,
-                                points: vec![(x, *err)],
-                                kind: Kind::LinePoints,
-                                color,
-                            })
-                        }
-                    }
-                }
-            }
-        }
-        std::fs::write(dir.join("shape_error.csv"), csv).map_err(|e| format!("shape_error.csv: {e}"))?;
-        let _ = writeln!(md);
-        if !series.is_empty() && series.iter().any(|s| s.points.len() >= 2) {
-            for s in &series {
-                let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(_, e)| *e > 1e-15).collect();
-                if let Some(slope) = super::report::loglog_slope(&pts) {
-                    let _ = writeln!(
-                        md,
-                        "- {}: the area error falls as {}^{:.2} (least-squares slope, log-log)",
-                        s.label, keys[0], slope
-                    );
-                }
-            }
-            let _ = writeln!(md);
-            let plt = Plot {
-                title: "Area error against stiffness".into(),
-                xlabel: keys[0].to_string(),
-                ylabel: "max relative area error".into(),
-                x: Scale::Log,
-                y: Scale::Log,
-                series,
-            };
-            plot::draw(&dir.join("shape_error.svg"), &plt)?;
-            let _ = writeln!(md, "![area error against {}](shape_error.svg)\n", keys[0]);
-        }
+        shape_section(dir, spec, rows, &p.shape, &mut md)?;
     }
     let report = dir.join("report.md");
     if !md.is_empty() && report.exists() {
@@ -424,4 +377,102 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[ResultRow], p: &FrameOutputs) -> R
         std::fs::write(&report, text).map_err(|e| e.to_string())?;
     }
     Ok(())
+}
+
+/// `## Shape error`: shape_error.csv, the table, and with one swept key the slopes and the plot of
+/// the area error against it.
+fn shape_section(
+    dir: &Path,
+    spec: &Spec,
+    rows: &[ResultRow],
+    shape: &[(usize, f64)],
+    md: &mut String,
+) -> Result<(), String> {
+    let keys: Vec<&str> = spec.sweep.iter().map(|(k, _)| k.as_str()).collect();
+    let mut csv = String::from("run_index,integrator,dt");
+    for k in &keys {
+        let _ = write!(csv, ",{k}");
+    }
+    csv.push_str(",max_rel_area_error\n");
+    let _ = writeln!(md, "## Shape error\n");
+    let _ = writeln!(
+        md,
+        "The largest relative change of any triangle's area, max over the recorded steps and the \
+         triangles of |A(t) - A(0)| / |A(0)|, of every completed run (triangles: the scene's \
+         three-particle elements).\n"
+    );
+    let _ = writeln!(
+        md,
+        "| integrator | dt (s) | {} | max relative area error |",
+        keys.join(" | ")
+    );
+    let _ = writeln!(md, "|---|---|{}---|", "---|".repeat(keys.len()));
+    let mut series: Vec<Series> = Vec::new();
+    for (run, err) in shape {
+        let r = rows
+            .iter()
+            .find(|r| r.run_index == *run)
+            .expect("a run of the experiment");
+        let _ = write!(csv, "{run},{},{}", r.integrator, r.dt);
+        for s in &r.sweep {
+            let _ = write!(csv, ",{s}");
+        }
+        let _ = writeln!(csv, ",{err}");
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {:.3e} |",
+            r.integrator,
+            r.dt,
+            r.sweep.join(" | "),
+            err
+        );
+        if keys.len() == 1 {
+            if let Ok(x) = r.sweep[0].parse::<f64>() {
+                add_shape_point(&mut series, r, x, *err);
+            }
+        }
+    }
+    std::fs::write(dir.join("shape_error.csv"), csv).map_err(|e| format!("shape_error.csv: {e}"))?;
+    let _ = writeln!(md);
+    if !series.is_empty() && series.iter().any(|s| s.points.len() >= 2) {
+        for s in &series {
+            let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(|(_, e)| *e > 1e-15).collect();
+            if let Some(slope) = super::report::loglog_slope(&pts) {
+                let _ = writeln!(
+                    md,
+                    "- {}: the area error falls as {}^{:.2} (least-squares slope, log-log)",
+                    s.label, keys[0], slope
+                );
+            }
+        }
+        let _ = writeln!(md);
+        let plt = Plot {
+            title: "Area error against stiffness".into(),
+            xlabel: keys[0].to_string(),
+            ylabel: "max relative area error".into(),
+            x: Scale::Log,
+            y: Scale::Log,
+            series,
+        };
+        plot::draw(&dir.join("shape_error.svg"), &plt)?;
+        let _ = writeln!(md, "![area error against {}](shape_error.svg)\n", keys[0]);
+    }
+    Ok(())
+}
+
+/// Adds the point (swept value `x`, area error `err`) of run `r` to its (integrator, dt) series.
+fn add_shape_point(series: &mut Vec<Series>, r: &ResultRow, x: f64, err: f64) {
+    let label = format!("{}, dt = {} s", r.integrator, r.dt);
+    match series.iter_mut().find(|s| s.label == label) {
+        Some(s) => s.points.push((x, err)),
+        None => {
+            let color = lookup::integrator_color(&r.integrator) + series.len();
+            series.push(Series {
+                label,
+                points: vec![(x, err)],
+                kind: Kind::LinePoints,
+                color,
+            })
+        }
+    }
 }

@@ -42,4 +42,3 @@ pub fn completed(o: &Outcome) -> bool {
 pub fn status_text(o: &Outcome) -> String {
     o.summary.status.clone()
 }
-

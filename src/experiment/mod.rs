@@ -19,12 +19,30 @@
 //! index order.
 //!
 //! The file format and the outputs are documented in `docs/experiments.md`.
+//!
+//! Files:
+//! - `mod.rs`: [`run_file`] / [`run_text`] (parse, prepare, execute, write into a staged folder),
+//!   [`merge`] of shard folders, [`Meta`] (meta.json), [`ExperimentError`], `--jobs` checks;
+//! - `spec.rs`: the experiment file, parsed and checked part by part into [`Spec`] (top-level keys,
+//!   `[sweep]`, `[reference]`, `error_norm`, `[stability]`, `[plot]`);
+//! - `lookup.rs`: the one place experiment code reads integrator names (and their declared
+//!   properties: order, adaptive, ...) and a run's status;
+//! - `exec/`: running it (see [`exec`]): `prepare.rs` (scenes of every combination, budgets),
+//!   `closed.rs` (closed-form solutions), `reference.rs` (reference runs and closed forms, the
+//!   error norms), `runner.rs` (the runs of a shard), `stability.rs` (the stability search),
+//!   `config.rs` (settings the runs share), `progress.rs` (progress on stderr);
+//! - `data.rs`: the tables written and read back by `merge` ([`ResultRow`] of results.csv,
+//!   [`StabRow`] of stability.csv, [`EnergySeries`] of energy/run_N.csv);
+//! - `report.rs`: report.md, one function a section, computed from the rows alone;
+//! - `constraint_metrics.rs`: `[constraint_metrics]` and its report section;
+//! - `frames.rs`: `[output]`: final-frame pictures and the triangles' shape error;
+//! - `plot.rs`: the SVG (and PNG) plots.
 
 pub mod constraint_metrics;
 pub mod data;
-pub mod lookup;
 pub mod exec;
 pub mod frames;
+pub mod lookup;
 pub mod plot;
 pub mod report;
 pub mod spec;
@@ -187,13 +205,7 @@ pub fn run_text_with(
     let prep = exec::prepare(&spec)?;
     // [output]: final-frame pictures and shape errors (frames.rs), checked before any run; not in shards
     let frames_out = frames::parse(text, &spec)?.filter(|_| opts.shard.is_none());
-    let out = match &opts.out {
-        Some(o) => o.clone(),
-        None => match opts.shard {
-            None => PathBuf::from("results").join(&spec.name),
-            Some((i, n)) => PathBuf::from("results").join(format!("{}-shard-{i}-of-{n}", spec.name)),
-        },
-    };
+    let out = opts.out.clone().unwrap_or_else(|| default_out(&spec, opts.shard));
     let staged = folder::stage(
         &out,
         "experiment",
@@ -250,6 +262,16 @@ pub fn run_text_with(
     Ok(out)
 }
 
+/// The default output folder: `results/<name>`, or `results/<name>-shard-I-of-N`.
+fn default_out(spec: &Spec, shard: Option<(usize, usize)>) -> PathBuf {
+    match shard {
+        None => PathBuf::from("results").join(&spec.name),
+        Some((i, n)) => PathBuf::from("results").join(format!("{}-shard-{i}-of-{n}", spec.name)),
+    }
+}
+
+/// Writes results.csv, stability.csv, the energy series, meta.json and (`with_report`) the report
+/// and its plots into `dir`.
 fn write_folder(dir: &Path, input: &report::Input, with_report: bool) -> Result<(), ExperimentError> {
     let spec = input.spec;
     let keys: Vec<String> = spec.sweep.iter().map(|(k, _)| k.clone()).collect();
@@ -374,12 +396,40 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
     let metas = read_metas(dirs)?;
     let first = metas[0].clone();
     let spec = Spec::parse(&first.experiment_text, Path::new(&first.experiment_file))?;
+    let mut shards = read_shards(dirs, &metas, &spec)?;
+    shards.rows.sort_by_key(|r| r.run_index);
+    shards.stability.sort_by_key(|r| r.task_index);
+    shards.energy.sort_by_key(|s| s.run_index);
+    check_indices(shards.rows.iter().map(|r| r.run_index).collect(), first.n_runs, "run")?;
+    check_indices(
+        shards.stability.iter().map(|r| r.task_index).collect(),
+        first.n_stability,
+        "stability task",
+    )?;
+    sort_notes(&spec, &mut shards.reference_notes);
+    let meta = merged_meta(&first, dirs, &shards);
+    let input = report::Input {
+        spec: &spec,
+        meta: &meta,
+        rows: &shards.rows,
+        stability: &shards.stability,
+        energy: &shards.energy,
+    };
+    write_folder(staged.dir(), &input, true)?;
+    staged.commit()?;
+    eprintln!("wrote {}", out.join("report.md").display());
+    Ok(())
+}
+
+/// The rows, stability rows, energy series and reference notes (each once) of every shard folder,
+/// in folder order.
+fn read_shards(dirs: &[PathBuf], metas: &[Meta], spec: &Spec) -> Result<exec::Executed, ExperimentError> {
     let keys: Vec<String> = spec.sweep.iter().map(|(k, _)| k.clone()).collect();
     let mut rows = Vec::new();
     let mut stab = Vec::new();
     let mut energy = Vec::new();
     let mut notes: Vec<String> = Vec::new();
-    for (d, m) in dirs.iter().zip(&metas) {
+    for (d, m) in dirs.iter().zip(metas) {
         rows.extend(data::read_results(&d.join("results.csv"), &keys).map_err(ExperimentError::Input)?);
         if spec.stability.is_some() {
             stab.extend(
@@ -395,35 +445,37 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
             }
         }
     }
-    rows.sort_by_key(|r| r.run_index);
-    stab.sort_by_key(|r| r.task_index);
-    energy.sort_by_key(|s| s.run_index);
-    let check = |idx: Vec<usize>, n: usize, what: &str| -> Result<(), ExperimentError> {
-        for (k, i) in idx.iter().enumerate() {
-            if *i != k {
-                let msg = if *i < k {
-                    format!("merge: {what} {i} appears in more than one folder")
-                } else {
-                    format!("merge: {what} {k} is missing (not all shards given?)")
-                };
-                return Err(ExperimentError::Input(msg));
-            }
+    Ok(exec::Executed {
+        rows,
+        stability: stab,
+        energy,
+        reference_notes: notes,
+    })
+}
+
+/// Checks that the sorted indices `idx` are exactly `0..n` (every `what` once).
+fn check_indices(idx: Vec<usize>, n: usize, what: &str) -> Result<(), ExperimentError> {
+    for (k, i) in idx.iter().enumerate() {
+        if *i != k {
+            let msg = if *i < k {
+                format!("merge: {what} {i} appears in more than one folder")
+            } else {
+                format!("merge: {what} {k} is missing (not all shards given?)")
+            };
+            return Err(ExperimentError::Input(msg));
         }
-        if idx.len() != n {
-            return Err(ExperimentError::Input(format!(
-                "merge: {} of {n} {what}s present (not all shards given?)",
-                idx.len()
-            )));
-        }
-        Ok(())
-    };
-    check(rows.iter().map(|r| r.run_index).collect(), first.n_runs, "run")?;
-    check(
-        stab.iter().map(|r| r.task_index).collect(),
-        first.n_stability,
-        "stability task",
-    )?;
-    // The order of the notes follows the combinations, like an unsharded run.
+    }
+    if idx.len() != n {
+        return Err(ExperimentError::Input(format!(
+            "merge: {} of {n} {what}s present (not all shards given?)",
+            idx.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Orders the reference notes by their combination, like an unsharded run.
+fn sort_notes(spec: &Spec, notes: &mut [String]) {
     let combos: Vec<String> = spec
         .combinations()
         .iter()
@@ -435,7 +487,12 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
             .position(|c| !c.is_empty() && n.starts_with(&format!("({c})")))
             .unwrap_or(0)
     });
-    let meta = Meta {
+}
+
+/// The meta.json of the merged folder: the first shard's, as a whole run, with the provenance
+/// naming the folders merged.
+fn merged_meta(first: &Meta, dirs: &[PathBuf], shards: &exec::Executed) -> Meta {
+    Meta {
         version: first.version,
         experiment_file: first.experiment_file.clone(),
         experiment_text: first.experiment_text.clone(),
@@ -443,8 +500,8 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
         n_runs: first.n_runs,
         n_stability: first.n_stability,
         t_end: first.t_end,
-        reference_notes: notes,
-        energy_runs: energy.iter().map(|s| s.run_index).collect(),
+        reference_notes: shards.reference_notes.clone(),
+        energy_runs: shards.energy.iter().map(|s| s.run_index).collect(),
         provenance: first.provenance.clone().map(|mut p| {
             p.options.insert("shard".into(), serde_json::Value::Null);
             p.options.insert(
@@ -453,16 +510,5 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
             );
             p
         }),
-    };
-    let input = report::Input {
-        spec: &spec,
-        meta: &meta,
-        rows: &rows,
-        stability: &stab,
-        energy: &energy,
-    };
-    write_folder(staged.dir(), &input, true)?;
-    staged.commit()?;
-    eprintln!("wrote {}", out.join("report.md").display());
-    Ok(())
+    }
 }

@@ -3,8 +3,8 @@
 //! stability map, observed orders, and sentences computed from the data.
 
 use super::data::{EnergySeries, ResultRow, StabRow};
-use super::plot::{self, Kind, Plot, Scale, Series};
 use super::lookup;
+use super::plot::{self, Kind, Plot, Scale, Series};
 use super::spec::{render_value, ErrorNorm, Reference, Spec, StabilitySpec};
 use super::Meta;
 use std::fmt::Write as _;
@@ -152,7 +152,12 @@ fn target_error(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize]) -> Option
 }
 
 /// The cheapest run of each integrator reaching `target`: (integrator, wall_s, force evals, dt).
-fn cost_at(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize], target: f64) -> Vec<(String, f64, usize, f64)> {
+fn cost_at(
+    spec: &Spec,
+    rows: &[ResultRow],
+    combo_rows: &[usize],
+    target: f64,
+) -> Vec<(String, f64, usize, f64)> {
     let mut out = Vec::new();
     for name in &spec.integrators {
         let best = combo_rows
@@ -325,7 +330,12 @@ impl Combo<'_> {
 
 /// Per combination: the findings (observed orders, costs, divergences), and for the first
 /// [`MAX_COMBO_PLOTS`] the work-precision and error plots and the table of observed orders.
-fn runs_sections(dir: &Path, inp: &Input, body: &mut String, findings: &mut Vec<String>) -> Result<(), String> {
+fn runs_sections(
+    dir: &Path,
+    inp: &Input,
+    body: &mut String,
+    findings: &mut Vec<String>,
+) -> Result<(), String> {
     let spec = inp.spec;
     let rows = inp.rows;
     let combos = spec.combinations();
@@ -402,7 +412,12 @@ fn reference_findings(cb: &Combo, ords: &[Order], findings: &mut Vec<String>) {
 }
 
 /// The sentence on the cheapest integrator reaching `target` (None when none does).
-fn cost_finding(spec: &Spec, prefix: &str, target: f64, costs: &[(String, f64, usize, f64)]) -> Option<String> {
+fn cost_finding(
+    spec: &Spec,
+    prefix: &str,
+    target: f64,
+    costs: &[(String, f64, usize, f64)],
+) -> Option<String> {
     let unit = spec.error_norm.unit();
     let (best, t_best, f_best, h_best) = costs.first()?;
     let mut s = format!(
@@ -574,7 +589,10 @@ fn orders_table(body: &mut String, ords: &[Order], title_tail: &str, unit: &str)
         body,
         "Least-squares slope of log(error) against log(dt) over the completed runs with error > {ORDER_FLOOR:e} {unit}; \"local\" uses the two smallest steps only.\n"
     );
-    let _ = writeln!(body, "| integrator | nominal order | observed (all points) | observed (two smallest dt) | points |");
+    let _ = writeln!(
+        body,
+        "| integrator | nominal order | observed (all points) | observed (two smallest dt) | points |"
+    );
     let _ = writeln!(body, "|---|---|---|---|---|");
     for o in ords {
         let f = |x: Option<f64>| x.map(|v| format!("{v:.2}")).unwrap_or_else(|| "–".into());
@@ -593,7 +611,12 @@ fn orders_table(body: &mut String, ords: &[Order], title_tail: &str, unit: &str)
 
 /// `## Energy against time`: the plot of the chosen runs' energies (total, or relative error on a
 /// log axis), and the finding on how each run's energy behaves.
-fn energy_section(dir: &Path, inp: &Input, body: &mut String, findings: &mut Vec<String>) -> Result<(), String> {
+fn energy_section(
+    dir: &Path,
+    inp: &Input,
+    body: &mut String,
+    findings: &mut Vec<String>,
+) -> Result<(), String> {
     let spec = inp.spec;
     let relative = spec.plot.energy_axis.as_deref() == Some("relative");
     let c = spec.energy_combination();

@@ -3,8 +3,8 @@
 //! Nothing here touches the scene: [`Spec::parse`] only reads the experiment's own TOML, so that
 //! `merge` can rebuild the specification from the text stored beside the shards' results.
 
+use super::lookup;
 use super::ExperimentError;
-use crate::integrate;
 use std::path::{Path, PathBuf};
 use toml::Value;
 
@@ -22,6 +22,17 @@ pub enum ErrorNorm {
 }
 
 impl ErrorNorm {
+    /// Every norm, in the order the messages list them.
+    pub const ALL: [ErrorNorm; 4] = [
+        ErrorNorm::FinalRms,
+        ErrorNorm::MaxSampled,
+        ErrorNorm::Energy,
+        ErrorNorm::Phase,
+    ];
+    /// The norm named `name` in the experiment file.
+    pub fn from_name(name: &str) -> Option<ErrorNorm> {
+        ErrorNorm::ALL.into_iter().find(|n| n.name() == name)
+    }
     /// Name in the experiment file.
     pub fn name(self) -> &'static str {
         match self {
@@ -73,6 +84,21 @@ pub enum ClosedForm {
 }
 
 impl ClosedForm {
+    /// Every closed form, in the order the messages list them.
+    pub const ALL: [ClosedForm; 4] = [
+        ClosedForm::HarmonicOscillator,
+        ClosedForm::DampedOscillator,
+        ClosedForm::FreeFall,
+        ClosedForm::SmallAnglePendulum,
+    ];
+    /// The closed form named `name` in the experiment file.
+    pub fn from_name(name: &str) -> Option<ClosedForm> {
+        ClosedForm::ALL.into_iter().find(|c| c.name() == name)
+    }
+    /// Whether it oscillates (so that the `phase` norm applies).
+    pub fn oscillates(self) -> bool {
+        self != ClosedForm::FreeFall
+    }
     /// Name in the experiment file.
     pub fn name(self) -> &'static str {
         match self {
@@ -277,10 +303,14 @@ impl Ctx<'_> {
             o => Err(self.bad(key, format!("expected a string, found {}", Self::type_name(o)))),
         }
     }
+    fn table<'v>(&self, v: &'v Value, key: &str) -> Result<&'v toml::Table, ExperimentError> {
+        v.as_table()
+            .ok_or_else(|| self.bad(key, format!("expected a table, found {}", Self::type_name(v))))
+    }
     fn integrator(&self, v: &Value, key: &str) -> Result<String, ExperimentError> {
         let s = self.string(v, key)?;
-        if integrate::info(&s).is_none() {
-            let names: Vec<&str> = integrate::INTEGRATORS.iter().map(|i| i.name).collect();
+        if lookup::integrator_info(&s).is_none() {
+            let names = lookup::integrator_names();
             return Err(self.bad(
                 key,
                 format!(
@@ -326,6 +356,442 @@ fn join(path: &str, key: &str) -> String {
     }
 }
 
+/// The top-level keys of an experiment file.
+const TOP_KEYS: [&str; 16] = [
+    "name",
+    "question",
+    "scene",
+    "integrators",
+    "dt",
+    "t_end",
+    "every",
+    "rtol",
+    "atol",
+    "sweep",
+    "reference",
+    "error_norm",
+    "stability",
+    "plot",
+    "constraint_metrics",
+    "output",
+];
+
+/// The TOML table of the experiment file's text; a syntax error names its line.
+fn parse_toml(text: &str, label: &str) -> Result<toml::Table, ExperimentError> {
+    text.parse::<toml::Table>().map_err(|e| {
+        let msg = e.message().to_string();
+        let line = e
+            .span()
+            .map(|s| {
+                format!(
+                    "line {}",
+                    text[..s.start.min(text.len())].matches('\n').count() + 1
+                )
+            })
+            .unwrap_or_else(|| "syntax".to_string());
+        ExperimentError::Input(format!("{label}: {line}: {msg}"))
+    })
+}
+
+/// The parts of the experiment file, one function each, in the order [`Spec::parse`] checks them.
+impl Ctx<'_> {
+    /// `name` (default: the file's stem).
+    fn name(&self, doc: &toml::Table, path: &Path) -> Result<String, ExperimentError> {
+        Ok(match doc.get("name") {
+            Some(v) => {
+                let s = self.string(v, "name")?;
+                if s.is_empty() || s.contains('/') || s.contains('\\') || s == "." || s == ".." {
+                    return Err(self.bad("name", "must be a non-empty name without path separators"));
+                }
+                s
+            }
+            None => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_else(|| "experiment".to_string()),
+        })
+    }
+
+    /// `scene`: as written, and resolved against the experiment file's folder (or a built-in scene).
+    fn scene(&self, doc: &toml::Table, path: &Path) -> Result<(String, PathBuf), ExperimentError> {
+        let scene_label = match doc.get("scene") {
+            Some(v) => self.string(v, "scene")?,
+            None => {
+                return Err(self.bad(
+                    "scene",
+                    "missing (required): the scene file, relative to this file",
+                ))
+            }
+        };
+        let base = path.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+        let scene = match scene_label.strip_prefix("builtin:") {
+            Some(b) => {
+                if crate::scene::builtin(b).is_none() {
+                    let names: Vec<&str> = crate::scene::builtin_names().collect();
+                    return Err(self.bad(
+                        "scene",
+                        format!("no built-in scene \"{b}\" (built in: {})", names.join(", ")),
+                    ));
+                }
+                PathBuf::from(&scene_label)
+            }
+            None => base.join(&scene_label),
+        };
+        Ok((scene_label, scene))
+    }
+
+    /// `dt`: one step or a list of distinct steps (optional with `[stability]`).
+    fn steps(&self, doc: &toml::Table, has_stability: bool) -> Result<Vec<f64>, ExperimentError> {
+        Ok(match doc.get("dt") {
+            Some(Value::Array(a)) => {
+                let mut out: Vec<f64> = Vec::new();
+                for (i, x) in a.iter().enumerate() {
+                    let h = self.pos(x, &format!("dt[{i}]"))?;
+                    if out.contains(&h) {
+                        return Err(self.bad(&format!("dt[{i}]"), format!("{h} is listed twice")));
+                    }
+                    out.push(h);
+                }
+                if out.is_empty() && !has_stability {
+                    return Err(self.bad("dt", "needs at least one step"));
+                }
+                out
+            }
+            Some(v @ (Value::Float(_) | Value::Integer(_))) => vec![self.pos(v, "dt")?],
+            Some(v) => {
+                return Err(self.bad(
+                    "dt",
+                    format!("expected an array of steps, found {}", Ctx::type_name(v)),
+                ))
+            }
+            None if has_stability => Vec::new(),
+            None => return Err(self.bad("dt", "missing (required): a list of steps (s)")),
+        })
+    }
+
+    /// `[sweep]`: dotted paths and their (finite) values, in file order.
+    fn sweep(&self, v: &Value) -> Result<Vec<(String, Vec<Value>)>, ExperimentError> {
+        let t = self.table(v, "sweep")?;
+        let mut sweep = Vec::new();
+        for (k, vals) in t {
+            let key = join("sweep", k);
+            if !k.contains('=') && k.trim().is_empty() {
+                return Err(self.bad(&key, "empty path"));
+            }
+            let arr = vals.as_array().ok_or_else(|| {
+                self.bad(
+                    &key,
+                    format!("expected an array of values, found {}", Ctx::type_name(vals)),
+                )
+            })?;
+            if arr.is_empty() {
+                return Err(self.bad(&key, "needs at least one value"));
+            }
+            if let Some(i) = arr.iter().position(|v| !finite_numbers(v)) {
+                return Err(self.bad(
+                    &format!("{key}[{i}]"),
+                    format!("sweep values must be finite numbers, found {}", arr[i]),
+                ));
+            }
+            sweep.push((k.clone(), arr.clone()));
+        }
+        Ok(sweep)
+    }
+
+    /// `[reference]`: a closed form, or a run of an integrator (with `dt`, or `rtol`/`atol` when
+    /// it is adaptive).
+    fn reference(&self, v: &Value) -> Result<Reference, ExperimentError> {
+        let t = self.table(v, "reference")?;
+        self.keys(
+            t,
+            "reference",
+            &["integrator", "rtol", "atol", "dt", "closed_form"],
+        )?;
+        if let Some(cf) = t.get("closed_form") {
+            for k in ["integrator", "rtol", "atol", "dt"] {
+                if t.contains_key(k) {
+                    return Err(self.bad(&format!("reference.{k}"), "not allowed with `closed_form`"));
+                }
+            }
+            let s = self.string(cf, "reference.closed_form")?;
+            return match ClosedForm::from_name(&s) {
+                Some(c) => Ok(Reference::Closed(c)),
+                None => Err(self.bad(
+                    "reference.closed_form",
+                    format!(
+                        "unknown closed form \"{s}\" (expected one of {})",
+                        quoted(ClosedForm::ALL.iter().map(|c| c.name()))
+                    ),
+                )),
+            };
+        }
+        let integrator = match t.get("integrator") {
+            Some(v) => self.integrator(v, "reference.integrator")?,
+            None => {
+                return Err(self.bad(
+                    "reference.integrator",
+                    "missing (required): an integrator (with `rtol` or `dt`), or use `closed_form`",
+                ))
+            }
+        };
+        let dt = self.opt_pos(t, "reference", "dt")?;
+        let rtol = self.opt_pos(t, "reference", "rtol")?;
+        let atol = self.opt_pos(t, "reference", "atol")?;
+        let adaptive = lookup::integrator_info(&integrator).is_some_and(|i| i.adaptive);
+        if !adaptive && dt.is_none() {
+            return Err(self.bad(
+                "reference.dt",
+                format!("missing (required): the fixed step of the {integrator} reference"),
+            ));
+        }
+        if !adaptive && (rtol.is_some() || atol.is_some()) {
+            let k = if rtol.is_some() { "rtol" } else { "atol" };
+            return Err(self.bad(&format!("reference.{k}"), format!("{integrator} is not adaptive")));
+        }
+        Ok(Reference::Run {
+            integrator,
+            dt,
+            rtol,
+            atol,
+        })
+    }
+
+    /// `error_norm` (default `final-rms`); the phase norm needs an oscillating closed form.
+    fn error_norm(&self, doc: &toml::Table, reference: &Reference) -> Result<ErrorNorm, ExperimentError> {
+        let error_norm = match doc.get("error_norm") {
+            None => ErrorNorm::FinalRms,
+            Some(v) => {
+                let s = self.string(v, "error_norm")?;
+                ErrorNorm::from_name(&s).ok_or_else(|| {
+                    self.bad(
+                        "error_norm",
+                        format!(
+                            "unknown norm \"{s}\" (expected one of {})",
+                            quoted(ErrorNorm::ALL.iter().map(|n| n.name()))
+                        ),
+                    )
+                })?
+            }
+        };
+        let oscillating = matches!(reference, Reference::Closed(c) if c.oscillates());
+        if error_norm == ErrorNorm::Phase && !oscillating {
+            return Err(self.bad(
+                "error_norm",
+                "the phase norm needs an oscillating closed-form reference: closed_form = \"harmonic-oscillator\", \"damped-oscillator\" or \"small-angle-pendulum\"",
+            ));
+        }
+        Ok(error_norm)
+    }
+
+    /// `[stability]`: the search's bounds, tolerance and budget, the swept stiffness key (its values
+    /// must be > 0) and the integrators (default: the experiment's).
+    fn stability(
+        &self,
+        v: &Value,
+        sweep: &[(String, Vec<Value>)],
+        integrators: &[String],
+    ) -> Result<StabilitySpec, ExperimentError> {
+        let t = self.table(v, "stability")?;
+        self.keys(
+            t,
+            "stability",
+            &[
+                "periods",
+                "h_min",
+                "h_max",
+                "tolerance",
+                "stiffness_key",
+                "energy_factor",
+                "min_steps",
+                "integrators",
+            ],
+        )?;
+        let periods = self.opt_pos(t, "stability", "periods")?.unwrap_or(20.0);
+        let h_min = self.opt_pos(t, "stability", "h_min")?.unwrap_or(1e-9);
+        let h_max = self.opt_pos(t, "stability", "h_max")?.unwrap_or(1.0);
+        if h_min >= h_max {
+            return Err(self.bad(
+                "stability.h_min",
+                format!("must be below h_max = {h_max}, found {h_min}"),
+            ));
+        }
+        let tolerance = self.opt_pos(t, "stability", "tolerance")?.unwrap_or(1e-3);
+        if tolerance >= 1.0 {
+            return Err(self.bad(
+                "stability.tolerance",
+                format!("must be below 1 (relative), found {tolerance}"),
+            ));
+        }
+        let energy_factor = self.opt_pos(t, "stability", "energy_factor")?.unwrap_or(1e3);
+        let min_steps = match t.get("min_steps") {
+            Some(Value::Integer(k)) if *k >= 1 => *k as usize,
+            Some(v) => {
+                return Err(self.bad(
+                    "stability.min_steps",
+                    format!("expected an integer >= 1, found {v}"),
+                ))
+            }
+            None => 20,
+        };
+        let stiffness_key = self.stiffness_key(t, sweep)?;
+        let integrators = match t.get("integrators") {
+            Some(v) => self.integrators(v, "stability.integrators")?,
+            None => integrators.to_vec(),
+        };
+        Ok(StabilitySpec {
+            periods,
+            h_min,
+            h_max,
+            tolerance,
+            stiffness_key,
+            energy_factor,
+            min_steps,
+            integrators,
+        })
+    }
+
+    /// `stability.stiffness_key`: a swept key (default: the only one) whose values are all > 0.
+    fn stiffness_key(
+        &self,
+        t: &toml::Table,
+        sweep: &[(String, Vec<Value>)],
+    ) -> Result<String, ExperimentError> {
+        let stiffness_key = match t.get("stiffness_key") {
+            Some(v) => {
+                let k = self.string(v, "stability.stiffness_key")?;
+                if !sweep.iter().any(|(s, _)| *s == k) {
+                    return Err(self.bad(
+                        "stability.stiffness_key",
+                        format!("\"{k}\" is not a key of [sweep] (the stiffness must be swept)"),
+                    ));
+                }
+                k
+            }
+            None if sweep.len() == 1 => sweep[0].0.clone(),
+            None => {
+                return Err(self.bad(
+                    "stability.stiffness_key",
+                    "missing (required): the swept dotted path of the stiffness, e.g. \"spring.*.ks\"",
+                ))
+            }
+        };
+        let (_, vals) = sweep.iter().find(|(s, _)| *s == stiffness_key).expect("checked");
+        for (i, x) in vals.iter().enumerate() {
+            let key = format!("{}[{i}]", join("sweep", &stiffness_key));
+            let ks = self.num(x, &key)?;
+            if !(ks.is_finite() && ks > 0.0) {
+                return Err(self.bad(
+                    &key,
+                    format!("a stiffness for [stability] must be > 0, found {ks}"),
+                ));
+            }
+        }
+        Ok(stiffness_key)
+    }
+
+    /// `[plot]`: which runs' energy is plotted and how, the target errors, PNG copies.
+    fn plot(
+        &self,
+        v: &Value,
+        dt: &[f64],
+        integrators: &[String],
+        sweep: &[(String, Vec<Value>)],
+    ) -> Result<PlotSpec, ExperimentError> {
+        let mut plot = PlotSpec::default();
+        let t = self.table(v, "plot")?;
+        self.keys(
+            t,
+            "plot",
+            &[
+                "energy_dt",
+                "energy_integrators",
+                "energy_at",
+                "target_error",
+                "energy_axis",
+                "png",
+            ],
+        )?;
+        plot.energy_dt = self.opt_pos(t, "plot", "energy_dt")?;
+        if let Some(h) = plot.energy_dt {
+            if !dt.contains(&h) {
+                return Err(self.bad("plot.energy_dt", format!("{h} is not one of the experiment's dt")));
+            }
+        }
+        if let Some(v) = t.get("energy_integrators") {
+            let list = self.integrators(v, "plot.energy_integrators")?;
+            for (i, s) in list.iter().enumerate() {
+                if !integrators.contains(s) {
+                    return Err(self.bad(
+                        &format!("plot.energy_integrators[{i}]"),
+                        format!("\"{s}\" is not one of the experiment's integrators"),
+                    ));
+                }
+            }
+            plot.energy_integrators = Some(list);
+        }
+        if let Some(v) = t.get("energy_at") {
+            plot.energy_at = self.energy_at(v, sweep)?;
+        }
+        match t.get("target_error") {
+            None => {}
+            Some(Value::Array(a)) => {
+                for (i, x) in a.iter().enumerate() {
+                    plot.target_error
+                        .push(self.pos(x, &format!("plot.target_error[{i}]"))?);
+                }
+            }
+            Some(v) => plot.target_error.push(self.pos(v, "plot.target_error")?),
+        }
+        if let Some(v) = t.get("png") {
+            plot.png = v.as_bool().ok_or_else(|| {
+                self.bad(
+                    "plot.png",
+                    format!("expected true or false, found {}", Ctx::type_name(v)),
+                )
+            })?;
+        }
+        if let Some(v) = t.get("energy_axis") {
+            let s = self.string(v, "plot.energy_axis")?;
+            if s != "total" && s != "relative" {
+                return Err(self.bad(
+                    "plot.energy_axis",
+                    format!("expected \"total\" or \"relative\", found \"{s}\""),
+                ));
+            }
+            plot.energy_axis = Some(s);
+        }
+        Ok(plot)
+    }
+
+    /// `plot.energy_at`: swept keys and one of their swept values each.
+    fn energy_at(
+        &self,
+        v: &Value,
+        sweep: &[(String, Vec<Value>)],
+    ) -> Result<Vec<(String, Value)>, ExperimentError> {
+        let at = self.table(v, "plot.energy_at")?;
+        let mut out = Vec::new();
+        for (k, val) in at {
+            let key = join("plot.energy_at", k);
+            match sweep.iter().find(|(s, _)| s == k) {
+                None => return Err(self.bad(&key, "not a key of [sweep]")),
+                Some((_, vals)) => {
+                    if !vals.iter().any(|x| values_equal(x, val)) {
+                        return Err(self.bad(&key, format!("{val} is not one of the swept values")));
+                    }
+                }
+            }
+            out.push((k.clone(), val.clone()));
+        }
+        Ok(out)
+    }
+}
+
+/// `"a", "b", "c"`.
+fn quoted<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    names.map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(", ")
+}
+
 impl Spec {
     /// Reads and checks the experiment file at `path`.
     pub fn load(path: &Path) -> Result<Spec, ExperimentError> {
@@ -340,111 +806,20 @@ impl Spec {
     pub fn parse(text: &str, path: &Path) -> Result<Spec, ExperimentError> {
         let label = path.display().to_string();
         let cx = Ctx { label: &label };
-        let doc: toml::Table = text.parse::<toml::Table>().map_err(|e| {
-            let msg = e.message().to_string();
-            let line = e
-                .span()
-                .map(|s| {
-                    format!(
-                        "line {}",
-                        text[..s.start.min(text.len())].matches('\n').count() + 1
-                    )
-                })
-                .unwrap_or_else(|| "syntax".to_string());
-            ExperimentError::Input(format!("{label}: {line}: {msg}"))
-        })?;
-        cx.keys(
-            &doc,
-            "",
-            &[
-                "name",
-                "question",
-                "scene",
-                "integrators",
-                "dt",
-                "t_end",
-                "every",
-                "rtol",
-                "atol",
-                "sweep",
-                "reference",
-                "error_norm",
-                "stability",
-                "plot",
-                "constraint_metrics",
-                "output",
-            ],
-        )?;
-        let name = match doc.get("name") {
-            Some(v) => {
-                let s = cx.string(v, "name")?;
-                if s.is_empty() || s.contains('/') || s.contains('\\') || s == "." || s == ".." {
-                    return Err(cx.bad("name", "must be a non-empty name without path separators"));
-                }
-                s
-            }
-            None => path
-                .file_stem()
-                .map(|s| s.to_string_lossy().to_string())
-                .unwrap_or_else(|| "experiment".to_string()),
-        };
+        let doc = parse_toml(text, &label)?;
+        cx.keys(&doc, "", &TOP_KEYS)?;
+        let name = cx.name(&doc, path)?;
         let question = doc
             .get("question")
             .map(|v| cx.string(v, "question"))
             .transpose()?;
-        let scene_label = match doc.get("scene") {
-            Some(v) => cx.string(v, "scene")?,
-            None => {
-                return Err(cx.bad(
-                    "scene",
-                    "missing (required): the scene file, relative to this file",
-                ))
-            }
-        };
-        let base = path.parent().map(|p| p.to_path_buf()).unwrap_or_default();
-        let scene = match scene_label.strip_prefix("builtin:") {
-            Some(b) => {
-                if crate::scene::builtin(b).is_none() {
-                    let names: Vec<&str> = crate::scene::builtin_names().collect();
-                    return Err(cx.bad(
-                        "scene",
-                        format!("no built-in scene \"{b}\" (built in: {})", names.join(", ")),
-                    ));
-                }
-                PathBuf::from(&scene_label)
-            }
-            None => base.join(&scene_label),
-        };
+        let (scene_label, scene) = cx.scene(&doc, path)?;
         let has_stability = doc.contains_key("stability");
         let integrators = match doc.get("integrators") {
             Some(v) => cx.integrators(v, "integrators")?,
             None => return Err(cx.bad("integrators", "missing (required): a list of integrator names")),
         };
-        let dt = match doc.get("dt") {
-            Some(Value::Array(a)) => {
-                let mut out: Vec<f64> = Vec::new();
-                for (i, x) in a.iter().enumerate() {
-                    let h = cx.pos(x, &format!("dt[{i}]"))?;
-                    if out.contains(&h) {
-                        return Err(cx.bad(&format!("dt[{i}]"), format!("{h} is listed twice")));
-                    }
-                    out.push(h);
-                }
-                if out.is_empty() && !has_stability {
-                    return Err(cx.bad("dt", "needs at least one step"));
-                }
-                out
-            }
-            Some(v @ (Value::Float(_) | Value::Integer(_))) => vec![cx.pos(v, "dt")?],
-            Some(v) => {
-                return Err(cx.bad(
-                    "dt",
-                    format!("expected an array of steps, found {}", Ctx::type_name(v)),
-                ))
-            }
-            None if has_stability => Vec::new(),
-            None => return Err(cx.bad("dt", "missing (required): a list of steps (s)")),
-        };
+        let dt = cx.steps(&doc, has_stability)?;
         let t_end = cx.opt_pos(&doc, "", "t_end")?;
         let every = match doc.get("every") {
             Some(Value::Integer(k)) if *k >= 1 => Some(*k as usize),
@@ -453,310 +828,23 @@ impl Spec {
         };
         let rtol = cx.opt_pos(&doc, "", "rtol")?;
         let atol = cx.opt_pos(&doc, "", "atol")?;
-        let mut sweep = Vec::new();
-        if let Some(v) = doc.get("sweep") {
-            let t = v
-                .as_table()
-                .ok_or_else(|| cx.bad("sweep", format!("expected a table, found {}", Ctx::type_name(v))))?;
-            for (k, vals) in t {
-                let key = join("sweep", k);
-                if !k.contains('=') && k.trim().is_empty() {
-                    return Err(cx.bad(&key, "empty path"));
-                }
-                let arr = vals.as_array().ok_or_else(|| {
-                    cx.bad(
-                        &key,
-                        format!("expected an array of values, found {}", Ctx::type_name(vals)),
-                    )
-                })?;
-                if arr.is_empty() {
-                    return Err(cx.bad(&key, "needs at least one value"));
-                }
-                if let Some(i) = arr.iter().position(|v| !finite_numbers(v)) {
-                    return Err(cx.bad(
-                        &format!("{key}[{i}]"),
-                        format!("sweep values must be finite numbers, found {}", arr[i]),
-                    ));
-                }
-                sweep.push((k.clone(), arr.clone()));
-            }
-        }
+        let sweep = match doc.get("sweep") {
+            Some(v) => cx.sweep(v)?,
+            None => Vec::new(),
+        };
         let reference = match doc.get("reference") {
             None => Reference::None,
-            Some(v) => {
-                let t = v.as_table().ok_or_else(|| {
-                    cx.bad(
-                        "reference",
-                        format!("expected a table, found {}", Ctx::type_name(v)),
-                    )
-                })?;
-                cx.keys(
-                    t,
-                    "reference",
-                    &["integrator", "rtol", "atol", "dt", "closed_form"],
-                )?;
-                if let Some(cf) = t.get("closed_form") {
-                    for k in ["integrator", "rtol", "atol", "dt"] {
-                        if t.contains_key(k) {
-                            return Err(cx.bad(&format!("reference.{k}"), "not allowed with `closed_form`"));
-                        }
-                    }
-                    let s = cx.string(cf, "reference.closed_form")?;
-                    Reference::Closed(match s.as_str() {
-                        "harmonic-oscillator" => ClosedForm::HarmonicOscillator,
-                        "damped-oscillator" => ClosedForm::DampedOscillator,
-                        "free-fall" => ClosedForm::FreeFall,
-                        "small-angle-pendulum" => ClosedForm::SmallAnglePendulum,
-                        _ => {
-                            return Err(cx.bad(
-                                "reference.closed_form",
-                                format!("unknown closed form \"{s}\" (expected one of \"harmonic-oscillator\", \"damped-oscillator\", \"free-fall\", \"small-angle-pendulum\")"),
-                            ))
-                        }
-                    })
-                } else {
-                    let integrator = match t.get("integrator") {
-                        Some(v) => cx.integrator(v, "reference.integrator")?,
-                        None => return Err(cx.bad(
-                            "reference.integrator",
-                            "missing (required): an integrator (with `rtol` or `dt`), or use `closed_form`",
-                        )),
-                    };
-                    let dt = cx.opt_pos(t, "reference", "dt")?;
-                    let rtol = cx.opt_pos(t, "reference", "rtol")?;
-                    let atol = cx.opt_pos(t, "reference", "atol")?;
-                    let adaptive = integrate::info(&integrator).map(|i| i.adaptive).unwrap_or(false);
-                    if !adaptive && dt.is_none() {
-                        return Err(cx.bad(
-                            "reference.dt",
-                            format!("missing (required): the fixed step of the {integrator} reference"),
-                        ));
-                    }
-                    if !adaptive && (rtol.is_some() || atol.is_some()) {
-                        let k = if rtol.is_some() { "rtol" } else { "atol" };
-                        return Err(
-                            cx.bad(&format!("reference.{k}"), format!("{integrator} is not adaptive"))
-                        );
-                    }
-                    Reference::Run {
-                        integrator,
-                        dt,
-                        rtol,
-                        atol,
-                    }
-                }
-            }
+            Some(v) => cx.reference(v)?,
         };
-        let error_norm = match doc.get("error_norm") {
-            None => ErrorNorm::FinalRms,
-            Some(v) => match cx.string(v, "error_norm")?.as_str() {
-                "final-rms" => ErrorNorm::FinalRms,
-                "max-sampled" => ErrorNorm::MaxSampled,
-                "energy" => ErrorNorm::Energy,
-                "phase" => ErrorNorm::Phase,
-                s => {
-                    return Err(cx.bad(
-                        "error_norm",
-                        format!(
-                        "unknown norm \"{s}\" (expected one of \"final-rms\", \"max-sampled\", \"energy\", \"phase\")"
-                    ),
-                    ))
-                }
-            },
-        };
-        if error_norm == ErrorNorm::Phase
-            && !matches!(
-                reference,
-                Reference::Closed(
-                    ClosedForm::HarmonicOscillator
-                        | ClosedForm::DampedOscillator
-                        | ClosedForm::SmallAnglePendulum
-                )
-            )
-        {
-            return Err(cx.bad(
-                "error_norm",
-                "the phase norm needs an oscillating closed-form reference: closed_form = \"harmonic-oscillator\", \"damped-oscillator\" or \"small-angle-pendulum\"",
-            ));
-        }
+        let error_norm = cx.error_norm(&doc, &reference)?;
         let stability = match doc.get("stability") {
             None => None,
-            Some(v) => {
-                let t = v.as_table().ok_or_else(|| {
-                    cx.bad(
-                        "stability",
-                        format!("expected a table, found {}", Ctx::type_name(v)),
-                    )
-                })?;
-                cx.keys(
-                    t,
-                    "stability",
-                    &[
-                        "periods",
-                        "h_min",
-                        "h_max",
-                        "tolerance",
-                        "stiffness_key",
-                        "energy_factor",
-                        "min_steps",
-                        "integrators",
-                    ],
-                )?;
-                let periods = cx.opt_pos(t, "stability", "periods")?.unwrap_or(20.0);
-                let h_min = cx.opt_pos(t, "stability", "h_min")?.unwrap_or(1e-9);
-                let h_max = cx.opt_pos(t, "stability", "h_max")?.unwrap_or(1.0);
-                if h_min >= h_max {
-                    return Err(cx.bad(
-                        "stability.h_min",
-                        format!("must be below h_max = {h_max}, found {h_min}"),
-                    ));
-                }
-                let tolerance = cx.opt_pos(t, "stability", "tolerance")?.unwrap_or(1e-3);
-                if tolerance >= 1.0 {
-                    return Err(cx.bad(
-                        "stability.tolerance",
-                        format!("must be below 1 (relative), found {tolerance}"),
-                    ));
-                }
-                let energy_factor = cx.opt_pos(t, "stability", "energy_factor")?.unwrap_or(1e3);
-                let min_steps = match t.get("min_steps") {
-                    Some(Value::Integer(k)) if *k >= 1 => *k as usize,
-                    Some(v) => {
-                        return Err(cx.bad(
-                            "stability.min_steps",
-                            format!("expected an integer >= 1, found {v}"),
-                        ))
-                    }
-                    None => 20,
-                };
-                let stiffness_key = match t.get("stiffness_key") {
-                    Some(v) => {
-                        let k = cx.string(v, "stability.stiffness_key")?;
-                        if !sweep.iter().any(|(s, _)| *s == k) {
-                            return Err(cx.bad(
-                                "stability.stiffness_key",
-                                format!("\"{k}\" is not a key of [sweep] (the stiffness must be swept)"),
-                            ));
-                        }
-                        k
-                    }
-                    None if sweep.len() == 1 => sweep[0].0.clone(),
-                    None => return Err(cx.bad(
-                        "stability.stiffness_key",
-                        "missing (required): the swept dotted path of the stiffness, e.g. \"spring.*.ks\"",
-                    )),
-                };
-                let (_, vals) = sweep.iter().find(|(s, _)| *s == stiffness_key).expect("checked");
-                for (i, x) in vals.iter().enumerate() {
-                    let key = format!("{}[{i}]", join("sweep", &stiffness_key));
-                    let ks = cx.num(x, &key)?;
-                    if !(ks.is_finite() && ks > 0.0) {
-                        return Err(cx.bad(
-                            &key,
-                            format!("a stiffness for [stability] must be > 0, found {ks}"),
-                        ));
-                    }
-                }
-                let integrators = match t.get("integrators") {
-                    Some(v) => cx.integrators(v, "stability.integrators")?,
-                    None => integrators.clone(),
-                };
-                Some(StabilitySpec {
-                    periods,
-                    h_min,
-                    h_max,
-                    tolerance,
-                    stiffness_key,
-                    energy_factor,
-                    min_steps,
-                    integrators,
-                })
-            }
+            Some(v) => Some(cx.stability(v, &sweep, &integrators)?),
         };
-        let mut plot = PlotSpec::default();
-        if let Some(v) = doc.get("plot") {
-            let t = v
-                .as_table()
-                .ok_or_else(|| cx.bad("plot", format!("expected a table, found {}", Ctx::type_name(v))))?;
-            cx.keys(
-                t,
-                "plot",
-                &[
-                    "energy_dt",
-                    "energy_integrators",
-                    "energy_at",
-                    "target_error",
-                    "energy_axis",
-                    "png",
-                ],
-            )?;
-            plot.energy_dt = cx.opt_pos(t, "plot", "energy_dt")?;
-            if let Some(h) = plot.energy_dt {
-                if !dt.contains(&h) {
-                    return Err(cx.bad("plot.energy_dt", format!("{h} is not one of the experiment's dt")));
-                }
-            }
-            if let Some(v) = t.get("energy_integrators") {
-                let list = cx.integrators(v, "plot.energy_integrators")?;
-                for (i, s) in list.iter().enumerate() {
-                    if !integrators.contains(s) {
-                        return Err(cx.bad(
-                            &format!("plot.energy_integrators[{i}]"),
-                            format!("\"{s}\" is not one of the experiment's integrators"),
-                        ));
-                    }
-                }
-                plot.energy_integrators = Some(list);
-            }
-            if let Some(v) = t.get("energy_at") {
-                let at = v.as_table().ok_or_else(|| {
-                    cx.bad(
-                        "plot.energy_at",
-                        format!("expected a table, found {}", Ctx::type_name(v)),
-                    )
-                })?;
-                for (k, val) in at {
-                    let key = join("plot.energy_at", k);
-                    match sweep.iter().find(|(s, _)| s == k) {
-                        None => return Err(cx.bad(&key, "not a key of [sweep]")),
-                        Some((_, vals)) => {
-                            if !vals.iter().any(|x| values_equal(x, val)) {
-                                return Err(cx.bad(&key, format!("{val} is not one of the swept values")));
-                            }
-                        }
-                    }
-                    plot.energy_at.push((k.clone(), val.clone()));
-                }
-            }
-            match t.get("target_error") {
-                None => {}
-                Some(Value::Array(a)) => {
-                    for (i, x) in a.iter().enumerate() {
-                        plot.target_error
-                            .push(cx.pos(x, &format!("plot.target_error[{i}]"))?);
-                    }
-                }
-                Some(v) => plot.target_error.push(cx.pos(v, "plot.target_error")?),
-            }
-            if let Some(v) = t.get("png") {
-                plot.png = v.as_bool().ok_or_else(|| {
-                    cx.bad(
-                        "plot.png",
-                        format!("expected true or false, found {}", Ctx::type_name(v)),
-                    )
-                })?;
-            }
-            if let Some(v) = t.get("energy_axis") {
-                let s = cx.string(v, "plot.energy_axis")?;
-                if s != "total" && s != "relative" {
-                    return Err(cx.bad(
-                        "plot.energy_axis",
-                        format!("expected \"total\" or \"relative\", found \"{s}\""),
-                    ));
-                }
-                plot.energy_axis = Some(s);
-            }
-        }
+        let plot = match doc.get("plot") {
+            None => PlotSpec::default(),
+            Some(v) => cx.plot(v, &dt, &integrators, &sweep)?,
+        };
         let constraint_metrics = super::constraint_metrics::parse(&doc, &label)?;
         Ok(Spec {
             file: path.to_path_buf(),

@@ -230,51 +230,8 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
     if kind == ClosedForm::SmallAnglePendulum {
         return pendulum_data(doc, sc);
     }
-    for key in ["constraint", "plane", "field"] {
-        if doc
-            .get(key)
-            .and_then(|v| v.as_array())
-            .is_some_and(|a| !a.is_empty())
-        {
-            return bad(
-                &format!("{key}[0]"),
-                format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
-            );
-        }
-    }
-    let allowed = [
-        "dim",
-        "gravity",
-        "integrator",
-        "particle",
-        "spring",
-        "drag",
-        "divergence",
-    ];
-    if let Some(key) = unexpected_key(doc, &allowed) {
-        return bad(
-            key,
-            format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
-        );
-    }
-    let parts = array_of(doc, "particle");
-    if parts.len() != 1 {
-        return bad(
-            "particle",
-            format!(
-                "the closed form \"{name}\" needs exactly one particle, found {}",
-                parts.len()
-            ),
-        );
-    }
-    let p = &parts[0];
-    if p.get("fixed").and_then(|v| v.as_bool()) == Some(true) {
-        return bad(
-            "particle[0].fixed",
-            format!("the closed form \"{name}\" needs a moving particle"),
-        );
-    }
-    let (x0, v0, m) = particle_state(p, dim)?;
+    let p = single_particle(doc, name)?;
+    let (x0, v0, m) = particle_state(&p, dim)?;
     let g = get_vec(doc, "gravity", dim).unwrap_or([0.0; 3]);
     let springs = array_of(doc, "spring");
     let drag: f64 = doc
@@ -305,45 +262,103 @@ pub fn closed_data(kind: ClosedForm, doc: &toml::Value, sc: &Scene) -> Result<Cl
                 return bad("drag[0].kd", "the closed form \"free-fall\" takes no drag".into());
             }
         }
-        _ => {
-            if springs.len() != 1 {
-                return bad(
-                    "spring",
-                    format!(
-                        "the closed form \"{name}\" needs exactly one spring, found {}",
-                        springs.len()
-                    ),
-                );
-            }
-            let s = &springs[0];
-            let anchor = get_vec(s, "anchor", dim).ok_or((
-                "spring[0].anchor".to_string(),
-                format!("the closed form \"{name}\" needs a spring to an anchor"),
-            ))?;
-            if get_num(s, "rest") != Some(0.0) {
-                return bad(
-                    "spring[0].rest",
-                    format!("the closed form \"{name}\" needs rest = 0 (a linear, zero-length spring)"),
-                );
-            }
-            let ks = get_num(s, "ks").unwrap_or(0.0);
-            if ks <= 0.0 {
-                return bad("spring[0].ks", format!("the closed form \"{name}\" needs ks > 0"));
-            }
-            let kd = get_num(s, "kd").unwrap_or(0.0);
-            data.anchor = anchor;
-            data.ks = ks;
-            data.c += kd;
-            if kind == ClosedForm::HarmonicOscillator && data.c != 0.0 {
-                let key = if kd != 0.0 { "spring[0].kd" } else { "drag[0].kd" };
-                return bad(
-                    key,
-                    "the closed form \"harmonic-oscillator\" is undamped: use \"damped-oscillator\"".into(),
-                );
-            }
-        }
+        _ => add_spring(&mut data, &springs)?,
     }
     Ok(data)
+}
+
+/// The one moving particle of an oscillator or free-fall scene, which holds nothing but a
+/// particle, springs, drag and gravity.
+fn single_particle(doc: &toml::Value, name: &str) -> Result<toml::Value, (String, String)> {
+    let bad = |k: &str, m: String| Err((k.to_string(), m));
+    for key in ["constraint", "plane", "field"] {
+        if doc
+            .get(key)
+            .and_then(|v| v.as_array())
+            .is_some_and(|a| !a.is_empty())
+        {
+            return bad(
+                &format!("{key}[0]"),
+                format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
+            );
+        }
+    }
+    let allowed = [
+        "dim",
+        "gravity",
+        "integrator",
+        "particle",
+        "spring",
+        "drag",
+        "divergence",
+    ];
+    if let Some(key) = unexpected_key(doc, &allowed) {
+        return bad(
+            key,
+            format!("the closed form \"{name}\" takes only a particle, a spring, drag and gravity"),
+        );
+    }
+    let mut parts = array_of(doc, "particle");
+    if parts.len() != 1 {
+        return bad(
+            "particle",
+            format!(
+                "the closed form \"{name}\" needs exactly one particle, found {}",
+                parts.len()
+            ),
+        );
+    }
+    let p = parts.remove(0);
+    if p.get("fixed").and_then(|v| v.as_bool()) == Some(true) {
+        return bad(
+            "particle[0].fixed",
+            format!("the closed form \"{name}\" needs a moving particle"),
+        );
+    }
+    Ok(p)
+}
+
+/// The oscillators' one anchored, zero-rest spring: its anchor, stiffness and damping into `data`.
+fn add_spring(data: &mut ClosedData, springs: &[toml::Value]) -> Result<(), (String, String)> {
+    let bad = |k: &str, m: String| Err((k.to_string(), m));
+    let (kind, dim) = (data.kind, data.dim);
+    let name = kind.name();
+    if springs.len() != 1 {
+        return bad(
+            "spring",
+            format!(
+                "the closed form \"{name}\" needs exactly one spring, found {}",
+                springs.len()
+            ),
+        );
+    }
+    let s = &springs[0];
+    let anchor = get_vec(s, "anchor", dim).ok_or((
+        "spring[0].anchor".to_string(),
+        format!("the closed form \"{name}\" needs a spring to an anchor"),
+    ))?;
+    if get_num(s, "rest") != Some(0.0) {
+        return bad(
+            "spring[0].rest",
+            format!("the closed form \"{name}\" needs rest = 0 (a linear, zero-length spring)"),
+        );
+    }
+    let ks = get_num(s, "ks").unwrap_or(0.0);
+    if ks <= 0.0 {
+        return bad("spring[0].ks", format!("the closed form \"{name}\" needs ks > 0"));
+    }
+    let kd = get_num(s, "kd").unwrap_or(0.0);
+    data.anchor = anchor;
+    data.ks = ks;
+    data.c += kd;
+    if kind == ClosedForm::HarmonicOscillator && data.c != 0.0 {
+        let key = if kd != 0.0 { "spring[0].kd" } else { "drag[0].kd" };
+        return bad(
+            key,
+            "the closed form \"harmonic-oscillator\" is undamped: use \"damped-oscillator\"".into(),
+        );
+    }
+    Ok(())
 }
 
 /// The small-angle pendulum: one moving particle, one `distance` constraint to an anchor, gravity,
