@@ -196,7 +196,12 @@ fn image(item: &Value, i: usize, spec: &Spec, combos: &[Vec<Value>]) -> Result<I
 }
 
 /// The index of the swept combination `output.images[i].at` names.
-fn combination_at(at: &Value, key: &str, spec: &Spec, combos: &[Vec<Value>]) -> Result<usize, ExperimentError> {
+fn combination_at(
+    at: &Value,
+    key: &str,
+    spec: &Spec,
+    combos: &[Vec<Value>],
+) -> Result<usize, ExperimentError> {
     let label = &spec.label;
     let at = at.as_table().ok_or_else(|| {
         bad(

@@ -400,7 +400,11 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
     shards.rows.sort_by_key(|r| r.run_index);
     shards.stability.sort_by_key(|r| r.task_index);
     shards.energy.sort_by_key(|s| s.run_index);
-    check_indices(shards.rows.iter().map(|r| r.run_index).collect(), first.n_runs, "run")?;
+    check_indices(
+        shards.rows.iter().map(|r| r.run_index).collect(),
+        first.n_runs,
+        "run",
+    )?;
     check_indices(
         shards.stability.iter().map(|r| r.task_index).collect(),
         first.n_stability,

@@ -969,3 +969,79 @@ pub fn values_equal(a: &Value, b: &Value) -> bool {
         _ => a == b,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_of_norms_and_closed_forms_round_trip() {
+        for n in ErrorNorm::ALL {
+            assert_eq!(ErrorNorm::from_name(n.name()), Some(n));
+        }
+        for c in ClosedForm::ALL {
+            assert_eq!(ClosedForm::from_name(c.name()), Some(c));
+        }
+        assert_eq!(ErrorNorm::from_name("l2"), None);
+        assert_eq!(ClosedForm::from_name("Free-fall"), None);
+        let oscillating: Vec<&str> = ClosedForm::ALL
+            .iter()
+            .filter(|c| c.oscillates())
+            .map(|c| c.name())
+            .collect();
+        assert_eq!(
+            oscillating,
+            ["harmonic-oscillator", "damped-oscillator", "small-angle-pendulum"]
+        );
+    }
+
+    fn parse_err(text: &str) -> String {
+        Spec::parse(text, Path::new("x.toml")).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn unknown_names_list_every_choice() {
+        let base = "scene = \"s.toml\"\nintegrators = [\"rk4\"]\ndt = [0.1]\n";
+        assert_eq!(
+            parse_err(&format!("{base}error_norm = \"l2\"\n")),
+            "x.toml: error_norm: unknown norm \"l2\" (expected one of \"final-rms\", \"max-sampled\", \"energy\", \"phase\")"
+        );
+        assert_eq!(
+            parse_err(&format!("{base}[reference]\nclosed_form = \"nope\"\n")),
+            "x.toml: reference.closed_form: unknown closed form \"nope\" (expected one of \"harmonic-oscillator\", \"damped-oscillator\", \"free-fall\", \"small-angle-pendulum\")"
+        );
+        let e = parse_err("scene = \"s.toml\"\nintegrators = [\"rk5\"]\ndt = [0.1]\n");
+        assert!(
+            e.starts_with("x.toml: integrators[0]: unknown integrator \"rk5\" (expected one of "),
+            "{e}"
+        );
+        for i in crate::integrate::INTEGRATORS {
+            assert!(e.contains(i.name), "{e} lacks {}", i.name);
+        }
+        assert_eq!(
+            parse_err(&format!("{base}error_norm = \"phase\"\n[reference]\nclosed_form = \"free-fall\"\n")),
+            "x.toml: error_norm: the phase norm needs an oscillating closed-form reference: closed_form = \"harmonic-oscillator\", \"damped-oscillator\" or \"small-angle-pendulum\""
+        );
+    }
+
+    #[test]
+    fn adaptive_reference_takes_tolerances_fixed_one_a_step() {
+        let base = "scene = \"s.toml\"\nintegrators = [\"rk4\"]\ndt = [0.1]\n";
+        let s = Spec::parse(
+            &format!("{base}[reference]\nintegrator = \"rk45\"\nrtol = 1e-9\n"),
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        assert!(matches!(s.reference, Reference::Run { rtol: Some(r), dt: None, .. } if r == 1e-9));
+        assert_eq!(
+            parse_err(&format!("{base}[reference]\nintegrator = \"rk4\"\n")),
+            "x.toml: reference.dt: missing (required): the fixed step of the rk4 reference"
+        );
+        assert_eq!(
+            parse_err(&format!(
+                "{base}[reference]\nintegrator = \"rk4\"\ndt = 0.01\natol = 1e-3\n"
+            )),
+            "x.toml: reference.atol: rk4 is not adaptive"
+        );
+    }
+}
