@@ -35,6 +35,19 @@ pub enum Plane {
 }
 
 impl Plane {
+    /// The planes that have a name, in the order of [`Plane::NAMES`].
+    pub const NAMED: [Plane; 3] = [Plane::XY, Plane::XZ, Plane::YZ];
+    /// Their names in scene files: "xy", "xz", "yz".
+    pub const NAMES: [&'static str; 3] = ["xy", "xz", "yz"];
+
+    /// The plane named `name` ("xy", "xz" or "yz").
+    pub fn from_name(name: &str) -> Option<Plane> {
+        Self::NAMES
+            .iter()
+            .position(|n| *n == name)
+            .map(|i| Self::NAMED[i])
+    }
+
     /// The unit axes `(u^, v^)`, or an error for parallel or zero directions.
     pub fn axes(&self) -> Result<([f64; 3], [f64; 3]), String> {
         match *self {
@@ -73,6 +86,14 @@ pub enum Corner {
 }
 
 impl Corner {
+    /// The four corners, in the order scene-file messages list them.
+    pub const ALL: [Corner; 4] = [
+        Corner::TopLeft,
+        Corner::TopRight,
+        Corner::BottomLeft,
+        Corner::BottomRight,
+    ];
+
     /// Reads "top-left", "top-right", "bottom-left" or "bottom-right".
     pub fn parse(name: &str) -> Option<Corner> {
         match name {
@@ -103,21 +124,21 @@ impl Corner {
     }
 }
 
-/// A pinned particle: by index or by corner.
+/// A pinned particle of a cloth grid: by index or by corner.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Pin {
+pub enum ClothPin {
     /// particle `j nx + i`
     Index(usize),
     /// a corner of the grid
     Corner(Corner),
 }
 
-impl Pin {
+impl ClothPin {
     /// Reads a corner name ("top-left", ...) or a particle index ("12").
-    pub fn parse(text: &str) -> Option<Pin> {
+    pub fn parse(text: &str) -> Option<ClothPin> {
         Corner::parse(text)
-            .map(Pin::Corner)
-            .or_else(|| text.parse().ok().map(Pin::Index))
+            .map(ClothPin::Corner)
+            .or_else(|| text.parse().ok().map(ClothPin::Index))
     }
 }
 
@@ -147,7 +168,7 @@ pub struct ClothGrid {
     /// bend springs, or `None` for none
     pub bend: Option<SpringParams>,
     /// pinned particles
-    pub pins: Vec<Pin>,
+    pub pins: Vec<ClothPin>,
 }
 
 impl ClothGrid {
@@ -173,8 +194,8 @@ impl ClothGrid {
 
     /// The same grid with the two top corners pinned.
     pub fn pin_top_corners(mut self) -> Self {
-        self.pins.push(Pin::Corner(Corner::TopLeft));
-        self.pins.push(Pin::Corner(Corner::TopRight));
+        self.pins.push(ClothPin::Corner(Corner::TopLeft));
+        self.pins.push(ClothPin::Corner(Corner::TopRight));
         self
     }
 
@@ -269,8 +290,8 @@ impl ClothGrid {
         }
         for pin in &self.pins {
             let p = match *pin {
-                Pin::Index(p) => p,
-                Pin::Corner(c) => c.index(nx, ny),
+                ClothPin::Index(p) => p,
+                ClothPin::Corner(c) => c.index(nx, ny),
             };
             if p >= nx * ny {
                 return Err(format!(

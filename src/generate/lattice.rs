@@ -24,6 +24,26 @@ pub enum TetSplit {
     Six,
 }
 
+impl TetSplit {
+    /// Both splits, in the order of [`TetSplit::NAMES`].
+    pub const ALL: [TetSplit; 2] = [TetSplit::Five, TetSplit::Six];
+    /// Their names in scene files: "five", "six".
+    pub const NAMES: [&'static str; 2] = ["five", "six"];
+
+    /// The name in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            TetSplit::Five => Self::NAMES[0],
+            TetSplit::Six => Self::NAMES[1],
+        }
+    }
+
+    /// The split named `name` ("five" or "six").
+    pub fn from_name(name: &str) -> Option<TetSplit> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+}
+
 /// The description of a lattice; build it with [`Lattice::build`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Lattice {

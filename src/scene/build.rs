@@ -1,10 +1,10 @@
-//! From a checked [`Spec`] to the [`System`] the integrators see and its initial [`State`].
+//! From a [`CheckedScene`] to the [`System`] the integrators see and its initial [`State`].
 //!
 //! Only the terms the scene names are built, in a fixed order: gravity (when present and non-zero),
 //! the springs (one soft term named "spring"), one drag term per `[[drag]]` table, one field term per
 //! `[[field]]` table.
 
-use super::validate::{End, Spec};
+use super::validate::{CheckedScene, End};
 use super::SceneCounts;
 use crate::constraint::{ConstraintSet, Method};
 use crate::contact::ContactSet;
@@ -18,12 +18,13 @@ use crate::state::{Layout, State};
 use crate::system::{Mass, System};
 
 /// Builds the system, its initial state (t = 0; fixed particles at rest) and the counts.
-pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
+pub(crate) fn build(spec: &CheckedScene) -> (System, State, SceneCounts) {
     let dim = spec.dim;
     let fixed: Vec<bool> = spec.particles.iter().map(|p| p.fixed).collect();
     let m: Vec<f64> = spec.particles.iter().map(|p| p.mass).collect();
-    let mut x = Vec::with_capacity(dim * spec.particles.len());
-    let mut v = Vec::with_capacity(dim * spec.particles.len());
+    let layout = Layout::particles(dim, fixed.clone());
+    let mut x = Vec::with_capacity(layout.nx());
+    let mut v = Vec::with_capacity(layout.nv());
     for p in &spec.particles {
         x.extend_from_slice(&p.x[..dim]);
         v.extend_from_slice(&p.v[..dim]);
@@ -78,7 +79,10 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
     let counts = SceneCounts {
         particles: spec.particles.len(),
         fixed: n_fixed,
-        dofs: dim * (spec.particles.len() - n_fixed),
+        dofs: (0..layout.n_bodies())
+            .filter(|&b| !layout.is_fixed(b))
+            .map(|b| layout.dofs(b).len())
+            .sum(),
         terms: forces.iter().map(|f| (f.name().to_string(), f.len())).collect(),
     };
     let constraints = ConstraintSet::new(dim, spec.constraints.clone(), spec.constraint_settings);
@@ -88,12 +92,8 @@ pub(crate) fn build(spec: &Spec) -> (System, State, SceneCounts) {
         limits: spec.limits.clone(),
         settings: spec.contact_settings,
     };
-    let system = System::new(
-        Layout::particles(dim, fixed.clone()),
-        Mass::particles(dim, &m, &fixed),
-        forces,
-    )
-    .with_constraints(constraints)
-    .with_contacts(contacts);
+    let system = System::new(layout, Mass::particles(dim, &m, &fixed), forces)
+        .with_constraints(constraints)
+        .with_contacts(contacts);
     (system, State { t: 0.0, x, v }, counts)
 }

@@ -14,7 +14,10 @@
 
 mod build;
 mod builtin;
+mod check;
+mod constraints;
 pub mod deform;
+mod generators;
 mod overrides;
 mod raw;
 mod validate;
@@ -72,7 +75,8 @@ pub struct SceneCounts {
     pub particles: usize,
     /// how many of them are fixed
     pub fixed: usize,
-    /// degrees of freedom that move: `dim * (particles - fixed)`
+    /// degrees of freedom that move: the velocity coordinates of the bodies that are not fixed
+    /// (`dim (particles - fixed)`)
     pub dofs: usize,
     /// each force term built, in the order of `System::forces`: (name, number of elements; for
     /// gravity, drag and fields that is the number of moving particles they act on)

@@ -358,3 +358,61 @@ pub(crate) fn kind_of<'a>(value: &'a Value, path: &str, kinds: &[&str]) -> R<&'a
         )),
     }
 }
+
+/// Reads one table of a generator or element ([`super::deform`]: plain serde structs with
+/// sub-tables, `deny_unknown_fields`); an error names the key at fault: `cloth[0].colour`
+/// (unknown), `cloth[0].nx` (missing or of the wrong type), `cloth[0].shear.kdd` (unknown, in a
+/// sub-table).
+pub(crate) fn typed<T: for<'de> Deserialize<'de>>(v: Value, key: &str) -> R<T> {
+    let err = match v.clone().try_into::<T>() {
+        Ok(t) => return Ok(t),
+        Err(e) => super::one_line(&e.to_string()),
+    };
+    let table = match &v {
+        Value::Table(t) => t,
+        other => {
+            return Err(Bad::new(
+                key,
+                format!("expected a table, found {}", type_name(other)),
+            ))
+        }
+    };
+    let quoted = |prefix: &str| -> Option<String> {
+        let rest = &err[err.find(prefix)? + prefix.len()..];
+        let rest = rest.strip_prefix('`')?;
+        Some(rest[..rest.find('`')?].to_string())
+    };
+    if let Some(field) = quoted("unknown field ") {
+        if table.contains_key(&field) {
+            return Err(Bad::new(format!("{key}.{field}"), format!("unknown key ({err})")));
+        }
+        for (name, sub) in table {
+            if let Value::Table(st) = sub {
+                if st.contains_key(&field) {
+                    return Err(Bad::new(
+                        format!("{key}.{name}.{field}"),
+                        format!("unknown key ({err})"),
+                    ));
+                }
+            }
+        }
+    }
+    if let Some(field) = quoted("missing field ") {
+        if !table.contains_key(&field) {
+            return Err(Bad::new(format!("{key}.{field}"), format!("missing key ({err})")));
+        }
+    }
+    // a value of the wrong type: the key whose removal changes the error
+    for name in table.keys() {
+        let mut less = table.clone();
+        less.remove(name);
+        let culprit = match Value::Table(less).try_into::<T>() {
+            Ok(_) => true,
+            Err(e) => e.to_string().contains(&format!("missing field `{name}`")),
+        };
+        if culprit {
+            return Err(Bad::new(format!("{key}.{name}"), err));
+        }
+    }
+    Err(Bad::new(key, err))
+}
