@@ -19,7 +19,7 @@ pub mod lattice;
 pub mod obj;
 
 pub use chain::Chain;
-pub use cloth::{ClothGrid, Corner, Pin, Plane};
+pub use cloth::{ClothGrid, ClothPin, Corner, Plane};
 pub use lattice::{Lattice, TetSplit};
 pub use obj::{parse_obj, read_obj, ObjError, ObjOptions};
 
@@ -27,7 +27,7 @@ use crate::model::gravity::Gravity;
 use crate::model::soft::Element;
 use crate::model::spring::Spring;
 use crate::model::{Force, SoftCondition};
-use crate::state::{Layout, State};
+use crate::state::{Layout, ParticleCoords, State};
 use crate::system::{Mass, System};
 
 /// Estimated bytes a generated particle takes while a scene is loaded (its table in the scene
@@ -222,7 +222,7 @@ impl Tri {
 pub struct Structure {
     /// spatial dimension, 2 or 3
     pub dim: usize,
-    /// positions, `dim` per particle (particle `p` owns `x[p*dim .. p*dim+dim]`)
+    /// positions, `dim` per particle (particle `p` owns `x[coords().x(p)]`)
     pub x: Vec<f64>,
     /// mass of each particle (kg)
     pub mass: Vec<f64>,
@@ -272,9 +272,25 @@ impl Structure {
         self.mass.len()
     }
 
+    /// Where each particle's coordinates are in [`Structure::x`] (the layout of the system
+    /// [`Structure::to_system`] builds).
+    pub fn coords(&self) -> ParticleCoords {
+        ParticleCoords::new(self.dim)
+    }
+
     /// Position of particle `p` (`dim` numbers).
     pub fn point(&self, p: usize) -> &[f64] {
-        &self.x[p * self.dim..(p + 1) * self.dim]
+        &self.x[self.coords().x(p)]
+    }
+
+    /// Moves every particle by `offset` (its first `dim` numbers).
+    pub fn translate(&mut self, offset: [f64; 3]) {
+        let pc = self.coords();
+        for p in 0..self.n_particles() {
+            for (c, o) in self.x[pc.x(p)].iter_mut().zip(offset) {
+                *c += o;
+            }
+        }
     }
 
     /// Position of particle `p` as a 3-vector (z = 0 in 2D).
@@ -393,7 +409,7 @@ impl Structure {
         let state = State {
             t: 0.0,
             x: self.x.clone(),
-            v: vec![0.0; self.x.len()],
+            v: vec![0.0; layout.nv()],
         };
         (System::new(layout, mass, forces), state)
     }

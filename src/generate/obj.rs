@@ -158,101 +158,140 @@ pub fn read_obj(path: &Path, opts: &ObjOptions) -> Result<Structure, ObjError> {
 
 /// Parses OBJ `text`; `file` names it in errors.
 pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure, ObjError> {
-    let fname = || file.to_string();
     if !(opts.density.is_finite() && opts.density > 0.0) {
         return Err(ObjError::Options {
-            file: fname(),
+            file: file.to_string(),
             message: format!("density must be > 0 kg/m^2, found {}", opts.density),
         });
     }
+    let (verts, tris) = read_statements(text, file)?;
+    if tris.is_empty() {
+        return Err(ObjError::Empty {
+            file: file.to_string(),
+        });
+    }
+    let (mut s, map) = used_vertices(&verts, &tris, opts);
+    let edges = add_triangles(&mut s, &tris, &map, opts.density);
+    check_size(&s, &edges.list, &edges.triangles, opts, file)?;
+    add_springs(&mut s, &edges, opts);
+    Ok(s)
+}
+
+/// The vertices (`v`) and the triangles of the faces (`f`, cut into fans; 0-based file vertex
+/// indices) of OBJ `text`, in file order; other statements are skipped.
+fn read_statements(text: &str, file: &str) -> Result<(Vec<[f64; 3]>, Vec<[usize; 3]>), ObjError> {
     let mut verts: Vec<[f64; 3]> = Vec::new();
-    // triangles as 0-based file vertex indices, with their line
-    let mut tris: Vec<([usize; 3], usize)> = Vec::new();
+    let mut tris: Vec<[usize; 3]> = Vec::new();
     for (ln, raw) in text.lines().enumerate() {
         let line = ln + 1;
         let body = raw.split('#').next().unwrap_or("");
         let mut tokens = body.split_whitespace();
         match tokens.next() {
-            Some("v") => {
-                let mut q = [0.0; 3];
-                let mut found = 0;
-                for tok in tokens.take(3) {
-                    let val: f64 = tok.parse().ok().filter(|v: &f64| v.is_finite()).ok_or_else(|| {
-                        ObjError::Malformed {
-                            file: fname(),
-                            line,
-                            token: tok.to_string(),
-                        }
-                    })?;
-                    q[found] = val;
-                    found += 1;
-                }
-                if found < 3 {
-                    return Err(ObjError::ShortVertex {
-                        file: fname(),
-                        line,
-                        found,
-                    });
-                }
-                verts.push(q);
-            }
+            Some("v") => verts.push(vertex(tokens, file, line)?),
             Some("f") => {
-                let mut idx = Vec::new();
-                for tok in tokens {
-                    let first = tok.split('/').next().unwrap_or("");
-                    let i: i64 = first.parse().map_err(|_| ObjError::Malformed {
-                        file: fname(),
-                        line,
-                        token: tok.to_string(),
-                    })?;
-                    let n = verts.len() as i64;
-                    let r = if i > 0 { i - 1 } else { n + i };
-                    if i == 0 || r < 0 || r >= n {
-                        return Err(ObjError::BadIndex {
-                            file: fname(),
-                            line,
-                            index: i,
-                            vertices: verts.len(),
-                        });
-                    }
-                    idx.push(r as usize);
-                }
-                if idx.len() < 3 {
-                    return Err(ObjError::ShortFace {
-                        file: fname(),
-                        line,
-                        found: idx.len(),
-                    });
-                }
-                for k in 1..idx.len() - 1 {
-                    let t = [idx[0], idx[k], idx[k + 1]];
-                    let (a, b, c) = (verts[t[0]], verts[t[1]], verts[t[2]]);
-                    let area2 = norm(cross(sub(b, a), sub(c, a)));
-                    let lmax = norm(sub(b, a)).max(norm(sub(c, b))).max(norm(sub(a, c)));
-                    if t[0] == t[1]
-                        || t[1] == t[2]
-                        || t[0] == t[2]
-                        || area2.is_nan()
-                        || area2 <= 1e-12 * lmax * lmax
-                    {
-                        return Err(ObjError::Degenerate {
-                            file: fname(),
-                            line,
-                            vertices: t.map(|p| p + 1),
-                        });
-                    }
-                    tris.push((t, line));
-                }
+                let idx = face(tokens, verts.len(), file, line)?;
+                fan(&idx, &verts, file, line, &mut tris)?;
             }
             _ => {}
         }
     }
-    if tris.is_empty() {
-        return Err(ObjError::Empty { file: fname() });
+    Ok((verts, tris))
+}
+
+/// A `v x y z` statement's first three numbers (finite).
+fn vertex<'a>(tokens: impl Iterator<Item = &'a str>, file: &str, line: usize) -> Result<[f64; 3], ObjError> {
+    let mut q = [0.0; 3];
+    let mut found = 0;
+    for tok in tokens.take(3) {
+        q[found] = tok
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| ObjError::Malformed {
+                file: file.to_string(),
+                line,
+                token: tok.to_string(),
+            })?;
+        found += 1;
     }
-    // keep the used vertices, in file order
+    if found < 3 {
+        return Err(ObjError::ShortVertex {
+            file: file.to_string(),
+            line,
+            found,
+        });
+    }
+    Ok(q)
+}
+
+/// An `f` statement's vertex references (`i`, `i/t`, `i//n`, `i/t/n`; 1-based or negative) as
+/// 0-based indices among the `n_verts` vertices read so far; at least 3.
+fn face<'a>(
+    tokens: impl Iterator<Item = &'a str>,
+    n_verts: usize,
+    file: &str,
+    line: usize,
+) -> Result<Vec<usize>, ObjError> {
+    let mut idx = Vec::new();
+    for tok in tokens {
+        let first = tok.split('/').next().unwrap_or("");
+        let i: i64 = first.parse().map_err(|_| ObjError::Malformed {
+            file: file.to_string(),
+            line,
+            token: tok.to_string(),
+        })?;
+        let n = n_verts as i64;
+        let r = if i > 0 { i - 1 } else { n + i };
+        if i == 0 || r < 0 || r >= n {
+            return Err(ObjError::BadIndex {
+                file: file.to_string(),
+                line,
+                index: i,
+                vertices: n_verts,
+            });
+        }
+        idx.push(r as usize);
+    }
+    if idx.len() < 3 {
+        return Err(ObjError::ShortFace {
+            file: file.to_string(),
+            line,
+            found: idx.len(),
+        });
+    }
+    Ok(idx)
+}
+
+/// The fan `(0, 1, 2), (0, 2, 3), ...` of a face, each triangle checked for a non-zero area.
+fn fan(
+    idx: &[usize],
+    verts: &[[f64; 3]],
+    file: &str,
+    line: usize,
+    tris: &mut Vec<[usize; 3]>,
+) -> Result<(), ObjError> {
+    for k in 1..idx.len() - 1 {
+        let t = [idx[0], idx[k], idx[k + 1]];
+        let (a, b, c) = (verts[t[0]], verts[t[1]], verts[t[2]]);
+        let area2 = norm(cross(sub(b, a), sub(c, a)));
+        let lmax = norm(sub(b, a)).max(norm(sub(c, b))).max(norm(sub(a, c)));
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || area2.is_nan() || area2 <= 1e-12 * lmax * lmax {
+            return Err(ObjError::Degenerate {
+                file: file.to_string(),
+                line,
+                vertices: t.map(|p| p + 1),
+            });
+        }
+        tris.push(t);
+    }
+    Ok(())
+}
+
+/// A structure holding the vertices some triangle uses, in file order (mass 0 so far), and the
+/// map from file vertex to particle (`usize::MAX` for the unused ones).
+fn used_vertices(verts: &[[f64; 3]], tris: &[[usize; 3]], opts: &ObjOptions) -> (Structure, Vec<usize>) {
     let mut used = vec![false; verts.len()];
-    for (t, _) in &tris {
+    for t in tris {
         for &p in t {
             used[p] = true;
         }
@@ -268,16 +307,30 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
             map[p] = s.push_particle(q, 0.0);
         }
     }
-    let mut edges: Vec<[usize; 2]> = Vec::new();
-    // edge -> (index in edges, opposite vertices of its triangles)
-    let mut edge_tris: HashMap<[usize; 2], (usize, Vec<usize>)> = HashMap::new();
-    for (t, _) in &tris {
+    (s, map)
+}
+
+/// The distinct edges of a mesh in order of first appearance, and for each the index in that
+/// list and the vertices opposite it in its triangles.
+struct Edges {
+    list: Vec<[usize; 2]>,
+    triangles: HashMap<[usize; 2], (usize, Vec<usize>)>,
+}
+
+/// Adds the triangles (rest `(u, v)`: `u` along the first edge) and their lumped masses to `s`;
+/// returns the edges.
+fn add_triangles(s: &mut Structure, tris: &[[usize; 3]], map: &[usize], density: f64) -> Edges {
+    let mut edges = Edges {
+        list: Vec::new(),
+        triangles: HashMap::new(),
+    };
+    for t in tris {
         let t = t.map(|p| map[p]);
         let (a, b, c) = (s.point3(t[0]), s.point3(t[1]), s.point3(t[2]));
         let (e1, e2) = (sub(b, a), sub(c, a));
         let area = 0.5 * norm(cross(e1, e2));
         for &p in &t {
-            s.mass[p] += opts.density * area / 3.0;
+            s.mass[p] += density * area / 3.0;
         }
         let l1 = norm(e1);
         let u1 = [e1[0] / l1, e1[1] / l1, e1[2] / l1];
@@ -290,21 +343,29 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
         for (k, &opp) in t.iter().enumerate() {
             let (p, q) = (t[(k + 1) % 3], t[(k + 2) % 3]);
             let key = [p.min(q), p.max(q)];
-            let n_edges = edges.len();
-            let entry = edge_tris.entry(key).or_insert_with(|| (n_edges, Vec::new()));
+            let n_edges = edges.list.len();
+            let entry = edges
+                .triangles
+                .entry(key)
+                .or_insert_with(|| (n_edges, Vec::new()));
             if entry.0 == n_edges {
-                edges.push(key);
+                edges.list.push(key);
             }
             entry.1.push(opp);
         }
     }
-    check_size(&s, &edges, &edge_tris, opts, file)?;
-    for e in &edges {
+    edges
+}
+
+/// One structural spring per edge, then (with `opts.bend`) one bend spring per pair of triangles
+/// sharing an edge, between their opposite vertices.
+fn add_springs(s: &mut Structure, edges: &Edges, opts: &ObjOptions) {
+    for e in &edges.list {
         s.push_spring(e[0], e[1], SpringKind::Structural);
     }
     if opts.bend.is_some() {
-        for e in &edges {
-            let opp = &edge_tris[e].1;
+        for e in &edges.list {
+            let opp = &edges.triangles[e].1;
             for i in 0..opp.len() {
                 for j in i + 1..opp.len() {
                     if opp[i] != opp[j] {
@@ -314,7 +375,6 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
             }
         }
     }
-    Ok(s)
 }
 
 /// Refuses a mesh whose structure would not fit in memory, counted before it is made: an edge

@@ -14,6 +14,7 @@ pub mod vtk;
 pub use topology::topology_of;
 
 use crate::run::Outcome;
+use crate::state::ParticleCoords;
 use std::fs;
 use std::io::{self, Write};
 use std::path::Path;
@@ -77,11 +78,12 @@ pub fn write_trajectory(path: &Path, outcome: &Outcome, dim: usize) -> io::Resul
     let nx = outcome.state.x.len();
     let nv = outcome.state.v.len();
     let n = nx / dim;
+    let pc = ParticleCoords::new(dim);
     for (r, t) in rec.times.iter().enumerate() {
         let x = &rec.x[r * nx..(r + 1) * nx];
         let v = &rec.v[r * nv..(r + 1) * nv];
         for p in 0..n {
-            let (px, pv) = (&x[p * dim..p * dim + dim], &v[p * dim..p * dim + dim]);
+            let (px, pv) = (&x[pc.x(p)], &v[pc.v(p)]);
             let z = if dim == 3 { px[2] } else { 0.0 };
             let vz = if dim == 3 { pv[2] } else { 0.0 };
             writeln!(w, "{t},{p},{},{},{z},{},{},{vz}", px[0], px[1], pv[0], pv[1])?;

@@ -8,6 +8,7 @@
 //! [`super::vtk`] and [`super::image`].
 
 use crate::run::Record;
+use crate::state::ParticleCoords;
 use std::fs;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -22,7 +23,8 @@ pub struct Topology {
 }
 
 /// Positions of recorded states: `times.len()` frames of `x.len() / times.len()` coordinates each,
-/// particle `p` of frame `r` at `x[r*nx + p*dim ..][..dim]`; velocities are optional.
+/// particle `p` of frame `r` at `ParticleCoords::new(dim).x(p)` of the frame's `x[r*nx ..]`;
+/// velocities are optional.
 #[derive(Clone, Copy, Debug)]
 pub struct Frames<'a> {
     /// spatial dimension, 2 or 3
@@ -109,7 +111,7 @@ impl<'a> Frames<'a> {
 #[inline]
 pub fn point3(x: &[f64], dim: usize, p: usize) -> [f64; 3] {
     let mut q = [0.0; 3];
-    q[..dim].copy_from_slice(&x[p * dim..p * dim + dim]);
+    q[..dim].copy_from_slice(&x[ParticleCoords::new(dim).x(p)]);
     q
 }
 

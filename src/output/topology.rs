@@ -6,22 +6,28 @@
 //! and triangle appears once, in the order of the first element naming it.
 
 use super::obj::Topology;
+use crate::state::Layout;
 use crate::system::System;
 use std::collections::HashSet;
 
 /// The lines and triangles of `system`'s force elements (see the module documentation).
 pub fn topology_of(system: &System) -> Topology {
-    let dim = system.layout.dim;
+    let layout = &system.layout;
+    // the body that owns each velocity coordinate
+    let mut owner = vec![usize::MAX; layout.nv()];
+    for b in 0..layout.n_bodies() {
+        for i in layout.dofs(b) {
+            owner[i] = b;
+        }
+    }
     let mut topo = Topology::default();
     let mut lines: HashSet<[usize; 2]> = HashSet::new();
     let mut tris: HashSet<[usize; 3]> = HashSet::new();
     for force in &system.forces {
         force.jacobian_pattern(&mut |dofs: &[usize]| {
-            if dim == 0 || !dofs.len().is_multiple_of(dim) {
+            let Some(ps) = bodies_of(dofs, &owner, layout) else {
                 return;
-            }
-            // one particle per group of `dim` coordinates, each group starting at p * dim
-            let ps: Vec<usize> = dofs.chunks(dim).map(|c| c[0] / dim).collect();
+            };
             match ps.len() {
                 2 if ps[0] != ps[1] => {
                     let key = [ps[0].min(ps[1]), ps[0].max(ps[1])];
@@ -41,6 +47,23 @@ pub fn topology_of(system: &System) -> Topology {
         });
     }
     topo
+}
+
+/// The bodies of a stencil's velocity coordinates `dofs`, one per group of a body's coordinates
+/// (`owner` maps a coordinate to its body); `None` when the groups do not tile `dofs`.
+fn bodies_of(dofs: &[usize], owner: &[usize], layout: &Layout) -> Option<Vec<usize>> {
+    let mut bodies = Vec::new();
+    let mut i = 0;
+    while i < dofs.len() {
+        let b = *owner.get(dofs[i]).filter(|&&b| b != usize::MAX)?;
+        let n = layout.dofs(b).len();
+        if n == 0 {
+            return None;
+        }
+        bodies.push(b);
+        i += n;
+    }
+    (i == dofs.len()).then_some(bodies)
 }
 
 /// The fixed particles of `system` (drawn highlighted).
