@@ -263,8 +263,7 @@ impl ClothGrid {
             return Err("cloth: origin must be finite".into());
         }
         let (u, v) = self.plane.axes()?;
-        let d = self.dim;
-        let mut s = Structure::new(d);
+        let mut s = Structure::new(self.dim);
         for (kind, p) in [
             (SpringKind::Structural, self.structural),
             (SpringKind::Shear, self.shear),
@@ -274,20 +273,7 @@ impl ClothGrid {
                 s.set_param(kind, p);
             }
         }
-        let (du, dv) = (self.width / (nx - 1) as f64, self.height / (ny - 1) as f64);
-        let m = self.mass / (nx * ny) as f64;
-        let mut uv = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let (a, b) = (i as f64 * du, j as f64 * dv);
-                let mut q = [0.0; 3];
-                for k in 0..3 {
-                    q[k] = self.origin[k] + a * u[k] + b * v[k];
-                }
-                s.push_particle(&q[..d], m);
-                uv.push([a, b]);
-            }
-        }
+        let uv = self.push_particles(&mut s, u, v);
         for pin in &self.pins {
             let p = match *pin {
                 ClothPin::Index(p) => p,
@@ -301,7 +287,36 @@ impl ClothGrid {
             }
             s.pin(p);
         }
-        let id = |i: usize, j: usize| j * nx + i;
+        self.push_springs(&mut s);
+        self.push_triangles(&mut s, &uv);
+        Ok(s)
+    }
+
+    /// The grid points, `i` fastest, each of an equal share of the mass, along the unit axes
+    /// `u`, `v`; returns their rest `(u, v)` coordinates.
+    fn push_particles(&self, s: &mut Structure, u: [f64; 3], v: [f64; 3]) -> Vec<[f64; 2]> {
+        let (nx, ny) = (self.nx, self.ny);
+        let (du, dv) = (self.width / (nx - 1) as f64, self.height / (ny - 1) as f64);
+        let m = self.mass / (nx * ny) as f64;
+        let mut uv = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let (a, b) = (i as f64 * du, j as f64 * dv);
+                let mut q = [0.0; 3];
+                for k in 0..3 {
+                    q[k] = self.origin[k] + a * u[k] + b * v[k];
+                }
+                s.push_particle(&q[..self.dim], m);
+                uv.push([a, b]);
+            }
+        }
+        uv
+    }
+
+    /// Structural, shear and bend springs (each kind when asked for), in that order.
+    fn push_springs(&self, s: &mut Structure) {
+        let (nx, ny) = (self.nx, self.ny);
+        let id = |i: usize, j: usize| self.index(i, j);
         if self.structural.is_some() {
             for j in 0..ny {
                 for i in 0..nx - 1 {
@@ -334,8 +349,13 @@ impl ClothGrid {
                 }
             }
         }
-        for j in 0..ny - 1 {
-            for i in 0..nx - 1 {
+    }
+
+    /// Two triangles a cell, counter-clockwise in the rest coordinates `uv`.
+    fn push_triangles(&self, s: &mut Structure, uv: &[[f64; 2]]) {
+        let id = |i: usize, j: usize| self.index(i, j);
+        for j in 0..self.ny - 1 {
+            for i in 0..self.nx - 1 {
                 for t in [
                     [id(i, j), id(i + 1, j), id(i + 1, j + 1)],
                     [id(i, j), id(i + 1, j + 1), id(i, j + 1)],
@@ -347,6 +367,5 @@ impl ClothGrid {
                 }
             }
         }
-        Ok(s)
     }
 }

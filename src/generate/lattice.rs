@@ -158,7 +158,6 @@ impl Lattice {
     /// memory limit).
     pub fn build(&self) -> Result<Structure, String> {
         self.check()?;
-        let [nx, ny, nz] = self.n;
         let mut s = Structure::new(3);
         if let Some(p) = self.structural {
             s.set_param(SpringKind::Structural, p);
@@ -167,6 +166,32 @@ impl Lattice {
         if let Some(p) = self.bend {
             s.set_param(SpringKind::Bend, p);
         }
+        self.push_particles(&mut s);
+        let n_all = s.n_particles();
+        for &p in &self.pins {
+            if p >= n_all {
+                return Err(format!(
+                    "lattice: pinned particle {p} does not exist ({n_all} particles)"
+                ));
+            }
+            s.pin(p);
+        }
+        self.push_springs(&mut s);
+        if let Some(split) = self.tets {
+            self.push_tetrahedra(&mut s, split);
+        }
+        Ok(s)
+    }
+
+    /// Particle index of lattice point `(i, j, k)`.
+    fn id(&self, i: usize, j: usize, k: usize) -> usize {
+        let [nx, ny, _] = self.n;
+        (k * ny + j) * nx + i
+    }
+
+    /// The lattice points, `i` fastest, each of an equal share of the mass.
+    fn push_particles(&self, s: &mut Structure) {
+        let [nx, ny, nz] = self.n;
         let m = self.mass / (nx * ny * nz) as f64;
         let h = [
             self.size[0] / (nx - 1) as f64,
@@ -185,38 +210,34 @@ impl Lattice {
                 }
             }
         }
-        let n_all = nx * ny * nz;
-        for &p in &self.pins {
-            if p >= n_all {
-                return Err(format!(
-                    "lattice: pinned particle {p} does not exist ({n_all} particles)"
-                ));
-            }
-            s.pin(p);
-        }
-        let id = |i: usize, j: usize, k: usize| (k * ny + j) * nx + i;
-        // a spring from `base + from` to `base + to` for every base point where both exist
+    }
+
+    /// A spring of `kind` from `base + from` to `base + to` for every base point where both exist.
+    fn links(&self, s: &mut Structure, from: [usize; 3], to: [usize; 3], kind: SpringKind) {
         let n = self.n;
-        let links = |s: &mut Structure, from: [usize; 3], to: [usize; 3], kind| {
-            for k in 0..nz {
-                for j in 0..ny {
-                    for i in 0..nx {
-                        let base = [i, j, k];
-                        if (0..3).all(|c| base[c] + from[c].max(to[c]) < n[c]) {
-                            let p = id(i + from[0], j + from[1], k + from[2]);
-                            let q = id(i + to[0], j + to[1], k + to[2]);
-                            s.push_spring(p, q, kind);
-                        }
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let base = [i, j, k];
+                    if (0..3).all(|c| base[c] + from[c].max(to[c]) < n[c]) {
+                        let p = self.id(i + from[0], j + from[1], k + from[2]);
+                        let q = self.id(i + to[0], j + to[1], k + to[2]);
+                        s.push_spring(p, q, kind);
                     }
                 }
             }
-        };
+        }
+    }
+
+    /// Structural springs along each axis, face and body braces, bend springs along each axis
+    /// (each when asked for), in that order.
+    fn push_springs(&self, s: &mut Structure) {
         let z = [0, 0, 0];
         if self.structural.is_some() {
             for axis in 0..3 {
                 let mut e = [0; 3];
                 e[axis] = 1;
-                links(&mut s, z, e, SpringKind::Structural);
+                self.links(s, z, e, SpringKind::Structural);
             }
         }
         if self.face_diagonals {
@@ -229,8 +250,8 @@ impl Lattice {
                 let mut ab = [0; 3];
                 ab[a] = 1;
                 ab[b] = 1;
-                links(&mut s, z, ab, SpringKind::Shear);
-                links(&mut s, ea, eb, SpringKind::Shear);
+                self.links(s, z, ab, SpringKind::Shear);
+                self.links(s, ea, eb, SpringKind::Shear);
             }
         }
         if self.body_diagonals {
@@ -240,57 +261,64 @@ impl Lattice {
                 ([0, 1, 0], [1, 0, 1]),
                 ([0, 0, 1], [1, 1, 0]),
             ] {
-                links(&mut s, from, to, SpringKind::Shear);
+                self.links(s, from, to, SpringKind::Shear);
             }
         }
         if self.bend.is_some() {
             for axis in 0..3 {
                 let mut e = [0; 3];
                 e[axis] = 2;
-                links(&mut s, z, e, SpringKind::Bend);
+                self.links(s, z, e, SpringKind::Bend);
             }
         }
-        if let Some(split) = self.tets {
-            for k in 0..nz - 1 {
-                for j in 0..ny - 1 {
-                    for i in 0..nx - 1 {
-                        let corner = |c: usize| id(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
-                        let mut cell = Vec::with_capacity(6);
-                        match split {
-                            TetSplit::Six => {
-                                // paths 0 -> e_a -> e_a + e_b -> 7 over the permutations (a, b, c)
-                                for (a, b) in [(1, 2), (1, 4), (2, 1), (2, 4), (4, 1), (4, 2)] {
-                                    cell.push([0, a, a | b, 7]);
-                                }
-                            }
-                            TetSplit::Five => {
-                                // corner tetrahedra at the corners of one parity, the central one
-                                // on the other four corners
-                                let even = (i + j + k) % 2 == 0;
-                                let tips: [usize; 4] = if even { [1, 2, 4, 7] } else { [0, 3, 5, 6] };
-                                for t in tips {
-                                    cell.push([t, t ^ 1, t ^ 2, t ^ 4]);
-                                }
-                                let centre: [usize; 4] = if even { [0, 3, 5, 6] } else { [1, 2, 4, 7] };
-                                cell.push(centre);
-                            }
+    }
+
+    /// The tetrahedra of every cell, positively oriented.
+    fn push_tetrahedra(&self, s: &mut Structure, split: TetSplit) {
+        let [nx, ny, nz] = self.n;
+        for k in 0..nz - 1 {
+            for j in 0..ny - 1 {
+                for i in 0..nx - 1 {
+                    let corner = |c: usize| self.id(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1));
+                    for t in cell_tetrahedra(split, (i + j + k) % 2 == 0) {
+                        let mut tet = t.map(corner);
+                        let x = |p: usize| s.point3(p);
+                        let vol = dot(
+                            sub(x(tet[1]), x(tet[0])),
+                            cross(sub(x(tet[2]), x(tet[0])), sub(x(tet[3]), x(tet[0]))),
+                        );
+                        if vol < 0.0 {
+                            tet.swap(2, 3);
                         }
-                        for t in cell {
-                            let mut tet = t.map(corner);
-                            let x = |p: usize| s.point3(p);
-                            let vol = dot(
-                                sub(x(tet[1]), x(tet[0])),
-                                cross(sub(x(tet[2]), x(tet[0])), sub(x(tet[3]), x(tet[0]))),
-                            );
-                            if vol < 0.0 {
-                                tet.swap(2, 3);
-                            }
-                            s.tetrahedra.push(tet);
-                        }
+                        s.tetrahedra.push(tet);
                     }
                 }
             }
         }
-        Ok(s)
     }
+}
+
+/// The tetrahedra of one cell as its corners `c` (bit 0: `+i`, bit 1: `+j`, bit 2: `+k`); `even`:
+/// `i + j + k` is even (the five-split alternates with it).
+fn cell_tetrahedra(split: TetSplit, even: bool) -> Vec<[usize; 4]> {
+    let mut cell = Vec::with_capacity(6);
+    match split {
+        TetSplit::Six => {
+            // paths 0 -> e_a -> e_a + e_b -> 7 over the permutations (a, b, c)
+            for (a, b) in [(1, 2), (1, 4), (2, 1), (2, 4), (4, 1), (4, 2)] {
+                cell.push([0, a, a | b, 7]);
+            }
+        }
+        TetSplit::Five => {
+            // corner tetrahedra at the corners of one parity, the central one on the other four
+            // corners
+            let tips: [usize; 4] = if even { [1, 2, 4, 7] } else { [0, 3, 5, 6] };
+            for t in tips {
+                cell.push([t, t ^ 1, t ^ 2, t ^ 4]);
+            }
+            let centre: [usize; 4] = if even { [0, 3, 5, 6] } else { [1, 2, 4, 7] };
+            cell.push(centre);
+        }
+    }
+    cell
 }

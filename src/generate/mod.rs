@@ -12,6 +12,16 @@
 //! ([`Size`], `size()` of each description) and refuses, before allocating anything, a structure
 //! whose counts overflow or whose estimated memory ([`Size::bytes`]) exceeds the memory limit
 //! ([`crate::limits::max_memory`]).
+//!
+//! Files:
+//! - `mod.rs`: [`Structure`] (the plain data every generator returns, [`Structure::to_system`]),
+//!   [`Link`], [`Tri`], [`SpringKind`], [`SpringParams`], [`Size`] and the memory estimates;
+//! - `chain.rs`: [`Chain`], a line of masses (hair);
+//! - `cloth.rs`: [`ClothGrid`], a rectangular grid, with its [`Plane`], [`Corner`] and
+//!   [`ClothPin`];
+//! - `lattice.rs`: [`Lattice`], a 3D box of particles with braces and tetrahedra ([`TetSplit`]);
+//! - `obj.rs`: [`read_obj`] and [`parse_obj`], a triangle mesh from a Wavefront OBJ file
+//!   ([`ObjOptions`], [`ObjError`]).
 
 pub mod chain;
 pub mod cloth;

@@ -3,6 +3,18 @@
 //! Files are written into a temporary folder beside the destination and moved into place at the
 //! end ([`folder`]), so a failed or refused run leaves nothing half-written, and nothing that
 //! stiffbench did not write is replaced.
+//!
+//! Files:
+//! - `mod.rs`: [`write_run`] and the three files of a run (summary.json, energy.csv,
+//!   trajectory.csv);
+//! - `folder.rs`: staged output folders ([`folder::stage`], [`folder::Staged`]) that never replace
+//!   a file stiffbench did not write;
+//! - `obj.rs`: frames as Wavefront OBJ files; [`obj::Topology`] (what to draw) and [`obj::Frames`]
+//!   (the recorded positions), shared with `vtk.rs` and `image.rs`;
+//! - `vtk.rs`: frames as legacy VTK polydata files;
+//! - `image.rs`: a small software rasteriser: PNG pictures and animated GIFs of frames;
+//! - `visual.rs`: the pictures and frame files of one run as the command line asks for them;
+//! - `topology.rs`: [`topology_of`], the lines and triangles of a system's force elements.
 
 pub mod folder;
 pub mod image;

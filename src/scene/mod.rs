@@ -2,15 +2,31 @@
 //!
 //! ```text
 //! text --parse--> toml::Value --apply --set overrides--> toml::Value
-//!      --read typed tables (deny_unknown_fields), check every value--> Spec
+//!      --read typed tables (deny_unknown_fields), check every value--> CheckedScene
 //!      --build only the terms the scene names--> System + State
 //! ```
 //! Every problem with the input comes back as an [`InputError`] that names the file and the key at
 //! fault (`spring[2].ks`, `particle[0].mass`, `gravity`), or the line of a TOML syntax error
 //! (`line 7`). The tables and keys are documented in `docs/scene.md`.
 //!
-//! Files: `raw.rs` (typed tables), `validate.rs` (range checks and defaults), `build.rs` (the
-//! system), `overrides.rs` (`--set`), `builtin.rs` (scenes shipped in the binary).
+//! Files, in the order a scene passes through them:
+//! - `mod.rs`: [`load`], [`load_with`], [`load_str`], [`parse`], [`from_value`]; [`InputError`],
+//!   [`Scene`], [`SceneCounts`], [`IntegratorSection`];
+//! - `overrides.rs`: `--set KEY=VALUE` on the parsed document;
+//! - `deform.rs`: the generator and element tables (`[[chain]]`, `[[cloth]]`, `[[lattice]]`,
+//!   `[[mesh]]`, `[[area]]`, `[[volume]]`), expanded into particles before the core checks and
+//!   attached as force terms after the build;
+//! - `generators.rs`: each generator table read, checked and built into a
+//!   [`crate::generate::Structure`] (one function per table);
+//! - `raw.rs`: the core tables as typed structs (the `table!` macro), `typed` for the generator
+//!   tables, and `Bad`, a key and a message before the file is attached;
+//! - `check.rs`: the value checks every table uses (finite, ranges, vectors, unit vectors,
+//!   indices), one set for `validate.rs`, `constraints.rs` and `generators.rs`;
+//! - `validate.rs`: range checks and defaults of the core tables, one function per table, into a
+//!   `CheckedScene`;
+//! - `constraints.rs`: the `[[constraint]]` kinds and the `[constraints]` settings;
+//! - `build.rs`: the `CheckedScene` as a [`System`] and its initial [`State`];
+//! - `builtin.rs`: the scenes shipped in the binary.
 
 mod build;
 mod builtin;
