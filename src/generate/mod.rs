@@ -432,7 +432,8 @@ impl Structure {
         if self.dim != 2 && self.dim != 3 {
             return Err(format!("dim must be 2 or 3, found {}", self.dim));
         }
-        if self.x.len() != n * self.dim || self.fixed.len() != n {
+        // the positions end where a particle `n` would begin
+        if self.x.len() != self.coords().x(n).start || self.fixed.len() != n {
             return Err("positions, masses and fixed flags disagree in length".into());
         }
         if let Some(p) = self.mass.iter().position(|m| !(m.is_finite() && *m > 0.0)) {

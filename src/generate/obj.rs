@@ -177,9 +177,13 @@ pub fn parse_obj(text: &str, file: &str, opts: &ObjOptions) -> Result<Structure,
     Ok(s)
 }
 
-/// The vertices (`v`) and the triangles of the faces (`f`, cut into fans; 0-based file vertex
-/// indices) of OBJ `text`, in file order; other statements are skipped.
-fn read_statements(text: &str, file: &str) -> Result<(Vec<[f64; 3]>, Vec<[usize; 3]>), ObjError> {
+/// What an OBJ file says: its vertices and the triangles of its faces (0-based file vertex
+/// indices), in file order.
+type Statements = (Vec<[f64; 3]>, Vec<[usize; 3]>);
+
+/// The vertices (`v`) and the triangles of the faces (`f`, cut into fans) of OBJ `text`; other
+/// statements are skipped.
+fn read_statements(text: &str, file: &str) -> Result<Statements, ObjError> {
     let mut verts: Vec<[f64; 3]> = Vec::new();
     let mut tris: Vec<[usize; 3]> = Vec::new();
     for (ln, raw) in text.lines().enumerate() {

@@ -33,13 +33,13 @@ enum Checked {
 }
 
 /// The particles, the dimension and the key prefix of one `[[constraint]]` table.
-struct Ctx<'a> {
+struct ConstraintTable<'a> {
     particles: &'a [ParticleSpec],
     dim: usize,
     path: &'a str,
 }
 
-impl Ctx<'_> {
+impl ConstraintTable<'_> {
     fn key(&self, k: &str) -> String {
         join(self.path, k)
     }
@@ -77,7 +77,7 @@ pub(crate) fn constraints(
     let mut limits = Vec::new();
     for (i, v) in tables.unwrap_or_default().iter().enumerate() {
         let path = element("constraint", i);
-        let cx = Ctx {
+        let cx = ConstraintTable {
             particles,
             dim,
             path: &path,
@@ -104,7 +104,7 @@ pub(crate) fn constraints(
 
 /// `kind = "distance"`: a rigid rod (`length`, default the initial distance) or, with `min` /
 /// `max`, a limit.
-fn distance_table(v: &Value, cx: &Ctx) -> R<Checked> {
+fn distance_table(v: &Value, cx: &ConstraintTable) -> R<Checked> {
     let (particles, dim) = (cx.particles, cx.dim);
     let r = RawDistance::from_value(v, cx.path)?;
     let (a, end) = ends(cx.path, r.a, r.b, r.anchor.as_ref(), particles, dim)?;
@@ -139,7 +139,7 @@ fn distance_table(v: &Value, cx: &Ctx) -> R<Checked> {
 }
 
 /// A distance limit: `min` >= 0, `max` > 0, `min <= max`, restitution in [0, 1].
-fn limit(r: &RawDistance, a: usize, end: End, cx: &Ctx) -> R<Limit> {
+fn limit(r: &RawDistance, a: usize, end: End, cx: &ConstraintTable) -> R<Limit> {
     if r.length.is_some() {
         return Err(Bad::new(
             cx.key("length"),
@@ -173,7 +173,7 @@ fn limit(r: &RawDistance, a: usize, end: End, cx: &Ctx) -> R<Limit> {
 
 /// `kind = "circle"` or `"sphere"`: a bead on a circle (3D: `axis` required) or a sphere; the
 /// radius defaults to the initial distance from the centre.
-fn bead(v: &Value, kind: &str, cx: &Ctx) -> R<Hard> {
+fn bead(v: &Value, kind: &str, cx: &ConstraintTable) -> R<Hard> {
     let dim = cx.dim;
     let r = RawBead::from_value(v, cx.path)?;
     let a = cx.moving(r.a)?;
@@ -216,7 +216,7 @@ fn bead(v: &Value, kind: &str, cx: &Ctx) -> R<Hard> {
 }
 
 /// `kind = "line"`: through `point` along `direction`.
-fn line(v: &Value, cx: &Ctx) -> R<Hard> {
+fn line(v: &Value, cx: &ConstraintTable) -> R<Hard> {
     let r = RawLine::from_value(v, cx.path)?;
     let a = cx.moving(r.a)?;
     let p = cx.point(&r.point, a)?;
@@ -225,7 +225,7 @@ fn line(v: &Value, cx: &Ctx) -> R<Hard> {
 }
 
 /// `kind = "plane"`: through `point` with `normal`.
-fn plane(v: &Value, cx: &Ctx) -> R<Hard> {
+fn plane(v: &Value, cx: &ConstraintTable) -> R<Hard> {
     let r = RawSlidePlane::from_value(v, cx.path)?;
     let a = cx.moving(r.a)?;
     let p = cx.point(&r.point, a)?;
@@ -234,7 +234,7 @@ fn plane(v: &Value, cx: &Ctx) -> R<Hard> {
 }
 
 /// `kind = "pin"`: held at `point`.
-fn pin(v: &Value, cx: &Ctx) -> R<Hard> {
+fn pin(v: &Value, cx: &ConstraintTable) -> R<Hard> {
     let r = RawPin::from_value(v, cx.path)?;
     let a = cx.moving(r.a)?;
     let p = cx.point(&r.point, a)?;

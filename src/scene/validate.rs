@@ -487,9 +487,9 @@ fn spheres(tables: Option<&[Value]>, dim: usize) -> R<Vec<Obstacle>> {
     Ok(obstacles)
 }
 
-/// The contact methods, by the names of [`ContactMethod`] (the library enum has no list).
+/// The contact methods, by the names of [`ContactMethod`] (it has no list of its own).
 const CONTACT_METHODS: [ContactMethod; 2] = [ContactMethod::Qp, ContactMethod::Simple];
-/// The penetration responses, by the names of [`Penetration`] (the library enum has no list and
+/// The penetration responses, by the names of [`Penetration`] (it has no list of its own and
 /// no `from_name`).
 const PENETRATIONS: [Penetration; 2] = [Penetration::Push, Penetration::Interpolate];
 
