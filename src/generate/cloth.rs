@@ -35,6 +35,19 @@ pub enum Plane {
 }
 
 impl Plane {
+    /// The planes that have a name, in the order of [`Plane::NAMES`].
+    pub const NAMED: [Plane; 3] = [Plane::XY, Plane::XZ, Plane::YZ];
+    /// Their names in scene files: "xy", "xz", "yz".
+    pub const NAMES: [&'static str; 3] = ["xy", "xz", "yz"];
+
+    /// The plane named `name` ("xy", "xz" or "yz").
+    pub fn from_name(name: &str) -> Option<Plane> {
+        Self::NAMES
+            .iter()
+            .position(|n| *n == name)
+            .map(|i| Self::NAMED[i])
+    }
+
     /// The unit axes `(u^, v^)`, or an error for parallel or zero directions.
     pub fn axes(&self) -> Result<([f64; 3], [f64; 3]), String> {
         match *self {
@@ -73,6 +86,14 @@ pub enum Corner {
 }
 
 impl Corner {
+    /// The four corners, in the order scene-file messages list them.
+    pub const ALL: [Corner; 4] = [
+        Corner::TopLeft,
+        Corner::TopRight,
+        Corner::BottomLeft,
+        Corner::BottomRight,
+    ];
+
     /// Reads "top-left", "top-right", "bottom-left" or "bottom-right".
     pub fn parse(name: &str) -> Option<Corner> {
         match name {
@@ -103,21 +124,21 @@ impl Corner {
     }
 }
 
-/// A pinned particle: by index or by corner.
+/// A pinned particle of a cloth grid: by index or by corner.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Pin {
+pub enum ClothPin {
     /// particle `j nx + i`
     Index(usize),
     /// a corner of the grid
     Corner(Corner),
 }
 
-impl Pin {
+impl ClothPin {
     /// Reads a corner name ("top-left", ...) or a particle index ("12").
-    pub fn parse(text: &str) -> Option<Pin> {
+    pub fn parse(text: &str) -> Option<ClothPin> {
         Corner::parse(text)
-            .map(Pin::Corner)
-            .or_else(|| text.parse().ok().map(Pin::Index))
+            .map(ClothPin::Corner)
+            .or_else(|| text.parse().ok().map(ClothPin::Index))
     }
 }
 
@@ -147,7 +168,7 @@ pub struct ClothGrid {
     /// bend springs, or `None` for none
     pub bend: Option<SpringParams>,
     /// pinned particles
-    pub pins: Vec<Pin>,
+    pub pins: Vec<ClothPin>,
 }
 
 impl ClothGrid {
@@ -173,8 +194,8 @@ impl ClothGrid {
 
     /// The same grid with the two top corners pinned.
     pub fn pin_top_corners(mut self) -> Self {
-        self.pins.push(Pin::Corner(Corner::TopLeft));
-        self.pins.push(Pin::Corner(Corner::TopRight));
+        self.pins.push(ClothPin::Corner(Corner::TopLeft));
+        self.pins.push(ClothPin::Corner(Corner::TopRight));
         self
     }
 
@@ -242,8 +263,7 @@ impl ClothGrid {
             return Err("cloth: origin must be finite".into());
         }
         let (u, v) = self.plane.axes()?;
-        let d = self.dim;
-        let mut s = Structure::new(d);
+        let mut s = Structure::new(self.dim);
         for (kind, p) in [
             (SpringKind::Structural, self.structural),
             (SpringKind::Shear, self.shear),
@@ -253,6 +273,29 @@ impl ClothGrid {
                 s.set_param(kind, p);
             }
         }
+        let uv = self.push_particles(&mut s, u, v);
+        for pin in &self.pins {
+            let p = match *pin {
+                ClothPin::Index(p) => p,
+                ClothPin::Corner(c) => c.index(nx, ny),
+            };
+            if p >= nx * ny {
+                return Err(format!(
+                    "cloth: pinned particle {p} does not exist ({} particles)",
+                    nx * ny
+                ));
+            }
+            s.pin(p);
+        }
+        self.push_springs(&mut s);
+        self.push_triangles(&mut s, &uv);
+        Ok(s)
+    }
+
+    /// The grid points, `i` fastest, each of an equal share of the mass, along the unit axes
+    /// `u`, `v`; returns their rest `(u, v)` coordinates.
+    fn push_particles(&self, s: &mut Structure, u: [f64; 3], v: [f64; 3]) -> Vec<[f64; 2]> {
+        let (nx, ny) = (self.nx, self.ny);
         let (du, dv) = (self.width / (nx - 1) as f64, self.height / (ny - 1) as f64);
         let m = self.mass / (nx * ny) as f64;
         let mut uv = Vec::with_capacity(nx * ny);
@@ -263,24 +306,17 @@ impl ClothGrid {
                 for k in 0..3 {
                     q[k] = self.origin[k] + a * u[k] + b * v[k];
                 }
-                s.push_particle(&q[..d], m);
+                s.push_particle(&q[..self.dim], m);
                 uv.push([a, b]);
             }
         }
-        for pin in &self.pins {
-            let p = match *pin {
-                Pin::Index(p) => p,
-                Pin::Corner(c) => c.index(nx, ny),
-            };
-            if p >= nx * ny {
-                return Err(format!(
-                    "cloth: pinned particle {p} does not exist ({} particles)",
-                    nx * ny
-                ));
-            }
-            s.pin(p);
-        }
-        let id = |i: usize, j: usize| j * nx + i;
+        uv
+    }
+
+    /// Structural, shear and bend springs (each kind when asked for), in that order.
+    fn push_springs(&self, s: &mut Structure) {
+        let (nx, ny) = (self.nx, self.ny);
+        let id = |i: usize, j: usize| self.index(i, j);
         if self.structural.is_some() {
             for j in 0..ny {
                 for i in 0..nx - 1 {
@@ -313,8 +349,13 @@ impl ClothGrid {
                 }
             }
         }
-        for j in 0..ny - 1 {
-            for i in 0..nx - 1 {
+    }
+
+    /// Two triangles a cell, counter-clockwise in the rest coordinates `uv`.
+    fn push_triangles(&self, s: &mut Structure, uv: &[[f64; 2]]) {
+        let id = |i: usize, j: usize| self.index(i, j);
+        for j in 0..self.ny - 1 {
+            for i in 0..self.nx - 1 {
                 for t in [
                     [id(i, j), id(i + 1, j), id(i + 1, j + 1)],
                     [id(i, j), id(i + 1, j + 1), id(i, j + 1)],
@@ -326,6 +367,5 @@ impl ClothGrid {
                 }
             }
         }
-        Ok(s)
     }
 }

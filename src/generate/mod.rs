@@ -12,6 +12,16 @@
 //! ([`Size`], `size()` of each description) and refuses, before allocating anything, a structure
 //! whose counts overflow or whose estimated memory ([`Size::bytes`]) exceeds the memory limit
 //! ([`crate::limits::max_memory`]).
+//!
+//! Files:
+//! - `mod.rs`: [`Structure`] (the plain data every generator returns, [`Structure::to_system`]),
+//!   [`Link`], [`Tri`], [`SpringKind`], [`SpringParams`], [`Size`] and the memory estimates;
+//! - `chain.rs`: [`Chain`], a line of masses (hair);
+//! - `cloth.rs`: [`ClothGrid`], a rectangular grid, with its [`Plane`], [`Corner`] and
+//!   [`ClothPin`];
+//! - `lattice.rs`: [`Lattice`], a 3D box of particles with braces and tetrahedra ([`TetSplit`]);
+//! - `obj.rs`: [`read_obj`] and [`parse_obj`], a triangle mesh from a Wavefront OBJ file
+//!   ([`ObjOptions`], [`ObjError`]).
 
 pub mod chain;
 pub mod cloth;
@@ -19,7 +29,7 @@ pub mod lattice;
 pub mod obj;
 
 pub use chain::Chain;
-pub use cloth::{ClothGrid, Corner, Pin, Plane};
+pub use cloth::{ClothGrid, ClothPin, Corner, Plane};
 pub use lattice::{Lattice, TetSplit};
 pub use obj::{parse_obj, read_obj, ObjError, ObjOptions};
 
@@ -27,7 +37,7 @@ use crate::model::gravity::Gravity;
 use crate::model::soft::Element;
 use crate::model::spring::Spring;
 use crate::model::{Force, SoftCondition};
-use crate::state::{Layout, State};
+use crate::state::{Layout, ParticleCoords, State};
 use crate::system::{Mass, System};
 
 /// Estimated bytes a generated particle takes while a scene is loaded (its table in the scene
@@ -222,7 +232,7 @@ impl Tri {
 pub struct Structure {
     /// spatial dimension, 2 or 3
     pub dim: usize,
-    /// positions, `dim` per particle (particle `p` owns `x[p*dim .. p*dim+dim]`)
+    /// positions, `dim` per particle (particle `p` owns `x[coords().x(p)]`)
     pub x: Vec<f64>,
     /// mass of each particle (kg)
     pub mass: Vec<f64>,
@@ -272,9 +282,25 @@ impl Structure {
         self.mass.len()
     }
 
+    /// Where each particle's coordinates are in [`Structure::x`] (the layout of the system
+    /// [`Structure::to_system`] builds).
+    pub fn coords(&self) -> ParticleCoords {
+        ParticleCoords::new(self.dim)
+    }
+
     /// Position of particle `p` (`dim` numbers).
     pub fn point(&self, p: usize) -> &[f64] {
-        &self.x[p * self.dim..(p + 1) * self.dim]
+        &self.x[self.coords().x(p)]
+    }
+
+    /// Moves every particle by `offset` (its first `dim` numbers).
+    pub fn translate(&mut self, offset: [f64; 3]) {
+        let pc = self.coords();
+        for p in 0..self.n_particles() {
+            for (c, o) in self.x[pc.x(p)].iter_mut().zip(offset) {
+                *c += o;
+            }
+        }
     }
 
     /// Position of particle `p` as a 3-vector (z = 0 in 2D).
@@ -393,7 +419,7 @@ impl Structure {
         let state = State {
             t: 0.0,
             x: self.x.clone(),
-            v: vec![0.0; self.x.len()],
+            v: vec![0.0; layout.nv()],
         };
         (System::new(layout, mass, forces), state)
     }
@@ -406,7 +432,8 @@ impl Structure {
         if self.dim != 2 && self.dim != 3 {
             return Err(format!("dim must be 2 or 3, found {}", self.dim));
         }
-        if self.x.len() != n * self.dim || self.fixed.len() != n {
+        // the positions end where a particle `n` would begin
+        if self.x.len() != self.coords().x(n).start || self.fixed.len() != n {
             return Err("positions, masses and fixed flags disagree in length".into());
         }
         if let Some(p) = self.mass.iter().position(|m| !(m.is_finite() && *m > 0.0)) {

@@ -3,6 +3,18 @@
 //! Files are written into a temporary folder beside the destination and moved into place at the
 //! end ([`folder`]), so a failed or refused run leaves nothing half-written, and nothing that
 //! stiffbench did not write is replaced.
+//!
+//! Files:
+//! - `mod.rs`: [`write_run`] and the three files of a run (summary.json, energy.csv,
+//!   trajectory.csv);
+//! - `folder.rs`: staged output folders ([`folder::stage`], [`folder::Staged`]) that never replace
+//!   a file stiffbench did not write;
+//! - `obj.rs`: frames as Wavefront OBJ files; [`obj::Topology`] (what to draw) and [`obj::Frames`]
+//!   (the recorded positions), shared with `vtk.rs` and `image.rs`;
+//! - `vtk.rs`: frames as legacy VTK polydata files;
+//! - `image.rs`: a small software rasteriser: PNG pictures and animated GIFs of frames;
+//! - `visual.rs`: the pictures and frame files of one run as the command line asks for them;
+//! - `topology.rs`: [`topology_of`], the lines and triangles of a system's force elements.
 
 pub mod folder;
 pub mod image;
@@ -14,6 +26,7 @@ pub mod vtk;
 pub use topology::topology_of;
 
 use crate::run::Outcome;
+use crate::state::ParticleCoords;
 use std::fs;
 use std::io::{self, Write};
 use std::path::Path;
@@ -77,11 +90,12 @@ pub fn write_trajectory(path: &Path, outcome: &Outcome, dim: usize) -> io::Resul
     let nx = outcome.state.x.len();
     let nv = outcome.state.v.len();
     let n = nx / dim;
+    let pc = ParticleCoords::new(dim);
     for (r, t) in rec.times.iter().enumerate() {
         let x = &rec.x[r * nx..(r + 1) * nx];
         let v = &rec.v[r * nv..(r + 1) * nv];
         for p in 0..n {
-            let (px, pv) = (&x[p * dim..p * dim + dim], &v[p * dim..p * dim + dim]);
+            let (px, pv) = (&x[pc.x(p)], &v[pc.v(p)]);
             let z = if dim == 3 { px[2] } else { 0.0 };
             let vz = if dim == 3 { pv[2] } else { 0.0 };
             writeln!(w, "{t},{p},{},{},{z},{},{},{vz}", px[0], px[1], pv[0], pv[1])?;
