@@ -4,9 +4,10 @@
 
 use std::collections::HashSet;
 use std::path::PathBuf;
+use stiffbench::generate::ClothPin as Pin;
 use stiffbench::generate::{
-    parse_obj, read_obj, Chain, ClothGrid, ClothPin, Corner, Lattice, ObjError, ObjOptions, Plane,
-    SpringKind, SpringParams, Structure, SystemOptions, TetSplit,
+    parse_obj, read_obj, Chain, ClothGrid, Corner, Lattice, ObjError, ObjOptions, Plane, SpringKind,
+    SpringParams, Structure, SystemOptions, TetSplit,
 };
 use stiffbench::run::{simulate, RunConfig};
 
@@ -117,9 +118,9 @@ fn cloth_grid_kinds_pins_and_planes() {
     g.bend = None;
     g.structural = Some(SpringParams::new(500.0, 2.0));
     g.pins = vec![
-        ClothPin::Corner(Corner::TopLeft),
-        ClothPin::Corner(Corner::BottomRight),
-        ClothPin::Index(5),
+        Pin::Corner(Corner::TopLeft),
+        Pin::Corner(Corner::BottomRight),
+        Pin::Index(5),
     ];
     let s = g.build().unwrap();
     assert_eq!(s.springs.len(), ny * (nx - 1) + nx * (ny - 1));
@@ -129,12 +130,9 @@ fn cloth_grid_kinds_pins_and_planes() {
     // corner names and positions: top = far end of v
     assert_eq!(Corner::parse("top-right"), Some(Corner::TopRight));
     assert_eq!(Corner::parse("middle"), None);
-    assert_eq!(
-        ClothPin::parse("bottom-left"),
-        Some(ClothPin::Corner(Corner::BottomLeft))
-    );
-    assert_eq!(ClothPin::parse("7"), Some(ClothPin::Index(7)));
-    assert_eq!(ClothPin::parse("left"), None);
+    assert_eq!(Pin::parse("bottom-left"), Some(Pin::Corner(Corner::BottomLeft)));
+    assert_eq!(Pin::parse("7"), Some(Pin::Index(7)));
+    assert_eq!(Pin::parse("left"), None);
     assert_eq!(Corner::TopRight.index(nx, ny), 11);
     assert_eq!(Corner::BottomLeft.index(nx, ny), 0);
     assert_eq!(s.point(Corner::TopRight.index(nx, ny)), &[1.0, 0.0, 1.0]);
@@ -143,7 +141,7 @@ fn cloth_grid_kinds_pins_and_planes() {
     }
     // a pin out of range
     let mut g2 = ClothGrid::new(1.0, 1.0, 2, 2, 1.0);
-    g2.pins = vec![ClothPin::Index(4)];
+    g2.pins = vec![Pin::Index(4)];
     assert!(g2.build().is_err());
     // planes: XY and custom axes with an origin; 2D
     let mut g3 = ClothGrid::new(2.0, 1.0, 3, 3, 1.0);
