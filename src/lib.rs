@@ -27,4 +27,5 @@ pub mod run;
 pub mod scene;
 pub mod showcase;
 pub mod state;
+pub mod step;
 pub mod system;

@@ -1,9 +1,12 @@
 //! The `stiffbench` command line: a thin layer over the library.
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
+use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use stiffbench::integrate::{self, INTEGRATORS};
+use stiffbench::constraint::Method;
+use stiffbench::contact::ContactMethod;
+use stiffbench::integrate::IntegratorKind;
 use stiffbench::linalg::SolverKind;
 use stiffbench::model::Stiffness;
 use stiffbench::output::folder::{self, FolderError};
@@ -30,41 +33,28 @@ struct Cli {
     max_steps: Option<u64>,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum StiffnessArg {
-    Projected,
-    Exact,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum SolverArg {
-    Direct,
-    Cg,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum ConstraintsArg {
-    Auto,
-    Multipliers,
-    Projection,
-    Penalty,
-    Kkt,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum ContactArg {
-    Qp,
-    Simple,
+/// A parser of the names of a library enum's values (`all`, listed in that order; `name` names
+/// one), so that the command line accepts exactly what the library defines.
+fn named<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(all.iter().map(move |&t| name(t))).try_map(move |s: String| {
+        all.iter()
+            .copied()
+            .find(|&t| name(t) == s)
+            .ok_or_else(|| format!("unknown value '{s}'"))
+    })
 }
 
 #[derive(clap::Args, Clone)]
 struct SolveArgs {
     /// force Jacobian for implicit integrators
-    #[arg(long, value_enum, default_value = "projected")]
-    stiffness: StiffnessArg,
+    #[arg(long, value_parser = named(&Stiffness::ALL, Stiffness::name), default_value = "projected")]
+    stiffness: Stiffness,
     /// linear solver for implicit integrators
-    #[arg(long, value_enum, default_value = "direct")]
-    solver: SolverArg,
+    #[arg(long, value_parser = named(&SolverKind::ALL, SolverKind::name), default_value = "direct")]
+    solver: SolverKind,
     /// split the sparse Cholesky over two threads (two domains and a separator) when the system
     /// has at least 1500 free coordinates and a small separator; sequential otherwise
     #[arg(long)]
@@ -134,11 +124,11 @@ struct RunArgs {
     #[arg(long)]
     force: bool,
     /// how hard constraints are kept (overrides the scene's [constraints] method)
-    #[arg(long, value_enum)]
-    constraints: Option<ConstraintsArg>,
+    #[arg(long, value_parser = named(&Method::ALL, Method::name))]
+    constraints: Option<Method>,
     /// how contacts are resolved (overrides the scene's [contact] method)
-    #[arg(long, value_enum)]
-    contact: Option<ContactArg>,
+    #[arg(long, value_parser = named(&ContactMethod::ALL, ContactMethod::name))]
+    contact: Option<ContactMethod>,
     #[command(flatten)]
     solve: SolveArgs,
     #[command(flatten)]
@@ -314,7 +304,7 @@ fn list() {
         "  {:<27} {:>5}  {:<9} {:<10} {:<11} summary",
         "name", "order", "kind", "symplectic", "stability"
     );
-    for i in INTEGRATORS {
+    for i in IntegratorKind::ALL.map(IntegratorKind::info) {
         println!(
             "  {:<27} {:>5}  {:<9} {:<10} {:<11} {}",
             i.name,
@@ -363,46 +353,65 @@ fn list() {
         println!("  {k:<27} {what}");
     }
     println!("constraint methods (--constraints):");
-    println!("  {:<27} projection for symplectic-euler/velocity-verlet, kkt for implicit integrators, multipliers otherwise (default)", "auto");
-    println!(
-        "  {:<27} Lagrange multipliers, J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot",
-        "multipliers"
-    );
-    println!(
-        "  {:<27} SHAKE/RATTLE position and velocity projection",
-        "projection"
-    );
-    println!("  {:<27} stiff soft energy penalty_ks/2 |C|^2", "penalty");
-    println!(
-        "  {:<27} velocity-level KKT rows inside the implicit Newton steps (quasi-definite LDL^T)",
-        "kkt"
-    );
+    for m in Method::ALL {
+        println!("  {:<27} {}", m.name(), constraint_method_text(m));
+    }
     println!("obstacles and contact (--contact): [[plane]], [[sphere]] (inside or outside), distance limits");
-    println!(
-        "  {:<27} QP over velocities with clarabel, restitution, Coulomb friction cones (default)",
-        "qp"
-    );
-    println!(
-        "  {:<27} reflect the normal velocity with restitution; push back or interpolate",
-        "simple"
-    );
+    for m in ContactMethod::ALL {
+        println!("  {:<27} {}", m.name(), contact_method_text(m));
+    }
     println!("linear solvers (--solver):");
-    println!(
-        "  {:<27} sparse Cholesky (faer), symbolic factorization reused; LDL^T then LU fallback",
-        "direct"
-    );
-    println!("  {:<27} Jacobi-preconditioned conjugate gradient", "cg");
+    for k in SolverKind::ALL {
+        println!("  {:<27} {}", k.name(), solver_text(k));
+    }
     println!(
         "  {:<27} direct, split by a separator into two domains factored on two threads (from {} unknowns)",
         "direct --parallel",
         stiffbench::linalg::split::MIN_UNKNOWNS
     );
     println!("stiffness (--stiffness):");
-    println!(
-        "  {:<27} each element's stiffness projected to PSD (default)",
-        "projected"
-    );
-    println!("  {:<27} exact element stiffness (may be indefinite)", "exact");
+    for m in Stiffness::ALL {
+        println!("  {:<27} {}", m.name(), stiffness_text(m));
+    }
+}
+
+/// `list`'s line on a constraint method.
+fn constraint_method_text(m: Method) -> &'static str {
+    match m {
+        Method::Auto => {
+            "projection for symplectic-euler/velocity-verlet, kkt for implicit integrators, multipliers otherwise (default)"
+        }
+        Method::Multipliers => "Lagrange multipliers, J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot",
+        Method::Projection => "SHAKE/RATTLE position and velocity projection",
+        Method::Penalty => "stiff soft energy penalty_ks/2 |C|^2",
+        Method::Kkt => "velocity-level KKT rows inside the implicit Newton steps (quasi-definite LDL^T)",
+    }
+}
+
+/// `list`'s line on a contact method.
+fn contact_method_text(m: ContactMethod) -> &'static str {
+    match m {
+        ContactMethod::Qp => {
+            "QP over velocities with clarabel, restitution, Coulomb friction cones (default)"
+        }
+        ContactMethod::Simple => "reflect the normal velocity with restitution; push back or interpolate",
+    }
+}
+
+/// `list`'s line on a linear solver.
+fn solver_text(k: SolverKind) -> &'static str {
+    match k {
+        SolverKind::Direct => "sparse Cholesky (faer), symbolic factorization reused; LDL^T then LU fallback",
+        SolverKind::Cg => "Jacobi-preconditioned conjugate gradient",
+    }
+}
+
+/// `list`'s line on a stiffness mode.
+fn stiffness_text(m: Stiffness) -> &'static str {
+    match m {
+        Stiffness::Projected => "each element's stiffness projected to PSD (default)",
+        Stiffness::Exact => "exact element stiffness (may be indefinite)",
+    }
 }
 
 fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
@@ -413,10 +422,7 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     let layout = &sc.system.layout;
     let handles = (0..c.particles)
         .filter(|&p| layout.is_fixed(p))
-        .filter(|&p| {
-            let o = layout.v_offset(p);
-            sc.state.v[o..o + sc.dim].iter().any(|&u| u != 0.0)
-        })
+        .filter(|&p| sc.state.v[layout.dofs(p)].iter().any(|&u| u != 0.0))
         .count();
     println!(
         "  particles: {} ({} fixed, {} moving handles, {} free)",
@@ -425,11 +431,7 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
         handles,
         c.particles - c.fixed
     );
-    println!(
-        "  degrees of freedom: {} moving ({} in all)",
-        c.dofs,
-        c.particles * sc.dim
-    );
+    println!("  degrees of freedom: {} moving ({} in all)", c.dofs, layout.nv());
     for (name, count) in &c.terms {
         println!("  term {name}: {count}");
     }
@@ -465,21 +467,10 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
 fn method_tables(a: &RunArgs) -> Vec<(&'static str, &'static str, &'static str)> {
     let mut tables = Vec::new();
     if let Some(c) = a.constraints {
-        let m = match c {
-            ConstraintsArg::Auto => "auto",
-            ConstraintsArg::Multipliers => "multipliers",
-            ConstraintsArg::Projection => "projection",
-            ConstraintsArg::Penalty => "penalty",
-            ConstraintsArg::Kkt => "kkt",
-        };
-        tables.push(("constraints", "method", m));
+        tables.push(("constraints", "method", c.name()));
     }
     if let Some(c) = a.contact {
-        let m = match c {
-            ContactArg::Qp => "qp",
-            ContactArg::Simple => "simple",
-        };
-        tables.push(("contact", "method", m));
+        tables.push(("contact", "method", c.name()));
     }
     tables
 }
@@ -498,12 +489,11 @@ fn run_config(a: &RunArgs, sc: &scene::Scene) -> Result<RunConfig, Failure> {
                 "no integrator: give --integrator or [integrator] name",
             )
         })?;
-    if integrate::info(&name).is_none() {
-        let names: Vec<_> = INTEGRATORS.iter().map(|i| i.name).collect();
+    if IntegratorKind::from_name(&name).is_none() {
         return Err(bad(
             path,
             "--integrator",
-            &format!("unknown integrator '{name}' (known: {})", names.join(", ")),
+            &format!("unknown integrator '{name}' (known: {})", IntegratorKind::names()),
         ));
     }
     let dt = a.dt.or(sc.integrator.dt).ok_or_else(|| {
@@ -661,14 +651,8 @@ fn apply_solve_args(
     sc: &scene::Scene,
     path: &Path,
 ) -> Result<(), Failure> {
-    cfg.opts.stiffness = match solve.stiffness {
-        StiffnessArg::Projected => Stiffness::Projected,
-        StiffnessArg::Exact => Stiffness::Exact,
-    };
-    cfg.opts.solver.kind = match solve.solver {
-        SolverArg::Direct => SolverKind::Direct,
-        SolverArg::Cg => SolverKind::Cg,
-    };
+    cfg.opts.stiffness = solve.stiffness;
+    cfg.opts.solver.kind = solve.solver;
     cfg.opts.solver.parallel = solve.parallel;
     let positive = |v: Option<f64>, key: &str| -> Result<Option<f64>, Failure> {
         match v {

@@ -1,4 +1,5 @@
-//! One run: a scene's system stepped by one integrator with one step size, to `t_end`.
+//! One run: a scene's system stepped by one integrator with one step size, to `t_end`, through
+//! the step pipeline ([`crate::step::Stepper`]).
 //!
 //! The loop computes the energy every step (for the drift and the blow-up test), and records the
 //! energies, momenta and states every `every`-th step and at the first and last. The integrator
@@ -11,10 +12,12 @@
 
 use crate::constraint::rows::Multipliers;
 use crate::constraint::{Method, RowValues};
+// MERGE: contact renames `Row` to `ContactRow` (interface 7)
 use crate::contact::Row;
 use crate::diagnostics::{EnergyWatch, DEFAULT_ENERGY_FACTOR};
-use crate::integrate::{self, Options, StepStats};
+use crate::integrate::{IntegratorKind, Options};
 use crate::state::State;
+use crate::step::{resolve_method, StepStats, Stepper};
 use crate::system::System;
 use serde::Serialize;
 use serde_json::json;
@@ -173,7 +176,7 @@ impl RunConfig {
             ("parallel", json!(s.parallel)),
             (
                 "constraints",
-                json!({"method": c.method.name(), "used": c.method.resolve(&self.integrator).name(),
+                json!({"method": c.method.name(), "used": resolve_method(c.method, &self.integrator).name(),
                        "ks": c.ks, "kd": c.kd, "penalty_ks": c.penalty_ks, "penalty_kd": c.penalty_kd,
                        "tol": c.tol, "max_iter": c.max_iter}),
             ),
@@ -224,11 +227,56 @@ pub struct Divergence {
     pub reason: String,
 }
 
+/// How a run ended: `"completed"` or `"diverged"` in summary.json and results.csv.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    /// it reached `t_end`
+    Completed,
+    /// a step failed, the state turned non-finite or the energy blew up
+    Diverged,
+}
+
+impl RunStatus {
+    /// Its name in the outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStatus::Completed => "completed",
+            RunStatus::Diverged => "diverged",
+        }
+    }
+}
+
+impl std::fmt::Display for RunStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::ops::Deref for RunStatus {
+    type Target = str;
+    fn deref(&self) -> &str {
+        self.name()
+    }
+}
+
+impl PartialEq<str> for RunStatus {
+    fn eq(&self, other: &str) -> bool {
+        self.name() == other
+    }
+}
+
+impl PartialEq<&str> for RunStatus {
+    fn eq(&self, other: &&str) -> bool {
+        self.name() == *other
+    }
+}
+
 /// The run's summary (summary.json).
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary {
-    /// "completed" or "diverged"
-    pub status: String,
+    /// completed or diverged
+    pub status: RunStatus,
     /// why it diverged, with the step and time; null when completed
     pub reason: Option<String>,
     /// integrator name
@@ -445,129 +493,199 @@ pub fn simulate(sys: &System, state: State, cfg: &RunConfig) -> Outcome {
     simulate_here(sys, state, cfg)
 }
 
+/// What the step loop leaves: the work, the steps completed and where it diverged.
+struct LoopEnd {
+    stats: StepStats,
+    steps: usize,
+    divergence: Option<Divergence>,
+}
+
+/// The records, the monitor and the energy watch of a run, set up at its initial state.
+struct Recorder {
+    rec: Record,
+    mon: Monitor,
+    watch: EnergyWatch,
+    has_constraints: bool,
+    trajectory: bool,
+}
+
+impl Recorder {
+    fn new(sys: &System, state: &State, cfg: &RunConfig, method: Method) -> Self {
+        let n = cfg.n_steps();
+        let every = cfg.every.max(1);
+        let has_constraints = !sys.constraints.is_empty() || !sys.contacts.is_empty();
+        let mut rec = Record {
+            terms: sys.potential_terms(&state.x),
+            constraint_columns: has_constraints,
+            ..Default::default()
+        };
+        let mut mon = Monitor::new(sys, method);
+        if has_constraints {
+            mon.observe(sys, state);
+        }
+        // reserve what `every` gives, at most RESERVE_BYTES; beyond, the records grow
+        let row = record_bytes(rec.terms.len(), state.x.len() + state.v.len(), cfg.trajectory);
+        let n_rec = (n / every).saturating_add(2).min((RESERVE_BYTES / row).max(2));
+        rec.energy.reserve(n_rec * rec.energy_width());
+        if cfg.trajectory {
+            rec.times.reserve(n_rec);
+            rec.x.reserve(n_rec * state.x.len());
+            rec.v.reserve(n_rec * state.v.len());
+        }
+        let watch = EnergyWatch::new(sys, &state.x, &state.v, cfg.energy_factor);
+        let mut r = Recorder {
+            rec,
+            mon,
+            watch,
+            has_constraints,
+            trajectory: cfg.trajectory,
+        };
+        r.record(sys, state);
+        r
+    }
+
+    fn record(&mut self, sys: &System, s: &State) {
+        record(sys, s, &self.watch, &mut self.rec, self.trajectory, &mut self.mon);
+    }
+
+    /// After a completed step: the constraint monitor, the finiteness and energy tests (a reason
+    /// when the run diverged) and the record every `every`-th step.
+    fn after_step(&mut self, sys: &System, s: &State, record: bool) -> Option<String> {
+        if self.has_constraints {
+            self.mon.observe(sys, s);
+        }
+        if !s.is_finite() {
+            return Some("non-finite state".into());
+        }
+        if let Some(reason) = self.watch.observe(sys, &s.x, &s.v) {
+            self.record(sys, s);
+            return Some(reason);
+        }
+        if record {
+            self.record(sys, s);
+        }
+        None
+    }
+}
+
 /// [`simulate`] on the calling thread.
 fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
+    let method = resolve_method(sys.constraints.settings.method, &cfg.integrator);
+    let mut recorder = Recorder::new(sys, &state, cfg, method);
+    let setup_start = Instant::now();
+    let made = match IntegratorKind::from_name(&cfg.integrator) {
+        None => Err(format!("unknown integrator '{}'", cfg.integrator)),
+        Some(kind) => Stepper::new(kind, sys, &cfg.opts).map_err(|e| format!("set-up failed: {e}")),
+    };
+    let setup_s = setup_start.elapsed().as_secs_f64();
+    let loop_start = Instant::now();
+    let end = match made {
+        Err(reason) => LoopEnd {
+            stats: StepStats::default(),
+            steps: 0,
+            divergence: Some(Divergence {
+                step: 0,
+                t: state.t,
+                reason,
+            }),
+        },
+        Ok(mut stepper) => step_loop(sys, &mut state, cfg, &mut stepper, &mut recorder, &loop_start),
+    };
+    let wall_s = loop_start.elapsed().as_secs_f64();
+    let summary = summarize(sys, &state, cfg, method, &recorder, end, [setup_s, wall_s]);
+    Outcome {
+        summary,
+        state,
+        record: recorder.rec,
+    }
+}
+
+/// The steps of a run: step `i` ends at `t0 + (i+1) dt` (the last one exactly at `t_end`).
+fn step_loop(
+    sys: &System,
+    state: &mut State,
+    cfg: &RunConfig,
+    stepper: &mut Stepper,
+    recorder: &mut Recorder,
+    loop_start: &Instant,
+) -> LoopEnd {
     let n = cfg.n_steps();
     let every = cfg.every.max(1);
-    let has_constraints = !sys.constraints.is_empty() || !sys.contacts.is_empty();
-    let mut rec = Record {
-        terms: sys.potential_terms(&state.x),
-        constraint_columns: has_constraints,
-        ..Default::default()
-    };
-    let method = sys.constraints.settings.method.resolve(&cfg.integrator);
-    let mut mon = Monitor::new(sys, method);
-    if has_constraints {
-        mon.observe(sys, &state);
-    }
-    // reserve what `every` gives, at most RESERVE_BYTES; beyond, the records grow
-    let row = record_bytes(rec.terms.len(), state.x.len() + state.v.len(), cfg.trajectory);
-    let n_rec = (n / every).saturating_add(2).min((RESERVE_BYTES / row).max(2));
-    rec.energy.reserve(n_rec * rec.energy_width());
-    if cfg.trajectory {
-        rec.times.reserve(n_rec);
-        rec.x.reserve(n_rec * state.x.len());
-        rec.v.reserve(n_rec * state.v.len());
-    }
     let mut progress = Progress::new(cfg.progress, n);
-    let mut watch = EnergyWatch::new(sys, &state.x, &state.v, cfg.energy_factor);
-    record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
-    let setup_start = Instant::now();
-    let made = integrate::make(&cfg.integrator, sys, &cfg.opts);
-    let setup_s = setup_start.elapsed().as_secs_f64();
-    let mut stats = StepStats::default();
-    let mut divergence = None;
-    let mut steps = 0;
+    let mut end = LoopEnd {
+        stats: StepStats::default(),
+        steps: 0,
+        divergence: None,
+    };
     let t0 = state.t;
-    let loop_start = Instant::now();
-    match made {
-        None => {
-            divergence = Some(Divergence {
-                step: 0,
-                t: t0,
-                reason: format!("unknown integrator '{}'", cfg.integrator),
+    for i in 0..n {
+        let t_next = if i + 1 == n {
+            t0 + cfg.t_end
+        } else {
+            t0 + (i + 1) as f64 * cfg.dt
+        };
+        let h = t_next - state.t;
+        let t_start = state.t;
+        let diverged = |reason| {
+            Some(Divergence {
+                step: i + 1,
+                t: t_start,
+                reason,
             })
-        }
-        Some(Err(e)) => {
-            divergence = Some(Divergence {
-                step: 0,
-                t: t0,
-                reason: format!("set-up failed: {e}"),
-            })
-        }
-        Some(Ok(mut integrator)) => {
-            for i in 0..n {
-                let t_next = if i + 1 == n {
-                    t0 + cfg.t_end
-                } else {
-                    t0 + (i + 1) as f64 * cfg.dt
-                };
-                let h = t_next - state.t;
-                let t_start = state.t;
-                match integrator.step(sys, &mut state, h) {
-                    Ok(st) => stats += st,
-                    Err(e) => {
-                        // the failed step's work counts too
-                        stats += e.work();
-                        divergence = Some(Divergence {
-                            step: i + 1,
-                            t: t_start,
-                            reason: e.to_string(),
-                        });
-                        break;
-                    }
-                }
-                state.t = t_next;
-                steps = i + 1;
-                if has_constraints {
-                    mon.observe(sys, &state);
-                }
-                if !state.is_finite() {
-                    divergence = Some(Divergence {
-                        step: i + 1,
-                        t: t_start,
-                        reason: "non-finite state".into(),
-                    });
-                    break;
-                }
-                if let Some(reason) = watch.observe(sys, &state.x, &state.v) {
-                    record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
-                    divergence = Some(Divergence {
-                        step: i + 1,
-                        t: t_start,
-                        reason,
-                    });
-                    break;
-                }
-                if steps % every == 0 || steps == n {
-                    record(sys, &state, &watch, &mut rec, cfg.trajectory, &mut mon);
-                }
-                if steps % PROGRESS_STRIDE == 0 {
-                    progress.update(steps, state.t, &loop_start);
-                }
+        };
+        match stepper.step(sys, state, h) {
+            Ok(st) => end.stats += st,
+            Err(e) => {
+                // the failed step's work counts too
+                end.stats += e.work();
+                end.divergence = diverged(e.to_string());
+                break;
             }
+        }
+        state.t = t_next;
+        end.steps = i + 1;
+        let record = end.steps % every == 0 || end.steps == n;
+        if let Some(reason) = recorder.after_step(sys, state, record) {
+            end.divergence = diverged(reason);
+            break;
+        }
+        if end.steps % PROGRESS_STRIDE == 0 {
+            progress.update(end.steps, state.t, loop_start);
         }
     }
     progress.finish();
-    let wall_s = loop_start.elapsed().as_secs_f64();
-    let reason = divergence
+    end
+}
+
+/// The summary of a run that ended at `state`; `times` are the set-up and loop wall times (s).
+fn summarize(
+    sys: &System,
+    state: &State,
+    cfg: &RunConfig,
+    method: Method,
+    recorder: &Recorder,
+    end: LoopEnd,
+    times: [f64; 2],
+) -> Summary {
+    let (watch, mon) = (&recorder.watch, &recorder.mon);
+    let reason = end
+        .divergence
         .as_ref()
         .map(|d| format!("{} at step {} (t = {} s)", d.reason, d.step, d.t));
-    let summary = Summary {
-        status: if divergence.is_some() {
-            "diverged"
+    Summary {
+        status: if end.divergence.is_some() {
+            RunStatus::Diverged
         } else {
-            "completed"
-        }
-        .to_string(),
+            RunStatus::Completed
+        },
         reason,
         integrator: cfg.integrator.clone(),
         dt: cfg.dt,
-        steps,
+        steps: end.steps,
         t_end: cfg.t_end,
         t_reached: state.t,
-        wall_s,
-        setup_s,
+        wall_s: times[1],
+        setup_s: times[0],
         energy: EnergySummary {
             initial: watch.initial,
             final_: watch.last,
@@ -579,16 +697,11 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         max_constraint_force: mon.max_force,
         constraint_method: (!sys.constraints.is_empty()).then(|| method.name().to_string()),
         contact_method: (!sys.contacts.is_empty()).then(|| sys.contacts.settings.method.name().to_string()),
-        stats,
-        divergence,
+        stats: end.stats,
+        divergence: end.divergence,
         stiffness: cfg.opts.stiffness.name().to_string(),
         solver: cfg.opts.solver.kind.name().to_string(),
         provenance: None,
-    };
-    Outcome {
-        summary,
-        state,
-        record: rec,
     }
 }
 

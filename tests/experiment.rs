@@ -519,7 +519,7 @@ closed_form = "harmonic-oscillator"
     let out = run(&file, &dir.path().join("out"), Some(1), None);
     let (h, rows) = read_csv(&out.join("results.csv"));
     // the statistics as summary.json names them (serde), independently of how data.rs finds them
-    let stats = serde_json::to_value(stiffbench::integrate::StepStats::default()).unwrap();
+    let stats = serde_json::to_value(stiffbench::step::StepStats::default()).unwrap();
     let names: Vec<&String> = stats.as_object().unwrap().keys().collect();
     assert!(names.len() >= 11, "{names:?}");
     for n in &names {

@@ -1,18 +1,30 @@
 //! Hard holonomic constraints `C(x) = 0`, built on the same [`Condition`] interface as the soft
 //! energies, and the ways to keep them.
 //!
-//! Kinds (one file each): [`distance`] (rigid rods), [`sphere`] (bead on a circle or sphere),
-//! [`slide`] (on a line or plane), [`pin`] (at a point). A [`ConstraintSet`] holds them with the
-//! [`Settings`] of the run; the methods are
+//! Files:
+//! - `mod.rs` (this file): [`Method`] and its resolution from an integrator's declared
+//!   [`ConstraintSupport`], the [`Settings`] of the `[constraints]` table, [`Hard`] (one
+//!   constraint), [`ConstraintSet`] (all of them: rows, `C`, `J`, `J^T lambda`, `J w`) and
+//!   [`ConstraintError`];
+//! - [`distance`] (rigid rods), [`sphere`] (bead on a circle or sphere), [`slide`] (on a line or
+//!   plane), [`pin`] (at a point): the kinds, one file each;
+//! - [`rows`]: the sparse `J W J^T` solve and the acceleration-level multipliers;
+//! - [`projection`]: SHAKE on positions and RATTLE's velocity projection.
+//!
+//! The methods are
 //! - multipliers at the acceleration level (Witkin 2001), [`rows::RowSolver`]:
 //!   `J W J^T lambda = -Jdot v - J W f - ks C - kd Cdot`, `a = W (f + J^T lambda)`,
-//!   used by every explicit integrator through [`crate::integrate::dynamics::Dynamics`];
+//!   used by every explicit integrator inside its force evaluations;
 //! - kkt: inside implicit steps the same rows enter Newton's system at the velocity level (the KKT
-//!   system of [`crate::linalg::kkt`], solved in [`crate::integrate::newton`]);
-//! - projection ([`projection`]): SHAKE on positions along `W J^T`, then `J v = 0` (RATTLE);
+//!   system of [`crate::linalg::kkt`]);
+//! - projection ([`projection`]): SHAKE on positions along `W J^T`, then `J v = 0` (RATTLE),
+//!   inside the symplectic integrators or as a stage after the step of the others
+//!   (`crate::step::Stepper`);
 //! - penalty: the same conditions as a stiff soft energy [`crate::model::SoftCondition`].
 //!
-//! The theory, with every formula, is in `docs/constraints.md`.
+//! This module knows no integrator: an integrator declares what it can do
+//! ([`ConstraintSupport`]) and [`Method::resolve`] reads that. The theory, with every formula, is
+//! in `docs/constraints.md`.
 
 pub mod distance;
 pub mod pin;
@@ -23,6 +35,38 @@ pub mod sphere;
 
 use crate::model::soft::Condition;
 use crate::model::{MAX_K, MAX_ROWS};
+use crate::state::ParticleCoords;
+use projection::ProjectionError;
+use rows::RowError;
+
+/// Failures of a hard-constraint solve (multipliers, projection) or set-up.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum ConstraintError {
+    /// the sparse `J W J^T` solve failed (set-up, factorization, non-finite multipliers)
+    #[error("{0}")]
+    Rows(#[from] RowError),
+    /// SHAKE/RATTLE failed
+    #[error("{0}")]
+    Projection(#[from] ProjectionError),
+    /// the KKT rows were asked of an implicit step with the CG solver
+    #[error(
+        "constraints kept inside an implicit step (kkt) need --solver direct: the KKT matrix is indefinite, \
+         which CG cannot solve (or use --constraints projection or penalty)"
+    )]
+    KktNeedsDirect,
+}
+
+/// What an integrator can do with hard constraints inside its own step, as it declares it
+/// (`crate::integrate::IntegratorKind::constraint_support`); [`Method::resolve`] reads it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConstraintSupport {
+    /// it solves a (non)linear system each step: the multipliers enter at the velocity level
+    /// (kkt); otherwise at the acceleration level (multipliers in its force evaluations)
+    pub implicit: bool,
+    /// it interleaves SHAKE/RATTLE with its own stages (symplectic Euler, velocity Verlet), and
+    /// `auto` means projection for it
+    pub projection_inside: bool,
+}
 
 /// How the hard constraints are kept.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -44,6 +88,14 @@ pub enum Method {
 }
 
 impl Method {
+    /// Every method, in the order the command line lists them.
+    pub const ALL: [Method; 5] = [
+        Method::Auto,
+        Method::Multipliers,
+        Method::Projection,
+        Method::Penalty,
+        Method::Kkt,
+    ];
     /// Its name in scene files and on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -56,32 +108,20 @@ impl Method {
     }
     /// From a name.
     pub fn from_name(s: &str) -> Option<Self> {
-        [
-            Method::Auto,
-            Method::Multipliers,
-            Method::Kkt,
-            Method::Projection,
-            Method::Penalty,
-        ]
-        .into_iter()
-        .find(|m| m.name() == s)
+        Method::ALL.into_iter().find(|m| m.name() == s)
     }
-    /// The method an integrator actually uses (what a run reports as `constraint_method`):
-    /// `auto` is projection (SHAKE/RATTLE) for the symplectic integrators, the velocity-level KKT
-    /// system for the implicit ones and acceleration-level multipliers for the other explicit
-    /// ones; `multipliers` and `kkt` are the two levels of the same Lagrange multipliers, so each
-    /// resolves to the one the integrator can use (`kkt` for implicit integrators,
-    /// `multipliers` for explicit ones). An unknown integrator name keeps the setting.
-    pub fn resolve(self, integrator: &str) -> Method {
-        let implicit = crate::integrate::info(integrator).map(|i| i.implicit);
-        match (self, implicit) {
-            (Method::Auto, _) if matches!(integrator, "symplectic-euler" | "velocity-verlet") => {
-                Method::Projection
-            }
-            (Method::Auto | Method::Multipliers | Method::Kkt, Some(true)) => Method::Kkt,
-            (Method::Auto | Method::Kkt, Some(false)) => Method::Multipliers,
-            (Method::Auto, None) => Method::Multipliers,
-            (m, _) => m,
+    /// The method an integrator with the declared `support` actually uses (what a run reports
+    /// as `constraint_method`): `auto` is projection (SHAKE/RATTLE) for the integrators that
+    /// project inside their step (the symplectic ones), the velocity-level KKT system for the
+    /// implicit ones and acceleration-level multipliers for the other explicit ones; `multipliers`
+    /// and `kkt` are the two levels of the same Lagrange multipliers, so each resolves to the one
+    /// the integrator can use (`kkt` for implicit integrators, `multipliers` for explicit ones).
+    pub fn resolve(self, support: ConstraintSupport) -> Method {
+        match self {
+            Method::Auto if support.projection_inside => Method::Projection,
+            Method::Auto | Method::Multipliers | Method::Kkt if support.implicit => Method::Kkt,
+            Method::Auto | Method::Kkt => Method::Multipliers,
+            m => m,
         }
     }
 }
@@ -242,16 +282,22 @@ impl ConstraintSet {
         }
     }
 
-    /// Gathers the stencil coordinates of `cond` from a full vector; returns `k`.
+    /// Where the particles' coordinates are.
     #[inline]
-    pub fn gather(&self, cond: &Hard, q: &[f64], out: &mut [f64; MAX_K]) -> usize {
-        let d = self.dim;
-        let mut k = 0;
-        for &p in cond.particles() {
-            out[k..k + d].copy_from_slice(&q[p * d..p * d + d]);
-            k += d;
-        }
-        k
+    pub fn coords(&self) -> ParticleCoords {
+        ParticleCoords::new(self.dim)
+    }
+
+    /// Gathers the stencil positions of `cond` from `x`; returns `k`.
+    #[inline]
+    pub fn gather(&self, cond: &Hard, x: &[f64], out: &mut [f64; MAX_K]) -> usize {
+        self.coords().gather_x(cond.particles(), x, out)
+    }
+
+    /// Gathers the stencil velocities (or any `v`-shaped vector) of `cond` from `v`; returns `k`.
+    #[inline]
+    pub fn gather_v(&self, cond: &Hard, v: &[f64], out: &mut [f64; MAX_K]) -> usize {
+        self.coords().gather_v(cond.particles(), v, out)
     }
 
     /// `C` and `J` at `x` (and, when `v` is given, `Cdot` and `Jdot v`).
@@ -266,7 +312,7 @@ impl ConstraintSet {
             let jac = &mut out.jac[e * JAC_STRIDE..e * JAC_STRIDE + rows * k];
             it.eval(&xl[..k], &mut out.c[o..o + rows], jac);
             if let Some(v) = v {
-                self.gather(it, v, &mut vl);
+                self.gather_v(it, v, &mut vl);
                 for r in 0..rows {
                     out.cdot[o + r] = (0..k).map(|i| jac[r * k + i] * vl[i]).sum();
                     it.hessian(&xl[..k], r, &mut hess[..k * k]);
@@ -294,38 +340,34 @@ impl ConstraintSet {
 
     /// `out += J^T lambda` (full-length `out`).
     pub fn add_jt(&self, vals: &RowValues, lambda: &[f64], out: &mut [f64]) {
-        let d = self.dim;
+        let mut dofs = [0usize; MAX_K];
         for (e, it) in self.items.iter().enumerate() {
             let rows = it.rows();
-            let k = it.particles().len() * d;
+            let k = self.coords().stencil_dofs(it.particles(), &mut dofs);
             let jac = &vals.jac[e * JAC_STRIDE..];
             let o = self.offsets[e];
-            for (lp, &p) in it.particles().iter().enumerate() {
-                for a in 0..d {
-                    let mut s = 0.0;
-                    for r in 0..rows {
-                        s += jac[r * k + lp * d + a] * lambda[o + r];
-                    }
-                    out[p * d + a] += s;
+            for (i, &g) in dofs[..k].iter().enumerate() {
+                let mut s = 0.0;
+                for r in 0..rows {
+                    s += jac[r * k + i] * lambda[o + r];
                 }
+                out[g] += s;
             }
         }
     }
 
     /// `out = J w` (one value per row).
     pub fn mul_j(&self, vals: &RowValues, w: &[f64], out: &mut [f64]) {
-        let d = self.dim;
+        let mut dofs = [0usize; MAX_K];
         for (e, it) in self.items.iter().enumerate() {
             let rows = it.rows();
-            let k = it.particles().len() * d;
+            let k = self.coords().stencil_dofs(it.particles(), &mut dofs);
             let jac = &vals.jac[e * JAC_STRIDE..];
             let o = self.offsets[e];
             for r in 0..rows {
                 let mut s = 0.0;
-                for (lp, &p) in it.particles().iter().enumerate() {
-                    for a in 0..d {
-                        s += jac[r * k + lp * d + a] * w[p * d + a];
-                    }
+                for (i, &g) in dofs[..k].iter().enumerate() {
+                    s += jac[r * k + i] * w[g];
                 }
                 out[o + r] = s;
             }

@@ -17,6 +17,7 @@ use super::rows::{Multipliers, RowError};
 use super::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::soft::Condition;
 use crate::model::MAX_K;
+use crate::state::Layout;
 
 /// Failures of the projection.
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
@@ -42,16 +43,33 @@ pub struct Projector {
     /// velocity projection (shares the sparse `J W J^T` solve)
     pub mult: Multipliers,
     start: RowValues,
+    /// per constraint: every particle it names is fixed (SHAKE skips its degenerate rows)
+    all_fixed: Vec<bool>,
     /// sweeps of the last position projection
     pub last_sweeps: usize,
 }
 
+/// One row's SHAKE step: its current value and Jacobian, the normal at the step's start, and
+/// where the stencil's coordinates are.
+struct RowStep<'a> {
+    c: f64,
+    jac: &'a [f64],
+    j0: &'a [f64],
+    dofs: &'a [usize],
+}
+
 impl Projector {
-    /// For `set` with inverse masses `inv_m`.
-    pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
+    /// For `set` on the bodies of `layout` with inverse masses `inv_m`.
+    pub fn new(set: &ConstraintSet, layout: &Layout, inv_m: &[f64]) -> Result<Self, RowError> {
+        let all_fixed = set
+            .items
+            .iter()
+            .map(|it| it.particles().iter().all(|&p| layout.is_fixed(p)))
+            .collect();
         Ok(Projector {
             mult: Multipliers::new(set, inv_m)?,
             start: set.values(),
+            all_fixed,
             last_sweeps: 0,
         })
     }
@@ -62,7 +80,7 @@ impl Projector {
     }
 
     /// SHAKE: projects `x` onto `C = 0` along `W J(x0)^T` (from [`Projector::begin`]); when `v` is
-    /// given as `(v, h)`, adds the correction over `h` to it.
+    /// given as `(v, h)`, adds the correction over `h` to it. Returns the sweeps.
     pub fn positions(
         &mut self,
         set: &ConstraintSet,
@@ -70,75 +88,98 @@ impl Projector {
         x: &mut [f64],
         mut v: Option<(&mut [f64], f64)>,
     ) -> Result<usize, ProjectionError> {
-        let d = set.dim;
-        let tol = set.settings.tol;
-        let mut xl = [0.0; MAX_K];
-        let mut c = [0.0; 4];
-        let mut jac = [0.0; 4 * MAX_K];
-        for sweep in 0..=set.settings.max_iter {
-            let mut worst = 0.0f64;
-            for (e, it) in set.items.iter().enumerate() {
-                let rows = it.rows();
-                let k = set.gather(it, x, &mut xl);
-                it.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
-                worst = worst.max(c[..rows].iter().fold(0.0f64, |m, a| m.max(a.abs())));
-                if sweep == set.settings.max_iter {
-                    continue;
-                }
-                let j0 = &self.start.jac[e * JAC_STRIDE..e * JAC_STRIDE + rows * k];
-                for r in 0..rows {
-                    if r > 0 {
-                        // re-evaluate after the previous row's correction
-                        let k2 = set.gather(it, x, &mut xl);
-                        it.eval(&xl[..k2], &mut c[..rows], &mut jac[..rows * k]);
-                    }
-                    if c[r] == 0.0 {
-                        continue;
-                    }
-                    let mut denom = 0.0;
-                    for (lp, &p) in it.particles().iter().enumerate() {
-                        for a in 0..d {
-                            let i = lp * d + a;
-                            denom += jac[r * k + i] * inv_m[p * d + a] * j0[r * k + i];
-                        }
-                    }
-                    if denom.abs() <= 1e-300 {
-                        if inv_m_zero(it.particles(), inv_m, d) {
-                            continue;
-                        }
-                        return Err(ProjectionError::Degenerate(e));
-                    }
-                    let dmu = -c[r] / denom;
-                    for (lp, &p) in it.particles().iter().enumerate() {
-                        for a in 0..d {
-                            let g = p * d + a;
-                            let dx = inv_m[g] * j0[r * k + lp * d + a] * dmu;
-                            x[g] += dx;
-                            if let Some((v, h)) = v.as_mut() {
-                                v[g] += dx / *h;
-                            }
-                        }
-                    }
-                }
-            }
-            if !worst.is_finite() {
+        let max_iter = set.settings.max_iter;
+        for sweep in 0..=max_iter {
+            let worst = self.sweep(set, inv_m, x, &mut v, sweep < max_iter)?;
+            if !worst.is_finite() || (sweep == max_iter && worst > set.settings.tol) {
                 return Err(ProjectionError::NotConverged {
                     iterations: sweep,
                     violation: worst,
                 });
             }
-            if worst <= tol {
+            if worst <= set.settings.tol {
                 self.last_sweeps = sweep;
                 return Ok(sweep);
             }
-            if sweep == set.settings.max_iter {
-                return Err(ProjectionError::NotConverged {
-                    iterations: sweep,
-                    violation: worst,
-                });
+        }
+        unreachable!("the last sweep returns")
+    }
+
+    /// One Gauss-Seidel sweep over every row (when `correct`; otherwise only the measurement);
+    /// returns `max |C|` at the start of each element's rows.
+    fn sweep(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+        correct: bool,
+    ) -> Result<f64, ProjectionError> {
+        let coords = set.coords();
+        let mut xl = [0.0; MAX_K];
+        let mut dofs = [0usize; MAX_K];
+        let mut c = [0.0; 4];
+        let mut jac = [0.0; 4 * MAX_K];
+        let mut worst = 0.0f64;
+        for (e, it) in set.items.iter().enumerate() {
+            let rows = it.rows();
+            let k = set.gather(it, x, &mut xl);
+            it.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+            worst = worst.max(c[..rows].iter().fold(0.0f64, |m, a| m.max(a.abs())));
+            if !correct {
+                continue;
+            }
+            coords.stencil_dofs(it.particles(), &mut dofs);
+            let j0 = &self.start.jac[e * JAC_STRIDE..e * JAC_STRIDE + rows * k];
+            for r in 0..rows {
+                if r > 0 {
+                    // re-evaluate after the previous row's correction
+                    set.gather(it, x, &mut xl);
+                    it.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+                }
+                let row = RowStep {
+                    c: c[r],
+                    jac: &jac[r * k..(r + 1) * k],
+                    j0: &j0[r * k..(r + 1) * k],
+                    dofs: &dofs[..k],
+                };
+                self.correct_row(e, &row, inv_m, x, v)?;
             }
         }
-        unreachable!("the loop returns")
+        Ok(worst)
+    }
+
+    /// `dmu = -C / (J W J0^T)`, `x += W J0^T dmu` (and `v += dx / h`) for one row.
+    fn correct_row(
+        &self,
+        e: usize,
+        row: &RowStep,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+    ) -> Result<(), ProjectionError> {
+        if row.c == 0.0 {
+            return Ok(());
+        }
+        let mut denom = 0.0;
+        for (i, &g) in row.dofs.iter().enumerate() {
+            denom += row.jac[i] * inv_m[g] * row.j0[i];
+        }
+        if denom.abs() <= 1e-300 {
+            if self.all_fixed[e] {
+                return Ok(());
+            }
+            return Err(ProjectionError::Degenerate(e));
+        }
+        let dmu = -row.c / denom;
+        for (i, &g) in row.dofs.iter().enumerate() {
+            let dx = inv_m[g] * row.j0[i] * dmu;
+            x[g] += dx;
+            if let Some((v, h)) = v.as_mut() {
+                v[g] += dx / *h;
+            }
+        }
+        Ok(())
     }
 
     /// RATTLE's velocity step: `J(x) v = 0` in the mass metric.
@@ -152,8 +193,4 @@ impl Projector {
         self.mult.project_velocity(set, inv_m, x, v)?;
         Ok(())
     }
-}
-
-fn inv_m_zero(parts: &[usize], inv_m: &[f64], d: usize) -> bool {
-    parts.iter().all(|&p| inv_m[p * d] == 0.0)
 }

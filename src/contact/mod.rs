@@ -77,6 +77,8 @@ pub enum ContactMethod {
 }
 
 impl ContactMethod {
+    /// Every method, in the order the command line lists them.
+    pub const ALL: [ContactMethod; 2] = [ContactMethod::Qp, ContactMethod::Simple];
     /// The name in scene files and on the command line.
     pub fn name(self) -> &'static str {
         match self {

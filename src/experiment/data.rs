@@ -8,8 +8,8 @@
 //! columns are derived from the struct by serializing it, so a statistic added to `StepStats`
 //! appears in results.csv without further edits.
 
-use crate::integrate::StepStats;
 use crate::run::Outcome;
+use crate::step::StepStats; // MERGE: experiment's file (StepStats moved to step)
 use std::path::Path;
 
 /// Fixed columns of results.csv before the swept keys (the contract's columns first).
@@ -149,7 +149,7 @@ impl Row {
             run_index,
             integrator: s.integrator.clone(),
             dt: s.dt,
-            status: s.status.clone(),
+            status: s.status.to_string(), // MERGE: experiment's file (Summary.status is a RunStatus)
             steps: s.steps,
             wall_s: s.wall_s,
             error,

@@ -10,6 +10,7 @@
 
 use super::StepError;
 use crate::constraint::rows::Multipliers;
+use crate::constraint::ConstraintError;
 use crate::system::System;
 
 /// `a = M^-1 (f + f_constraint)` with its scratch.
@@ -23,10 +24,7 @@ impl Dynamics {
     /// For `sys`; with `multipliers` the hard constraints add their force.
     pub fn new(sys: &System, multipliers: bool) -> Result<Self, StepError> {
         let mult = if multipliers && !sys.constraints.is_empty() {
-            Some(
-                Multipliers::new(&sys.constraints, &sys.mass.inv_m)
-                    .map_err(|e| StepError::Constraint(e.to_string()))?,
-            )
+            Some(Multipliers::new(&sys.constraints, &sys.mass.inv_m).map_err(ConstraintError::from)?)
         } else {
             None
         };
@@ -54,7 +52,7 @@ impl Dynamics {
         if let Some(m) = &mut self.mult {
             let s = &sys.constraints.settings;
             m.add_force(&sys.constraints, &sys.mass.inv_m, x, v, &mut self.f, s.ks, s.kd)
-                .map_err(|e| StepError::Constraint(e.to_string()))?;
+                .map_err(ConstraintError::from)?;
         }
         sys.mass.solve(&self.f, a);
         Ok(())

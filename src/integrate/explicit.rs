@@ -29,8 +29,9 @@
 //! constraint terms the order in them is one.
 
 use super::dynamics::Dynamics;
-use super::{Integrator, IntegratorInfo, StepError, StepStats};
+use super::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, StepError};
 use crate::constraint::projection::Projector;
+use crate::constraint::ConstraintError;
 use crate::linalg::cg::CgSolver;
 use crate::linalg::ImplicitMatrix;
 use crate::model::Stiffness;
@@ -46,6 +47,8 @@ pub const EXPLICIT_EULER: IntegratorInfo = IntegratorInfo {
     stability: "conditional",
     adaptive: false,
     summary: "forward Euler on positions and velocities; gains energy on oscillators",
+    position_weight: 0.0,
+    projection_inside: false,
 };
 /// Symplectic Euler.
 pub const SYMPLECTIC_EULER: IntegratorInfo = IntegratorInfo {
@@ -56,6 +59,8 @@ pub const SYMPLECTIC_EULER: IntegratorInfo = IntegratorInfo {
     stability: "conditional",
     adaptive: false,
     summary: "kick then drift (semi-implicit Euler); stable for h omega < 2",
+    position_weight: 1.0,
+    projection_inside: true,
 };
 /// Velocity Verlet.
 pub const VELOCITY_VERLET: IntegratorInfo = IntegratorInfo {
@@ -67,6 +72,8 @@ pub const VELOCITY_VERLET: IntegratorInfo = IntegratorInfo {
     adaptive: false,
     summary:
         "half kick, drift, half kick (Stormer-Verlet), the second implicit in damping; stable for h omega < 2",
+    position_weight: 0.5,
+    projection_inside: true,
 };
 
 struct Scratch {
@@ -80,8 +87,8 @@ impl Scratch {
     fn new(sys: &System, multipliers: bool, projection: bool) -> Result<Self, StepError> {
         let projector = if projection && !sys.constraints.is_empty() {
             Some(
-                Projector::new(&sys.constraints, &sys.mass.inv_m)
-                    .map_err(|e| StepError::Constraint(e.to_string()))?,
+                Projector::new(&sys.constraints, &sys.layout, &sys.mass.inv_m)
+                    .map_err(ConstraintError::from)?,
             )
         } else {
             None
@@ -104,7 +111,7 @@ impl Scratch {
             None => Ok(0),
             Some(p) => p
                 .positions(&sys.constraints, &sys.mass.inv_m, x, Some((v, h)))
-                .map_err(|e| StepError::Constraint(e.to_string())),
+                .map_err(|e| ConstraintError::from(e).into()),
         }
     }
 
@@ -114,7 +121,7 @@ impl Scratch {
             None => Ok(()),
             Some(p) => p
                 .velocities(&sys.constraints, &sys.mass.inv_m, x, v)
-                .map_err(|e| StepError::Constraint(e.to_string())),
+                .map_err(|e| ConstraintError::from(e).into()),
         }
     }
 
@@ -134,10 +141,10 @@ impl ExplicitEuler {
     }
 }
 impl Integrator for ExplicitEuler {
-    fn info(&self) -> IntegratorInfo {
-        EXPLICIT_EULER
+    fn kind(&self) -> IntegratorKind {
+        IntegratorKind::ExplicitEuler
     }
-    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
         let w = &mut self.0;
         w.acceleration(sys, s.t, &s.x, &s.v)?;
         sys.layout.advance(&mut s.x, &s.v, h);
@@ -145,7 +152,7 @@ impl Integrator for ExplicitEuler {
             *v += h * a;
         }
         s.t += h;
-        Ok(StepStats {
+        Ok(IntegratorStats {
             force_evals: 1,
             accepted_steps: 1,
             ..Default::default()
@@ -163,10 +170,10 @@ impl SymplecticEuler {
     }
 }
 impl Integrator for SymplecticEuler {
-    fn info(&self) -> IntegratorInfo {
-        SYMPLECTIC_EULER
+    fn kind(&self) -> IntegratorKind {
+        IntegratorKind::SymplecticEuler
     }
-    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
         let w = &mut self.0;
         w.begin(sys, &s.x);
         w.acceleration(sys, s.t, &s.x, &s.v)?;
@@ -177,7 +184,7 @@ impl Integrator for SymplecticEuler {
         let sweeps = w.shake(sys, &mut s.x, &mut s.v, h)?;
         w.rattle(sys, &s.x, &mut s.v)?;
         s.t += h;
-        Ok(StepStats {
+        Ok(IntegratorStats {
             force_evals: 1,
             accepted_steps: 1,
             projection_sweeps: sweeps,
@@ -222,7 +229,7 @@ impl ImplicitKick {
         v: &mut [f64],
         a: &[f64],
         h: f64,
-    ) -> Result<StepStats, StepError> {
+    ) -> Result<IntegratorStats, StepError> {
         let g = 0.5 * h;
         // dfdv does not depend on v (affine forces); the stiffness enters with weight zero
         self.matrix.assemble(sys, t, x, v, Stiffness::Exact, g, 0.0, None);
@@ -237,7 +244,7 @@ impl ImplicitKick {
         if self.rhs.iter().any(|dv| !dv.is_finite()) {
             return Err(StepError::NonFinite);
         }
-        Ok(StepStats {
+        Ok(IntegratorStats {
             jacobian_evals: 1,
             linear_solves: 1,
             cg_iterations: iterations,
@@ -269,10 +276,10 @@ impl VelocityVerlet {
     }
 }
 impl Integrator for VelocityVerlet {
-    fn info(&self) -> IntegratorInfo {
-        VELOCITY_VERLET
+    fn kind(&self) -> IntegratorKind {
+        IntegratorKind::VelocityVerlet
     }
-    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
         let mut evals = 0;
         let reuse = matches!(&self.cached, Some((t, _)) if *t == s.t && self.x_cached == s.x);
         if let (true, Some((_, a))) = (reuse, &self.cached) {
@@ -289,7 +296,7 @@ impl Integrator for VelocityVerlet {
         let sweeps = self.w.shake(sys, &mut s.x, &mut s.v, h)?;
         self.w.acceleration(sys, s.t + h, &s.x, &s.v)?;
         evals += 1;
-        let mut stats = StepStats::default();
+        let mut stats = IntegratorStats::default();
         match &mut self.kick {
             Some(k) => stats = k.kick(sys, s.t + h, &s.x, &mut s.v, &self.w.a, h)?,
             None => {
@@ -315,7 +322,7 @@ impl Integrator for VelocityVerlet {
         } else {
             self.cached = None;
         }
-        Ok(StepStats {
+        Ok(IntegratorStats {
             force_evals: evals,
             accepted_steps: 1,
             projection_sweeps: sweeps,

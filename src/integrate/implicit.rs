@@ -22,7 +22,7 @@
 //! `J dv = -(C0/h + J v0 + h/2 Jdot v0)`.
 
 use super::newton::Newton;
-use super::{Integrator, IntegratorInfo, Options, StepError, StepStats};
+use super::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::linalg::SolveCounts;
 use crate::state::State;
 use crate::system::System;
@@ -36,6 +36,8 @@ pub const IMPLICIT_EULER: IntegratorInfo = IntegratorInfo {
     stability: "L-stable",
     adaptive: false,
     summary: "backward Euler, Newton with line search to tolerance; damps oscillations",
+    position_weight: 1.0,
+    projection_inside: false,
 };
 /// Linearized backward Euler.
 pub const IMPLICIT_EULER_LINEARIZED: IntegratorInfo = IntegratorInfo {
@@ -46,6 +48,8 @@ pub const IMPLICIT_EULER_LINEARIZED: IntegratorInfo = IntegratorInfo {
     stability: "L-stable",
     adaptive: false,
     summary: "one Newton step of backward Euler (Baraff & Witkin 1998)",
+    position_weight: 1.0,
+    projection_inside: false,
 };
 /// Implicit midpoint.
 pub const IMPLICIT_MIDPOINT: IntegratorInfo = IntegratorInfo {
@@ -56,6 +60,8 @@ pub const IMPLICIT_MIDPOINT: IntegratorInfo = IntegratorInfo {
     stability: "A-stable",
     adaptive: false,
     summary: "implicit midpoint rule, Newton; conserves quadratic energies",
+    position_weight: 0.5,
+    projection_inside: false,
 };
 /// BDF2.
 pub const BDF2: IntegratorInfo = IntegratorInfo {
@@ -66,11 +72,13 @@ pub const BDF2: IntegratorInfo = IntegratorInfo {
     stability: "L-stable",
     adaptive: false,
     summary: "second-order backward differentiation, Newton; midpoint start",
+    position_weight: 2.0 / 3.0,
+    projection_inside: false,
 };
 
 /// Which implicit method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Method {
+pub enum ImplicitScheme {
     /// backward Euler
     Euler,
     /// one linearized backward Euler step
@@ -83,7 +91,7 @@ pub enum Method {
 
 /// An implicit integrator.
 pub struct Implicit {
-    method: Method,
+    method: ImplicitScheme,
     newton: Newton,
     stiffness: crate::model::Stiffness,
     xb: Vec<f64>,
@@ -106,7 +114,7 @@ impl Implicit {
     /// Builds the matrix pattern and symbolic factorization for `sys`; with `kkt` the hard
     /// constraints are solved inside every Newton iteration (the KKT system of
     /// [`super::newton::KktRows`]).
-    pub fn new(sys: &System, opts: &Options, method: Method, kkt: bool) -> Result<Self, StepError> {
+    pub fn new(sys: &System, opts: &Options, method: ImplicitScheme, kkt: bool) -> Result<Self, StepError> {
         let (nx, nv) = (sys.layout.nx(), sys.nv());
         let newton = Newton::new(sys, opts, kkt)?;
         let n = newton.matrix.n();
@@ -139,7 +147,7 @@ impl Implicit {
         sys: &System,
         s: &mut State,
         h: f64,
-        stats: &mut StepStats,
+        stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         let g = 0.5 * h;
         self.v.copy_from_slice(&s.v);
@@ -160,7 +168,7 @@ impl Implicit {
         sys: &System,
         s: &mut State,
         h: f64,
-        stats: &mut StepStats,
+        stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         self.y.iter_mut().for_each(|e| *e = 0.0);
         let parallel = self.newton.parallel();
@@ -196,19 +204,20 @@ impl Implicit {
 }
 
 impl Integrator for Implicit {
-    fn info(&self) -> IntegratorInfo {
+    fn kind(&self) -> IntegratorKind {
         match self.method {
-            Method::Euler => IMPLICIT_EULER,
-            Method::Linearized => IMPLICIT_EULER_LINEARIZED,
-            Method::Midpoint => IMPLICIT_MIDPOINT,
-            Method::Bdf2 => BDF2,
+            ImplicitScheme::Euler => IntegratorKind::ImplicitEuler,
+            ImplicitScheme::Linearized => IntegratorKind::ImplicitEulerLinearized,
+            ImplicitScheme::Midpoint => IntegratorKind::ImplicitMidpoint,
+            ImplicitScheme::Bdf2 => IntegratorKind::Bdf2,
         }
     }
 
+    /// BDF2's weight is 2/3 after a step that used its history, 1/2 after its midpoint (re)start.
     fn position_weight(&self) -> f64 {
         match self.method {
-            Method::Bdf2 => self.bdf2_weight,
-            _ => super::constrained::position_weight(self.info().name),
+            ImplicitScheme::Bdf2 => self.bdf2_weight,
+            _ => self.info().position_weight,
         }
     }
 
@@ -217,8 +226,8 @@ impl Integrator for Implicit {
     }
 
     /// A failed step's error carries the work it did ([`StepError::with_work`]).
-    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
-        let mut stats = StepStats::default();
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
+        let mut stats = IntegratorStats::default();
         match self.advance(sys, s, h, &mut stats) {
             Ok(()) => {
                 stats.accepted_steps = 1;
@@ -236,19 +245,19 @@ impl Implicit {
         sys: &System,
         s: &mut State,
         h: f64,
-        stats: &mut StepStats,
+        stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         match self.method {
-            Method::Euler => {
+            ImplicitScheme::Euler => {
                 self.v.copy_from_slice(&s.v);
                 self.newton
                     .solve(sys, s.t + h, &s.x, &s.v, h, h, &mut self.v, &mut self.x1, stats)?;
                 s.v.copy_from_slice(&self.v);
                 s.x.copy_from_slice(&self.x1);
             }
-            Method::Linearized => self.linearized(sys, s, h, stats)?,
-            Method::Midpoint => self.midpoint(sys, s, h, stats)?,
-            Method::Bdf2 => {
+            ImplicitScheme::Linearized => self.linearized(sys, s, h, stats)?,
+            ImplicitScheme::Midpoint => self.midpoint(sys, s, h, stats)?,
+            ImplicitScheme::Bdf2 => {
                 let usable = matches!(self.history, Some((t, hp)) if t == s.t && (hp - h).abs() <= 1e-12 * h);
                 self.bdf2_weight = if usable { 2.0 / 3.0 } else { 0.5 };
                 // remember the state this step starts from

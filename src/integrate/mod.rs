@@ -1,17 +1,33 @@
 //! Time integrators: one family a file, all behind the small [`Integrator`] trait.
 //!
+//! Files:
+//! - `mod.rs` (this file): [`IntegratorKind`] (the nine integrators by name, with their
+//!   declared properties), [`IntegratorInfo`], [`IntegratorStats`], [`StepError`], [`Options`],
+//!   the [`Integrator`] trait and [`make`];
+//! - [`explicit`]: explicit, symplectic Euler and velocity Verlet (with SHAKE/RATTLE inside);
+//! - [`rk`]: explicit Runge-Kutta, classical RK4 and adaptive Dormand-Prince 5(4);
+//! - [`implicit`]: backward Euler (Newton or linearized), implicit midpoint and BDF2
+//!   ([`implicit::ImplicitScheme`]);
+//! - [`newton`]: the Newton solve the implicit integrators share (with the KKT rows of hard
+//!   constraints);
+//! - [`dynamics`]: the acceleration `M^-1 (f + J^T lambda)` the explicit integrators evaluate.
+//!
+//! An integrator keeps hard constraints only in the ways that live inside its own step
+//! (multipliers, SHAKE/RATTLE, KKT); the projection after a step and the contacts are stages of
+//! the step pipeline (`crate::step::Stepper`), which this module does not know.
+//!
 //! Every integrator moves positions through [`crate::state::Layout::advance`], never by writing
-//! `x += h v` itself, so bodies whose positions are not plain vectors fit later. Each owns its
-//! scratch vectors (and, for the implicit ones, the sparse matrix and the factorization), allocated
-//! once in its constructor: the step loop does not allocate.
+//! `x += h v` itself, so bodies whose positions are not plain vectors (rigid bodies: 7 positions,
+//! 6 velocities) fit. Each owns its scratch vectors (and, for the implicit ones, the sparse matrix
+//! and the factorization), allocated once in its constructor: the step loop does not allocate.
 
-pub mod constrained;
 pub mod dynamics;
 pub mod explicit;
 pub mod implicit;
 pub mod newton;
 pub mod rk;
 
+use crate::constraint::{ConstraintError, ConstraintSupport, Method};
 use crate::linalg::{LinalgError, SolveCounts, SolverSettings};
 use crate::model::Stiffness;
 use crate::state::State;
@@ -36,29 +52,142 @@ pub struct IntegratorInfo {
     pub adaptive: bool,
     /// one line of description
     pub summary: &'static str,
+    /// the position weight `w`: a constant extra acceleration over a step changes its end
+    /// velocity by `dv` and its end position by `w h dv` (see [`Integrator::position_weight`])
+    #[serde(skip)]
+    pub position_weight: f64,
+    /// keeps hard constraints by SHAKE/RATTLE inside its own step (`auto` is projection for it)
+    #[serde(skip)]
+    pub projection_inside: bool,
+}
+
+/// The nine integrators of the contract. Every list of integrator names (`stiffbench list`, the
+/// command line, scene and experiment validation) comes from [`IntegratorKind::ALL`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum IntegratorKind {
+    /// forward Euler
+    ExplicitEuler,
+    /// kick then drift
+    SymplecticEuler,
+    /// Stormer-Verlet
+    VelocityVerlet,
+    /// classical RK4
+    Rk4,
+    /// adaptive Dormand-Prince 5(4)
+    Rk45,
+    /// backward Euler by Newton
+    ImplicitEuler,
+    /// one linearized backward Euler step
+    ImplicitEulerLinearized,
+    /// implicit midpoint rule
+    ImplicitMidpoint,
+    /// second-order backward differentiation
+    Bdf2,
+}
+
+impl IntegratorKind {
+    /// Every integrator, in the order `stiffbench list` prints them.
+    pub const ALL: [IntegratorKind; 9] = [
+        IntegratorKind::ExplicitEuler,
+        IntegratorKind::SymplecticEuler,
+        IntegratorKind::VelocityVerlet,
+        IntegratorKind::Rk4,
+        IntegratorKind::Rk45,
+        IntegratorKind::ImplicitEuler,
+        IntegratorKind::ImplicitEulerLinearized,
+        IntegratorKind::ImplicitMidpoint,
+        IntegratorKind::Bdf2,
+    ];
+
+    /// Its static properties.
+    pub const fn info(self) -> IntegratorInfo {
+        match self {
+            IntegratorKind::ExplicitEuler => explicit::EXPLICIT_EULER,
+            IntegratorKind::SymplecticEuler => explicit::SYMPLECTIC_EULER,
+            IntegratorKind::VelocityVerlet => explicit::VELOCITY_VERLET,
+            IntegratorKind::Rk4 => rk::RK4,
+            IntegratorKind::Rk45 => rk::RK45,
+            IntegratorKind::ImplicitEuler => implicit::IMPLICIT_EULER,
+            IntegratorKind::ImplicitEulerLinearized => implicit::IMPLICIT_EULER_LINEARIZED,
+            IntegratorKind::ImplicitMidpoint => implicit::IMPLICIT_MIDPOINT,
+            IntegratorKind::Bdf2 => implicit::BDF2,
+        }
+    }
+
+    /// Its command-line name.
+    pub const fn name(self) -> &'static str {
+        self.info().name
+    }
+
+    /// The integrator named `name`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        IntegratorKind::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// The names of every integrator, comma-separated (for messages).
+    pub fn names() -> String {
+        IntegratorKind::ALL.map(|k| k.name()).join(", ")
+    }
+
+    /// What it can do with hard constraints inside its own step.
+    pub const fn constraint_support(self) -> ConstraintSupport {
+        let i = self.info();
+        ConstraintSupport {
+            implicit: i.implicit,
+            projection_inside: i.projection_inside,
+        }
+    }
+
+    /// Builds it for `sys`, keeping the hard constraints inside its step when the method of
+    /// `sys.constraints.settings` (resolved by [`Method::resolve`]) is one it keeps inside:
+    /// multipliers in the explicit integrators' force evaluations ([`dynamics::Dynamics`]),
+    /// SHAKE/RATTLE in symplectic Euler and Verlet, the velocity-level KKT system in the implicit
+    /// integrators' Newton iterations ([`newton::KktRows`]). Projection after the step (RK and
+    /// implicit integrators) and contacts are not its business: `crate::step::Stepper` adds them.
+    pub fn make(self, sys: &System, opts: &Options) -> Result<Box<dyn Integrator>, StepError> {
+        use IntegratorKind as K;
+        let method = sys.constraints.settings.method.resolve(self.constraint_support());
+        let hard = !sys.constraints.is_empty();
+        let mult = hard && method == Method::Multipliers;
+        let proj = hard && method == Method::Projection;
+        let kkt = hard && method == Method::Kkt;
+        let scheme = |s| implicit::Implicit::new(sys, opts, s, kkt).map(|i| Box::new(i) as _);
+        match self {
+            K::ExplicitEuler => explicit::ExplicitEuler::new(sys, mult).map(|i| Box::new(i) as _),
+            K::SymplecticEuler => explicit::SymplecticEuler::new(sys, mult, proj).map(|i| Box::new(i) as _),
+            K::VelocityVerlet => explicit::VelocityVerlet::new(sys, mult, proj).map(|i| Box::new(i) as _),
+            K::Rk4 => rk::ExplicitRk::rk4(sys, mult).map(|i| Box::new(i) as _),
+            K::Rk45 => rk::ExplicitRk::dopri5(sys, opts, mult).map(|i| Box::new(i) as _),
+            K::ImplicitEuler => scheme(implicit::ImplicitScheme::Euler),
+            K::ImplicitEulerLinearized => scheme(implicit::ImplicitScheme::Linearized),
+            K::ImplicitMidpoint => scheme(implicit::ImplicitScheme::Midpoint),
+            K::Bdf2 => scheme(implicit::ImplicitScheme::Bdf2),
+        }
+    }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
 pub const INTEGRATORS: [IntegratorInfo; 9] = [
-    explicit::EXPLICIT_EULER,
-    explicit::SYMPLECTIC_EULER,
-    explicit::VELOCITY_VERLET,
-    rk::RK4,
-    rk::RK45,
-    implicit::IMPLICIT_EULER,
-    implicit::IMPLICIT_EULER_LINEARIZED,
-    implicit::IMPLICIT_MIDPOINT,
-    implicit::BDF2,
+    IntegratorKind::ExplicitEuler.info(),
+    IntegratorKind::SymplecticEuler.info(),
+    IntegratorKind::VelocityVerlet.info(),
+    IntegratorKind::Rk4.info(),
+    IntegratorKind::Rk45.info(),
+    IntegratorKind::ImplicitEuler.info(),
+    IntegratorKind::ImplicitEulerLinearized.info(),
+    IntegratorKind::ImplicitMidpoint.info(),
+    IntegratorKind::Bdf2.info(),
 ];
 
 /// Looks up an integrator by name.
 pub fn info(name: &str) -> Option<IntegratorInfo> {
-    INTEGRATORS.iter().copied().find(|i| i.name == name)
+    IntegratorKind::from_name(name).map(IntegratorKind::info)
 }
 
-/// What a step cost (names after CVODE's statistics where they exist).
+/// What an integrator's step cost (names after CVODE's statistics where they exist). The run's
+/// record `crate::step::StepStats` adds the projection and contact stages' counts to it.
 #[derive(Clone, Copy, Debug, Default, Serialize, PartialEq, Eq)]
-pub struct StepStats {
+pub struct IntegratorStats {
     /// evaluations of the full force `f(t, x, v)`
     pub force_evals: usize,
     /// assemblies of the force Jacobians
@@ -75,19 +204,15 @@ pub struct StepStats {
     pub accepted_steps: usize,
     /// rejected internal steps (rk45)
     pub rejected_steps: usize,
-    /// SHAKE sweeps of the position projection
+    /// SHAKE sweeps of the position projection inside the step (symplectic Euler, Verlet)
     pub projection_sweeps: usize,
-    /// contact QP solves
-    pub contact_solves: usize,
-    /// interior-point iterations of the contact QPs
-    pub qp_iterations: usize,
     /// Newton solves that ended without a solution (not converged in the iteration limit, no
     /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A run
     /// stops at its first failed step, so a run reports 0 or 1
     pub newton_failures: usize,
 }
 
-impl AddAssign for StepStats {
+impl AddAssign for IntegratorStats {
     fn add_assign(&mut self, o: Self) {
         self.force_evals += o.force_evals;
         self.jacobian_evals += o.jacobian_evals;
@@ -98,13 +223,11 @@ impl AddAssign for StepStats {
         self.accepted_steps += o.accepted_steps;
         self.rejected_steps += o.rejected_steps;
         self.projection_sweeps += o.projection_sweeps;
-        self.contact_solves += o.contact_solves;
-        self.qp_iterations += o.qp_iterations;
         self.newton_failures += o.newton_failures;
     }
 }
 
-impl StepStats {
+impl IntegratorStats {
     /// Adds the linear solver's counts.
     pub fn add_solves(&mut self, c: &SolveCounts) {
         self.factorizations += c.factorizations;
@@ -133,12 +256,9 @@ pub enum StepError {
     /// the adaptive step size fell below what the arithmetic can resolve
     #[error("step size underflow (h = {0:.3e} s)")]
     StepSizeTooSmall(f64),
-    /// a hard constraint solve (multipliers, projection) failed
+    /// a hard constraint solve (multipliers, SHAKE/RATTLE inside the step) or set-up failed
     #[error("{0}")]
-    Constraint(String),
-    /// the contact resolution failed (an infeasible or failed QP)
-    #[error("{0}")]
-    Contact(String),
+    Constraint(#[from] ConstraintError),
     /// a step that failed after doing work: the cause, and the work done before it failed (so a
     /// failed run still reports what it cost; see [`StepError::work`])
     #[error("{cause}")]
@@ -146,19 +266,19 @@ pub enum StepError {
         /// why the step failed
         cause: Box<StepError>,
         /// the work the failed step did
-        work: StepStats,
+        work: IntegratorStats,
     },
 }
 
 impl StepError {
     /// Attaches the work a failed step did (added to work attached before).
-    pub fn with_work(self, work: StepStats) -> Self {
+    pub fn with_work(self, work: IntegratorStats) -> Self {
         match self {
             StepError::AfterWork { cause, work: mut w } => {
                 w += work;
                 StepError::AfterWork { cause, work: w }
             }
-            e if work == StepStats::default() => e,
+            e if work == IntegratorStats::default() => e,
             e => StepError::AfterWork {
                 cause: Box::new(e),
                 work,
@@ -167,10 +287,10 @@ impl StepError {
     }
 
     /// The work the failed step did before it failed (zero when none was attached).
-    pub fn work(&self) -> StepStats {
+    pub fn work(&self) -> IntegratorStats {
         match self {
             StepError::AfterWork { work, .. } => *work,
-            _ => StepStats::default(),
+            _ => IntegratorStats::default(),
         }
     }
 
@@ -231,62 +351,29 @@ impl Options {
 
 /// A time integrator.
 pub trait Integrator: Send {
+    /// Which integrator it is.
+    fn kind(&self) -> IntegratorKind;
     /// Its static properties.
-    fn info(&self) -> IntegratorInfo;
+    fn info(&self) -> IntegratorInfo {
+        self.kind().info()
+    }
     /// Advances `state` by `h`.
-    fn step(&mut self, sys: &System, state: &mut State, h: f64) -> Result<StepStats, StepError>;
+    fn step(&mut self, sys: &System, state: &mut State, h: f64) -> Result<IntegratorStats, StepError>;
     /// The position weight `w` of the last step: a constant extra acceleration over that step
     /// changes its end velocity by `dv` and its end position by `w h dv`. The contact stage moves
-    /// positions by it ([`constrained::position_weight`], docs/constraints.md).
+    /// positions by it (docs/constraints.md). The declared [`IntegratorInfo::position_weight`]
+    /// unless the step's weight varies (BDF2's midpoint start).
     fn position_weight(&self) -> f64 {
-        constrained::position_weight(self.info().name)
+        self.info().position_weight
     }
     /// The state was changed discontinuously after the last step (an impact): a multistep method
     /// forgets its history and restarts. Nothing for one-step methods.
     fn restart(&mut self) {}
 }
 
-/// Builds the integrator `name` for `sys`. Returns `None` for an unknown name, `Some(Err)` when
-/// its set-up failed (for example a CG solver on a non-symmetric system).
-///
-/// Hard constraints are kept by the method of `sys.constraints.settings` (resolved per integrator,
-/// [`crate::constraint::Method::resolve`]): multipliers inside the explicit integrators' force
-/// evaluations ([`dynamics::Dynamics`]), SHAKE/RATTLE inside symplectic Euler and Verlet, the
-/// velocity-level KKT system inside the implicit integrators' Newton iterations (`kkt`,
-/// [`newton::KktRows`]), and projection with RK or implicit integrators after the step
-/// ([`constrained::Constrained`]), which also resolves contacts.
+/// Builds the integrator `name` for `sys` ([`IntegratorKind::make`]: the hard constraints it keeps
+/// inside its step, no projection or contact stage). Returns `None` for an unknown name,
+/// `Some(Err)` when its set-up failed (for example a CG solver on a non-symmetric system).
 pub fn make(name: &str, sys: &System, opts: &Options) -> Option<Result<Box<dyn Integrator>, StepError>> {
-    use crate::constraint::Method;
-    let method = sys.constraints.settings.method.resolve(name);
-    let hard = !sys.constraints.is_empty() && method != Method::Penalty;
-    let mult = hard && method == Method::Multipliers;
-    let proj = hard && method == Method::Projection;
-    let kkt = hard && method == Method::Kkt;
-    let implicit = info(name)?.implicit;
-    let inner: Result<Box<dyn Integrator>, StepError> = match name {
-        "explicit-euler" => explicit::ExplicitEuler::new(sys, mult).map(|i| Box::new(i) as _),
-        "symplectic-euler" => explicit::SymplecticEuler::new(sys, mult, proj).map(|i| Box::new(i) as _),
-        "velocity-verlet" => explicit::VelocityVerlet::new(sys, mult, proj).map(|i| Box::new(i) as _),
-        "rk4" => rk::ExplicitRk::rk4(sys, mult).map(|i| Box::new(i) as _),
-        "rk45" => rk::ExplicitRk::dopri5(sys, opts, mult).map(|i| Box::new(i) as _),
-        "implicit-euler" => {
-            implicit::Implicit::new(sys, opts, implicit::Method::Euler, kkt).map(|i| Box::new(i) as _)
-        }
-        "implicit-euler-linearized" => {
-            implicit::Implicit::new(sys, opts, implicit::Method::Linearized, kkt).map(|i| Box::new(i) as _)
-        }
-        "implicit-midpoint" => {
-            implicit::Implicit::new(sys, opts, implicit::Method::Midpoint, kkt).map(|i| Box::new(i) as _)
-        }
-        "bdf2" => implicit::Implicit::new(sys, opts, implicit::Method::Bdf2, kkt).map(|i| Box::new(i) as _),
-        _ => return None,
-    };
-    let symplectic_inside = matches!(name, "symplectic-euler" | "velocity-verlet");
-    // multipliers never reach an implicit integrator (they resolve to kkt), but a caller passing
-    // them explicitly is still served: by projection after the step
-    let post_project = hard && ((proj && !symplectic_inside) || (mult && implicit));
-    if !post_project && sys.contacts.is_empty() {
-        return Some(inner);
-    }
-    Some(inner.and_then(|i| constrained::Constrained::new(sys, i, post_project).map(|c| Box::new(c) as _)))
+    IntegratorKind::from_name(name).map(|k| k.make(sys, opts))
 }

@@ -39,7 +39,7 @@
 //! `NewtonNotConverged` after `max_iter` iterations. A failed solve counts one `newton_failures`,
 //! and its work stays in the step's statistics (the step's error carries them).
 
-use super::{Options, StepError, StepStats};
+use super::{IntegratorStats as StepStats, Options, StepError}; // MERGE: linalg's file; rename to IntegratorStats
 use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::linalg::{ImplicitMatrix, KktMatrix, LinearSolver, SolveCounts, SolverKind};
 use crate::model::soft::Condition;
@@ -223,11 +223,7 @@ impl Newton {
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
         let kkt = kkt && !sys.constraints.is_empty();
         if kkt && opts.solver.kind == SolverKind::Cg {
-            return Err(StepError::Constraint(
-                "constraints kept inside an implicit step (kkt) need --solver direct: the KKT matrix is indefinite, \
-                 which CG cannot solve (or use --constraints projection or penalty)"
-                    .into(),
-            ));
+            return Err(crate::constraint::ConstraintError::KktNeedsDirect.into());
         }
         let matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
         let solver = LinearSolver::new(&matrix, opts.solver)?;

@@ -13,8 +13,8 @@
 //!   step of `h`.
 
 use super::dynamics::Dynamics;
-use super::{Integrator, IntegratorInfo, Options, StepError, StepStats};
-use crate::state::State;
+use super::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
+use crate::state::{BodyKind, Layout, State};
 use crate::system::System;
 
 /// Classical RK4.
@@ -26,6 +26,8 @@ pub const RK4: IntegratorInfo = IntegratorInfo {
     stability: "conditional",
     adaptive: false,
     summary: "classical fourth-order Runge-Kutta; slowly dissipates oscillators",
+    position_weight: 0.5,
+    projection_inside: false,
 };
 /// Dormand-Prince 5(4).
 pub const RK45: IntegratorInfo = IntegratorInfo {
@@ -36,6 +38,8 @@ pub const RK45: IntegratorInfo = IntegratorInfo {
     stability: "conditional",
     adaptive: true,
     summary: "adaptive Dormand-Prince 5(4) with error control (--rtol, --atol)",
+    position_weight: 0.5,
+    projection_inside: false,
 };
 
 const RK4_A: [&[f64]; 4] = [&[], &[0.5], &[0.0, 0.5], &[0.0, 0.0, 1.0]];
@@ -92,7 +96,7 @@ const DP_C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
 
 /// An explicit Runge-Kutta method (fixed step, or adaptive with an embedded pair).
 pub struct ExplicitRk {
-    info: IntegratorInfo,
+    kind: IntegratorKind,
     a: &'static [&'static [f64]],
     b: &'static [f64],
     c: &'static [f64],
@@ -108,6 +112,10 @@ pub struct ExplicitRk {
     incr: Vec<f64>,
     x1: Vec<f64>,
     v1: Vec<f64>,
+    /// for each velocity coordinate, the position coordinate whose size scales its position error
+    /// (a particle's, a rigid body's centre), or [`NO_POSITION`] (a rigid body's rotation, whose
+    /// quaternion has unit size)
+    position_of: Vec<usize>,
     /// last accepted substep size (rk45)
     h_sub: Option<f64>,
     /// FSAL: the last stage's acceleration is valid at this time
@@ -118,7 +126,7 @@ impl ExplicitRk {
     #[allow(clippy::too_many_arguments)]
     fn with(
         sys: &System,
-        info: IntegratorInfo,
+        kind: IntegratorKind,
         a: &'static [&'static [f64]],
         b: &'static [f64],
         c: &'static [f64],
@@ -129,7 +137,7 @@ impl ExplicitRk {
         let s = b.len();
         let (nx, nv) = (sys.layout.nx(), sys.nv());
         Ok(ExplicitRk {
-            info,
+            kind,
             a,
             b,
             c,
@@ -144,19 +152,33 @@ impl ExplicitRk {
             incr: vec![0.0; nv],
             x1: vec![0.0; nx],
             v1: vec![0.0; nv],
+            position_of: if e.is_some() {
+                position_of(&sys.layout)
+            } else {
+                Vec::new()
+            },
             h_sub: None,
             fsal: None,
         })
     }
     /// Classical RK4; with `multipliers` the hard constraints add their multiplier force.
     pub fn rk4(sys: &System, multipliers: bool) -> Result<Self, StepError> {
-        Self::with(sys, RK4, &RK4_A, &RK4_B, &RK4_C, None, None, multipliers)
+        Self::with(
+            sys,
+            IntegratorKind::Rk4,
+            &RK4_A,
+            &RK4_B,
+            &RK4_C,
+            None,
+            None,
+            multipliers,
+        )
     }
     /// Dormand-Prince 5(4); with `multipliers` the hard constraints add their multiplier force.
     pub fn dopri5(sys: &System, opts: &Options, multipliers: bool) -> Result<Self, StepError> {
         Self::with(
             sys,
-            RK45,
+            IntegratorKind::Rk45,
             &DP_A,
             &DP_B,
             &DP_C,
@@ -230,12 +252,14 @@ impl ExplicitRk {
         Ok(evals)
     }
 
-    /// Scaled RMS error estimate of the last attempt.
+    /// Scaled RMS error estimate of the last attempt: over every velocity coordinate `k`, the
+    /// velocity error `h sum e_i A_i` and the position error `h sum e_i V_i` (in the tangent
+    /// space, one per velocity coordinate), the latter scaled by the position coordinate it moves
+    /// ([`position_of`]; a rotation by the unit size of its quaternion).
     fn error(&mut self, x: &[f64], v: &[f64], h: f64) -> f64 {
         let e = self.e.expect("embedded pair");
-        let (nv, nx) = (v.len(), x.len());
+        let nv = v.len();
         let mut sum = 0.0;
-        // velocity error h sum e_i A_i ; position error h sum e_i V_i (particles: nx == nv)
         for k in 0..nv {
             let (mut ev, mut ex) = (0.0, 0.0);
             for i in 0..e.len() {
@@ -246,22 +270,46 @@ impl ExplicitRk {
             ex *= h;
             let sv = self.atol + self.rtol * v[k].abs().max(self.v1[k].abs());
             sum += (ev / sv).powi(2);
-            if k < nx {
-                let sx = self.atol + self.rtol * x[k].abs().max(self.x1[k].abs());
-                sum += (ex / sx).powi(2);
-            }
+            let j = self.position_of[k];
+            let size = if j == NO_POSITION {
+                1.0
+            } else {
+                x[j].abs().max(self.x1[j].abs())
+            };
+            let sx = self.atol + self.rtol * size;
+            sum += (ex / sx).powi(2);
         }
-        (sum / (nv + nx.min(nv)) as f64).sqrt()
+        (sum / (2 * nv) as f64).sqrt()
     }
 }
 
+/// A velocity coordinate whose position error has no position coordinate of its own.
+const NO_POSITION: usize = usize::MAX;
+
+/// For each velocity coordinate of `layout`, the position coordinate it moves: a particle's `k`-th
+/// velocity moves its `k`-th position, a rigid body's centre velocity its centre; a rigid body's
+/// angular velocity turns its quaternion ([`NO_POSITION`]).
+fn position_of(layout: &Layout) -> Vec<usize> {
+    let mut out = vec![NO_POSITION; layout.nv()];
+    for b in 0..layout.n_bodies() {
+        let paired = match layout.kind(b) {
+            BodyKind::Particle => layout.dim,
+            BodyKind::Rigid => 3,
+        };
+        for (dv, dx) in layout.dofs(b).zip(layout.positions(b)).take(paired) {
+            out[dv] = dx;
+        }
+    }
+    out
+}
+
 impl Integrator for ExplicitRk {
-    fn info(&self) -> IntegratorInfo {
-        self.info
+    fn kind(&self) -> IntegratorKind {
+        self.kind
     }
 
-    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepError> {
-        let mut stats = StepStats::default();
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
+        let mut stats = IntegratorStats::default();
         if !self.adaptive {
             let x = std::mem::take(&mut s.x);
             let v = std::mem::take(&mut s.v);

@@ -334,6 +334,8 @@ pub enum SolverKind {
 }
 
 impl SolverKind {
+    /// Every solver, in the order the command line lists them.
+    pub const ALL: [SolverKind; 2] = [SolverKind::Direct, SolverKind::Cg];
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {

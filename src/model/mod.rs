@@ -43,6 +43,8 @@ pub enum Stiffness {
 }
 
 impl Stiffness {
+    /// Every mode, in the order the command line lists them.
+    pub const ALL: [Stiffness; 2] = [Stiffness::Projected, Stiffness::Exact];
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {

@@ -5,7 +5,7 @@
 
 pub mod fd;
 
-use stiffbench::integrate::{self, Integrator, Options, StepError, StepStats};
+use stiffbench::integrate::{self, Integrator, IntegratorStats as StepStats, Options, StepError};
 use stiffbench::model::drag::Drag;
 use stiffbench::model::gravity::Gravity;
 use stiffbench::model::soft::Element;
