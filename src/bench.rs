@@ -1,3 +1,4 @@
+#![doc(hidden)]
 //! Shared set-up of the benchmarks: the P1 cloth of `benches/peers/README.md`, built exactly as
 //! the numpy + CHOLMOD peer (`cloth.py`) builds it, so that stiffbench can be timed against the
 //! peer on the same problem.
@@ -91,23 +92,27 @@ pub fn p1_cloth_with_springs(n: usize, pairs: &[(usize, usize)]) -> (System, Sta
     const DIM: usize = 3;
     let np = n * n;
     let s = 1.0 / (n - 1) as f64;
-    let mut x = vec![0.0; np * DIM];
-    for j in 0..n {
-        for i in 0..n {
-            let p = j * n + i;
-            x[p * DIM] = i as f64 * s;
-            x[p * DIM + 1] = j as f64 * s;
-        }
-    }
     let mut fixed = vec![false; np];
     fixed[0] = true;
     fixed[n - 1] = true;
+    let layout = Layout::particles(DIM, fixed.clone());
+    let pc = layout.particle_coords();
+    let mut x = vec![0.0; layout.nx()];
+    for j in 0..n {
+        for i in 0..n {
+            let p = j * n + i;
+            x[pc.x_dof(p, 0)] = i as f64 * s;
+            x[pc.x_dof(p, 1)] = j as f64 * s;
+        }
+    }
     let m_particle = vec![1.0 / np as f64; np];
 
     let elements: Vec<Element<Spring>> = pairs
         .iter()
         .map(|&(a, b)| {
-            let d: f64 = (0..DIM).map(|k| (x[a * DIM + k] - x[b * DIM + k]).powi(2)).sum();
+            let d: f64 = (0..DIM)
+                .map(|k| (x[pc.x_dof(a, k)] - x[pc.x_dof(b, k)]).powi(2))
+                .sum();
             Element {
                 cond: Spring::between(DIM, a, b, d.sqrt()),
                 ks: P1_KS,
@@ -118,13 +123,13 @@ pub fn p1_cloth_with_springs(n: usize, pairs: &[(usize, usize)]) -> (System, Sta
     let springs = SoftCondition::new("springs", DIM, elements);
     let gravity = Gravity::new(DIM, &P1_GRAVITY, &m_particle, &fixed);
     let sys = System::new(
-        Layout::particles(DIM, fixed.clone()),
+        layout,
         Mass::particles(DIM, &m_particle, &fixed),
         vec![Box::new(springs), Box::new(gravity)],
     );
     let state = State {
         t: 0.0,
-        v: vec![0.0; x.len()],
+        v: vec![0.0; sys.nv()],
         x,
     };
     (sys, state)

@@ -245,6 +245,10 @@ impl RunStatus {
             RunStatus::Diverged => "diverged",
         }
     }
+    /// Its name in the outputs (as [`RunStatus::name`]).
+    pub fn as_str(&self) -> &'static str {
+        self.name()
+    }
 }
 
 impl std::fmt::Display for RunStatus {
@@ -644,12 +648,12 @@ fn step_loop(
         }
         state.t = t_next;
         end.steps = i + 1;
-        let record = end.steps % every == 0 || end.steps == n;
+        let record = end.steps.is_multiple_of(every) || end.steps == n;
         if let Some(reason) = recorder.after_step(sys, state, record) {
             end.divergence = diverged(reason);
             break;
         }
-        if end.steps % PROGRESS_STRIDE == 0 {
+        if end.steps.is_multiple_of(PROGRESS_STRIDE) {
             progress.update(end.steps, state.t, loop_start);
         }
     }

@@ -1,3 +1,4 @@
+#![doc(hidden)]
 //! The default showcase (`cargo run --release` with no arguments): a small experiment built into
 //! the binary (`experiments/showcase.toml`, included at compile time) on the built-in stiff chain.
 //! It compares six integrators over five steps and three stiffnesses (work-precision, error

@@ -144,16 +144,16 @@ pub enum StepFailure {
     Projection {
         /// why
         cause: ConstraintError,
-        /// the step's work before it failed
-        work: StepStats,
+        /// the step's work before it failed (boxed: a failure is rare, a result is passed every step)
+        work: Box<StepStats>,
     },
     /// the contact stage failed (an infeasible or failed QP)
     #[error("{cause}")]
     Contact {
         /// why
         cause: ContactError,
-        /// the step's work before it failed
-        work: StepStats,
+        /// the step's work before it failed (boxed: a failure is rare, a result is passed every step)
+        work: Box<StepStats>,
     },
 }
 
@@ -162,7 +162,7 @@ impl StepFailure {
     pub fn work(&self) -> StepStats {
         match self {
             StepFailure::Integrator(e) => e.work().into(),
-            StepFailure::Projection { work, .. } | StepFailure::Contact { work, .. } => *work,
+            StepFailure::Projection { work, .. } | StepFailure::Contact { work, .. } => **work,
         }
     }
 }
@@ -275,7 +275,7 @@ impl Stages {
             let p = Projector::new(&sys.constraints, &sys.layout, &sys.mass.inv_m).map_err(|e| {
                 StepFailure::Projection {
                     cause: e.into(),
-                    work: StepStats::default(),
+                    work: Box::default(),
                 }
             })?;
             Some(p)
@@ -305,14 +305,19 @@ impl Stages {
         integrator: &mut dyn Integrator,
     ) -> Result<StepStats, StepFailure> {
         if let Some(p) = &mut self.projector {
-            stats.projection_sweeps +=
-                project(p, sys, s, h).map_err(|cause| StepFailure::Projection { cause, work: stats })?;
+            stats.projection_sweeps += project(p, sys, s, h).map_err(|cause| StepFailure::Projection {
+                cause,
+                work: Box::new(stats),
+            })?;
         }
         if let Some(c) = &mut self.contact {
             let w = integrator.position_weight();
-            let report = c
-                .resolve(sys, &self.x0, &self.v0, s, h, w)
-                .map_err(|cause| StepFailure::Contact { cause, work: stats })?;
+            let report =
+                c.resolve(sys, &self.x0, &self.v0, s, h, w)
+                    .map_err(|cause| StepFailure::Contact {
+                        cause,
+                        work: Box::new(stats),
+                    })?;
             stats.contact_solves += report.solves;
             stats.qp_iterations += report.iterations;
             if report.restart {
