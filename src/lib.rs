@@ -41,4 +41,5 @@ pub mod scene;
 #[doc(hidden)]
 pub mod showcase;
 pub mod state;
+pub mod step;
 pub mod system;

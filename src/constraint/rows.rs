@@ -64,12 +64,6 @@ pub enum RowError {
     /// the set-up failed
     #[error("constraint set-up failed: {0}")]
     Build(String),
-    /// the KKT system (constraints inside an implicit step) was asked of the CG solver
-    #[error(
-        "constraints kept inside an implicit step (kkt) need --solver direct: the KKT matrix is indefinite, \
-         which CG cannot solve (or use --constraints projection or penalty)"
-    )]
-    KktNeedsDirect,
 }
 
 /// The rows of `set` as the plain data of the KKT matrix ([`crate::linalg::kkt`]): every entry of

@@ -3,13 +3,13 @@
 //! shortest round-trip form, so reading them back gives the same numbers.
 //!
 //! results.csv holds every solver statistic of the run summary's `stats`
-//! ([`crate::integrate::StepStats`]): the ones named in [`RESULT_TAIL`] as typed columns, and after
+//! ([`crate::step::StepStats`]): the ones named in [`RESULT_TAIL`] as typed columns, and after
 //! them every other field of the struct, in its declaration order ([`more_stat_names`]). Those
 //! columns are derived from the struct by serializing it, so a statistic added to `StepStats`
 //! appears in results.csv without further edits.
 
-use crate::integrate::StepStats;
 use crate::run::Outcome;
+use crate::step::StepStats;
 use std::path::Path;
 
 /// Fixed columns of results.csv before the swept keys (the contract's columns first).

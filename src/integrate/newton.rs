@@ -45,8 +45,8 @@
 //! [`LinearSolver`], merit `Phi` or `|M^-1/2 R|^2`; `Constrained`: the KKT matrix, merit on
 //! `(R, C)`).
 
-use super::{Options, StepError, StepStats};
-use crate::constraint::rows::{border_rows, row_weights, RowError};
+use super::{IntegratorStats, Options, StepError};
+use crate::constraint::rows::{border_rows, row_weights};
 use crate::constraint::RowValues;
 use crate::linalg::{BorderRows, ImplicitMatrix, KktMatrix, LinearSolver, SolveCounts, SolverKind};
 use crate::model::Stiffness;
@@ -176,7 +176,7 @@ fn iterate<S: Strategy>(
     m: &mut ImplicitMatrix,
     w: &mut Work,
     v: &mut [f64],
-    stats: &mut StepStats,
+    stats: &mut IntegratorStats,
     counts: &mut SolveCounts,
 ) -> Result<(), StepError> {
     let rm = p.residual(v, &mut w.x, &mut w.f, &mut w.r);
@@ -232,7 +232,7 @@ fn line_search<S: Strategy>(
     p: &Problem,
     w: &mut Work,
     v: &mut [f64],
-    stats: &mut StepStats,
+    stats: &mut IntegratorStats,
 ) -> (bool, f64) {
     let mut alpha = 1.0;
     for _ in 0..12 {
@@ -641,7 +641,7 @@ impl Newton {
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
         let kkt = kkt && !sys.constraints.is_empty();
         if kkt && opts.solver.kind == SolverKind::Cg {
-            return Err(StepError::Constraint(RowError::KktNeedsDirect.to_string()));
+            return Err(crate::constraint::ConstraintError::KktNeedsDirect.into());
         }
         let matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
         let solver = LinearSolver::new(&matrix, opts.solver)?;
@@ -688,7 +688,7 @@ impl Newton {
         gc: f64,
         v: &mut [f64],
         x_out: &mut [f64],
-        stats: &mut StepStats,
+        stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         let mut counts = SolveCounts::default();
         let p = Problem {

@@ -239,15 +239,13 @@ fn gravity(g: Option<&[f64]>, dim: usize) -> R<Option<[f64; 3]>> {
 
 /// The integrator named `name` exists: the one place scene files check an integrator name.
 fn integrator_name(name: &str) -> R<()> {
-    // MERGE: IntegratorKind::from_name
-    if crate::integrate::info(name).is_some() {
+    use crate::integrate::IntegratorKind;
+    if IntegratorKind::from_name(name).is_some() {
         return Ok(());
     }
-    // MERGE: IntegratorKind::ALL.map(IntegratorKind::name)
-    let known: Vec<&str> = crate::integrate::INTEGRATORS.iter().map(|i| i.name).collect();
     Err(Bad::new(
         "integrator.name",
-        format!("unknown integrator \"{name}\" (known: {})", known.join(", ")),
+        format!("unknown integrator \"{name}\" (known: {})", IntegratorKind::names()),
     ))
 }
 
