@@ -181,7 +181,7 @@ pub fn resolve_method(setting: Method, integrator: &str) -> Method {
 
 /// The contact stage's solver.
 enum ContactStage {
-    Qp(ContactQp),
+    Qp(Box<ContactQp>),
     Simple(SimpleResponse),
 }
 
@@ -284,7 +284,7 @@ impl Stages {
             None
         };
         let contact = (!sys.contacts.is_empty()).then(|| match sys.contacts.settings.method {
-            ContactMethod::Qp => ContactStage::Qp(ContactQp::new(&sys.constraints)),
+            ContactMethod::Qp => ContactStage::Qp(Box::new(ContactQp::new(&sys.constraints))),
             ContactMethod::Simple => ContactStage::Simple(SimpleResponse::default()),
         });
         Ok(Stages {
@@ -351,7 +351,16 @@ impl ContactStage {
     ) -> Result<ContactReport, ContactError> {
         match self {
             ContactStage::Qp(qp) => {
-                let q = qp.resolve(&sys.contacts, &sys.layout, &sys.mass, v0, &mut s.x, &mut s.v, h, w)?;
+                let q = qp.resolve(
+                    &sys.contacts,
+                    &sys.layout,
+                    &sys.mass,
+                    v0,
+                    &mut s.x,
+                    &mut s.v,
+                    h,
+                    w,
+                )?;
                 Ok(ContactReport {
                     solves: q.solves,
                     iterations: q.iterations,
@@ -359,7 +368,16 @@ impl ContactStage {
                 })
             }
             ContactStage::Simple(simple) => {
-                let rows = simple.resolve(&sys.contacts, &sys.layout, &sys.mass, x0, v0, &mut s.x, &mut s.v, h);
+                let rows = simple.resolve(
+                    &sys.contacts,
+                    &sys.layout,
+                    &sys.mass,
+                    x0,
+                    v0,
+                    &mut s.x,
+                    &mut s.v,
+                    h,
+                );
                 // it reflects velocities and moves positions without a force model
                 Ok(ContactReport {
                     restart: rows > 0,

@@ -245,7 +245,10 @@ fn integrator_name(name: &str) -> R<()> {
     }
     Err(Bad::new(
         "integrator.name",
-        format!("unknown integrator \"{name}\" (known: {})", IntegratorKind::names()),
+        format!(
+            "unknown integrator \"{name}\" (known: {})",
+            IntegratorKind::names()
+        ),
     ))
 }
 
