@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """Compare two folders of experiment outputs, wall-time columns aside.
 
-usage: compare.py OLD NEW
-Every CSV is compared cell by cell with the columns whose name holds 'wall' or ends in '_s' dropped
-(except t_reached); report.md lines are compared with numbers next to 'ms'/' s wall' ignored only if
-the line mentions wall time; meta.json is compared with provenance removed.
+usage: tools/compare_results.py OLD NEW    (exit 0 and "identical" when they agree)
+Every CSV is compared cell by cell with the wall-time columns (names matching WALL) dropped;
+report.md lines are compared with the table columns headed by a wall time dropped and the
+sentences that quote wall times (or speed ratios drawn from them) masked whole; meta.json is
+compared without its provenance and experiment path. Plots (SVG/PNG) are drawn from these files
+and are not compared.
 """
 import csv, json, os, re, sys
 
