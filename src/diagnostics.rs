@@ -14,6 +14,28 @@ use crate::system::{Energies, System};
 /// Default factor of the energy scale beyond which a run is declared diverged.
 pub const DEFAULT_ENERGY_FACTOR: f64 = 100.0;
 
+/// What the diagnostics found wrong with a completed step's state (all of kind
+/// [`crate::divergence::DivergenceKind::Instability`]); the Display is the run's divergence reason.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum Instability {
+    /// a coordinate or velocity is NaN or infinite
+    #[error("non-finite state")]
+    NonFiniteState,
+    /// the total energy is NaN or infinite
+    #[error("non-finite energy")]
+    NonFiniteEnergy,
+    /// `|E - E0|` exceeds `factor` times the energy scale
+    #[error("energy blow-up: |E - E0| = {drift:.3e} J exceeds {factor} x the energy scale {scale:.3e} J")]
+    EnergyBlowUp {
+        /// `|E - E0|` (J)
+        drift: f64,
+        /// the blow-up factor
+        factor: f64,
+        /// the energy scale (J)
+        scale: f64,
+    },
+}
+
 /// Energy bookkeeping over a run.
 #[derive(Clone, Debug)]
 pub struct EnergyWatch {
@@ -47,21 +69,23 @@ impl EnergyWatch {
         }
     }
 
-    /// Records the energy at `(x, v)`; returns a reason when it has blown up.
-    pub fn observe(&mut self, sys: &System, x: &[f64], v: &[f64]) -> Option<String> {
+    /// Records the energy at `(x, v)`; returns what blew up when it has (its Display is the
+    /// run's divergence reason).
+    pub fn observe(&mut self, sys: &System, x: &[f64], v: &[f64]) -> Option<Instability> {
         sys.energies(x, v, &mut self.energies);
         let e = self.energies.total();
         self.last = e;
         if !e.is_finite() {
-            return Some("non-finite energy".to_string());
+            return Some(Instability::NonFiniteEnergy);
         }
         let drift = (e - self.initial).abs();
         self.max_abs_drift = self.max_abs_drift.max(drift);
         if drift > self.factor * self.scale {
-            return Some(format!(
-                "energy blow-up: |E - E0| = {drift:.3e} J exceeds {} x the energy scale {:.3e} J",
-                self.factor, self.scale
-            ));
+            return Some(Instability::EnergyBlowUp {
+                drift,
+                factor: self.factor,
+                scale: self.scale,
+            });
         }
         None
     }

@@ -14,7 +14,8 @@
 //! - [`step`] runs one step as a list of stages: the integrator ([`integrate`]), then the
 //!   projection of the hard constraints, then the contact resolution. Implicit integrators build
 //!   and factor sparse matrices with [`linalg`], which knows matrices and solvers only.
-//! - [`run`] steps a system to its end time, watching energies and divergence ([`diagnostics`]);
+//! - [`run`] steps a system to its end time, watching energies and divergence ([`diagnostics`]),
+//!   and names what ended a diverged run by its kind ([`divergence`]);
 //!   [`output`] writes the contract's files, with [`provenance`] and the [`limits`] on sizes.
 //! - [`experiment`] sweeps runs over integrators, steps and parameters, against references, and
 //!   writes reports and plots.
@@ -28,6 +29,7 @@ pub mod bench;
 pub mod constraint;
 pub mod contact;
 pub mod diagnostics;
+pub mod divergence;
 pub mod experiment;
 pub mod generate;
 pub mod integrate;

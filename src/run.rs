@@ -13,7 +13,9 @@
 use crate::constraint::rows::Multipliers;
 use crate::constraint::{Method, RowValues};
 use crate::contact::ContactRow;
-use crate::diagnostics::{EnergyWatch, DEFAULT_ENERGY_FACTOR};
+use crate::diagnostics::{EnergyWatch, Instability, DEFAULT_ENERGY_FACTOR};
+pub use crate::divergence::DivergenceKind;
+use crate::divergence::Failure;
 use crate::integrate::{IntegratorKind, Options};
 use crate::state::State;
 use crate::step::{resolve_method, StepStats, Stepper};
@@ -224,6 +226,8 @@ pub struct Divergence {
     pub t: f64,
     /// why
     pub reason: String,
+    /// what kind of failure: instability, solver, step-underflow or constraint-drift
+    pub kind: DivergenceKind,
 }
 
 /// How a run ended: `"completed"` or `"diverged"` in summary.json and results.csv.
@@ -551,16 +555,16 @@ impl Recorder {
 
     /// After a completed step: the constraint monitor, the finiteness and energy tests (a reason
     /// when the run diverged) and the record every `every`-th step.
-    fn after_step(&mut self, sys: &System, s: &State, record: bool) -> Option<String> {
+    fn after_step(&mut self, sys: &System, s: &State, record: bool) -> Option<Instability> {
         if self.has_constraints {
             self.mon.observe(sys, s);
         }
         if !s.is_finite() {
-            return Some("non-finite state".into());
+            return Some(Instability::NonFiniteState);
         }
-        if let Some(reason) = self.watch.observe(sys, &s.x, &s.v) {
+        if let Some(found) = self.watch.observe(sys, &s.x, &s.v) {
             self.record(sys, s);
-            return Some(reason);
+            return Some(found);
         }
         if record {
             self.record(sys, s);
@@ -575,19 +579,28 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let mut recorder = Recorder::new(sys, &state, cfg, method);
     let setup_start = Instant::now();
     let made = match IntegratorKind::from_name(&cfg.integrator) {
-        None => Err(format!("unknown integrator '{}'", cfg.integrator)),
-        Some(kind) => Stepper::new(kind, sys, &cfg.opts).map_err(|e| format!("set-up failed: {e}")),
+        None => Err((
+            format!("unknown integrator '{}'", cfg.integrator),
+            DivergenceKind::of(&Failure::UnknownIntegrator),
+        )),
+        Some(kind) => Stepper::new(kind, sys, &cfg.opts).map_err(|e| {
+            (
+                format!("set-up failed: {e}"),
+                DivergenceKind::of(&Failure::Step(&e)),
+            )
+        }),
     };
     let setup_s = setup_start.elapsed().as_secs_f64();
     let loop_start = Instant::now();
     let end = match made {
-        Err(reason) => LoopEnd {
+        Err((reason, kind)) => LoopEnd {
             stats: StepStats::default(),
             steps: 0,
             divergence: Some(Divergence {
                 step: 0,
                 t: state.t,
                 reason,
+                kind,
             }),
         },
         Ok(mut stepper) => step_loop(sys, &mut state, cfg, &mut stepper, &mut recorder, &loop_start),
@@ -627,11 +640,12 @@ fn step_loop(
         };
         let h = t_next - state.t;
         let t_start = state.t;
-        let diverged = |reason| {
+        let diverged = |reason, kind| {
             Some(Divergence {
                 step: i + 1,
                 t: t_start,
                 reason,
+                kind,
             })
         };
         match stepper.step(sys, state, h) {
@@ -639,15 +653,15 @@ fn step_loop(
             Err(e) => {
                 // the failed step's work counts too
                 end.stats += e.work();
-                end.divergence = diverged(e.to_string());
+                end.divergence = diverged(e.to_string(), DivergenceKind::of(&Failure::Step(&e)));
                 break;
             }
         }
         state.t = t_next;
         end.steps = i + 1;
         let record = end.steps.is_multiple_of(every) || end.steps == n;
-        if let Some(reason) = recorder.after_step(sys, state, record) {
-            end.divergence = diverged(reason);
+        if let Some(found) = recorder.after_step(sys, state, record) {
+            end.divergence = diverged(found.to_string(), DivergenceKind::of(&Failure::Diagnostic(found)));
             break;
         }
         if end.steps.is_multiple_of(PROGRESS_STRIDE) {

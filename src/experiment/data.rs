@@ -6,7 +6,9 @@
 //! ([`crate::step::StepStats`]): the ones named in [`RESULT_TAIL`] as typed columns, and after
 //! them every other field of the struct, in its declaration order ([`more_stat_names`]). Those
 //! columns are derived from the struct by serializing it, so a statistic added to `StepStats`
-//! appears in results.csv without further edits.
+//! appears in results.csv without further edits. The last column, [`KIND_COLUMN`], is the kind
+//! of a diverged run's failure ([`crate::divergence::DivergenceKind`]; empty when completed): it
+//! comes after every other column so that none of them moves.
 
 use crate::run::Outcome;
 use crate::step::StepStats;
@@ -37,6 +39,9 @@ pub const RESULT_TAIL: [&str; 11] = [
     "energy_max_abs_drift",
     "t_reached",
 ];
+
+/// The last column of results.csv: the divergence kind (empty when the run completed).
+pub const KIND_COLUMN: &str = "divergence_kind";
 
 /// One run: a row of results.csv.
 #[derive(Clone, Debug, PartialEq)]
@@ -83,6 +88,9 @@ pub struct ResultRow {
     pub t_reached: f64,
     /// the other statistics of `stats`, rendered, in the order of [`more_stat_names`]
     pub more_stats: Vec<String>,
+    /// the kind of failure (empty when completed): "instability", "solver", "step-underflow",
+    /// "constraint-drift"
+    pub divergence_kind: String,
 }
 
 /// Every field of `stats` as (name, value) in the struct's declaration order, read off its serde
@@ -167,6 +175,11 @@ impl ResultRow {
             energy_max_abs_drift: s.energy.max_abs_drift,
             t_reached: s.t_reached,
             more_stats: more_stat_fields(&s.stats).into_iter().map(|(_, v)| v).collect(),
+            divergence_kind: s
+                .divergence
+                .as_ref()
+                .map(|d| d.kind.name().to_string())
+                .unwrap_or_default(),
         }
     }
 
@@ -201,6 +214,7 @@ impl ResultRow {
             self.t_reached.to_string(),
         ]);
         c.extend(self.more_stats.iter().cloned());
+        c.push(self.divergence_kind.clone());
         c
     }
 }
@@ -211,6 +225,7 @@ pub fn results_header(keys: &[String]) -> Vec<String> {
     h.extend(keys.iter().cloned());
     h.extend(RESULT_TAIL.iter().map(|s| s.to_string()));
     h.extend(more_stat_names());
+    h.push(KIND_COLUMN.to_string());
     h
 }
 
@@ -276,9 +291,19 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<ResultRow>, Stri
                     parse::<f64>(v, &w(name)).map(|_| v.to_string())
                 })
                 .collect::<Result<_, _>>()?,
+            divergence_kind: read_kind(f(t + 11 + more.len()), &w(KIND_COLUMN))?,
         });
     }
     Ok(rows)
+}
+
+/// A `divergence_kind` cell: empty or a kind's name.
+fn read_kind(s: &str, what: &str) -> Result<String, String> {
+    if s.is_empty() || crate::divergence::DivergenceKind::from_name(s).is_some() {
+        Ok(s.to_string())
+    } else {
+        Err(format!("{what}: not a divergence kind: \"{s}\""))
+    }
 }
 
 /// One stability frontier point: a row of stability.csv.
@@ -302,6 +327,9 @@ pub struct StabRow {
     pub omega_max: Option<f64>,
     /// trial runs made
     pub trials: usize,
+    /// the kind of failure of the smallest unstable step tried, the run at the frontier (empty
+    /// when no trial failed)
+    pub divergence_kind: String,
 }
 
 /// Header of stability.csv.
@@ -312,9 +340,16 @@ pub fn stability_header(keys: &[String]) -> Vec<String> {
         .collect();
     h.extend(keys.iter().cloned());
     h.extend(
-        ["limit", "omega_max", "h_omega_max", "trials", "task_index"]
-            .iter()
-            .map(|s| s.to_string()),
+        [
+            "limit",
+            "omega_max",
+            "h_omega_max",
+            "trials",
+            "task_index",
+            KIND_COLUMN,
+        ]
+        .iter()
+        .map(|s| s.to_string()),
     );
     h
 }
@@ -339,6 +374,7 @@ pub fn write_stability(path: &Path, keys: &[String], rows: &[StabRow]) -> Result
             opt(r.h_max_stable.zip(r.omega_max).map(|(h, w)| h * w)),
             r.trials.to_string(),
             r.task_index.to_string(),
+            r.divergence_kind.clone(),
         ]);
         w.write_record(c).map_err(|e| e.to_string())?;
     }
@@ -374,6 +410,7 @@ pub fn read_stability(path: &Path, keys: &[String]) -> Result<Vec<StabRow>, Stri
             omega_max: parse_opt(f(t + 1), &file)?,
             trials: parse(f(t + 3), &file)?,
             task_index: parse(f(t + 4), &file)?,
+            divergence_kind: read_kind(f(t + 5), &file)?,
         });
     }
     Ok(out)

@@ -7,6 +7,7 @@ use super::lookup;
 use super::plot::{self, Kind, Plot, Scale, Series};
 use super::spec::{render_value, ErrorNorm, Reference, Spec, StabilitySpec};
 use super::Meta;
+use crate::divergence::DivergenceKind;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -832,6 +833,12 @@ fn stability_section(
     );
     let _ = writeln!(body, "![stability map]({f})\n");
     stability_table(body, stab);
+    let kinds: Vec<&str> = stab.iter().map(|r| r.divergence_kind.as_str()).collect();
+    let _ = writeln!(
+        body,
+        "At the frontier, the failing run just above it: {}\n",
+        kind_tally(&kinds)
+    );
     for name in &st.integrators {
         if let Some(s) = stability_finding(st, stab, name) {
             findings.push(s);
@@ -865,6 +872,7 @@ fn stability_series(st: &StabilitySpec, stab: &[StabRow]) -> Vec<Series> {
             });
         }
     }
+    series.extend(kind_series(stab));
     let mut bound: Vec<(f64, f64)> = stab.iter().map(|r| (r.stiffness, 2.0 / r.omega)).collect();
     bound.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
     bound.dedup();
@@ -893,6 +901,39 @@ fn stability_series(st: &StabilitySpec, stab: &[StabRow]) -> Vec<Series> {
         });
     }
     series
+}
+
+/// The frontier points coloured by the kind of failure just above them (stability.csv's
+/// `divergence_kind`): one series of markers per kind that occurs, so that "the method is
+/// unstable here" and "the solver gave up here" differ in colour.
+fn kind_series(stab: &[StabRow]) -> Vec<Series> {
+    DivergenceKind::ALL
+        .iter()
+        .filter_map(|k| {
+            let mut pts: Vec<(f64, f64)> = stab
+                .iter()
+                .filter(|r| r.divergence_kind == k.name())
+                .filter_map(|r| r.h_max_stable.map(|h| (r.stiffness, h)))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            (!pts.is_empty()).then(|| Series {
+                label: format!("above it: {k}"),
+                points: pts,
+                kind: Kind::Points,
+                color: kind_color(*k),
+            })
+        })
+        .collect()
+}
+
+/// The colour index of a divergence kind on the stability map.
+fn kind_color(k: DivergenceKind) -> usize {
+    match k {
+        DivergenceKind::Instability => 3,
+        DivergenceKind::Solver => 11,
+        DivergenceKind::StepUnderflow => 6,
+        DivergenceKind::ConstraintDrift => 5,
+    }
 }
 
 /// The table of the stability frontier, one row per task.
@@ -1011,20 +1052,56 @@ fn divergence_reasons(body: &mut String, rows: &[ResultRow]) {
         return;
     }
     let _ = writeln!(body, "### Why runs diverged\n");
+    let _ = writeln!(body, "{}\n", kind_counts(&div));
     for r in div.iter().take(40) {
         let _ = writeln!(
             body,
-            "- run {} ({}, dt = {} s): {}",
+            "- run {} ({}, dt = {} s): {} [{}]",
             r.run_index,
             r.integrator,
             g(r.dt),
-            r.reason
+            r.reason,
+            r.divergence_kind
         );
     }
     if div.len() > 40 {
         let _ = writeln!(body, "- … and {} more (see results.csv)", div.len() - 40);
     }
     let _ = writeln!(body);
+}
+
+/// How many of the diverged runs `div` failed by each kind (in [`DivergenceKind::ALL`]'s order),
+/// e.g. "By kind: 12 instability (...), 2 solver (...).".
+fn kind_counts(div: &[&ResultRow]) -> String {
+    let kinds: Vec<&str> = div.iter().map(|r| r.divergence_kind.as_str()).collect();
+    format!("By kind: {}", kind_tally(&kinds))
+}
+
+/// The kinds named in `kinds` counted, e.g. "12 instability (the method is unstable: ...), 2
+/// solver (the solver gave up: ...)." ("none failed." when there are none).
+fn kind_tally(kinds: &[&str]) -> String {
+    let parts: Vec<String> = DivergenceKind::ALL
+        .iter()
+        .filter_map(|k| {
+            let n = kinds.iter().filter(|s| **s == k.name()).count();
+            (n > 0).then(|| format!("{n} {k} ({})", kind_meaning(*k)))
+        })
+        .collect();
+    if parts.is_empty() {
+        "none failed.".to_string()
+    } else {
+        format!("{}.", parts.join(", "))
+    }
+}
+
+/// What a divergence kind says about the method, in the report's words.
+fn kind_meaning(k: DivergenceKind) -> &'static str {
+    match k {
+        DivergenceKind::Instability => "the method is unstable: energy blow-up or non-finite state",
+        DivergenceKind::Solver => "the solver gave up: Newton, a factorization, CG or the QP",
+        DivergenceKind::StepUnderflow => "the adaptive step size underflowed",
+        DivergenceKind::ConstraintDrift => "the constraints could not be kept: projection or multipliers",
+    }
 }
 
 /// `## Findings`.

@@ -6,6 +6,7 @@ use super::super::data::StabRow;
 use super::super::spec::{render_value, Spec, StabilitySpec};
 use super::config::options;
 use super::prepare::Prepared;
+use crate::divergence::DivergenceKind;
 use crate::experiment::lookup;
 use crate::model::Stiffness;
 use crate::run::{simulate, RunConfig};
@@ -36,7 +37,8 @@ pub fn omega_max_linear(sys: &System, x: &[f64], v: &[f64]) -> Option<f64> {
 }
 
 /// The stability frontier of task `k`: the largest step for which a run over `periods` periods of
-/// the stiffest spring neither diverges nor lets the energy leave `energy_factor` times its scale.
+/// the stiffest spring neither diverges nor lets the energy leave `energy_factor` times its scale;
+/// with the kind of the failure of the smallest unstable step tried (the run at the frontier).
 pub fn frontier(spec: &Spec, prep: &Prepared, k: usize) -> StabRow {
     let st = spec.stability.as_ref().expect("stability");
     let ni = st.integrators.len();
@@ -64,6 +66,8 @@ pub fn frontier(spec: &Spec, prep: &Prepared, k: usize) -> StabRow {
     let base = options(spec, sc);
     let max_steps = 2_000_000usize;
     let mut trials = 0usize;
+    // the smallest unstable step tried and the kind of its failure: the kind at the frontier
+    let mut boundary: Option<(f64, DivergenceKind)> = None;
     // Some(stable) of a run with step h; None when it would exceed the step budget
     let mut trial = |h: f64| -> Option<bool> {
         let t_end = (st.periods * period).max(st.min_steps as f64 * h);
@@ -77,6 +81,11 @@ pub fn frontier(spec: &Spec, prep: &Prepared, k: usize) -> StabRow {
         cfg.every = cfg.n_steps();
         cfg.energy_factor = st.energy_factor;
         let o = simulate(&sc.system, sc.state.clone(), &cfg);
+        if let Some(d) = &o.summary.divergence {
+            if boundary.is_none_or(|(b, _)| h < b) {
+                boundary = Some((h, d.kind));
+            }
+        }
         Some(lookup::completed(&o))
     };
     let h0 = (1.0 / omega).clamp(st.h_min, st.h_max);
@@ -92,6 +101,9 @@ pub fn frontier(spec: &Spec, prep: &Prepared, k: usize) -> StabRow {
         limit: limit.to_string(),
         omega_max,
         trials,
+        divergence_kind: boundary
+            .map(|(_, kind)| kind.name().to_string())
+            .unwrap_or_default(),
     }
 }
 
