@@ -44,7 +44,7 @@ pub enum DivergenceKind {
 
 /// What ended a run, as the step loop sees it.
 #[derive(Clone, Copy, Debug)]
-pub enum Failure<'a> {
+pub enum RunEnd<'a> {
     /// a step of the pipeline (or its set-up) failed
     Step(&'a StepFailure),
     /// the diagnostics after a completed step
@@ -78,7 +78,7 @@ impl DivergenceKind {
     }
 
     /// The kind of the failure `f`: one exhaustive match over the typed errors.
-    pub fn of(f: &Failure) -> DivergenceKind {
+    pub fn of(f: &RunEnd) -> DivergenceKind {
         use DivergenceKind::*;
         let constraint = |e: &ConstraintError| match e {
             ConstraintError::Rows(RowError::Factorization(_) | RowError::NonFinite) => ConstraintDrift,
@@ -92,18 +92,18 @@ impl DivergenceKind {
             ConstraintError::KktNeedsDirect => Solver,
         };
         match f {
-            Failure::Diagnostic(
+            RunEnd::Diagnostic(
                 Found::NonFiniteState | Found::NonFiniteEnergy | Found::EnergyBlowUp { .. },
             ) => Instability,
-            Failure::UnknownIntegrator => Solver,
-            Failure::Step(StepFailure::Contact { cause, .. }) => match cause {
+            RunEnd::UnknownIntegrator => Solver,
+            RunEnd::Step(StepFailure::Contact { cause, .. }) => match cause {
                 ContactError::Settings(_)
                 | ContactError::SetUp(_)
                 | ContactError::Unsolved { .. }
                 | ContactError::NonFinite => Solver,
             },
-            Failure::Step(StepFailure::Projection { cause, .. }) => constraint(cause),
-            Failure::Step(StepFailure::Integrator(e)) => match e.cause() {
+            RunEnd::Step(StepFailure::Projection { cause, .. }) => constraint(cause),
+            RunEnd::Step(StepFailure::Integrator(e)) => match e.cause() {
                 StepError::Linalg(
                     LinalgError::Factorization(_)
                     | LinalgError::Inaccurate(_)
@@ -135,7 +135,7 @@ mod tests {
     use crate::step::StepStats;
 
     fn step(e: StepError) -> DivergenceKind {
-        DivergenceKind::of(&Failure::Step(&StepFailure::Integrator(e)))
+        DivergenceKind::of(&RunEnd::Step(&StepFailure::Integrator(e)))
     }
 
     #[test]
@@ -183,12 +183,12 @@ mod tests {
             cause: shake,
             work: work.clone(),
         };
-        assert_eq!(DivergenceKind::of(&Failure::Step(&projection)), ConstraintDrift);
+        assert_eq!(DivergenceKind::of(&RunEnd::Step(&projection)), ConstraintDrift);
         let contact = StepFailure::Contact {
             cause: ContactError::NonFinite,
             work,
         };
-        assert_eq!(DivergenceKind::of(&Failure::Step(&contact)), Solver);
+        assert_eq!(DivergenceKind::of(&RunEnd::Step(&contact)), Solver);
         for found in [
             Found::NonFiniteState,
             Found::NonFiniteEnergy,
@@ -198,9 +198,9 @@ mod tests {
                 scale: 1e-3,
             },
         ] {
-            assert_eq!(DivergenceKind::of(&Failure::Diagnostic(found)), Instability);
+            assert_eq!(DivergenceKind::of(&RunEnd::Diagnostic(found)), Instability);
         }
-        assert_eq!(DivergenceKind::of(&Failure::UnknownIntegrator), Solver);
+        assert_eq!(DivergenceKind::of(&RunEnd::UnknownIntegrator), Solver);
     }
 
     #[test]

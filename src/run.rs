@@ -15,7 +15,7 @@ use crate::constraint::{Method, RowValues};
 use crate::contact::ContactRow;
 use crate::diagnostics::{EnergyWatch, Instability, DEFAULT_ENERGY_FACTOR};
 pub use crate::divergence::DivergenceKind;
-use crate::divergence::Failure;
+use crate::divergence::RunEnd;
 use crate::integrate::{IntegratorKind, Options};
 use crate::state::State;
 use crate::step::{resolve_method, StepStats, Stepper};
@@ -581,12 +581,12 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let made = match IntegratorKind::from_name(&cfg.integrator) {
         None => Err((
             format!("unknown integrator '{}'", cfg.integrator),
-            DivergenceKind::of(&Failure::UnknownIntegrator),
+            DivergenceKind::of(&RunEnd::UnknownIntegrator),
         )),
         Some(kind) => Stepper::new(kind, sys, &cfg.opts).map_err(|e| {
             (
                 format!("set-up failed: {e}"),
-                DivergenceKind::of(&Failure::Step(&e)),
+                DivergenceKind::of(&RunEnd::Step(&e)),
             )
         }),
     };
@@ -653,7 +653,7 @@ fn step_loop(
             Err(e) => {
                 // the failed step's work counts too
                 end.stats += e.work();
-                end.divergence = diverged(e.to_string(), DivergenceKind::of(&Failure::Step(&e)));
+                end.divergence = diverged(e.to_string(), DivergenceKind::of(&RunEnd::Step(&e)));
                 break;
             }
         }
@@ -661,7 +661,7 @@ fn step_loop(
         end.steps = i + 1;
         let record = end.steps.is_multiple_of(every) || end.steps == n;
         if let Some(found) = recorder.after_step(sys, state, record) {
-            end.divergence = diverged(found.to_string(), DivergenceKind::of(&Failure::Diagnostic(found)));
+            end.divergence = diverged(found.to_string(), DivergenceKind::of(&RunEnd::Diagnostic(found)));
             break;
         }
         if end.steps.is_multiple_of(PROGRESS_STRIDE) {
