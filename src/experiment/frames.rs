@@ -19,7 +19,7 @@
 use super::data::ResultRow;
 use super::exec::{run_config, Prepared};
 use super::lookup;
-use super::plot::{self, Kind, Plot, Scale, Series};
+use super::plot::{self, Kind, Plot, Series};
 use super::spec::{render_value, values_equal, Spec};
 use super::ExperimentError;
 use crate::output::image::{write_png, View};
@@ -451,14 +451,12 @@ fn shape_section(
             }
         }
         let _ = writeln!(md);
-        let plt = Plot {
-            title: "Area error against stiffness".into(),
-            xlabel: keys[0].to_string(),
-            ylabel: "max relative area error".into(),
-            x: Scale::Log,
-            y: Scale::Log,
+        let plt = Plot::log_log(
+            "Area error against stiffness".into(),
+            keys[0].to_string(),
+            "max relative area error".into(),
             series,
-        };
+        );
         plot::draw(&dir.join("shape_error.svg"), &plt)?;
         let _ = writeln!(md, "![area error against {}](shape_error.svg)\n", keys[0]);
     }

@@ -64,6 +64,20 @@ pub struct Plot {
     pub series: Vec<Series>,
 }
 
+impl Plot {
+    /// A plot with both axes logarithmic (work-precision, error against step, stability maps).
+    pub fn log_log(title: String, xlabel: String, ylabel: String, series: Vec<Series>) -> Plot {
+        Plot {
+            title,
+            xlabel,
+            ylabel,
+            x: Scale::Log,
+            y: Scale::Log,
+            series,
+        }
+    }
+}
+
 /// A stable colour for index `i` (integrators use their index in `INTEGRATORS`).
 pub fn color(i: usize) -> RGBColor {
     const C: [RGBColor; 12] = [

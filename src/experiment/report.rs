@@ -541,14 +541,12 @@ fn combo_plots(dir: &Path, cb: &Combo, body: &mut String) -> Result<(), String> 
     let f1 = format!("work_precision{suffix}.svg");
     plot::draw(
         &dir.join(&f1),
-        &Plot {
-            title: format!("Work-precision: error against wall time{title_tail}"),
-            xlabel: "wall time of the run (s)".into(),
-            ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
-            x: Scale::Log,
-            y: Scale::Log,
-            series: wp,
-        },
+        &Plot::log_log(
+            format!("Work-precision: error against wall time{title_tail}"),
+            "wall time of the run (s)".into(),
+            format!("error, {} ({unit})", spec.error_norm.name()),
+            wp,
+        ),
     )?;
     eh.push(Series {
         label: "dashed: nominal order of the integrator of the same colour".into(),
@@ -559,14 +557,12 @@ fn combo_plots(dir: &Path, cb: &Combo, body: &mut String) -> Result<(), String> 
     let f2 = format!("error_vs_h{suffix}.svg");
     plot::draw(
         &dir.join(&f2),
-        &Plot {
-            title: format!("Error against step, with nominal order slopes{title_tail}"),
-            xlabel: "step dt (s)".into(),
-            ylabel: format!("error, {} ({unit})", spec.error_norm.name()),
-            x: Scale::Log,
-            y: Scale::Log,
-            series: eh,
-        },
+        &Plot::log_log(
+            format!("Error against step, with nominal order slopes{title_tail}"),
+            "step dt (s)".into(),
+            format!("error, {} ({unit})", spec.error_norm.name()),
+            eh,
+        ),
     )?;
     let _ = writeln!(body, "## Work-precision{title_tail}\n");
     let _ = writeln!(
