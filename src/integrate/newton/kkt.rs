@@ -1,0 +1,296 @@
+//! The constrained Newton solve ([`Constrained`]) on `(v, mu)` with the KKT rows ([`KktRows`]).
+
+use super::{roundoff_floor, vmax, Problem, Strategy, Work};
+use crate::constraint::rows::{border_rows, row_weights};
+use crate::constraint::RowValues;
+use crate::integrate::{Options, StepError};
+use crate::linalg::{BorderRows, ImplicitMatrix, KktMatrix, SolveCounts};
+use crate::model::Stiffness;
+use crate::system::System;
+
+/// The velocity-level constraint rows of a constrained Newton solve (the KKT system).
+///
+/// With hard constraints `C(x) = 0` kept inside the implicit step, the unknowns are the velocity
+/// `v` and the constraint impulses `mu` (N s for a rod), the constraint is imposed at the
+/// position `xc = xb (+) gc v` the step ends on (`gc = g` for backward Euler and BDF2, `gc = h`
+/// for the midpoint rule, whose Newton unknown is the midpoint velocity), and its force acts
+/// along the normals at the point `x = xb (+) g v` where the forces are evaluated:
+///
+/// ```text
+/// R(v, mu) = M (v - vb) - g f(x, v) - J(x)^T mu = 0,       C(xc) = 0
+/// ```
+/// For backward Euler and BDF2 `x = xc`. For the midpoint rule the force along the midpoint
+/// normals `J(xm)` keeps the scheme symmetric in time (a constraint force along the end normals
+/// `J(x1)` dissipates energy at a rate O(h): it has a component against the motion).
+/// Each iteration solves, with `R0 = M (v - vb) - g f` (the residual without constraint force),
+/// `J` at `x` and `C` at `xc`,
+///
+/// ```text
+/// [ A   J^T  ] [ dv     ]   [ -R0              ]    C(xc + gc dv) ~ C + gc J dv = 0,
+/// [ J  -eps I] [ -mu_new] = [ -C / gc + eps mu ]    so J dv = -C/gc: the drift of C is corrected
+/// ```
+/// (the lower rows are `J dv + eps (mu_new - mu) = -C/gc`, in increments of `mu`, so that at the
+/// fixed point `dv = 0, mu_new = mu` the condition holds exactly: with `-C/gc` alone the
+/// compliance `eps` of [`KktMatrix`] biased the solution to `C = -gc eps mu`, about 1e-13 m on a
+/// 1 kg pendulum at h = 0.01, a scaled residual of 1e-11 m/s that a tolerance below it never
+/// reached)
+/// (the linearization of the position-level condition, not `J v = 0`, so that constraint drift
+/// does not accumulate; for the midpoint rule `J(xm)` stands in for `J(x1)` in the lower block,
+/// which keeps the matrix symmetric and costs a linear rate `~ |v| h / (2 l)` of convergence, the
+/// angle between the two normals, since the residuals are exact), then line-searches `(v, mu) += alpha (dv, mu_new - mu)` on the merit
+/// `sum_i R_i^2 / m_i + sum_r (C_r / gc)^2 / (J_r W J_r^T)` (both in kg m^2/s^2). The derivative of
+/// `J^T mu` with respect to `v` (the constraints' geometric stiffness, `gc sum mu_r H_r`) is left
+/// out of `A`: it is of relative size `g^2 |lambda| / (m l)`, so Newton converges linearly at that
+/// rate (two to four iterations at the steps of interest). It stops when both
+/// `max |R_i / m_i|` and `max |C_r| / gc` are below `atol + rtol max |v|` or their round-off
+/// floors: for `R`, the plain floor (`roundoff_floor`) plus the constraint force's
+/// `64 eps max_i |(J^T mu)_i| / m_i` (`R = R0 - J^T mu` cancels near the solution); for `C`,
+/// `64 eps (1 + max |xc|) / gc` (the evaluation of `C` at positions of size `|xc|`).
+pub struct KktRows {
+    /// the bordered matrix and its factorization
+    pub kkt: KktMatrix,
+    /// the rows as the KKT matrix's plain data
+    border: BorderRows,
+    /// the rows at the current iterate and at the line search's trial point
+    now: RowPoint,
+    trial: RowPoint,
+    z: Vec<f64>,
+    /// the impulses of the last step (N s); a warm start for the next
+    pub mu: Vec<f64>,
+    mu_new: Vec<f64>,
+    mu_try: Vec<f64>,
+    w: Vec<f64>,
+    jt: Vec<f64>,
+}
+
+/// The constraint rows at one iterate: `J` (and `C`) at the force point `x`, `C` at `xc`.
+struct RowPoint {
+    vals: RowValues,
+    cvals: RowValues,
+    xc: Vec<f64>,
+}
+
+impl RowPoint {
+    /// `J` at `x` and `C` at `xc = xb (+) gc v` (the same point unless `gc != g`).
+    fn eval(&mut self, p: &Problem, x: &[f64], v: &[f64]) {
+        let set = &p.sys.constraints;
+        set.eval(x, None, &mut self.vals);
+        if p.gc != p.g {
+            self.xc.copy_from_slice(p.xb);
+            p.sys.layout.advance(&mut self.xc, v, p.gc);
+            set.eval(&self.xc, None, &mut self.cvals);
+        } else {
+            self.xc.copy_from_slice(x);
+        }
+    }
+    /// `C` at `xc`.
+    fn c(&self, p: &Problem) -> &[f64] {
+        if p.gc != p.g {
+            &self.cvals.c
+        } else {
+            &self.vals.c
+        }
+    }
+}
+
+impl KktRows {
+    pub(super) fn new(sys: &System, matrix: &ImplicitMatrix) -> Result<Self, StepError> {
+        let set = &sys.constraints;
+        let (m, nx, nv) = (set.n_rows(), sys.layout.nx(), sys.nv());
+        let border = border_rows(set);
+        let point = || RowPoint {
+            vals: set.values(),
+            cvals: set.values(),
+            xc: vec![0.0; nx],
+        };
+        Ok(KktRows {
+            kkt: KktMatrix::new(matrix, &border)?,
+            border,
+            now: point(),
+            trial: point(),
+            z: vec![0.0; matrix.n() + m],
+            mu: vec![0.0; m],
+            mu_new: vec![0.0; m],
+            mu_try: vec![0.0; m],
+            w: vec![0.0; m],
+            jt: vec![0.0; nv],
+        })
+    }
+
+    /// The linearized step's KKT solve (see `Newton::linear_solve`): `rhs` (free coordinates)
+    /// becomes `dv`, the row targets are `J dv = -(C0 / h + J v0 + h/2 Jdot v0)`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn linear_solve(
+        &mut self,
+        matrix: &ImplicitMatrix,
+        sys: &System,
+        x0: &[f64],
+        v0: &[f64],
+        h: f64,
+        rhs: &mut [f64],
+        counts: &mut SolveCounts,
+    ) -> Result<(), StepError> {
+        let vals = &mut self.now.vals;
+        sys.constraints.eval(x0, Some(v0), vals);
+        self.kkt.fill(matrix, &vals.jac, &sys.mass.inv_m);
+        counts.factorizations += 1;
+        self.kkt.factor()?;
+        let n = matrix.n();
+        self.z[..n].copy_from_slice(rhs);
+        for r in 0..self.mu.len() {
+            self.z[n + r] = -(vals.c[r] / h + vals.cdot[r] + 0.5 * h * vals.jdot_v[r]);
+        }
+        counts.solves += 1;
+        self.kkt.solve(&mut self.z)?;
+        rhs.copy_from_slice(&self.z[..n]);
+        for r in 0..self.mu.len() {
+            self.mu[r] = -self.z[n + r];
+        }
+        Ok(())
+    }
+
+    /// Round-off floor of the constraint force in the scaled residual (m/s):
+    /// `64 eps max_i |(J^T mu)_i| / m_i` (`J` at the current iterate). Near the solution
+    /// `R_i = R0_i - (J^T mu)_i` is the difference of two nearly equal terms, each computed to a
+    /// relative `eps`.
+    fn force_floor(&mut self, sys: &System) -> f64 {
+        self.jt.iter_mut().for_each(|a| *a = 0.0);
+        sys.constraints.add_jt(&self.now.vals, &self.mu, &mut self.jt);
+        let inv_m = &sys.mass.inv_m;
+        let max = self
+            .jt
+            .iter()
+            .zip(inv_m)
+            .fold(0.0f64, |m, (f, im)| m.max((f * im).abs()));
+        64.0 * f64::EPSILON * max
+    }
+
+    /// The constrained merit at the current (`trial` false) or trial point: `(merit,
+    /// max |R_i / m_i|, max |C_r| / gc)` with `R = r0 - J^T mu`.
+    fn merit(&mut self, p: &Problem, r0: &[f64], trial: bool) -> (f64, f64, f64) {
+        let (pt, mu) = if trial {
+            (&self.trial, &self.mu_try)
+        } else {
+            (&self.now, &self.mu)
+        };
+        let inv_m = &p.sys.mass.inv_m;
+        self.jt.iter_mut().for_each(|a| *a = 0.0);
+        p.sys.constraints.add_jt(&pt.vals, mu, &mut self.jt);
+        let (mut merit, mut sr, mut sc) = (0.0, 0.0f64, 0.0f64);
+        for i in 0..r0.len() {
+            let im = inv_m[i];
+            if im != 0.0 {
+                let r = r0[i] - self.jt[i];
+                merit += r * r * im;
+                sr = sr.max((r * im).abs());
+            }
+        }
+        row_weights(&self.border, &pt.vals.jac, inv_m, &mut self.w);
+        for (r, &c) in pt.c(p).iter().enumerate() {
+            if self.w[r] > 0.0 {
+                let e = c / p.gc;
+                merit += e * e / self.w[r];
+                sc = sc.max(e.abs());
+            }
+        }
+        (merit, sr, sc)
+    }
+}
+
+/// The constrained solve on `(v, mu)` with the KKT system (see [`KktRows`]).
+pub(super) struct Constrained<'a> {
+    rows: &'a mut KktRows,
+    gc: f64,
+    merit: f64,
+    sr: f64,
+    sc: f64,
+}
+
+impl<'a> Constrained<'a> {
+    /// The solve on `rows`, the constraints imposed at `xb (+) gc v`.
+    pub(super) fn new(rows: &'a mut KktRows, gc: f64) -> Self {
+        Constrained {
+            rows,
+            gc,
+            merit: 0.0,
+            sr: 0.0,
+            sc: 0.0,
+        }
+    }
+
+    /// Round-off floor of `max |C_r| / gc` at the current iterate.
+    fn cfloor(&self) -> f64 {
+        64.0 * f64::EPSILON * (1.0 + vmax(&self.rows.now.xc)) / self.gc
+    }
+}
+
+impl Strategy for Constrained<'_> {
+    fn mode(&self, opts: &Options) -> Stiffness {
+        opts.stiffness
+    }
+    fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], r: &[f64], _rm: (f64, f64)) {
+        self.rows.now.eval(p, x, v);
+        (self.merit, self.sr, self.sc) = self.rows.merit(p, r, false);
+    }
+    fn merit(&self) -> f64 {
+        self.merit
+    }
+    fn converged(&self, tolv: f64, floor: f64) -> bool {
+        self.sr <= tolv.max(floor) && self.sc <= tolv.max(self.cfloor())
+    }
+    fn residual(&self) -> f64 {
+        self.sr.max(self.sc)
+    }
+    fn direction(
+        &mut self,
+        p: &Problem,
+        m: &ImplicitMatrix,
+        w: &mut Work,
+        counts: &mut SolveCounts,
+    ) -> Result<f64, StepError> {
+        let rows = &mut *self.rows;
+        let floor = roundoff_floor(m, &w.x, p.sys, p.g) + rows.force_floor(p.sys);
+        rows.kkt.fill(m, &rows.now.vals.jac, &p.sys.mass.inv_m);
+        counts.factorizations += 1;
+        rows.kkt.factor()?;
+        let n = m.n();
+        for (o, &d) in rows.z[..n].iter_mut().zip(&m.dof_of) {
+            *o = -w.r[d];
+        }
+        // the lower rows in increments of mu: J dv + eps (mu_new - mu) = -C/gc, so that the
+        // compliance eps of the matrix does not bias the solution (C = -gc eps mu)
+        let eps = rows.kkt.eps;
+        for (r, &c) in rows.now.c(p).iter().enumerate() {
+            rows.z[n + r] = -c / p.gc + eps * rows.mu[r];
+        }
+        counts.solves += 1;
+        rows.kkt.solve(&mut rows.z)?;
+        m.scatter(&rows.z[..n], &mut w.dv);
+        for (mu, z) in rows.mu_new.iter_mut().zip(&rows.z[n..]) {
+            *mu = -z;
+        }
+        Ok(floor)
+    }
+    fn try_step(&mut self, p: &Problem, w: &Work, alpha: f64, _rm: (f64, f64)) -> bool {
+        let rows = &mut *self.rows;
+        for r in 0..rows.mu.len() {
+            rows.mu_try[r] = rows.mu[r] + alpha * (rows.mu_new[r] - rows.mu[r]);
+        }
+        rows.trial.eval(p, &w.x_try, &w.v_try);
+        let (m_try, sr_try, sc_try) = rows.merit(p, &w.r_try, true);
+        if !(m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * self.merit) {
+            return false;
+        }
+        std::mem::swap(&mut rows.now, &mut rows.trial);
+        std::mem::swap(&mut rows.mu, &mut rows.mu_try);
+        (self.merit, self.sr, self.sc) = (m_try, sr_try, sc_try);
+        true
+    }
+    fn retry(&mut self) -> bool {
+        false
+    }
+    fn small_step_converged(&self, tolv: f64) -> bool {
+        self.sc <= tolv.max(self.cfloor())
+    }
+    fn after_step(&mut self, _m: &ImplicitMatrix, _opts: &Options) {}
+}

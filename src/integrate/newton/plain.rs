@@ -1,0 +1,128 @@
+//! The unconstrained Newton solve ([`Plain`]): the implicit matrix and its linear solver, the
+//! line search on the incremental potential or the residual merit (see the parent module).
+
+use super::{roundoff_floor, Problem, Strategy, Work};
+use crate::integrate::{Options, StepError};
+use crate::linalg::{ImplicitMatrix, LinearSolver, SolveCounts};
+use crate::model::Stiffness;
+
+/// The unconstrained solve: the implicit matrix and its [`LinearSolver`]; a step is accepted
+/// when the incremental potential `Phi` (variational forces) or the residual merit decreases by
+/// Armijo; with projected stiffness, slow convergence switches to the exact Jacobian (see the
+/// module documentation).
+pub(super) struct Plain<'a> {
+    solver: &'a mut LinearSolver,
+    r_free: &'a mut [f64],
+    variational: bool,
+    merit: f64,
+    scaled: f64,
+    phi0: f64,
+    slope: f64,
+    scaled_before: f64,
+    use_exact: bool,
+    exact_failed: bool,
+}
+
+impl<'a> Plain<'a> {
+    pub(super) fn new(solver: &'a mut LinearSolver, r_free: &'a mut [f64], variational: bool) -> Self {
+        Plain {
+            solver,
+            r_free,
+            variational,
+            merit: 0.0,
+            scaled: 0.0,
+            phi0: 0.0,
+            slope: 0.0,
+            scaled_before: 0.0,
+            use_exact: false,
+            exact_failed: false,
+        }
+    }
+}
+
+impl Strategy for Plain<'_> {
+    fn mode(&self, opts: &Options) -> Stiffness {
+        if self.use_exact {
+            Stiffness::Exact
+        } else {
+            opts.stiffness
+        }
+    }
+    fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], _r: &[f64], rm: (f64, f64)) {
+        (self.merit, self.scaled) = rm;
+        self.phi0 = if self.variational { p.phi(x, v) } else { 0.0 };
+    }
+    fn merit(&self) -> f64 {
+        self.merit
+    }
+    fn converged(&self, tolv: f64, floor: f64) -> bool {
+        self.scaled <= tolv.max(floor)
+    }
+    fn residual(&self) -> f64 {
+        self.scaled
+    }
+    fn direction(
+        &mut self,
+        p: &Problem,
+        m: &ImplicitMatrix,
+        w: &mut Work,
+        counts: &mut SolveCounts,
+    ) -> Result<f64, StepError> {
+        let floor = roundoff_floor(m, &w.x, p.sys, p.g);
+        self.solver.factor(m, counts)?;
+        self.scaled_before = self.scaled;
+        for (o, &d) in self.r_free.iter_mut().zip(&m.dof_of) {
+            *o = -w.r[d];
+        }
+        self.solver.solve(m, self.r_free, counts)?;
+        m.scatter(self.r_free, &mut w.dv);
+        // the line search is on the incremental potential Phi, or on |M^-1/2 R|^2
+        self.slope = w.r.iter().zip(&w.dv).map(|(r, d)| r * d).sum();
+        Ok(floor)
+    }
+    fn try_step(&mut self, p: &Problem, w: &Work, alpha: f64, rm: (f64, f64)) -> bool {
+        let (m_try, s_try) = rm;
+        let phi_try = if self.variational && self.slope < 0.0 {
+            p.phi(&w.x_try, &w.v_try)
+        } else {
+            f64::NAN
+        };
+        let phi_ok = phi_try.is_finite() && phi_try <= self.phi0 + 1e-4 * alpha * self.slope;
+        let res_ok = m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * self.merit;
+        if !(phi_ok || res_ok) {
+            return false;
+        }
+        self.phi0 = if !self.variational {
+            0.0
+        } else if phi_try.is_finite() {
+            phi_try
+        } else {
+            p.phi(&w.x_try, &w.v_try)
+        };
+        (self.merit, self.scaled) = (m_try, s_try);
+        true
+    }
+    fn retry(&mut self) -> bool {
+        // the exact (possibly indefinite) Jacobian gave no descent: back to projected
+        let retry = self.use_exact;
+        if retry {
+            self.use_exact = false;
+            self.exact_failed = true;
+        }
+        retry
+    }
+    fn small_step_converged(&self, _tolv: f64) -> bool {
+        true
+    }
+    fn after_step(&mut self, m: &ImplicitMatrix, opts: &Options) {
+        if opts.stiffness == Stiffness::Projected
+            && !self.use_exact
+            && !self.exact_failed
+            && m.symmetric
+            && matches!(self.solver, LinearSolver::Direct(_))
+            && self.scaled > 0.25 * self.scaled_before
+        {
+            self.use_exact = true;
+        }
+    }
+}
