@@ -56,7 +56,7 @@ use std::ops::AddAssign;
 
 /// What a step of the whole pipeline cost: the run's record (results.csv and summary.json
 /// serialize it, in this field order), summed from the stages' reports.
-#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
 pub struct StepStats {
     /// evaluations of the full force `f(t, x, v)`
     pub force_evals: usize,
@@ -84,6 +84,12 @@ pub struct StepStats {
     /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A run
     /// stops at its first failed step, so a run reports 0 or 1
     pub newton_failures: usize,
+    /// the largest condition estimate of the Newton matrices the run factorized: the ratio of the
+    /// largest to the smallest pivot of their `L L^T` / `L D L^T` factors, a lower bound on the
+    /// 2-norm condition number of a positive definite matrix (`crate::linalg::direct::pivot_ratio`);
+    /// null when nothing was factorized (explicit integrators, CG, the LU fallback, the two-domain
+    /// split). A maximum, not a sum, over the steps
+    pub condition_estimate: Option<f64>,
 }
 
 impl AddAssign for StepStats {
@@ -100,6 +106,10 @@ impl AddAssign for StepStats {
         self.contact_solves += o.contact_solves;
         self.qp_iterations += o.qp_iterations;
         self.newton_failures += o.newton_failures;
+        self.condition_estimate = match (self.condition_estimate, o.condition_estimate) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
     }
 }
 
@@ -119,6 +129,7 @@ impl From<IntegratorStats> for StepStats {
             contact_solves: 0,
             qp_iterations: 0,
             newton_failures: s.newton_failures,
+            condition_estimate: (s.condition_estimate > 0.0).then_some(s.condition_estimate),
         }
     }
 }

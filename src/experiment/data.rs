@@ -7,8 +7,9 @@
 //! them every other field of the struct, in its declaration order ([`more_stat_names`]). Those
 //! columns are derived from the struct by serializing it, so a statistic added to `StepStats`
 //! appears in results.csv without further edits. The last column, [`KIND_COLUMN`], is the kind
-//! of a diverged run's failure ([`crate::divergence::DivergenceKind`]; empty when completed): it
-//! comes after every other column so that none of them moves.
+//! of a diverged run's failure ([`crate::divergence::DivergenceKind`]; empty when completed), and
+//! after it the columns of [`APPENDED`] (statistics added since, each after every earlier column,
+//! so that none of them moves: `condition_estimate`).
 
 use crate::run::Outcome;
 use crate::step::StepStats;
@@ -40,8 +41,13 @@ pub const RESULT_TAIL: [&str; 11] = [
     "t_reached",
 ];
 
-/// The last column of results.csv: the divergence kind (empty when the run completed).
+/// The column of results.csv after the statistics: the divergence kind (empty when the run
+/// completed).
 pub const KIND_COLUMN: &str = "divergence_kind";
+
+/// Statistics of `StepStats` written after [`KIND_COLUMN`] (in this order, each a new last column
+/// when it was added) rather than among the other statistics, which would move `divergence_kind`.
+pub const APPENDED: [&str; 1] = ["condition_estimate"];
 
 /// One run: a row of results.csv.
 #[derive(Clone, Debug, PartialEq)]
@@ -91,6 +97,9 @@ pub struct ResultRow {
     /// the kind of failure (empty when completed): "instability", "solver", "step-underflow",
     /// "constraint-drift"
     pub divergence_kind: String,
+    /// the largest pivot-ratio condition estimate of the run's Newton matrices (None when nothing
+    /// was factorized; see [`crate::step::StepStats::condition_estimate`])
+    pub condition_estimate: Option<f64>,
 }
 
 /// Every field of `stats` as (name, value) in the struct's declaration order, read off its serde
@@ -118,7 +127,7 @@ pub fn stat_fields(stats: &StepStats) -> Vec<(String, String)> {
 fn more_stat_fields(stats: &StepStats) -> Vec<(String, String)> {
     stat_fields(stats)
         .into_iter()
-        .filter(|(n, _)| !RESULT_TAIL.contains(&n.as_str()))
+        .filter(|(n, _)| !RESULT_TAIL.contains(&n.as_str()) && !APPENDED.contains(&n.as_str()))
         .collect()
 }
 
@@ -180,6 +189,7 @@ impl ResultRow {
                 .as_ref()
                 .map(|d| d.kind.name().to_string())
                 .unwrap_or_default(),
+            condition_estimate: s.stats.condition_estimate,
         }
     }
 
@@ -215,6 +225,7 @@ impl ResultRow {
         ]);
         c.extend(self.more_stats.iter().cloned());
         c.push(self.divergence_kind.clone());
+        c.push(opt(self.condition_estimate));
         c
     }
 }
@@ -226,6 +237,7 @@ pub fn results_header(keys: &[String]) -> Vec<String> {
     h.extend(RESULT_TAIL.iter().map(|s| s.to_string()));
     h.extend(more_stat_names());
     h.push(KIND_COLUMN.to_string());
+    h.extend(APPENDED.iter().map(|s| s.to_string()));
     h
 }
 
@@ -292,6 +304,7 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<ResultRow>, Stri
                 })
                 .collect::<Result<_, _>>()?,
             divergence_kind: read_kind(f(t + 11 + more.len()), &w(KIND_COLUMN))?,
+            condition_estimate: parse_opt(f(t + 12 + more.len()), &w(APPENDED[0]))?,
         });
     }
     Ok(rows)

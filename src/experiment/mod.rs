@@ -34,6 +34,8 @@
 //! - `data.rs`: the tables written and read back by `merge` ([`ResultRow`] of results.csv,
 //!   [`StabRow`] of stability.csv, [`EnergySeries`] of energy/run_N.csv);
 //! - `report.rs`: report.md, one function a section, computed from the rows alone;
+//! - `report_ladder.rs`: the stiffness ladder's section (`[plot] ladder`): iterations and error
+//!   against the swept stiffness;
 //! - `constraint_metrics.rs`: `[constraint_metrics]` and its report section;
 //! - `frames.rs`: `[output]`: final-frame pictures and the triangles' shape error;
 //! - `plot.rs`: the SVG (and PNG) plots.
@@ -45,6 +47,7 @@ pub mod frames;
 pub mod lookup;
 pub mod plot;
 pub mod report;
+pub mod report_ladder;
 pub mod spec;
 
 pub use data::{EnergySeries, ResultRow, StabRow};
@@ -206,10 +209,14 @@ pub fn run_text_with(
     // [output]: final-frame pictures and shape errors (frames.rs), checked before any run; not in shards
     let frames_out = frames::parse(text, &spec)?.filter(|_| opts.shard.is_none());
     let out = opts.out.clone().unwrap_or_else(|| default_out(&spec, opts.shard));
+    let mut inputs = vec![path, spec.scene.as_path()];
+    if let Reference::Scene(r) = &spec.reference {
+        inputs.push(r.path.as_path());
+    }
     let staged = folder::stage(
         &out,
         "experiment",
-        &[path, spec.scene.as_path()],
+        &inputs,
         &["results.csv", "meta.json"],
         force,
     )
@@ -478,18 +485,20 @@ fn check_indices(idx: Vec<usize>, n: usize, what: &str) -> Result<(), Experiment
     Ok(())
 }
 
-/// Orders the reference notes by their combination, like an unsharded run.
-fn sort_notes(spec: &Spec, notes: &mut [String]) {
+/// Orders the reference notes by their combination, then by their text (the notes of a reference
+/// scene, which name no combination), as an unsharded run does.
+pub(crate) fn sort_notes(spec: &Spec, notes: &mut [String]) {
     let combos: Vec<String> = spec
         .combinations()
         .iter()
         .map(|c| c.iter().map(spec::render_value).collect::<Vec<_>>().join(", "))
         .collect();
-    notes.sort_by_key(|n| {
-        combos
+    notes.sort_by_cached_key(|n| {
+        let at = combos
             .iter()
             .position(|c| !c.is_empty() && n.starts_with(&format!("({c})")))
-            .unwrap_or(0)
+            .unwrap_or(0);
+        (at, n.clone())
     });
 }
 

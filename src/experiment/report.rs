@@ -187,6 +187,7 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
     match &spec.reference {
         Reference::None => "none (the `error` column is empty)".into(),
         Reference::Closed(c) => format!("the closed form `{}` computed from the scene's data", c.name()),
+        Reference::Scene(r) => super::report_ladder::describe_scene_reference(r),
         Reference::Run {
             integrator,
             dt,
@@ -232,6 +233,9 @@ pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
     }
     if let Some(st) = &spec.stability {
         stability_section(dir, st, inp.stability, &mut body, &mut findings)?;
+    }
+    if let Some(key) = spec.plot.ladder.as_deref().filter(|_| per_combo > 0) {
+        super::report_ladder::section(dir, inp, key, &mut body, &mut findings)?;
     }
     if per_combo > 0 {
         results_section(&mut body, spec, inp.rows);

@@ -128,6 +128,41 @@ pub enum Reference {
     },
     /// a closed form
     Closed(ClosedForm),
+    /// runs of another scene (`[reference] scene = "other.toml"`): the distance to, e.g., the
+    /// rigid-rod solution of a spring scene
+    Scene(SceneRef),
+}
+
+/// `[reference] scene = ...`: another scene (with its own overrides) that the runs are measured
+/// against, pairing the moving particles of both scenes in order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneRef {
+    /// the path as written
+    pub label: String,
+    /// the path resolved against the experiment file's folder
+    pub path: PathBuf,
+    /// `set`: overrides applied to the reference scene, as (dotted path, value), in file order
+    /// (the experiment's `[sweep]` is not applied to it)
+    pub set: Vec<(String, Value)>,
+    /// `integrator = "same"` (None): each run is compared with a run of the reference scene with
+    /// the run's own integrator and dt; otherwise one run of the named integrator
+    pub integrator: Option<String>,
+    /// the fixed step of a named integrator
+    pub dt: Option<f64>,
+    /// relative tolerance of an adaptive named integrator
+    pub rtol: Option<f64>,
+    /// absolute tolerance of an adaptive named integrator
+    pub atol: Option<f64>,
+}
+
+impl SceneRef {
+    /// The `KEY=VALUE` overrides of `set`.
+    pub fn overrides(&self) -> Vec<String> {
+        self.set
+            .iter()
+            .map(|(k, v)| format!("{k}={}", override_value(v)))
+            .collect()
+    }
 }
 
 /// `[stability]`: the largest stable step for each integrator and swept stiffness.
@@ -166,6 +201,9 @@ pub struct PlotSpec {
     pub energy_axis: Option<String>,
     /// also write every plot as PNG beside its SVG
     pub png: bool,
+    /// `ladder = "KEY"`: the swept stiffness of the stiffness ladder's plots (iterations per step
+    /// and error against it, [`super::report_ladder`])
+    pub ladder: Option<String>,
 }
 
 /// A parsed experiment file.
@@ -234,12 +272,13 @@ pub fn override_value(v: &Value) -> String {
     }
 }
 
-/// False for a NaN or an infinity, also inside an array or a table.
-fn finite_numbers(v: &Value) -> bool {
+/// False for a NaN or a negative infinity, also inside an array or a table; `inf` (the rigid
+/// limit of a stiffness) is allowed, and the scene's validator decides where it means something.
+fn sweepable_numbers(v: &Value) -> bool {
     match v {
-        Value::Float(f) => f.is_finite(),
-        Value::Array(a) => a.iter().all(finite_numbers),
-        Value::Table(t) => t.values().all(finite_numbers),
+        Value::Float(f) => f.is_finite() || *f == f64::INFINITY,
+        Value::Array(a) => a.iter().all(sweepable_numbers),
+        Value::Table(t) => t.values().all(sweepable_numbers),
         _ => true,
     }
 }
@@ -469,7 +508,8 @@ impl Ctx<'_> {
         })
     }
 
-    /// `[sweep]`: dotted paths and their (finite) values, in file order.
+    /// `[sweep]`: dotted paths and their values (numbers, finite or `inf`; strings; booleans), in
+    /// file order.
     fn sweep(&self, v: &Value) -> Result<Vec<(String, Vec<Value>)>, ExperimentError> {
         let t = self.table(v, "sweep")?;
         let mut sweep = Vec::new();
@@ -487,10 +527,13 @@ impl Ctx<'_> {
             if arr.is_empty() {
                 return Err(self.bad(&key, "needs at least one value"));
             }
-            if let Some(i) = arr.iter().position(|v| !finite_numbers(v)) {
+            if let Some(i) = arr.iter().position(|v| !sweepable_numbers(v)) {
                 return Err(self.bad(
                     &format!("{key}[{i}]"),
-                    format!("sweep values must be finite numbers, found {}", arr[i]),
+                    format!(
+                        "sweep values must be finite numbers, inf or strings, found {}",
+                        arr[i]
+                    ),
                 ));
             }
             sweep.push((k.clone(), arr.clone()));
@@ -500,13 +543,19 @@ impl Ctx<'_> {
 
     /// `[reference]`: a closed form, or a run of an integrator (with `dt`, or `rtol`/`atol` when
     /// it is adaptive).
-    fn reference(&self, v: &Value) -> Result<Reference, ExperimentError> {
+    fn reference(&self, v: &Value, base: &Path) -> Result<Reference, ExperimentError> {
         let t = self.table(v, "reference")?;
         self.keys(
             t,
             "reference",
-            &["integrator", "rtol", "atol", "dt", "closed_form"],
+            &["integrator", "rtol", "atol", "dt", "closed_form", "scene", "set"],
         )?;
+        if t.contains_key("scene") {
+            return self.scene_reference(t, base);
+        }
+        if t.contains_key("set") {
+            return Err(self.bad("reference.set", "only with `scene` (the overrides of the reference scene)"));
+        }
         if let Some(cf) = t.get("closed_form") {
             for k in ["integrator", "rtol", "atol", "dt"] {
                 if t.contains_key(k) {
@@ -554,6 +603,86 @@ impl Ctx<'_> {
             rtol,
             atol,
         })
+    }
+
+    /// `[reference] scene = "other.toml"` with `set = { KEY = VALUE, ... }` and `integrator =
+    /// "same"` (or a named integrator with `dt`, or `rtol`/`atol` when it is adaptive).
+    fn scene_reference(&self, t: &toml::Table, base: &Path) -> Result<Reference, ExperimentError> {
+        if t.contains_key("closed_form") {
+            return Err(self.bad("reference.closed_form", "not allowed with `scene`"));
+        }
+        let label = self.string(&t["scene"], "reference.scene")?;
+        if label.is_empty() || label.starts_with("builtin:") {
+            return Err(self.bad("reference.scene", "expected a scene file, relative to this file"));
+        }
+        let set = match t.get("set") {
+            None => Vec::new(),
+            Some(v) => self.reference_set(v)?,
+        };
+        let integrator = match t.get("integrator") {
+            Some(Value::String(s)) if s == "same" => None,
+            Some(v) => Some(self.integrator(v, "reference.integrator")?),
+            None => {
+                return Err(self.bad(
+                    "reference.integrator",
+                    "missing (required): \"same\" (each run against a run of the reference scene with its own integrator and dt) or an integrator name",
+                ))
+            }
+        };
+        let dt = self.opt_pos(t, "reference", "dt")?;
+        let rtol = self.opt_pos(t, "reference", "rtol")?;
+        let atol = self.opt_pos(t, "reference", "atol")?;
+        match &integrator {
+            None => {
+                if let Some(k) = ["dt", "rtol", "atol"].into_iter().find(|k| t.contains_key(*k)) {
+                    return Err(self.bad(
+                        &format!("reference.{k}"),
+                        "not allowed with integrator = \"same\" (each reference run takes its run's settings)",
+                    ));
+                }
+            }
+            Some(name) => {
+                let adaptive = lookup::integrator_info(name).is_some_and(|i| i.adaptive);
+                if !adaptive && dt.is_none() {
+                    return Err(self.bad(
+                        "reference.dt",
+                        format!("missing (required): the fixed step of the {name} reference"),
+                    ));
+                }
+                if !adaptive && (rtol.is_some() || atol.is_some()) {
+                    let k = if rtol.is_some() { "rtol" } else { "atol" };
+                    return Err(self.bad(&format!("reference.{k}"), format!("{name} is not adaptive")));
+                }
+            }
+        }
+        Ok(Reference::Scene(SceneRef {
+            path: base.join(&label),
+            label,
+            set,
+            integrator,
+            dt,
+            rtol,
+            atol,
+        }))
+    }
+
+    /// `reference.set`: dotted paths of the reference scene and their values (as `[sweep]`'s).
+    fn reference_set(&self, v: &Value) -> Result<Vec<(String, Value)>, ExperimentError> {
+        let mut out = Vec::new();
+        for (k, val) in self.table(v, "reference.set")? {
+            let key = join("reference.set", k);
+            if k.trim().is_empty() {
+                return Err(self.bad(&key, "empty path"));
+            }
+            if !sweepable_numbers(val) {
+                return Err(self.bad(
+                    &key,
+                    format!("expected a finite number, inf or a string, found {val}"),
+                ));
+            }
+            out.push((k.clone(), val.clone()));
+        }
+        Ok(out)
     }
 
     /// `error_norm` (default `final-rms`); the phase norm needs an oscillating closed form.
@@ -709,6 +838,7 @@ impl Ctx<'_> {
                 "target_error",
                 "energy_axis",
                 "png",
+                "ladder",
             ],
         )?;
         plot.energy_dt = self.opt_pos(t, "plot", "energy_dt")?;
@@ -760,7 +890,29 @@ impl Ctx<'_> {
             }
             plot.energy_axis = Some(s);
         }
+        if let Some(v) = t.get("ladder") {
+            plot.ladder = Some(self.ladder_key(v, sweep)?);
+        }
         Ok(plot)
+    }
+
+    /// `plot.ladder`: a swept key whose values are all stiffnesses > 0 (`inf` allowed).
+    fn ladder_key(&self, v: &Value, sweep: &[(String, Vec<Value>)]) -> Result<String, ExperimentError> {
+        let k = self.string(v, "plot.ladder")?;
+        let Some((_, vals)) = sweep.iter().find(|(s, _)| *s == k) else {
+            return Err(self.bad(
+                "plot.ladder",
+                format!("\"{k}\" is not a key of [sweep] (the ladder's stiffness must be swept)"),
+            ));
+        };
+        for (i, x) in vals.iter().enumerate() {
+            let key = format!("{}[{i}]", join("sweep", &k));
+            let ks = self.num(x, &key)?;
+            if !(ks > 0.0) {
+                return Err(self.bad(&key, format!("a stiffness of the ladder must be > 0, found {ks}")));
+            }
+        }
+        Ok(k)
     }
 
     /// `plot.energy_at`: swept keys and one of their swept values each.
@@ -834,7 +986,7 @@ impl Spec {
         };
         let reference = match doc.get("reference") {
             None => Reference::None,
-            Some(v) => cx.reference(v)?,
+            Some(v) => cx.reference(v, path.parent().unwrap_or(Path::new("")))?,
         };
         let error_norm = cx.error_norm(&doc, &reference)?;
         let stability = match doc.get("stability") {
@@ -904,6 +1056,26 @@ impl Spec {
     pub fn run_at(&self, index: usize) -> (usize, usize, usize) {
         let (ni, nd) = (self.integrators.len(), self.dt.len());
         (index / (ni * nd), (index / nd) % ni, index % nd)
+    }
+
+    /// Number of reference solutions: one per combination, or with `[reference] scene` one per
+    /// (integrator, dt) with `integrator = "same"` and a single one otherwise.
+    pub fn n_references(&self) -> usize {
+        match &self.reference {
+            Reference::Scene(r) if r.integrator.is_none() => self.integrators.len() * self.dt.len(),
+            Reference::Scene(_) => 1,
+            _ => self.combinations().len(),
+        }
+    }
+
+    /// The reference solution run `index` is measured against (see [`Spec::n_references`]).
+    pub fn reference_of(&self, index: usize) -> usize {
+        let (c, ii, d) = self.run_at(index);
+        match &self.reference {
+            Reference::Scene(r) if r.integrator.is_none() => ii * self.dt.len() + d,
+            Reference::Scene(_) => 0,
+            _ => c,
+        }
     }
 
     /// Number of stability tasks: combinations x stability integrators.

@@ -186,7 +186,7 @@ pub fn info(name: &str) -> Option<IntegratorInfo> {
 
 /// What an integrator's step cost (names after CVODE's statistics where they exist). The run's
 /// record `crate::step::StepStats` adds the projection and contact stages' counts to it.
-#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
 pub struct IntegratorStats {
     /// evaluations of the full force `f(t, x, v)`
     pub force_evals: usize,
@@ -210,6 +210,9 @@ pub struct IntegratorStats {
     /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A run
     /// stops at its first failed step, so a run reports 0 or 1
     pub newton_failures: usize,
+    /// the largest condition estimate of the Newton matrices factorized (the pivot ratio of
+    /// `crate::linalg::direct::pivot_ratio`; 0 when none was measured); kept as a maximum
+    pub condition_estimate: f64,
 }
 
 impl AddAssign for IntegratorStats {
@@ -224,6 +227,7 @@ impl AddAssign for IntegratorStats {
         self.rejected_steps += o.rejected_steps;
         self.projection_sweeps += o.projection_sweeps;
         self.newton_failures += o.newton_failures;
+        self.condition_estimate = self.condition_estimate.max(o.condition_estimate);
     }
 }
 
@@ -233,6 +237,7 @@ impl IntegratorStats {
         self.factorizations += c.factorizations;
         self.linear_solves += c.solves;
         self.cg_iterations += c.cg_iterations;
+        self.condition_estimate = self.condition_estimate.max(c.condition_estimate);
     }
 }
 

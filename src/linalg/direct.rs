@@ -17,7 +17,8 @@ use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
+    SymmetricOrdering,
 };
 use faer::{ColMut, Conj, Par, Side};
 
@@ -166,6 +167,17 @@ impl DirectSolver {
         match &self.split {
             Some(split) if self.symbolic.is_none() => split.nnz_l(),
             _ => self.l_values.len(),
+        }
+    }
+
+    /// The condition estimate of the last fresh factorization: [`pivot_ratio`] of its `L L^T` or
+    /// `L D L^T` factor; None after the LU fallback or the two-domain split (not measured there).
+    pub fn pivot_ratio(&self) -> Option<f64> {
+        let sym = self.symbolic.as_ref()?;
+        match self.current {
+            Factorization::Llt => pivot_ratio(sym, &self.l_values, true),
+            Factorization::Ldlt => pivot_ratio(sym, &self.l_values, false),
+            Factorization::Lu | Factorization::Split => None,
         }
     }
 
@@ -365,4 +377,53 @@ impl Preconditioner for DirectSolver {
     fn apply_in_place(&mut self, z: &mut [f64]) {
         self.solve_with_current(z);
     }
+}
+
+/// A cheap condition estimate of a factorized symmetric matrix `A = P^T L D L^T P`: the ratio
+/// `max |d_i| / min |d_i|` of its pivots, read off the factor's diagonal (`values` laid out by
+/// `sym`; `llt`: a Cholesky factor `L L^T`, whose pivots are `d_i = L_ii^2`; else `L D L^T` with
+/// `D` stored on the diagonal). One pass over the `n` diagonal entries, no allocation.
+///
+/// For a positive definite `A` every pivot is a Schur complement's diagonal entry, so
+/// `lambda_min(A) <= d_i <= max_j a_jj <= lambda_max(A)`, and the ratio is a lower bound on the
+/// 2-norm condition number `kappa_2(A) = lambda_max / lambda_min` (often within a small factor of
+/// it on banded systems such as a chain, where it grows like `1 + c h^2 ks / m`). For an
+/// indefinite (KKT) matrix it is only indicative. None when a pivot is zero or not finite, or the
+/// factor's layout is not the one expected.
+pub fn pivot_ratio(sym: &SymbolicCholesky<usize>, values: &[f64], llt: bool) -> Option<f64> {
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    let mut note = |l: f64| {
+        let d = if llt { l * l } else { l.abs() };
+        lo = lo.min(d);
+        hi = hi.max(d);
+    };
+    match sym.raw() {
+        SymbolicCholeskyRaw::Simplicial(s) => {
+            let (col_ptr, row_idx) = (s.col_ptr(), s.row_idx());
+            for j in 0..s.nrows() {
+                let p = col_ptr[j];
+                // the diagonal entry comes first in each column of the simplicial factor
+                if p >= col_ptr[j + 1] || row_idx[p] != j {
+                    return None;
+                }
+                note(*values.get(p)?);
+            }
+        }
+        SymbolicCholeskyRaw::Supernodal(s) => {
+            let (begin, end, ptr) = (s.supernode_begin(), s.supernode_end(), s.col_ptr_for_val());
+            for k in 0..s.n_supernodes() {
+                // supernode k: a column-major block of (ncols + its off-diagonal rows) x ncols
+                let ncols = end[k] - begin[k];
+                let len = ptr[k + 1] - ptr[k];
+                if ncols == 0 || len % ncols != 0 {
+                    return None;
+                }
+                let nrows = len / ncols;
+                for j in 0..ncols {
+                    note(*values.get(ptr[k] + j * nrows + j)?);
+                }
+            }
+        }
+    }
+    (lo > 0.0 && hi.is_finite()).then(|| hi / lo)
 }

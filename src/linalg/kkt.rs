@@ -382,3 +382,17 @@ impl KktMatrix {
         (num / den).sqrt()
     }
 }
+
+/// The condition estimate (`ladder`'s addition, kept at the end of the file).
+impl KktMatrix {
+    /// The pivot ratio `max |d_i| / min |d_i|` of the last `L D L^T` of `K`
+    /// ([`super::direct::pivot_ratio`]); only indicative for this indefinite matrix (its row
+    /// pivots are the negative Schur complement `-(eps + J A^-1 J^T)`); None after the LU
+    /// fallback.
+    pub fn pivot_ratio(&self) -> Option<f64> {
+        if self.use_lu {
+            return None;
+        }
+        super::direct::pivot_ratio(&self.symbolic, &self.l_values, false)
+    }
+}

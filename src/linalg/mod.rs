@@ -427,6 +427,19 @@ pub struct SolveCounts {
     pub solves: usize,
     /// CG iterations
     pub cg_iterations: usize,
+    /// the largest pivot-ratio condition estimate of the fresh factorizations (0: none measured;
+    /// see [`direct::pivot_ratio`])
+    pub condition_estimate: f64,
+}
+
+impl SolveCounts {
+    /// Keeps the largest of the condition estimates seen (`None`: not measured).
+    #[inline]
+    pub fn note_condition(&mut self, estimate: Option<f64>) {
+        if let Some(c) = estimate {
+            self.condition_estimate = self.condition_estimate.max(c);
+        }
+    }
 }
 
 /// A linear solver bound to one [`ImplicitMatrix`] pattern.
@@ -464,6 +477,9 @@ impl LinearSolver {
                 let r = d.factor(m);
                 // with `refactor_every > 1` only the fresh factorizations count
                 counts.factorizations += usize::from(!d.reuse.stale);
+                if r.is_ok() && !d.reuse.stale {
+                    counts.note_condition(d.pivot_ratio());
+                }
                 r
             }
             LinearSolver::Cg(c) => {

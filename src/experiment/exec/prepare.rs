@@ -1,7 +1,7 @@
 //! Loading an experiment before anything runs: the scene of every swept combination (with its
 //! overrides), the closed-form data, the end time, and the step and memory budgets of every run.
 
-use super::super::spec::{ErrorNorm, Reference, Spec};
+use super::super::spec::{ErrorNorm, Reference, SceneRef, Spec};
 use super::super::ExperimentError;
 use super::closed::{closed_data, ClosedData};
 use super::config::{every_for, reference_dt};
@@ -16,6 +16,8 @@ pub struct Prepared {
     pub closed: Vec<Option<ClosedData>>,
     /// end time of the runs (s)
     pub t_end: f64,
+    /// the reference scene, with its `set` overrides (`[reference] scene = ...`)
+    pub reference_scene: Option<Scene>,
 }
 
 /// Loads and checks the scene of every combination: all bad input is found here, before anything
@@ -82,12 +84,102 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
             )))
         }
     };
+    let reference_scene = match &spec.reference {
+        Reference::Scene(r) => Some(reference_scene(spec, r, &scenes)?),
+        _ => None,
+    };
     check_budgets(spec, &scenes, t_end)?;
+    if let Some(rs) = &reference_scene {
+        check_reference_budgets(spec, rs, t_end)?;
+    }
     Ok(Prepared {
         scenes,
         closed,
         t_end,
+        reference_scene,
     })
+}
+
+/// The moving bodies of `sc` and the length of each one's point (its dimension).
+fn moving_shape(sc: &Scene) -> (usize, Vec<usize>) {
+    let lay = &sc.system.layout;
+    let dims: Vec<usize> = (0..lay.n_bodies())
+        .filter(|&b| !lay.is_fixed(b))
+        .map(|b| lay.point(&sc.state.x, b).len())
+        .collect();
+    (dims.len(), dims)
+}
+
+/// Loads the reference scene of `[reference] scene = ...` with its `set` overrides, and checks that
+/// it has the moving particles of every combination's scene (same count and dimension: the distance
+/// pairs them in order).
+fn reference_scene(spec: &Spec, r: &SceneRef, scenes: &[Scene]) -> Result<Scene, ExperimentError> {
+    let file = r.path.display().to_string();
+    let bad = |key: &str, m: String| ExperimentError::Input(format!("{}: {key}: {m}", spec.label));
+    let text = crate::limits::read_input(&r.path)
+        .map_err(|e| bad("reference.scene", format!("cannot read the scene \"{file}\": {e}")))?;
+    let mut doc = scene::parse(&text, &file).map_err(|e| bad("reference.scene", e.to_string()))?;
+    for (o, (key, _)) in r.overrides().iter().zip(&r.set) {
+        scene::apply_override(&mut doc, o).map_err(|e| {
+            bad(
+                &format!("reference.set.\"{key}\""),
+                format!("cannot set it in the scene {file}: {e}"),
+            )
+        })?;
+    }
+    let mut sc = scene::from_value(&doc, &file).map_err(|e| {
+        if r.set.is_empty() {
+            bad("reference.scene", e.to_string())
+        } else {
+            bad("reference.set", format!("(with {}): {e}", r.overrides().join(", ")))
+        }
+    })?;
+    sc.path = r.path.clone();
+    let (n_ref, dims_ref) = moving_shape(&sc);
+    for s in scenes {
+        let (n, dims) = moving_shape(s);
+        if n != n_ref || dims != dims_ref {
+            return Err(bad(
+                "reference.scene",
+                format!(
+                    "the reference scene {file} has {n_ref} moving particles, the experiment's scene {} has {n} (of the same dimensions, paired in order, they must agree)",
+                    spec.scene.display()
+                ),
+            ));
+        }
+    }
+    Ok(sc)
+}
+
+/// Refuses, before anything runs, a reference run of the reference scene over the step budget or
+/// the memory limit (one for each `dt` with `integrator = "same"`, else the one at `reference.dt`).
+fn check_reference_budgets(spec: &Spec, rs: &Scene, t_end: f64) -> Result<(), ExperimentError> {
+    let Reference::Scene(r) = &spec.reference else {
+        return Ok(());
+    };
+    let steps: Vec<(String, f64)> = match (&r.integrator, r.dt) {
+        (None, _) => spec
+            .dt
+            .iter()
+            .enumerate()
+            .map(|(d, &h)| (format!("dt[{d}] (the reference scene's run)"), h))
+            .collect(),
+        (Some(_), Some(h)) => vec![("reference.dt".to_string(), h)],
+        (Some(_), None) => vec![(
+            "dt (the reference's default step is a tenth of the smallest dt)".to_string(),
+            reference_dt(spec, t_end),
+        )],
+    };
+    for (key, h) in steps {
+        let mut cfg = RunConfig::new("", h, t_end);
+        cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+        let bad = |e: crate::run::BudgetError| ExperimentError::Input(format!("{}: {key}: {e}", spec.label));
+        cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX)
+            .map_err(bad)?;
+        cfg.every = if cfg.trajectory { 1 } else { cfg.n_steps() };
+        cfg.check_budget(&rs.system, &rs.state).map_err(bad)?;
+    }
+    Ok(())
 }
 
 /// Refuses, before anything runs, a run (of any `dt`, or the reference) whose steps exceed the

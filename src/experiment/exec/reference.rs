@@ -1,7 +1,14 @@
 //! The references the runs are measured against: a high-accuracy run of the same scene (for each
-//! swept combination) or a closed form, and the error of a run against one under each norm.
+//! swept combination), a closed form, or runs of another scene (`[reference] scene`, e.g. the
+//! rigid-rod chain beside a spring chain; with `integrator = "same"` one run for each integrator
+//! and dt of the experiment), and the error of a run against one under each norm.
+//!
+//! Against another scene the moving particles of both scenes are paired in order (prepare checks
+//! that their count and dimension agree): the distance at time t is
+//! `sqrt(1/n sum_k |x_k(t) - y_k(t)|^2)` over the n moving particles, x of the run, y of the
+//! reference scene's run.
 
-use super::super::spec::{ErrorNorm, Reference, Spec};
+use super::super::spec::{ErrorNorm, Reference, SceneRef, Spec};
 use super::closed::ClosedData;
 use super::config::{reference_dt, run_config};
 use super::prepare::Prepared;
@@ -21,6 +28,42 @@ pub enum RefSolution {
     },
     /// a closed form
     Closed(ClosedData),
+    /// a run of another scene, whose moving particles are paired in order with the run's
+    Scene {
+        /// the reference scene's run
+        outcome: Box<Outcome>,
+        /// the x offset of each moving particle of the reference scene
+        moving: Vec<usize>,
+        /// lengths of the reference scene's x and v
+        nx: usize,
+        /// (for the Hermite interpolation between records)
+        nv: usize,
+    },
+}
+
+/// The x offsets of the moving bodies of `sys`, in order.
+fn moving_offsets(sys: &System) -> Vec<usize> {
+    let lay = &sys.layout;
+    (0..lay.n_bodies())
+        .filter(|&b| !lay.is_fixed(b))
+        .map(|b| lay.x_offset(b))
+        .collect()
+}
+
+/// The root mean square of |x_a - x_b| over paired points: `a[k]` of `x` with `b[k]` of `xr`,
+/// each `dim` long (m).
+fn paired_rms(a: &[usize], x: &[f64], b: &[usize], xr: &[f64], dim: usize) -> f64 {
+    if a.is_empty() {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for (&oa, &ob) in a.iter().zip(b) {
+        for k in 0..dim {
+            let e = x[oa + k] - xr[ob + k];
+            sum += e * e;
+        }
+    }
+    (sum / a.len() as f64).sqrt()
 }
 
 /// The root mean square over the moving particles of |x - xr| (m).
@@ -56,10 +99,8 @@ fn frame(data: &[f64], width: usize, k: usize) -> &[f64] {
 /// The positions of the reference run `outcome` of scene `sc` at `t`: a recorded state, or
 /// (between records) cubic Hermite interpolation with the recorded velocities when positions and
 /// velocities align, linear interpolation otherwise; None past the run's end.
-fn run_positions_at(outcome: &Outcome, sc: &Scene, t: f64) -> Option<Vec<f64>> {
+fn run_positions_at(outcome: &Outcome, (nx, nv): (usize, usize), t: f64) -> Option<Vec<f64>> {
     let rec = &outcome.record;
-    let nx = sc.state.x.len();
-    let nv = sc.state.v.len();
     if rec.times.is_empty() {
         return if (t - outcome.state.t).abs() <= 1e-12 * t.abs().max(1.0) {
             Some(outcome.state.x.clone())
@@ -115,14 +156,37 @@ impl RefSolution {
                 let (x, _) = d.state(t);
                 Some(x)
             }
-            RefSolution::Run { outcome } => run_positions_at(outcome, sc, t),
+            RefSolution::Run { outcome } => {
+                run_positions_at(outcome, (sc.state.x.len(), sc.state.v.len()), t)
+            }
+            RefSolution::Scene { outcome, nx, nv, .. } => run_positions_at(outcome, (*nx, *nv), t),
+        }
+    }
+
+    /// The distance between the run's positions `x` (of scene `sc`) and the reference's `xr`:
+    /// the RMS over the moving particles, paired in order with another scene's.
+    fn distance(&self, sc: &Scene, x: &[f64], xr: &[f64]) -> f64 {
+        match self {
+            RefSolution::Scene { moving, .. } => {
+                let own = moving_offsets(&sc.system);
+                let dim = own.first().map_or(0, |&o| {
+                    let b = (0..sc.system.layout.n_bodies())
+                        .find(|&b| sc.system.layout.x_offset(b) == o)
+                        .unwrap_or(0);
+                    sc.system.layout.point(x, b).len()
+                });
+                paired_rms(&own, x, moving, xr, dim)
+            }
+            _ => moving_rms(&sc.system, x, xr),
         }
     }
 
     fn final_energy(&self, sc: &Scene, t_end: f64) -> Option<f64> {
         match self {
             RefSolution::Missing(_) => None,
-            RefSolution::Run { outcome } => Some(outcome.summary.energy.final_),
+            RefSolution::Run { outcome } | RefSolution::Scene { outcome, .. } => {
+                Some(outcome.summary.energy.final_)
+            }
             RefSolution::Closed(d) => {
                 let (x, v) = d.state(t_end);
                 let mut e = Energies::default();
@@ -137,14 +201,14 @@ impl RefSolution {
         match norm {
             ErrorNorm::FinalRms => {
                 let xr = self.positions_at(sc, t_end)?;
-                Some(moving_rms(&sc.system, &o.state.x, &xr))
+                Some(self.distance(sc, &o.state.x, &xr))
             }
             ErrorNorm::MaxSampled => {
                 let nx = sc.state.x.len();
                 let mut worst: f64 = 0.0;
                 for (r, &t) in o.record.times.iter().enumerate() {
                     let xr = self.positions_at(sc, t)?;
-                    worst = worst.max(moving_rms(&sc.system, frame(&o.record.x, nx, r), &xr));
+                    worst = worst.max(self.distance(sc, frame(&o.record.x, nx, r), &xr));
                 }
                 Some(worst)
             }
@@ -166,12 +230,12 @@ impl RefSolution {
     }
 }
 
-/// Computes the reference of combination `c`.
-pub fn reference(spec: &Spec, prep: &Prepared, c: usize) -> RefSolution {
-    let sc = &prep.scenes[c];
+/// Computes reference `key` (see [`Spec::reference_of`]: the combination, or with a reference
+/// scene the (integrator, dt) pair).
+pub fn reference(spec: &Spec, prep: &Prepared, key: usize) -> RefSolution {
     match &spec.reference {
         Reference::None => RefSolution::Missing("the experiment has no [reference]".into()),
-        Reference::Closed(_) => RefSolution::Closed(prep.closed[c].clone().expect("prepared")),
+        Reference::Closed(_) => RefSolution::Closed(prep.closed[key].clone().expect("prepared")),
         Reference::Run {
             integrator,
             dt,
@@ -179,24 +243,71 @@ pub fn reference(spec: &Spec, prep: &Prepared, c: usize) -> RefSolution {
             atol,
         } => {
             let h = dt.unwrap_or_else(|| reference_dt(spec, prep.t_end));
-            let mut cfg = run_config(spec, sc, integrator, h, prep.t_end);
-            if let Some(r) = rtol {
-                cfg.opts.rtol = *r;
-            } else if lookup::integrator_info(integrator).is_some_and(|i| i.adaptive) {
-                cfg.opts.rtol = 1e-10;
-            }
-            cfg.opts.atol = atol.unwrap_or(cfg.opts.rtol * 1e-3);
-            cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
-            cfg.every = if cfg.trajectory { 1 } else { cfg.n_steps() };
-            let o = simulate(&sc.system, sc.state.clone(), &cfg);
-            if !lookup::completed(&o) {
-                RefSolution::Missing(format!(
-                    "the reference run ({integrator}, dt = {h} s) diverged: {}",
-                    o.summary.reason.clone().unwrap_or_default()
-                ))
-            } else {
-                RefSolution::Run { outcome: Box::new(o) }
+            match reference_run(spec, &prep.scenes[key], integrator, h, Some((*rtol, *atol)), prep.t_end) {
+                Ok(o) => RefSolution::Run { outcome: Box::new(o) },
+                Err(why) => RefSolution::Missing(why),
             }
         }
+        Reference::Scene(r) => scene_reference(spec, prep, r, key),
+    }
+}
+
+/// Reference `key` of `[reference] scene`: with `integrator = "same"`, the run of the reference
+/// scene with the `key`-th (integrator, dt) of the experiment; else the one named.
+fn scene_reference(spec: &Spec, prep: &Prepared, r: &SceneRef, key: usize) -> RefSolution {
+    let rs = prep.reference_scene.as_ref().expect("prepared");
+    let (integrator, h, tol) = match &r.integrator {
+        None => {
+            let nd = spec.dt.len().max(1);
+            (spec.integrators[key / nd].clone(), spec.dt[key % nd], None)
+        }
+        Some(name) => (
+            name.clone(),
+            r.dt.unwrap_or_else(|| reference_dt(spec, prep.t_end)),
+            Some((r.rtol, r.atol)),
+        ),
+    };
+    match reference_run(spec, rs, &integrator, h, tol, prep.t_end) {
+        Ok(o) => RefSolution::Scene {
+            outcome: Box::new(o),
+            moving: moving_offsets(&rs.system),
+            nx: rs.state.x.len(),
+            nv: rs.state.v.len(),
+        },
+        Err(why) => RefSolution::Missing(format!("{} ({}): {why}", r.label, integrator)),
+    }
+}
+
+/// A reference run of `integrator` with step `h` on `sc`, recording every step for
+/// `max-sampled`; why it is missing when it diverged. `tol`: the reference's (`rtol`, `atol`)
+/// (default rtol 1e-10 when adaptive, atol = rtol / 1000), or None for the runs' own options
+/// (`integrator = "same"`).
+fn reference_run(
+    spec: &Spec,
+    sc: &Scene,
+    integrator: &str,
+    h: f64,
+    tol: Option<(Option<f64>, Option<f64>)>,
+    t_end: f64,
+) -> Result<Outcome, String> {
+    let mut cfg = run_config(spec, sc, integrator, h, t_end);
+    if let Some((rtol, atol)) = tol {
+        if let Some(r) = rtol {
+            cfg.opts.rtol = r;
+        } else if lookup::integrator_info(integrator).is_some_and(|i| i.adaptive) {
+            cfg.opts.rtol = 1e-10;
+        }
+        cfg.opts.atol = atol.unwrap_or(cfg.opts.rtol * 1e-3);
+    }
+    cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+    cfg.every = if cfg.trajectory { 1 } else { cfg.n_steps() };
+    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    if lookup::completed(&o) {
+        Ok(o)
+    } else {
+        Err(format!(
+            "the reference run ({integrator}, dt = {h} s) diverged: {}",
+            o.summary.reason.clone().unwrap_or_default()
+        ))
     }
 }

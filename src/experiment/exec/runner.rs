@@ -29,14 +29,17 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
     let in_shard = |i: usize| shard.is_none_or(|(k, n)| i % n == k);
     let run_ids: Vec<usize> = (0..spec.n_runs()).filter(|&i| in_shard(i)).collect();
     let (refs, reference_notes) = references(spec, prep, &run_ids);
-    let ref_of = |c: usize| &refs.iter().find(|(k, _)| *k == c).expect("computed").1;
+    let ref_of = |i: usize| {
+        let key = spec.reference_of(i);
+        &refs.iter().find(|(k, _)| *k == key).expect("computed").1
+    };
     let progress = TaskProgress::new(run_ids.len(), "runs", quiet);
     let combos = spec.combinations();
     let results: Vec<(ResultRow, Option<EnergySeries>)> = run_ids
         .par_iter()
         .map(|&i| {
             let (c, ii, d) = spec.run_at(i);
-            let (row, series) = run_one(spec, prep, i, ref_of(c), &combos[c]);
+            let (row, series) = run_one(spec, prep, i, ref_of(i), &combos[c]);
             let status = if row.completed() { "completed" } else { "diverged" };
             progress.tick(
                 &format!("{} dt={} {status}", spec.integrators[ii], spec.dt[d]),
@@ -67,26 +70,30 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
     }
 }
 
-/// The references of the combinations the runs `run_ids` need (in parallel), and the notes on the
-/// missing ones (by combination).
+/// The references the runs `run_ids` need (in parallel; see [`Spec::reference_of`]), and the notes
+/// on the missing ones (by combination, or by reference for a reference scene).
 fn references(spec: &Spec, prep: &Prepared, run_ids: &[usize]) -> (Vec<(usize, RefSolution)>, Vec<String>) {
-    let per_combo = spec.integrators.len() * spec.dt.len();
-    let needed: Vec<usize> = (0..prep.scenes.len())
-        .filter(|&c| per_combo > 0 && run_ids.iter().any(|&i| i / per_combo == c))
-        .collect();
+    let mut needed: Vec<usize> = run_ids.iter().map(|&i| spec.reference_of(i)).collect();
+    needed.sort_unstable();
+    needed.dedup();
     let refs: Vec<(usize, RefSolution)> = needed
         .par_iter()
-        .map(|&c| (c, reference(spec, prep, c)))
+        .map(|&k| (k, reference(spec, prep, k)))
         .collect();
     let mut reference_notes = Vec::new();
+    let by_combination = !matches!(spec.reference, Reference::Scene(_));
     for (c, r) in &refs {
         if let RefSolution::Missing(why) = r {
             if !matches!(spec.reference, Reference::None) {
-                let combo = spec.combinations()[*c]
-                    .iter()
-                    .map(render_value)
-                    .collect::<Vec<_>>()
-                    .join(", ");
+                let combo = if by_combination {
+                    spec.combinations()[*c]
+                        .iter()
+                        .map(render_value)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                } else {
+                    String::new()
+                };
                 reference_notes.push(if combo.is_empty() {
                     why.clone()
                 } else {
@@ -95,6 +102,7 @@ fn references(spec: &Spec, prep: &Prepared, run_ids: &[usize]) -> (Vec<(usize, R
             }
         }
     }
+    crate::experiment::sort_notes(spec, &mut reference_notes);
     (refs, reference_notes)
 }
 
