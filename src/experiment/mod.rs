@@ -213,17 +213,12 @@ pub fn run_text_with(
     if let Reference::Scene(r) = &spec.reference {
         inputs.push(r.path.as_path());
     }
-    let staged = folder::stage(
-        &out,
-        "experiment",
-        &inputs,
-        &["results.csv", "meta.json"],
-        force,
-    )
-    .map_err(|e| match e {
-        FolderError::Input(m) => ExperimentError::Input(format!("{}: {m}", path.display())),
-        other => other.into(),
-    })?;
+    let staged = folder::stage(&out, "experiment", &inputs, &["results.csv", "meta.json"], force).map_err(
+        |e| match e {
+            FolderError::Input(m) => ExperimentError::Input(format!("{}: {m}", path.display())),
+            other => other.into(),
+        },
+    )?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs.unwrap_or(0))
         .build()

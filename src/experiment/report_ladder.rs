@@ -188,11 +188,16 @@ fn curve_line(cv: &Curve, rows: &[ResultRow], key: &str) -> (String, String) {
     match top {
         None => (
             format!("| {} | none | – | – | – | – | {fail_text} |", cv.label),
-            format!("{}: no run of the ladder completed (first failure at {key} = {fail_text}).", cv.label),
+            format!(
+                "{}: no run of the ladder completed (first failure at {key} = {fail_text}).",
+                cv.label
+            ),
         ),
         Some(&(ks, r)) => {
             let row = &rows[r];
-            let its = per_step(row).map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into());
+            let its = per_step(row)
+                .map(|x| format!("{x:.2}"))
+                .unwrap_or_else(|| "–".into());
             let line = format!(
                 "| {} | {ks:e} | {its} | {} | {} | {} | {fail_text} |",
                 cv.label,

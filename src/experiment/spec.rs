@@ -554,7 +554,10 @@ impl Ctx<'_> {
             return self.scene_reference(t, base);
         }
         if t.contains_key("set") {
-            return Err(self.bad("reference.set", "only with `scene` (the overrides of the reference scene)"));
+            return Err(self.bad(
+                "reference.set",
+                "only with `scene` (the overrides of the reference scene)",
+            ));
         }
         if let Some(cf) = t.get("closed_form") {
             for k in ["integrator", "rtol", "atol", "dt"] {

@@ -116,8 +116,12 @@ fn moving_shape(sc: &Scene) -> (usize, Vec<usize>) {
 fn reference_scene(spec: &Spec, r: &SceneRef, scenes: &[Scene]) -> Result<Scene, ExperimentError> {
     let file = r.path.display().to_string();
     let bad = |key: &str, m: String| ExperimentError::Input(format!("{}: {key}: {m}", spec.label));
-    let text = crate::limits::read_input(&r.path)
-        .map_err(|e| bad("reference.scene", format!("cannot read the scene \"{file}\": {e}")))?;
+    let text = crate::limits::read_input(&r.path).map_err(|e| {
+        bad(
+            "reference.scene",
+            format!("cannot read the scene \"{file}\": {e}"),
+        )
+    })?;
     let mut doc = scene::parse(&text, &file).map_err(|e| bad("reference.scene", e.to_string()))?;
     for (o, (key, _)) in r.overrides().iter().zip(&r.set) {
         scene::apply_override(&mut doc, o).map_err(|e| {
@@ -131,7 +135,10 @@ fn reference_scene(spec: &Spec, r: &SceneRef, scenes: &[Scene]) -> Result<Scene,
         if r.set.is_empty() {
             bad("reference.scene", e.to_string())
         } else {
-            bad("reference.set", format!("(with {}): {e}", r.overrides().join(", ")))
+            bad(
+                "reference.set",
+                format!("(with {}): {e}", r.overrides().join(", ")),
+            )
         }
     })?;
     sc.path = r.path.clone();

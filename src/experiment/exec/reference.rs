@@ -243,7 +243,14 @@ pub fn reference(spec: &Spec, prep: &Prepared, key: usize) -> RefSolution {
             atol,
         } => {
             let h = dt.unwrap_or_else(|| reference_dt(spec, prep.t_end));
-            match reference_run(spec, &prep.scenes[key], integrator, h, Some((*rtol, *atol)), prep.t_end) {
+            match reference_run(
+                spec,
+                &prep.scenes[key],
+                integrator,
+                h,
+                Some((*rtol, *atol)),
+                prep.t_end,
+            ) {
                 Ok(o) => RefSolution::Run { outcome: Box::new(o) },
                 Err(why) => RefSolution::Missing(why),
             }
