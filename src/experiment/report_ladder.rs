@@ -2,7 +2,7 @@
 //! iterations per step against the stiffness and the error (e.g. the distance to the rigid-rod
 //! solution of `[reference] scene`) against it, log-log, one curve per integrator and value of
 //! the other swept keys (e.g. the formulation), and a table that states, per curve, the largest
-//! stiffness completed with its iterations per step, condition estimate, error and energy drift.
+//! stiffness completed with its iterations per step, condition estimate, error and energy change.
 //!
 //! A curve's point at stiffness `ks` is the run of that combination: iterations per step are
 //! `newton_iterations / steps` (completed runs only); the error is the `error` column. `ks = inf`
@@ -151,14 +151,14 @@ pub fn section(
     let _ = writeln!(body, "## The stiffness ladder\n");
     let _ = writeln!(
         body,
-        "Left: Newton iterations per step (`newton_iterations / steps`) against the swept stiffness `{key}`; right: the error ({}) against it; both log-log, one curve per integrator (and value of the other swept keys), completed runs only. A run at `{key} = inf` (the rigid limit) is listed below, not drawn. The condition estimate is the largest, over the run's factorizations, ratio of the largest to the smallest pivot of the Newton matrix's `L L^T` / `L D L^T` factor: a lower bound on its 2-norm condition number.\n",
+        "Newton iterations per step (`newton_iterations / steps`) against the swept stiffness `{key}`, and the error ({}) against it; both log-log, one curve per integrator (and value of the other swept keys), completed runs only. A run at `{key} = inf` (the rigid limit) is listed below, not drawn. The condition estimate is the largest, over the run's factorizations, ratio of the largest to the smallest pivot of the Newton matrix's `L L^T` / `L D L^T` factor: a lower bound on its 2-norm condition number.\n",
         spec.error_norm.describe()
     );
     let _ = writeln!(body, "![iterations against stiffness]({})\n", PLOTS[0]);
     let _ = writeln!(body, "![error against stiffness]({})\n", PLOTS[1]);
     let _ = writeln!(
         body,
-        "| curve | largest {key} completed | Newton its / step there | condition estimate there | error there ({unit}) | max rel. energy drift there | first {key} diverged (kind) |"
+        "| curve | largest {key} completed | Newton its / step there | condition estimate there | error there ({unit}) | E(t_end) - E(0) there (J) | first {key} diverged (kind) |"
     );
     let _ = writeln!(body, "|---|---|---|---|---|---|---|");
     for cv in &cvs {
@@ -203,7 +203,7 @@ fn curve_line(cv: &Curve, rows: &[ResultRow], key: &str) -> (String, String) {
                 cv.label,
                 opt3(row.condition_estimate),
                 opt3(row.error),
-                opt3(row.energy_max_rel_drift)
+                e3(row.energy_final - row.energy_initial)
             );
             let mut finding = format!(
                 "{}: completes up to {key} = {ks:e} at {its} Newton iterations per step",
