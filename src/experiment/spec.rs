@@ -911,7 +911,7 @@ impl Ctx<'_> {
         for (i, x) in vals.iter().enumerate() {
             let key = format!("{}[{i}]", join("sweep", &k));
             let ks = self.num(x, &key)?;
-            if !(ks > 0.0) {
+            if ks.is_nan() || ks <= 0.0 {
                 return Err(self.bad(&key, format!("a stiffness of the ladder must be > 0, found {ks}")));
             }
         }
