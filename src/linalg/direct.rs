@@ -426,3 +426,109 @@ pub fn pivot_ratio(sym: &SymbolicCholesky<usize>, values: &[f64], llt: bool) -> 
     }
     (lo > 0.0 && hi.is_finite()).then(|| hi / lo)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::sparse::linalg::cholesky::CholeskySymbolicParams;
+    use faer::sparse::linalg::SupernodalThreshold;
+    use faer::sparse::{SparseColMat, Triplet};
+
+    /// The pivot ratio of the symmetric matrix `entries` (both triangles) of size `n`, factorized
+    /// as `L L^T` (`llt`) or `L D L^T`, with a simplicial or a supernodal factor.
+    fn ratio(n: usize, entries: &[(usize, usize, f64)], llt: bool, supernodal: bool) -> Option<f64> {
+        let t: Vec<Triplet<usize, usize, f64>> =
+            entries.iter().map(|&(i, j, v)| Triplet::new(i, j, v)).collect();
+        let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t).unwrap();
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: if supernodal {
+                SupernodalThreshold::FORCE_SUPERNODAL
+            } else {
+                SupernodalThreshold::FORCE_SIMPLICIAL
+            },
+            ..Default::default()
+        };
+        let sym =
+            factorize_symbolic_cholesky(a.symbolic(), Side::Lower, SymmetricOrdering::Amd, params).unwrap();
+        let req = StackReq::any_of(&[
+            sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            sym.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
+        ]);
+        let mut mem = MemBuffer::new(req);
+        let mut l = vec![0.0; sym.len_val()];
+        if llt {
+            sym.factorize_numeric_llt::<f64>(
+                &mut l,
+                a.as_ref(),
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .unwrap();
+        } else {
+            sym.factorize_numeric_ldlt::<f64>(
+                &mut l,
+                a.as_ref(),
+                Side::Lower,
+                LdltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .unwrap();
+        }
+        pivot_ratio(&sym, &l, llt)
+    }
+
+    #[test]
+    fn pivot_ratio_of_a_diagonal_matrix_is_its_condition_number() {
+        let d = [(0, 0, 1.0), (1, 1, 4.0), (2, 2, 100.0), (3, 3, 2.5)];
+        for llt in [true, false] {
+            for supernodal in [false, true] {
+                let r = ratio(4, &d, llt, supernodal).unwrap();
+                assert!(
+                    (r - 100.0).abs() < 1e-12,
+                    "llt {llt} supernodal {supernodal}: {r}"
+                );
+            }
+        }
+        // indefinite, L D L^T: |d| ratio
+        let r = ratio(2, &[(0, 0, 2.0), (1, 1, -8.0)], false, true).unwrap();
+        assert!((r - 4.0).abs() < 1e-12, "{r}");
+    }
+
+    #[test]
+    fn pivot_ratio_bounds_the_condition_number_from_below_in_both_layouts() {
+        // the fixed-free chain's stiffness tridiag(-1, 2, -1) with a last diagonal of 1, plus a
+        // mass 0.01 on the diagonal: kappa_2 from its eigenvalues 0.01 + 4 sin^2((2k-1) pi / (4n + 2))
+        let n = 8;
+        let mut e = Vec::new();
+        for i in 0..n {
+            e.push((i, i, if i + 1 == n { 1.0 } else { 2.0 } + 0.01));
+            if i + 1 < n {
+                e.push((i, i + 1, -1.0));
+                e.push((i + 1, i, -1.0));
+            }
+        }
+        let lam = |k: usize| {
+            let s = ((2 * k - 1) as f64 * std::f64::consts::PI / (4 * n + 2) as f64).sin();
+            0.01 + 4.0 * s * s
+        };
+        let kappa = lam(n) / lam(1);
+        let r: Vec<f64> = [(true, false), (true, true), (false, false), (false, true)]
+            .iter()
+            .map(|&(llt, sn)| ratio(n, &e, llt, sn).unwrap())
+            .collect();
+        for &x in &r {
+            assert!((1.0..=kappa).contains(&x), "{x} against kappa {kappa}");
+            assert!(
+                (x - r[0]).abs() <= 1e-9 * r[0],
+                "the layouts read the same pivots: {r:?}"
+            );
+        }
+        // L L^T: the pivots are the squares of the diagonal of L; with unit L, D: the same pivots
+        assert!(r[0] > 2.0, "{r:?}");
+    }
+}
