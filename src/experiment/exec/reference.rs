@@ -168,14 +168,14 @@ impl RefSolution {
     fn distance(&self, sc: &Scene, x: &[f64], xr: &[f64]) -> f64 {
         match self {
             RefSolution::Scene { moving, .. } => {
-                let own = moving_offsets(&sc.system);
-                let dim = own.first().map_or(0, |&o| {
-                    let b = (0..sc.system.layout.n_bodies())
-                        .find(|&b| sc.system.layout.x_offset(b) == o)
-                        .unwrap_or(0);
-                    sc.system.layout.point(x, b).len()
-                });
-                paired_rms(&own, x, moving, xr, dim)
+                let lay = &sc.system.layout;
+                // every body's point is `dim` long
+                let dim = if lay.n_bodies() > 0 {
+                    lay.point(x, 0).len()
+                } else {
+                    0
+                };
+                paired_rms(&moving_offsets(&sc.system), x, moving, xr, dim)
             }
             _ => moving_rms(&sc.system, x, xr),
         }
