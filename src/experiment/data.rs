@@ -330,6 +330,22 @@ pub struct StabRow {
     /// the kind of failure of the smallest unstable step tried, the run at the frontier (empty
     /// when no trial failed)
     pub divergence_kind: String,
+    /// the linear frontier (s): the largest step whose amplification matrix on the linearization
+    /// has spectral radius <= 1 (see `experiment::linear`); None when not computed or none
+    pub h_linear: Option<f64>,
+    /// what bounds the linear frontier ("bisection", "h_max", "h_min") or why there is none
+    pub linear_limit: String,
+    /// the fewest steps a trial takes (the growth rule, min_steps and periods at the frontier)
+    pub trial_steps: usize,
+}
+
+impl StabRow {
+    /// `(h_max_stable - h_linear) / h_linear`, when both exist.
+    pub fn agreement(&self) -> Option<f64> {
+        self.h_max_stable
+            .zip(self.h_linear)
+            .map(|(h, l)| (h - l) / l)
+    }
 }
 
 /// Header of stability.csv.
@@ -347,6 +363,11 @@ pub fn stability_header(keys: &[String]) -> Vec<String> {
             "trials",
             "task_index",
             KIND_COLUMN,
+            "h_linear",
+            "h_omega_linear",
+            "agreement",
+            "linear_limit",
+            "trial_steps",
         ]
         .iter()
         .map(|s| s.to_string()),
@@ -375,6 +396,11 @@ pub fn write_stability(path: &Path, keys: &[String], rows: &[StabRow]) -> Result
             r.trials.to_string(),
             r.task_index.to_string(),
             r.divergence_kind.clone(),
+            opt(r.h_linear),
+            opt(r.h_linear.zip(r.omega_max).map(|(h, w)| h * w)),
+            opt(r.agreement()),
+            r.linear_limit.clone(),
+            r.trial_steps.to_string(),
         ]);
         w.write_record(c).map_err(|e| e.to_string())?;
     }
@@ -411,6 +437,9 @@ pub fn read_stability(path: &Path, keys: &[String]) -> Result<Vec<StabRow>, Stri
             trials: parse(f(t + 3), &file)?,
             task_index: parse(f(t + 4), &file)?,
             divergence_kind: read_kind(f(t + 5), &file)?,
+            h_linear: parse_opt(f(t + 6), &file)?,
+            linear_limit: f(t + 9).to_string(),
+            trial_steps: parse(f(t + 10), &file)?,
         });
     }
     Ok(out)

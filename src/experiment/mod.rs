@@ -39,9 +39,11 @@
 //! - `plot.rs`: the SVG (and PNG) plots.
 
 pub mod constraint_metrics;
+pub mod bisect;
 pub mod data;
 pub mod exec;
 pub mod frames;
+pub mod linear;
 pub mod lookup;
 pub mod plot;
 pub mod report;

@@ -149,6 +149,12 @@ pub struct StabilitySpec {
     pub min_steps: usize,
     /// integrators (default: the experiment's)
     pub integrators: Vec<String>,
+    /// compute the linear frontier beside the bisection (and seed the runs with its modes)
+    pub linear: bool,
+    /// amplitude of the seed added to every mode of the initial state (m; 0: no seed)
+    pub perturbation: f64,
+    /// the most steps a trial takes to let a barely unstable mode grow (the growth rule's cap)
+    pub max_growth_steps: usize,
 }
 
 /// `[plot]`
@@ -604,6 +610,9 @@ impl Ctx<'_> {
                 "energy_factor",
                 "min_steps",
                 "integrators",
+                "linear",
+                "perturbation",
+                "max_growth_steps",
             ],
         )?;
         let periods = self.opt_pos(t, "stability", "periods")?.unwrap_or(20.0);
@@ -638,6 +647,7 @@ impl Ctx<'_> {
             Some(v) => self.integrators(v, "stability.integrators")?,
             None => integrators.to_vec(),
         };
+        let (linear, perturbation, max_growth_steps) = self.stability_seed(t)?;
         Ok(StabilitySpec {
             periods,
             h_min,
@@ -647,7 +657,49 @@ impl Ctx<'_> {
             energy_factor,
             min_steps,
             integrators,
+            linear,
+            perturbation,
+            max_growth_steps,
         })
+    }
+
+    /// `stability.linear` (default true), `stability.perturbation` (m, >= 0, default 1e-6) and
+    /// `stability.max_growth_steps` (an integer >= 1, default 20000).
+    fn stability_seed(&self, t: &toml::Table) -> Result<(bool, f64, usize), ExperimentError> {
+        let linear = match t.get("linear") {
+            Some(Value::Boolean(b)) => *b,
+            Some(o) => {
+                return Err(self.bad(
+                    "stability.linear",
+                    format!("expected true or false, found {}", Self::type_name(o)),
+                ))
+            }
+            None => true,
+        };
+        let perturbation = match t.get("perturbation") {
+            Some(v) => {
+                let a = self.num(v, "stability.perturbation")?;
+                if !(a.is_finite() && a >= 0.0) {
+                    return Err(self.bad(
+                        "stability.perturbation",
+                        format!("must be a finite number >= 0 (m), found {a}"),
+                    ));
+                }
+                a
+            }
+            None => 1e-6,
+        };
+        let max_growth_steps = match t.get("max_growth_steps") {
+            Some(Value::Integer(k)) if (1..=2_000_000).contains(k) => *k as usize,
+            Some(v) => {
+                return Err(self.bad(
+                    "stability.max_growth_steps",
+                    format!("expected an integer from 1 to 2000000, found {v}"),
+                ))
+            }
+            None => 20_000,
+        };
+        Ok((linear, perturbation, max_growth_steps))
     }
 
     /// `stability.stiffness_key`: a swept key (default: the only one) whose values are all > 0.
