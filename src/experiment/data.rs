@@ -342,9 +342,7 @@ pub struct StabRow {
 impl StabRow {
     /// `(h_max_stable - h_linear) / h_linear`, when both exist.
     pub fn agreement(&self) -> Option<f64> {
-        self.h_max_stable
-            .zip(self.h_linear)
-            .map(|(h, l)| (h - l) / l)
+        self.h_max_stable.zip(self.h_linear).map(|(h, l)| (h - l) / l)
     }
 }
 

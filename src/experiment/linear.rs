@@ -240,7 +240,11 @@ fn unit_max(mut u: Vec<f64>) -> Vec<f64> {
 /// The amplification matrix of one step `h` of `kind` on `lin`, in the scaled state
 /// `z = (q, h q')` (`2m x 2m`; bdf2's companion `4m x 4m` on `(z_n+1, z_n)`); `None` when an
 /// implicit method's matrix `I - c hL` is singular.
-pub fn amplification(kind: IntegratorKind, lin: &Linearization, h: f64) -> Result<Option<DMatrix<f64>>, LinearError> {
+pub fn amplification(
+    kind: IntegratorKind,
+    lin: &Linearization,
+    h: f64,
+) -> Result<Option<DMatrix<f64>>, LinearError> {
     use IntegratorKind as I;
     let m = lin.a.nrows();
     let id = DMatrix::<f64>::identity(2 * m, 2 * m);
@@ -267,7 +271,8 @@ pub fn amplification(kind: IntegratorKind, lin: &Linearization, h: f64) -> Resul
         I::Bdf2 => inv(2.0 / 3.0).map(|p| {
             let mut g = DMatrix::<f64>::zeros(4 * m, 4 * m);
             g.view_mut((0, 0), (2 * m, 2 * m)).copy_from(&(&p * (4.0 / 3.0)));
-            g.view_mut((0, 2 * m), (2 * m, 2 * m)).copy_from(&(&p * (-1.0 / 3.0)));
+            g.view_mut((0, 2 * m), (2 * m, 2 * m))
+                .copy_from(&(&p * (-1.0 / 3.0)));
             g.view_mut((2 * m, 0), (2 * m, 2 * m)).fill_with_identity();
             g
         }),
@@ -300,7 +305,8 @@ fn kick_implicit(lin: &Linearization, h: f64) -> Option<DMatrix<f64>> {
     let m = lin.a.nrows();
     let w = (DMatrix::<f64>::identity(m, m) - &lin.b * (0.5 * h)).try_inverse()?;
     let mut g = DMatrix::<f64>::identity(2 * m, 2 * m);
-    g.view_mut((m, 0), (m, m)).copy_from(&(&w * &lin.a * (0.5 * h * h)));
+    g.view_mut((m, 0), (m, m))
+        .copy_from(&(&w * &lin.a * (0.5 * h * h)));
     g.view_mut((m, m), (m, m)).copy_from(&w);
     Some(g)
 }
@@ -341,7 +347,12 @@ pub struct LinearFrontier {
 }
 
 /// The linear frontier of `kind` on `lin` within `[h_min, h_max]`, starting from `1/omega_max`.
-pub fn frontier(kind: IntegratorKind, lin: &Linearization, h_min: f64, h_max: f64) -> Result<LinearFrontier, LinearError> {
+pub fn frontier(
+    kind: IntegratorKind,
+    lin: &Linearization,
+    h_min: f64,
+    h_max: f64,
+) -> Result<LinearFrontier, LinearError> {
     radius(kind, lin, h_min)?; // refuses rk45 before the search
     let br = Bracket {
         h_min,

@@ -34,12 +34,16 @@
 //! - `data.rs`: the tables written and read back by `merge` ([`ResultRow`] of results.csv,
 //!   [`StabRow`] of stability.csv, [`EnergySeries`] of energy/run_N.csv);
 //! - `report.rs`: report.md, one function a section, computed from the rows alone;
+//!   `report_stability.rs`: its linear-frontier part (both frontiers side by side, the map's
+//!   markers);
+//! - `linear.rs`: the linearization, the integrators' amplification matrices and the linear
+//!   stability frontier; `bisect.rs`: the bracketing and bisection both frontiers share;
 //! - `constraint_metrics.rs`: `[constraint_metrics]` and its report section;
 //! - `frames.rs`: `[output]`: final-frame pictures and the triangles' shape error;
 //! - `plot.rs`: the SVG (and PNG) plots.
 
-pub mod constraint_metrics;
 pub mod bisect;
+pub mod constraint_metrics;
 pub mod data;
 pub mod exec;
 pub mod frames;
@@ -47,6 +51,7 @@ pub mod linear;
 pub mod lookup;
 pub mod plot;
 pub mod report;
+pub mod report_stability;
 pub mod spec;
 
 pub use data::{EnergySeries, ResultRow, StabRow};

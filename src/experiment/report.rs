@@ -840,6 +840,7 @@ fn stability_section(
             findings.push(s);
         }
     }
+    super::report_stability::section(body, st, stab, findings);
     Ok(())
 }
 
@@ -869,6 +870,7 @@ fn stability_series(st: &StabilitySpec, stab: &[StabRow]) -> Vec<Series> {
         }
     }
     series.extend(kind_series(stab));
+    series.extend(super::report_stability::series(stab));
     let mut bound: Vec<(f64, f64)> = stab.iter().map(|r| (r.stiffness, 2.0 / r.omega)).collect();
     bound.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
     bound.dedup();

@@ -5,7 +5,9 @@
 //!
 //! Every trial starts from the scene's initial state plus a deterministic seed: `perturbation`
 //! times the sum of every mode shape of the linearization (each scaled to a largest component of
-//! 1), so that no mode starts unexcited; without a linearization (`linear = false`, or one
+//! 1), so that no mode starts unexcited, scaled down when its linear energy would exceed
+//! [`SEED_ENERGY`] times the energy scale (a seed must not be a motion of its own: 1e-6 m on
+//! springs of 1e10 N/m is); without a linearization (`linear = false`, or one
 //! refused) the seed is `perturbation` times a fixed pseudo-random sequence in [-1, 1] (splitmix64
 //! of the coordinate's index) on each moving coordinate; rigid-body scenes get no seed. A trial
 //! runs for the longest of `periods` periods of the stiffest spring, `min_steps` steps, and the
@@ -59,6 +61,10 @@ pub fn omega_max_linear(sys: &System, x: &[f64], v: &[f64]) -> Option<f64> {
     (lmax.is_finite() && lmax > 0.0).then(|| lmax.sqrt())
 }
 
+/// The seed's linear energy is at most this fraction of the energy scale (its amplitude is
+/// reduced to that when `perturbation` m a mode would be more).
+const SEED_ENERGY: f64 = 1e-6;
+
 /// The seeded initial state of every trial, the linear frontier and the growth rule's steps.
 struct Seeded {
     state: State,
@@ -76,7 +82,14 @@ fn seeded(st: &StabilitySpec, name: &str, sys: &System, s0: &State) -> Seeded {
     let mut state = s0.clone();
     let nv = sys.nv();
     let dx = match &lin {
-        Ok(l) => l.seed(st.perturbation, nv),
+        Ok(l) => {
+            // at most SEED_ENERGY times the energy scale: the seed must not be a motion of its own
+            let dx = l.seed(st.perturbation, nv);
+            let cap = SEED_ENERGY * sys.energy_scale(&s0.x, &s0.v);
+            let e = l.energy(&dx);
+            let r = if e > cap { (cap / e).sqrt() } else { 1.0 };
+            dx.into_iter().map(|d| d * r).collect()
+        }
         Err(_) => fallback_seed(sys, st.perturbation),
     };
     if state.x.len() == nv {
@@ -89,7 +102,13 @@ fn seeded(st: &StabilitySpec, name: &str, sys: &System, s0: &State) -> Seeded {
         Err(None) => Err(LinearError::Off),
     };
     let growth_steps = match (&lin, &linear) {
-        (Ok(l), Ok(LinearFrontier { h: Some(h), limit: "bisection" })) => {
+        (
+            Ok(l),
+            Ok(LinearFrontier {
+                h: Some(h),
+                limit: "bisection",
+            }),
+        ) => {
             let e_seed = l.energy(&dx);
             let e_scale = sys.energy_scale(&state.x, &state.v);
             let rho = linear::rho_above(kind, l, *h, st.tolerance).unwrap_or(1.0);
@@ -111,7 +130,11 @@ fn growth(st: &StabilitySpec, e_seed: f64, e_scale: f64, rho: f64) -> usize {
         return 0;
     }
     let ln_g = 0.5 * (st.energy_factor * e_scale / e_seed).ln();
-    let ln_g = if ln_g.is_finite() { ln_g.clamp(1.0, 50.0) } else { 50.0 };
+    let ln_g = if ln_g.is_finite() {
+        ln_g.clamp(1.0, 50.0)
+    } else {
+        50.0
+    };
     let n = (2.0 * ln_g / rho.ln()).ceil();
     if n.is_finite() {
         (n as usize).min(st.max_growth_steps)
@@ -177,7 +200,9 @@ pub fn frontier(spec: &Spec, prep: &Prepared, k: usize) -> StabRow {
     let mut boundary: Option<(f64, DivergenceKind)> = None;
     // Some(stable) of a run with step h; None when it would exceed the step budget
     let mut trial = |h: f64| -> Option<bool> {
-        let t_end = (st.periods * period).max(st.min_steps as f64 * h).max(seed.growth_steps as f64 * h);
+        let t_end = (st.periods * period)
+            .max(st.min_steps as f64 * h)
+            .max(seed.growth_steps as f64 * h);
         if t_end / h > max_steps as f64 {
             return None;
         }
