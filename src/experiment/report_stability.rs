@@ -24,7 +24,7 @@ pub fn section(body: &mut String, st: &StabilitySpec, stab: &[StabRow], findings
     );
     let _ = writeln!(
         body,
-        "The linear frontier is the largest step whose amplification matrix, one step of the method on the linearization at the initial state (exact stiffness and damping, fixed coordinates removed), has spectral radius ≤ 1 + 1e-6 (the tolerance covers the neutral modes of undamped symplectic methods; explicit Euler on an undamped system, unstable at every h > 0, meets it at h ω_max = sqrt(2e-6) = 1.41e-3: a frontier 0 within the tolerance). Every run of the bisection above starts from the initial state plus {} m of every mode of the linearization (at most 1e-6 times the energy scale in energy) and takes at least enough steps for a mode growing by the spectral radius one bracket width above the linear frontier to cross the detection threshold (column steps, capped at {}). Agreement is (h_nonlinear - h_linear) / h_linear.\n",
+        "The linear frontier is the largest step whose amplification matrix, one step of the method on the linearization at the initial state (exact stiffness and damping, fixed coordinates removed), has spectral radius ≤ 1 + 1e-6 (the tolerance covers the neutral modes of undamped symplectic methods; explicit Euler on an undamped system, unstable at every h > 0, meets it at h ω_max = sqrt(2e-6) = 1.41e-3: a frontier 0 within the tolerance). Every run of the bisection above starts from the initial state plus {:e} m of every mode of the linearization (at most 1e-6 times the energy scale in energy) and takes at least enough steps for a mode growing by the spectral radius one bracket width above the linear frontier to cross the detection threshold (column steps, capped at {}). Agreement is (h_nonlinear - h_linear) / h_linear.\n",
         st.perturbation, st.max_growth_steps
     );
     let _ = writeln!(body, "| integrator | ks (N/m) | h nonlinear (s) | h ω_max | h linear (s) | h ω_max linear | agreement | linear bound | steps |");
@@ -105,7 +105,7 @@ fn finding(stab: &[StabRow], name: &str) -> Option<String> {
         )
     } else {
         format!(
-            "{name}: the frontiers agree within 1% except at {} (the scene is not linear there).",
+            "{name}: the frontiers agree within 1% except at {} (the scene is not linear there, or its runs do not see the growth).",
             off.join(", ")
         )
     })

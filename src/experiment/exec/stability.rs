@@ -159,6 +159,27 @@ fn fallback_seed(sys: &System, amplitude: f64) -> Vec<f64> {
         .collect()
 }
 
+/// The swept stiffness of combination `combo` and `omega = sqrt(ks / m_min)` over the moving
+/// coordinates of `sys`.
+fn stiffness(spec: &Spec, combo: &[toml::Value], sys: &System) -> (f64, f64) {
+    let si = spec.stiffness_index().expect("checked");
+    let ks = match &combo[si] {
+        toml::Value::Float(f) => *f,
+        toml::Value::Integer(i) => *i as f64,
+        _ => f64::NAN,
+    };
+    let m_min = sys
+        .mass
+        .m
+        .iter()
+        .zip(&sys.mass.inv_m)
+        .filter(|(_, im)| **im != 0.0)
+        .map(|(m, _)| *m)
+        .fold(f64::INFINITY, f64::min);
+    let omega = (ks / m_min).sqrt();
+    (ks, omega)
+}
+
 /// The stability frontier of task `k`: the largest step for which a seeded run (module doc)
 /// neither diverges nor lets the energy leave `energy_factor` times its scale, with the kind of
 /// the failure of the smallest unstable step tried (the run at the frontier), and the linear
@@ -170,22 +191,7 @@ pub fn frontier(spec: &Spec, prep: &Prepared, k: usize) -> StabRow {
     let sc = &prep.scenes[c];
     let name = &st.integrators[ii];
     let combo = &spec.combinations()[c];
-    let si = spec.stiffness_index().expect("checked");
-    let ks = match &combo[si] {
-        toml::Value::Float(f) => *f,
-        toml::Value::Integer(i) => *i as f64,
-        _ => f64::NAN,
-    };
-    let m_min = sc
-        .system
-        .mass
-        .m
-        .iter()
-        .zip(&sc.system.mass.inv_m)
-        .filter(|(_, im)| **im != 0.0)
-        .map(|(m, _)| *m)
-        .fold(f64::INFINITY, f64::min);
-    let omega = (ks / m_min).sqrt();
+    let (ks, omega) = stiffness(spec, combo, &sc.system);
     let period = 2.0 * std::f64::consts::PI / omega;
     let base = options(spec, sc);
     let max_steps = 2_000_000usize;
