@@ -34,20 +34,26 @@
 //! - `data.rs`: the tables written and read back by `merge` ([`ResultRow`] of results.csv,
 //!   [`StabRow`] of stability.csv, [`EnergySeries`] of energy/run_N.csv);
 //! - `report.rs`: report.md, one function a section, computed from the rows alone;
-//! - `report_ladder.rs`: the stiffness ladder's section (`[plot] ladder`): iterations and error
-//!   against the swept stiffness;
+//!   `report_stability.rs`: its linear-frontier part (both frontiers side by side, the map's
+//!   markers); `report_ladder.rs`: the stiffness ladder's section (`[plot] ladder`): iterations
+//!   and error against the swept stiffness;
+//! - `linear.rs`: the linearization, the integrators' amplification matrices and the linear
+//!   stability frontier; `bisect.rs`: the bracketing and bisection both frontiers share;
 //! - `constraint_metrics.rs`: `[constraint_metrics]` and its report section;
 //! - `frames.rs`: `[output]`: final-frame pictures and the triangles' shape error;
 //! - `plot.rs`: the SVG (and PNG) plots.
 
+pub mod bisect;
 pub mod constraint_metrics;
 pub mod data;
 pub mod exec;
 pub mod frames;
+pub mod linear;
 pub mod lookup;
 pub mod plot;
 pub mod report;
 pub mod report_ladder;
+pub mod report_stability;
 pub mod spec;
 
 pub use data::{EnergySeries, ResultRow, StabRow};
