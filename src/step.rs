@@ -34,7 +34,7 @@
 //! explicit-euler        x1 = x0 + h v0                         w = 0
 //! symplectic-euler, implicit-euler(-linearized)  x1 = x0 + h v1  w = 1
 //! velocity-verlet, rk4, rk45, implicit-midpoint  dx1 = h^2/2 a   w = 1/2  (sum b_i c_i = 1/2)
-//! bdf2                  x1 = 4/3 x0 - 1/3 x_-1 + 2h/3 v1      w = 2/3  (1/2 in its midpoint start)
+//! bdf2                  x1 = 4/3 x0 - 1/3 x_-1 + 2h/3 v1      w = 2/3  (1 in its backward Euler start)
 //! ```
 //! An impact (a velocity jump that the step's forces do not explain) is no force: a multistep
 //! method (BDF2) would read it from its history as one and keep accelerating (a ball dropped from

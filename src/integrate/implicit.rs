@@ -11,7 +11,7 @@
 //!                            symplectic; conserves quadratic energies exactly
 //! bdf2                       x1 = 4/3 x0 - 1/3 x_-1 + 2h/3 v1,
 //!                            v1 = 4/3 v0 - 1/3 v_-1 + 2h/3 M^-1 f(x1, v1)           order 2, L-stable
-//!                            (started by one implicit-midpoint step; restarted when h changes)
+//!                            (started by one backward Euler step; restarted when h changes)
 //! ```
 //! For the midpoint rule the Newton unknown is `vm` with effective step `h/2`, so its matrix is
 //! `M - h/2 dfdv - h^2/4 dfdx`; for BDF2 it is `M - 2h/3 dfdv - 4h^2/9 dfdx`.
@@ -71,7 +71,7 @@ pub const BDF2: IntegratorInfo = IntegratorInfo {
     symplectic: false,
     stability: "L-stable",
     adaptive: false,
-    summary: "second-order backward differentiation, Newton; midpoint start",
+    summary: "second-order backward differentiation, Newton; backward Euler start",
     position_weight: 2.0 / 3.0,
     projection_inside: false,
 };
@@ -106,7 +106,7 @@ pub struct Implicit {
     v_prev: Vec<f64>,
     history: Option<(f64, f64)>,
     diff: Vec<f64>,
-    // the position weight of the last BDF2 step: 2/3, or 1/2 for a midpoint (re)start
+    // the position weight of the last BDF2 step: 2/3, or 1 for a backward Euler (re)start
     bdf2_weight: f64,
 }
 
@@ -133,7 +133,7 @@ impl Implicit {
             v_prev: vec![0.0; nv],
             history: None,
             diff: vec![0.0; nv],
-            bdf2_weight: 0.5,
+            bdf2_weight: 1.0,
         })
     }
 
@@ -159,6 +159,24 @@ impl Implicit {
         for (v0, vm) in s.v.iter_mut().zip(&self.v) {
             *v0 = 2.0 * vm - *v0;
         }
+        Ok(())
+    }
+
+    /// One backward Euler step: Newton from the guess `v0`.
+    fn euler(
+        &mut self,
+        sys: &System,
+        s: &mut State,
+        h: f64,
+        stats: &mut IntegratorStats,
+    ) -> Result<(), StepError> {
+        // the guess is the previous velocity: the extrapolation 2 v0 - v_-1 was measured and
+        // dropped (fewer iterations at ks <= 1e4, more above, and ks = 1e12 fails with it)
+        self.v.copy_from_slice(&s.v);
+        self.newton
+            .solve(sys, s.t + h, &s.x, &s.v, h, h, &mut self.v, &mut self.x1, stats)?;
+        s.v.copy_from_slice(&self.v);
+        s.x.copy_from_slice(&self.x1);
         Ok(())
     }
 
@@ -213,7 +231,7 @@ impl Integrator for Implicit {
         }
     }
 
-    /// BDF2's weight is 2/3 after a step that used its history, 1/2 after its midpoint (re)start.
+    /// BDF2's weight is 2/3 after a step that used its history, 1 after its backward Euler (re)start.
     fn position_weight(&self) -> f64 {
         match self.method {
             ImplicitScheme::Bdf2 => self.bdf2_weight,
@@ -248,18 +266,12 @@ impl Implicit {
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         match self.method {
-            ImplicitScheme::Euler => {
-                self.v.copy_from_slice(&s.v);
-                self.newton
-                    .solve(sys, s.t + h, &s.x, &s.v, h, h, &mut self.v, &mut self.x1, stats)?;
-                s.v.copy_from_slice(&self.v);
-                s.x.copy_from_slice(&self.x1);
-            }
+            ImplicitScheme::Euler => self.euler(sys, s, h, stats)?,
             ImplicitScheme::Linearized => self.linearized(sys, s, h, stats)?,
             ImplicitScheme::Midpoint => self.midpoint(sys, s, h, stats)?,
             ImplicitScheme::Bdf2 => {
                 let usable = matches!(self.history, Some((t, hp)) if t == s.t && (hp - h).abs() <= 1e-12 * h);
-                self.bdf2_weight = if usable { 2.0 / 3.0 } else { 0.5 };
+                self.bdf2_weight = 2.0 / 3.0;
                 // remember the state this step starts from
                 self.xb.copy_from_slice(&s.x);
                 self.vb.copy_from_slice(&s.v);
@@ -299,7 +311,12 @@ impl Implicit {
                     s.x.copy_from_slice(&self.x_prev);
                     s.v.copy_from_slice(&self.v);
                 } else {
-                    self.midpoint(sys, s, h, stats)?;
+                    // start (and restart) with backward Euler: one step of local error O(h^2)
+                    // keeps the global order 2, and unlike a midpoint start it cannot gain
+                    // energy (a midpoint start stretches a stiff chain by 4x its midpoint
+                    // stretch: +27 J at ks = 1e10 on the swinging chain)
+                    self.bdf2_weight = 1.0;
+                    self.euler(sys, s, h, stats)?;
                 }
                 self.x_prev.copy_from_slice(&self.xb);
                 self.v_prev.copy_from_slice(&self.vb);

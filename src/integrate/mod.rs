@@ -362,7 +362,7 @@ pub trait Integrator: Send {
     /// The position weight `w` of the last step: a constant extra acceleration over that step
     /// changes its end velocity by `dv` and its end position by `w h dv`. The contact stage moves
     /// positions by it (docs/constraints.md). The declared [`IntegratorInfo::position_weight`]
-    /// unless the step's weight varies (BDF2's midpoint start).
+    /// unless the step's weight varies (BDF2's backward Euler start).
     fn position_weight(&self) -> f64 {
         self.info().position_weight
     }

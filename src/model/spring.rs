@@ -21,6 +21,7 @@
 //!         K as above with T = ks (l - L)     (the damping has no position derivative)
 //! projected:  K = ks u u^T + max(0, T / l) (I - u u^T)   (Baraff & Witkin 1998 clamp; the PSD
 //!             projection of K, for L = 0 too)
+//! Gauss-Newton (inside `with_gauss_newton`, projected only, L > 0):  K = ks u u^T
 //! ```
 //! `T / l` without damping is `ks (1 - L/l)`: `K` is then the exact Hessian of the energy. With
 //! damping along the spring, the term `(kd ldot / l) (I - u u^T)` is the symmetric part of the
@@ -43,6 +44,28 @@
 //! springs; Baraff & Witkin, "Large Steps in Cloth Simulation" (SIGGRAPH 1998), section 5.
 
 use super::condition::Condition;
+use std::cell::Cell;
+
+thread_local! {
+    static GAUSS_NEWTON: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f` (an assembly on this thread) with the projected spring stiffness reduced to its
+/// Gauss-Newton part `ks u u^T` when `on`: the transverse term `max(0, T/l)` is left out. Newton's
+/// recovery iteration uses it after a watchdog step (see `integrate::newton`), where the tension
+/// `T = ks (l - L)` of the overshooting iterate is orders of magnitude above the solution's.
+/// Only the projected stiffness changes; the exact one and the forces never do.
+pub fn with_gauss_newton<R>(on: bool, f: impl FnOnce() -> R) -> R {
+    let before = GAUSS_NEWTON.with(|g| g.replace(on));
+    let r = f();
+    GAUSS_NEWTON.with(|g| g.set(before));
+    r
+}
+
+#[inline]
+fn gauss_newton() -> bool {
+    GAUSS_NEWTON.with(Cell::get)
+}
 
 /// What a spring's damper acts on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -300,7 +323,13 @@ impl Spring {
             // transverse stiffness: the tension over the length, clamped at zero when projected
             // (s = ks (l - L), plus kd ldot when damped along; without damping ks (1 - L/l))
             let t = over_l(s[0]);
-            let tr = if projected { t.max(0.0) } else { t };
+            let tr = if !projected {
+                t
+            } else if gauss_newton() {
+                0.0
+            } else {
+                t.max(0.0)
+            };
             for i in 0..self.dim {
                 for j in 0..self.dim {
                     let id = if i == j { 1.0 } else { 0.0 };

@@ -52,6 +52,7 @@ pub use kkt::KktRows;
 
 use super::{IntegratorStats, Options, StepError};
 use crate::linalg::{ImplicitMatrix, LinearSolver, SolveCounts, SolverKind};
+use crate::model::spring::with_gauss_newton;
 use crate::model::Stiffness;
 use crate::system::System;
 use kkt::Constrained;
@@ -111,6 +112,11 @@ fn vmax(a: &[f64]) -> f64 {
     a.iter().fold(0.0f64, |m, a| m.max(a.abs()))
 }
 
+/// The round-off floor's safety factor. Measured on the swinging chain at ks = 1e12: with 64 (the
+/// value before issue 11) Newton stopped 0.9 m/s from the solution and implicit-euler gained up to
+/// 1.8e-3 J a step; 8 still gains 8e-4 J; 2 and 4 never gain; 0 fails (Newton cannot reach it).
+const FLOOR_FACTOR: f64 = 4.0;
+
 /// Round-off floor of the scaled residual (m/s): `R_i = m_i (v_i - vb_i) - g f_i` is computed
 /// with an error of about `eps g K_ii |x|`, `K_ii = (A_ii - m_i)/g^2` the stiffness on the
 /// diagonal. Without this floor a very stiff system (ks = 1e10 N/m on 1 g) could never meet an
@@ -121,7 +127,7 @@ fn roundoff_floor(matrix: &ImplicitMatrix, x: &[f64], sys: &System, g: f64) -> f
     for (i, &d) in matrix.dof_of.iter().enumerate() {
         let m = sys.mass.m[d];
         let k_g = (matrix.diag(i) - m).abs() / g;
-        floor = floor.max(64.0 * f64::EPSILON * k_g * xscale / m);
+        floor = floor.max(FLOOR_FACTOR * f64::EPSILON * k_g * xscale / m);
     }
     floor
 }
@@ -163,6 +169,13 @@ trait Strategy {
     /// The trial point `(w.x_try, w.v_try)` at step `alpha`, with residual `w.r_try` (`rm`): when
     /// it decreases the merit, takes it as current (the strategy's own state) and returns true.
     fn try_step(&mut self, p: &Problem, w: &Work, alpha: f64, rm: (f64, f64)) -> bool;
+    /// Whether a refused full step may be taken anyway (a watchdog step; none by default).
+    fn watchdog(&self) -> bool {
+        false
+    }
+    /// Takes the trial point `(w.x_try, w.v_try)` (residual `w.r_try`, `rm`) as current without
+    /// the merit test: the watchdog step (only called when [`Strategy::watchdog`] is true).
+    fn take(&mut self, _p: &Problem, _w: &Work, _rm: (f64, f64)) {}
     /// No step decreased the merit: whether to retry the iteration (another Jacobian).
     fn retry(&mut self) -> bool;
     /// Whether an accepted step below the tolerance ends the solve.
@@ -171,8 +184,35 @@ trait Strategy {
     fn after_step(&mut self, m: &ImplicitMatrix, opts: &Options);
 }
 
+/// How many watchdog steps one solve may take. Measured on the swinging chain
+/// (/work/wt/swing.toml, ks = 1e2 .. 1e12): with 1 implicit-euler fails from ks = 1e7 on; 3 and
+/// 10 complete every ks, 10 with fewer iterations under bdf2 (see docs/integrators.md).
+const WATCHDOG_STEPS: usize = 10;
+
+/// What the line search did.
+#[derive(Clone, Copy, PartialEq)]
+enum Search {
+    /// a step of this length decreased the merit
+    Accepted(f64),
+    /// the full step was refused and taken anyway (a watchdog step)
+    Watchdog,
+    /// no step decreased the merit; the last length tried
+    Refused(f64),
+}
+
 /// Newton's loop: assemble, solve (the strategy's), backtrack (halving, at most 12 times) until
 /// the strategy's merit decreases, until its convergence test holds.
+///
+/// The watchdog (Chamberlain, Powell, Lemarechal & Pedersen 1982; Nocedal & Wright, "Numerical
+/// Optimization", 15.6): when the strategy allows it and the full Newton step is refused, the step
+/// is taken anyway (at most [`WATCHDOG_STEPS`] times a solve, never twice in a row), and the next
+/// Jacobian is the Gauss-Newton one (springs' transverse stiffness left out, see
+/// [`crate::model::spring::with_gauss_newton`]). On a stiff chain the full step moves the beads
+/// along the tangent of the springs' length constraint and overstretches them by
+/// `|dx_perp|^2 / (2 l)`; backtracking then crawls (each accepted step a fraction of what the
+/// curvature of the constraint allows), and the exact stiffness at the overstretched point carries
+/// a tension `ks (l - L)` orders above the solution's. The Gauss-Newton step from there projects
+/// the beads back onto the constraint along the new directions, as the mixed formulation does.
 #[allow(clippy::too_many_arguments)]
 fn iterate<S: Strategy>(
     s: &mut S,
@@ -189,6 +229,7 @@ fn iterate<S: Strategy>(
     s.evaluate(p, &w.x, v, &w.r, rm);
     // the residual cannot be resolved below the round-off of the force evaluation
     let mut floor = 0.0f64;
+    let (mut watchdogs, mut recovering) = (WATCHDOG_STEPS, false);
     for it in 0..opts.newton_max_iter {
         if !s.merit().is_finite() {
             return Err(StepError::NonFinite);
@@ -198,9 +239,22 @@ fn iterate<S: Strategy>(
         }
         stats.newton_iterations += 1;
         stats.jacobian_evals += 1;
-        m.assemble(p.sys, p.t1, &w.x, v, s.mode(opts), p.g, p.g * p.g, None);
+        let mode = s.mode(opts);
+        with_gauss_newton(recovering, || {
+            m.assemble(p.sys, p.t1, &w.x, v, mode, p.g, p.g * p.g, None)
+        });
         floor = s.direction(p, m, w, counts)?;
-        let (accepted, alpha) = line_search(s, p, w, v, stats);
+        let watchdog = !recovering && watchdogs > 0 && s.watchdog();
+        recovering = false;
+        let (accepted, alpha) = match line_search(s, p, w, v, stats, watchdog) {
+            Search::Watchdog => {
+                watchdogs -= 1;
+                recovering = true;
+                continue;
+            }
+            Search::Accepted(alpha) => (true, alpha),
+            Search::Refused(alpha) => (false, alpha),
+        };
         let tolv = opts.newton_tolerance(vmax(v));
         let step_small = alpha * vmax(&w.dv) <= tolv;
         if !accepted {
@@ -230,31 +284,41 @@ fn iterate<S: Strategy>(
     })
 }
 
-/// Backtracking from `v` along `w.dv`: returns whether a step was accepted (then `v`, `w.x` and
-/// `w.r` are the new iterate's) and the last step length.
+/// Backtracking from `v` along `w.dv`: on an accepted or watchdog step `v`, `w.x` and `w.r` are
+/// the new iterate's. With `watchdog`, a refused full step with a finite merit is taken anyway.
 fn line_search<S: Strategy>(
     s: &mut S,
     p: &Problem,
     w: &mut Work,
     v: &mut [f64],
     stats: &mut IntegratorStats,
-) -> (bool, f64) {
+    watchdog: bool,
+) -> Search {
     let mut alpha = 1.0;
-    for _ in 0..12 {
+    for k in 0..12 {
         for i in 0..v.len() {
             w.v_try[i] = v[i] + alpha * w.dv[i];
         }
         let rm = p.residual(&w.v_try, &mut w.x_try, &mut w.f, &mut w.r_try);
         stats.force_evals += 1;
-        if s.try_step(p, w, alpha, rm) {
+        let accepted = s.try_step(p, w, alpha, rm);
+        let take = !accepted && watchdog && k == 0 && rm.0.is_finite();
+        if take {
+            s.take(p, w, rm);
+        }
+        if accepted || take {
             v.copy_from_slice(&w.v_try);
             std::mem::swap(&mut w.x, &mut w.x_try);
             std::mem::swap(&mut w.r, &mut w.r_try);
-            return (true, alpha);
+            return if take {
+                Search::Watchdog
+            } else {
+                Search::Accepted(alpha)
+            };
         }
         alpha *= 0.5;
     }
-    (false, alpha)
+    Search::Refused(alpha)
 }
 
 /// Newton's method with its matrix, factorization and scratch vectors.

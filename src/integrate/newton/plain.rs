@@ -102,6 +102,19 @@ impl Strategy for Plain<'_> {
         (self.merit, self.scaled) = (m_try, s_try);
         true
     }
+    fn watchdog(&self) -> bool {
+        true
+    }
+    fn take(&mut self, p: &Problem, w: &Work, rm: (f64, f64)) {
+        (self.merit, self.scaled) = rm;
+        self.phi0 = if self.variational {
+            p.phi(&w.x_try, &w.v_try)
+        } else {
+            0.0
+        };
+        // the exact stiffness at the overshooting point is the wrong model: back to projected
+        self.use_exact = false;
+    }
     fn retry(&mut self) -> bool {
         // the exact (possibly indefinite) Jacobian gave no descent: back to projected
         let retry = self.use_exact;
