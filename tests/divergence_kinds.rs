@@ -280,8 +280,9 @@ fn results_csv_names_each_kind_in_its_last_column() {
             ("explicit-euler", "0.1", "instability", "2"),
             // h omega = 0.3: explicit Euler grows by sqrt(1 + 0.09) a step
             ("explicit-euler", "0.00001", "instability", "106"),
-            // Newton fails inside the first step: no step completed
-            ("implicit-euler", "0.1", "solver", "0"),
+            // Newton failed inside the first step before issue 11's watchdog step
+            // (was ("solver", "0")); it now completes both steps
+            ("implicit-euler", "0.1", "", "2"),
             ("implicit-euler", "0.00001", "", "20000"),
             ("rk4", "0.1", "instability", "1"),
             ("rk4", "0.00001", "", "20000"),
