@@ -64,6 +64,9 @@ fn discrete_distance(integrator: &str, a: f64, h: f64, n: usize) -> f64 {
         "symplectic-euler" | "implicit-euler" | "implicit-euler-linearized" => {
             a * h * h * n * (n + 1.0) / 2.0
         }
+        // started by one backward Euler step (x1 = a h^2, v exact from there on): the start's
+        // position error a h^2 / 2 propagates through BDF2's roots 1 and 1/3
+        "bdf2" => a * (n * h).powi(2) / 2.0 + 0.75 * a * h * h * (1.0 - 3f64.powf(-n)),
         _ => a * (n * h).powi(2) / 2.0,
     }
 }
@@ -98,7 +101,7 @@ fn stuck_particle_stays_in_2d_and_across_a_bdf2_restart() {
     for info in INTEGRATORS {
         assert_sticks(2, info.name, DT, 1.0);
     }
-    // a last step shorter than dt: BDF2 restarts with a midpoint step (position weight 1/2)
+    // a last step shorter than dt: BDF2 restarts with a backward Euler step (position weight 1)
     assert_sticks(3, "bdf2", DT, 0.2505);
     assert_sticks(3, "bdf2", 2e-3, 0.5);
 }
