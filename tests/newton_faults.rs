@@ -24,14 +24,18 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 /// The chain of experiments/scenes/chain.toml, swung sideways (gravity at 45 degrees) with springs
-/// of 1e6 N/m, under implicit Euler at dt = 0.1: Newton cannot converge in the first step.
+/// of 1e6 N/m, under implicit Euler at dt = 0.1, with Newton limited to 3 iterations: Newton cannot
+/// converge in the first step. (With 50 iterations it failed before issue 11's watchdog step; it
+/// now converges, in 21 iterations under bdf2's first step.)
 fn failing_chain() -> (scene::Scene, RunConfig) {
     let set = [
         "spring.*.ks=1e6".to_string(),
         "gravity=[9.81,0,-9.81]".to_string(),
     ];
     let sc = scene::load(&scene_path("chain.toml"), &set).unwrap();
-    (sc, RunConfig::new("implicit-euler", 0.1, 2.0))
+    let mut cfg = RunConfig::new("implicit-euler", 0.1, 2.0);
+    cfg.opts.newton_max_iter = 3;
+    (sc, cfg)
 }
 
 #[test]
@@ -45,7 +49,7 @@ fn failed_newton_run_reports_its_work() {
         .reason
         .as_ref()
         .unwrap()
-        .contains("Newton did not converge in 50 iterations"));
+        .contains("Newton did not converge in 3 iterations"));
     assert_eq!(s.steps, 0);
     let st = s.stats;
     assert!(st.newton_iterations >= cfg.opts.newton_max_iter, "{st:?}");
@@ -64,7 +68,8 @@ fn failed_bdf2_run_counts_the_steps_before_and_the_failed_one() {
     let o = simulate(&sc.system, sc.state.clone(), &cfg);
     let s = &o.summary;
     assert_eq!(s.status, "diverged");
-    assert!(s.steps >= 1, "{}", s.reason.as_ref().unwrap());
+    // no case is left where bdf2 fails after accepted steps (issue 11): it fails in its start
+    assert_eq!(s.steps, 0, "{}", s.reason.as_ref().unwrap());
     let st = s.stats;
     // the accepted steps did at least one iteration each; the failed one did the limit
     assert!(
@@ -95,6 +100,7 @@ fn failed_run_summary_json_shows_the_work_and_the_failure() {
         .arg("run")
         .arg(scene_path("chain.toml"))
         .args(["--integrator", "implicit-euler", "--dt", "0.1", "--t-end", "2"])
+        .args(["--newton-max-iter", "3"])
         .args(["--set", "spring.*.ks=1e6", "--set", "gravity=[9.81,0,-9.81]"])
         .arg("--out")
         .arg(&out)
@@ -105,7 +111,7 @@ fn failed_run_summary_json_shows_the_work_and_the_failure() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(j["status"], "diverged");
     let stats = &j["stats"];
-    assert!(stats["newton_iterations"].as_u64().unwrap() >= 50, "{stats}");
+    assert!(stats["newton_iterations"].as_u64().unwrap() >= 3, "{stats}");
     assert!(stats["force_evals"].as_u64().unwrap() > 0, "{stats}");
     assert!(stats["factorizations"].as_u64().unwrap() > 0, "{stats}");
     assert_eq!(stats["newton_failures"], 1, "{stats}");
