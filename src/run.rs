@@ -583,7 +583,16 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
             format!("unknown integrator '{}'", cfg.integrator),
             DivergenceKind::of(&RunEnd::UnknownIntegrator),
         )),
-        Some(kind) => Stepper::new(kind, sys, &cfg.opts).map_err(|e| {
+        // the run's step, for the soft terms' `auto` formulation
+        Some(kind) => Stepper::new(
+            kind,
+            sys,
+            &Options {
+                step: Some(cfg.dt),
+                ..cfg.opts
+            },
+        )
+        .map_err(|e| {
             (
                 format!("set-up failed: {e}"),
                 DivergenceKind::of(&RunEnd::Step(&e)),

@@ -2,7 +2,8 @@
 
 use crate::constraint::ConstraintSet;
 use crate::contact::ContactSet;
-use crate::model::{Force, JacobianSink, Stiffness};
+use crate::model::{Force, Formulation, JacobianSink, Stiffness, COMPLIANT_THRESHOLD};
+use crate::model::{MAX_K, MAX_ROWS};
 use crate::state::Layout;
 pub use crate::state::Mass;
 
@@ -18,6 +19,22 @@ pub struct System {
     pub constraints: ConstraintSet,
     /// inequality constraints `C(x) >= 0`: obstacles and distance limits (empty by default)
     pub contacts: ContactSet,
+    /// how the implicit Newton steps treat each soft term (parallel to `forces`; a term without
+    /// a plan, or a system without plans, is primal): see [`System::plan_formulation`]
+    pub plans: Vec<Option<TermPlan>>,
+}
+
+/// The formulation asked of a soft term's elements, and what `auto` needs to decide.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TermPlan {
+    /// the formulation of each element, as asked
+    pub requests: Vec<Formulation>,
+    /// `max ks w` over the term's `auto` elements (1/s^2; `w = J W J^T` at the initial positions)
+    pub auto_stiffness: f64,
+    /// the first element with `ks = inf`, if any
+    pub rigid: Option<usize>,
+    /// the first element that damps other rates than its rows' (it stays primal), if any
+    pub own_damping: Option<usize>,
 }
 
 /// Energies of one state.
@@ -50,6 +67,101 @@ impl System {
             forces,
             constraints: ConstraintSet::empty(dim),
             contacts: ContactSet::empty(dim),
+            plans: Vec::new(),
+        }
+    }
+
+    /// Records the formulation `requests` of the elements of term `term` (one per element; a
+    /// term that cannot be stepped compliant is left alone), with the weights `w = J W J^T` of
+    /// its rows at the positions `x` for `auto`.
+    pub fn plan_formulation(&mut self, term: usize, requests: Vec<Formulation>, x: &[f64]) {
+        let Some(rows) = self.forces[term].compliant() else {
+            return;
+        };
+        let pc = crate::state::ParticleCoords::new(self.layout.dim);
+        let mut plan = TermPlan {
+            requests,
+            auto_stiffness: 0.0,
+            rigid: None,
+            own_damping: None,
+        };
+        let (mut xl, mut c, mut jac) = ([0.0; MAX_K], [0.0; MAX_ROWS], [0.0; MAX_ROWS * MAX_K]);
+        let mut dofs = [0usize; MAX_K];
+        for e in 0..rows.count() {
+            let (cond, ks, _, own) = rows.element(e);
+            if own && plan.own_damping.is_none() {
+                plan.own_damping = Some(e);
+            }
+            if ks.is_infinite() && plan.rigid.is_none() {
+                plan.rigid = Some(e);
+            }
+            if plan.requests[e] != Formulation::Auto || own {
+                continue;
+            }
+            let k = pc.gather_x(cond.particles(), x, &mut xl);
+            pc.stencil_dofs(cond.particles(), &mut dofs);
+            let m = cond.rows();
+            cond.eval(&xl[..k], &mut c[..m], &mut jac[..m * k]);
+            for r in 0..m {
+                let w: f64 = (0..k)
+                    .map(|i| jac[r * k + i].powi(2) * self.mass.inv_m[dofs[i]])
+                    .sum();
+                plan.auto_stiffness = plan.auto_stiffness.max(ks * w);
+            }
+        }
+        if self.plans.len() < self.forces.len() {
+            self.plans.resize(self.forces.len(), None);
+        }
+        self.plans[term] = Some(plan);
+    }
+
+    /// Which elements of each term an implicit Newton step with step `h` (None: unknown, `auto`
+    /// is then primal unless `ks = inf`) takes as compliant rows: one list per term (empty for a
+    /// term stepped primal). `auto` picks compliant for the whole term's `auto` elements when
+    /// `h^2 max(ks w) >= COMPLIANT_THRESHOLD`; an element damped along other rates than its rows
+    /// stays primal.
+    pub fn compliant_mask(&self, h: Option<f64>) -> Vec<Vec<bool>> {
+        let mut out = vec![Vec::new(); self.forces.len()];
+        for (t, plan) in self.plans.iter().enumerate() {
+            let (Some(plan), Some(rows)) = (plan, self.forces[t].compliant()) else {
+                continue;
+            };
+            let auto = match h {
+                Some(h) => h * h * plan.auto_stiffness >= COMPLIANT_THRESHOLD,
+                None => plan.auto_stiffness.is_infinite(),
+            };
+            let mask: Vec<bool> = (0..rows.count())
+                .map(|e| {
+                    let (_, ks, kd, own) = rows.element(e);
+                    !own && (ks > 0.0 || kd > 0.0)
+                        && match plan.requests[e] {
+                            Formulation::Compliant => true,
+                            Formulation::Primal => false,
+                            Formulation::Auto => auto,
+                        }
+                })
+                .collect();
+            if mask.iter().any(|&m| m) {
+                out[t] = mask;
+            }
+        }
+        out
+    }
+
+    /// `f = ` the force of every term at `(t, x, v)` except the elements `skip` marks (one list
+    /// per term, empty: none skipped; see [`System::compliant_mask`]); zero on fixed coordinates.
+    pub fn force_except(&self, t: f64, x: &[f64], v: &[f64], skip: &[Vec<bool>], f: &mut [f64]) {
+        f.iter_mut().for_each(|fi| *fi = 0.0);
+        for (i, term) in self.forces.iter().enumerate() {
+            match (skip.get(i), term.compliant()) {
+                (Some(s), Some(rows)) if !s.is_empty() => rows.add_force_except(x, v, s, f),
+                _ => term.add_force(t, x, v, f),
+            }
+        }
+        for (fi, im) in f.iter_mut().zip(&self.mass.inv_m) {
+            if *im == 0.0 {
+                *fi = 0.0;
+            }
         }
     }
 

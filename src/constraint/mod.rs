@@ -26,6 +26,7 @@
 //! ([`ConstraintSupport`]) and [`Method::resolve`] reads that. The theory, with every formula, is
 //! in `docs/constraints.md`.
 
+pub mod compliant;
 pub mod distance;
 pub mod pin;
 pub mod projection;

@@ -67,32 +67,53 @@ pub enum RowError {
 }
 
 /// The rows of `set` as the plain data of the KKT matrix ([`crate::linalg::kkt`]): every entry of
-/// every row's Jacobian block, with its velocity coordinate and its place in [`RowValues::jac`].
+/// every row's Jacobian block, with its velocity coordinate and its place in [`RowValues::jac`],
+/// and each element's stencil as a block (for the rows' second derivatives).
 pub fn border_rows(set: &ConstraintSet) -> BorderRows {
-    let pc = ParticleCoords::new(set.dim);
-    let mut entries = Vec::new();
+    let mut border = BorderRows::default();
     for (e, it) in set.items.iter().enumerate() {
-        let k = it.particles().len() * set.dim;
-        for r in 0..it.rows() {
-            let row = set.offset(e) + r;
-            let base = e * JAC_STRIDE + r * k;
-            let mut col = 0;
-            for &p in it.particles() {
-                for coord in pc.v(p) {
-                    entries.push(BorderEntry {
-                        row,
-                        coord,
-                        value: base + col,
-                    });
-                    col += 1;
-                }
+        push_element(
+            &mut border,
+            set.dim,
+            it.particles(),
+            it.rows(),
+            set.offset(e),
+            e * JAC_STRIDE,
+        );
+    }
+    border.m = set.n_rows();
+    border
+}
+
+/// Adds one element's rows (`rows` of them from row `first`, on the stencil `particles`, its
+/// Jacobian block at `jac[base..]`, `rows x k` row-major) and its stencil block to `border`
+/// (`border.m` is the caller's to set).
+pub fn push_element(
+    border: &mut BorderRows,
+    dim: usize,
+    particles: &[usize],
+    rows: usize,
+    first: usize,
+    base: usize,
+) {
+    let pc = ParticleCoords::new(dim);
+    let k = particles.len() * dim;
+    for r in 0..rows {
+        let mut col = 0;
+        for &p in particles {
+            for coord in pc.v(p) {
+                border.entries.push(BorderEntry {
+                    row: first + r,
+                    coord,
+                    value: base + r * k + col,
+                });
+                col += 1;
             }
         }
     }
-    BorderRows {
-        m: set.n_rows(),
-        entries,
-    }
+    let mut dofs = [0usize; crate::model::MAX_K];
+    let k = pc.stencil_dofs(particles, &mut dofs);
+    border.push_block(&dofs[..k]);
 }
 
 /// `w_r = J_r W J_r^T` for every row of `rows`, with the Jacobian values `jac` (a

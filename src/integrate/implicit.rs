@@ -116,7 +116,8 @@ impl Implicit {
     /// [`super::newton::KktRows`]).
     pub fn new(sys: &System, opts: &Options, method: ImplicitScheme, kkt: bool) -> Result<Self, StepError> {
         let (nx, nv) = (sys.layout.nx(), sys.nv());
-        let newton = Newton::new(sys, opts, kkt)?;
+        // the linearized step stays primal in every soft term
+        let newton = Newton::new(sys, opts, kkt, method != ImplicitScheme::Linearized)?;
         let n = newton.matrix.n();
         Ok(Implicit {
             method,

@@ -324,6 +324,9 @@ pub struct Options {
     pub newton_rtol: Option<f64>,
     /// Newton iteration limit
     pub newton_max_iter: usize,
+    /// the run's step `h` (s), when known: the `auto` formulation of the soft terms reads it
+    /// (`crate::system::System::compliant_mask`); `None`: `auto` is primal (unless `ks = inf`)
+    pub step: Option<f64>,
 }
 
 impl Default for Options {
@@ -337,6 +340,7 @@ impl Default for Options {
             newton_tol: 1e-10,
             newton_rtol: None,
             newton_max_iter: 50,
+            step: None,
         }
     }
 }

@@ -55,14 +55,38 @@ pub struct BorderEntry {
     pub value: usize,
 }
 
-/// The constraint rows that border `A`, as plain data: `m` rows and the nonzeros of `J` (within a
-/// row, in the order in which its weight `J_r W J_r^T` is summed).
+/// The constraint rows that border `A`, as plain data: `m` rows, the nonzeros of `J` (within a
+/// row, in the order in which its weight `J_r W J_r^T` is summed), and the stencils of the rows'
+/// second-derivative blocks (the geometric stiffness `-g sum_r mu_r H_r` that
+/// [`KktMatrix::fill`] adds to the primal block): block `b` covers the velocity coordinates
+/// `block_coords[block_ptr[b]..block_ptr[b + 1]]` (`k` of them), and its `k x k` values
+/// (row-major) follow those of the blocks before it in the array given to the fill.
 #[derive(Clone, Debug, Default)]
 pub struct BorderRows {
     /// number of rows
     pub m: usize,
     /// the nonzeros
     pub entries: Vec<BorderEntry>,
+    /// the coordinates of every block, one block after the other
+    pub block_coords: Vec<usize>,
+    /// where each block's coordinates start in `block_coords` (one more entry than blocks; empty
+    /// when there are none)
+    pub block_ptr: Vec<usize>,
+}
+
+impl BorderRows {
+    /// Adds a block over `coords` (velocity coordinates).
+    pub fn push_block(&mut self, coords: &[usize]) {
+        if self.block_ptr.is_empty() {
+            self.block_ptr.push(0);
+        }
+        self.block_coords.extend_from_slice(coords);
+        self.block_ptr.push(self.block_coords.len());
+    }
+    /// Number of values of all blocks (`sum k^2`).
+    pub fn block_values(&self) -> usize {
+        self.block_ptr.windows(2).map(|w| (w[1] - w[0]).pow(2)).sum()
+    }
 }
 
 /// One constraint Jacobian entry: its two slots (lower and upper triangle) and where its value is.
@@ -85,6 +109,8 @@ pub struct KktMatrix {
     a_slots: Vec<u32>,
     j_entries: Vec<JEntry>,
     row_diag: Vec<u32>,
+    /// (slot, index of the value) of every free entry of the rows' blocks
+    h_entries: Vec<(u32, u32)>,
     /// rows whose coordinates are all fixed (no free coordinate): kept out of the solve
     pub inert: Vec<bool>,
     row_w: Vec<f64>,
@@ -110,6 +136,7 @@ struct Bordered {
     a_slots: Vec<u32>,
     j_entries: Vec<JEntry>,
     row_diag: Vec<u32>,
+    h_entries: Vec<(u32, u32)>,
     inert: Vec<bool>,
     /// (free index, row) of every entry of `J` kept
     j_free: Vec<(usize, usize)>,
@@ -121,7 +148,8 @@ impl Bordered {
         let (n, m) = (a.n(), rows.m);
         let (a_sym, _) = a.a.parts();
         let a_nnz = a_sym.row_idx().len();
-        let mut pattern = PatternBuilder::new(n + m, a_nnz + 2 * rows.entries.len() + m)?;
+        let h_nnz = rows.block_values();
+        let mut pattern = PatternBuilder::new(n + m, a_nnz + 2 * rows.entries.len() + m + h_nnz)?;
         for j in 0..n {
             for p in a_sym.col_ptr()[j]..a_sym.col_ptr()[j + 1] {
                 pattern.push(a_sym.row_idx()[p] as u32, j as u32);
@@ -142,7 +170,28 @@ impl Bordered {
         for r in 0..m {
             pattern.push((n + r) as u32, (n + r) as u32);
         }
+        // the blocks' entries (an entry on a fixed coordinate is pushed outside the matrix)
+        let mut h_values = Vec::with_capacity(h_nnz);
+        let mut value = 0u32;
+        for b in rows.block_ptr.windows(2) {
+            let coords = &rows.block_coords[b[0]..b[1]];
+            for &ci in coords {
+                for &cj in coords {
+                    let (fi, fj) = (a.free_of[ci], a.free_of[cj]);
+                    pattern.push(fi, fj);
+                    h_values.push((fi != NONE && fj != NONE, value));
+                    value += 1;
+                }
+            }
+        }
         let (k, slots) = pattern.build()?.into_matrix();
+        let h0 = a_nnz + 2 * kept.len() + m;
+        let h_entries = h_values
+            .iter()
+            .zip(&slots[h0..])
+            .filter(|((free, _), _)| *free)
+            .map(|(&(_, v), &s)| (s, v))
+            .collect();
         let j_entries = kept
             .iter()
             .enumerate()
@@ -158,7 +207,8 @@ impl Bordered {
             k,
             a_slots: slots[..a_nnz].to_vec(),
             j_entries,
-            row_diag: slots[a_nnz + 2 * kept.len()..].to_vec(),
+            row_diag: slots[a_nnz + 2 * kept.len()..h0].to_vec(),
+            h_entries,
             inert,
             j_free: kept.iter().map(|&(free, e)| (free, e.row)).collect(),
         })
@@ -229,6 +279,7 @@ impl KktMatrix {
             a_slots: bordered.a_slots,
             j_entries: bordered.j_entries,
             row_diag: bordered.row_diag,
+            h_entries: bordered.h_entries,
             inert: bordered.inert,
             row_w: vec![0.0; m],
             signs,
@@ -269,12 +320,26 @@ impl KktMatrix {
 
     /// Refills `K` from `a`'s current values and the Jacobian values `jac` (addressed by
     /// [`BorderEntry::value`]); `inv_m` the inverse masses of the velocity coordinates (for the
-    /// compliance scale).
-    pub fn fill(&mut self, a: &ImplicitMatrix, jac: &[f64], inv_m: &[f64]) {
+    /// compliance scale). `blocks` (the values of [`BorderRows`]' blocks, when given) are added to
+    /// the primal block; `compliance` (one per row, when given) is added to the regularization
+    /// `eps` on the lower-right diagonal: `-(eps + compliance_r)`.
+    pub fn fill(
+        &mut self,
+        a: &ImplicitMatrix,
+        jac: &[f64],
+        inv_m: &[f64],
+        blocks: Option<&[f64]>,
+        compliance: Option<&[f64]>,
+    ) {
         let kv = self.k.val_mut();
         kv.iter_mut().for_each(|x| *x = 0.0);
         for (&s, &v) in self.a_slots.iter().zip(a.a.val()) {
             kv[s as usize] += v;
+        }
+        if let Some(h) = blocks {
+            for &(s, v) in &self.h_entries {
+                kv[s as usize] += h[v as usize];
+            }
         }
         self.row_w.iter_mut().for_each(|w| *w = 0.0);
         for e in &self.j_entries {
@@ -287,7 +352,8 @@ impl KktMatrix {
         self.eps = if wmax > 0.0 { 1e-10 * wmax } else { 1e-10 };
         for (r, &s) in self.row_diag.iter().enumerate() {
             // an inert row (no free coordinate) is decoupled: -1 on its diagonal, zero right side
-            kv[s as usize] = if self.inert[r] { -1.0 } else { -self.eps };
+            let c = compliance.map_or(0.0, |c| c[r]);
+            kv[s as usize] = if self.inert[r] { -1.0 } else { -(self.eps + c) };
         }
     }
 

@@ -153,6 +153,8 @@ pub struct ImplicitMatrix {
     block_slots: Vec<u32>,
     /// whether every block is symmetric (set from the system and stiffness mode)
     pub symmetric: bool,
+    /// slot ranges of `block_slots` (in declared order) whose blocks assembly leaves out
+    muted: Vec<(usize, usize)>,
 }
 
 impl ImplicitMatrix {
@@ -189,7 +191,15 @@ impl ImplicitMatrix {
             diag_slots,
             block_slots,
             symmetric: sys.blocks_symmetric(mode),
+            muted: Vec::new(),
         })
+    }
+
+    /// Leaves the blocks in the slot ranges `ranges` (sorted, disjoint; counted in declared
+    /// order, `k^2` slots a block) out of every assembly: their terms are solved otherwise (the
+    /// soft elements stepped as compliant rows). Their entries stay in the pattern.
+    pub fn mute(&mut self, ranges: &[(usize, usize)]) {
+        self.muted = ranges.to_vec();
     }
 
     /// Number of free coordinates (the size of `A`).
@@ -224,6 +234,8 @@ impl ImplicitMatrix {
         let mut sink = AssemblySink {
             slots: &self.block_slots,
             cursor: 0,
+            muted: &self.muted,
+            next: 0,
             vals,
             cv: -cv,
             cx: -cx,
@@ -278,16 +290,38 @@ pub fn mul_csc(a: &SparseColMat<usize, f64>, w: &[f64], y: &mut [f64]) {
 struct AssemblySink<'a> {
     slots: &'a [u32],
     cursor: usize,
+    /// the muted slot ranges and the first of them not yet passed
+    muted: &'a [(usize, usize)],
+    next: usize,
     vals: &'a mut [f64],
     cv: f64,
     cx: f64,
     product: Option<(&'a [f64], &'a mut [f64])>,
 }
 
+impl AssemblySink<'_> {
+    /// Whether the block at the cursor is muted (then the cursor passes its `len` slots).
+    #[inline]
+    fn muted(&mut self, len: usize) -> bool {
+        let c = self.cursor;
+        while self.next < self.muted.len() && self.muted[self.next].1 <= c {
+            self.next += 1;
+        }
+        let muted = self.next < self.muted.len() && self.muted[self.next].0 <= c;
+        if muted {
+            self.cursor += len;
+        }
+        muted
+    }
+}
+
 impl JacobianSink for AssemblySink<'_> {
     #[inline]
     fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>) {
         let k = dofs.len();
+        if self.muted(k * k) {
+            return;
+        }
         let slots = &self.slots[self.cursor..self.cursor + k * k];
         self.cursor += k * k;
         match (dfdx, dfdv) {
@@ -333,6 +367,9 @@ impl JacobianSink for AssemblySink<'_> {
     #[inline]
     fn add_pair_block(&mut self, dofs: &[usize], bx: &[f64; 9], bv: Option<&[f64; 9]>) {
         let k = dofs.len();
+        if self.muted(k * k) {
+            return;
+        }
         let d = k / 2;
         let slots = &self.slots[self.cursor..self.cursor + k * k];
         self.cursor += k * k;

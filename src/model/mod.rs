@@ -77,6 +77,54 @@ impl Stiffness {
 
 pub use crate::linalg::JacobianSink;
 
+/// How an implicit Newton step treats a soft term `E = ks/2 |C|^2` (`docs/compliant.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Formulation {
+    /// compliant when the dimensionless stiffness `h^2 ks w` reaches [`COMPLIANT_THRESHOLD`]
+    /// (`w = J W J^T` the row's inverse-mass weight; the largest over the term's elements)
+    #[default]
+    Auto,
+    /// the force and its stiffness in `A = M - h dfdv - h^2 dfdx`
+    Primal,
+    /// each element's rows as constraint rows with compliance in the bordered KKT system
+    Compliant,
+}
+
+impl Formulation {
+    /// Every formulation, in the order the command line lists them.
+    pub const ALL: [Formulation; 3] = [Formulation::Auto, Formulation::Primal, Formulation::Compliant];
+    /// Its name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Formulation::Auto => "auto",
+            Formulation::Primal => "primal",
+            Formulation::Compliant => "compliant",
+        }
+    }
+    /// From a name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Formulation::ALL.into_iter().find(|f| f.name() == s)
+    }
+}
+
+/// The threshold of [`Formulation::Auto`] on the dimensionless stiffness `h^2 ks w` of a term: at
+/// or above it the term is stepped compliant. Measured by Newton iteration counts on the swinging
+/// chain and a draped cloth (docs/compliant.md, "The threshold").
+pub const COMPLIANT_THRESHOLD: f64 = 1e3;
+
+/// A soft term's elements as rows `C(x)` with stiffness `ks` and damping `kd` along them: what the
+/// compliant formulation ([`Formulation::Compliant`]) needs of a term (`crate::constraint::compliant`).
+pub trait CompliantRows: Send + Sync {
+    /// Number of elements.
+    fn count(&self) -> usize;
+    /// Element `e`: its condition, `ks` (may be infinite: the rigid limit) and `kd`; and whether it
+    /// damps other rates than its rows' ([`Condition::damping_rows`] with `kd != 0`: such an
+    /// element stays primal).
+    fn element(&self, e: usize) -> (&dyn Condition, f64, f64, bool);
+    /// `f += ` the force of the elements whose `skip` is false (the primal part of the term).
+    fn add_force_except(&self, x: &[f64], v: &[f64], skip: &[bool], f: &mut [f64]);
+}
+
 /// What a force term declares about itself: known without evaluating it, fixed when the term is
 /// built, returned whole by [`Force::declared`] (so there is one place to read and one to test:
 /// `tests/force_declarations.rs` checks every field against the term's behaviour).
@@ -148,6 +196,11 @@ pub trait Force: Send + Sync {
     /// Implicit steps then take the term's `dfdx` and `dfdv` as zero, which is right only for a
     /// force that depends on neither `x` nor `v` (gravity); `tests/force_declarations.rs` checks it.
     fn jacobian(&self) -> Option<&dyn ForceJacobian>;
+    /// The term's elements as rows for the compliant formulation, when it can be stepped so (the
+    /// soft conditions); `None` (the default): always primal.
+    fn compliant(&self) -> Option<&dyn CompliantRows> {
+        None
+    }
 }
 
 /// The Jacobian capability of a [`Force`]: blocks `dfdx`, `dfdv` on small stencils of velocity

@@ -27,7 +27,7 @@
 //! `kd D v` go to the condition's closed-form stiffness, which adds the symmetric part of their
 //! position derivative itself.
 
-use super::{Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
+use super::{CompliantRows, Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness, MAX_K, MAX_ROWS};
 use crate::state::ParticleCoords;
 
 pub use super::condition::{exact_stiffness, Condition};
@@ -198,30 +198,23 @@ impl<C: Condition> Force for SoftCondition<C> {
         Some(self)
     }
     fn add_force(&self, _t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
-        let mut l = Local::new();
-        for e in &self.elements {
-            l.load(self, e, x, v);
-            // f_l = -jac^T s - D^T sd
-            let (k, rows, nd) = (l.k, l.rows, l.nd);
-            for i in 0..k {
-                let mut fi = 0.0;
-                for r in 0..rows {
-                    fi -= l.jac[r * k + i] * l.s[r];
-                }
-                for r in 0..nd {
-                    fi -= l.drows[r * k + i] * l.sd[r];
-                }
-                f[l.dofs[i]] += fi;
-            }
-        }
+        self.add_force_masked(x, v, None, f);
+    }
+    fn compliant(&self) -> Option<&dyn CompliantRows> {
+        Some(self)
     }
 
+    /// `ks/2 |C|^2` summed; an element with `ks = inf` (the rigid limit, only stepped compliant)
+    /// counts 0.
     fn potential(&self, x: &[f64]) -> Option<f64> {
         let mut xl = [0.0; MAX_K];
         let mut c = [0.0; MAX_ROWS];
         let mut jac = [0.0; MAX_ROWS * MAX_K];
         let mut e_total = 0.0;
         for e in &self.elements {
+            if e.ks.is_infinite() {
+                continue;
+            }
             let k = self.coords.gather_x(e.cond.particles(), x, &mut xl);
             let rows = e.cond.rows();
             e.cond.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
@@ -247,6 +240,50 @@ impl<C: Condition> Force for SoftCondition<C> {
             }
         }
         Some(psi)
+    }
+}
+
+impl<C: Condition> SoftCondition<C> {
+    /// `f += ` the force of the elements whose `skip` is false (all of them without `skip`).
+    fn add_force_masked(&self, x: &[f64], v: &[f64], skip: Option<&[bool]>, f: &mut [f64]) {
+        let mut l = Local::new();
+        for (i, e) in self.elements.iter().enumerate() {
+            if skip.is_some_and(|s| s[i]) {
+                continue;
+            }
+            l.load(self, e, x, v);
+            // f_l = -jac^T s - D^T sd
+            let (k, rows, nd) = (l.k, l.rows, l.nd);
+            for i in 0..k {
+                let mut fi = 0.0;
+                for r in 0..rows {
+                    fi -= l.jac[r * k + i] * l.s[r];
+                }
+                for r in 0..nd {
+                    fi -= l.drows[r * k + i] * l.sd[r];
+                }
+                f[l.dofs[i]] += fi;
+            }
+        }
+    }
+}
+
+impl<C: Condition> CompliantRows for SoftCondition<C> {
+    fn count(&self) -> usize {
+        self.elements.len()
+    }
+    fn element(&self, e: usize) -> (&dyn Condition, f64, f64, bool) {
+        let el = &self.elements[e];
+        let xl = [0.0; MAX_K];
+        let mut drows = [0.0; MAX_ROWS * MAX_K];
+        let k = el.cond.particles().len() * self.coords.dim();
+        // whether the condition has damping rows of its own (whether it has them does not depend
+        // on the point for the conditions here; a zero stencil is enough to ask)
+        let own = el.kd != 0.0 && el.cond.damping_rows(&xl[..k], &mut drows).is_some();
+        (&el.cond, el.ks, el.kd, own)
+    }
+    fn add_force_except(&self, x: &[f64], v: &[f64], skip: &[bool], f: &mut [f64]) {
+        self.add_force_masked(x, v, Some(skip), f);
     }
 }
 

@@ -1,11 +1,12 @@
 //! The constrained Newton solve ([`Constrained`]) on `(v, mu)` with the KKT rows ([`KktRows`]).
 
 use super::{roundoff_floor, vmax, Problem, Strategy, Work};
+use crate::constraint::compliant::{row_terms, CompliantSet};
 use crate::constraint::rows::{border_rows, row_weights};
-use crate::constraint::RowValues;
+use crate::constraint::{RowValues, JAC_STRIDE};
 use crate::integrate::{Options, StepError};
 use crate::linalg::{BorderRows, ImplicitMatrix, KktMatrix, SolveCounts};
-use crate::model::Stiffness;
+use crate::model::{Condition, Stiffness, MAX_K};
 use crate::system::System;
 
 /// The velocity-level constraint rows of a constrained Newton solve (the KKT system).
@@ -51,6 +52,14 @@ pub struct KktRows {
     pub kkt: KktMatrix,
     /// the rows as the KKT matrix's plain data
     border: BorderRows,
+    /// whether the hard constraints are rows here (the first `mh` rows, `ih` elements)
+    hard: bool,
+    mh: usize,
+    ih: usize,
+    /// the soft elements stepped as compliant rows (rows `mh ..`, elements `ih ..`)
+    soft: CompliantSet,
+    /// `(ks, kd)` of every compliant row (index `r - mh`)
+    soft_k: Vec<(f64, f64)>,
     /// the rows at the current iterate and at the line search's trial point
     now: RowPoint,
     trial: RowPoint,
@@ -61,9 +70,14 @@ pub struct KktRows {
     mu_try: Vec<f64>,
     w: Vec<f64>,
     jt: Vec<f64>,
+    /// the compliance of every row (zero for the hard ones)
+    comp: Vec<f64>,
+    /// the values of the rows' geometric stiffness blocks `-g sum_r mu_r H_r`
+    hvals: Vec<f64>,
 }
 
-/// The constraint rows at one iterate: `J` (and `C`) at the force point `x`, `C` at `xc`.
+/// The constraint rows at one iterate: `J` (and `C`, `Cdot` of the compliant rows) at the force
+/// point `x`, the hard rows' `C` at `xc`.
 struct RowPoint {
     vals: RowValues,
     cvals: RowValues,
@@ -71,19 +85,25 @@ struct RowPoint {
 }
 
 impl RowPoint {
-    /// `J` at `x` and `C` at `xc = xb (+) gc v` (the same point unless `gc != g`).
-    fn eval(&mut self, p: &Problem, x: &[f64], v: &[f64]) {
+    /// `J` at `x` and `C` at `xc = xb (+) gc v` (the same point unless `gc != g`); the compliant
+    /// rows at `(x, v)`.
+    fn eval(&mut self, p: &Problem, rows: &KktRowsShape, x: &[f64], v: &[f64]) {
         let set = &p.sys.constraints;
-        set.eval(x, None, &mut self.vals);
-        if p.gc != p.g {
-            self.xc.copy_from_slice(p.xb);
-            p.sys.layout.advance(&mut self.xc, v, p.gc);
-            set.eval(&self.xc, None, &mut self.cvals);
+        if rows.hard {
+            set.eval(x, None, &mut self.vals);
+            if p.gc != p.g {
+                self.xc.copy_from_slice(p.xb);
+                p.sys.layout.advance(&mut self.xc, v, p.gc);
+                set.eval(&self.xc, None, &mut self.cvals);
+            } else {
+                self.xc.copy_from_slice(x);
+            }
         } else {
             self.xc.copy_from_slice(x);
         }
+        rows.soft.eval(p.sys, x, v, rows.mh, rows.ih, &mut self.vals);
     }
-    /// `C` at `xc`.
+    /// The hard rows' `C` at `xc`.
     fn c(&self, p: &Problem) -> &[f64] {
         if p.gc != p.g {
             &self.cvals.c
@@ -93,19 +113,61 @@ impl RowPoint {
     }
 }
 
+/// What [`RowPoint::eval`] needs of the rows' layout.
+struct KktRowsShape<'a> {
+    hard: bool,
+    mh: usize,
+    ih: usize,
+    soft: &'a CompliantSet,
+}
+
 impl KktRows {
-    pub(super) fn new(sys: &System, matrix: &ImplicitMatrix) -> Result<Self, StepError> {
+    /// The rows of `sys`: its hard constraints when `hard`, and the soft elements `mask` marks
+    /// as compliant rows.
+    pub(super) fn new(
+        sys: &System,
+        matrix: &ImplicitMatrix,
+        hard: bool,
+        mask: &[Vec<bool>],
+    ) -> Result<Self, StepError> {
         let set = &sys.constraints;
-        let (m, nx, nv) = (set.n_rows(), sys.layout.nx(), sys.nv());
-        let border = border_rows(set);
+        let soft = CompliantSet::new(sys, mask);
+        let (mh, ih) = if hard {
+            (set.n_rows(), set.items.len())
+        } else {
+            (0, 0)
+        };
+        let (m, nx, nv) = (mh + soft.n_rows(), sys.layout.nx(), sys.nv());
+        let mut border = if hard {
+            border_rows(set)
+        } else {
+            BorderRows::default()
+        };
+        soft.push_border(sys, &mut border, mh, ih);
+        border.m = m;
+        let mut soft_k = Vec::with_capacity(soft.n_rows());
+        soft.for_rows(|_, ks, kd| soft_k.push((ks, kd)));
+        let items = ih + soft.len();
+        let values = || RowValues {
+            c: vec![0.0; m],
+            cdot: vec![0.0; m],
+            jdot_v: vec![0.0; m],
+            jac: vec![0.0; items * JAC_STRIDE],
+        };
         let point = || RowPoint {
-            vals: set.values(),
-            cvals: set.values(),
+            vals: values(),
+            cvals: values(),
             xc: vec![0.0; nx],
         };
         Ok(KktRows {
             kkt: KktMatrix::new(matrix, &border)?,
+            hvals: vec![0.0; border.block_values()],
             border,
+            hard,
+            mh,
+            ih,
+            soft,
+            soft_k,
             now: point(),
             trial: point(),
             z: vec![0.0; matrix.n() + m],
@@ -114,11 +176,18 @@ impl KktRows {
             mu_try: vec![0.0; m],
             w: vec![0.0; m],
             jt: vec![0.0; nv],
+            comp: vec![0.0; m],
         })
     }
 
+    /// Whether some soft term is stepped as compliant rows.
+    pub fn has_compliant(&self) -> bool {
+        !self.soft.is_empty()
+    }
+
     /// The linearized step's KKT solve (see `Newton::linear_solve`): `rhs` (free coordinates)
-    /// becomes `dv`, the row targets are `J dv = -(C0 / h + J v0 + h/2 Jdot v0)`.
+    /// becomes `dv`, the row targets are `J dv = -(C0 / h + J v0 + h/2 Jdot v0)` (hard rows only:
+    /// the linearized step is primal in every soft term).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn linear_solve(
         &mut self,
@@ -132,7 +201,7 @@ impl KktRows {
     ) -> Result<(), StepError> {
         let vals = &mut self.now.vals;
         sys.constraints.eval(x0, Some(v0), vals);
-        self.kkt.fill(matrix, &vals.jac, &sys.mass.inv_m);
+        self.kkt.fill(matrix, &vals.jac, &sys.mass.inv_m, None, None);
         counts.factorizations += 1;
         self.kkt.factor()?;
         let n = matrix.n();
@@ -149,13 +218,27 @@ impl KktRows {
         Ok(())
     }
 
+    /// `jt = J^T mu` at the point `pt` (`trial` or current).
+    fn add_jt(&mut self, sys: &System, trial: bool) {
+        let (pt, mu) = if trial {
+            (&self.trial, &self.mu_try)
+        } else {
+            (&self.now, &self.mu)
+        };
+        self.jt.iter_mut().for_each(|a| *a = 0.0);
+        if self.hard {
+            sys.constraints.add_jt(&pt.vals, mu, &mut self.jt);
+        }
+        self.soft
+            .add_jt(sys, &pt.vals, mu, self.mh, self.ih, &mut self.jt);
+    }
+
     /// Round-off floor of the constraint force in the scaled residual (m/s):
     /// `64 eps max_i |(J^T mu)_i| / m_i` (`J` at the current iterate). Near the solution
     /// `R_i = R0_i - (J^T mu)_i` is the difference of two nearly equal terms, each computed to a
     /// relative `eps`.
     fn force_floor(&mut self, sys: &System) -> f64 {
-        self.jt.iter_mut().for_each(|a| *a = 0.0);
-        sys.constraints.add_jt(&self.now.vals, &self.mu, &mut self.jt);
+        self.add_jt(sys, false);
         let inv_m = &sys.mass.inv_m;
         let max = self
             .jt
@@ -165,18 +248,23 @@ impl KktRows {
         64.0 * f64::EPSILON * max
     }
 
+    /// Row `r`'s `(residual, target, compliance)` at the point `pt` with impulse `mu`: a hard
+    /// row's `(C/gc, -C/gc, 0)` (`C` at `xc`), a compliant row's [`row_terms`].
+    fn row(&self, p: &Problem, pt: &RowPoint, mu: f64, r: usize) -> (f64, f64, f64) {
+        if r < self.mh {
+            let c = pt.c(p)[r];
+            return (c / p.gc, -c / p.gc, 0.0);
+        }
+        let (ks, kd) = self.soft_k[r - self.mh];
+        row_terms(ks, kd, pt.vals.c[r], pt.vals.cdot[r], mu, p.g)
+    }
+
     /// The constrained merit at the current (`trial` false) or trial point: `(merit,
-    /// max |R_i / m_i|, max |C_r| / gc)` with `R = r0 - J^T mu`.
-    fn merit(&mut self, p: &Problem, r0: &[f64], trial: bool) -> (f64, f64, f64) {
-        let (pt, mu) = if trial {
-            (&self.trial, &self.mu_try)
-        } else {
-            (&self.now, &self.mu)
-        };
+    /// max |R_i / m_i|, max |row residual|, max_r e_r |mu_r|)` with `R = r0 - J^T mu`.
+    fn merit(&mut self, p: &Problem, r0: &[f64], trial: bool) -> (f64, f64, f64, f64) {
+        self.add_jt(p.sys, trial);
         let inv_m = &p.sys.mass.inv_m;
-        self.jt.iter_mut().for_each(|a| *a = 0.0);
-        p.sys.constraints.add_jt(&pt.vals, mu, &mut self.jt);
-        let (mut merit, mut sr, mut sc) = (0.0, 0.0f64, 0.0f64);
+        let (mut merit, mut sr, mut sc, mut mf) = (0.0, 0.0f64, 0.0f64, 0.0f64);
         for i in 0..r0.len() {
             let im = inv_m[i];
             if im != 0.0 {
@@ -185,15 +273,68 @@ impl KktRows {
                 sr = sr.max((r * im).abs());
             }
         }
+        let (pt, mu) = if trial {
+            (&self.trial, &self.mu_try)
+        } else {
+            (&self.now, &self.mu)
+        };
         row_weights(&self.border, &pt.vals.jac, inv_m, &mut self.w);
-        for (r, &c) in pt.c(p).iter().enumerate() {
+        for r in 0..self.mu.len() {
             if self.w[r] > 0.0 {
-                let e = c / p.gc;
+                let (e, _, comp) = self.row(p, pt, mu[r], r);
                 merit += e * e / self.w[r];
                 sc = sc.max(e.abs());
+                mf = mf.max(comp * mu[r].abs());
             }
         }
-        (merit, sr, sc)
+        (merit, sr, sc, mf)
+    }
+
+    /// The rows' geometric stiffness `-g sum_r mu_r H_r` (`H_r` at `x`), one block per element,
+    /// into `hvals`; each block projected to PSD when `projected` (kept for a rod under tension,
+    /// clamped under compression).
+    fn geometric(&mut self, p: &Problem, x: &[f64], projected: bool) {
+        let pc = p.sys.constraints.coords();
+        let (mu, g) = (&self.mu, p.g);
+        let mut off = 0;
+        let hv = &mut self.hvals;
+        let mut block = |cond: &dyn Condition, first: usize| {
+            let mut xl = [0.0; MAX_K];
+            let k = pc.gather_x(cond.particles(), x, &mut xl);
+            let rows = cond.rows();
+            let out = &mut hv[off..off + k * k];
+            off += k * k;
+            row_block(cond, &xl[..k], &mu[first..first + rows], -g, projected, out);
+        };
+        if self.hard {
+            let set = &p.sys.constraints;
+            for (e, it) in set.items.iter().enumerate() {
+                block(it, set.offset(e));
+            }
+        }
+        let mh = self.mh;
+        self.soft
+            .for_elements(p.sys, |cond, first| block(cond, mh + first));
+    }
+}
+
+/// `out = scale sum_r mu_r H_r` (`k x k`, `H_r` the rows' second derivatives at `xl`), projected
+/// to PSD when `projected`.
+pub fn row_block(cond: &dyn Condition, xl: &[f64], mu: &[f64], scale: f64, projected: bool, out: &mut [f64]) {
+    let k = xl.len();
+    out.iter_mut().for_each(|o| *o = 0.0);
+    let mut hess = [0.0; MAX_K * MAX_K];
+    for (r, &m) in mu.iter().enumerate() {
+        if m == 0.0 {
+            continue;
+        }
+        cond.hessian(xl, r, &mut hess[..k * k]);
+        for (o, h) in out.iter_mut().zip(&hess[..k * k]) {
+            *o += scale * m * h;
+        }
+    }
+    if projected {
+        crate::model::project_psd(out, k);
     }
 }
 
@@ -201,26 +342,37 @@ impl KktRows {
 pub(super) struct Constrained<'a> {
     rows: &'a mut KktRows,
     gc: f64,
+    g: f64,
+    projected: bool,
     merit: f64,
     sr: f64,
     sc: f64,
+    /// `max_r e_r |mu_r|`: the round-off scale of the compliant rows' `mu / g` term
+    mf: f64,
 }
 
 impl<'a> Constrained<'a> {
-    /// The solve on `rows`, the constraints imposed at `xb (+) gc v`.
-    pub(super) fn new(rows: &'a mut KktRows, gc: f64) -> Self {
+    /// The solve on `rows`, the forces at `xb (+) g v`, the hard constraints imposed at
+    /// `xb (+) gc v`; the rows' geometric stiffness projected to PSD when `stiffness` is projected.
+    pub(super) fn new(rows: &'a mut KktRows, g: f64, gc: f64, stiffness: Stiffness) -> Self {
         Constrained {
             rows,
             gc,
+            g,
+            projected: stiffness == Stiffness::Projected,
             merit: 0.0,
             sr: 0.0,
             sc: 0.0,
+            mf: 0.0,
         }
     }
 
-    /// Round-off floor of `max |C_r| / gc` at the current iterate.
+    /// Round-off floor of the rows' residual at the current iterate: `64 eps (1 + max |xc|) / gc`
+    /// (`C` evaluated at positions of size `|xc|`; `g` for the compliant rows, at `x`), plus
+    /// `64 eps max_r e_r |mu_r|` (the compliant rows' `mu / g` term).
     fn cfloor(&self) -> f64 {
-        64.0 * f64::EPSILON * (1.0 + vmax(&self.rows.now.xc)) / self.gc
+        let x = 1.0 + vmax(&self.rows.now.xc);
+        64.0 * f64::EPSILON * (x / self.gc.min(self.g) + self.mf)
     }
 }
 
@@ -229,8 +381,15 @@ impl Strategy for Constrained<'_> {
         opts.stiffness
     }
     fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], r: &[f64], _rm: (f64, f64)) {
-        self.rows.now.eval(p, x, v);
-        (self.merit, self.sr, self.sc) = self.rows.merit(p, r, false);
+        let rows = &mut *self.rows;
+        let shape = KktRowsShape {
+            hard: rows.hard,
+            mh: rows.mh,
+            ih: rows.ih,
+            soft: &rows.soft,
+        };
+        rows.now.eval(p, &shape, x, v);
+        (self.merit, self.sr, self.sc, self.mf) = self.rows.merit(p, r, false);
     }
     fn merit(&self) -> f64 {
         self.merit
@@ -250,18 +409,26 @@ impl Strategy for Constrained<'_> {
     ) -> Result<f64, StepError> {
         let rows = &mut *self.rows;
         let floor = roundoff_floor(m, &w.x, p.sys, p.g) + rows.force_floor(p.sys);
-        rows.kkt.fill(m, &rows.now.vals.jac, &p.sys.mass.inv_m);
-        counts.factorizations += 1;
-        rows.kkt.factor()?;
+        rows.geometric(p, &w.x, self.projected);
         let n = m.n();
         for (o, &d) in rows.z[..n].iter_mut().zip(&m.dof_of) {
             *o = -w.r[d];
         }
-        // the lower rows in increments of mu: J dv + eps (mu_new - mu) = -C/gc, so that the
-        // compliance eps of the matrix does not bias the solution (C = -gc eps mu)
+        // the lower rows in increments of mu: J dv + (e_r + eps) mu_new = target_r + eps mu, so
+        // that the regularization eps of the matrix does not bias the solution (C = -gc eps mu)
+        for r in 0..rows.mu.len() {
+            let (_, target, comp) = rows.row(p, &rows.now, rows.mu[r], r);
+            rows.comp[r] = comp;
+            rows.z[n + r] = target;
+        }
+        let jac = &rows.now.vals.jac;
+        rows.kkt
+            .fill(m, jac, &p.sys.mass.inv_m, Some(&rows.hvals), Some(&rows.comp));
+        counts.factorizations += 1;
+        rows.kkt.factor()?;
         let eps = rows.kkt.eps;
-        for (r, &c) in rows.now.c(p).iter().enumerate() {
-            rows.z[n + r] = -c / p.gc + eps * rows.mu[r];
+        for r in 0..rows.mu.len() {
+            rows.z[n + r] += eps * rows.mu[r];
         }
         counts.solves += 1;
         rows.kkt.solve(&mut rows.z)?;
@@ -276,14 +443,20 @@ impl Strategy for Constrained<'_> {
         for r in 0..rows.mu.len() {
             rows.mu_try[r] = rows.mu[r] + alpha * (rows.mu_new[r] - rows.mu[r]);
         }
-        rows.trial.eval(p, &w.x_try, &w.v_try);
-        let (m_try, sr_try, sc_try) = rows.merit(p, &w.r_try, true);
+        let shape = KktRowsShape {
+            hard: rows.hard,
+            mh: rows.mh,
+            ih: rows.ih,
+            soft: &rows.soft,
+        };
+        rows.trial.eval(p, &shape, &w.x_try, &w.v_try);
+        let (m_try, sr_try, sc_try, mf_try) = rows.merit(p, &w.r_try, true);
         if !(m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * self.merit) {
             return false;
         }
         std::mem::swap(&mut rows.now, &mut rows.trial);
         std::mem::swap(&mut rows.mu, &mut rows.mu_try);
-        (self.merit, self.sr, self.sc) = (m_try, sr_try, sc_try);
+        (self.merit, self.sr, self.sc, self.mf) = (m_try, sr_try, sc_try, mf_try);
         true
     }
     fn retry(&mut self) -> bool {

@@ -67,6 +67,8 @@ struct Problem<'a> {
     vb: &'a [f64],
     g: f64,
     gc: f64,
+    /// the soft elements stepped as compliant rows (one list per term; left out of the force)
+    skip: &'a [Vec<bool>],
 }
 
 impl Problem<'_> {
@@ -76,7 +78,7 @@ impl Problem<'_> {
         let sys = self.sys;
         x.copy_from_slice(self.xb);
         sys.layout.advance(x, v, self.g);
-        sys.force(self.t1, x, v, f);
+        sys.force_except(self.t1, x, v, self.skip, f);
         let mut merit = 0.0;
         let mut scaled = 0.0f64;
         for i in 0..v.len() {
@@ -257,6 +259,28 @@ fn line_search<S: Strategy>(
     (false, alpha)
 }
 
+/// The slot ranges of `A`'s blocks (in declared order) of the soft elements `mask` marks: one
+/// block of `k^2` slots per element of a soft term.
+fn compliant_slots(sys: &System, mask: &[Vec<bool>]) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    let mut cursor = 0;
+    for (t, term) in sys.forces.iter().enumerate() {
+        let mut e = 0;
+        term.jacobian_pattern(&mut |dofs: &[usize]| {
+            let len = dofs.len() * dofs.len();
+            if mask.get(t).is_some_and(|m| m.get(e) == Some(&true)) {
+                match out.last_mut() {
+                    Some(last) if last.1 == cursor => last.1 += len,
+                    _ => out.push((cursor, cursor + len)),
+                }
+            }
+            cursor += len;
+            e += 1;
+        });
+    }
+    out
+}
+
 /// Newton's method with its matrix, factorization and scratch vectors.
 pub struct Newton {
     /// the system matrix `A` (pattern built once)
@@ -266,8 +290,11 @@ pub struct Newton {
     opts: Options,
     work: Work,
     r_free: Vec<f64>,
-    /// the constraint rows, when the hard constraints are kept inside the step (the KKT system)
+    /// the constraint rows, when the hard constraints are kept inside the step or soft terms
+    /// are stepped compliant (the KKT system)
     pub rows: Option<Box<KktRows>>,
+    /// the soft elements stepped as compliant rows (one list per term; empty: primal)
+    compliant: Vec<Vec<bool>>,
 }
 
 impl Newton {
@@ -276,17 +303,28 @@ impl Newton {
         self.opts.solver.parallel
     }
 
-    /// Builds the matrix pattern and the solver for `sys`; with `kkt` (and hard constraints) also
-    /// the bordered KKT matrix of the constraint rows, its ordering and symbolic factorization.
-    pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
-        let kkt = kkt && !sys.constraints.is_empty();
-        if kkt && opts.solver.kind == SolverKind::Cg {
+    /// Builds the matrix pattern and the solver for `sys`; with `kkt` (and hard constraints), or
+    /// soft terms stepped compliant (`formulation`: the system's plans apply, with the step
+    /// `opts.step`; see [`System::compliant_mask`]), also the bordered KKT matrix of the rows, its
+    /// ordering and symbolic factorization.
+    pub fn new(sys: &System, opts: &Options, kkt: bool, formulation: bool) -> Result<Self, StepError> {
+        let hard = kkt && !sys.constraints.is_empty();
+        let compliant = if formulation {
+            sys.compliant_mask(opts.step)
+        } else {
+            Vec::new()
+        };
+        let soft = compliant.iter().any(|m| !m.is_empty());
+        if (hard || soft) && opts.solver.kind == SolverKind::Cg {
             return Err(crate::constraint::ConstraintError::KktNeedsDirect.into());
         }
-        let matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
+        let mut matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
+        if soft {
+            matrix.mute(&compliant_slots(sys, &compliant));
+        }
         let solver = LinearSolver::new(&matrix, opts.solver)?;
-        let rows = if kkt {
-            Some(Box::new(KktRows::new(sys, &matrix)?))
+        let rows = if hard || soft {
+            Some(Box::new(KktRows::new(sys, &matrix, hard, &compliant)?))
         } else {
             None
         };
@@ -306,7 +344,13 @@ impl Newton {
             },
             r_free: vec![0.0; n],
             rows,
+            compliant,
         })
+    }
+
+    /// The soft elements stepped as compliant rows (one list per term; empty: primal).
+    pub fn compliant(&self) -> &[Vec<bool>] {
+        &self.compliant
     }
 
     /// Whether the hard constraints are solved inside (the KKT system).
@@ -338,6 +382,7 @@ impl Newton {
             vb,
             g,
             gc,
+            skip: &self.compliant,
         };
         let Newton {
             matrix,
@@ -346,10 +391,11 @@ impl Newton {
             work,
             r_free,
             rows,
+            ..
         } = self;
         let result = match rows.as_deref_mut() {
             Some(rows) => {
-                let mut s = Constrained::new(rows, gc);
+                let mut s = Constrained::new(rows, g, gc, opts.stiffness);
                 iterate(&mut s, &p, opts, matrix, work, v, stats, &mut counts)
             }
             None => {
