@@ -8,7 +8,7 @@ use stiffbench::constraint::Method;
 use stiffbench::contact::ContactMethod;
 use stiffbench::integrate::IntegratorKind;
 use stiffbench::linalg::SolverKind;
-use stiffbench::model::Stiffness;
+use stiffbench::model::{Formulation, Stiffness};
 use stiffbench::output::folder::{self, FolderError};
 use stiffbench::output::visual::VisualOptions;
 use stiffbench::provenance::Provenance;
@@ -129,6 +129,9 @@ struct RunArgs {
     /// how contacts are resolved (overrides the scene's [contact] method)
     #[arg(long, value_parser = named(&ContactMethod::ALL, ContactMethod::name))]
     contact: Option<ContactMethod>,
+    /// how the implicit Newton steps treat the soft terms (overrides [integrator] formulation)
+    #[arg(long, value_parser = named(&Formulation::ALL, Formulation::name))]
+    formulation: Option<Formulation>,
     #[command(flatten)]
     solve: SolveArgs,
     #[command(flatten)]
@@ -472,6 +475,9 @@ fn method_tables(a: &RunArgs) -> Vec<(&'static str, &'static str, &'static str)>
     if let Some(c) = a.contact {
         tables.push(("contact", "method", c.name()));
     }
+    if let Some(f) = a.formulation {
+        tables.push(("integrator", "formulation", f.name()));
+    }
     tables
 }
 
@@ -496,6 +502,7 @@ fn run_config(a: &RunArgs, sc: &scene::Scene) -> Result<RunConfig, Failure> {
             &format!("unknown integrator '{name}' (known: {})", IntegratorKind::names()),
         ));
     }
+    scene::formulation::check_integrator(&sc.system, &name).map_err(|(key, m)| bad(path, &key, &m))?;
     let dt = a.dt.or(sc.integrator.dt).ok_or_else(|| {
         bad(
             path,

@@ -186,8 +186,26 @@ impl RunConfig {
                 json!({"method": k.method.name(), "penetration": k.penetration.name(),
                        "margin": k.margin}),
             ),
+            ("formulation", json!(sys.formulation.name())),
+            ("formulation_used", self.formulation_used(sys)),
         ];
         pairs.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+    }
+
+    /// Which formulation each soft term is stepped with (`{"spring": "compliant"}`): compliant
+    /// rows only for the integrators with a Newton solve of their own.
+    fn formulation_used(&self, sys: &System) -> serde_json::Value {
+        use IntegratorKind as K;
+        let newton = matches!(
+            IntegratorKind::from_name(&self.integrator),
+            Some(K::ImplicitEuler | K::ImplicitMidpoint | K::Bdf2)
+        );
+        let used: serde_json::Map<String, serde_json::Value> = sys
+            .formulation_used(self.dt, newton)
+            .into_iter()
+            .map(|(t, u)| (t, json!(u)))
+            .collect();
+        serde_json::Value::Object(used)
     }
 
     /// Number of steps: `ceil(t_end / dt)`, ignoring a remainder below 1e-9 of a step (saturating

@@ -22,6 +22,8 @@ pub struct System {
     /// how the implicit Newton steps treat each soft term (parallel to `forces`; a term without
     /// a plan, or a system without plans, is primal): see [`System::plan_formulation`]
     pub plans: Vec<Option<TermPlan>>,
+    /// the soft terms' default formulation, as the scene set it (`[integrator] formulation`)
+    pub formulation: Formulation,
 }
 
 /// The formulation asked of a soft term's elements, and what `auto` needs to decide.
@@ -68,6 +70,7 @@ impl System {
             constraints: ConstraintSet::empty(dim),
             contacts: ContactSet::empty(dim),
             plans: Vec::new(),
+            formulation: Formulation::Auto,
         }
     }
 
@@ -144,6 +147,28 @@ impl System {
             if mask.iter().any(|&m| m) {
                 out[t] = mask;
             }
+        }
+        out
+    }
+
+    /// The formulation each planned soft term is stepped with at step `h` by an integrator with
+    /// (`newton`) or without a Newton solve of its own: `(term, "primal" | "compliant" | "mixed")`.
+    pub fn formulation_used(&self, h: f64, newton: bool) -> Vec<(String, &'static str)> {
+        let mask = self.compliant_mask(Some(h));
+        let mut out = Vec::new();
+        for (t, plan) in self.plans.iter().enumerate() {
+            if plan.is_none() {
+                continue;
+            }
+            let m = &mask[t];
+            let used = if !newton || m.iter().all(|&c| !c) {
+                "primal"
+            } else if m.iter().all(|&c| c) {
+                "compliant"
+            } else {
+                "mixed"
+            };
+            out.push((self.forces[t].name().to_string(), used));
         }
         out
     }

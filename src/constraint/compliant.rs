@@ -184,16 +184,17 @@ impl CompliantSet {
     }
 }
 
-/// The compliant row `ks C + kd Cdot + mu / g = 0` with its scale `ks g + kd`: `(residual,
-/// target, compliance)`, the residual `(ks C + kd Cdot + mu/g) / (ks g + kd)` (m/s for a length),
-/// the Newton target `-(ks C + kd Cdot) / (ks g + kd)` of `J dv + e mu_new` and the compliance
-/// `e = 1 / (g (ks g + kd))`; at `ks = inf`, `(C / g, -C / g, 0)`.
+/// The compliant row `ks C + kd Cdot + mu / g = 0` (`C` at the point `xc = xb (+) gc v` where the
+/// step imposes its rows, `Cdot = J v`) with its scale `ks gc + kd`: `(residual, target,
+/// compliance)`, the residual `(ks C + kd Cdot + mu/g) / (ks gc + kd)` (m/s for a length), the
+/// Newton target `-(ks C + kd Cdot) / (ks gc + kd)` of `J dv + e mu_new` and the compliance
+/// `e = 1 / (g (ks gc + kd))`; at `ks = inf`, `(C / gc, -C / gc, 0)`: the hard row.
 #[inline]
-pub fn row_terms(ks: f64, kd: f64, c: f64, cdot: f64, mu: f64, g: f64) -> (f64, f64, f64) {
+pub fn row_terms(ks: f64, kd: f64, c: f64, cdot: f64, mu: f64, g: f64, gc: f64) -> (f64, f64, f64) {
     if ks.is_infinite() {
-        return (c / g, -c / g, 0.0);
+        return (c / gc, -c / gc, 0.0);
     }
-    let scale = ks * g + kd;
+    let scale = ks * gc + kd;
     let force = ks * c + kd * cdot;
     ((force + mu / g) / scale, -force / scale, 1.0 / (g * scale))
 }

@@ -33,6 +33,7 @@ mod builtin;
 mod check;
 mod constraints;
 pub mod deform;
+pub mod formulation;
 mod generators;
 mod overrides;
 mod raw;
@@ -82,6 +83,8 @@ pub struct IntegratorSection {
     pub rtol: Option<f64>,
     /// absolute tolerance of adaptive integrators
     pub atol: Option<f64>,
+    /// the soft terms' default formulation (`auto` when not given)
+    pub formulation: Option<crate::model::Formulation>,
 }
 
 /// What a scene contains, for `stiffbench check`.
@@ -235,10 +238,13 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     let mut doc = doc.clone();
     let extras = deform::expand(&mut doc, file)?;
     let spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
+    formulation::check_springs(&spec).map_err(|b| InputError::new(file, b.key, b.message))?;
     let (mut system, state, mut counts) = build::build(&spec);
+    let springs = system.forces.iter().position(|f| f.name() == "spring");
     if !extras.is_empty() {
         counts.terms.extend(deform::attach(extras, &mut system, &state.x));
     }
+    formulation::plan(&spec, &mut system, springs, &state.x);
     Ok(Scene {
         path: PathBuf::from(file),
         dim: spec.dim,

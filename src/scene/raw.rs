@@ -155,6 +155,7 @@ table! {
         t_end: Option<f64>,
         rtol: Option<f64>,
         atol: Option<f64>,
+        formulation: Option<String>,
     }
 }
 
@@ -179,6 +180,7 @@ table! {
         kd: Option<f64>,
         rest: Option<f64>,
         damping: Option<String>,
+        formulation: Option<String>,
     }
 }
 

@@ -52,6 +52,8 @@ pub(crate) struct SpringSpec {
     pub rest: f64,
     /// what the damper acts on (default: along the spring)
     pub damping: Damping,
+    /// its own formulation, when given (else `[integrator] formulation`)
+    pub formulation: Option<crate::model::Formulation>,
 }
 
 /// A field, checked.
@@ -268,6 +270,7 @@ fn integrator(v: Option<&Value>) -> R<IntegratorSection> {
         t_end: positive("integrator.t_end", r.t_end, "s")?,
         rtol: positive("integrator.rtol", r.rtol, "")?,
         atol: positive("integrator.atol", r.atol, "")?,
+        formulation: super::formulation::parse("integrator.formulation", r.formulation.as_deref())?,
     })
 }
 
@@ -333,7 +336,13 @@ fn springs(tables: Option<&[Value]>, particles: &[ParticleSpec], dim: usize) -> 
         let path = element("spring", i);
         let r = RawSpring::from_value(v, &path)?;
         let (a, end) = ends(&path, r.a, r.b, r.anchor.as_ref(), particles, dim)?;
-        let ks = at_least(&join(&path, "ks"), r.ks, 0.0, "N/m")?;
+        // ks = inf: the rigid limit (compliance 0), checked against the formulation later
+        let ks = if r.ks == f64::INFINITY {
+            r.ks
+        } else {
+            at_least(&join(&path, "ks"), r.ks, 0.0, "N/m")?
+        };
+        let formulation = super::formulation::parse(&join(&path, "formulation"), r.formulation.as_deref())?;
         let kd = at_least(&join(&path, "kd"), r.kd.unwrap_or(0.0), 0.0, "N s/m")?;
         let rest = match r.rest {
             Some(l) => at_least(&join(&path, "rest"), l, 0.0, "m")?,
@@ -347,6 +356,7 @@ fn springs(tables: Option<&[Value]>, particles: &[ParticleSpec], dim: usize) -> 
             kd,
             rest,
             damping,
+            formulation,
         });
     }
     Ok(springs)

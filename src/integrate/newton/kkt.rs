@@ -85,25 +85,30 @@ struct RowPoint {
 }
 
 impl RowPoint {
-    /// `J` at `x` and `C` at `xc = xb (+) gc v` (the same point unless `gc != g`); the compliant
-    /// rows at `(x, v)`.
+    /// `J` (and the compliant rows' `Cdot = J v`) at `x`, `C` at `xc = xb (+) gc v` (the same
+    /// point unless `gc != g`).
     fn eval(&mut self, p: &Problem, rows: &KktRowsShape, x: &[f64], v: &[f64]) {
         let set = &p.sys.constraints;
-        if rows.hard {
-            set.eval(x, None, &mut self.vals);
-            if p.gc != p.g {
-                self.xc.copy_from_slice(p.xb);
-                p.sys.layout.advance(&mut self.xc, v, p.gc);
-                set.eval(&self.xc, None, &mut self.cvals);
-            } else {
-                self.xc.copy_from_slice(x);
-            }
+        let apart = p.gc != p.g;
+        if apart {
+            self.xc.copy_from_slice(p.xb);
+            p.sys.layout.advance(&mut self.xc, v, p.gc);
         } else {
             self.xc.copy_from_slice(x);
         }
+        if rows.hard {
+            set.eval(x, None, &mut self.vals);
+            if apart {
+                set.eval(&self.xc, None, &mut self.cvals);
+            }
+        }
         rows.soft.eval(p.sys, x, v, rows.mh, rows.ih, &mut self.vals);
+        if apart {
+            rows.soft
+                .eval(p.sys, &self.xc, v, rows.mh, rows.ih, &mut self.cvals);
+        }
     }
-    /// The hard rows' `C` at `xc`.
+    /// `C` at `xc`.
     fn c(&self, p: &Problem) -> &[f64] {
         if p.gc != p.g {
             &self.cvals.c
@@ -249,14 +254,14 @@ impl KktRows {
     }
 
     /// Row `r`'s `(residual, target, compliance)` at the point `pt` with impulse `mu`: a hard
-    /// row's `(C/gc, -C/gc, 0)` (`C` at `xc`), a compliant row's [`row_terms`].
+    /// row's `(C/gc, -C/gc, 0)`, a compliant row's [`row_terms`] (`C` at `xc`, `J v` at `x`).
     fn row(&self, p: &Problem, pt: &RowPoint, mu: f64, r: usize) -> (f64, f64, f64) {
+        let c = pt.c(p)[r];
         if r < self.mh {
-            let c = pt.c(p)[r];
             return (c / p.gc, -c / p.gc, 0.0);
         }
         let (ks, kd) = self.soft_k[r - self.mh];
-        row_terms(ks, kd, pt.vals.c[r], pt.vals.cdot[r], mu, p.g)
+        row_terms(ks, kd, c, pt.vals.cdot[r], mu, p.g, p.gc)
     }
 
     /// The constrained merit at the current (`trial` false) or trial point: `(merit,
@@ -342,7 +347,6 @@ pub fn row_block(cond: &dyn Condition, xl: &[f64], mu: &[f64], scale: f64, proje
 pub(super) struct Constrained<'a> {
     rows: &'a mut KktRows,
     gc: f64,
-    g: f64,
     projected: bool,
     merit: f64,
     sr: f64,
@@ -354,11 +358,10 @@ pub(super) struct Constrained<'a> {
 impl<'a> Constrained<'a> {
     /// The solve on `rows`, the forces at `xb (+) g v`, the hard constraints imposed at
     /// `xb (+) gc v`; the rows' geometric stiffness projected to PSD when `stiffness` is projected.
-    pub(super) fn new(rows: &'a mut KktRows, g: f64, gc: f64, stiffness: Stiffness) -> Self {
+    pub(super) fn new(rows: &'a mut KktRows, gc: f64, stiffness: Stiffness) -> Self {
         Constrained {
             rows,
             gc,
-            g,
             projected: stiffness == Stiffness::Projected,
             merit: 0.0,
             sr: 0.0,
@@ -368,11 +371,11 @@ impl<'a> Constrained<'a> {
     }
 
     /// Round-off floor of the rows' residual at the current iterate: `64 eps (1 + max |xc|) / gc`
-    /// (`C` evaluated at positions of size `|xc|`; `g` for the compliant rows, at `x`), plus
+    /// (`C` evaluated at positions of size `|xc|`), plus
     /// `64 eps max_r e_r |mu_r|` (the compliant rows' `mu / g` term).
     fn cfloor(&self) -> f64 {
         let x = 1.0 + vmax(&self.rows.now.xc);
-        64.0 * f64::EPSILON * (x / self.gc.min(self.g) + self.mf)
+        64.0 * f64::EPSILON * (x / self.gc + self.mf)
     }
 }
 

@@ -309,13 +309,15 @@ impl Newton {
     /// ordering and symbolic factorization.
     pub fn new(sys: &System, opts: &Options, kkt: bool, formulation: bool) -> Result<Self, StepError> {
         let hard = kkt && !sys.constraints.is_empty();
+        let cg = opts.solver.kind == SolverKind::Cg;
         let compliant = if formulation {
-            sys.compliant_mask(opts.step)
+            // CG cannot solve the KKT system: `auto` stays primal with it
+            sys.compliant_mask(if cg { None } else { opts.step })
         } else {
             Vec::new()
         };
         let soft = compliant.iter().any(|m| !m.is_empty());
-        if (hard || soft) && opts.solver.kind == SolverKind::Cg {
+        if (hard || soft) && cg {
             return Err(crate::constraint::ConstraintError::KktNeedsDirect.into());
         }
         let mut matrix = ImplicitMatrix::new(sys, opts.stiffness)?;
@@ -395,7 +397,7 @@ impl Newton {
         } = self;
         let result = match rows.as_deref_mut() {
             Some(rows) => {
-                let mut s = Constrained::new(rows, g, gc, opts.stiffness);
+                let mut s = Constrained::new(rows, gc, opts.stiffness);
                 iterate(&mut s, &p, opts, matrix, work, v, stats, &mut counts)
             }
             None => {
