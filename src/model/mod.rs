@@ -110,7 +110,7 @@ impl Formulation {
 /// The threshold of [`Formulation::Auto`] on the dimensionless stiffness `h^2 ks w` of a term: at
 /// or above it the term is stepped compliant. Measured by Newton iteration counts on the swinging
 /// chain and a draped cloth (docs/compliant.md, "The threshold").
-pub const COMPLIANT_THRESHOLD: f64 = 1e3;
+pub const COMPLIANT_THRESHOLD: f64 = 100.0;
 
 /// A soft term's elements as rows `C(x)` with stiffness `ks` and damping `kd` along them: what the
 /// compliant formulation ([`Formulation::Compliant`]) needs of a term (`crate::constraint::compliant`).
