@@ -17,7 +17,10 @@ fn chain(links: &str) -> String {
     }
     for i in 0..10 {
         let fixed = if i == 0 { "fixed = true\n" } else { "" };
-        s += &format!("[[particle]]\nx = [{}, 0.0]\nmass = 0.001\n{fixed}", 0.1 * i as f64);
+        s += &format!(
+            "[[particle]]\nx = [{}, 0.0]\nmass = 0.001\n{fixed}",
+            0.1 * i as f64
+        );
     }
     for i in 0..9 {
         if links == "rods" {
@@ -45,28 +48,55 @@ fn totals(o: &Outcome) -> Vec<f64> {
 /// Completed, within the budget, energy never above its start (and, for backward Euler, never
 /// growing from one step to the next): returns the iterations per step.
 fn check(o: &Outcome, integrator: &str, what: &str) -> f64 {
-    assert!(o.summary.divergence.is_none(), "{what} {integrator}: {:?}", o.summary.divergence);
+    assert!(
+        o.summary.divergence.is_none(),
+        "{what} {integrator}: {:?}",
+        o.summary.divergence
+    );
     assert_eq!(o.summary.steps, 60, "{what} {integrator}");
     let per_step = o.summary.stats.newton_iterations as f64 / 60.0;
-    assert!(per_step <= 15.0, "{what} {integrator}: {per_step} iterations per step");
+    assert!(
+        per_step <= 15.0,
+        "{what} {integrator}: {per_step} iterations per step"
+    );
     let e = totals(o);
     assert_eq!(e.len(), 61);
     let scale = 1e-9;
     for (i, w) in e.windows(2).enumerate() {
-        assert!(w[1] <= e[0] + scale, "{what} {integrator}: E({}) = {} > E0 = {}", i + 1, w[1], e[0]);
+        assert!(
+            w[1] <= e[0] + scale,
+            "{what} {integrator}: E({}) = {} > E0 = {}",
+            i + 1,
+            w[1],
+            e[0]
+        );
         if integrator == "implicit-euler" {
-            assert!(w[1] <= w[0] + scale, "{what} {integrator}: energy grew at step {}: {} -> {}", i + 1, w[0], w[1]);
+            assert!(
+                w[1] <= w[0] + scale,
+                "{what} {integrator}: energy grew at step {}: {} -> {}",
+                i + 1,
+                w[0],
+                w[1]
+            );
         }
     }
     // the chain swung (a chain that did not move would pass the rest): its tip fell
-    assert!(o.state.x[19] < -0.05, "{what} {integrator}: tip at y = {}", o.state.x[19]);
+    assert!(
+        o.state.x[19] < -0.05,
+        "{what} {integrator}: tip at y = {}",
+        o.state.x[19]
+    );
     per_step
 }
 
 #[test]
 fn rods_complete_within_budget() {
     // before the rows' geometric stiffness: implicit-euler failed at step 7, bdf2 at step 4
-    for (integrator, limit) in [("implicit-euler", 5.0), ("bdf2", 5.0), ("implicit-midpoint", 15.0)] {
+    for (integrator, limit) in [
+        ("implicit-euler", 5.0),
+        ("bdf2", 5.0),
+        ("implicit-midpoint", 15.0),
+    ] {
         let o = run("rods", integrator, &[]);
         let per_step = check(&o, integrator, "rods");
         assert!(per_step < limit, "rods {integrator}: {per_step} per step");
@@ -91,7 +121,10 @@ fn springs_complete_from_1e2_to_1e12_with_default_settings() {
             let set = format!("spring.*.ks={ks}");
             let o = run("springs", integrator, &[&set]);
             let per_step = check(&o, integrator, &format!("springs ks = {ks}"));
-            assert!(per_step < 5.0, "springs ks = {ks} {integrator}: {per_step} per step");
+            assert!(
+                per_step < 5.0,
+                "springs ks = {ks} {integrator}: {per_step} per step"
+            );
         }
     }
 }

@@ -198,3 +198,25 @@ pub fn row_terms(ks: f64, kd: f64, c: f64, cdot: f64, mu: f64, g: f64, gc: f64) 
     let force = ks * c + kd * cdot;
     ((force + mu / g) / scale, -force / scale, 1.0 / (g * scale))
 }
+
+/// `out = scale sum_r mu_r H_r` (`k x k`, `H_r` the rows' second derivatives at `xl`), projected
+/// to PSD when `projected`: with `scale = -g`, the geometric stiffness of the rows' force
+/// `J^T mu` in the KKT matrix's primal block (`d(J(xb (+) g v)^T mu)/dv = g sum_r mu_r H_r`,
+/// entering `dR/dv` with a minus sign).
+pub fn row_block(cond: &dyn Condition, xl: &[f64], mu: &[f64], scale: f64, projected: bool, out: &mut [f64]) {
+    let k = xl.len();
+    out.iter_mut().for_each(|o| *o = 0.0);
+    let mut hess = [0.0; MAX_K * MAX_K];
+    for (r, &m) in mu.iter().enumerate() {
+        if m == 0.0 {
+            continue;
+        }
+        cond.hessian(xl, r, &mut hess[..k * k]);
+        for (o, h) in out.iter_mut().zip(&hess[..k * k]) {
+            *o += scale * m * h;
+        }
+    }
+    if projected {
+        crate::model::project_psd(out, k);
+    }
+}

@@ -1,7 +1,7 @@
 //! The constrained Newton solve ([`Constrained`]) on `(v, mu)` with the KKT rows ([`KktRows`]).
 
 use super::{roundoff_floor, vmax, Problem, Strategy, Work};
-use crate::constraint::compliant::{row_terms, CompliantSet};
+use crate::constraint::compliant::{row_block, row_terms, CompliantSet};
 use crate::constraint::rows::{border_rows, row_weights};
 use crate::constraint::{RowValues, JAC_STRIDE};
 use crate::integrate::{Options, StepError};
@@ -9,7 +9,9 @@ use crate::linalg::{BorderRows, ImplicitMatrix, KktMatrix, SolveCounts};
 use crate::model::{Condition, Stiffness, MAX_K};
 use crate::system::System;
 
-/// The velocity-level constraint rows of a constrained Newton solve (the KKT system).
+/// The velocity-level constraint rows of a constrained Newton solve (the KKT system): the hard
+/// constraints' rows and the compliant rows of the soft terms stepped in the compliant
+/// formulation ([`crate::constraint::compliant`]).
 ///
 /// With hard constraints `C(x) = 0` kept inside the implicit step, the unknowns are the velocity
 /// `v` and the constraint impulses `mu` (N s for a rod), the constraint is imposed at the
@@ -22,31 +24,41 @@ use crate::system::System;
 /// ```
 /// For backward Euler and BDF2 `x = xc`. For the midpoint rule the force along the midpoint
 /// normals `J(xm)` keeps the scheme symmetric in time (a constraint force along the end normals
-/// `J(x1)` dissipates energy at a rate O(h): it has a component against the motion).
-/// Each iteration solves, with `R0 = M (v - vb) - g f` (the residual without constraint force),
+/// `J(x1)` dissipates energy at a rate O(h): it has a component against the motion). A compliant
+/// row replaces `C(xc) = 0` by `ks C(xc) + kd J v + mu / g = 0` (`f` then leaves the term out).
+/// Each iteration solves, with `R0 = M (v - vb) - g f` (the residual without the rows' force),
 /// `J` at `x` and `C` at `xc`,
 ///
 /// ```text
-/// [ A   J^T  ] [ dv     ]   [ -R0              ]    C(xc + gc dv) ~ C + gc J dv = 0,
-/// [ J  -eps I] [ -mu_new] = [ -C / gc + eps mu ]    so J dv = -C/gc: the drift of C is corrected
+/// [ A - g sum_r mu_r H_r   J^T       ] [ dv     ]   [ -R0              ]
+/// [ J                     -(e + eps)I] [ -mu_new] = [ target + eps mu  ]
 /// ```
-/// (the lower rows are `J dv + eps (mu_new - mu) = -C/gc`, in increments of `mu`, so that at the
-/// fixed point `dv = 0, mu_new = mu` the condition holds exactly: with `-C/gc` alone the
-/// compliance `eps` of [`KktMatrix`] biased the solution to `C = -gc eps mu`, about 1e-13 m on a
-/// 1 kg pendulum at h = 0.01, a scaled residual of 1e-11 m/s that a tolerance below it never
-/// reached)
-/// (the linearization of the position-level condition, not `J v = 0`, so that constraint drift
-/// does not accumulate; for the midpoint rule `J(xm)` stands in for `J(x1)` in the lower block,
-/// which keeps the matrix symmetric and costs a linear rate `~ |v| h / (2 l)` of convergence, the
-/// angle between the two normals, since the residuals are exact), then line-searches `(v, mu) += alpha (dv, mu_new - mu)` on the merit
-/// `sum_i R_i^2 / m_i + sum_r (C_r / gc)^2 / (J_r W J_r^T)` (both in kg m^2/s^2). The derivative of
-/// `J^T mu` with respect to `v` (the constraints' geometric stiffness, `gc sum mu_r H_r`) is left
-/// out of `A`: it is of relative size `g^2 |lambda| / (m l)`, so Newton converges linearly at that
-/// rate (two to four iterations at the steps of interest). It stops when both
-/// `max |R_i / m_i|` and `max |C_r| / gc` are below `atol + rtol max |v|` or their round-off
-/// floors: for `R`, the plain floor (`roundoff_floor`) plus the constraint force's
-/// `64 eps max_i |(J^T mu)_i| / m_i` (`R = R0 - J^T mu` cancels near the solution); for `C`,
-/// `64 eps (1 + max |xc|) / gc` (the evaluation of `C` at positions of size `|xc|`).
+/// with `target = -C/gc`, `e = 0` for a hard row (`C(xc + gc dv) ~ C + gc J dv = 0`: the drift of
+/// `C` is corrected) and the compliant rows' target and compliance `e = 1/(g (ks gc + kd))` of
+/// [`row_terms`]. The lower rows are in increments of `mu` (`J dv + e mu_new + eps (mu_new - mu)`),
+/// so that at the fixed point `dv = 0, mu_new = mu` the rows hold exactly: with the target alone
+/// the regularization `eps` of [`KktMatrix`] biased the solution to `C = -gc eps mu`, about
+/// 1e-13 m on a 1 kg pendulum at h = 0.01, a scaled residual of 1e-11 m/s that a tolerance below
+/// it never reached. (The linearization of the position-level condition, not `J v = 0`, so that
+/// constraint drift does not accumulate; for the midpoint rule `J(xm)` stands in for `J(x1)` in
+/// the lower block, which keeps the matrix symmetric and costs a linear rate `~ |v| h / (2 l)` of
+/// convergence, the angle between the two normals, since the residuals are exact.)
+///
+/// The primal block carries the rows' geometric stiffness `-g sum_r mu_r H_r`, the derivative of
+/// `-J(x)^T mu` with respect to `v` (`H_r` the rows' second derivatives at `x`, one `k x k` block
+/// per element on its stencil; [`row_block`]): PSD-projected per element with the projected
+/// stiffness (a rod under tension, `mu < 0`, keeps it; under compression it is clamped), exact
+/// with `--stiffness exact`. It is of relative size `g^2 |lambda| / (m l)`, about 10 on the
+/// swinging chain of 1 g beads at h = 1/30 s: without it Newton's linear rate exceeded 1 and the
+/// rod chain failed at step 7 (backward Euler); with it Newton converges quadratically (3.2
+/// iterations a step there). Each iteration line-searches `(v, mu) += alpha (dv, mu_new - mu)` on
+/// the merit `sum_i R_i^2 / m_i + sum_r rho_r^2 / (J_r W J_r^T)` (both in kg m^2/s^2), `rho_r` the
+/// row's residual (`C / gc` for a hard row, [`row_terms`]' for a compliant one; m/s). It stops when
+/// both `max |R_i / m_i|` and `max |rho_r|` are below `atol + rtol max |v|` or their round-off
+/// floors: for `R`, the plain floor (`roundoff_floor`) plus the rows' force's
+/// `64 eps max_i |(J^T mu)_i| / m_i` (`R = R0 - J^T mu` cancels near the solution); for the rows,
+/// `64 eps ((1 + max |xc|) / gc + max_r e_r |mu_r|)` (the evaluation of `C` at positions of size
+/// `|xc|`, and the compliant rows' `mu / g` term).
 pub struct KktRows {
     /// the bordered matrix and its factorization
     pub kkt: KktMatrix,
@@ -320,26 +332,6 @@ impl KktRows {
         let mh = self.mh;
         self.soft
             .for_elements(p.sys, |cond, first| block(cond, mh + first));
-    }
-}
-
-/// `out = scale sum_r mu_r H_r` (`k x k`, `H_r` the rows' second derivatives at `xl`), projected
-/// to PSD when `projected`.
-pub fn row_block(cond: &dyn Condition, xl: &[f64], mu: &[f64], scale: f64, projected: bool, out: &mut [f64]) {
-    let k = xl.len();
-    out.iter_mut().for_each(|o| *o = 0.0);
-    let mut hess = [0.0; MAX_K * MAX_K];
-    for (r, &m) in mu.iter().enumerate() {
-        if m == 0.0 {
-            continue;
-        }
-        cond.hessian(xl, r, &mut hess[..k * k]);
-        for (o, h) in out.iter_mut().zip(&hess[..k * k]) {
-            *o += scale * m * h;
-        }
-    }
-    if projected {
-        crate::model::project_psd(out, k);
     }
 }
 
