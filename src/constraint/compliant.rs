@@ -39,9 +39,8 @@
 
 use super::{RowValues, JAC_STRIDE};
 use crate::linalg::BorderRows;
-use crate::model::{Condition, MAX_K};
+use crate::model::{Condition, Force, MAX_K};
 use crate::state::ParticleCoords;
-use crate::system::System;
 
 /// One compliant element: its term and index there, its first row and its stiffness.
 #[derive(Clone, Copy, Debug)]
@@ -54,7 +53,7 @@ struct Item {
     kd: f64,
 }
 
-/// The elements of a system stepped as compliant rows (from [`System::compliant_mask`]).
+/// The elements of a system stepped as compliant rows (from `crate::system::System::compliant_mask`).
 #[derive(Clone, Debug, Default)]
 pub struct CompliantSet {
     items: Vec<Item>,
@@ -63,12 +62,13 @@ pub struct CompliantSet {
 }
 
 impl CompliantSet {
-    /// The elements `mask` marks (one list per term of `sys`).
-    pub fn new(sys: &System, mask: &[Vec<bool>]) -> Self {
+    /// The elements `mask` marks (one list per term of `forces`, the system's terms), in `dim`
+    /// dimensions.
+    pub fn new(forces: &[Box<dyn Force>], dim: usize, mask: &[Vec<bool>]) -> Self {
         let mut items = Vec::new();
         let mut n = 0;
         for (t, m) in mask.iter().enumerate() {
-            let Some(rows) = sys.forces[t].compliant() else {
+            let Some(rows) = forces[t].compliant() else {
                 continue;
             };
             for (e, _) in m.iter().enumerate().filter(|(_, &c)| c) {
@@ -87,7 +87,7 @@ impl CompliantSet {
         CompliantSet {
             items,
             n_rows: n,
-            dim: sys.layout.dim,
+            dim,
         }
     }
     /// Number of elements.
@@ -103,8 +103,8 @@ impl CompliantSet {
         self.n_rows
     }
 
-    fn cond<'a>(&self, sys: &'a System, it: &Item) -> &'a dyn Condition {
-        sys.forces[it.term]
+    fn cond<'a>(&self, forces: &'a [Box<dyn Force>], it: &Item) -> &'a dyn Condition {
+        forces[it.term]
             .compliant()
             .expect("a compliant term")
             .element(it.element)
@@ -122,9 +122,9 @@ impl CompliantSet {
 
     /// Adds the rows to `border` as rows `row0 + ..`, their Jacobian blocks at
     /// `jac[(item0 + i) * JAC_STRIDE ..]` (element `i`), and their stencils as blocks.
-    pub fn push_border(&self, sys: &System, border: &mut BorderRows, row0: usize, item0: usize) {
+    pub fn push_border(&self, forces: &[Box<dyn Force>], border: &mut BorderRows, row0: usize, item0: usize) {
         for (i, it) in self.items.iter().enumerate() {
-            let cond = self.cond(sys, it);
+            let cond = self.cond(forces, it);
             let base = (item0 + i) * JAC_STRIDE;
             super::rows::push_element(border, self.dim, cond.particles(), it.rows, row0 + it.first, base);
         }
@@ -132,11 +132,19 @@ impl CompliantSet {
 
     /// `C`, `Cdot = J v` and `J` at `(x, v)` into `out`: rows `row0 + ..`, blocks from item
     /// `item0`.
-    pub fn eval(&self, sys: &System, x: &[f64], v: &[f64], row0: usize, item0: usize, out: &mut RowValues) {
+    pub fn eval(
+        &self,
+        forces: &[Box<dyn Force>],
+        x: &[f64],
+        v: &[f64],
+        row0: usize,
+        item0: usize,
+        out: &mut RowValues,
+    ) {
         let pc = ParticleCoords::new(self.dim);
         let (mut xl, mut vl) = ([0.0; MAX_K], [0.0; MAX_K]);
         for (i, it) in self.items.iter().enumerate() {
-            let cond = self.cond(sys, it);
+            let cond = self.cond(forces, it);
             let k = pc.gather_x(cond.particles(), x, &mut xl);
             pc.gather_v(cond.particles(), v, &mut vl);
             let o = row0 + it.first;
@@ -152,7 +160,7 @@ impl CompliantSet {
     /// `out += J^T mu` (rows `row0 + ..`, blocks from item `item0`).
     pub fn add_jt(
         &self,
-        sys: &System,
+        forces: &[Box<dyn Force>],
         vals: &RowValues,
         mu: &[f64],
         row0: usize,
@@ -162,7 +170,7 @@ impl CompliantSet {
         let pc = ParticleCoords::new(self.dim);
         let mut dofs = [0usize; MAX_K];
         for (i, it) in self.items.iter().enumerate() {
-            let k = pc.stencil_dofs(self.cond(sys, it).particles(), &mut dofs);
+            let k = pc.stencil_dofs(self.cond(forces, it).particles(), &mut dofs);
             let jac = &vals.jac[(item0 + i) * JAC_STRIDE..];
             let o = row0 + it.first;
             for (a, &g) in dofs[..k].iter().enumerate() {
@@ -177,9 +185,13 @@ impl CompliantSet {
 
     /// Calls `f(condition, rows from, k)` for every element, in order (the rows' second
     /// derivatives are the caller's).
-    pub fn for_elements<'a>(&self, sys: &'a System, mut f: impl FnMut(&'a dyn Condition, usize)) {
+    pub fn for_elements<'a>(
+        &self,
+        forces: &'a [Box<dyn Force>],
+        mut f: impl FnMut(&'a dyn Condition, usize),
+    ) {
         for it in &self.items {
-            f(self.cond(sys, it), it.first);
+            f(self.cond(forces, it), it.first);
         }
     }
 }

@@ -114,10 +114,11 @@ impl RowPoint {
                 set.eval(&self.xc, None, &mut self.cvals);
             }
         }
-        rows.soft.eval(p.sys, x, v, rows.mh, rows.ih, &mut self.vals);
+        rows.soft
+            .eval(&p.sys.forces, x, v, rows.mh, rows.ih, &mut self.vals);
         if apart {
             rows.soft
-                .eval(p.sys, &self.xc, v, rows.mh, rows.ih, &mut self.cvals);
+                .eval(&p.sys.forces, &self.xc, v, rows.mh, rows.ih, &mut self.cvals);
         }
     }
     /// `C` at `xc`.
@@ -148,7 +149,7 @@ impl KktRows {
         mask: &[Vec<bool>],
     ) -> Result<Self, StepError> {
         let set = &sys.constraints;
-        let soft = CompliantSet::new(sys, mask);
+        let soft = CompliantSet::new(&sys.forces, sys.layout.dim, mask);
         let (mh, ih) = if hard {
             (set.n_rows(), set.items.len())
         } else {
@@ -160,7 +161,7 @@ impl KktRows {
         } else {
             BorderRows::default()
         };
-        soft.push_border(sys, &mut border, mh, ih);
+        soft.push_border(&sys.forces, &mut border, mh, ih);
         border.m = m;
         let mut soft_k = Vec::with_capacity(soft.n_rows());
         soft.for_rows(|_, ks, kd| soft_k.push((ks, kd)));
@@ -247,7 +248,7 @@ impl KktRows {
             sys.constraints.add_jt(&pt.vals, mu, &mut self.jt);
         }
         self.soft
-            .add_jt(sys, &pt.vals, mu, self.mh, self.ih, &mut self.jt);
+            .add_jt(&sys.forces, &pt.vals, mu, self.mh, self.ih, &mut self.jt);
     }
 
     /// Round-off floor of the constraint force in the scaled residual (m/s):
@@ -331,7 +332,7 @@ impl KktRows {
         }
         let mh = self.mh;
         self.soft
-            .for_elements(p.sys, |cond, first| block(cond, mh + first));
+            .for_elements(&p.sys.forces, |cond, first| block(cond, mh + first));
     }
 }
 
@@ -345,6 +346,12 @@ pub(super) struct Constrained<'a> {
     sc: f64,
     /// `max_r e_r |mu_r|`: the round-off scale of the compliant rows' `mu / g` term
     mf: f64,
+    /// the residual before the last accepted step, and the exact-stiffness switch (as `Plain`'s:
+    /// an iteration that reduces the residual by less than 4 makes the next ones exact; an exact
+    /// one without descent goes back to projected for the rest of the solve)
+    before: f64,
+    use_exact: bool,
+    exact_failed: bool,
 }
 
 impl<'a> Constrained<'a> {
@@ -359,6 +366,9 @@ impl<'a> Constrained<'a> {
             sr: 0.0,
             sc: 0.0,
             mf: 0.0,
+            before: f64::INFINITY,
+            use_exact: false,
+            exact_failed: false,
         }
     }
 
@@ -373,7 +383,11 @@ impl<'a> Constrained<'a> {
 
 impl Strategy for Constrained<'_> {
     fn mode(&self, opts: &Options) -> Stiffness {
-        opts.stiffness
+        if self.use_exact {
+            Stiffness::Exact
+        } else {
+            opts.stiffness
+        }
     }
     fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], r: &[f64], _rm: (f64, f64)) {
         let rows = &mut *self.rows;
@@ -404,7 +418,8 @@ impl Strategy for Constrained<'_> {
     ) -> Result<f64, StepError> {
         let rows = &mut *self.rows;
         let floor = roundoff_floor(m, &w.x, p.sys, p.g) + rows.force_floor(p.sys);
-        rows.geometric(p, &w.x, self.projected);
+        self.before = self.sr.max(self.sc);
+        rows.geometric(p, &w.x, self.projected && !self.use_exact);
         let n = m.n();
         for (o, &d) in rows.z[..n].iter_mut().zip(&m.dof_of) {
             *o = -w.r[d];
@@ -455,10 +470,24 @@ impl Strategy for Constrained<'_> {
         true
     }
     fn retry(&mut self) -> bool {
-        false
+        let retry = self.use_exact;
+        if retry {
+            self.use_exact = false;
+            self.exact_failed = true;
+        }
+        retry
     }
     fn small_step_converged(&self, tolv: f64) -> bool {
         self.sc <= tolv.max(self.cfloor())
     }
-    fn after_step(&mut self, _m: &ImplicitMatrix, _opts: &Options) {}
+    fn after_step(&mut self, m: &ImplicitMatrix, _opts: &Options) {
+        if self.projected
+            && !self.use_exact
+            && !self.exact_failed
+            && m.symmetric
+            && self.sr.max(self.sc) > 0.25 * self.before
+        {
+            self.use_exact = true;
+        }
+    }
 }
