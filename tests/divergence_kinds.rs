@@ -84,7 +84,7 @@ fn stiff_chain(dir: &str) -> PathBuf {
     let text = std::fs::read_to_string(scenes().join("chain.toml"))
         .unwrap()
         .replace("gravity = [0.0, 0.0, -9.81]", "gravity = [9.81, 0.0, -9.81]")
-        .replace("ks = 1e4", "ks = 1e6");
+        .replace("ks = 1e4", "ks = 1e6\nformulation = \"primal\"");
     let p = tmp(dir).join("stiff-chain.toml");
     std::fs::write(&p, text).unwrap();
     p

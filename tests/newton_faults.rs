@@ -29,6 +29,8 @@ fn failing_chain() -> (scene::Scene, RunConfig) {
     let set = [
         "spring.*.ks=1e6".to_string(),
         "gravity=[9.81,0,-9.81]".to_string(),
+        // the primal solve (the compliant one, which auto picks here, converges)
+        "spring.*.formulation=primal".to_string(),
     ];
     let sc = scene::load(&scene_path("chain.toml"), &set).unwrap();
     (sc, RunConfig::new("implicit-euler", 0.1, 2.0))
@@ -96,6 +98,7 @@ fn failed_run_summary_json_shows_the_work_and_the_failure() {
         .arg(scene_path("chain.toml"))
         .args(["--integrator", "implicit-euler", "--dt", "0.1", "--t-end", "2"])
         .args(["--set", "spring.*.ks=1e6", "--set", "gravity=[9.81,0,-9.81]"])
+        .args(["--formulation", "primal"])
         .arg("--out")
         .arg(&out)
         .output()

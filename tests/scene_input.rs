@@ -112,7 +112,9 @@ fn every_number_is_finite() {
         "particle[1].x",
     );
     bad(&two("gravity = [0.0, -inf]", ""), "gravity");
-    bad(&two("", "[[spring]]\na = 0\nb = 1\nks = inf"), "spring[0].ks");
+    // ks = inf is the rigid limit (issue 11); -inf and nan are still refused
+    bad(&two("", "[[spring]]\na = 0\nb = 1\nks = -inf"), "spring[0].ks");
+    bad(&two("", "[[spring]]\na = 0\nb = 1\nks = nan"), "spring[0].ks");
     bad(
         &two("", "[[spring]]\na = 0\nb = 1\nks = 1.0\nkd = nan"),
         "spring[0].kd",

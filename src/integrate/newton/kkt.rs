@@ -54,10 +54,11 @@ use crate::system::System;
 /// iterations a step there). Each iteration line-searches `(v, mu) += alpha (dv, mu_new - mu)` on
 /// the merit `sum_i R_i^2 / m_i + sum_r rho_r^2 / (J_r W J_r^T)` (both in kg m^2/s^2), `rho_r` the
 /// row's residual (`C / gc` for a hard row, [`row_terms`]' for a compliant one; m/s). It stops when
-/// both `max |R_i / m_i|` and `max |rho_r|` are below `atol + rtol max |v|` or their round-off
+/// `max |R_i / m_i|` is below `atol + rtol max |v|` and `max |rho_r|` below a hundredth of it (a
+/// position error over the step, which accumulates), or their round-off
 /// floors: for `R`, the plain floor (`roundoff_floor`) plus the rows' force's
 /// `64 eps max_i |(J^T mu)_i| / m_i` (`R = R0 - J^T mu` cancels near the solution); for the rows,
-/// `64 eps ((1 + max |xc|) / gc + max_r e_r |mu_r|)` (the evaluation of `C` at positions of size
+/// `eps (16 (1 + max |xc|) / gc + 64 max_r e_r |mu_r|)` (the evaluation of `C` at positions of size
 /// `|xc|`, and the compliant rows' `mu / g` term).
 pub struct KktRows {
     /// the bordered matrix and its factorization
@@ -372,12 +373,12 @@ impl<'a> Constrained<'a> {
         }
     }
 
-    /// Round-off floor of the rows' residual at the current iterate: `64 eps (1 + max |xc|) / gc`
+    /// Round-off floor of the rows' residual at the current iterate: `16 eps (1 + max |xc|) / gc`
     /// (`C` evaluated at positions of size `|xc|`), plus
     /// `64 eps max_r e_r |mu_r|` (the compliant rows' `mu / g` term).
     fn cfloor(&self) -> f64 {
         let x = 1.0 + vmax(&self.rows.now.xc);
-        64.0 * f64::EPSILON * (x / self.gc + self.mf)
+        f64::EPSILON * (16.0 * x / self.gc + 64.0 * self.mf)
     }
 }
 
@@ -403,8 +404,12 @@ impl Strategy for Constrained<'_> {
     fn merit(&self) -> f64 {
         self.merit
     }
+    /// The rows' residual to a hundredth of the tolerance: `C / gc` is a position error over the
+    /// step, which accumulates over the run (with quadratic convergence one more iteration costs
+    /// little and keeps a rod's length to round-off, as the slower solve without the geometric
+    /// stiffness did by overshooting the tolerance).
     fn converged(&self, tolv: f64, floor: f64) -> bool {
-        self.sr <= tolv.max(floor) && self.sc <= tolv.max(self.cfloor())
+        self.sr <= tolv.max(floor) && self.sc <= (0.01 * tolv).max(self.cfloor())
     }
     fn residual(&self) -> f64 {
         self.sr.max(self.sc)
@@ -478,10 +483,12 @@ impl Strategy for Constrained<'_> {
         retry
     }
     fn small_step_converged(&self, tolv: f64) -> bool {
-        self.sc <= tolv.max(self.cfloor())
+        self.sc <= (0.01 * tolv).max(self.cfloor())
     }
     fn after_step(&mut self, m: &ImplicitMatrix, _opts: &Options) {
+        // only with compliant rows (the soft terms' projected stiffness is what makes Newton slow)
         if self.projected
+            && self.rows.has_compliant()
             && !self.use_exact
             && !self.exact_failed
             && m.symmetric
