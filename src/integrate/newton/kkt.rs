@@ -50,7 +50,7 @@ use crate::system::System;
 /// stiffness (a rod under tension, `mu < 0`, keeps it; under compression it is clamped), exact
 /// with `--stiffness exact`. It is of relative size `g^2 |lambda| / (m l)`, about 10 on the
 /// swinging chain of 1 g beads at h = 1/30 s: without it Newton's linear rate exceeded 1 and the
-/// rod chain failed at step 7 (backward Euler); with it Newton converges quadratically (3.2
+/// rod chain failed at step 7 (backward Euler); with it Newton converges quadratically (3.3
 /// iterations a step there). Each iteration line-searches `(v, mu) += alpha (dv, mu_new - mu)` on
 /// the merit `sum_i R_i^2 / m_i + sum_r rho_r^2 / (J_r W J_r^T)` (both in kg m^2/s^2), `rho_r` the
 /// row's residual (`C / gc` for a hard row, [`row_terms`]' for a compliant one; m/s). It stops when
