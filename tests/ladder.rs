@@ -90,7 +90,10 @@ fn trajectory(dir: &Path) -> Vec<(f64, Vec<[f64; 2]>)> {
 fn chain_run(dir: &Path, integrator: &str, ks: &str, out: &str) -> Vec<(f64, Vec<[f64; 2]>)> {
     let o = bin()
         .args(["run", dir.join("swing-chain.toml").to_str().unwrap()])
-        .args(["--integrator", integrator, "--t-end", "0.2", "--set"])
+        .args(["--integrator", integrator, "--t-end", "0.2"])
+        // the primal matrix M + h^2 K, whose conditioning the test measures (auto would step
+        // these stiffnesses compliant)
+        .args(["--formulation", "primal", "--set"])
         .arg(format!("spring.*.ks={ks}"))
         .args(["--out", dir.join(out).to_str().unwrap()])
         .output()
@@ -298,7 +301,10 @@ fn condition(dir: &Path, integrator: &str, ks: f64) -> Option<f64> {
     let out = dir.join(format!("c-{integrator}-{ks}"));
     let o = bin()
         .args(["run", dir.join("swing-chain.toml").to_str().unwrap()])
-        .args(["--integrator", integrator, "--t-end", "0.2", "--set"])
+        .args(["--integrator", integrator, "--t-end", "0.2"])
+        // the primal matrix M + h^2 K, whose conditioning the test measures (auto would step
+        // these stiffnesses compliant)
+        .args(["--formulation", "primal", "--set"])
         .arg(format!("spring.*.ks={ks:e}"))
         .args(["--out", out.to_str().unwrap()])
         .output()

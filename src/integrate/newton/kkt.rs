@@ -223,6 +223,7 @@ impl KktRows {
         self.kkt.fill(matrix, &vals.jac, &sys.mass.inv_m, None, None);
         counts.factorizations += 1;
         self.kkt.factor()?;
+        counts.note_condition(self.kkt.pivot_ratio());
         let n = matrix.n();
         self.z[..n].copy_from_slice(rhs);
         for r in 0..self.mu.len() {
@@ -441,6 +442,7 @@ impl Strategy for Constrained<'_> {
             .fill(m, jac, &p.sys.mass.inv_m, Some(&rows.hvals), Some(&rows.comp));
         counts.factorizations += 1;
         rows.kkt.factor()?;
+        counts.note_condition(rows.kkt.pivot_ratio());
         let eps = rows.kkt.eps;
         for r in 0..rows.mu.len() {
             rows.z[n + r] += eps * rows.mu[r];
