@@ -414,6 +414,8 @@ fn stiffness_text(m: Stiffness) -> &'static str {
     match m {
         Stiffness::Projected => "each element's stiffness projected to PSD (default)",
         Stiffness::Exact => "exact element stiffness (may be indefinite)",
+        // internal to Newton's recovery iteration; not in Stiffness::ALL, so never listed
+        Stiffness::GaussNewton => "projected, springs' transverse term left out (internal)",
     }
 }
 

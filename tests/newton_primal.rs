@@ -12,8 +12,8 @@ use common::{make, particles, run, total_energy};
 use stiffbench::integrate::Options;
 use stiffbench::model::gravity::Gravity;
 use stiffbench::model::soft::Element;
-use stiffbench::model::spring::{with_gauss_newton, Spring};
-use stiffbench::model::{Condition, SoftCondition};
+use stiffbench::model::spring::Spring;
+use stiffbench::model::{Condition, SoftCondition, Stiffness};
 use stiffbench::state::State;
 use stiffbench::system::System;
 
@@ -136,28 +136,51 @@ fn the_watchdog_step_rescues_a_stalled_line_search() {
 }
 
 #[test]
-fn gauss_newton_scope_drops_the_transverse_stiffness_only_inside() {
+fn gauss_newton_mode_drops_the_transverse_stiffness_only() {
     let spring = Spring::between(2, 0, 1, 1.0);
     // stretched along x by 0.5: T = ks (l - L) = 50, T / l = 33.3 transverse
     let xl = [1.5, 0.0, 0.0, 0.0];
     let (ks, tension) = (100.0, [50.0]);
-    let block = |projected| {
+    let block = |mode| {
         let mut out = [0.0; 9];
-        assert!(spring.pair_stiffness(&xl, &tension, &[], ks, projected, &mut out));
+        assert!(spring.pair_stiffness(&xl, &tension, &[], ks, mode, &mut out));
         out
     };
-    let before = block(true);
+    let projected = block(Stiffness::Projected);
     assert!(
-        (before[0] - ks).abs() < 1e-12 && (before[4] - 50.0 / 1.5).abs() < 1e-12,
-        "{before:?}"
+        (projected[0] - ks).abs() < 1e-12 && (projected[4] - 50.0 / 1.5).abs() < 1e-12,
+        "{projected:?}"
     );
-    let inside = with_gauss_newton(true, || block(true));
-    assert!((inside[0] - ks).abs() < 1e-12 && inside[4] == 0.0, "{inside:?}");
-    // the exact stiffness ignores the scope
-    let exact = with_gauss_newton(true, || block(false));
+    let gn = block(Stiffness::GaussNewton);
+    assert!((gn[0] - ks).abs() < 1e-12 && gn[4] == 0.0, "{gn:?}");
+    // the exact stiffness keeps the transverse term, and Gauss-Newton has no exact variant
+    let exact = block(Stiffness::Exact);
     assert!((exact[4] - 50.0 / 1.5).abs() < 1e-12);
-    // and the scope ends with the closure
-    assert_eq!(block(true), before);
+    assert_eq!(Stiffness::Exact.gauss_newton(), Stiffness::Exact);
+    assert_eq!(Stiffness::Projected.gauss_newton(), Stiffness::GaussNewton);
+    // compressed (T < 0): projected clamps the transverse term to 0, as Gauss-Newton drops it
+    let compressed = [-25.0];
+    let mut a = [0.0; 9];
+    let mut b = [0.0; 9];
+    assert!(spring.pair_stiffness(
+        &[0.5, 0.0, 0.0, 0.0],
+        &compressed,
+        &[],
+        ks,
+        Stiffness::Projected,
+        &mut a
+    ));
+    assert!(spring.pair_stiffness(
+        &[0.5, 0.0, 0.0, 0.0],
+        &compressed,
+        &[],
+        ks,
+        Stiffness::GaussNewton,
+        &mut b
+    ));
+    assert_eq!(a, b);
+    // an internal mode: the command line's list does not offer it
+    assert!(!Stiffness::ALL.contains(&Stiffness::GaussNewton));
 }
 
 #[test]

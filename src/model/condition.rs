@@ -18,7 +18,7 @@
 //! terms), hard constraints `C(x) = 0` (`crate::constraint`: the distance, pin, slide and sphere
 //! kinds, and every soft condition as a penalty), and inequality rows `C(x) >= 0` (`crate::contact`).
 
-use super::MAX_K;
+use super::{Stiffness, MAX_K};
 
 /// A vector condition `C(x)` on a stencil of particles.
 pub trait Condition: Send + Sync {
@@ -39,7 +39,8 @@ pub trait Condition: Send + Sync {
     /// For a two-particle condition whose Jacobian is `[Ja, -Ja]` and whose stiffness has the pair
     /// form `[[B, -B], [-B, B]]` (springs), or a one-particle condition whose stiffness is `B`
     /// alone (anchored springs): writes the `d x d` block `B` (row-major, stride 3) of the
-    /// projected stiffness (`projected`) or of the exact one, and returns true. `s` holds the row
+    /// stiffness in `mode` (projected when [`Stiffness::is_projected`]; a spring drops its transverse
+    /// term in [`Stiffness::GaussNewton`]), and returns true. `s` holds the row
     /// forces, `sd` the damped rates `kd D v` of the condition's own damping rows
     /// ([`Self::damping_rows`]; empty when it has none). The default (false) sends the element
     /// through the general `k x k` path.
@@ -49,7 +50,7 @@ pub trait Condition: Send + Sync {
         _s: &[f64],
         _sd: &[f64],
         _ks: f64,
-        _projected: bool,
+        _mode: Stiffness,
         _out: &mut [f64; 9],
     ) -> bool {
         false

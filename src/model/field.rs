@@ -312,7 +312,7 @@ impl ForceJacobian for Field {
                 }
             };
             let dfdx = dfdx.map(|kx| {
-                if mode == Stiffness::Projected {
+                if mode.is_projected() {
                     // -dfdx -> PSD(sym(-dfdx)) -> dfdx
                     kx[..d * d].iter_mut().for_each(|a| *a = -*a);
                     project_psd(&mut kx[..d * d], d);

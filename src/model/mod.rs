@@ -61,16 +61,38 @@ pub enum Stiffness {
     Projected,
     /// each element's exact stiffness, possibly indefinite
     Exact,
+    /// [`Stiffness::Projected`], with the springs' transverse term left out (`ks u u^T` alone, see
+    /// [`spring`]): the Gauss-Newton Jacobian of Newton's recovery iteration after a watchdog step
+    /// (`crate::integrate::newton`). Internal: not a command-line value (not in [`Stiffness::ALL`]).
+    GaussNewton,
 }
 
 impl Stiffness {
-    /// Every mode, in the order the command line lists them.
+    /// Every mode the command line offers, in the order it lists them ([`Stiffness::GaussNewton`]
+    /// is internal to Newton and not among them).
     pub const ALL: [Stiffness; 2] = [Stiffness::Projected, Stiffness::Exact];
-    /// The command-line name.
+    /// The command-line name (`gauss-newton` for the internal mode, only in messages).
     pub fn name(self) -> &'static str {
         match self {
             Stiffness::Projected => "projected",
             Stiffness::Exact => "exact",
+            Stiffness::GaussNewton => "gauss-newton",
+        }
+    }
+    /// Whether element blocks are projected to PSD ([`Stiffness::Projected`] and
+    /// [`Stiffness::GaussNewton`]).
+    #[inline]
+    pub fn is_projected(self) -> bool {
+        matches!(self, Stiffness::Projected | Stiffness::GaussNewton)
+    }
+    /// The mode of Newton's recovery iteration from `self`: [`Stiffness::GaussNewton`] from
+    /// [`Stiffness::Projected`]; any other mode unchanged (the exact stiffness has no Gauss-Newton
+    /// variant here).
+    #[inline]
+    pub fn gauss_newton(self) -> Stiffness {
+        match self {
+            Stiffness::Projected => Stiffness::GaussNewton,
+            other => other,
         }
     }
 }
@@ -141,7 +163,8 @@ pub struct ForceDecl {
     pub velocity_dependent: bool,
     /// whether the Jacobian blocks are symmetric with [`Stiffness::Exact`]
     pub symmetric_exact: bool,
-    /// whether the Jacobian blocks are symmetric with [`Stiffness::Projected`]
+    /// whether the Jacobian blocks are symmetric with [`Stiffness::Projected`] (and with
+    /// [`Stiffness::GaussNewton`], which only leaves a symmetric term out of springs' blocks)
     pub symmetric_projected: bool,
 }
 
@@ -151,7 +174,7 @@ impl ForceDecl {
     pub fn symmetric(&self, mode: Stiffness) -> bool {
         match mode {
             Stiffness::Exact => self.symmetric_exact,
-            Stiffness::Projected => self.symmetric_projected,
+            Stiffness::Projected | Stiffness::GaussNewton => self.symmetric_projected,
         }
     }
 }

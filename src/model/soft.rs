@@ -320,10 +320,9 @@ impl<C: Condition> SoftCondition<C> {
     ) -> bool {
         let (d, k, rows) = (self.coords.dim(), l.k, l.rows);
         let mut bx = [0.0; 9];
-        let projected = mode == Stiffness::Projected;
         if !((k == 2 * d || k == d)
             && e.cond
-                .pair_stiffness(&l.xl[..k], &l.s[..rows], &l.sd[..l.nd], e.ks, projected, &mut bx))
+                .pair_stiffness(&l.xl[..k], &l.s[..rows], &l.sd[..l.nd], e.ks, mode, &mut bx))
         {
             return false;
         }
@@ -357,11 +356,10 @@ impl<C: Condition> SoftCondition<C> {
         let mut kx = [0.0; MAX_K * MAX_K];
         let mut kv = [0.0; MAX_K * MAX_K];
         let (xl, s, jac) = (&l.xl[..k], &l.s[..rows], &l.jac[..rows * k]);
-        let closed =
-            mode == Stiffness::Projected && e.cond.projected_stiffness(xl, s, jac, e.ks, &mut kx[..kk]);
+        let closed = mode.is_projected() && e.cond.projected_stiffness(xl, s, jac, e.ks, &mut kx[..kk]);
         if !closed {
             exact_stiffness(&e.cond, xl, s, jac, e.ks, k, &mut kx[..kk]);
-            if mode == Stiffness::Projected {
+            if mode.is_projected() {
                 super::project_psd(&mut kx[..kk], k);
             }
         }

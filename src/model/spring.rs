@@ -21,7 +21,10 @@
 //!         K as above with T = ks (l - L)     (the damping has no position derivative)
 //! projected:  K = ks u u^T + max(0, T / l) (I - u u^T)   (Baraff & Witkin 1998 clamp; the PSD
 //!             projection of K, for L = 0 too)
-//! Gauss-Newton (inside `with_gauss_newton`, projected only, L > 0):  K = ks u u^T
+//! Gauss-Newton (`Stiffness::GaussNewton`, L > 0):  K = ks u u^T   (the transverse term left out;
+//!             Newton's recovery iteration after a watchdog step, see `integrate::newton`, where
+//!             the tension `T` of the overshooting iterate is orders above the solution's; for
+//!             L = 0 the projected block)
 //! ```
 //! `T / l` without damping is `ks (1 - L/l)`: `K` is then the exact Hessian of the energy. With
 //! damping along the spring, the term `(kd ldot / l) (I - u u^T)` is the symmetric part of the
@@ -44,28 +47,7 @@
 //! springs; Baraff & Witkin, "Large Steps in Cloth Simulation" (SIGGRAPH 1998), section 5.
 
 use super::condition::Condition;
-use std::cell::Cell;
-
-thread_local! {
-    static GAUSS_NEWTON: Cell<bool> = const { Cell::new(false) };
-}
-
-/// Runs `f` (an assembly on this thread) with the projected spring stiffness reduced to its
-/// Gauss-Newton part `ks u u^T` when `on`: the transverse term `max(0, T/l)` is left out. Newton's
-/// recovery iteration uses it after a watchdog step (see `integrate::newton`), where the tension
-/// `T = ks (l - L)` of the overshooting iterate is orders of magnitude above the solution's.
-/// Only the projected stiffness changes; the exact one and the forces never do.
-pub fn with_gauss_newton<R>(on: bool, f: impl FnOnce() -> R) -> R {
-    let before = GAUSS_NEWTON.with(|g| g.replace(on));
-    let r = f();
-    GAUSS_NEWTON.with(|g| g.set(before));
-    r
-}
-
-#[inline]
-fn gauss_newton() -> bool {
-    GAUSS_NEWTON.with(Cell::get)
-}
+use super::Stiffness;
 
 /// What a spring's damper acts on.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -254,10 +236,10 @@ impl Condition for Spring {
         s: &[f64],
         sd: &[f64],
         ks: f64,
-        projected: bool,
+        mode: Stiffness,
         out: &mut [f64; 9],
     ) -> bool {
-        self.stiffness_block(xl, s, sd, ks, projected, out);
+        self.stiffness_block(xl, s, sd, ks, mode, out);
         true
     }
 
@@ -295,7 +277,8 @@ impl Condition for Spring {
 }
 
 impl Spring {
-    /// The block `K = ks u u^T + (T / l) (I - u u^T)` (clamped `max(0, T / l)` when `projected`)
+    /// The block `K = ks u u^T + (T / l) (I - u u^T)` (clamped `max(0, T / l)` when projected,
+    /// left out (`ks u u^T`) in [`Stiffness::GaussNewton`])
     /// with the tension `T = s[0]` for a positive rest length; `ks I + (sd[0] / l) (I - u u^T)`
     /// for a zero rest length (`sd[0] = kd ldot` when damped along the spring, else nothing:
     /// `ks I`), clamped to `ks I + max(-ks, sd[0] / l) (I - u u^T)`, the same clamp of `T / l`.
@@ -305,7 +288,7 @@ impl Spring {
         s: &[f64],
         sd: &[f64],
         ks: f64,
-        projected: bool,
+        mode: Stiffness,
         blk: &mut [f64; 9],
     ) {
         *blk = [0.0; 9];
@@ -320,15 +303,14 @@ impl Spring {
             }
         };
         if self.rest > 0.0 {
-            // transverse stiffness: the tension over the length, clamped at zero when projected
+            // transverse stiffness: the tension over the length, clamped at zero when projected,
+            // left out for Gauss-Newton
             // (s = ks (l - L), plus kd ldot when damped along; without damping ks (1 - L/l))
             let t = over_l(s[0]);
-            let tr = if !projected {
-                t
-            } else if gauss_newton() {
-                0.0
-            } else {
-                t.max(0.0)
+            let tr = match mode {
+                Stiffness::Exact => t,
+                Stiffness::Projected => t.max(0.0),
+                Stiffness::GaussNewton => 0.0,
             };
             for i in 0..self.dim {
                 for j in 0..self.dim {
@@ -341,7 +323,7 @@ impl Spring {
                 blk[i * 3 + i] = ks;
             }
             let g = sd.first().map_or(0.0, |&t| over_l(t));
-            let g = if projected { g.max(-ks) } else { g };
+            let g = if mode.is_projected() { g.max(-ks) } else { g };
             if g != 0.0 {
                 for i in 0..self.dim {
                     for j in 0..self.dim {

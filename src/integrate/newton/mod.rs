@@ -29,8 +29,10 @@
 //! reduces the residual by less than a factor of 4 (the projection, e.g. of compressed springs in a
 //! falling cloth, makes the Jacobian inexact and Newton linear), the next iterations use the exact
 //! stiffness (factorized by LDL^T when indefinite), and go back to the projected one for the rest of
-//! the solve if an exact step finds no descent. This changes only how fast Newton converges, not
-//! the solution; the linearized step always uses the stiffness it is given.
+//! the solve if an exact step finds no descent; the recovery iteration after a watchdog step (see
+//! [`iterate`]) assembles [`Stiffness::GaussNewton`], an explicit mode of the assembly call. This
+//! changes only how fast Newton converges, not the solution; the linearized step always uses the
+//! stiffness it is given.
 //!
 //! It stops when `max_i |R_i / m_i| <= max(atol + rtol max |v|, floor)`
 //! ([`super::Options::newton_tolerance`]; `rtol = atol = newton_tol` unless set apart, today's
@@ -52,7 +54,6 @@ pub use kkt::KktRows;
 
 use super::{IntegratorStats, Options, StepError};
 use crate::linalg::{ImplicitMatrix, LinearSolver, SolveCounts, SolverKind};
-use crate::model::spring::with_gauss_newton;
 use crate::model::Stiffness;
 use crate::system::System;
 use kkt::Constrained;
@@ -208,8 +209,8 @@ enum Search {
 /// The watchdog (Chamberlain, Powell, Lemarechal & Pedersen 1982; Nocedal & Wright, "Numerical
 /// Optimization", 15.6): when the strategy allows it and the full Newton step is refused, the step
 /// is taken anyway (at most [`WATCHDOG_STEPS`] times a solve, never twice in a row), and the next
-/// Jacobian is the Gauss-Newton one (springs' transverse stiffness left out, see
-/// [`crate::model::spring::with_gauss_newton`]). On a stiff chain the full step moves the beads
+/// Jacobian is the Gauss-Newton one ([`Stiffness::GaussNewton`] from the projected mode: springs'
+/// transverse stiffness left out; the exact mode stays exact), asked of the assembly explicitly. On a stiff chain the full step moves the beads
 /// along the tangent of the springs' length constraint and overstretches them by
 /// `|dx_perp|^2 / (2 l)`; backtracking then crawls (each accepted step a fraction of what the
 /// curvature of the constraint allows), and the exact stiffness at the overstretched point carries
@@ -241,10 +242,13 @@ fn iterate<S: Strategy>(
         }
         stats.newton_iterations += 1;
         stats.jacobian_evals += 1;
-        let mode = s.mode(opts);
-        with_gauss_newton(recovering, || {
-            m.assemble(p.sys, p.t1, &w.x, v, mode, p.g, p.g * p.g, None)
-        });
+        // the recovery iteration after a watchdog step assembles the Gauss-Newton Jacobian
+        let mode = if recovering {
+            s.mode(opts).gauss_newton()
+        } else {
+            s.mode(opts)
+        };
+        m.assemble(p.sys, p.t1, &w.x, v, mode, p.g, p.g * p.g, None);
         floor = s.direction(p, m, w, counts)?;
         let watchdog = !recovering && watchdogs > 0 && s.watchdog();
         recovering = false;
