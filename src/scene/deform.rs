@@ -13,6 +13,7 @@
 //! the structures in the scene and turns the energies they ask for into elements.
 
 use super::check::{coords, distinct_particles};
+use super::formulation;
 use super::generators::{self, GenContext, Stiff, StructureEnergies};
 use super::raw::{typed, Bad, R};
 use super::InputError;
@@ -23,7 +24,7 @@ use crate::model::soft::{Condition, Element};
 use crate::model::spring::Spring;
 use crate::model::tetra::Tetra;
 use crate::model::triangle::{Triangle2, Triangle3};
-use crate::model::{Force, SoftCondition};
+use crate::model::{Force, Formulation, SoftCondition};
 use crate::state::ParticleCoords;
 use crate::system::System;
 use serde::Deserialize;
@@ -74,6 +75,54 @@ pub struct Extras {
     area: Vec<AreaElement>,
     /// explicit and generated volume elements: (a, b, c, d, ks, kd, rest)
     volume: Vec<VolumeElement>,
+    /// each term's own formulation requests, one an element in the order above (`None`: the
+    /// element asks nothing, `[integrator] formulation` applies)
+    requests: HashMap<&'static str, Vec<Option<Formulation>>>,
+}
+
+/// The formulations a generator table asks for (its `formulation` keys): each spring kind's (by
+/// [`SpringKind::index`]) and each element energy's.
+#[derive(Default, Clone, Copy)]
+struct Forms {
+    springs: [Option<Formulation>; 3],
+    stretch: Option<Formulation>,
+    shear: Option<Formulation>,
+    bend: Option<Formulation>,
+    volume: Option<Formulation>,
+}
+
+/// Takes the `formulation` keys out of the generator table `entry` of kind `name` at `key`: a
+/// chain's own (its structural springs) and its `bend`'s; a cloth's, lattice's or mesh's spring
+/// families (`structural`, `shear` or a lattice's `braces`, `bend`) and energies
+/// (`stretch_energy`, `shear_energy`, `bend_energy`, `volume_energy`).
+fn generator_forms(name: &str, entry: &mut toml::Value, key: &str) -> R<Forms> {
+    let (own, subs): (bool, &[&str]) = match name {
+        "chain" => (true, &["bend"]),
+        "cloth" => (
+            false,
+            &[
+                "structural",
+                "shear",
+                "bend",
+                "stretch_energy",
+                "shear_energy",
+                "bend_energy",
+            ],
+        ),
+        "lattice" => (false, &["structural", "braces", "bend", "volume_energy"]),
+        _ => (false, &["structural", "bend"]),
+    };
+    let f = formulation::take(entry, key, own, subs)?;
+    let of = |n: &str| formulation::of(&f, n);
+    let structural = if own { "" } else { "structural" };
+    let shear = if name == "lattice" { "braces" } else { "shear" };
+    Ok(Forms {
+        springs: [of(structural), of(shear), of("bend")],
+        stretch: of("stretch_energy"),
+        shear: of("shear_energy"),
+        bend: of("bend_energy"),
+        volume: of("volume_energy"),
+    })
 }
 
 impl Extras {
@@ -85,6 +134,12 @@ impl Extras {
             && self.cloth_bend.is_empty()
             && self.area.is_empty()
             && self.volume.is_empty()
+    }
+
+    /// Records that the next `n` elements of the term `term` ask for `f`.
+    fn ask(&mut self, term: &'static str, f: Option<Formulation>, n: usize) {
+        let r = self.requests.entry(term).or_default();
+        r.extend(std::iter::repeat(f).take(n));
     }
 }
 
@@ -153,8 +208,16 @@ fn expand_tables(doc: &mut toml::Value, file: &str) -> R<Extras> {
                 "chain" | "cloth" | "lattice" | "mesh" => {
                     generator(name, entry, &key, &dir, &mut gen, &mut extras)?
                 }
-                "area" => extras.area.push(area_table(entry, &key)?),
-                "volume" => extras.volume.push(volume_table(entry, &key, dim)?),
+                "area" => {
+                    let (e, f) = area_table(entry, &key)?;
+                    extras.area.push(e);
+                    extras.ask("area", f, 1);
+                }
+                "volume" => {
+                    let (e, f) = volume_table(entry, &key, dim)?;
+                    extras.volume.push(e);
+                    extras.ask("volume", f, 1);
+                }
                 _ => unreachable!("TABLES"),
             }
         }
@@ -198,6 +261,7 @@ fn generator(
         }
     };
     generators::whole_sizes(name, &entry, key)?;
+    let forms = generator_forms(name, &mut entry, key)?;
     let mut cx = GenContext {
         key,
         dim,
@@ -213,27 +277,46 @@ fn generator(
     }
     let off = gen.n_particles;
     push_structure(&structure, off, pin_velocity, &mut gen.tables, extras);
+    for kind in [SpringKind::Structural, SpringKind::Shear, SpringKind::Bend] {
+        let n = structure.springs.iter().filter(|l| l.kind == kind).count();
+        extras.ask(kind.name(), forms.springs[kind.index()], n);
+    }
     attach_energies(&energies, &structure, off, extras, key)?;
+    let n_tri = structure.triangles.len();
+    if energies.stretch.is_some() {
+        extras.ask("stretch", forms.stretch, 2 * n_tri);
+    }
+    if energies.shear.is_some() {
+        extras.ask("cloth-shear", forms.shear, n_tri);
+    }
+    let n_bend = extras.cloth_bend.len() - extras.requests.get("cloth-bend").map_or(0, Vec::len);
+    extras.ask("cloth-bend", forms.bend, n_bend);
+    if energies.volume.is_some() {
+        extras.ask("volume", forms.volume, structure.tetrahedra.len());
+    }
     gen.n_particles += structure.n_particles();
     Ok(())
 }
 
 /// `[[area]]`: a triangle `a, b, c` with `ks`, `kd` >= 0 (indices checked once every particle is
-/// known, in [`check_elements`]).
-fn area_table(entry: toml::Value, key: &str) -> R<AreaElement> {
+/// known, in [`check_elements`]), and its own `formulation`.
+fn area_table(mut entry: toml::Value, key: &str) -> R<(AreaElement, Option<Formulation>)> {
+    let f = formulation::of(&formulation::take(&mut entry, key, true, &[])?, "");
     let t: AreaTable = typed(entry, key)?;
     Stiff { ks: t.ks, kd: t.kd }.check(key)?;
-    Ok((t.a, t.b, t.c, t.ks, t.kd, t.rest))
+    Ok(((t.a, t.b, t.c, t.ks, t.kd, t.rest), f))
 }
 
-/// `[[volume]]`: a tetrahedron `a, b, c, d` (3D only) with `ks`, `kd` >= 0.
-fn volume_table(entry: toml::Value, key: &str, dim: usize) -> R<VolumeElement> {
+/// `[[volume]]`: a tetrahedron `a, b, c, d` (3D only) with `ks`, `kd` >= 0, and its own
+/// `formulation`.
+fn volume_table(mut entry: toml::Value, key: &str, dim: usize) -> R<(VolumeElement, Option<Formulation>)> {
+    let f = formulation::of(&formulation::take(&mut entry, key, true, &[])?, "");
     let t: VolumeTable = typed(entry, key)?;
     Stiff { ks: t.ks, kd: t.kd }.check(key)?;
     if dim != 3 {
         return Err(Bad::new(key, "volume elements need dim = 3"));
     }
-    Ok((t.a, t.b, t.c, t.d, t.ks, t.kd, t.rest))
+    Ok(((t.a, t.b, t.c, t.d, t.ks, t.kd, t.rest), f))
 }
 
 /// Index checks of the explicit elements, once every particle is known, and the area elements'
@@ -419,10 +502,15 @@ fn term<C: Condition + 'static>(name: &str, dim: usize, e: Vec<Element<C>>) -> O
     }
 }
 
+/// The (name, count) of each term [`attach`] added, and the formulation requests of the terms
+/// whose elements ask for one (by index in the system's forces, one an element).
+pub type Attached = (Vec<(String, usize)>, Vec<(usize, Vec<Option<Formulation>>)>);
+
 /// Adds the springs and elements of `extras` to `system` (rest values from the initial positions
-/// `x` where a table gives none); returns the (name, count) of each term added.
-pub fn attach(extras: Extras, system: &mut System, x: &[f64]) -> Vec<(String, usize)> {
+/// `x` where a table gives none).
+pub fn attach(mut extras: Extras, system: &mut System, x: &[f64]) -> Attached {
     let dim = extras.dim;
+    let mut requests = std::mem::take(&mut extras.requests);
     let mut terms: Vec<Box<dyn Force>> = Vec::new();
     let [structural, shear, bend] = extras.springs;
     for (kind, e) in [
@@ -476,6 +564,15 @@ pub fn attach(extras: Extras, system: &mut System, x: &[f64]) -> Vec<(String, us
         terms.extend(term("volume", dim, e));
     }
     let counts = terms.iter().map(|t| (t.name().to_string(), t.len())).collect();
+    let first = system.forces.len();
+    let asked = terms
+        .iter()
+        .enumerate()
+        .filter_map(|(i, t)| {
+            let r = requests.remove(t.name())?;
+            r.iter().any(Option::is_some).then_some((first + i, r))
+        })
+        .collect();
     system.forces.extend(terms);
-    counts
+    (counts, asked)
 }

@@ -2,16 +2,18 @@
 //! (`"auto" | "primal" | "compliant"`), `ks = inf` (the rigid limit), and the checks that tie them
 //! to the integrator (docs/compliant.md).
 //!
-//! A spring's own `formulation` wins over `[integrator] formulation` (default `"auto"`); the
-//! generated soft terms (cloth, lattice, mesh, `[[area]]`, `[[volume]]`) follow
-//! `[integrator] formulation`; the penalty constraints are always primal. The plans are recorded
+//! A soft item's own `formulation` wins over `[integrator] formulation` (default `"auto"`): a
+//! `[[spring]]`'s, an `[[area]]`'s or `[[volume]]`'s, a `[[chain]]`'s (its structural springs),
+//! and each spring family or energy sub-table of a generator (`cloth.structural.formulation`,
+//! `cloth.stretch_energy.formulation`, `lattice.volume_energy.formulation`, ...: [`take`]); the
+//! penalty constraints are always primal. The plans are recorded
 //! in the system ([`System::plan_formulation`]) and resolved for each run's step by its Newton
 //! solve. Bad input: `ks = inf` with `formulation = "primal"`, with isotropic damping, or with an
 //! integrator that has no Newton solve of its own (the explicit ones and
 //! `implicit-euler-linearized`, which stay primal); `formulation = "compliant"` on a spring with
 //! isotropic damping (its damping does not act along its row).
 
-use super::raw::{Bad, R};
+use super::raw::{type_name, Bad, R};
 use super::validate::CheckedScene;
 use crate::integrate::IntegratorKind;
 use crate::model::spring::Damping;
@@ -29,6 +31,49 @@ pub(crate) fn parse(key: &str, name: Option<&str>) -> R<Option<Formulation>> {
         })
     })
     .transpose()
+}
+
+/// Removes the `formulation` keys of the generator or element table `entry` at `key`: its own
+/// (`""`) when `own`, and those of its sub-tables named in `subs`; returns them parsed, by
+/// sub-table name. A `formulation` key elsewhere is left to the table's reader (an unknown key).
+pub(crate) fn take(
+    entry: &mut toml::Value,
+    key: &str,
+    own: bool,
+    subs: &[&str],
+) -> R<Vec<(String, Formulation)>> {
+    let mut out = Vec::new();
+    let Some(table) = entry.as_table_mut() else {
+        return Ok(out);
+    };
+    let mut one = |t: &mut toml::Table, name: &str, at: String| -> R<()> {
+        match t.remove("formulation") {
+            None => Ok(()),
+            Some(toml::Value::String(n)) => {
+                let f = parse(&at, Some(&n))?.unwrap_or_default();
+                out.push((name.to_string(), f));
+                Ok(())
+            }
+            Some(v) => Err(Bad::new(
+                at,
+                format!("expected a string, found {}", type_name(&v)),
+            )),
+        }
+    };
+    if own {
+        one(table, "", format!("{key}.formulation"))?;
+    }
+    for sub in subs {
+        if let Some(toml::Value::Table(t)) = table.get_mut(*sub) {
+            one(t, sub, format!("{key}.{sub}.formulation"))?;
+        }
+    }
+    Ok(out)
+}
+
+/// The formulation `forms` (from [`take`]) gives the sub-table `name` (`""`: the table's own).
+pub(crate) fn of(forms: &[(String, Formulation)], name: &str) -> Option<Formulation> {
+    forms.iter().find(|(n, _)| n == name).map(|(_, f)| *f)
 }
 
 /// Whether the integrator `name` steps soft terms compliant when asked (it has a Newton solve of
@@ -93,9 +138,16 @@ fn rigid_needs_newton(ks: impl Iterator<Item = f64>, integrator: &str) -> R<()> 
     Ok(())
 }
 
-/// Records the plans of `system`'s soft terms (the springs term is `springs`, if any) at the
-/// initial positions `x`.
-pub(crate) fn plan(spec: &CheckedScene, system: &mut System, springs: Option<usize>, x: &[f64]) {
+/// Records the plans of `system`'s soft terms (the springs term is `springs`, if any; the
+/// generated and element terms' own requests are `own`, by term index, `None` where an element
+/// asks nothing) at the initial positions `x`.
+pub(crate) fn plan(
+    spec: &CheckedScene,
+    system: &mut System,
+    springs: Option<usize>,
+    own: &[(usize, Vec<Option<Formulation>>)],
+    x: &[f64],
+) {
     let default = spec.integrator.formulation.unwrap_or_default();
     system.formulation = default;
     for t in 0..system.forces.len() {
@@ -110,6 +162,8 @@ pub(crate) fn plan(spec: &CheckedScene, system: &mut System, springs: Option<usi
                 .iter()
                 .map(|s| s.formulation.unwrap_or(default))
                 .collect()
+        } else if let Some((_, r)) = own.iter().find(|(i, r)| *i == t && r.len() == n) {
+            r.iter().map(|f| f.unwrap_or(default)).collect()
         } else {
             vec![default; n]
         };

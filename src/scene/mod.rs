@@ -241,10 +241,13 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     formulation::check_springs(&spec).map_err(|b| InputError::new(file, b.key, b.message))?;
     let (mut system, state, mut counts) = build::build(&spec);
     let springs = system.forces.iter().position(|f| f.name() == "spring");
+    let mut own = Vec::new();
     if !extras.is_empty() {
-        counts.terms.extend(deform::attach(extras, &mut system, &state.x));
+        let (terms, requests) = deform::attach(extras, &mut system, &state.x);
+        counts.terms.extend(terms);
+        own = requests;
     }
-    formulation::plan(&spec, &mut system, springs, &state.x);
+    formulation::plan(&spec, &mut system, springs, &own, &state.x);
     Ok(Scene {
         path: PathBuf::from(file),
         dim: spec.dim,
