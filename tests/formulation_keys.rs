@@ -333,3 +333,44 @@ fn bad_values_name_the_file_and_the_key() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn mesh_families_are_stepped_as_each_asks() {
+    let dir = temp_dir("mesh");
+    std::fs::write(
+        dir.join("square.obj"),
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n",
+    )
+    .unwrap();
+    let text = r#"
+dim = 3
+gravity = [0.0, 0.0, -9.81]
+[integrator]
+name = "implicit-euler"
+dt = 0.016666666666666666
+t_end = 0.05
+formulation = "compliant"
+[[mesh]]
+file = "square.obj"
+density = 0.1
+structural = { ks = 100.0 }
+bend = { ks = 1.0, formulation = "primal" }
+pin = [0]
+"#;
+    let path = dir.join("mesh.toml");
+    std::fs::write(&path, text).unwrap();
+    for (extra, structural) in [
+        (vec![], "compliant"),
+        (vec!["--set", "mesh.0.structural.formulation=primal"], "primal"),
+    ] {
+        let out_dir = dir.join(format!("out-{structural}"));
+        let out = cli(&path, &out_dir, &extra);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+        let used = &summary["provenance"]["options"]["formulation_used"];
+        assert_eq!(used["structural"], structural, "{used}");
+        assert_eq!(used["bend"], "primal", "{used}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
