@@ -139,7 +139,7 @@ impl Extras {
     /// Records that the next `n` elements of the term `term` ask for `f`.
     fn ask(&mut self, term: &'static str, f: Option<Formulation>, n: usize) {
         let r = self.requests.entry(term).or_default();
-        r.extend(std::iter::repeat(f).take(n));
+        r.extend(std::iter::repeat_n(f, n));
     }
 }
 
