@@ -114,6 +114,7 @@ pub struct KktMatrix {
     /// rows whose coordinates are all fixed (no free coordinate): kept out of the solve
     pub inert: Vec<bool>,
     row_w: Vec<f64>,
+    row_eps: Vec<f64>,
     signs: Vec<i8>,
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
@@ -282,6 +283,7 @@ impl KktMatrix {
             h_entries: bordered.h_entries,
             inert: bordered.inert,
             row_w: vec![0.0; m],
+            row_eps: vec![0.0; m],
             signs,
             l_values: vec![0.0; symbolic.len_val()],
             symbolic,
@@ -316,6 +318,12 @@ impl KktMatrix {
     /// constraint-space metric.
     pub fn row_weights(&self) -> &[f64] {
         &self.row_w
+    }
+
+    /// The regularization of row `r` at the last fill: `eps` for a row without compliance, none
+    /// for a compliant one (its compliance already makes the row's pivot negative).
+    pub fn row_eps(&self, r: usize) -> f64 {
+        self.row_eps[r]
     }
 
     /// Refills `K` from `a`'s current values and the Jacobian values `jac` (addressed by
@@ -353,7 +361,12 @@ impl KktMatrix {
         for (r, &s) in self.row_diag.iter().enumerate() {
             // an inert row (no free coordinate) is decoupled: -1 on its diagonal, zero right side
             let c = compliance.map_or(0.0, |c| c[r]);
-            kv[s as usize] = if self.inert[r] { -1.0 } else { -(self.eps + c) };
+            self.row_eps[r] = if c > 0.0 { 0.0 } else { self.eps };
+            kv[s as usize] = if self.inert[r] {
+                -1.0
+            } else {
+                -(self.row_eps[r] + c)
+            };
         }
     }
 

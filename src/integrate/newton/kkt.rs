@@ -348,6 +348,8 @@ pub(super) struct Constrained<'a> {
     sc: f64,
     /// `max_r e_r |mu_r|`: the round-off scale of the compliant rows' `mu / g` term
     mf: f64,
+    /// the merit terms of the last trial point (for a watchdog step)
+    last_try: (f64, f64, f64, f64),
     /// the residual before the last accepted step, and the exact-stiffness switch (as `Plain`'s:
     /// an iteration that reduces the residual by less than 4 makes the next ones exact; an exact
     /// one without descent goes back to projected for the rest of the solve)
@@ -368,6 +370,7 @@ impl<'a> Constrained<'a> {
             sr: 0.0,
             sc: 0.0,
             mf: 0.0,
+            last_try: (0.0, 0.0, 0.0, 0.0),
             before: f64::INFINITY,
             use_exact: false,
             exact_failed: false,
@@ -443,9 +446,8 @@ impl Strategy for Constrained<'_> {
         counts.factorizations += 1;
         rows.kkt.factor()?;
         counts.note_condition(rows.kkt.pivot_ratio());
-        let eps = rows.kkt.eps;
         for r in 0..rows.mu.len() {
-            rows.z[n + r] += eps * rows.mu[r];
+            rows.z[n + r] += rows.kkt.row_eps(r) * rows.mu[r];
         }
         counts.solves += 1;
         rows.kkt.solve(&mut rows.z)?;
@@ -468,6 +470,7 @@ impl Strategy for Constrained<'_> {
         };
         rows.trial.eval(p, &shape, &w.x_try, &w.v_try);
         let (m_try, sr_try, sc_try, mf_try) = rows.merit(p, &w.r_try, true);
+        self.last_try = (m_try, sr_try, sc_try, mf_try);
         if !(m_try.is_finite() && m_try <= (1.0 - 1e-4 * alpha) * self.merit) {
             return false;
         }
@@ -475,6 +478,22 @@ impl Strategy for Constrained<'_> {
         std::mem::swap(&mut rows.mu, &mut rows.mu_try);
         (self.merit, self.sr, self.sc, self.mf) = (m_try, sr_try, sc_try, mf_try);
         true
+    }
+    /// With compliant rows: a nearly inextensible row that must leave its straight line (a taut
+    /// cloth edge between two pins, rows with no transverse component at rest) couples its
+    /// impulse and its transverse velocity bilinearly (`mu J_perp`, `J_perp ~ z / l`), so the
+    /// full step's residual `R` misses `dmu dJ`, about half the support, and the merit refuses
+    /// every full step while backtracking crawls (`C` shrinks by 12% an iteration at
+    /// `alpha = 1/8`): the full step is taken anyway, as `Plain`'s watchdog does.
+    fn watchdog(&self) -> bool {
+        self.rows.has_compliant()
+    }
+    fn take(&mut self, _p: &Problem, _w: &Work, _rm: (f64, f64)) {
+        let rows = &mut *self.rows;
+        // the refused try_step at alpha = 1 left the trial point's rows in `trial`, `mu_try`
+        std::mem::swap(&mut rows.now, &mut rows.trial);
+        std::mem::swap(&mut rows.mu, &mut rows.mu_try);
+        (self.merit, self.sr, self.sc, self.mf) = self.last_try;
     }
     fn retry(&mut self) -> bool {
         let retry = self.use_exact;
