@@ -9,6 +9,8 @@
 //! - the rows' geometric stiffness blocks `scale sum_r mu_r H_r` match finite differences of
 //!   `J^T mu` on random and degenerate configurations, and their projection is PSD.
 
+mod common;
+
 use std::process::Command;
 use stiffbench::constraint::compliant::row_block;
 use stiffbench::model::cloth::{ClothRest, ClothShear, ClothStretch, StretchAxes};
@@ -21,25 +23,7 @@ use stiffbench::scene;
 const H: f64 = 1.0 / 30.0;
 
 fn chain(links: &str, ks: &str) -> String {
-    let mut s = String::from("dim = 2\ngravity = [0.0, -9.81]\n[integrator]\nformulation = \"auto\"\n");
-    if links == "rods" {
-        s += "[constraints]\nmethod = \"kkt\"\n";
-    }
-    for i in 0..10 {
-        let fixed = if i == 0 { "fixed = true\n" } else { "" };
-        s += &format!(
-            "[[particle]]\nx = [{}, 0.0]\nmass = 0.001\n{fixed}",
-            0.1 * i as f64
-        );
-    }
-    for i in 0..9 {
-        if links == "rods" {
-            s += &format!("[[constraint]]\nkind = \"distance\"\na = {i}\nb = {}\n", i + 1);
-        } else {
-            s += &format!("[[spring]]\na = {i}\nb = {}\nks = {ks}\n", i + 1);
-        }
-    }
-    s
+    common::swing_chain(links, ks)
 }
 
 const CLOTH: &str = r#"

@@ -3,7 +3,7 @@
 //! floor, BDF2's backward Euler start and the order of implicit-euler and bdf2 on the oscillator.
 //!
 //! The chain: 10 particles of 1 g, 0.1 m apart on a horizontal line, the first fixed, 9 springs,
-//! gravity, 2D, h = 1/30 s, 60 steps (the scene /work/wt/swing.toml of issue 11). Before issue 11
+//! gravity, 2D, h = 1/30 s, 60 steps (the scene experiments/scenes/swing-chain.toml). Before issue 11
 //! implicit-euler failed at step 1 from ks = 1e7 on and took 17 iterations a step at ks = 1e6.
 
 mod common;

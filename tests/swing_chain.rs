@@ -4,32 +4,16 @@
 //! compliant above the threshold), implicit-euler and bdf2 complete within the Newton budget of
 //! 15 iterations per step on average and the energy never grows.
 
+mod common;
+
 use stiffbench::run::{simulate, Outcome, RunConfig};
 use stiffbench::scene;
 
 const H: f64 = 1.0 / 30.0;
 
-/// The chain's scene: `links` is "rods" or "springs".
+/// The chain's scene: `links` is "rods" or "springs" (ks = 1e4, overridden by the tests).
 fn chain(links: &str) -> String {
-    let mut s = String::from("dim = 2\ngravity = [0.0, -9.81]\n");
-    if links == "rods" {
-        s += "[constraints]\nmethod = \"kkt\"\n";
-    }
-    for i in 0..10 {
-        let fixed = if i == 0 { "fixed = true\n" } else { "" };
-        s += &format!(
-            "[[particle]]\nx = [{}, 0.0]\nmass = 0.001\n{fixed}",
-            0.1 * i as f64
-        );
-    }
-    for i in 0..9 {
-        if links == "rods" {
-            s += &format!("[[constraint]]\nkind = \"distance\"\na = {i}\nb = {}\n", i + 1);
-        } else {
-            s += &format!("[[spring]]\na = {i}\nb = {}\nks = 1e4\n", i + 1);
-        }
-    }
-    s
+    common::swing_chain(links, "1e4")
 }
 
 fn run(links: &str, integrator: &str, overrides: &[&str]) -> Outcome {

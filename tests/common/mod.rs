@@ -205,3 +205,28 @@ pub fn tmp_dir(prefix: &str, name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// The swinging chain of issue 11 as scene text (experiments/scenes/swing-chain.toml and
+/// swing-rods.toml): 10 beads of 1 g, 0.1 m apart on a horizontal line, the first fixed, 2D,
+/// gravity; `links` is "rods" (distance constraints, kkt) or "springs" (stiffness `ks`).
+pub fn swing_chain(links: &str, ks: &str) -> String {
+    let mut s = String::from("dim = 2\ngravity = [0.0, -9.81]\n[integrator]\nformulation = \"auto\"\n");
+    if links == "rods" {
+        s += "[constraints]\nmethod = \"kkt\"\n";
+    }
+    for i in 0..10 {
+        let fixed = if i == 0 { "fixed = true\n" } else { "" };
+        s += &format!(
+            "[[particle]]\nx = [{}, 0.0]\nmass = 0.001\n{fixed}",
+            0.1 * i as f64
+        );
+    }
+    for i in 0..9 {
+        if links == "rods" {
+            s += &format!("[[constraint]]\nkind = \"distance\"\na = {i}\nb = {}\n", i + 1);
+        } else {
+            s += &format!("[[spring]]\na = {i}\nb = {}\nks = {ks}\n", i + 1);
+        }
+    }
+    s
+}

@@ -188,7 +188,7 @@ trait Strategy {
 }
 
 /// How many watchdog steps one solve may take. Measured on the swinging chain
-/// (/work/wt/swing.toml, ks = 1e2 .. 1e12): with 1 implicit-euler fails from ks = 1e7 on; 3 and
+/// (experiments/scenes/swing-chain.toml, ks = 1e2 .. 1e12): with 1 implicit-euler fails from ks = 1e7 on; 3 and
 /// 10 complete every ks, 10 with fewer iterations under bdf2 (see docs/integrators.md).
 const WATCHDOG_STEPS: usize = 10;
 
