@@ -1,6 +1,6 @@
 //! The constrained Newton solve ([`Constrained`]) on `(v, mu)` with the KKT rows ([`KktRows`]).
 
-use super::{roundoff_floor, vmax, Problem, Strategy, Work};
+use super::{roundoff_floor, vmax, ExactSwitch, Problem, Strategy, Work};
 use crate::constraint::compliant::{row_block, row_terms, CompliantSet};
 use crate::constraint::rows::{border_rows, row_weights};
 use crate::constraint::{RowValues, JAC_STRIDE};
@@ -354,8 +354,7 @@ pub(super) struct Constrained<'a> {
     /// an iteration that reduces the residual by less than 4 makes the next ones exact; an exact
     /// one without descent goes back to projected for the rest of the solve)
     before: f64,
-    use_exact: bool,
-    exact_failed: bool,
+    exact: ExactSwitch,
 }
 
 impl<'a> Constrained<'a> {
@@ -372,8 +371,7 @@ impl<'a> Constrained<'a> {
             mf: 0.0,
             last_try: (0.0, 0.0, 0.0, 0.0),
             before: f64::INFINITY,
-            use_exact: false,
-            exact_failed: false,
+            exact: ExactSwitch::default(),
         }
     }
 
@@ -388,11 +386,7 @@ impl<'a> Constrained<'a> {
 
 impl Strategy for Constrained<'_> {
     fn mode(&self, opts: &Options) -> Stiffness {
-        if self.use_exact {
-            Stiffness::Exact
-        } else {
-            opts.stiffness
-        }
+        self.exact.mode(opts)
     }
     fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], r: &[f64], _rm: (f64, f64)) {
         let rows = &mut *self.rows;
@@ -428,7 +422,7 @@ impl Strategy for Constrained<'_> {
         let rows = &mut *self.rows;
         let floor = roundoff_floor(m, &w.x, p.sys, p.g) + rows.force_floor(p.sys);
         self.before = self.sr.max(self.sc);
-        rows.geometric(p, &w.x, self.projected && !self.use_exact);
+        rows.geometric(p, &w.x, self.projected && !self.exact.on);
         let n = m.n();
         for (o, &d) in rows.z[..n].iter_mut().zip(&m.dof_of) {
             *o = -w.r[d];
@@ -496,26 +490,14 @@ impl Strategy for Constrained<'_> {
         (self.merit, self.sr, self.sc, self.mf) = self.last_try;
     }
     fn retry(&mut self) -> bool {
-        let retry = self.use_exact;
-        if retry {
-            self.use_exact = false;
-            self.exact_failed = true;
-        }
-        retry
+        self.exact.retry()
     }
     fn small_step_converged(&self, tolv: f64) -> bool {
         self.sc <= (0.01 * tolv).max(self.cfloor())
     }
     fn after_step(&mut self, m: &ImplicitMatrix, _opts: &Options) {
         // only with compliant rows (the soft terms' projected stiffness is what makes Newton slow)
-        if self.projected
-            && self.rows.has_compliant()
-            && !self.use_exact
-            && !self.exact_failed
-            && m.symmetric
-            && self.sr.max(self.sc) > 0.25 * self.before
-        {
-            self.use_exact = true;
-        }
+        let eligible = self.projected && self.rows.has_compliant() && m.symmetric;
+        self.exact.after_step(eligible, self.sr.max(self.sc), self.before);
     }
 }

@@ -135,6 +135,42 @@ fn roundoff_floor(matrix: &ImplicitMatrix, x: &[f64], sys: &System, g: f64) -> f
     floor
 }
 
+/// The switch both strategies share from the projected to the exact stiffness: on when an
+/// iteration reduces the residual by less than a factor of 4, off for the rest of the solve once
+/// an exact step found no descent.
+#[derive(Default)]
+struct ExactSwitch {
+    on: bool,
+    failed: bool,
+}
+
+impl ExactSwitch {
+    /// The stiffness of the next assembly.
+    fn mode(&self, opts: &Options) -> Stiffness {
+        if self.on {
+            Stiffness::Exact
+        } else {
+            opts.stiffness
+        }
+    }
+    /// No step decreased the merit: back to projected, and whether to retry the iteration.
+    fn retry(&mut self) -> bool {
+        let retry = self.on;
+        if retry {
+            self.on = false;
+            self.failed = true;
+        }
+        retry
+    }
+    /// After an accepted step: switch on when `eligible` and the residual went from `before` to
+    /// `now`, less than a factor of 4 down.
+    fn after_step(&mut self, eligible: bool, now: f64, before: f64) {
+        if eligible && !self.on && !self.failed && now > 0.25 * before {
+            self.on = true;
+        }
+    }
+}
+
 /// The iterate's vectors, shared by every strategy: `x = xb (+) g v`, the force `f`, the
 /// residual `r`, the update `dv` and the line search's trial point.
 struct Work {

@@ -1,7 +1,7 @@
 //! The unconstrained Newton solve ([`Plain`]): the implicit matrix and its linear solver, the
 //! line search on the incremental potential or the residual merit (see the parent module).
 
-use super::{roundoff_floor, Problem, Strategy, Work};
+use super::{roundoff_floor, ExactSwitch, Problem, Strategy, Work};
 use crate::integrate::{Options, StepError};
 use crate::linalg::{ImplicitMatrix, LinearSolver, SolveCounts};
 use crate::model::Stiffness;
@@ -19,8 +19,7 @@ pub(super) struct Plain<'a> {
     phi0: f64,
     slope: f64,
     scaled_before: f64,
-    use_exact: bool,
-    exact_failed: bool,
+    exact: ExactSwitch,
 }
 
 impl<'a> Plain<'a> {
@@ -34,19 +33,14 @@ impl<'a> Plain<'a> {
             phi0: 0.0,
             slope: 0.0,
             scaled_before: 0.0,
-            use_exact: false,
-            exact_failed: false,
+            exact: ExactSwitch::default(),
         }
     }
 }
 
 impl Strategy for Plain<'_> {
     fn mode(&self, opts: &Options) -> Stiffness {
-        if self.use_exact {
-            Stiffness::Exact
-        } else {
-            opts.stiffness
-        }
+        self.exact.mode(opts)
     }
     fn evaluate(&mut self, p: &Problem, x: &[f64], v: &[f64], _r: &[f64], rm: (f64, f64)) {
         (self.merit, self.scaled) = rm;
@@ -113,29 +107,19 @@ impl Strategy for Plain<'_> {
             0.0
         };
         // the exact stiffness at the overshooting point is the wrong model: back to projected
-        self.use_exact = false;
+        self.exact.on = false;
     }
     fn retry(&mut self) -> bool {
         // the exact (possibly indefinite) Jacobian gave no descent: back to projected
-        let retry = self.use_exact;
-        if retry {
-            self.use_exact = false;
-            self.exact_failed = true;
-        }
-        retry
+        self.exact.retry()
     }
     fn small_step_converged(&self, _tolv: f64) -> bool {
         true
     }
     fn after_step(&mut self, m: &ImplicitMatrix, opts: &Options) {
-        if opts.stiffness == Stiffness::Projected
-            && !self.use_exact
-            && !self.exact_failed
+        let eligible = opts.stiffness == Stiffness::Projected
             && m.symmetric
-            && matches!(self.solver, LinearSolver::Direct(_))
-            && self.scaled > 0.25 * self.scaled_before
-        {
-            self.use_exact = true;
-        }
+            && matches!(self.solver, LinearSolver::Direct(_));
+        self.exact.after_step(eligible, self.scaled, self.scaled_before);
     }
 }
