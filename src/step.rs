@@ -72,8 +72,10 @@ pub struct StepStats {
     pub cg_iterations: usize,
     /// accepted internal steps (rk45; one per step for the others)
     pub accepted_steps: usize,
-    /// rejected internal steps (rk45)
+    /// rejected internal steps (rk45 and the adaptive stiff methods)
     pub rejected_steps: usize,
+    /// internal steps rejected by the error test (CVODE's `netf`)
+    pub error_test_failures: usize,
     /// SHAKE sweeps of the position projection (inside the integrator or its stage)
     pub projection_sweeps: usize,
     /// contact QP solves
@@ -102,6 +104,7 @@ impl AddAssign for StepStats {
         self.cg_iterations += o.cg_iterations;
         self.accepted_steps += o.accepted_steps;
         self.rejected_steps += o.rejected_steps;
+        self.error_test_failures += o.error_test_failures;
         self.projection_sweeps += o.projection_sweeps;
         self.contact_solves += o.contact_solves;
         self.qp_iterations += o.qp_iterations;
@@ -125,6 +128,7 @@ impl From<IntegratorStats> for StepStats {
             cg_iterations: s.cg_iterations,
             accepted_steps: s.accepted_steps,
             rejected_steps: s.rejected_steps,
+            error_test_failures: s.error_test_failures,
             projection_sweeps: s.projection_sweeps,
             contact_solves: 0,
             qp_iterations: 0,

@@ -21,6 +21,7 @@
 //! 6 velocities) fit. Each owns its scratch vectors (and, for the implicit ones, the sparse matrix
 //! and the factorization), allocated once in its constructor: the step loop does not allocate.
 
+pub mod adaptive;
 pub mod dynamics;
 pub mod explicit;
 pub mod implicit;
@@ -202,8 +203,11 @@ pub struct IntegratorStats {
     pub cg_iterations: usize,
     /// accepted internal steps (rk45; one per step for the others)
     pub accepted_steps: usize,
-    /// rejected internal steps (rk45)
+    /// rejected internal steps (rk45 and the adaptive stiff methods): error-test failures and
+    /// failed stage solves
     pub rejected_steps: usize,
+    /// internal steps rejected by the error test (CVODE's `netf`)
+    pub error_test_failures: usize,
     /// SHAKE sweeps of the position projection inside the step (symplectic Euler, Verlet)
     pub projection_sweeps: usize,
     /// Newton solves that ended without a solution (not converged in the iteration limit, no
@@ -225,6 +229,7 @@ impl AddAssign for IntegratorStats {
         self.cg_iterations += o.cg_iterations;
         self.accepted_steps += o.accepted_steps;
         self.rejected_steps += o.rejected_steps;
+        self.error_test_failures += o.error_test_failures;
         self.projection_sweeps += o.projection_sweeps;
         self.newton_failures += o.newton_failures;
         self.condition_estimate = self.condition_estimate.max(o.condition_estimate);

@@ -1,0 +1,149 @@
+//! The driver of every adaptive method: [`Adaptive`] walks the method's internal steps to each
+//! output time and lands the record there by the method's dense output.
+//!
+//! A step of the run (`h`, the output interval) from `t` asks the method for steps until its time
+//! reaches `t + h`: an attempt whose error is at most 1 is accepted, a larger error is rejected
+//! (an error-test failure, CVODE's `netf`) and a failed stage solve (CVODE's `ncfn`) retries with
+//! a quarter of the step, at most [`MAX_STAGE_FAILURES`] times in a row. The next step is the
+//! method's proposal (the PI controller's by default). The record at `t + h` is interpolated over
+//! the step that crossed it; the method keeps going from its own point. When the state handed in
+//! is not the record the driver wrote last (the first step, a restart, an impact or any stage of
+//! the run that changed it), the method starts afresh from it.
+
+use super::control::PiController;
+use super::{Method, Tolerance};
+use crate::integrate::{Integrator, IntegratorKind, IntegratorStats, StepError};
+use crate::state::State;
+use crate::system::System;
+
+/// Consecutive failed stage solves (each retried at a quarter of the step) before a step fails.
+pub const MAX_STAGE_FAILURES: usize = 10;
+
+/// An adaptive method behind the [`Integrator`] interface.
+pub struct Adaptive<M: Method> {
+    method: M,
+    tol: Tolerance,
+    ctl: PiController,
+    /// the next internal step (s); `None` before the first
+    h_next: Option<f64>,
+    /// the record the driver wrote last, to tell whether the state was changed outside
+    last: Option<State>,
+}
+
+impl<M: Method> Adaptive<M> {
+    /// Drives `method` to the tolerances `tol`.
+    pub fn new(method: M, tol: Tolerance) -> Self {
+        Adaptive {
+            method,
+            tol,
+            ctl: PiController::default(),
+            h_next: None,
+            last: None,
+        }
+    }
+
+    /// The method.
+    pub fn method(&self) -> &M {
+        &self.method
+    }
+
+    /// Whether `s` is the record written last.
+    fn continues(&self, s: &State) -> bool {
+        self.last
+            .as_ref()
+            .is_some_and(|l| l.t == s.t && l.x == s.x && l.v == s.v)
+    }
+
+    /// One internal attempt of `hs`: accepted, rejected, or a failed stage solve (`Err` once
+    /// `failures` reaches [`MAX_STAGE_FAILURES`]).
+    fn attempt(
+        &mut self,
+        sys: &System,
+        hs: f64,
+        failures: &mut usize,
+        stats: &mut IntegratorStats,
+    ) -> Result<(), StepError> {
+        match self.method.attempt(sys, hs, &self.tol, stats) {
+            Ok(err) if err <= 1.0 => {
+                self.method.accept(sys);
+                stats.accepted_steps += 1;
+                *failures = 0;
+                self.h_next = Some(self.method.propose(hs, err, true, &mut self.ctl));
+            }
+            Ok(err) => {
+                stats.rejected_steps += 1;
+                stats.error_test_failures += 1;
+                self.h_next = Some(self.method.propose(hs, err, false, &mut self.ctl));
+            }
+            Err(e) => {
+                stats.rejected_steps += 1;
+                *failures += 1;
+                if *failures >= MAX_STAGE_FAILURES {
+                    return Err(e);
+                }
+                self.h_next = Some(0.25 * hs);
+            }
+        }
+        Ok(())
+    }
+
+    fn advance(
+        &mut self,
+        sys: &System,
+        s: &mut State,
+        h: f64,
+        stats: &mut IntegratorStats,
+    ) -> Result<(), StepError> {
+        if !self.continues(s) {
+            self.method.reset(sys, s.t, &s.x, &s.v);
+            self.ctl.reset();
+            self.h_next = Some(self.h_next.map_or(h, |hn| hn.min(h)));
+        }
+        let t_out = s.t + h;
+        let mut failures = 0;
+        while self.method.time() < t_out - 1e-13 * t_out.abs().max(h) {
+            let tn = self.method.time();
+            let hs = self.h_next.unwrap_or(h);
+            if !(hs > 16.0 * f64::EPSILON * tn.abs().max(h)) {
+                return Err(StepError::StepSizeTooSmall(hs));
+            }
+            self.attempt(sys, hs, &mut failures, stats)?;
+        }
+        self.method.interpolate(sys, t_out, &mut s.x, &mut s.v);
+        s.t = t_out;
+        if !s.is_finite() {
+            return Err(StepError::NonFinite);
+        }
+        match &mut self.last {
+            Some(l) => {
+                l.t = s.t;
+                l.x.copy_from_slice(&s.x);
+                l.v.copy_from_slice(&s.v);
+            }
+            None => self.last = Some(s.clone()),
+        }
+        Ok(())
+    }
+}
+
+impl<M: Method> Integrator for Adaptive<M> {
+    fn kind(&self) -> IntegratorKind {
+        self.method.kind()
+    }
+
+    /// A failed step's error carries the work it did ([`StepError::with_work`]).
+    fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
+        let mut stats = IntegratorStats::default();
+        match self.advance(sys, s, h, &mut stats) {
+            Ok(()) => Ok(stats),
+            Err(e) => {
+                self.last = None;
+                Err(e.with_work(stats))
+            }
+        }
+    }
+
+    fn restart(&mut self) {
+        self.last = None;
+    }
+}
