@@ -104,7 +104,7 @@ impl<M: Method> Adaptive<M> {
         while self.method.time() < t_out - 1e-13 * t_out.abs().max(h) {
             let tn = self.method.time();
             let hs = self.h_next.unwrap_or(h);
-            if !(hs > 16.0 * f64::EPSILON * tn.abs().max(h)) {
+            if hs.is_nan() || hs <= 16.0 * f64::EPSILON * tn.abs().max(h) {
                 return Err(StepError::StepSizeTooSmall(hs));
             }
             self.attempt(sys, hs, &mut failures, stats)?;
