@@ -115,6 +115,7 @@ impl DivergenceKind {
                 StepError::NonFinite => Instability,
                 StepError::StepSizeTooSmall(_) => StepUnderflow,
                 StepError::Constraint(c) => constraint(c),
+                StepError::ContactsUnsupported { .. } => Solver,
                 // `cause()` never returns the wrapper; read as the solver's failure if it did
                 StepError::AfterWork { .. } => Solver,
             },

@@ -225,6 +225,12 @@ impl Stepper {
     pub fn new(kind: IntegratorKind, sys: &System, opts: &Options) -> Result<Stepper, StepFailure> {
         let support: ConstraintSupport = kind.constraint_support();
         let method = sys.constraints.settings.method.resolve(support);
+        if !sys.contacts.is_empty() && !kind.info().steps_contacts() {
+            return Err(StepError::ContactsUnsupported {
+                integrator: kind.name(),
+            }
+            .into());
+        }
         let integrator = kind.make(sys, opts)?;
         let project =
             !sys.constraints.is_empty() && method == Method::Projection && !support.projection_inside;

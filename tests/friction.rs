@@ -91,14 +91,14 @@ fn assert_sticks(dim: usize, integrator: &str, dt: f64, t_end: f64) {
 
 #[test]
 fn stuck_particle_does_not_climb_the_incline_under_any_integrator() {
-    for info in INTEGRATORS {
+    for info in INTEGRATORS.iter().filter(|i| i.steps_contacts()) {
         assert_sticks(3, info.name, DT, 1.0);
     }
 }
 
 #[test]
 fn stuck_particle_stays_in_2d_and_across_a_bdf2_restart() {
-    for info in INTEGRATORS {
+    for info in INTEGRATORS.iter().filter(|i| i.steps_contacts()) {
         assert_sticks(2, info.name, DT, 1.0);
     }
     // a last step shorter than dt: BDF2 restarts with a backward Euler step (position weight 1)
@@ -141,7 +141,7 @@ fn assert_slides(dim: usize, integrator: &str, mu: f64) {
 
 #[test]
 fn sliding_distance_matches_the_closed_form_under_every_integrator() {
-    for info in INTEGRATORS {
+    for info in INTEGRATORS.iter().filter(|i| i.steps_contacts()) {
         for mu in [0.3, 0.5] {
             assert_slides(3, info.name, mu);
         }
@@ -150,7 +150,7 @@ fn sliding_distance_matches_the_closed_form_under_every_integrator() {
 
 #[test]
 fn sliding_distance_matches_the_closed_form_in_2d() {
-    for info in INTEGRATORS {
+    for info in INTEGRATORS.iter().filter(|i| i.steps_contacts()) {
         assert_slides(2, info.name, 0.3);
     }
 }
@@ -166,7 +166,7 @@ fn sliding_particle_stops_where_friction_stops_it() {
     );
     let sc = load(&text);
     let stop = v0 * v0 / (2.0 * mu * G);
-    for info in INTEGRATORS {
+    for info in INTEGRATORS.iter().filter(|i| i.steps_contacts()) {
         let o = run(&sc, info.name, DT, 1.0);
         let x = &o.state.x;
         // the step in which it stops is the one inexact step: the Euler methods err by v0 h / 2

@@ -62,6 +62,14 @@ pub struct IntegratorInfo {
     pub projection_inside: bool,
 }
 
+impl IntegratorInfo {
+    /// Whether it steps contacts: every integrator but the adaptive implicit ones, whose steps
+    /// would cross an impact (they refuse scenes with contacts; see [`StepError::ContactsUnsupported`]).
+    pub const fn steps_contacts(&self) -> bool {
+        !(self.adaptive && self.implicit)
+    }
+}
+
 /// The nine integrators of the contract. Every list of integrator names (`stiffbench list`, the
 /// command line, scene and experiment validation) comes from [`IntegratorKind::ALL`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -269,6 +277,15 @@ pub enum StepError {
     /// a hard constraint solve (multipliers, SHAKE/RATTLE inside the step) or set-up failed
     #[error("{0}")]
     Constraint(#[from] ConstraintError),
+    /// the integrator cannot step contacts (an adaptive implicit method)
+    #[error(
+        "{integrator} does not step contacts (its adaptive steps would cross the impacts): \
+         use a fixed-step integrator such as implicit-euler or bdf2"
+    )]
+    ContactsUnsupported {
+        /// the integrator's name
+        integrator: &'static str,
+    },
     /// a step that failed after doing work: the cause, and the work done before it failed (so a
     /// failed run still reports what it cost; see [`StepError::work`])
     #[error("{cause}")]
