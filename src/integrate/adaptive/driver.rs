@@ -28,17 +28,21 @@ pub struct Adaptive<M: Method> {
     h_next: Option<f64>,
     /// the record the driver wrote last, to tell whether the state was changed outside
     last: Option<State>,
+    /// error control on; off (`Options::adaptive = false`): one step of the output interval,
+    /// always accepted (for order studies at a fixed step)
+    adaptive: bool,
 }
 
 impl<M: Method> Adaptive<M> {
-    /// Drives `method` to the tolerances `tol`.
-    pub fn new(method: M, tol: Tolerance) -> Self {
+    /// Drives `method` to the tolerances `tol`; without `adaptive`, at the fixed step of the run.
+    pub fn new(method: M, tol: Tolerance, adaptive: bool) -> Self {
         Adaptive {
             method,
             tol,
             ctl: PiController::default(),
             h_next: None,
             last: None,
+            adaptive,
         }
     }
 
@@ -64,6 +68,10 @@ impl<M: Method> Adaptive<M> {
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         match self.method.attempt(sys, hs, &self.tol, stats) {
+            Ok(_) if !self.adaptive => {
+                self.method.accept(sys);
+                stats.accepted_steps += 1;
+            }
             Ok(err) if err <= 1.0 => {
                 self.method.accept(sys);
                 stats.accepted_steps += 1;
@@ -103,7 +111,11 @@ impl<M: Method> Adaptive<M> {
         let mut failures = 0;
         while self.method.time() < t_out - 1e-13 * t_out.abs().max(h) {
             let tn = self.method.time();
-            let hs = self.h_next.unwrap_or(h);
+            let hs = if self.adaptive {
+                self.h_next.unwrap_or(h)
+            } else {
+                t_out - tn
+            };
             if hs.is_nan() || hs <= 16.0 * f64::EPSILON * tn.abs().max(h) {
                 return Err(StepError::StepSizeTooSmall(hs));
             }
