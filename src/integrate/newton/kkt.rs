@@ -27,19 +27,32 @@ use crate::system::System;
 /// `J(x1)` dissipates energy at a rate O(h): it has a component against the motion). A compliant
 /// row replaces `C(xc) = 0` by `ks C(xc) + kd J v + mu / g = 0` (`f` then leaves the term out).
 /// Each iteration solves, with `R0 = M (v - vb) - g f` (the residual without the rows' force),
-/// `J` at `x` and `C` at `xc`,
+/// `R = R0 - J^T mu` (with it), `J` at `x`, `C` at `xc` and `rho` the rows' residuals,
 ///
 /// ```text
-/// [ A - g sum_r mu_r H_r   J^T       ] [ dv     ]   [ -R0              ]
-/// [ J                     -(e + eps)I] [ -mu_new] = [ target + eps mu  ]
+/// [ A - g sum_r mu_r H_r   J^T       ] [ dv   ]   [ -R   ]      mu_new = mu + dmu
+/// [ J                     -(e + eps)I] [ -dmu ] = [ -rho ]
 /// ```
-/// with `target = -C/gc`, `e = 0` for a hard row (`C(xc + gc dv) ~ C + gc J dv = 0`: the drift of
-/// `C` is corrected) and the compliant rows' target and compliance `e = 1/(g (ks gc + kd))` of
-/// [`row_terms`]. The lower rows are in increments of `mu` (`J dv + e mu_new + eps (mu_new - mu)`),
-/// so that at the fixed point `dv = 0, mu_new = mu` the rows hold exactly: with the target alone
-/// the regularization `eps` of [`KktMatrix`] biased the solution to `C = -gc eps mu`, about
-/// 1e-13 m on a 1 kg pendulum at h = 0.01, a scaled residual of 1e-11 m/s that a tolerance below
-/// it never reached. (The linearization of the position-level condition, not `J v = 0`, so that
+/// with `rho = C/gc`, `e = 0` for a hard row (`C(xc + gc dv) ~ C + gc J dv = 0`: the drift of
+/// `C` is corrected) and the compliant rows' residual and compliance `e = 1/(g (ks gc + kd))` of
+/// [`row_terms`]: the lower row is `J dv + e mu_new + eps dmu = target` (`target = -C/gc` for a
+/// hard row), the increment form of the target equation. Two reasons for the increments:
+/// - at the fixed point `dv = 0, dmu = 0` the rows hold exactly: with the target alone the
+///   regularization `eps` of [`KktMatrix`] biased the solution to `C = -gc eps mu`, about 1e-13 m
+///   on a 1 kg pendulum at h = 0.01, a scaled residual of 1e-11 m/s that a tolerance below it
+///   never reached;
+/// - the right side is the full residual, which goes to zero: a backward-stable solve's error is
+///   about `eps_mach kappa` relative to its solution, and with the total `(dv, mu_new)` as unknown
+///   (right side `(-R0, target)`, of the size of the rows' force `J^T mu`, not of the residual)
+///   that error stayed at `eps_mach kappa |mu|` however close the iterate was. Measured on the
+///   cloth ladder at structural ks = 1e12 (experiments/scenes/cloth-ladder.toml, a taut top
+///   edge between two pins whose four rows are redundant to first order, condition estimate
+///   `kappa = 2.8e11`, `eps_mach kappa = 6e-5`): updates `|dv|` of 1e-8 .. 1e-7 m/s at every
+///   iteration and row residuals in a noise of 5e-12 .. 1.5e-11 m/s (the test asks for 1.3e-12,
+///   its round-off floor 1.6e-13), 50 iterations and a failure at step 4. In increments the same
+///   step converges in 6 iterations to row residuals of 2e-15 m/s, with the floors unchanged.
+///
+/// (The target is the linearization of the position-level condition, not `J v = 0`, so that
 /// constraint drift does not accumulate; for the midpoint rule `J(xm)` stands in for `J(x1)` in
 /// the lower block, which keeps the matrix symmetric and costs a linear rate `~ |v| h / (2 l)` of
 /// convergence, the angle between the two normals, since the residuals are exact.)
@@ -424,15 +437,15 @@ impl Strategy for Constrained<'_> {
         self.before = self.sr.max(self.sc);
         rows.geometric(p, &w.x, self.projected && !self.exact.on);
         let n = m.n();
+        // the whole system in increments: the right side is the full residual (-R, -rho), with
+        // `rows.jt = J^T mu` from `force_floor`
         for (o, &d) in rows.z[..n].iter_mut().zip(&m.dof_of) {
-            *o = -w.r[d];
+            *o = -(w.r[d] - rows.jt[d]);
         }
-        // the lower rows in increments of mu: J dv + (e_r + eps) mu_new = target_r + eps mu, so
-        // that the regularization eps of the matrix does not bias the solution (C = -gc eps mu)
         for r in 0..rows.mu.len() {
-            let (_, target, comp) = rows.row(p, &rows.now, rows.mu[r], r);
+            let (res, _, comp) = rows.row(p, &rows.now, rows.mu[r], r);
             rows.comp[r] = comp;
-            rows.z[n + r] = target;
+            rows.z[n + r] = -res;
         }
         let jac = &rows.now.vals.jac;
         rows.kkt
@@ -440,14 +453,11 @@ impl Strategy for Constrained<'_> {
         counts.factorizations += 1;
         rows.kkt.factor()?;
         counts.note_condition(rows.kkt.pivot_ratio());
-        for r in 0..rows.mu.len() {
-            rows.z[n + r] += rows.kkt.row_eps(r) * rows.mu[r];
-        }
         counts.solves += 1;
         rows.kkt.solve(&mut rows.z)?;
         m.scatter(&rows.z[..n], &mut w.dv);
-        for (mu, z) in rows.mu_new.iter_mut().zip(&rows.z[n..]) {
-            *mu = -z;
+        for ((new, mu), z) in rows.mu_new.iter_mut().zip(&rows.mu).zip(&rows.z[n..]) {
+            *new = mu - z;
         }
         Ok(floor)
     }
