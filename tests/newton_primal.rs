@@ -74,9 +74,11 @@ const KS: [f64; 7] = [1e2, 1e4, 1e6, 1e7, 1e8, 1e10, 1e12];
 
 #[test]
 fn implicit_euler_swings_the_stiff_chain_within_budget_and_never_gains_energy() {
-    // measured (iterations over 60 steps): 259 372 461 492 488 505 269
+    // measured (iterations over 60 steps): 259 372 461 492 488 505 269 before the floor's update
+    // test (a residual at its round-off floor ends the solve only when the Newton step from it is
+    // within the tolerance), 259 373 463 495 499 534 511 with it (from the scene file)
     // (before issue 11: 259 415 1037, then failures at step 1)
-    let budget = [270, 390, 480, 520, 510, 530, 290];
+    let budget = [270, 390, 480, 520, 520, 560, 560];
     for (&ks, &b) in KS.iter().zip(&budget) {
         let (its, e) = swing("implicit-euler", ks, &Options::default());
         let gain = max_gain(&e);
@@ -85,7 +87,7 @@ fn implicit_euler_swings_the_stiff_chain_within_budget_and_never_gains_energy() 
             its as f64 / N as f64
         );
         assert!(its <= b, "ks {ks:e}: {its} iterations > budget {b}");
-        assert!(its as f64 / N as f64 <= 9.0);
+        assert!(its as f64 / N as f64 <= 9.5);
         // backward Euler dissipates: no step may gain energy (1e-9 J of round-off at most)
         assert!(gain <= 1e-9, "ks {ks:e}: a step gained {gain:e} J");
     }
@@ -94,8 +96,9 @@ fn implicit_euler_swings_the_stiff_chain_within_budget_and_never_gains_energy() 
 #[test]
 fn bdf2_swings_the_stiff_chain_within_budget() {
     // measured: 276 428 601 663 706 733 620 (562 from the scene file: at ks = 1e12 the count
-    // follows round-off) (before: 276 452 959, failure at step 15 from 1e7 on)
-    let budget = [290, 450, 630, 690, 740, 770, 680];
+    // follows round-off) before the floor's update test, 276 428 603 672 719 768 808 (scene
+    // file) with it (before: 276 452 959, failure at step 15 from 1e7 on)
+    let budget = [290, 450, 630, 700, 750, 800, 870];
     for (&ks, &b) in KS.iter().zip(&budget) {
         let (its, e) = swing("bdf2", ks, &Options::default());
         let gain = max_gain(&e);
@@ -104,7 +107,7 @@ fn bdf2_swings_the_stiff_chain_within_budget() {
             its as f64 / N as f64
         );
         assert!(its <= b, "ks {ks:e}: {its} iterations > budget {b}");
-        assert!(its as f64 / N as f64 <= 13.0);
+        assert!(its as f64 / N as f64 <= 14.5);
         // BDF2 is a two-step method: its energy is not monotone (the G-norm is). The gain of a
         // step stays that of the soft chain (7.0e-4 J at ks = 1e2, 4.9e-4 J above), independent
         // of ks (the midpoint start gained 2.7e-3 J at 1e6, 27 J at 1e10), and the energy never

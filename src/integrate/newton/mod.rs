@@ -215,6 +215,18 @@ trait Strategy {
     /// Takes the trial point `(w.x_try, w.v_try)` (residual `w.r_try`, `rm`) as current without
     /// the merit test: the watchdog step (only called when [`Strategy::watchdog`] is true).
     fn take(&mut self, _p: &Problem, _w: &Work, _rm: (f64, f64)) {}
+    /// At the residual's round-off floor but above the tolerance: the largest update
+    /// `max |dv_i|` a solve with the last factorization gives from the current residual (the
+    /// Newton step the next iteration would take, to the accuracy of a Jacobian one iterate
+    /// old); 0 (stop at the floor) by default.
+    fn floor_update(
+        &mut self,
+        _m: &ImplicitMatrix,
+        _w: &mut Work,
+        _counts: &mut SolveCounts,
+    ) -> Result<f64, StepError> {
+        Ok(0.0)
+    }
     /// No step decreased the merit: whether to retry the iteration (another Jacobian).
     fn retry(&mut self) -> bool;
     /// Whether an accepted step below the tolerance ends the solve.
@@ -273,7 +285,7 @@ fn iterate<S: Strategy>(
         if !s.merit().is_finite() {
             return Err(StepError::NonFinite);
         }
-        if s.converged(opts.newton_tolerance(vmax(v)), floor) {
+        if at_floor(s, opts.newton_tolerance(vmax(v)), floor, m, w, counts)? {
             return Ok(());
         }
         stats.newton_iterations += 1;
@@ -317,13 +329,39 @@ fn iterate<S: Strategy>(
         }
         s.after_step(m, opts);
     }
-    if s.converged(opts.newton_tolerance(vmax(v)), floor) {
+    if at_floor(s, opts.newton_tolerance(vmax(v)), floor, m, w, counts)? {
         return Ok(());
     }
     Err(StepError::NewtonNotConverged {
         iterations: opts.newton_max_iter,
         residual: s.residual(),
     })
+}
+
+/// The stopping test: the residual meets the tolerance `tolv`, or it is at its round-off `floor`
+/// and the Newton step from it ([`Strategy::floor_update`]) is within `tolv` too.
+///
+/// The floor bounds the round-off of the residual's stiff components (`eps g K |x| / m` along
+/// the springs), which the Jacobian maps to updates of `eps |x| / g`; a residual below it in the
+/// soft directions, where `A ~ M`, is a velocity error of the same size. On the chain swung
+/// sideways at ks = 1e14 and h = 0.1 (primal) the floor is 24 m/s: without the update test
+/// Newton stopped after one iteration a step, and bdf2 "completed" with a final energy of
+/// -4.3e-5 J where the compliant solve (and the limit of the ladder) gives -0.067 J.
+fn at_floor<S: Strategy>(
+    s: &mut S,
+    tolv: f64,
+    floor: f64,
+    m: &ImplicitMatrix,
+    w: &mut Work,
+    counts: &mut SolveCounts,
+) -> Result<bool, StepError> {
+    if !s.converged(tolv, floor) {
+        return Ok(false);
+    }
+    if floor <= tolv || s.converged(tolv, 0.0) {
+        return Ok(true);
+    }
+    Ok(s.floor_update(m, w, counts)? <= tolv)
 }
 
 /// Backtracking from `v` along `w.dv`: on an accepted or watchdog step `v`, `w.x` and `w.r` are

@@ -109,6 +109,18 @@ impl Strategy for Plain<'_> {
         // the exact stiffness at the overshooting point is the wrong model: back to projected
         self.exact.on = false;
     }
+    fn floor_update(
+        &mut self,
+        m: &ImplicitMatrix,
+        w: &mut Work,
+        counts: &mut SolveCounts,
+    ) -> Result<f64, StepError> {
+        for (o, &d) in self.r_free.iter_mut().zip(&m.dof_of) {
+            *o = -w.r[d];
+        }
+        self.solver.solve(m, self.r_free, counts)?;
+        Ok(super::vmax(self.r_free))
+    }
     fn retry(&mut self) -> bool {
         // the exact (possibly indefinite) Jacobian gave no descent: back to projected
         self.exact.retry()
