@@ -37,7 +37,8 @@
 //! It stops when `max_i |R_i / m_i| <= max(atol + rtol max |v|, floor)`
 //! ([`super::Options::newton_tolerance`]; `rtol = atol = newton_tol` unless set apart, today's
 //! `newton_tol (1 + max |v|)`), `floor` the round-off level of the residual
-//! (`roundoff_floor`), or when the update is that small; otherwise it fails with
+//! (`roundoff_floor`; below the floor but above the tolerance only when the Newton step from the
+//! iterate is within the tolerance too, see `at_floor`), or when the update is that small; otherwise it fails with
 //! `NewtonNotConverged` after `max_iter` iterations. A failed solve counts one `newton_failures`,
 //! and its work stays in the step's statistics (the step's error carries them).
 //!
