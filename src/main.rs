@@ -160,6 +160,10 @@ enum Command {
         /// files there are replaced)
         #[arg(long)]
         force: bool,
+        /// the cost of the work-precision diagram and the speed verdicts: `wall` (median wall
+        /// time) or `nfe` (force evaluations); replaces the file's `[plot] cost`
+        #[arg(long, value_name = "wall|nfe")]
+        cost: Option<String>,
     },
     /// Join the results of shards into one results.csv and report
     Merge {
@@ -217,7 +221,15 @@ fn main() -> ExitCode {
             jobs,
             shard,
             force,
-        }) => experiment(&file, out.as_deref(), jobs, shard.as_deref(), force),
+            cost,
+        }) => experiment(
+            &file,
+            out.as_deref(),
+            jobs,
+            shard.as_deref(),
+            force,
+            cost.as_deref(),
+        ),
         Some(Command::Merge { dirs, out, force }) => {
             stiffbench::experiment::merge_with(&dirs, &out, force).map_err(Failure::from)
         }
@@ -271,7 +283,15 @@ fn experiment(
     jobs: Option<usize>,
     shard: Option<&str>,
     force: bool,
+    cost: Option<&str>,
 ) -> Result<(), Failure> {
+    let cost = match cost {
+        None => None,
+        Some(c) => match stiffbench::experiment::spec::Cost::from_name(c) {
+            Some(c) => Some(c),
+            None => return Err(bad(file, "--cost", &format!("expected wall or nfe, found '{c}'"))),
+        },
+    };
     let shard = match shard {
         None => None,
         Some(text) => {
@@ -293,7 +313,7 @@ fn experiment(
     stiffbench::experiment::check_jobs(jobs)
         .map_err(|e| Failure::Input(BadInput(format!("{}: {e}", file.display()))))?;
     // run_file says where it wrote the report
-    stiffbench::experiment::run_file(file, out, jobs, shard, force)?;
+    stiffbench::experiment::run_file_cost(file, out, jobs, shard, force, cost)?;
     Ok(())
 }
 

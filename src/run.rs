@@ -297,6 +297,57 @@ impl PartialEq<&str> for RunStatus {
     }
 }
 
+/// A run's statistics under the names of SUNDIALS CVODE's `CVodeGetIntegratorStats` and
+/// `CVodeGetNonlinSolvStats` (summary.json's `cvode`, results.csv's last columns).
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq, Eq)]
+pub struct CvodeStats {
+    /// accepted internal steps (`accepted_steps`)
+    pub nst: usize,
+    /// force evaluations, the right-hand side of the ODE (`force_evals`)
+    pub nfe: usize,
+    /// Jacobian assemblies (`jacobian_evals`)
+    pub nje: usize,
+    /// numeric factorizations of the Newton matrix, CVODE's linear solver set-ups (`factorizations`)
+    pub nsetups: usize,
+    /// Newton iterations (`newton_iterations`)
+    pub nni: usize,
+    /// Newton convergence failures (`newton_failures`)
+    pub ncfn: usize,
+    /// error-test failures (`error_test_failures`)
+    pub netf: usize,
+}
+
+impl CvodeStats {
+    /// The CVODE names of `s`'s counters.
+    pub fn of(s: &StepStats) -> Self {
+        CvodeStats {
+            nst: s.accepted_steps,
+            nfe: s.force_evals,
+            nje: s.jacobian_evals,
+            nsetups: s.factorizations,
+            nni: s.newton_iterations,
+            ncfn: s.newton_failures,
+            netf: s.error_test_failures,
+        }
+    }
+
+    /// The names, in the order of the columns.
+    pub const NAMES: [&'static str; 7] = ["nst", "nfe", "nje", "nsetups", "nni", "ncfn", "netf"];
+
+    /// The values, in the order of [`CvodeStats::NAMES`].
+    pub fn values(&self) -> [usize; 7] {
+        [
+            self.nst,
+            self.nfe,
+            self.nje,
+            self.nsetups,
+            self.nni,
+            self.ncfn,
+            self.netf,
+        ]
+    }
+}
+
 /// The run's summary (summary.json).
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary {
@@ -333,6 +384,8 @@ pub struct Summary {
     pub contact_method: Option<String>,
     /// solver statistics summed over the run
     pub stats: StepStats,
+    /// for adaptive integrators, the statistics under CVODE's names (null for fixed-step ones)
+    pub cvode: Option<CvodeStats>,
     /// where it diverged
     pub divergence: Option<Divergence>,
     /// force Jacobian used by implicit integrators
@@ -739,6 +792,9 @@ fn summarize(
         max_constraint_force: mon.max_force,
         constraint_method: (!sys.constraints.is_empty()).then(|| method.name().to_string()),
         contact_method: (!sys.contacts.is_empty()).then(|| sys.contacts.settings.method.name().to_string()),
+        cvode: IntegratorKind::from_name(&cfg.integrator)
+            .filter(|k| k.info().adaptive)
+            .map(|_| CvodeStats::of(&end.stats)),
         stats: end.stats,
         divergence: end.divergence,
         stiffness: cfg.opts.stiffness.name().to_string(),

@@ -83,8 +83,9 @@ pub struct StepStats {
     /// interior-point iterations of the contact QPs
     pub qp_iterations: usize,
     /// Newton solves that ended without a solution (not converged in the iteration limit, no
-    /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A run
-    /// stops at its first failed step, so a run reports 0 or 1
+    /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A
+    /// fixed-step run stops at its first failed solve, so it reports 0 or 1; an adaptive method
+    /// retries the step with a smaller one and counts every failure it recovered from
     pub newton_failures: usize,
     /// the largest condition estimate of the Newton matrices the run factorized: the ratio of the
     /// largest to the smallest pivot of their `L L^T` / `L D L^T` factors, a lower bound on the

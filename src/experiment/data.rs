@@ -49,6 +49,42 @@ pub const KIND_COLUMN: &str = "divergence_kind";
 /// when it was added) rather than among the other statistics, which would move `divergence_kind`.
 pub const APPENDED: [&str; 1] = ["condition_estimate"];
 
+/// Columns of results.csv after [`APPENDED`]: the tolerances of an adaptive run (empty for
+/// fixed-step ones), the further error norms (`error_max`: the largest absolute position
+/// coordinate error over the moving particles at t_end, m; `error_v`: the root mean square over
+/// the moving particles of |v(t_end) - v_ref(t_end)|, m/s; empty where the reference has no
+/// such value), the spread of the timed repeats (`wall_s` is their median) and how many were
+/// made, whether the timing runs had the machine to themselves (`timing`: "serial" or
+/// "parallel"), and the statistics under CVODE's names
+/// ([`crate::run::CvodeStats`], filled for every run).
+pub const EXTRA: [&str; 16] = [
+    "rtol",
+    "atol",
+    "error_max",
+    "error_v",
+    "wall_s_min",
+    "wall_s_max",
+    "repeats",
+    "timing",
+    "nst",
+    "nfe",
+    "nje",
+    "nsetups",
+    "nni",
+    "ncfn",
+    "netf",
+    "wall_per_nfe_us",
+];
+
+/// The further error norms of a run (see [`EXTRA`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MoreErrors {
+    /// max over moving particles and coordinates of |x - x_ref| at t_end (m)
+    pub max: Option<f64>,
+    /// RMS over moving particles of |v - v_ref| at t_end (m/s)
+    pub velocity: Option<f64>,
+}
+
 /// One run: a row of results.csv.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ResultRow {
@@ -100,6 +136,22 @@ pub struct ResultRow {
     /// the largest pivot-ratio condition estimate of the run's Newton matrices (None when nothing
     /// was factorized; see [`crate::step::StepStats::condition_estimate`])
     pub condition_estimate: Option<f64>,
+    /// the relative tolerance of an adaptive run (None for fixed-step runs)
+    pub rtol: Option<f64>,
+    /// the absolute tolerance of an adaptive run
+    pub atol: Option<f64>,
+    /// the further error norms
+    pub more_errors: MoreErrors,
+    /// the fastest of the timed repeats (s)
+    pub wall_s_min: f64,
+    /// the slowest of the timed repeats (s)
+    pub wall_s_max: f64,
+    /// timed repeats (wall_s is their median)
+    pub repeats: usize,
+    /// "serial" when the timed runs ran one at a time, "parallel" when they shared the pool
+    pub timing: String,
+    /// the CVODE-named statistics
+    pub cvode: crate::run::CvodeStats,
 }
 
 /// Every field of `stats` as (name, value) in the struct's declaration order, read off its serde
@@ -190,7 +242,40 @@ impl ResultRow {
                 .map(|d| d.kind.name().to_string())
                 .unwrap_or_default(),
             condition_estimate: s.stats.condition_estimate,
+            rtol: None,
+            atol: None,
+            more_errors: MoreErrors::default(),
+            wall_s_min: s.wall_s,
+            wall_s_max: s.wall_s,
+            repeats: 1,
+            timing: "parallel".to_string(),
+            cvode: crate::run::CvodeStats::of(&s.stats),
         }
+    }
+
+    /// Sets the wall times from the timed repeats `walls` (s): the median, the fastest and the
+    /// slowest; `serial` when they ran one at a time.
+    pub fn set_timings(&mut self, walls: &[f64], serial: bool) {
+        if walls.is_empty() {
+            return;
+        }
+        let mut w = walls.to_vec();
+        w.sort_by(|a, b| a.total_cmp(b));
+        let n = w.len();
+        self.wall_s = if n % 2 == 1 {
+            w[n / 2]
+        } else {
+            0.5 * (w[n / 2 - 1] + w[n / 2])
+        };
+        self.wall_s_min = w[0];
+        self.wall_s_max = w[n - 1];
+        self.repeats = n;
+        self.timing = if serial { "serial" } else { "parallel" }.to_string();
+    }
+
+    /// Wall time per force evaluation (microseconds; None without evaluations).
+    pub fn wall_per_nfe_us(&self) -> Option<f64> {
+        (self.force_evals > 0).then(|| 1e6 * self.wall_s / self.force_evals as f64)
     }
 
     /// Whether the run completed.
@@ -226,6 +311,18 @@ impl ResultRow {
         c.extend(self.more_stats.iter().cloned());
         c.push(self.divergence_kind.clone());
         c.push(opt(self.condition_estimate));
+        c.extend([
+            opt(self.rtol),
+            opt(self.atol),
+            opt(self.more_errors.max),
+            opt(self.more_errors.velocity),
+            self.wall_s_min.to_string(),
+            self.wall_s_max.to_string(),
+            self.repeats.to_string(),
+            self.timing.clone(),
+        ]);
+        c.extend(self.cvode.values().iter().map(|v| v.to_string()));
+        c.push(opt(self.wall_per_nfe_us()));
         c
     }
 }
@@ -238,6 +335,7 @@ pub fn results_header(keys: &[String]) -> Vec<String> {
     h.extend(more_stat_names());
     h.push(KIND_COLUMN.to_string());
     h.extend(APPENDED.iter().map(|s| s.to_string()));
+    h.extend(EXTRA.iter().map(|s| s.to_string()));
     h
 }
 
@@ -305,9 +403,49 @@ pub fn read_results(path: &Path, keys: &[String]) -> Result<Vec<ResultRow>, Stri
                 .collect::<Result<_, _>>()?,
             divergence_kind: read_kind(f(t + 11 + more.len()), &w(KIND_COLUMN))?,
             condition_estimate: parse_opt(f(t + 12 + more.len()), &w(APPENDED[0]))?,
+            rtol: None,
+            atol: None,
+            more_errors: MoreErrors::default(),
+            wall_s_min: 0.0,
+            wall_s_max: 0.0,
+            repeats: 1,
+            timing: String::new(),
+            cvode: crate::run::CvodeStats::default(),
         });
+        let e = t + 13 + more.len();
+        read_extra(rows.last_mut().expect("pushed"), |k| f(e + k), &w)?;
     }
     Ok(rows)
+}
+
+/// The columns of [`EXTRA`] of a row: `cell(k)` is the k-th of them.
+fn read_extra<'a>(
+    row: &mut ResultRow,
+    cell: impl Fn(usize) -> &'a str,
+    w: &dyn Fn(&str) -> String,
+) -> Result<(), String> {
+    row.rtol = parse_opt(cell(0), &w("rtol"))?;
+    row.atol = parse_opt(cell(1), &w("atol"))?;
+    row.more_errors.max = parse_opt(cell(2), &w("error_max"))?;
+    row.more_errors.velocity = parse_opt(cell(3), &w("error_v"))?;
+    row.wall_s_min = parse(cell(4), &w("wall_s_min"))?;
+    row.wall_s_max = parse(cell(5), &w("wall_s_max"))?;
+    row.repeats = parse(cell(6), &w("repeats"))?;
+    row.timing = cell(7).to_string();
+    let mut v = [0usize; 7];
+    for (k, name) in crate::run::CvodeStats::NAMES.iter().enumerate() {
+        v[k] = parse(cell(8 + k), &w(name))?;
+    }
+    row.cvode = crate::run::CvodeStats {
+        nst: v[0],
+        nfe: v[1],
+        nje: v[2],
+        nsetups: v[3],
+        nni: v[4],
+        ncfn: v[5],
+        netf: v[6],
+    };
+    Ok(())
 }
 
 /// A `divergence_kind` cell: empty or a kind's name.

@@ -173,6 +173,18 @@ pub fn run_file(
     shard: Option<(usize, usize)>,
     force: bool,
 ) -> Result<PathBuf, ExperimentError> {
+    run_file_cost(path, out, jobs, shard, force, None)
+}
+
+/// [`run_file`] with `--cost nfe|wall` (`cost`), which replaces the file's `[plot] cost`.
+pub fn run_file_cost(
+    path: &Path,
+    out: Option<&Path>,
+    jobs: Option<usize>,
+    shard: Option<(usize, usize)>,
+    force: bool,
+    cost: Option<spec::Cost>,
+) -> Result<PathBuf, ExperimentError> {
     let text = crate::limits::read_input(path).map_err(|e| {
         ExperimentError::Input(format!(
             "{}: cannot read the experiment file: {e}",
@@ -185,7 +197,7 @@ pub fn run_file(
         shard,
         quiet: false,
     };
-    run_text_with(&text, path, &opts, force)
+    run_text_cost(&text, path, &opts, force, cost)
 }
 
 /// Like [`run_file`], from the text of an experiment file named `path` (its folder resolves the
@@ -202,7 +214,21 @@ pub fn run_text_with(
     opts: &RunOptions,
     force: bool,
 ) -> Result<PathBuf, ExperimentError> {
-    let spec = Spec::parse(text, path)?;
+    run_text_cost(text, path, opts, force, None)
+}
+
+/// [`run_text_with`] with the cost measure `cost` replacing the file's `[plot] cost` (`--cost`).
+pub fn run_text_cost(
+    text: &str,
+    path: &Path,
+    opts: &RunOptions,
+    force: bool,
+    cost: Option<spec::Cost>,
+) -> Result<PathBuf, ExperimentError> {
+    let mut spec = Spec::parse(text, path)?;
+    if let Some(c) = cost {
+        spec.plot.cost = c;
+    }
     if let Some((i, n)) = opts.shard {
         if n == 0 || i >= n {
             return Err(ExperimentError::Input(format!(
@@ -218,6 +244,9 @@ pub fn run_text_with(
     let mut inputs = vec![path, spec.scene.as_path()];
     if let Reference::Scene(r) = &spec.reference {
         inputs.push(r.path.as_path());
+    }
+    if let Reference::File { path, .. } = &spec.reference {
+        inputs.push(path.as_path());
     }
     let staged = folder::stage(&out, "experiment", &inputs, &["results.csv", "meta.json"], force).map_err(
         |e| match e {
@@ -309,6 +338,8 @@ fn experiment_provenance(spec: &Spec, path: &Path, text: &str, opts: &RunOptions
     let mut options = std::collections::BTreeMap::new();
     options.insert("jobs".to_string(), serde_json::json!(opts.jobs));
     options.insert("shard".to_string(), serde_json::json!(opts.shard));
+    options.insert("cost".to_string(), serde_json::json!(spec.plot.cost.name()));
+    options.insert("repeats".to_string(), serde_json::json!(spec.repeats));
     let mut p = Provenance::new(&spec.scene, &[], options);
     p.experiment = Some(path.display().to_string());
     p.experiment_sha256 = Some(sha256_hex(text.as_bytes()));
@@ -403,7 +434,15 @@ pub fn merge_with(dirs: &[PathBuf], out: &Path, force: bool) -> Result<(), Exper
     let staged = folder::stage(out, "merge", &inputs, &["results.csv", "meta.json"], force)?;
     let metas = read_metas(dirs)?;
     let first = metas[0].clone();
-    let spec = Spec::parse(&first.experiment_text, Path::new(&first.experiment_file))?;
+    let mut spec = Spec::parse(&first.experiment_text, Path::new(&first.experiment_file))?;
+    // `--cost` of the shards' runs
+    let cost = first
+        .provenance
+        .as_ref()
+        .and_then(|p| p.options.get("cost")?.as_str().and_then(spec::Cost::from_name));
+    if let Some(c) = cost {
+        spec.plot.cost = c;
+    }
     let mut shards = read_shards(dirs, &metas, &spec)?;
     shards.rows.sort_by_key(|r| r.run_index);
     shards.stability.sort_by_key(|r| r.task_index);

@@ -5,7 +5,7 @@
 use super::data::{EnergySeries, ResultRow, StabRow};
 use super::lookup;
 use super::plot::{self, Kind, Plot, Scale, Series};
-use super::spec::{render_value, ErrorNorm, Reference, Spec, StabilitySpec};
+use super::spec::{render_value, Cost, ErrorNorm, Reference, Spec, StabilitySpec};
 use super::Meta;
 use crate::divergence::DivergenceKind;
 use std::fmt::Write as _;
@@ -104,7 +104,9 @@ struct Order {
 fn orders(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize]) -> Vec<Order> {
     spec.integrators
         .iter()
-        .map(|name| {
+        .enumerate()
+        .filter(|(ii, _)| !spec.sweeps_tolerance(*ii))
+        .map(|(_, name)| {
             let pts = order_points(rows, name, combo_rows);
             let local = if pts.len() >= 2 {
                 loglog_slope(&pts[..2])
@@ -152,26 +154,100 @@ fn target_error(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize]) -> Option
     Some(10f64.powf(mins[k - 1].log10().ceil()))
 }
 
-/// The cheapest run of each integrator reaching `target`: (integrator, wall_s, force evals, dt).
-fn cost_at(
-    spec: &Spec,
-    rows: &[ResultRow],
-    combo_rows: &[usize],
-    target: f64,
-) -> Vec<(String, f64, usize, f64)> {
+/// The cheapest run of one integrator reaching a target error.
+#[derive(Clone, Debug)]
+pub struct CostPoint {
+    /// the integrator
+    pub integrator: String,
+    /// the cost: the median wall time (s) or the force evaluations
+    pub cost: f64,
+    /// the cost's spread over the timed repeats (wall: fastest and slowest; nfe: the count twice)
+    pub spread: (f64, f64),
+    /// force evaluations
+    pub nfe: usize,
+    /// the median wall time (s)
+    pub wall_s: f64,
+    /// the step (s), or the output interval of an adaptive run
+    pub dt: f64,
+    /// the relative tolerance of an adaptive run
+    pub rtol: Option<f64>,
+}
+
+/// The cost of row `r` under `cost`, and its spread.
+fn cost_of(r: &ResultRow, cost: Cost) -> (f64, (f64, f64)) {
+    match cost {
+        Cost::Wall => (r.wall_s, (r.wall_s_min.min(r.wall_s), r.wall_s_max.max(r.wall_s))),
+        Cost::Nfe => {
+            let n = r.force_evals as f64;
+            (n, (n, n))
+        }
+    }
+}
+
+/// The cheapest run of each integrator reaching `target` under the experiment's cost, sorted
+/// by cost.
+pub fn cost_at(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize], target: f64) -> Vec<CostPoint> {
     let mut out = Vec::new();
     for name in &spec.integrators {
         let best = combo_rows
             .iter()
             .map(|&i| &rows[i])
             .filter(|r| r.integrator == *name && r.completed() && r.error.is_some_and(|e| e <= target))
-            .min_by(|a, b| a.wall_s.partial_cmp(&b.wall_s).unwrap());
+            .min_by(|a, b| {
+                cost_of(a, spec.plot.cost)
+                    .0
+                    .total_cmp(&cost_of(b, spec.plot.cost).0)
+            });
         if let Some(r) = best {
-            out.push((name.clone(), r.wall_s, r.force_evals, r.dt));
+            let (cost, spread) = cost_of(r, spec.plot.cost);
+            out.push(CostPoint {
+                integrator: name.clone(),
+                cost,
+                spread,
+                nfe: r.force_evals,
+                wall_s: r.wall_s,
+                dt: r.dt,
+                rtol: r.rtol.filter(|_| !spec.rtols.is_empty()),
+            });
         }
     }
-    out.sort_by(|a, b| a.1.partial_cmp(&b.1).unwrap());
+    out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     out
+}
+
+/// The factors a speed verdict is rounded down to: a ratio between two of them is reported as
+/// the lower one, so that noise moves a verdict only when it crosses one of these.
+const VERDICT_STEPS: [f64; 13] = [
+    1.0, 1.2, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0, 300.0, 1000.0,
+];
+
+/// The verdict of `fast` against `slow`: "within noise of X" when their spreads overlap, else
+/// "at least N times faster than X" (N the conservative ratio, the slower's fastest over the
+/// faster's slowest, rounded down to [`VERDICT_STEPS`]; for nfe "N times fewer force
+/// evaluations than X").
+pub fn verdict(fast: &CostPoint, slow: &CostPoint, cost: Cost) -> String {
+    let x = &slow.integrator;
+    if slow.spread.0 <= fast.spread.1 {
+        return format!("within noise of {x}");
+    }
+    let ratio = slow.spread.0 / fast.spread.1.max(1e-300);
+    let n = VERDICT_STEPS
+        .iter()
+        .rev()
+        .find(|&&s| s <= ratio)
+        .copied()
+        .unwrap_or(1.0);
+    let n = if n.fract() == 0.0 {
+        format!("{n:.0}")
+    } else {
+        format!("{n}")
+    };
+    match cost {
+        Cost::Wall if n == "1" => format!("faster than {x}"),
+        Cost::Wall => format!("at least {n} times faster than {x}"),
+        Cost::Nfe if n == "1" => format!("fewer force evaluations than {x}"),
+        Cost::Nfe => format!("at least {n} times fewer force evaluations than {x}"),
+    }
 }
 
 fn combo_label(spec: &Spec, combo: &[toml::Value]) -> String {
@@ -188,6 +264,9 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
         Reference::None => "none (the `error` column is empty)".into(),
         Reference::Closed(c) => format!("the closed form `{}` computed from the scene's data", c.name()),
         Reference::Scene(r) => super::report_ladder::describe_scene_reference(r),
+        Reference::File { label, .. } => format!(
+            "the state at t_end stored in `{label}` (positions of the moving particles, and velocities when stored)"
+        ),
         Reference::Run {
             integrator,
             dt,
@@ -220,7 +299,7 @@ fn describe_reference(spec: &Spec, t_end: f64) -> String {
 pub fn write(dir: &Path, inp: &Input) -> Result<(), String> {
     let spec = inp.spec;
     let _png = plot::png_while(spec.plot.png);
-    let per_combo = spec.integrators.len() * spec.dt.len();
+    let per_combo = spec.per_combo();
     let mut md = String::new();
     let mut findings: Vec<String> = Vec::new();
     setup_section(&mut md, inp);
@@ -253,7 +332,7 @@ fn setup_section(md: &mut String, inp: &Input) {
     let spec = inp.spec;
     let rows = inp.rows;
     let t_end = inp.meta.t_end;
-    let per_combo = spec.integrators.len() * spec.dt.len();
+    let per_combo = spec.per_combo();
     let _ = writeln!(md, "# Experiment: {}\n", spec.name);
     if let Some(q) = &spec.question {
         let _ = writeln!(md, "**Question.** {q}\n");
@@ -281,6 +360,29 @@ fn setup_section(md: &mut String, inp: &Input) {
             g(t_end)
         );
     }
+    if !spec.rtols.is_empty() {
+        let adaptive: Vec<String> = (0..spec.integrators.len())
+            .filter(|&i| spec.sweeps_tolerance(i))
+            .map(|i| format!("`{}`", spec.integrators[i]))
+            .collect();
+        let atol = if spec.atols.is_empty() {
+            spec.atol
+                .map(|a| format!("atol = {}", g(a)))
+                .unwrap_or_else(|| "atol: the scene's or the default".into())
+        } else {
+            format!(
+                "atol = {}",
+                spec.atols.iter().map(|a| g(*a)).collect::<Vec<_>>().join(", ")
+            )
+        };
+        let _ = writeln!(
+            md,
+            "- tolerances rtol = {} ({atol}) for the adaptive integrators ({}), one run each with output interval dt = {} s; the fixed-step integrators run once per dt",
+            spec.rtols.iter().map(|r| g(*r)).collect::<Vec<_>>().join(", "),
+            adaptive.join(", "),
+            g(spec.dt.iter().copied().fold(0.0, f64::max))
+        );
+    }
     for (k, vals) in &spec.sweep {
         let _ = writeln!(
             md,
@@ -290,7 +392,12 @@ fn setup_section(md: &mut String, inp: &Input) {
     }
     if per_combo > 0 {
         let _ = writeln!(md, "- reference: {}", describe_reference(spec, t_end));
-        let _ = writeln!(md, "- error norm: {}", spec.error_norm.describe());
+        let _ = writeln!(
+            md,
+            "- error norm: {}; beside it results.csv holds `error_max`, the largest absolute position coordinate error over the moving particles at t_end (m), and `error_v`, the root mean square over them of |v(t_end) - v_ref(t_end)| (m/s), where the reference has them",
+            spec.error_norm.describe()
+        );
+        let _ = writeln!(md, "- {}", timing_text(spec, rows));
         let n_div = rows.iter().filter(|r| !r.completed()).count();
         let _ = writeln!(
             md,
@@ -304,6 +411,23 @@ fn setup_section(md: &mut String, inp: &Input) {
         let _ = writeln!(md, "- **reference missing**: {n}");
     }
     let _ = writeln!(md);
+}
+
+/// How the wall times were taken: repeats, serial or parallel, and the cost measure.
+fn timing_text(spec: &Spec, rows: &[ResultRow]) -> String {
+    let cost = match spec.plot.cost {
+        Cost::Wall => "cost: wall time of the step loop",
+        Cost::Nfe => "cost: force evaluations (nfe), a count that does not depend on the machine",
+    };
+    let parallel = rows.iter().any(|r| r.timing == "parallel");
+    let how = match spec.repeats {
+        Some(n) => format!(
+            "timings: every run timed {n} times after the accuracy runs, one at a time (no two timed runs shared a core); wall_s is the median, wall_s_min and wall_s_max the spread"
+        ),
+        None if parallel => "timings: one sample a run, **taken while the runs shared the cores** (--jobs > 1); set `repeats = N` for timings taken one at a time".into(),
+        None => "timings: one sample a run, taken one at a time; set `repeats = N` for a spread".into(),
+    };
+    format!("{how}; {cost}; speed verdicts say \"within noise\" when the [min, max] spreads overlap and round the conservative ratio (the slower's fastest over the faster's slowest) down to 1.2, 1.5, 2, 3, 5, 10, 20, 30, 50, 100, 300 or 1000")
 }
 
 /// One swept combination's rows, label and plot names.
@@ -344,7 +468,7 @@ fn runs_sections(
     let spec = inp.spec;
     let rows = inp.rows;
     let combos = spec.combinations();
-    let per_combo = spec.integrators.len() * spec.dt.len();
+    let per_combo = spec.per_combo();
     let has_ref = !matches!(spec.reference, Reference::None);
     let shown = combos.len().min(MAX_COMBO_PLOTS);
     for (c, combo) in combos.iter().enumerate() {
@@ -408,49 +532,84 @@ fn reference_findings(cb: &Combo, ords: &[Order], findings: &mut Vec<String>) {
             fitted.join(", ")
         ));
     }
+    let props: Vec<String> = (0..spec.integrators.len())
+        .filter(|&ii| spec.sweeps_tolerance(ii))
+        .filter_map(|ii| {
+            let name = &spec.integrators[ii];
+            let pts: Vec<(f64, f64)> = cb
+                .rows_of
+                .iter()
+                .map(|&i| &cb.rows[i])
+                .filter(|r| r.integrator == *name && r.completed())
+                .filter_map(|r| Some((r.rtol?, r.error.filter(|e| *e > ORDER_FLOOR)?)))
+                .collect();
+            loglog_slope(&pts).map(|s| format!("{name} {s:.2}"))
+        })
+        .collect();
+    if !props.is_empty() {
+        findings.push(format!(
+            "{prefix}tolerance proportionality (slope of log error against log rtol; 1 is proportional): {}.",
+            props.join(", ")
+        ));
+    }
     for target in target_errors(spec, cb.rows, &cb.rows_of) {
         let costs = cost_at(spec, cb.rows, &cb.rows_of, target);
         if let Some(s) = cost_finding(spec, &prefix, target, &costs) {
             findings.push(s);
         }
+        if let Some(s) = verdict_line(spec, &prefix, target, &costs) {
+            findings.push(s);
+        }
     }
 }
 
-/// The sentence on the cheapest integrator reaching `target` (None when none does).
-fn cost_finding(
-    spec: &Spec,
-    prefix: &str,
-    target: f64,
-    costs: &[(String, f64, usize, f64)],
-) -> Option<String> {
+/// The sentence on the cheapest integrator reaching `target` (None when none does): its cost,
+/// then the verdicts against the next cheapest and the most expensive ([`verdict`]).
+fn cost_finding(spec: &Spec, prefix: &str, target: f64, costs: &[CostPoint]) -> Option<String> {
     let unit = spec.error_norm.unit();
-    let (best, t_best, f_best, h_best) = costs.first()?;
+    let best = costs.first()?;
+    let at = match best.rtol {
+        Some(r) => format!("rtol = {}", g(r)),
+        None => format!("dt = {} s", g(best.dt)),
+    };
+    let what = match spec.plot.cost {
+        Cost::Wall => "the cheapest in wall time",
+        Cost::Nfe => "the cheapest in force evaluations",
+    };
+    let spread = match spec.plot.cost {
+        Cost::Wall => format!(
+            ", median of [{}, {}] s",
+            e3(best.spread.0.min(best.wall_s)),
+            e3(best.spread.1.max(best.wall_s))
+        ),
+        Cost::Nfe => String::new(),
+    };
     let mut s = format!(
-        "{prefix}at error ≤ {} {unit} the cheapest integrator is {best} ({} s wall time, {f_best} force evaluations, dt = {} s)",
+        "{prefix}at error ≤ {} {unit} {what} is {} ({} s wall time{spread}, {} force evaluations, {at})",
         e3(target),
-        e3(*t_best),
-        g(*h_best)
+        best.integrator,
+        e3(best.wall_s),
+        best.nfe,
     );
-    if let Some((second, t2, f2, _)) = costs.get(1) {
+    if let Some(second) = costs.get(1) {
         let _ = write!(
             s,
-            ", {:.1} times faster than {second}, the next cheapest ({:.1} times fewer force evaluations)",
-            t2 / t_best.max(1e-12),
-            *f2 as f64 / (*f_best).max(1) as f64
+            ": {} (the next cheapest)",
+            verdict(best, second, spec.plot.cost)
         );
     }
     if costs.len() > 2 {
-        let (last, tl, _, _) = costs.last().unwrap();
+        let last = costs.last().expect("three");
         let _ = write!(
             s,
-            ", and {:.1} times faster than {last}, the most expensive",
-            tl / t_best.max(1e-12)
+            " and {} (the most expensive)",
+            verdict(best, last, spec.plot.cost)
         );
     }
     let missing: Vec<&String> = spec
         .integrators
         .iter()
-        .filter(|n| !costs.iter().any(|c| &c.0 == *n))
+        .filter(|n| !costs.iter().any(|c| &c.integrator == *n))
         .collect();
     if !missing.is_empty() {
         let _ = write!(
@@ -463,6 +622,32 @@ fn cost_finding(
     Some(s + ".")
 }
 
+/// The speed verdicts alone at `target` (no measured numbers, so that two runs of the same
+/// experiment print the same line): "Verdict at error ≤ T: A is V against each other
+/// integrator reaching it", see [`verdict`].
+pub fn verdict_line(spec: &Spec, prefix: &str, target: f64, costs: &[CostPoint]) -> Option<String> {
+    let best = costs.first()?;
+    if costs.len() < 2 {
+        return None;
+    }
+    let parts: Vec<String> = costs[1..]
+        .iter()
+        .map(|c| verdict(best, c, spec.plot.cost))
+        .collect();
+    let basis = match (spec.plot.cost, spec.repeats) {
+        (Cost::Nfe, _) => "force evaluations".to_string(),
+        (Cost::Wall, Some(n)) => format!("wall time, {n} repeats"),
+        (Cost::Wall, None) => "wall time, one sample each: not a stable verdict, set `repeats`".to_string(),
+    };
+    Some(format!(
+        "{prefix}Verdict at error ≤ {} {} ({basis}): {} is {}.",
+        e3(target),
+        spec.error_norm.unit(),
+        best.integrator,
+        parts.join(", ")
+    ))
+}
+
 /// For each integrator that diverged in the combination: at which steps.
 fn divergence_findings(cb: &Combo, findings: &mut Vec<String>) {
     for name in &cb.spec.integrators {
@@ -471,15 +656,21 @@ fn divergence_findings(cb: &Combo, findings: &mut Vec<String>) {
             .iter()
             .map(|&i| &cb.rows[i])
             .filter(|r| r.integrator == *name && !r.completed())
-            .map(|r| r.dt)
+            .map(|r| r.rtol.filter(|_| !cb.spec.rtols.is_empty()).unwrap_or(r.dt))
             .collect();
+        let ii = cb.spec.integrators.iter().position(|n| n == name).unwrap_or(0);
+        let (what, unit, n) = if cb.spec.sweeps_tolerance(ii) {
+            ("rtol", "", cb.spec.rtols.len())
+        } else {
+            ("dt", " s", cb.spec.dt.len())
+        };
+        let tried = if what == "dt" { "steps" } else { "tolerances" };
         if !div.is_empty() {
             findings.push(format!(
-                "{}{name} diverged at dt = {} s ({} of the {} steps tried).",
+                "{}{name} diverged at {what} = {}{unit} ({} of the {n} {tried} tried).",
                 cb.prefix(),
                 div.iter().map(|h| g(*h)).collect::<Vec<_>>().join(", "),
                 div.len(),
-                cb.spec.dt.len()
             ));
         }
     }
@@ -490,28 +681,38 @@ fn divergence_findings(cb: &Combo, findings: &mut Vec<String>) {
 fn combo_series(cb: &Combo) -> (Vec<Series>, Vec<Series>) {
     let mut wp = Vec::new();
     let mut eh = Vec::new();
-    for name in &cb.spec.integrators {
+    let spec = cb.spec;
+    for (ii, name) in spec.integrators.iter().enumerate() {
+        let by_tol = spec.sweeps_tolerance(ii);
         let mut pts: Vec<(f64, f64, f64)> = cb
             .rows_of
             .iter()
             .map(|&i| &cb.rows[i])
             .filter(|r| r.integrator == *name && r.completed())
             .filter_map(|r| {
+                let x = if by_tol { r.rtol.unwrap_or(r.dt) } else { r.dt };
                 r.error
                     .filter(|e| *e > 0.0 && e.is_finite())
-                    .map(|e| (r.dt, r.wall_s.max(1e-9), e))
+                    .map(|e| (x, cost_of(r, spec.plot.cost).0.max(1e-9), e))
             })
             .collect();
-        pts.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());
+        pts.sort_by(|a, b| b.0.total_cmp(&a.0));
         if pts.is_empty() {
             continue;
         }
         wp.push(Series {
-            label: name.clone(),
+            label: if by_tol {
+                format!("{name} (rtol sweep)")
+            } else {
+                name.clone()
+            },
             points: pts.iter().map(|p| (p.1, p.2)).collect(),
             kind: Kind::LinePoints,
             color: color_of(name),
         });
+        if by_tol {
+            continue;
+        }
         eh.push(Series {
             label: name.clone(),
             points: pts.iter().map(|p| (p.0, p.2)).collect(),
@@ -546,8 +747,17 @@ fn combo_plots(dir: &Path, cb: &Combo, body: &mut String) -> Result<(), String> 
     plot::draw(
         &dir.join(&f1),
         &Plot::log_log(
-            format!("Work-precision: error against wall time{title_tail}"),
-            "wall time of the run (s)".into(),
+            format!(
+                "Work-precision: error against {}{title_tail}",
+                match spec.plot.cost {
+                    Cost::Wall => "wall time",
+                    Cost::Nfe => "force evaluations",
+                }
+            ),
+            match spec.plot.cost {
+                Cost::Wall => "wall time of the run (s)".into(),
+                Cost::Nfe => "force evaluations, nfe".into(),
+            },
             format!("error, {} ({unit})", spec.error_norm.name()),
             wp,
         ),
@@ -558,6 +768,12 @@ fn combo_plots(dir: &Path, cb: &Combo, body: &mut String) -> Result<(), String> 
         kind: Kind::Dashed,
         color: 9,
     });
+    if eh.len() == 1 {
+        // every integrator sweeps tolerances: no error-against-step plot
+        let _ = writeln!(body, "## Work-precision{title_tail}\n");
+        let _ = writeln!(body, "![work-precision]({f1})\n");
+        return Ok(());
+    }
     let f2 = format!("error_vs_h{suffix}.svg");
     plot::draw(
         &dir.join(&f2),
@@ -571,7 +787,11 @@ fn combo_plots(dir: &Path, cb: &Combo, body: &mut String) -> Result<(), String> 
     let _ = writeln!(body, "## Work-precision{title_tail}\n");
     let _ = writeln!(
         body,
-        "Error against the wall time of each run (log-log; one line per integrator, one point per step, down and left is better).\n"
+        "Error against the {} of each run (log-log; one line per integrator, one point per step, or per tolerance for an adaptive integrator's rtol sweep; down and left is better).\n",
+        match spec.plot.cost {
+            Cost::Wall => "wall time (the median of the timed repeats)",
+            Cost::Nfe => "force evaluations",
+        }
     );
     let _ = writeln!(body, "![work-precision]({f1})\n");
     let _ = writeln!(body, "## Error against step{title_tail}\n");
@@ -1020,20 +1240,25 @@ fn results_section(body: &mut String, spec: &Spec, rows: &[ResultRow]) {
     for (k, _) in &spec.sweep {
         let _ = write!(body, " {k} |");
     }
-    let _ = writeln!(body, " status | steps | wall (s) | error ({unit}) | max rel. energy drift | force evals | Newton its | factorizations |");
-    let _ = writeln!(body, "|{}", "---|".repeat(11 + spec.sweep.len()));
+    let _ = writeln!(body, " status | steps | wall (s) | error ({unit}) | error_max (m) | max rel. energy drift | force evals | Newton its | factorizations |");
+    let _ = writeln!(body, "|{}", "---|".repeat(12 + spec.sweep.len()));
     for r in rows.iter().take(limit) {
-        let _ = write!(body, "| {} | {} | {} |", r.run_index, r.integrator, g(r.dt));
+        let dt = match r.rtol.filter(|_| !spec.rtols.is_empty()) {
+            Some(rt) => format!("{} (rtol {})", g(r.dt), g(rt)),
+            None => g(r.dt),
+        };
+        let _ = write!(body, "| {} | {} | {dt} |", r.run_index, r.integrator);
         for v in &r.sweep {
             let _ = write!(body, " {v} |");
         }
         let _ = writeln!(
             body,
-            " {} | {} | {} | {} | {} | {} | {} | {} |",
+            " {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.status,
             r.steps,
             e3(r.wall_s),
             r.error.map(e3).unwrap_or_else(|| "–".into()),
+            r.more_errors.max.map(e3).unwrap_or_else(|| "–".into()),
             r.energy_max_rel_drift.map(e3).unwrap_or_else(|| "–".into()),
             r.force_evals,
             r.newton_iterations,

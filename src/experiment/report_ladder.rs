@@ -63,8 +63,11 @@ fn curves(spec: &Spec, rows: &[ResultRow], ki: usize) -> Vec<Curve> {
         if !others.is_empty() {
             let _ = write!(label, ", {}", others.join(", "));
         }
-        if spec.dt.len() > 1 {
-            let _ = write!(label, ", dt = {}", spec.dt[d]);
+        let level = spec.levels(ii)[d];
+        if let Some((rt, _)) = level.tol {
+            let _ = write!(label, ", rtol = {rt}");
+        } else if spec.dt.len() > 1 {
+            let _ = write!(label, ", dt = {}", level.dt);
         }
         let ks: f64 = row.sweep.get(ki).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);
         match out.iter_mut().find(|(l, _)| *l == label) {

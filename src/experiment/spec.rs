@@ -131,6 +131,15 @@ pub enum Reference {
     /// runs of another scene (`[reference] scene = "other.toml"`): the distance to, e.g., the
     /// rigid-rod solution of a spring scene
     Scene(SceneRef),
+    /// a stored state at t_end (`[reference] file = "state.txt"`): one number a line (`#`
+    /// comments), the positions of the moving particles (x1, y1, ..., in particle order) and
+    /// optionally their velocities after them, e.g. a peer's reference solution
+    File {
+        /// the path as written
+        label: String,
+        /// the path resolved against the experiment file's folder
+        path: PathBuf,
+    },
 }
 
 /// `[reference] scene = ...`: another scene (with its own overrides) that the runs are measured
@@ -207,9 +216,51 @@ pub struct PlotSpec {
     pub energy_axis: Option<String>,
     /// also write every plot as PNG beside its SVG
     pub png: bool,
+    /// `cost = "wall" | "nfe"`: the x axis of the work-precision diagram and the measure of the
+    /// cost verdicts (default wall time)
+    pub cost: Cost,
     /// `ladder = "KEY"`: the swept stiffness of the stiffness ladder's plots (iterations per step
     /// and error against it, [`super::report_ladder`])
     pub ladder: Option<String>,
+}
+
+/// What a run's cost is measured in: the work-precision diagram's x axis and the verdicts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Cost {
+    /// wall time of the step loop (s): the median of the timed repeats
+    #[default]
+    Wall,
+    /// force evaluations (CVODE's `nfe`): a count that does not depend on the machine
+    Nfe,
+}
+
+impl Cost {
+    /// The cost named `name` (`--cost`, `[plot] cost`).
+    pub fn from_name(name: &str) -> Option<Cost> {
+        match name {
+            "wall" => Some(Cost::Wall),
+            "nfe" => Some(Cost::Nfe),
+            _ => None,
+        }
+    }
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Cost::Wall => "wall",
+            Cost::Nfe => "nfe",
+        }
+    }
+}
+
+/// One run's step and tolerances within a combination: a fixed-step integrator runs once per
+/// `dt`; with a tolerance sweep (`rtol = [...]`) an adaptive one runs once per tolerance, with the
+/// largest `dt` as its output interval (and first step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Level {
+    /// the step (s): fixed, or the output interval of an adaptive run
+    pub dt: f64,
+    /// the swept (rtol, atol) of an adaptive run (atol None: the experiment's or scene's default)
+    pub tol: Option<(f64, Option<f64>)>,
 }
 
 /// A parsed experiment file.
@@ -240,6 +291,13 @@ pub struct Spec {
     pub rtol: Option<f64>,
     /// rk45 absolute tolerance of the runs
     pub atol: Option<f64>,
+    /// `rtol = [...]`: the tolerance sweep of the adaptive integrators (empty: none)
+    pub rtols: Vec<f64>,
+    /// `atol = [...]` beside a tolerance sweep: one for each rtol (empty: `atol` for all)
+    pub atols: Vec<f64>,
+    /// `repeats = N`: each run is timed N times, one at a time (None: one sample, taken while
+    /// the runs share the pool)
+    pub repeats: Option<usize>,
     /// swept dotted paths and their values (in file order)
     pub sweep: Vec<(String, Vec<Value>)>,
     /// what `error` is measured against
@@ -402,7 +460,8 @@ fn join(path: &str, key: &str) -> String {
 }
 
 /// The top-level keys of an experiment file.
-const TOP_KEYS: [&str; 16] = [
+const TOP_KEYS: [&str; 17] = [
+    "repeats",
     "name",
     "question",
     "scene",
@@ -514,6 +573,29 @@ impl Ctx<'_> {
         })
     }
 
+    /// `rtol` / `atol` (`key`): one tolerance (`(Some, [])`), or a list of distinct ones swept
+    /// (`(None, list)`).
+    fn tolerances(&self, doc: &toml::Table, key: &str) -> Result<(Option<f64>, Vec<f64>), ExperimentError> {
+        match doc.get(key) {
+            None => Ok((None, Vec::new())),
+            Some(Value::Array(a)) => {
+                let mut out: Vec<f64> = Vec::new();
+                for (i, x) in a.iter().enumerate() {
+                    let r = self.pos(x, &format!("{key}[{i}]"))?;
+                    if key == "rtol" && out.contains(&r) {
+                        return Err(self.bad(&format!("{key}[{i}]"), format!("{r} is listed twice")));
+                    }
+                    out.push(r);
+                }
+                if out.is_empty() {
+                    return Err(self.bad(key, "needs at least one tolerance"));
+                }
+                Ok((None, out))
+            }
+            Some(v) => Ok((Some(self.pos(v, key)?), Vec::new())),
+        }
+    }
+
     /// `[sweep]`: dotted paths and their values (numbers, finite or `inf`; strings; booleans), in
     /// file order.
     fn sweep(&self, v: &Value) -> Result<Vec<(String, Vec<Value>)>, ExperimentError> {
@@ -554,8 +636,30 @@ impl Ctx<'_> {
         self.keys(
             t,
             "reference",
-            &["integrator", "rtol", "atol", "dt", "closed_form", "scene", "set"],
+            &[
+                "integrator",
+                "rtol",
+                "atol",
+                "dt",
+                "closed_form",
+                "scene",
+                "set",
+                "file",
+            ],
         )?;
+        if let Some(f) = t.get("file") {
+            if let Some(k) = t.keys().find(|k| *k != "file") {
+                return Err(self.bad(&format!("reference.{k}"), "not allowed with `file`"));
+            }
+            let label = self.string(f, "reference.file")?;
+            if label.is_empty() {
+                return Err(self.bad("reference.file", "expected a file, relative to this file"));
+            }
+            return Ok(Reference::File {
+                path: base.join(&label),
+                label,
+            });
+        }
         if t.contains_key("scene") {
             return self.scene_reference(t, base);
         }
@@ -711,6 +815,15 @@ impl Ctx<'_> {
                 })?
             }
         };
+        if matches!(reference, Reference::File { .. }) && !matches!(error_norm, ErrorNorm::FinalRms) {
+            return Err(self.bad(
+                "error_norm",
+                format!(
+                    "a stored reference (`reference.file`) holds the state at t_end only: \"{}\" needs a reference run or a closed form",
+                    error_norm.name()
+                ),
+            ));
+        }
         let oscillating = matches!(reference, Reference::Closed(c) if c.oscillates());
         if error_norm == ErrorNorm::Phase && !oscillating {
             return Err(self.bad(
@@ -894,8 +1007,18 @@ impl Ctx<'_> {
                 "energy_axis",
                 "png",
                 "ladder",
+                "cost",
             ],
         )?;
+        if let Some(v) = t.get("cost") {
+            let s = self.string(v, "plot.cost")?;
+            plot.cost = Cost::from_name(&s).ok_or_else(|| {
+                self.bad(
+                    "plot.cost",
+                    format!("expected \"wall\" or \"nfe\", found \"{s}\""),
+                )
+            })?;
+        }
         plot.energy_dt = self.opt_pos(t, "plot", "energy_dt")?;
         if let Some(h) = plot.energy_dt {
             if !dt.contains(&h) {
@@ -1033,8 +1156,28 @@ impl Spec {
             Some(v) => return Err(cx.bad("every", format!("expected an integer >= 1, found {v}"))),
             None => None,
         };
-        let rtol = cx.opt_pos(&doc, "", "rtol")?;
-        let atol = cx.opt_pos(&doc, "", "atol")?;
+        let (rtol, rtols) = cx.tolerances(&doc, "rtol")?;
+        let (atol, atols) = cx.tolerances(&doc, "atol")?;
+        if !atols.is_empty() && atols.len() != rtols.len() {
+            return Err(cx.bad(
+                "atol",
+                format!(
+                    "a list of absolute tolerances needs one for each rtol: {} for {} rtol",
+                    atols.len(),
+                    rtols.len()
+                ),
+            ));
+        }
+        let repeats = match doc.get("repeats") {
+            Some(Value::Integer(k)) if (1..=1000).contains(k) => Some(*k as usize),
+            Some(v) => {
+                return Err(cx.bad(
+                    "repeats",
+                    format!("expected an integer from 1 to 1000, found {v}"),
+                ))
+            }
+            None => None,
+        };
         let sweep = match doc.get("sweep") {
             Some(v) => cx.sweep(v)?,
             None => Vec::new(),
@@ -1066,6 +1209,9 @@ impl Spec {
             every,
             rtol,
             atol,
+            rtols,
+            atols,
+            repeats,
             sweep,
             reference,
             error_norm,
@@ -1102,22 +1248,70 @@ impl Spec {
             .collect()
     }
 
-    /// Number of runs: combinations x integrators x steps.
-    pub fn n_runs(&self) -> usize {
-        self.combinations().len() * self.integrators.len() * self.dt.len()
+    /// Whether integrator `ii` runs once per tolerance of the sweep (adaptive, with `rtol = [...]`).
+    pub fn sweeps_tolerance(&self, ii: usize) -> bool {
+        !self.rtols.is_empty() && lookup::integrator_info(&self.integrators[ii]).is_some_and(|i| i.adaptive)
     }
 
-    /// The (combination, integrator, dt) of run `index`.
+    /// The runs of integrator `ii` in each combination: one per dt, or one per swept tolerance
+    /// (see [`Level`]).
+    pub fn levels(&self, ii: usize) -> Vec<Level> {
+        if self.sweeps_tolerance(ii) {
+            let dt = self.dt.iter().copied().fold(0.0, f64::max);
+            self.rtols
+                .iter()
+                .enumerate()
+                .map(|(k, &r)| Level {
+                    dt,
+                    tol: Some((r, self.atols.get(k).copied())),
+                })
+                .collect()
+        } else {
+            self.dt.iter().map(|&dt| Level { dt, tol: None }).collect()
+        }
+    }
+
+    /// Runs in each combination: the sum over the integrators of their [`Spec::levels`].
+    pub fn per_combo(&self) -> usize {
+        (0..self.integrators.len()).map(|ii| self.levels(ii).len()).sum()
+    }
+
+    /// Number of runs: combinations x the runs of each combination.
+    pub fn n_runs(&self) -> usize {
+        self.combinations().len() * self.per_combo()
+    }
+
+    /// The (integrator, level) of the `k`-th run of a combination.
+    pub fn in_combo(&self, k: usize) -> (usize, usize) {
+        let mut k = k;
+        for ii in 0..self.integrators.len() {
+            let n = self.levels(ii).len();
+            if k < n {
+                return (ii, k);
+            }
+            k -= n;
+        }
+        (self.integrators.len().saturating_sub(1), 0)
+    }
+
+    /// The (combination, integrator, level) of run `index` (the level indexes [`Spec::levels`]).
     pub fn run_at(&self, index: usize) -> (usize, usize, usize) {
-        let (ni, nd) = (self.integrators.len(), self.dt.len());
-        (index / (ni * nd), (index / nd) % ni, index % nd)
+        let per = self.per_combo().max(1);
+        let (ii, d) = self.in_combo(index % per);
+        (index / per, ii, d)
+    }
+
+    /// The step and tolerances of run `index`.
+    pub fn level_of(&self, index: usize) -> Level {
+        let (_, ii, d) = self.run_at(index);
+        self.levels(ii)[d]
     }
 
     /// Number of reference solutions: one per combination, or with `[reference] scene` one per
-    /// (integrator, dt) with `integrator = "same"` and a single one otherwise.
+    /// run of a combination with `integrator = "same"` and a single one otherwise.
     pub fn n_references(&self) -> usize {
         match &self.reference {
-            Reference::Scene(r) if r.integrator.is_none() => self.integrators.len() * self.dt.len(),
+            Reference::Scene(r) if r.integrator.is_none() => self.per_combo(),
             Reference::Scene(_) => 1,
             _ => self.combinations().len(),
         }
@@ -1125,9 +1319,9 @@ impl Spec {
 
     /// The reference solution run `index` is measured against (see [`Spec::n_references`]).
     pub fn reference_of(&self, index: usize) -> usize {
-        let (c, ii, d) = self.run_at(index);
+        let (c, _, _) = self.run_at(index);
         match &self.reference {
-            Reference::Scene(r) if r.integrator.is_none() => ii * self.dt.len() + d,
+            Reference::Scene(r) if r.integrator.is_none() => index % self.per_combo().max(1),
             Reference::Scene(_) => 0,
             _ => c,
         }
@@ -1180,7 +1374,9 @@ impl Spec {
             .as_ref()
             .is_none_or(|l| l.contains(&self.integrators[i]));
         let all = super::constraint_metrics::keeps_all_energy(&self.constraint_metrics);
-        (all || (c == self.energy_combination() && Some(self.dt[d]) == self.energy_dt())) && names_ok
+        let dt = self.levels(i)[d].dt;
+        let first_level = d == 0 || !self.sweeps_tolerance(i);
+        (all || (c == self.energy_combination() && Some(dt) == self.energy_dt() && first_level)) && names_ok
     }
 }
 

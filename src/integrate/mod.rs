@@ -219,8 +219,9 @@ pub struct IntegratorStats {
     /// SHAKE sweeps of the position projection inside the step (symplectic Euler, Verlet)
     pub projection_sweeps: usize,
     /// Newton solves that ended without a solution (not converged in the iteration limit, no
-    /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A run
-    /// stops at its first failed step, so a run reports 0 or 1
+    /// descent, a failed factorization or solve, a non-finite iterate); CVODE's `ncfn`. A
+    /// fixed-step run stops at its first failed solve, so it reports 0 or 1; an adaptive method
+    /// retries the step with a smaller one and counts every failure it recovered from
     pub newton_failures: usize,
     /// the largest condition estimate of the Newton matrices factorized (the pivot ratio of
     /// `crate::linalg::direct::pivot_ratio`; 0 when none was measured); kept as a maximum

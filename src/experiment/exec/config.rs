@@ -38,3 +38,14 @@ pub fn reference_dt(spec: &Spec, t_end: f64) -> f64 {
 pub fn every_for(spec: &Spec, n_steps: usize) -> usize {
     spec.every.unwrap_or_else(|| (n_steps / 500).max(1))
 }
+
+/// The swept tolerances `tol` of a run's [`crate::experiment::spec::Level`] into `opts` (an
+/// absent atol keeps the experiment's or scene's).
+pub fn apply_tolerances(opts: &mut Options, tol: Option<(f64, Option<f64>)>) {
+    if let Some((r, a)) = tol {
+        opts.rtol = r;
+        if let Some(a) = a {
+            opts.atol = a;
+        }
+    }
+}

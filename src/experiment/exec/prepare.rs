@@ -18,6 +18,9 @@ pub struct Prepared {
     pub t_end: f64,
     /// the reference scene, with its `set` overrides (`[reference] scene = ...`)
     pub reference_scene: Option<Scene>,
+    /// the stored state of `[reference] file = ...`: positions and (when stored) velocities of
+    /// the moving particles
+    pub reference_file: Option<(Vec<f64>, Option<Vec<f64>>)>,
 }
 
 /// Loads and checks the scene of every combination: all bad input is found here, before anything
@@ -88,6 +91,10 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
         Reference::Scene(r) => Some(reference_scene(spec, r, &scenes)?),
         _ => None,
     };
+    let reference_file = match &spec.reference {
+        Reference::File { label, path } => Some(reference_file(spec, label, path, &scenes[0])?),
+        _ => None,
+    };
     check_budgets(spec, &scenes, t_end)?;
     if let Some(rs) = &reference_scene {
         check_reference_budgets(spec, rs, t_end)?;
@@ -97,7 +104,54 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
         closed,
         t_end,
         reference_scene,
+        reference_file,
     })
+}
+
+/// Reads `[reference] file`: one number a line (blank lines and `#` comments skipped), the
+/// positions of the moving particles of `sc` and optionally their velocities.
+fn reference_file(
+    spec: &Spec,
+    label: &str,
+    path: &std::path::Path,
+    sc: &Scene,
+) -> Result<(Vec<f64>, Option<Vec<f64>>), ExperimentError> {
+    let bad = |m: String| ExperimentError::Input(format!("{}: reference.file: {label}: {m}", spec.label));
+    let text = crate::limits::read_input(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
+    let mut vals = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let l = line.split('#').next().unwrap_or("").trim();
+        if l.is_empty() {
+            continue;
+        }
+        let x: f64 = l
+            .parse()
+            .map_err(|_| bad(format!("line {}: not a number: \"{l}\"", i + 1)))?;
+        if !x.is_finite() {
+            return Err(bad(format!("line {}: not a finite number: {l}", i + 1)));
+        }
+        vals.push(x);
+    }
+    let (_, dims) = moving_shape(sc);
+    let n: usize = dims.iter().sum();
+    if sc.state.x.len() != sc.state.v.len() {
+        return Err(bad(
+            "a stored reference needs a scene of particles (no rigid bodies)".into(),
+        ));
+    }
+    if vals.len() == n {
+        Ok((vals, None))
+    } else if vals.len() == 2 * n {
+        let v = vals.split_off(n);
+        Ok((vals, Some(v)))
+    } else {
+        Err(bad(format!(
+            "holds {} numbers; the scene's {} moving particles need {n} (positions) or {} (positions and velocities)",
+            vals.len(),
+            dims.len(),
+            2 * n
+        )))
+    }
 }
 
 /// The moving bodies of `sc` and the length of each one's point (its dimension).

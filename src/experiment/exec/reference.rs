@@ -8,9 +8,10 @@
 //! `sqrt(1/n sum_k |x_k(t) - y_k(t)|^2)` over the n moving particles, x of the run, y of the
 //! reference scene's run.
 
+use super::super::data::MoreErrors;
 use super::super::spec::{ErrorNorm, Reference, SceneRef, Spec};
 use super::closed::ClosedData;
-use super::config::{reference_dt, run_config};
+use super::config::{apply_tolerances, reference_dt, run_config};
 use super::prepare::Prepared;
 use crate::experiment::lookup;
 use crate::run::{simulate, Outcome};
@@ -28,6 +29,16 @@ pub enum RefSolution {
     },
     /// a closed form
     Closed(ClosedData),
+    /// a stored state at `t`: positions and (when stored) velocities of the whole system (the
+    /// fixed particles' from the scene)
+    File {
+        /// the time of the state (s)
+        t: f64,
+        /// positions
+        x: Vec<f64>,
+        /// velocities
+        v: Option<Vec<f64>>,
+    },
     /// a run of another scene, whose moving particles are paired in order with the run's
     Scene {
         /// the reference scene's run
@@ -160,7 +171,52 @@ impl RefSolution {
                 run_positions_at(outcome, (sc.state.x.len(), sc.state.v.len()), t)
             }
             RefSolution::Scene { outcome, nx, nv, .. } => run_positions_at(outcome, (*nx, *nv), t),
+            RefSolution::File { t: tr, x, .. } => {
+                ((t - tr).abs() <= 1e-9 * tr.abs().max(1.0)).then(|| x.clone())
+            }
         }
+    }
+
+    /// Velocities of the whole system at the end time `t_end` of a completed run (None when the
+    /// reference has none there: another scene, a file of positions only).
+    fn velocities_at_end(&self, sc: &Scene, t_end: f64) -> Option<Vec<f64>> {
+        match self {
+            RefSolution::Closed(d) => Some(d.state(t_end).1),
+            RefSolution::Run { outcome } => {
+                let t = outcome.state.t;
+                ((t - t_end).abs() <= 1e-9 * t_end.abs().max(1.0)
+                    && outcome.state.v.len() == sc.state.v.len())
+                .then(|| outcome.state.v.clone())
+            }
+            RefSolution::File { v, .. } => v.clone(),
+            _ => None,
+        }
+    }
+
+    /// The further norms of a completed run `o` at t_end: the largest absolute position
+    /// coordinate error and the RMS velocity error over the moving particles (particles only:
+    /// None for rigid bodies and against another scene).
+    pub fn more_errors(&self, sc: &Scene, o: &Outcome, t_end: f64) -> MoreErrors {
+        if matches!(self, RefSolution::Scene { .. } | RefSolution::Missing(_))
+            || sc.state.x.len() != sc.state.v.len()
+        {
+            return MoreErrors::default();
+        }
+        let lay = &sc.system.layout;
+        let moving: Vec<usize> = (0..lay.n_bodies()).filter(|&b| !lay.is_fixed(b)).collect();
+        let max = self.positions_at(sc, t_end).map(|xr| {
+            let mut m: f64 = 0.0;
+            for &b in &moving {
+                for (a, r) in lay.point(&o.state.x, b).iter().zip(lay.point(&xr, b)) {
+                    m = m.max((a - r).abs());
+                }
+            }
+            m
+        });
+        let velocity = self
+            .velocities_at_end(sc, t_end)
+            .map(|vr| moving_rms(&sc.system, &o.state.v, &vr));
+        MoreErrors { max, velocity }
     }
 
     /// The distance between the run's positions `x` (of scene `sc`) and the reference's `xr`:
@@ -187,6 +243,7 @@ impl RefSolution {
             RefSolution::Run { outcome } | RefSolution::Scene { outcome, .. } => {
                 Some(outcome.summary.energy.final_)
             }
+            RefSolution::File { .. } => None,
             RefSolution::Closed(d) => {
                 let (x, v) = d.state(t_end);
                 let mut e = Energies::default();
@@ -248,7 +305,7 @@ pub fn reference(spec: &Spec, prep: &Prepared, key: usize) -> RefSolution {
                 &prep.scenes[key],
                 integrator,
                 h,
-                Some((*rtol, *atol)),
+                Tol::Given(*rtol, *atol),
                 prep.t_end,
             ) {
                 Ok(o) => RefSolution::Run { outcome: Box::new(o) },
@@ -256,7 +313,29 @@ pub fn reference(spec: &Spec, prep: &Prepared, key: usize) -> RefSolution {
             }
         }
         Reference::Scene(r) => scene_reference(spec, prep, r, key),
+        Reference::File { .. } => file_reference(prep, key),
     }
+}
+
+/// The stored state of `[reference] file`, scattered into the moving particles of the scene of
+/// combination `key` (the fixed ones keep the scene's state).
+fn file_reference(prep: &Prepared, key: usize) -> RefSolution {
+    let sc = &prep.scenes[key];
+    let (xs, vs) = prep.reference_file.as_ref().expect("prepared");
+    let lay = &sc.system.layout;
+    let mut x = sc.state.x.clone();
+    let mut v = vs.as_ref().map(|_| sc.state.v.clone());
+    let mut k = 0usize;
+    for b in (0..lay.n_bodies()).filter(|&b| !lay.is_fixed(b)) {
+        let o = lay.x_offset(b);
+        let d = lay.point(&sc.state.x, b).len();
+        x[o..o + d].copy_from_slice(&xs[k..k + d]);
+        if let (Some(v), Some(vs)) = (v.as_mut(), vs.as_ref()) {
+            v[o..o + d].copy_from_slice(&vs[k..k + d]);
+        }
+        k += d;
+    }
+    RefSolution::File { t: prep.t_end, x, v }
 }
 
 /// Reference `key` of `[reference] scene`: with `integrator = "same"`, the run of the reference
@@ -265,13 +344,14 @@ fn scene_reference(spec: &Spec, prep: &Prepared, r: &SceneRef, key: usize) -> Re
     let rs = prep.reference_scene.as_ref().expect("prepared");
     let (integrator, h, tol) = match &r.integrator {
         None => {
-            let nd = spec.dt.len().max(1);
-            (spec.integrators[key / nd].clone(), spec.dt[key % nd], None)
+            let (ii, d) = spec.in_combo(key);
+            let level = spec.levels(ii)[d];
+            (spec.integrators[ii].clone(), level.dt, Tol::Level(level.tol))
         }
         Some(name) => (
             name.clone(),
             r.dt.unwrap_or_else(|| reference_dt(spec, prep.t_end)),
-            Some((r.rtol, r.atol)),
+            Tol::Given(r.rtol, r.atol),
         ),
     };
     match reference_run(spec, rs, &integrator, h, tol, prep.t_end) {
@@ -285,26 +365,36 @@ fn scene_reference(spec: &Spec, prep: &Prepared, r: &SceneRef, key: usize) -> Re
     }
 }
 
-/// A reference run of `integrator` with step `h` on `sc`, recording every step for
-/// `max-sampled`; why it is missing when it diverged. `tol`: the reference's (`rtol`, `atol`)
-/// (default rtol 1e-10 when adaptive, atol = rtol / 1000), or None for the runs' own options
-/// (`integrator = "same"`).
+/// The tolerances of a reference run.
+enum Tol {
+    /// the reference's (`rtol`, `atol`) (default rtol 1e-10 when adaptive, atol = rtol / 1000)
+    Given(Option<f64>, Option<f64>),
+    /// the options of the run it is compared with (`integrator = "same"`), with the run's swept
+    /// tolerances
+    Level(Option<(f64, Option<f64>)>),
+}
+
+/// A reference run of `integrator` with step `h` and tolerances `tol` on `sc`, recording every
+/// step for `max-sampled`; why it is missing when it diverged.
 fn reference_run(
     spec: &Spec,
     sc: &Scene,
     integrator: &str,
     h: f64,
-    tol: Option<(Option<f64>, Option<f64>)>,
+    tol: Tol,
     t_end: f64,
 ) -> Result<Outcome, String> {
     let mut cfg = run_config(spec, sc, integrator, h, t_end);
-    if let Some((rtol, atol)) = tol {
-        if let Some(r) = rtol {
-            cfg.opts.rtol = r;
-        } else if lookup::integrator_info(integrator).is_some_and(|i| i.adaptive) {
-            cfg.opts.rtol = 1e-10;
+    match tol {
+        Tol::Given(rtol, atol) => {
+            if let Some(r) = rtol {
+                cfg.opts.rtol = r;
+            } else if lookup::integrator_info(integrator).is_some_and(|i| i.adaptive) {
+                cfg.opts.rtol = 1e-10;
+            }
+            cfg.opts.atol = atol.unwrap_or(cfg.opts.rtol * 1e-3);
         }
-        cfg.opts.atol = atol.unwrap_or(cfg.opts.rtol * 1e-3);
+        Tol::Level(level) => apply_tolerances(&mut cfg.opts, level),
     }
     cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
     cfg.every = if cfg.trajectory { 1 } else { cfg.n_steps() };

@@ -3,7 +3,7 @@
 
 use super::super::data::{EnergySeries, ResultRow, StabRow};
 use super::super::spec::{render_value, ErrorNorm, Reference, Spec};
-use super::config::{every_for, run_config};
+use super::config::{apply_tolerances, every_for, run_config};
 use super::prepare::Prepared;
 use super::progress::TaskProgress;
 use super::reference::{reference, RefSolution};
@@ -38,11 +38,11 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
     let results: Vec<(ResultRow, Option<EnergySeries>)> = run_ids
         .par_iter()
         .map(|&i| {
-            let (c, ii, d) = spec.run_at(i);
+            let (c, ii, _) = spec.run_at(i);
             let (row, series) = run_one(spec, prep, i, ref_of(i), &combos[c]);
             let status = if row.completed() { "completed" } else { "diverged" };
             progress.tick(
-                &format!("{} dt={} {status}", spec.integrators[ii], spec.dt[d]),
+                &format!("{} {} {status}", spec.integrators[ii], level_text(spec, i)),
                 quiet,
             );
             (row, series)
@@ -54,6 +54,17 @@ pub fn execute(spec: &Spec, prep: &Prepared, shard: Option<(usize, usize)>, quie
     for (r, s) in results {
         rows.push(r);
         energy.extend(s);
+    }
+    match spec.repeats {
+        Some(n) => time_serially(spec, prep, &mut rows, n, quiet),
+        None => {
+            // one sample each, taken in the accuracy pass: alone only on a pool of one thread
+            let serial = rayon::current_num_threads() == 1 || rows.len() <= 1;
+            for r in &mut rows {
+                let w = r.wall_s;
+                r.set_timings(&[w], serial);
+            }
+        }
     }
     let stability = match &spec.stability {
         None => Vec::new(),
@@ -106,6 +117,57 @@ fn references(spec: &Spec, prep: &Prepared, run_ids: &[usize]) -> (Vec<(usize, R
     (refs, reference_notes)
 }
 
+/// "dt=H" or "rtol=R" of run `i` (progress lines).
+fn level_text(spec: &Spec, i: usize) -> String {
+    let l = spec.level_of(i);
+    match l.tol {
+        Some((r, _)) => format!("rtol={r}"),
+        None => format!("dt={}", l.dt),
+    }
+}
+
+/// The timing pass of `repeats = n`: every run again `n` times, one at a time on this thread
+/// (the accuracy pass ran them in parallel), as configured for its accuracy run; the rows get
+/// the median, fastest and slowest wall times.
+fn time_serially(spec: &Spec, prep: &Prepared, rows: &mut [ResultRow], n: usize, quiet: bool) {
+    let progress = TaskProgress::new(rows.len() * n, "timed runs (one at a time)", quiet);
+    for row in rows.iter_mut() {
+        let (c, _, _) = spec.run_at(row.run_index);
+        let sc = &prep.scenes[c];
+        let cfg = config_of(spec, prep, row.run_index);
+        let mut walls = Vec::with_capacity(n);
+        for _ in 0..n {
+            let o = simulate(&sc.system, sc.state.clone(), &cfg);
+            walls.push(o.summary.wall_s);
+            progress.tick(
+                &format!("{} {}", row.integrator, level_text(spec, row.run_index)),
+                quiet,
+            );
+        }
+        row.set_timings(&walls, true);
+    }
+    progress.finish();
+}
+
+/// The configuration of run `i`: its integrator, step and tolerances, and its recording (the
+/// energy plot's runs and `max-sampled` record every [`every_for`] steps, the others only the
+/// first and last).
+fn config_of(spec: &Spec, prep: &Prepared, i: usize) -> crate::run::RunConfig {
+    let (c, ii, _) = spec.run_at(i);
+    let sc = &prep.scenes[c];
+    let level = spec.level_of(i);
+    let mut cfg = run_config(spec, sc, &spec.integrators[ii], level.dt, prep.t_end);
+    apply_tolerances(&mut cfg.opts, level.tol);
+    cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+    let n = cfg.n_steps();
+    cfg.every = if spec.records_energy(i) || cfg.trajectory {
+        every_for(spec, n)
+    } else {
+        n
+    };
+    cfg
+}
+
 /// Run `i` (of the swept combination `combo`), measured against `reference`: its row, and its
 /// energy series when it is plotted.
 fn run_one(
@@ -115,25 +177,26 @@ fn run_one(
     reference: &RefSolution,
     combo: &[toml::Value],
 ) -> (ResultRow, Option<EnergySeries>) {
-    let (c, ii, d) = spec.run_at(i);
+    let (c, ii, _) = spec.run_at(i);
     let sc = &prep.scenes[c];
     let name = &spec.integrators[ii];
-    let mut cfg = run_config(spec, sc, name, spec.dt[d], prep.t_end);
+    let cfg = config_of(spec, prep, i);
     let keep_energy = spec.records_energy(i);
-    cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
-    let n = cfg.n_steps();
-    cfg.every = if keep_energy || cfg.trajectory {
-        every_for(spec, n)
-    } else {
-        n
-    };
     let o = simulate(&sc.system, sc.state.clone(), &cfg);
-    let error = if lookup::completed(&o) {
-        reference.error(sc, &o, spec.error_norm, prep.t_end)
+    let (error, more) = if lookup::completed(&o) {
+        (
+            reference.error(sc, &o, spec.error_norm, prep.t_end),
+            reference.more_errors(sc, &o, prep.t_end),
+        )
     } else {
-        None
+        (None, Default::default())
     };
-    let row = ResultRow::from_outcome(i, &o, error, combo.iter().map(render_value).collect());
+    let mut row = ResultRow::from_outcome(i, &o, error, combo.iter().map(render_value).collect());
+    row.more_errors = more;
+    if lookup::integrator_info(name).is_some_and(|i| i.adaptive) {
+        row.rtol = Some(cfg.opts.rtol);
+        row.atol = Some(cfg.opts.atol);
+    }
     let series = keep_energy.then(|| EnergySeries::from_record(i, name, &o));
     (row, series)
 }
