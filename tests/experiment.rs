@@ -107,12 +107,18 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 /// The rows without the measured times.
 fn without_times(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     let (h, rows) = read_csv(path);
-    let w = h.iter().position(|c| c == "wall_s").unwrap();
+    // the measured times and how they were taken (serial or parallel: the thread count)
+    let timed: Vec<usize> = ["wall_s", "wall_s_min", "wall_s_max", "timing", "wall_per_nfe_us"]
+        .iter()
+        .map(|c| h.iter().position(|x| x == c).unwrap())
+        .collect();
     (
         h.clone(),
         rows.into_iter()
             .map(|mut r| {
-                r[w] = String::new();
+                for &w in &timed {
+                    r[w] = String::new();
+                }
                 r
             })
             .collect(),

@@ -217,20 +217,23 @@ pub fn cost_at(spec: &Spec, rows: &[ResultRow], combo_rows: &[usize], target: f6
 
 /// The factors a speed verdict is rounded down to: a ratio between two of them is reported as
 /// the lower one, so that noise moves a verdict only when it crosses one of these.
-const VERDICT_STEPS: [f64; 13] = [
-    1.0, 1.2, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0, 30.0, 50.0, 100.0, 300.0, 1000.0,
-];
+const VERDICT_STEPS: [f64; 6] = [1.0, 2.0, 10.0, 100.0, 1000.0, 10000.0];
+
+/// Below this conservative ratio two integrators are "within noise" even when their spreads do
+/// not overlap (a few repeats under-estimate the spread).
+const NOISE_RATIO: f64 = 1.25;
 
 /// The verdict of `fast` against `slow`: "within noise of X" when their spreads overlap, else
 /// "at least N times faster than X" (N the conservative ratio, the slower's fastest over the
-/// faster's slowest, rounded down to [`VERDICT_STEPS`]; for nfe "N times fewer force
-/// evaluations than X").
+/// faster's slowest, rounded down to [`VERDICT_STEPS`], a decade apart above 2 so that the
+/// noise of a loaded machine seldom crosses one; for nfe "N times fewer force evaluations
+/// than X"); a wall-time ratio below [`NOISE_RATIO`] is within noise too.
 pub fn verdict(fast: &CostPoint, slow: &CostPoint, cost: Cost) -> String {
     let x = &slow.integrator;
-    if slow.spread.0 <= fast.spread.1 {
+    let ratio = slow.spread.0 / fast.spread.1.max(1e-300);
+    if slow.spread.0 <= fast.spread.1 || (cost == Cost::Wall && ratio < NOISE_RATIO) {
         return format!("within noise of {x}");
     }
-    let ratio = slow.spread.0 / fast.spread.1.max(1e-300);
     let n = VERDICT_STEPS
         .iter()
         .rev()
@@ -427,7 +430,7 @@ fn timing_text(spec: &Spec, rows: &[ResultRow]) -> String {
         None if parallel => "timings: one sample a run, **taken while the runs shared the cores** (--jobs > 1); set `repeats = N` for timings taken one at a time".into(),
         None => "timings: one sample a run, taken one at a time; set `repeats = N` for a spread".into(),
     };
-    format!("{how}; {cost}; speed verdicts say \"within noise\" when the [min, max] spreads overlap and round the conservative ratio (the slower's fastest over the faster's slowest) down to 1.2, 1.5, 2, 3, 5, 10, 20, 30, 50, 100, 300 or 1000")
+    format!("{how}; {cost}; speed verdicts say \"within noise\" when the [min, max] spreads overlap and also below a conservative ratio of 1.25 (the slower's fastest over the faster's slowest), and round that ratio down to 2, 10, 100, 1000 or 10000")
 }
 
 /// One swept combination's rows, label and plot names.
