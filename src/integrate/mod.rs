@@ -92,11 +92,15 @@ pub enum IntegratorKind {
     ImplicitMidpoint,
     /// second-order backward differentiation
     Bdf2,
+    /// adaptive TR-BDF2 (ESDIRK)
+    TrBdf2,
+    /// adaptive ESDIRK4(3)6L[2]SA
+    Esdirk34,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 9] = [
+    pub const ALL: [IntegratorKind; 11] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -106,6 +110,8 @@ impl IntegratorKind {
         IntegratorKind::ImplicitEulerLinearized,
         IntegratorKind::ImplicitMidpoint,
         IntegratorKind::Bdf2,
+        IntegratorKind::TrBdf2,
+        IntegratorKind::Esdirk34,
     ];
 
     /// Its static properties.
@@ -120,6 +126,8 @@ impl IntegratorKind {
             IntegratorKind::ImplicitEulerLinearized => implicit::IMPLICIT_EULER_LINEARIZED,
             IntegratorKind::ImplicitMidpoint => implicit::IMPLICIT_MIDPOINT,
             IntegratorKind::Bdf2 => implicit::BDF2,
+            IntegratorKind::TrBdf2 => adaptive::esdirk::TR_BDF2,
+            IntegratorKind::Esdirk34 => adaptive::esdirk::ESDIRK34,
         }
     }
 
@@ -161,6 +169,14 @@ impl IntegratorKind {
         let proj = hard && method == Method::Projection;
         let kkt = hard && method == Method::Kkt;
         let scheme = |s| implicit::Implicit::new(sys, opts, s, kkt).map(|i| Box::new(i) as _);
+        let tol = adaptive::Tolerance {
+            rtol: opts.rtol,
+            atol: opts.atol,
+        };
+        let esdirk = |t| {
+            adaptive::esdirk::Esdirk::new(sys, opts, t, kkt)
+                .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _)
+        };
         match self {
             K::ExplicitEuler => explicit::ExplicitEuler::new(sys, mult).map(|i| Box::new(i) as _),
             K::SymplecticEuler => explicit::SymplecticEuler::new(sys, mult, proj).map(|i| Box::new(i) as _),
@@ -171,12 +187,14 @@ impl IntegratorKind {
             K::ImplicitEulerLinearized => scheme(implicit::ImplicitScheme::Linearized),
             K::ImplicitMidpoint => scheme(implicit::ImplicitScheme::Midpoint),
             K::Bdf2 => scheme(implicit::ImplicitScheme::Bdf2),
+            K::TrBdf2 => esdirk(adaptive::esdirk::Tableau::tr_bdf2()),
+            K::Esdirk34 => esdirk(adaptive::esdirk::Tableau::esdirk34()),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 9] = [
+pub const INTEGRATORS: [IntegratorInfo; 11] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -186,6 +204,8 @@ pub const INTEGRATORS: [IntegratorInfo; 9] = [
     IntegratorKind::ImplicitEulerLinearized.info(),
     IntegratorKind::ImplicitMidpoint.info(),
     IntegratorKind::Bdf2.info(),
+    IntegratorKind::TrBdf2.info(),
+    IntegratorKind::Esdirk34.info(),
 ];
 
 /// Looks up an integrator by name.

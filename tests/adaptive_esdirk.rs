@@ -1,0 +1,231 @@
+//! The ESDIRK methods `tr-bdf2` and `esdirk34`: observed order at a fixed step, tolerance
+//! proportionality, dense output and rejection on the damped oscillator's closed form; the KKT
+//! path on the rod pendulum against its exact period; the CVODE statistics' consistency and the
+//! reuse of the Jacobian.
+
+mod common;
+
+use common::*;
+use stiffbench::integrate::{IntegratorStats, Options};
+use stiffbench::state::State;
+
+const METHODS: [(&str, u32); 2] = [("tr-bdf2", 2), ("esdirk34", 4)];
+
+fn tol_opts(tol: f64) -> Options {
+    Options {
+        rtol: tol,
+        atol: tol,
+        ..Options::default()
+    }
+}
+
+/// Runs the 2D oscillator `(m, ks, kd)` from `(x0, v0)` with records every `dt` to `t_end`;
+/// returns the largest error of the records against the closed form and the statistics.
+#[allow(clippy::too_many_arguments)]
+fn oscillator_run(
+    name: &str,
+    (m, ks, kd): (f64, f64, f64),
+    x0: [f64; 2],
+    v0: [f64; 2],
+    dt: f64,
+    t_end: f64,
+    opts: &Options,
+) -> (f64, IntegratorStats) {
+    let sys = oscillator(m, ks, kd);
+    let mut s = State {
+        t: 0.0,
+        x: x0.to_vec(),
+        v: v0.to_vec(),
+    };
+    let mut integ = make(name, &sys, opts);
+    let n = (t_end / dt).round() as usize;
+    let (mut err, mut total) = (0.0f64, IntegratorStats::default());
+    for step in 0..n {
+        total += integ
+            .step(&sys, &mut s, dt)
+            .unwrap_or_else(|e| panic!("{name}: step {step}: {e}"));
+        assert!((s.t - (step + 1) as f64 * dt).abs() < 1e-12, "{name}: record at {}", s.t);
+        for k in 0..2 {
+            let (xe, ve) = oscillator_exact(m, ks, kd, x0[k], v0[k], s.t);
+            err = err.max((s.x[k] - xe).abs()).max((s.v[k] - ve).abs());
+        }
+    }
+    (err, total)
+}
+
+#[test]
+fn observed_order_at_a_fixed_step() {
+    let opts = Options {
+        adaptive: false,
+        newton_tol: 1e-13,
+        ..Options::default()
+    };
+    for (name, p) in METHODS {
+        let hs: [f64; 3] = if p == 2 { [0.02, 0.01, 0.005] } else { [0.1, 0.05, 0.025] };
+        // omega = 2, sigma = 0.2: h omega from 0.01 to 0.2
+        let errs: Vec<f64> = hs
+            .iter()
+            .map(|&h| oscillator_run(name, (1.0, 4.0, 0.4), [1.0, -0.5], [0.3, 1.0], h, 2.0, &opts).0)
+            .collect();
+        let orders: Vec<f64> = errs.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        eprintln!("{name}: errors {errs:.3e?} orders {orders:.3?}");
+        for o in orders {
+            assert!((o - p as f64).abs() < 0.2, "{name}: observed order {o:.3}, nominal {p}");
+        }
+    }
+}
+
+#[test]
+fn error_is_proportional_to_the_tolerance() {
+    for (name, p) in METHODS {
+        let tols = [1e-4, 1e-6, 1e-8];
+        let runs: Vec<(f64, IntegratorStats)> = tols
+            .iter()
+            .map(|&tol| {
+                oscillator_run(name, (1.0, 4.0, 0.4), [1.0, -0.5], [0.3, 1.0], 0.1, 5.0, &tol_opts(tol))
+            })
+            .collect();
+        let errs: Vec<f64> = runs.iter().map(|r| r.0).collect();
+        let steps: Vec<usize> = runs.iter().map(|r| r.1.accepted_steps).collect();
+        eprintln!("{name}: tol {tols:.0e?} errors {errs:.3e?} steps {steps:?}");
+        for (&tol, &e) in tols.iter().zip(&errs) {
+            // the global error over 5 s (10 oscillations) stays within a small multiple of tol
+            assert!(e < 30.0 * tol, "{name}: tol {tol:e}: error {e:e}");
+        }
+        for w in errs.windows(2) {
+            // 100x tighter: at least 20x smaller (the ideal is 100x)
+            assert!(w[1] < w[0] / 20.0, "{name}: errors {errs:e?} not proportional");
+        }
+        // the steps grow like tol^(-1/(p+1)) or slower: at most 100^(1/p) x 2 more steps
+        let bound = 2.0 * 100f64.powf(1.0 / p as f64);
+        for w in steps.windows(2) {
+            assert!((w[1] as f64) < bound * w[0] as f64, "{name}: steps {steps:?}");
+        }
+    }
+}
+
+/// The records land on output times that are not step ends (the output interval 0.37 s is not a
+/// multiple of any internal step) and match the closed form to the tolerance.
+#[test]
+fn dense_output_matches_the_closed_form() {
+    for (name, _) in METHODS {
+        let tol = 1e-7;
+        let (err, stats) =
+            oscillator_run(name, (1.0, 400.0, 2.0), [0.1, 0.0], [0.0, 1.0], 0.37, 3.7, &tol_opts(tol));
+        eprintln!("{name}: dense output error {err:.3e}, {} steps", stats.accepted_steps);
+        // many internal steps per record: the records are interpolated
+        assert!(stats.accepted_steps > 40, "{name}: {} steps", stats.accepted_steps);
+        assert!(err < 100.0 * tol, "{name}: error {err:e}");
+    }
+}
+
+/// A stiff transient (omega = 1000 rad/s, decay in 0.01 s) with a first step of 0.1 s: the error
+/// test rejects, the step shrinks, then grows again as the transient decays; the records stay
+/// accurate.
+#[test]
+fn rejection_and_recovery_on_a_stiff_transient() {
+    for (name, _) in METHODS {
+        let tol = 1e-6;
+        let (err, stats) =
+            oscillator_run(name, (1.0, 1e6, 400.0), [0.01, 0.0], [0.0, 0.0], 0.1, 2.0, &tol_opts(tol));
+        eprintln!("{name}: error {err:.3e} stats {stats:?}");
+        assert!(stats.error_test_failures > 0, "{name}: no rejection");
+        assert!(stats.rejected_steps >= stats.error_test_failures);
+        assert!(err < 100.0 * tol, "{name}: error {err:e}");
+        // the transient is gone after 0.05 s: the steps grow far beyond its time scale
+        assert!(stats.accepted_steps < 400, "{name}: {} steps", stats.accepted_steps);
+    }
+}
+
+/// The complete elliptic integral of the first kind `K(k)` by the arithmetic-geometric mean.
+fn elliptic_k(k: f64) -> f64 {
+    let (mut a, mut b) = (1.0f64, (1.0 - k * k).sqrt());
+    for _ in 0..30 {
+        (a, b) = (0.5 * (a + b), (a * b).sqrt());
+    }
+    std::f64::consts::PI / (2.0 * a)
+}
+
+/// The rod pendulum (experiments/scenes/rod-pendulum.toml: 1 kg, 1 m, released at 1 rad) through
+/// the velocity-level KKT system: after one exact period `T = 4 sqrt(l/g) K(sin(theta0/2))` it is
+/// back at its start, on the rod's length.
+#[test]
+fn rod_pendulum_returns_after_its_exact_period() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/experiments/scenes/rod-pendulum.toml"
+    ))
+    .unwrap();
+    let sc = load_scene(&text);
+    let period = 4.0 * (1.0 / 9.81f64).sqrt() * elliptic_k((0.5f64).sin());
+    for (name, _) in METHODS {
+        let tol = 1e-8;
+        let mut integ = make(name, &sc.system, &tol_opts(tol));
+        let mut s = sc.state.clone();
+        let n = 20;
+        let mut stats = IntegratorStats::default();
+        let mut drift = 0.0f64;
+        for _ in 0..n {
+            stats += integ
+                .step(&sc.system, &mut s, period / n as f64)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            drift = drift.max(((s.x[0].powi(2) + s.x[1].powi(2)).sqrt() - 1.0).abs());
+        }
+        let err = (0..2)
+            .map(|k| (s.x[k] - sc.state.x[k]).abs().max(s.v[k].abs()))
+            .fold(0.0, f64::max);
+        eprintln!("{name}: error after one period {err:.3e}, rod drift {drift:.3e}, {stats:?}");
+        assert!(err < 1e-4, "{name}: error {err:e} after one period");
+        // the constraint holds at every stage's position (records interpolated: to the tolerance)
+        assert!(drift < 1e-5, "{name}: rod length drift {drift:e}");
+        assert!(stats.accepted_steps > n, "{name}: the steps did not adapt");
+    }
+}
+
+/// The CVODE counters are consistent: a factorization follows a Jacobian, each Newton iteration
+/// is one force evaluation and one solve, rejections are error-test or stage failures.
+#[test]
+fn statistics_are_consistent() {
+    for (name, _) in METHODS {
+        for (ks, kd) in [(4.0, 0.4), (1e6, 400.0)] {
+            let (_, st) =
+                oscillator_run(name, (1.0, ks, kd), [0.01, 0.0], [0.0, 0.1], 0.1, 1.0, &tol_opts(1e-6));
+            eprintln!("{name} ks {ks:e}: {st:?}");
+            assert!(st.accepted_steps > 0);
+            assert!(st.factorizations <= st.newton_iterations, "{name}: nsetups > nni");
+            assert!(st.jacobian_evals <= st.newton_iterations, "{name}: nje > nni");
+            assert_eq!(st.jacobian_evals, st.factorizations, "{name}: nje != nsetups");
+            assert!(st.force_evals >= st.newton_iterations, "{name}: nfe < nni");
+            assert!(st.linear_solves >= st.newton_iterations, "{name}: solves < nni");
+            assert!(st.error_test_failures <= st.rejected_steps);
+            assert!(st.newton_failures <= st.rejected_steps);
+            assert_eq!(st.rejected_steps, st.error_test_failures + st.newton_failures);
+        }
+    }
+}
+
+/// On a smooth run the factorization is reused across stages and steps: far fewer factorizations
+/// than Newton iterations and than steps.
+#[test]
+fn jacobian_is_reused_on_a_smooth_run() {
+    for (name, _) in METHODS {
+        let (sys, state0) = hanging_chain(8, 0.01, 0.1, 1e3, 0.05);
+        let mut integ = make(name, &sys, &tol_opts(1e-6));
+        let mut s = state0.clone();
+        let st = run(integ.as_mut(), &sys, &mut s, 0.01, 200).unwrap_or_else(|e| panic!("{name}: {e}"));
+        eprintln!("{name}: {st:?}");
+        assert!(s.is_finite());
+        assert!(
+            5 * st.factorizations < st.newton_iterations,
+            "{name}: {} factorizations for {} iterations",
+            st.factorizations,
+            st.newton_iterations
+        );
+        assert!(
+            2 * st.jacobian_evals < st.accepted_steps,
+            "{name}: {} Jacobians for {} steps",
+            st.jacobian_evals,
+            st.accepted_steps
+        );
+    }
+}
