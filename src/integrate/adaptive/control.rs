@@ -8,7 +8,9 @@
 //! Controller (Gustafsson 1991, "Control theoretic techniques for stepsize selection in explicit
 //! Runge-Kutta methods"; Hairer & Wanner, "Solving ODEs II", IV.8): after an accepted step
 //! `h_new = h * clamp(0.9 err^(-0.7/k) err_prev^(0.4/k), 0.2, 5)` with `k = q + 1`; after a
-//! rejection `h_new = h * clamp(0.9 err^(-1/k), 0.2, 1)` and the memory `err_prev` is kept.
+//! rejection `h_new = h * clamp(0.9 err^(-1/k), 0.2, 1)` and the memory `err_prev` is kept; the
+//! step accepted right after a rejection does not grow the next one (`h_new <= h`, Hairer &
+//! Wanner's `facmax = 1` after a rejection), so a step that just failed is not retried at once.
 
 use super::Tolerance;
 use crate::state::{BodyKind, Layout};
@@ -93,6 +95,8 @@ pub struct PiController {
     pub max_growth: f64,
     /// the largest shrink of one step
     pub min_shrink: f64,
+    /// whether the last attempt was rejected
+    rejected: bool,
 }
 
 impl Default for PiController {
@@ -102,6 +106,7 @@ impl Default for PiController {
             safety: 0.9,
             max_growth: 5.0,
             min_shrink: 0.2,
+            rejected: false,
         }
     }
 }
@@ -111,6 +116,7 @@ impl PiController {
     /// order `q`; `accepted` says whether the step was taken.
     pub fn propose(&mut self, h: f64, err: f64, q: u32, accepted: bool) -> f64 {
         let k = f64::from(q + 1);
+        let after_rejection = std::mem::replace(&mut self.rejected, !accepted);
         if !err.is_finite() {
             return h * self.min_shrink;
         }
@@ -118,7 +124,8 @@ impl PiController {
         if accepted {
             let fac = self.safety * err.powf(-0.7 / k) * self.err_prev.powf(0.4 / k);
             self.err_prev = err;
-            h * fac.clamp(self.min_shrink, self.max_growth)
+            let max = if after_rejection { 1.0 } else { self.max_growth };
+            h * fac.clamp(self.min_shrink.min(max), max)
         } else {
             let fac = self.safety * err.powf(-1.0 / k);
             h * fac.clamp(self.min_shrink, 1.0)
@@ -128,6 +135,7 @@ impl PiController {
     /// Forgets the error memory (after a restart).
     pub fn reset(&mut self) {
         self.err_prev = 1.0;
+        self.rejected = false;
     }
 }
 
@@ -144,6 +152,15 @@ mod tests {
         // 0.9 * 10^(-1/4) = 0.506
         assert!((down - 0.9 * 10f64.powf(-0.25)).abs() < 1e-12, "{down}");
         assert_eq!(c.propose(1.0, f64::NAN, 3, false), 0.2);
+    }
+
+    #[test]
+    fn no_growth_right_after_a_rejection() {
+        let mut c = PiController::default();
+        c.propose(1.0, 3.0, 2, false);
+        assert_eq!(c.propose(0.5, 1e-6, 2, true), 0.5);
+        // the next accepted step grows again
+        assert!(c.propose(0.5, 1e-3, 2, true) > 0.5);
     }
 
     #[test]

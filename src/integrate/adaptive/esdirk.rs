@@ -14,6 +14,9 @@
 //! `M - gamma h dfdv - (gamma h)^2 dfdx`; every stage has the same `gamma h`, so one
 //! factorization serves all stages and usually several steps). The step's end is the last stage
 //! (`x1 = X_s`, `v1 = V_s`, stiffly accurate: `b_i = a_si`), and `A_s` is the next step's `A_1`.
+//! At a reset `A_1 = M^-1 (f + J^T lambda)`, with the hard constraints' force from the
+//! acceleration-level multipliers ([`Dynamics`]) when they are kept by KKT, so that the first
+//! stage is consistent with the constrained motion.
 //!
 //! The local error: `e = h sum (b_i - bhat_i) (V_i, A_i)` (position, velocity), filtered by
 //! `(I - gamma h J)^-1` ([`StageSolver::filter`]: one force evaluation and one solve with the kept
@@ -43,6 +46,7 @@
 
 use super::control::ErrorWeights;
 use super::stage::StageSolver;
+use crate::integrate::dynamics::Dynamics;
 use super::{Method, Tolerance};
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::system::System;
@@ -200,6 +204,9 @@ pub struct Esdirk {
     tab: Tableau,
     stage: StageSolver,
     weights: ErrorWeights,
+    /// `M^-1 (f + J^T lambda)` at a reset (the hard constraints' force by the acceleration-level
+    /// multipliers when they are kept by KKT: a consistent first stage)
+    dynamics: Dynamics,
     /// the current point
     now: Point,
     /// the start of the last accepted step (for the dense output); `None` before one
@@ -227,6 +234,7 @@ impl Esdirk {
         Ok(Esdirk {
             tab,
             stage: StageSolver::new(sys, opts, kkt)?,
+            dynamics: Dynamics::new(sys, kkt)?,
             weights: ErrorWeights::new(&sys.layout),
             now: point(),
             prev: point(),
@@ -354,8 +362,11 @@ impl Method for Esdirk {
         self.now.t = t;
         self.now.x.copy_from_slice(x);
         self.now.v.copy_from_slice(v);
-        sys.force(t, x, v, &mut self.st.f1);
-        sys.mass.solve(&self.st.f1, &mut self.now.a);
+        if self.dynamics.acceleration(sys, t, x, v, &mut self.now.a).is_err() {
+            // a singular constraint set: without its force (the error control copes)
+            sys.force(t, x, v, &mut self.st.f1);
+            sys.mass.solve(&self.st.f1, &mut self.now.a);
+        }
         self.pending_fe += 1;
         self.has_prev = false;
         self.stage.invalidate();

@@ -39,6 +39,8 @@
 //! terms are stepped compliant ([`Newton::constrained`]), every solve is the full line-search
 //! Newton of [`crate::integrate::newton`] ([`Newton::solve`], the bordered system, its matrix
 //! assembled each iteration), the constraints holding at the stage's position `xb (+) g v`.
+//! The `auto` formulation of the soft terms is primal here (the run's `dt` is the output
+//! interval, not the internal step); `compliant` terms and `ks = inf` take the full Newton.
 //!
 //! [`StageSolver::filter`] gives the methods the error filter `(I - g J)^-1` with the kept
 //! factorization (Shampine; Hairer & Wanner IV.8, eq. 8.20).
@@ -104,7 +106,9 @@ impl StageSolver {
     /// Builds the matrix pattern and the solver for `sys` (with the hard constraints in the KKT
     /// system when `kkt`).
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
-        let newton = Newton::new(sys, opts, kkt, true)?;
+        // the run's step is the output interval, not the internal step: `auto` is primal here
+        // (unless `ks = inf`)
+        let newton = Newton::new(sys, &Options { step: None, ..*opts }, kkt, true)?;
         let (nx, nv, n) = (sys.layout.nx(), sys.nv(), newton.matrix.n());
         Ok(StageSolver {
             newton,

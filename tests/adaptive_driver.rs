@@ -1,0 +1,118 @@
+//! The adaptive driver (src/integrate/adaptive/driver.rs) through its ESDIRK methods: records on
+//! the output times whether the internal steps are shorter or longer than the output interval,
+//! the fixed-step mode, and a restart when the state is changed between steps; all against the
+//! damped oscillator's closed form.
+
+mod common;
+
+use common::*;
+use stiffbench::integrate::{IntegratorStats, Options};
+use stiffbench::state::State;
+
+const M: f64 = 1.0;
+const KS: f64 = 4.0;
+const KD: f64 = 0.4;
+
+/// The global error bound of a method of order `p` at tolerance `tol` (as in adaptive_esdirk.rs).
+fn bound(p: u32, tol: f64) -> f64 {
+    10.0 * tol.powf(p as f64 / (p as f64 + 1.0))
+}
+
+fn tol_opts(tol: f64) -> Options {
+    Options {
+        rtol: tol,
+        atol: tol,
+        ..Options::default()
+    }
+}
+
+/// The largest error against the closed form from `(x0, v0)` at `t0`.
+fn error(s: &State, t0: f64, x0: &[f64], v0: &[f64]) -> f64 {
+    (0..2)
+        .map(|k| {
+            let (xe, ve) = oscillator_exact(M, KS, KD, x0[k], v0[k], s.t - t0);
+            (s.x[k] - xe).abs().max((s.v[k] - ve).abs())
+        })
+        .fold(0.0, f64::max)
+}
+
+/// `n` records every `dt`; the largest error and the statistics.
+fn records(name: &str, dt: f64, n: usize, opts: &Options) -> (f64, IntegratorStats) {
+    let sys = oscillator(M, KS, KD);
+    let s0 = State {
+        t: 0.0,
+        x: vec![1.0, 0.0],
+        v: vec![0.0, 1.0],
+    };
+    let mut s = s0.clone();
+    let mut integ = make(name, &sys, opts);
+    let (mut err, mut st) = (0.0f64, IntegratorStats::default());
+    for k in 0..n {
+        st += integ.step(&sys, &mut s, dt).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!((s.t - (k + 1) as f64 * dt).abs() < 1e-12, "{name}: record at {}", s.t);
+        err = err.max(error(&s, 0.0, &s0.x, &s0.v));
+    }
+    (err, st)
+}
+
+#[test]
+fn records_land_on_the_output_times_with_long_and_short_internal_steps() {
+    for (name, p) in [("tr-bdf2", 2), ("esdirk34", 4)] {
+        let tol = 1e-6;
+        // output every 1 ms: the internal steps are much longer, every record interpolated
+        let (e_fine, st_fine) = records(name, 1e-3, 3000, &tol_opts(tol));
+        // output every 0.5 s: many internal steps per record
+        let (e_coarse, st_coarse) = records(name, 0.5, 6, &tol_opts(tol));
+        eprintln!(
+            "{name}: dt 1e-3: error {e_fine:.3e}, {} steps; dt 0.5: error {e_coarse:.3e}, {} steps",
+            st_fine.accepted_steps, st_coarse.accepted_steps
+        );
+        assert!(st_fine.accepted_steps < 300, "{name}: {} steps", st_fine.accepted_steps);
+        assert!(st_coarse.accepted_steps > 12, "{name}: {} steps", st_coarse.accepted_steps);
+        assert!(e_fine.max(e_coarse) < bound(p, tol), "{name}: {e_fine:e} {e_coarse:e}");
+        // the same internal steps whatever the output interval (here within a few)
+        let d = st_fine.accepted_steps.abs_diff(st_coarse.accepted_steps);
+        assert!(d * 5 < st_coarse.accepted_steps, "{name}: {st_fine:?} vs {st_coarse:?}");
+    }
+}
+
+#[test]
+fn fixed_step_mode_takes_one_step_per_record() {
+    let opts = Options {
+        adaptive: false,
+        ..Options::default()
+    };
+    for name in ["tr-bdf2", "esdirk34"] {
+        let (err, st) = records(name, 0.01, 100, &opts);
+        assert_eq!(st.accepted_steps, 100, "{name}");
+        assert_eq!(st.rejected_steps, 0, "{name}");
+        assert!(err < 1e-4, "{name}: {err:e}");
+    }
+}
+
+/// A state changed between two steps (as a restart or an impact does) is taken as the new start:
+/// the records follow the closed form from the changed state.
+#[test]
+fn a_state_changed_between_steps_restarts_the_method() {
+    let sys = oscillator(M, KS, KD);
+    for (name, p) in [("tr-bdf2", 2), ("esdirk34", 4)] {
+        let tol = 1e-7;
+        let mut integ = make(name, &sys, &tol_opts(tol));
+        let mut s = State {
+            t: 0.0,
+            x: vec![1.0, 0.0],
+            v: vec![0.0, 1.0],
+        };
+        for _ in 0..10 {
+            integ.step(&sys, &mut s, 0.1).unwrap();
+        }
+        s.v = vec![-2.0, 0.5];
+        let (t0, x0, v0) = (s.t, s.x.clone(), s.v.clone());
+        let mut err = 0.0f64;
+        for _ in 0..10 {
+            integ.step(&sys, &mut s, 0.1).unwrap();
+            err = err.max(error(&s, t0, &x0, &v0));
+        }
+        assert!(err < bound(p, tol), "{name}: error {err:e} after the change");
+    }
+}
