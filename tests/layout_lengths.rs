@@ -123,7 +123,8 @@ fn options(kind: IntegratorKind) -> Options {
     Options {
         // one Dormand-Prince step per step: the adaptive error norm is a mean over every
         // coordinate, so the body's (zero) errors would change the step sizes; see below
-        adaptive: kind != IntegratorKind::Rk45,
+        // (the adaptive stiff methods likewise take one step of the run's dt)
+        adaptive: !kind.info().adaptive,
         ..Options::default()
     }
 }

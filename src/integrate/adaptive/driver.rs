@@ -67,11 +67,7 @@ impl<M: Method> Adaptive<M> {
         failures: &mut usize,
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
-        let r = self.method.attempt(sys, hs, &self.tol, stats);
-        if std::env::var_os("SB_TRACE").is_some() {
-            eprintln!("TRACE t {:.6e} h {:.3e} -> {:?}", self.method.time(), hs, r);
-        }
-        match r {
+        match self.method.attempt(sys, hs, &self.tol, stats) {
             Ok(_) if !self.adaptive => {
                 self.method.accept(sys);
                 stats.accepted_steps += 1;

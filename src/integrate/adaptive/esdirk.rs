@@ -22,7 +22,9 @@
 //! `(I - gamma h J)^-1` ([`StageSolver::filter`]: one force evaluation and one solve with the kept
 //! factors; unfiltered with the KKT system) so that the stiff components the L-stable solution
 //! damps do not inflate it (Hairer & Wanner, "Solving ODEs II", IV.8, eq. 8.20; OrdinaryDiffEq's
-//! `smooth_est`), measured by [`ErrorWeights::norm`].
+//! `smooth_est`), measured by [`ErrorWeights::norm`]. With hard constraints in the stages (KKT)
+//! the velocities are index-2 components of the DAE and their error is measured times `h`
+//! (Hairer & Wanner II, VII.8, as RADAU5 does); the estimate is then unfiltered.
 //!
 //! Dense output over the last step `[t0, t1]`, `s = (t - t0)/h`: cubic Hermite on the positions
 //! (in the tangent space, `x(s) = x0 (+) (h01 d + h h10 v0 + h h11 v1)`, `d = x1 (-) x0`) and on
@@ -46,8 +48,8 @@
 
 use super::control::ErrorWeights;
 use super::stage::StageSolver;
-use crate::integrate::dynamics::Dynamics;
 use super::{Method, Tolerance};
+use crate::integrate::dynamics::Dynamics;
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::system::System;
 
@@ -207,6 +209,8 @@ pub struct Esdirk {
     /// `M^-1 (f + J^T lambda)` at a reset (the hard constraints' force by the acceleration-level
     /// multipliers when they are kept by KKT: a consistent first stage)
     dynamics: Dynamics,
+    /// hard constraints in the stages (KKT): the velocities are index-2 components
+    index2: bool,
     /// the current point
     now: Point,
     /// the start of the last accepted step (for the dense output); `None` before one
@@ -235,6 +239,7 @@ impl Esdirk {
             tab,
             stage: StageSolver::new(sys, opts, kkt)?,
             dynamics: Dynamics::new(sys, kkt)?,
+            index2: kkt && !sys.constraints.is_empty(),
             weights: ErrorWeights::new(&sys.layout),
             now: point(),
             prev: point(),
@@ -329,8 +334,22 @@ impl Esdirk {
         }
         let t1 = self.now.t + h;
         let g = self.tab.gamma * h;
-        self.stage
-            .filter(sys, t1, &st.x1, &st.v[s - 1], &st.f1, g, &mut st.ex, &mut st.ev, stats);
+        self.stage.filter(
+            sys,
+            t1,
+            &st.x1,
+            &st.v[s - 1],
+            &st.f1,
+            g,
+            &mut st.ex,
+            &mut st.ev,
+            stats,
+        );
+        if self.index2 {
+            // the velocities under position constraints are index-2 components: their error is
+            // measured times h (Hairer & Wanner II, VII.8, as RADAU5 does)
+            st.ev.iter_mut().for_each(|e| *e *= h.min(1.0));
+        }
         self.weights.norm(
             tol,
             &st.ex,
@@ -346,7 +365,12 @@ impl Esdirk {
 /// The cubic Hermite basis at `s` in `[0, 1]`: `(h00, h10, h01, h11)`.
 fn hermite(s: f64) -> (f64, f64, f64, f64) {
     let (s2, s3) = (s * s, s * s * s);
-    (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, 3.0 * s2 - 2.0 * s3, s3 - s2)
+    (
+        2.0 * s3 - 3.0 * s2 + 1.0,
+        s3 - 2.0 * s2 + s,
+        3.0 * s2 - 2.0 * s3,
+        s3 - s2,
+    )
 }
 
 impl Method for Esdirk {
@@ -399,7 +423,8 @@ impl Method for Esdirk {
         self.now.x.copy_from_slice(&self.st.x1);
         self.now.v.copy_from_slice(&self.st.v[s - 1]);
         self.now.a.copy_from_slice(&self.st.a[s - 1]);
-        sys.layout.difference(&self.now.x, &self.prev.x, 1.0, &mut self.disp);
+        sys.layout
+            .difference(&self.now.x, &self.prev.x, 1.0, &mut self.disp);
     }
 
     fn interpolate(&self, sys: &System, t: f64, x: &mut [f64], v: &mut [f64]) {
@@ -418,7 +443,12 @@ impl Method for Esdirk {
         x.copy_from_slice(&p.x);
         sys.layout.advance(x, v, 1.0);
         for k in 0..v.len() {
-            v[k] = h00 * p.v[k] + h01 * n.v[k] + h * (h10 * p.a[k] + h11 * n.a[k]);
+            v[k] = if sys.mass.inv_m[k] == 0.0 {
+                // fixed and prescribed coordinates keep their velocity exactly
+                n.v[k]
+            } else {
+                h00 * p.v[k] + h01 * n.v[k] + h * (h10 * p.a[k] + h11 * n.a[k])
+            };
         }
     }
 
@@ -515,7 +545,12 @@ mod tests {
         }
         // b is not order p + 1 (the conditions are not all met by chance), bhat not phat + 1
         let next = order_residuals(t, &t.bhat, phat + 1);
-        assert!(next.iter().any(|r| r.abs() > 1e-6), "{:?}: bhat of order {}", t.kind, phat + 1);
+        assert!(
+            next.iter().any(|r| r.abs() > 1e-6),
+            "{:?}: bhat of order {}",
+            t.kind,
+            phat + 1
+        );
         // L-stable: R -> 0 at -inf, |R| <= 1 on the imaginary axis and the left half-plane
         let r_inf = stability(t, (-1e10, 0.0));
         assert!(r_inf < 1e-8, "{:?}: |R(-1e10)| = {r_inf:e}", t.kind);

@@ -320,9 +320,7 @@ impl StageSolver {
             *vi += dvi;
             *dxi = g * dvi;
         }
-        let del = self
-            .weights
-            .norm(tol, &self.dx, &self.dv, xb, &self.x, vb, v);
+        let del = self.weights.norm(tol, &self.dx, &self.dv, xb, &self.x, vb, v);
         if del.is_finite() {
             Ok(del)
         } else {
