@@ -92,11 +92,13 @@ pub enum IntegratorKind {
     ImplicitMidpoint,
     /// second-order backward differentiation
     Bdf2,
+    /// variable-order variable-step BDF (NDF), orders 1-5
+    Bdf,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 9] = [
+    pub const ALL: [IntegratorKind; 10] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -106,6 +108,7 @@ impl IntegratorKind {
         IntegratorKind::ImplicitEulerLinearized,
         IntegratorKind::ImplicitMidpoint,
         IntegratorKind::Bdf2,
+        IntegratorKind::Bdf,
     ];
 
     /// Its static properties.
@@ -120,6 +123,7 @@ impl IntegratorKind {
             IntegratorKind::ImplicitEulerLinearized => implicit::IMPLICIT_EULER_LINEARIZED,
             IntegratorKind::ImplicitMidpoint => implicit::IMPLICIT_MIDPOINT,
             IntegratorKind::Bdf2 => implicit::BDF2,
+            IntegratorKind::Bdf => adaptive::bdf::BDF,
         }
     }
 
@@ -171,12 +175,19 @@ impl IntegratorKind {
             K::ImplicitEulerLinearized => scheme(implicit::ImplicitScheme::Linearized),
             K::ImplicitMidpoint => scheme(implicit::ImplicitScheme::Midpoint),
             K::Bdf2 => scheme(implicit::ImplicitScheme::Bdf2),
+            K::Bdf => adaptive::bdf::Bdf::new(sys, opts, kkt).map(|m| {
+                let tol = adaptive::Tolerance {
+                    rtol: opts.rtol,
+                    atol: opts.atol,
+                };
+                Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _
+            }),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 9] = [
+pub const INTEGRATORS: [IntegratorInfo; 10] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -186,6 +197,7 @@ pub const INTEGRATORS: [IntegratorInfo; 9] = [
     IntegratorKind::ImplicitEulerLinearized.info(),
     IntegratorKind::ImplicitMidpoint.info(),
     IntegratorKind::Bdf2.info(),
+    IntegratorKind::Bdf.info(),
 ];
 
 /// Looks up an integrator by name.
@@ -283,6 +295,13 @@ pub enum StepError {
          use a fixed-step integrator such as implicit-euler or bdf2"
     )]
     ContactsUnsupported {
+        /// the integrator's name
+        integrator: &'static str,
+    },
+    /// the integrator cannot step rigid bodies (`bdf`: its history of differences needs
+    /// positions that are vectors)
+    #[error("{integrator} does not step rigid bodies (particles only): use another integrator")]
+    RigidBodiesUnsupported {
         /// the integrator's name
         integrator: &'static str,
     },

@@ -17,6 +17,7 @@
 //! method takes the steps its error control chooses, and may step past the output time, whose
 //! record is then interpolated (CVODE's `CV_NORMAL` mode).
 
+pub mod bdf;
 pub mod control;
 pub mod driver;
 pub mod stage;
