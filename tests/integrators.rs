@@ -56,10 +56,13 @@ fn order_opts() -> Options {
 
 /// Values of `h omega` over `t in [0, 2]` for a method of order `p`: errors well above round-off and
 /// in the asymptotic range.
-fn steps_for(order: u32) -> [f64; 3] {
+fn steps_for(name: &str, order: u32) -> [f64; 3] {
     match order {
         1 | 2 => [0.02, 0.01, 0.005],
         4 => [0.1, 0.05, 0.025],
+        // bdf's fixed-step BDF5: its large error constant needs smaller steps to be asymptotic
+        // (at 0.2, 0.1, 0.05 the observed orders are 4.2 and 4.8)
+        5 if name == "bdf" => [0.05, 0.025, 0.0125],
         _ => [0.2, 0.1, 0.05],
     }
 }
@@ -68,7 +71,7 @@ fn observed_orders(name: &str, order: u32, m: f64, ks: f64, kd: f64) -> (Vec<f64
     let opts = order_opts();
     // the same h omega for every problem
     let omega = (ks / m).sqrt();
-    let errs: Vec<f64> = steps_for(order)
+    let errs: Vec<f64> = steps_for(name, order)
         .iter()
         .map(|&hw| hw / omega)
         .map(|h| oscillator_error(name, m, ks, kd, [1.0, -0.5], [0.3, 1.0], 2.0, h, &opts))
@@ -758,7 +761,12 @@ fn convergence_order_nonlinear() {
         // velocity Verlet too: its second half kick is implicit in the damping and the drag
         let expected = info.order;
         // the system's fastest frequency is about 10 rad/s; a little margin for the nonlinearity
-        let h0 = steps_for(info.order)[0] / 15.0;
+        let h0 = match info.name {
+            // bdf's fixed-step start is accurate to ~1e-11: at h0 = 0.05/15 the third difference
+            // (3e-11) is at that floor; at 0.1/15 all three are well above it
+            "bdf" => 0.1 / 15.0,
+            _ => steps_for(info.name, info.order)[0] / 15.0,
+        };
         let finals: Vec<State> = (0..4)
             .map(|k| {
                 let h = h0 / f64::powi(2.0, k);

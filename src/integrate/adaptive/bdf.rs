@@ -423,6 +423,8 @@ impl Bdf {
         let mut hs = self.start_h.unwrap_or(h).min(h);
         let (mut failures, mut steps) = (0, 0);
         let mut ctl = PiController::default();
+        // the order selection's norms too
+        self.tol = START_TOL;
         while self.t < t_end - 1e-13 * t_end.abs().max(h) {
             let hn = hs.min(t_end - self.t);
             if hn.is_nan() || hn <= 16.0 * f64::EPSILON * t_end.abs().max(h) {
