@@ -170,6 +170,15 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         let (sys0, s0) = particles_only();
         let reference = run(kind, &sys0, s0.clone(), &opts);
         let (sys, s) = with_body();
+        if kind == IntegratorKind::Bdf {
+            // its history of differences needs vector positions: it refuses rigid bodies, by name
+            let e = Stepper::new(kind, &sys, &opts).err().map(|e| e.to_string());
+            assert_eq!(
+                e.as_deref(),
+                Some("bdf does not step rigid bodies (particles only): use another integrator")
+            );
+            continue;
+        }
         let end = run(kind, &sys, s, &opts);
         assert_eq!(end.t, reference.t, "{name}");
         let moved = (reference.x[3] - s0.x[3]).abs();

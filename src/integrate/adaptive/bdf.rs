@@ -50,6 +50,7 @@
 use super::control::{position_of, ErrorWeights, PiController};
 use super::stage::StageSolver;
 use super::{Method, Tolerance};
+use crate::integrate::dynamics::Dynamics;
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::state::BodyKind;
 use crate::system::System;
@@ -127,6 +128,8 @@ struct Trial {
 /// The variable-order BDF method (see the module documentation).
 pub struct Bdf {
     stage: StageSolver,
+    /// the initial slope's acceleration (with the constraint force when they are kept by KKT)
+    dynamics: Dynamics,
     weights: ErrorWeights,
     nx: usize,
     ny: usize,
@@ -188,6 +191,7 @@ impl Bdf {
         let ny = nx + nv;
         Ok(Bdf {
             stage: StageSolver::new(sys, opts, kkt)?,
+            dynamics: Dynamics::new(sys, kkt)?,
             weights: ErrorWeights::new(layout),
             nx,
             ny,
@@ -397,7 +401,12 @@ impl Bdf {
         let (y, rest) = self.d.split_at_mut(ny);
         let (x, v) = y.split_at(nx);
         rest[..nx].copy_from_slice(v);
-        sys.acceleration(t, x, v, &mut self.f, &mut rest[nx..ny]);
+        let a = &mut rest[nx..ny];
+        // the constrained acceleration when the constraints are kept (KKT) by the corrector, so
+        // that the first predictor does not leave the constraints; the free one if that fails
+        if self.dynamics.acceleration(sys, t, x, v, a).is_err() {
+            sys.acceleration(t, x, v, &mut self.f, a);
+        }
         self.pending_nfe += 1;
         self.order = 1;
         self.dense_order = 1;
