@@ -96,11 +96,13 @@ pub enum IntegratorKind {
     TrBdf2,
     /// adaptive ESDIRK4(3)6L[2]SA
     Esdirk34,
+    /// variable-order variable-step BDF (NDF), orders 1-5
+    Bdf,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 11] = [
+    pub const ALL: [IntegratorKind; 12] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -110,6 +112,7 @@ impl IntegratorKind {
         IntegratorKind::ImplicitEulerLinearized,
         IntegratorKind::ImplicitMidpoint,
         IntegratorKind::Bdf2,
+        IntegratorKind::Bdf,
         IntegratorKind::TrBdf2,
         IntegratorKind::Esdirk34,
     ];
@@ -128,6 +131,7 @@ impl IntegratorKind {
             IntegratorKind::Bdf2 => implicit::BDF2,
             IntegratorKind::TrBdf2 => adaptive::esdirk::TR_BDF2,
             IntegratorKind::Esdirk34 => adaptive::esdirk::ESDIRK34,
+            IntegratorKind::Bdf => adaptive::bdf::BDF,
         }
     }
 
@@ -189,12 +193,19 @@ impl IntegratorKind {
             K::Bdf2 => scheme(implicit::ImplicitScheme::Bdf2),
             K::TrBdf2 => esdirk(adaptive::esdirk::Tableau::tr_bdf2()),
             K::Esdirk34 => esdirk(adaptive::esdirk::Tableau::esdirk34()),
+            K::Bdf => adaptive::bdf::Bdf::new(sys, opts, kkt).map(|m| {
+                let tol = adaptive::Tolerance {
+                    rtol: opts.rtol,
+                    atol: opts.atol,
+                };
+                Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _
+            }),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 11] = [
+pub const INTEGRATORS: [IntegratorInfo; 12] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -204,6 +215,7 @@ pub const INTEGRATORS: [IntegratorInfo; 11] = [
     IntegratorKind::ImplicitEulerLinearized.info(),
     IntegratorKind::ImplicitMidpoint.info(),
     IntegratorKind::Bdf2.info(),
+    IntegratorKind::Bdf.info(),
     IntegratorKind::TrBdf2.info(),
     IntegratorKind::Esdirk34.info(),
 ];
@@ -304,6 +316,13 @@ pub enum StepError {
          use a fixed-step integrator such as implicit-euler or bdf2"
     )]
     ContactsUnsupported {
+        /// the integrator's name
+        integrator: &'static str,
+    },
+    /// the integrator cannot step rigid bodies (`bdf`: its history of differences needs
+    /// positions that are vectors)
+    #[error("{integrator} does not step rigid bodies (particles only): use another integrator")]
+    RigidBodiesUnsupported {
         /// the integrator's name
         integrator: &'static str,
     },
