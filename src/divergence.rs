@@ -116,6 +116,7 @@ impl DivergenceKind {
                 StepError::StepSizeTooSmall(_) => StepUnderflow,
                 StepError::Constraint(c) => constraint(c),
                 StepError::ContactsUnsupported { .. } => Solver,
+                StepError::RigidBodiesUnsupported { .. } => Solver,
                 // `cause()` never returns the wrapper; read as the solver's failure if it did
                 StepError::AfterWork { .. } => Solver,
             },

@@ -276,7 +276,7 @@ pub fn amplification(
             g.view_mut((2 * m, 0), (2 * m, 2 * m)).fill_with_identity();
             g
         }),
-        I::Rk45 => return Err(LinearError::Adaptive(kind.name().to_string())),
+        I::Rk45 | I::Radau5 => return Err(LinearError::Adaptive(kind.name().to_string())),
     })
 }
 

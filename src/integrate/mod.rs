@@ -92,11 +92,13 @@ pub enum IntegratorKind {
     ImplicitMidpoint,
     /// second-order backward differentiation
     Bdf2,
+    /// adaptive Radau IIA of order 5 (Hairer & Wanner's RADAU5)
+    Radau5,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 9] = [
+    pub const ALL: [IntegratorKind; 10] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -106,6 +108,7 @@ impl IntegratorKind {
         IntegratorKind::ImplicitEulerLinearized,
         IntegratorKind::ImplicitMidpoint,
         IntegratorKind::Bdf2,
+        IntegratorKind::Radau5,
     ];
 
     /// Its static properties.
@@ -120,6 +123,7 @@ impl IntegratorKind {
             IntegratorKind::ImplicitEulerLinearized => implicit::IMPLICIT_EULER_LINEARIZED,
             IntegratorKind::ImplicitMidpoint => implicit::IMPLICIT_MIDPOINT,
             IntegratorKind::Bdf2 => implicit::BDF2,
+            IntegratorKind::Radau5 => adaptive::radau::RADAU5,
         }
     }
 
@@ -144,6 +148,7 @@ impl IntegratorKind {
         ConstraintSupport {
             implicit: i.implicit,
             projection_inside: i.projection_inside,
+            projection_after: matches!(self, IntegratorKind::Radau5),
         }
     }
 
@@ -171,12 +176,19 @@ impl IntegratorKind {
             K::ImplicitEulerLinearized => scheme(implicit::ImplicitScheme::Linearized),
             K::ImplicitMidpoint => scheme(implicit::ImplicitScheme::Midpoint),
             K::Bdf2 => scheme(implicit::ImplicitScheme::Bdf2),
+            K::Radau5 => adaptive::radau::Radau5::new(sys, opts).map(|m| {
+                let tol = adaptive::Tolerance {
+                    rtol: opts.rtol,
+                    atol: opts.atol,
+                };
+                Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _
+            }),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 9] = [
+pub const INTEGRATORS: [IntegratorInfo; 10] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -186,6 +198,7 @@ pub const INTEGRATORS: [IntegratorInfo; 9] = [
     IntegratorKind::ImplicitEulerLinearized.info(),
     IntegratorKind::ImplicitMidpoint.info(),
     IntegratorKind::Bdf2.info(),
+    IntegratorKind::Radau5.info(),
 ];
 
 /// Looks up an integrator by name.
@@ -283,6 +296,16 @@ pub enum StepError {
          use a fixed-step integrator such as implicit-euler or bdf2"
     )]
     ContactsUnsupported {
+        /// the integrator's name
+        integrator: &'static str,
+    },
+    /// the integrator cannot step rigid bodies (`radau5`: its stage positions are linear in the
+    /// stage velocities)
+    #[error(
+        "{integrator} does not step rigid bodies (its stages move positions linearly): \
+         use bdf2, implicit-euler or rk45"
+    )]
+    RigidBodiesUnsupported {
         /// the integrator's name
         integrator: &'static str,
     },

@@ -245,6 +245,40 @@ impl ImplicitMatrix {
         debug_assert_eq!(sink.cursor, self.block_slots.len(), "pattern and fill disagree");
     }
 
+    /// Writes the parts of `A` at `(t, x, v)` on its pattern, in one pass over the blocks: the
+    /// mass `M` into `mass`, `dfdv` into `dfdv` and `dfdx` into `dfdx` (each `nnz` long, indexed
+    /// like the value array of `A`), so that a caller can form `M - cv dfdv - cx dfdx` for several
+    /// `(cv, cx)` without evaluating the blocks again. `A` itself is left unchanged; muted blocks
+    /// are left out as in [`Self::assemble`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble_parts<S: BlockStructure + ?Sized>(
+        &self,
+        sys: &S,
+        t: f64,
+        x: &[f64],
+        v: &[f64],
+        mode: S::Mode,
+        mass: &mut [f64],
+        dfdv: &mut [f64],
+        dfdx: &mut [f64],
+    ) {
+        mass.iter_mut().for_each(|a| *a = 0.0);
+        let m = sys.mass_diag();
+        for (i, &s) in self.diag_slots.iter().enumerate() {
+            mass[s as usize] = m[self.dof_of[i]];
+        }
+        dfdx.iter_mut().for_each(|a| *a = 0.0);
+        dfdv.iter_mut().for_each(|a| *a = 0.0);
+        let mut sink = PartsSink {
+            slots: &self.block_slots,
+            cursor: 0,
+            muted: &self.muted,
+            dfdv,
+            dfdx,
+        };
+        sys.add_blocks(t, x, v, mode, &mut sink);
+    }
+
     /// The diagonal entry `A_ii` (free index `i`).
     pub fn diag(&self, i: usize) -> f64 {
         self.a.val()[self.diag_slots[i] as usize]
@@ -397,6 +431,37 @@ impl JacobianSink for AssemblySink<'_> {
                 }
                 y[dofs[i]] += s;
                 y[dofs[d + i]] -= s;
+            }
+        }
+    }
+}
+
+/// The sink of [`ImplicitMatrix::assemble_parts`]: `dfdv` and `dfdx` into two value arrays.
+struct PartsSink<'a> {
+    slots: &'a [u32],
+    cursor: usize,
+    muted: &'a [(usize, usize)],
+    dfdv: &'a mut [f64],
+    dfdx: &'a mut [f64],
+}
+
+impl JacobianSink for PartsSink<'_> {
+    fn add_block(&mut self, dofs: &[usize], dfdx: Option<&[f64]>, dfdv: Option<&[f64]>) {
+        let k = dofs.len();
+        let c = self.cursor;
+        self.cursor += k * k;
+        if self.muted.iter().any(|&(a, b)| a <= c && c < b) {
+            return;
+        }
+        for (e, &s) in self.slots[c..c + k * k].iter().enumerate() {
+            if s == NONE {
+                continue;
+            }
+            if let Some(x) = dfdx {
+                self.dfdx[s as usize] += x[e];
+            }
+            if let Some(v) = dfdv {
+                self.dfdv[s as usize] += v[e];
             }
         }
     }

@@ -19,6 +19,7 @@
 
 pub mod control;
 pub mod driver;
+pub mod radau;
 pub mod stage;
 
 use super::{IntegratorKind, IntegratorStats, StepError};
