@@ -171,13 +171,11 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         let (sys0, s0) = particles_only();
         let reference = run(kind, &sys0, s0.clone(), &opts);
         let (sys, s) = with_body();
-        if kind == IntegratorKind::Bdf {
-            // its history of differences needs vector positions: it refuses rigid bodies, by name
+        if matches!(kind, IntegratorKind::Bdf | IntegratorKind::Radau5) {
+            // they need vector positions: they refuse rigid bodies, by name
             let e = Stepper::new(kind, &sys, &opts).err().map(|e| e.to_string());
-            assert_eq!(
-                e.as_deref(),
-                Some("bdf does not step rigid bodies (particles only): use another integrator")
-            );
+            let want = format!("{name} does not step rigid bodies (particles only): use bdf2, implicit-euler or rk45");
+            assert_eq!(e.as_deref(), Some(want.as_str()));
             continue;
         }
         let end = run(kind, &sys, s, &opts);

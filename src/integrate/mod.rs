@@ -98,11 +98,13 @@ pub enum IntegratorKind {
     Esdirk34,
     /// variable-order variable-step BDF (NDF), orders 1-5
     Bdf,
+    /// adaptive Radau IIA of order 5 (Hairer & Wanner's RADAU5)
+    Radau5,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 12] = [
+    pub const ALL: [IntegratorKind; 13] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -115,6 +117,7 @@ impl IntegratorKind {
         IntegratorKind::Bdf,
         IntegratorKind::TrBdf2,
         IntegratorKind::Esdirk34,
+        IntegratorKind::Radau5,
     ];
 
     /// Its static properties.
@@ -132,6 +135,7 @@ impl IntegratorKind {
             IntegratorKind::TrBdf2 => adaptive::esdirk::TR_BDF2,
             IntegratorKind::Esdirk34 => adaptive::esdirk::ESDIRK34,
             IntegratorKind::Bdf => adaptive::bdf::BDF,
+            IntegratorKind::Radau5 => adaptive::radau::RADAU5,
         }
     }
 
@@ -156,6 +160,7 @@ impl IntegratorKind {
         ConstraintSupport {
             implicit: i.implicit,
             projection_inside: i.projection_inside,
+            projection_after: matches!(self, IntegratorKind::Radau5),
         }
     }
 
@@ -193,19 +198,16 @@ impl IntegratorKind {
             K::Bdf2 => scheme(implicit::ImplicitScheme::Bdf2),
             K::TrBdf2 => esdirk(adaptive::esdirk::Tableau::tr_bdf2()),
             K::Esdirk34 => esdirk(adaptive::esdirk::Tableau::esdirk34()),
-            K::Bdf => adaptive::bdf::Bdf::new(sys, opts, kkt).map(|m| {
-                let tol = adaptive::Tolerance {
-                    rtol: opts.rtol,
-                    atol: opts.atol,
-                };
-                Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _
-            }),
+            K::Bdf => adaptive::bdf::Bdf::new(sys, opts, kkt)
+                .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
+            K::Radau5 => adaptive::radau::Radau5::new(sys, opts)
+                .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 12] = [
+pub const INTEGRATORS: [IntegratorInfo; 13] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -218,6 +220,7 @@ pub const INTEGRATORS: [IntegratorInfo; 12] = [
     IntegratorKind::Bdf.info(),
     IntegratorKind::TrBdf2.info(),
     IntegratorKind::Esdirk34.info(),
+    IntegratorKind::Radau5.info(),
 ];
 
 /// Looks up an integrator by name.
@@ -319,9 +322,9 @@ pub enum StepError {
         /// the integrator's name
         integrator: &'static str,
     },
-    /// the integrator cannot step rigid bodies (`bdf`: its history of differences needs
-    /// positions that are vectors)
-    #[error("{integrator} does not step rigid bodies (particles only): use another integrator")]
+    /// the integrator cannot step rigid bodies (`bdf`: its history of differences needs positions
+    /// that are vectors; `radau5`: its stage positions are linear in the stage velocities)
+    #[error("{integrator} does not step rigid bodies (particles only): use bdf2, implicit-euler or rk45")]
     RigidBodiesUnsupported {
         /// the integrator's name
         integrator: &'static str,

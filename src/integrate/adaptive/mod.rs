@@ -21,6 +21,7 @@ pub mod bdf;
 pub mod control;
 pub mod driver;
 pub mod esdirk;
+pub mod radau;
 pub mod stage;
 
 use super::{IntegratorKind, IntegratorStats, StepError};
