@@ -4,7 +4,10 @@
 //! under bdf2), and a residual that size in the soft directions is a velocity error of that size.
 //! Before, bdf2 on the chain swung sideways at ks = 1e14 and h = 0.1 (primal) stopped after one
 //! iteration a step and "completed" with a final energy of -4.3e-5 J where the compliant solve
-//! gives -0.067 J; the primal bdf2 chain at 1e12 ended 3.3e-3 m from the rod chain.
+//! gives -0.067 J; the primal bdf2 chain at 1e12 ended 3.3e-3 m from the rod chain. A primal
+//! Newton matrix whose condition estimate puts its directions beyond double precision
+//! (`eps kappa > 0.1`) now fails the solve (implicit-euler completed the run above with its energy
+//! going from -0.054 J to +0.047 J).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -27,8 +30,11 @@ fn run(name: &str, scene: &Path, args: &[&str]) -> (String, String, f64, Vec<Vec
         .output()
         .expect("runs");
     assert!(out.status.code().is_some(), "no exit status");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("summary.json"))
+            .unwrap_or_else(|e| panic!("{name}: {e}: {}", String::from_utf8_lossy(&out.stderr))),
+    )
+    .unwrap();
     let status = s["status"].as_str().unwrap_or("").to_string();
     let kind = s["divergence"]["kind"].as_str().unwrap_or("").to_string();
     let energy = std::fs::read_to_string(dir.join("energy.csv")).unwrap();
@@ -46,27 +52,46 @@ fn run(name: &str, scene: &Path, args: &[&str]) -> (String, String, f64, Vec<Vec
 
 #[test]
 fn bdf2_at_ks_1e14_does_not_complete_with_a_wrong_energy() {
+    sideways_at_ks_1e14("bdf2");
+}
+
+/// Before the conditioning check, implicit-euler "completed" this run with its energy going
+/// from -0.054 J to +0.047 J: its Newton directions were round-off (`eps kappa = 0.44`).
+#[test]
+fn implicit_euler_at_ks_1e14_does_not_complete_with_a_wrong_energy() {
+    sideways_at_ks_1e14("implicit-euler");
+}
+
+fn sideways_at_ks_1e14(integrator: &str) {
     let text = std::fs::read_to_string(scenes().join("chain.toml"))
         .unwrap()
         .replace("gravity = [0.0, 0.0, -9.81]", "gravity = [9.81, 0.0, -9.81]");
-    let dir = std::env::temp_dir().join("stiffbench-newton-floor-scene");
+    let dir = std::env::temp_dir().join(format!("stiffbench-newton-floor-scene-{integrator}"));
     std::fs::create_dir_all(&dir).unwrap();
     let scene = dir.join("side-chain.toml");
     std::fs::write(&scene, text).unwrap();
-    let common = ["--integrator", "bdf2", "--dt", "0.1", "--set", "spring.*.ks=1e14"];
+    let common = [
+        "--integrator",
+        integrator,
+        "--dt",
+        "0.1",
+        "--set",
+        "spring.*.ks=1e14",
+    ];
     let (status, _, e_ref, _) = run(
-        "compliant",
+        &format!("compliant-{integrator}"),
         &scene,
         &[&common[..], &["--formulation", "compliant"]].concat(),
     );
     assert_eq!(status, "completed");
-    assert!((e_ref + 0.0667).abs() < 1e-3, "compliant final energy {e_ref}");
+    // measured: bdf2 -0.0667 J, implicit-euler -0.0758 J (from -0.054 J)
+    assert!(e_ref < -0.06 && e_ref > -0.08, "compliant final energy {e_ref}");
     let (status, kind, e, _) = run(
-        "primal",
+        &format!("primal-{integrator}"),
         &scene,
         &[&common[..], &["--formulation", "primal"]].concat(),
     );
-    // the primal matrix's condition (g^2 ks / m ~ 4e14) is beyond double precision here: the
+    // the primal matrix (condition estimate 2.0e15) is beyond double precision here: the
     // solve must either reach the compliant answer or report that it failed
     assert!(
         (status == "diverged" && kind == "solver") || (e - e_ref).abs() < 0.1 * e_ref.abs(),

@@ -3,7 +3,7 @@
 
 use super::{roundoff_floor, ExactSwitch, Problem, Strategy, Work};
 use crate::integrate::{Options, StepError};
-use crate::linalg::{ImplicitMatrix, LinearSolver, SolveCounts};
+use crate::linalg::{ImplicitMatrix, LinalgError, LinearSolver, SolveCounts};
 use crate::model::Stiffness;
 
 /// The unconstrained solve: the implicit matrix and its [`LinearSolver`]; a step is accepted
@@ -38,6 +38,32 @@ impl<'a> Plain<'a> {
     }
 }
 
+/// Largest `eps_mach kappa` (`kappa` the factor's condition estimate, its pivot ratio, a lower
+/// bound on the 2-norm condition number) a Newton direction may have. A backward-stable solve
+/// gives a direction with an error of about `eps_mach kappa` relative to it in the directions of
+/// `A`'s smallest eigenvalues, the soft ones the motion happens in; Newton with a direction error
+/// `d` converges at the linear rate `d` at best, so above 0.1 it gains less than a digit an
+/// iteration and its stops (floor, small step) accept directions that are mostly round-off. The
+/// chain swung sideways at ks = 1e14, h = 0.1 (primal, `kappa = 2.0e15`, `eps_mach kappa = 0.44`)
+/// "completed" under implicit-euler with its energy going from 0 to +0.047 J; the primal chains
+/// of the stiffness ladder reach `kappa = 2.2e12` (`eps_mach kappa = 5e-4`).
+const MAX_EPS_KAPPA: f64 = 0.1;
+
+/// Fails the solve when the fresh factorization's condition estimate puts the direction beyond
+/// double precision ([`MAX_EPS_KAPPA`]).
+fn beyond_precision(solver: &LinearSolver) -> Result<(), StepError> {
+    let LinearSolver::Direct(d) = solver else {
+        return Ok(());
+    };
+    match d.pivot_ratio() {
+        Some(kappa) if f64::EPSILON * kappa > MAX_EPS_KAPPA => Err(LinalgError::Factorization(format!(
+            "the Newton matrix is too ill-conditioned for double precision (condition estimate {kappa:.3e}; the compliant formulation keeps it well conditioned)"
+        ))
+        .into()),
+        _ => Ok(()),
+    }
+}
+
 impl Strategy for Plain<'_> {
     fn mode(&self, opts: &Options) -> Stiffness {
         self.exact.mode(opts)
@@ -64,6 +90,7 @@ impl Strategy for Plain<'_> {
     ) -> Result<f64, StepError> {
         let floor = roundoff_floor(m, &w.x, p.sys, p.g);
         self.solver.factor(m, counts)?;
+        beyond_precision(self.solver)?;
         self.scaled_before = self.scaled;
         for (o, &d) in self.r_free.iter_mut().zip(&m.dof_of) {
             *o = -w.r[d];
