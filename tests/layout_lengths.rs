@@ -175,15 +175,22 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         assert_eq!(end.t, reference.t, "{name}");
         let moved = (reference.x[3] - s0.x[3]).abs();
         assert!(moved > 1e-3, "{name}: particle 1 moved only {moved}");
+        // the adaptive methods' simplified Newton stops on a weighted norm over every
+        // coordinate (the body's too): equal to its convergence threshold, not bit for bit
+        let eps = if kind.info().adaptive && kind.info().implicit {
+            1e-10
+        } else {
+            1e-12
+        };
         for i in 0..12 {
             assert!(
-                (end.x[i] - reference.x[i]).abs() < 1e-12,
+                (end.x[i] - reference.x[i]).abs() < eps,
                 "{name}: x[{i}] = {} without the body, {} with it",
                 reference.x[i],
                 end.x[i]
             );
             assert!(
-                (end.v[i] - reference.v[i]).abs() < 1e-12,
+                (end.v[i] - reference.v[i]).abs() < eps,
                 "{name}: v[{i}] = {} without the body, {} with it",
                 reference.v[i],
                 end.v[i]

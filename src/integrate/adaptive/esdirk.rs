@@ -304,8 +304,12 @@ impl Esdirk {
             let st = &mut self.st;
             let (done, rest) = st.v.split_at_mut(i);
             let vi = &mut rest[0];
-            // the guess: the previous stage's velocity
-            vi.copy_from_slice(&done[i - 1]);
+            // the guess: the base plus the diagonal's share of the previous stage's acceleration,
+            // `vb + gamma h A_(i-1)` (the stage equation with `A_i ~ A_(i-1)`)
+            for k in 0..vi.len() {
+                vi[k] = st.vb[k] + g * st.a[i - 1][k];
+            }
+            let _ = done;
             let t1 = self.now.t + self.tab.c[i] * h;
             self.stage
                 .solve(sys, t1, &st.xb, &st.vb, g, vi, &mut st.x1, tol, stats)?;
