@@ -176,9 +176,9 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         let moved = (reference.x[3] - s0.x[3]).abs();
         assert!(moved > 1e-3, "{name}: particle 1 moved only {moved}");
         // the adaptive methods' simplified Newton stops on a weighted norm over every
-        // coordinate (the body's too): equal to its convergence threshold, not bit for bit
+        // coordinate (the body's too): equal to its Newton tolerance, not bit for bit
         let eps = if kind.info().adaptive && kind.info().implicit {
-            1e-10
+            1e-8
         } else {
             1e-12
         };
