@@ -158,9 +158,10 @@ mod tests {
     fn no_growth_right_after_a_rejection() {
         let mut c = PiController::default();
         c.propose(1.0, 3.0, 2, false);
-        assert_eq!(c.propose(0.5, 1e-6, 2, true), 0.5);
-        // the next accepted step grows again
-        assert!(c.propose(0.5, 1e-3, 2, true) > 0.5);
+        assert_eq!(c.propose(0.5, 0.5, 2, true), 0.5);
+        // the next accepted step grows again: 0.9 (1e-3)^(-0.7/3) 0.5^(0.4/3) = 4.1
+        let up = c.propose(0.5, 1e-3, 2, true);
+        assert!((up / 0.5 - 0.9 * 1e-3f64.powf(-0.7 / 3.0) * 0.5f64.powf(0.4 / 3.0)).abs() < 1e-12);
     }
 
     #[test]
