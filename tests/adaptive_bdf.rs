@@ -311,3 +311,50 @@ fn refuses_rigid_bodies() {
     let e = Bdf::new(&sys, &Options::default(), false).err();
     assert_eq!(e, Some(StepError::RigidBodiesUnsupported { integrator: "bdf" }));
 }
+
+/// The KKT path: a rod pendulum (1 m, released at 0.1 rad) kept by the corrector's KKT rows stays on
+/// its rod, and its period is the closed form's `2 pi sqrt(L/g) (1 + theta0^2/16 + 11 theta0^4/3072)`.
+#[test]
+fn rod_pendulum_through_the_kkt_rows_keeps_its_rod_and_period() {
+    use stiffbench::run::{simulate, RunConfig};
+    let (l, th0, g) = (1.0f64, 0.1f64, 9.81);
+    let text = format!(
+        "dim = 2\ngravity = [0.0, -{g}]\n[constraints]\nmethod = \"kkt\"\n[[particle]]\nx = [{}, {}]\nmass = 1.0\n\
+         [[constraint]]\nkind = \"distance\"\na = 0\nanchor = [0.0, 0.0]\nlength = {l}\n",
+        l * th0.sin(),
+        -l * th0.cos()
+    );
+    let sc = load_scene(&text);
+    let mut cfg = RunConfig::new("bdf", 0.01, 6.0);
+    cfg.opts.rtol = 1e-9;
+    cfg.opts.atol = 1e-9;
+    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    assert_eq!(o.summary.status, "completed", "{:?}", o.summary.reason);
+    assert_eq!(o.summary.constraint_method.as_deref(), Some("kkt"));
+    let (t, nx) = (&o.record.times, o.state.x.len());
+    let (x, y) = (|r: usize| o.record.x[r * nx], |r: usize| o.record.x[r * nx + 1]);
+    let mut drift = 0.0f64;
+    let mut up = Vec::new();
+    for r in 0..t.len() {
+        drift = drift.max(((x(r).powi(2) + y(r).powi(2)).sqrt() - l).abs());
+        if r > 0 && x(r - 1) < 0.0 && x(r) >= 0.0 {
+            up.push(t[r - 1] + (t[r] - t[r - 1]) * x(r - 1) / (x(r - 1) - x(r)));
+        }
+    }
+    let period = 2.0
+        * std::f64::consts::PI
+        * (l / g).sqrt()
+        * (1.0 + th0.powi(2) / 16.0 + 11.0 * th0.powi(4) / 3072.0);
+    let measured = (up[up.len() - 1] - up[0]) / (up.len() - 1) as f64;
+    eprintln!(
+        "rod pendulum: period {measured:.6} (closed form {period:.6}), rod drift {drift:.2e}, nst {}",
+        o.summary.stats.accepted_steps
+    );
+    assert!(up.len() >= 2);
+    // the records' linear interpolation of the crossing is good to ~ (dt)^2 x''/x' ~ 1e-5 s
+    assert!(
+        (measured - period).abs() < 1e-4,
+        "period {measured} against {period}"
+    );
+    assert!(drift < 1e-7, "rod length drift {drift:e}");
+}

@@ -116,6 +116,22 @@ fn r_matrix(k: usize, r: f64, out: &mut [[f64; MAX_ORDER + 1]; MAX_ORDER + 1]) {
     }
 }
 
+/// The velocity error the norm measures: `e`, or `h e` (in `buf`) when the velocities are index-2
+/// variables (hard constraints on the positions kept by the corrector's KKT rows: the velocity's
+/// normal part is fixed by `C(xb + c v) = 0`, so its error estimate does not shrink with `h`;
+/// Hairer & Wanner, "Solving ODEs II", VII.3, scale such components by `h`).
+fn velocity_error<'a>(e: &'a [f64], h: Option<f64>, buf: &'a mut [f64]) -> &'a [f64] {
+    match h {
+        None => e,
+        Some(h) => {
+            for (b, &x) in buf.iter_mut().zip(e) {
+                *b = h * x;
+            }
+            buf
+        }
+    }
+}
+
 /// The attempted step, kept until it is accepted or replaced.
 #[derive(Clone, Copy, Debug, Default)]
 struct Trial {
@@ -160,6 +176,11 @@ pub struct Bdf {
     x_new: Vec<f64>,
     v_new: Vec<f64>,
     corr: Vec<f64>,
+    /// the scaled velocity error (with `index2`)
+    ev: Vec<f64>,
+    /// the velocities are index-2 variables (hard constraints kept by KKT): their error is
+    /// measured times `h`
+    index2: bool,
     f: Vec<f64>,
     /// force evaluations of `reset` not yet counted
     pending_nfe: usize,
@@ -215,6 +236,8 @@ impl Bdf {
             x_new: vec![0.0; nx],
             v_new: vec![0.0; nv],
             corr: vec![0.0; ny],
+            ev: vec![0.0; nv],
+            index2: kkt && !sys.constraints.is_empty(),
             f: vec![0.0; nv],
             pending_nfe: 0,
             order_steps: [0; MAX_ORDER + 1],
@@ -244,11 +267,6 @@ impl Bdf {
             .rev()
             .find(|&k| self.order_steps[k] > 0)
             .unwrap_or(0)
-    }
-
-    /// Row `j` of the difference array.
-    fn row(&self, j: usize) -> &[f64] {
-        &self.d[j * self.ny..(j + 1) * self.ny]
     }
 
     /// Re-expresses the differences of rows `0..=order` at the spacing `r h`.
@@ -344,6 +362,7 @@ impl Bdf {
             self.corr[nx + i] = self.v_new[i] - self.y_pred[nx + i];
         }
         let (cx, cv) = self.corr.split_at(nx);
+        let cv = velocity_error(cv, self.index2.then_some(h), &mut self.ev);
         let (x0, v0) = self.d[..self.ny].split_at(nx);
         let norm = self.weights.norm(tol, cx, cv, x0, &self.x_new, v0, &self.v_new);
         let err = error_const(self.order) * norm;
@@ -352,10 +371,11 @@ impl Bdf {
     }
 
     /// The weighted norm of row `j` at the current point (for the order selection).
-    fn row_norm(&self, j: usize) -> f64 {
-        let nx = self.nx;
-        let (ex, ev) = self.row(j).split_at(nx);
-        let (x0, v0) = self.row(0).split_at(nx);
+    fn row_norm(&mut self, j: usize) -> f64 {
+        let (nx, ny) = (self.nx, self.ny);
+        let (ex, ev) = self.d[j * ny..(j + 1) * ny].split_at(nx);
+        let ev = velocity_error(ev, self.index2.then_some(self.h), &mut self.ev);
+        let (x0, v0) = self.d[..ny].split_at(nx);
         self.weights.norm(&self.tol, ex, ev, x0, x0, v0, v0)
     }
 
