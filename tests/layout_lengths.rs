@@ -170,6 +170,12 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         let (sys0, s0) = particles_only();
         let reference = run(kind, &sys0, s0.clone(), &opts);
         let (sys, s) = with_body();
+        if kind == IntegratorKind::Radau5 {
+            // radau5 steps particles only: it refuses the body at construction, typed
+            let e = Stepper::new(kind, &sys, &opts).err().expect("radau5 refuses rigid bodies");
+            assert!(e.to_string().contains("rigid bodies"), "{e}");
+            continue;
+        }
         let end = run(kind, &sys, s, &opts);
         assert_eq!(end.t, reference.t, "{name}");
         let moved = (reference.x[3] - s0.x[3]).abs();
