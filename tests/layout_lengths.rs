@@ -172,7 +172,9 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         let (sys, s) = with_body();
         if kind == IntegratorKind::Radau5 {
             // radau5 steps particles only: it refuses the body at construction, typed
-            let e = Stepper::new(kind, &sys, &opts).err().expect("radau5 refuses rigid bodies");
+            let e = Stepper::new(kind, &sys, &opts)
+                .err()
+                .expect("radau5 refuses rigid bodies");
             assert!(e.to_string().contains("rigid bodies"), "{e}");
             continue;
         }
