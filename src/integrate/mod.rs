@@ -1,7 +1,7 @@
 //! Time integrators: one family a file, all behind the small [`Integrator`] trait.
 //!
 //! Files:
-//! - `mod.rs` (this file): [`IntegratorKind`] (the nine integrators by name, with their
+//! - `mod.rs` (this file): [`IntegratorKind`] (the integrators by name, with their
 //!   declared properties), [`IntegratorInfo`], [`IntegratorStats`], [`StepError`], [`Options`],
 //!   the [`Integrator`] trait and [`make`];
 //! - [`explicit`]: explicit, symplectic Euler and velocity Verlet (with SHAKE/RATTLE inside);
@@ -10,6 +10,7 @@
 //!   ([`implicit::ImplicitScheme`]);
 //! - [`newton`]: the Newton solve the implicit integrators share (with the KKT rows of hard
 //!   constraints);
+//! - [`adaptive`]: the adaptive stiff integrators behind one driver (`radau5`, ...);
 //! - [`dynamics`]: the acceleration `M^-1 (f + J^T lambda)` the explicit integrators evaluate.
 //!
 //! An integrator keeps hard constraints only in the ways that live inside its own step
@@ -70,7 +71,7 @@ impl IntegratorInfo {
     }
 }
 
-/// The nine integrators of the contract. Every list of integrator names (`stiffbench list`, the
+/// The integrators of the contract. Every list of integrator names (`stiffbench list`, the
 /// command line, scene and experiment validation) comes from [`IntegratorKind::ALL`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum IntegratorKind {
