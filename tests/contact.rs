@@ -232,7 +232,10 @@ fn rope_to_a_handle_through_the_floor() -> Scene {
 fn rope_to_a_moving_handle_drags_at_its_speed_and_fails_at_the_floor() {
     let sc = rope_to_a_handle_through_the_floor();
     let dt = 0.01;
-    for info in stiffbench::integrate::INTEGRATORS {
+    for info in stiffbench::integrate::INTEGRATORS
+        .iter()
+        .filter(|i| i.steps_contacts())
+    {
         let name = info.name;
         let o = simulate(&sc.system, sc.state.clone(), &RunConfig::new(name, dt, 1.0));
         // it used to be dragged through the floor (to z = -0.35) with the run "completed"
@@ -261,7 +264,10 @@ fn bdf2_ball_does_not_gain_height_after_an_impact() {
     // contact response rebounds to e^2 = 0.25 of the drop within 5 %.
     for (method, pen) in [("qp", "push"), ("simple", "push"), ("simple", "interpolate")] {
         let sc = load(&ball(method, pen));
-        for info in stiffbench::integrate::INTEGRATORS {
+        for info in stiffbench::integrate::INTEGRATORS
+            .iter()
+            .filter(|i| i.steps_contacts())
+        {
             let o = run(&sc, info.name, 1e-3, 2.0);
             let (p, lowest) = peaks(&o);
             let label = format!("{method}/{pen}/{}", info.name);
