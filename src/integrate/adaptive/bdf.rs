@@ -339,6 +339,8 @@ impl Bdf {
     ) -> Result<f64, StepError> {
         self.set_step(h);
         self.predict();
+        // the age of the kept matrix counts in attempted steps (CVODE's msbp)
+        self.stage.begin_step();
         let c = h / alpha(self.order);
         let before = stats.newton_iterations;
         let r = self.stage.solve(
