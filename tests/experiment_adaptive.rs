@@ -46,7 +46,12 @@ fn oscillator(dir: &Path) {
     .unwrap();
 }
 
+/// The tests of this file run their experiments one at a time: timed runs must not share a core
+/// with another test's runs (the harness runs tests on parallel threads).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn run_text(dir: &Path, text: &str, out: &str) -> PathBuf {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let file = dir.join("exp.toml");
     std::fs::write(&file, text).unwrap();
     experiment::run_text(text, &file, &quiet(&dir.join(out))).unwrap()
@@ -62,6 +67,7 @@ fn cvode_names_map_the_counters_and_appear_for_adaptive_runs_only() {
     let mut cfg = RunConfig::new("rk45", 0.01, 0.2);
     cfg.opts.rtol = 1e-6;
     cfg.opts.atol = 1e-6;
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let o = simulate(&sc.system, sc.state.clone(), &cfg);
     let s = &o.summary.stats;
     let c = o.summary.cvode.expect("rk45 is adaptive");
@@ -145,7 +151,7 @@ fn tolerance_sweep_runs_adaptive_integrators_once_per_rtol_beside_the_dt_curves(
     assert!(svg.contains("rk45 (rtol sweep)"));
     // merge reads the appended columns back
     let merged = tmp.path().join("merged");
-    experiment::merge(&[out.clone()], &merged).unwrap();
+    experiment::merge(std::slice::from_ref(&out), &merged).unwrap();
     assert_eq!(rows(&merged).len(), 5);
     assert_eq!(rows(&merged)[3]["rtol"], "0.000001");
 }
@@ -252,6 +258,7 @@ fn a_repeated_experiment_gives_the_same_verdicts() {
     // explicit-euler at 1e-4 (50000) and velocity-verlet at 0.01 (501)
     let file = tmp.path().join("exp.toml");
     let opts = quiet(&tmp.path().join("nfe"));
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let out = experiment::run_text_cost(text, &file, &opts, false, Some(Cost::Nfe)).unwrap();
     assert_eq!(
         verdicts(&out),
@@ -314,7 +321,10 @@ fn p2_chain_matches_the_peers_reference_and_is_measured_against_it() {
     cfg.opts.rtol = 1e-10;
     cfg.opts.atol = 1e-10;
     cfg.every = cfg.n_steps();
-    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    let o = {
+        let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+        simulate(&sc.system, sc.state.clone(), &cfg)
+    };
     let x = &o.state.x;
     assert!(
         (x[40] + 0.50412385).abs() < 5e-9 && (x[41] + 2.06858956).abs() < 5e-9,
@@ -350,6 +360,10 @@ fn p2_chain_matches_the_peers_reference_and_is_measured_against_it() {
         row["error_max"]
     );
     assert!(num(row, "error_v") > 0.0 && num(row, "error_v") < 1e-6);
+    // E(0) is zero up to round-off (released at the anchor's height): no relative energy verdict
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!report.contains("of E(0)"), "{report}");
+    assert!(!report.contains("clipped"), "{report}");
 }
 
 #[test]

@@ -5,13 +5,13 @@ and diffsol (BDF, TR-BDF2, ESDIRK34), all in the same run, at rtol = atol in {1e
 position error at t = 1 s against results/stiff_chain_reference.txt.
 
 Writes into --out (default docs/results/p2): p2.csv (one row per solver and tolerance), p2.svg
-(the work-precision diagram: max position error against median wall time, log-log) and
-stiffbench/ (the stiffbench experiment's own results.csv and report.md).
+(the work-precision diagram: max position error against median wall time, log-log),
+p2-compare.toml (stiffbench's experiment) and stiffbench/ (its results.csv and report.md).
 
 Usage, from the repository's root (after `bash benches/peers/setup.sh` and building the diffsol
 peer as benches/peers/README.md says):
   .peer-venv/bin/python benches/peers/p2_compare.py [--runs 5] [--out docs/results/p2]
-      [--methods bdf,tr-bdf2,esdirk34,radau5,rk45] [--diffsol /tmp/diffsol_peer/target/release/diffsol_peer]
+      [--methods bdf,tr-bdf2,esdirk34,radau5,rk45] [--diffsol target/diffsol_peer/release/diffsol_peer]
       [--no-scipy] [--no-diffsol]
 Methods stiffbench does not list are left out (and said so). Nothing here is a timed test:
 absolute times depend on the machine and its load; compare within one run.
@@ -22,7 +22,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
@@ -45,16 +44,20 @@ def listed_integrators(exe):
 
 def stiffbench_rows(exe, methods, runs, out):
     """One experiment: every method once per tolerance, timed `runs` times one at a time."""
-    tmp = tempfile.mkdtemp(prefix="p2-compare-")
-    exp = os.path.join(tmp, "p2-compare.toml")
+    # the experiment file is kept beside the results (paths relative to it, so that the results
+    # name no machine's folders)
+    exp = os.path.join(out, "p2-compare.toml")
+    rel = lambda p: os.path.relpath(p, out)
     tol = ", ".join(f"{t:g}" for t in TOLS)
     with open(exp, "w") as fh:
-        fh.write(f'name = "p2-compare"\nscene = "{SCENE}"\n')
+        fh.write("# written by benches/peers/p2_compare.py: stiffbench's part of the P2 comparison\n")
+        fh.write(f'name = "p2-compare"\nscene = "{rel(SCENE)}"\n')
         fh.write("integrators = [%s]\n" % ", ".join(f'"{m}"' for m in methods))
         fh.write(f"dt = [0.01]\nt_end = 1.0\nrtol = [{tol}]\natol = [{tol}]\nrepeats = {runs}\n")
-        fh.write(f'[reference]\nfile = "{REF}"\n')
+        fh.write(f'[reference]\nfile = "{rel(REF)}"\n')
     sb_out = os.path.join(out, "stiffbench")
-    subprocess.run([exe, "experiment", exp, "--out", sb_out, "--jobs", "1", "--force"], check=True)
+    subprocess.run([exe, "experiment", os.path.relpath(exp, REPO), "--out", os.path.relpath(sb_out, REPO),
+                    "--jobs", "1", "--force"], check=True, cwd=REPO)
     rows = []
     with open(os.path.join(sb_out, "results.csv")) as fh:
         for r in csv.DictReader(fh):
@@ -162,7 +165,7 @@ def main():
     p.add_argument("--out", default=os.path.join(REPO, "docs", "results", "p2"))
     p.add_argument("--methods", default="bdf,tr-bdf2,esdirk34,radau5,rk45")
     p.add_argument("--stiffbench", default=os.path.join(REPO, "target", "release", "stiffbench"))
-    p.add_argument("--diffsol", default="/tmp/diffsol_peer/target/release/diffsol_peer")
+    p.add_argument("--diffsol", default=os.path.join(REPO, "target", "diffsol_peer", "release", "diffsol_peer"))
     p.add_argument("--no-scipy", action="store_true")
     p.add_argument("--no-diffsol", action="store_true")
     a = p.parse_args()

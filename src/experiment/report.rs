@@ -939,10 +939,12 @@ fn total_energy_series(energy: &[EnergySeries]) -> (Vec<Series>, Scale, bool) {
     let (mn, mx) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(*v), b.max(*v))
     });
-    let a = if e0 != 0.0 {
+    // E(0) = 0 up to round-off (a chain released at zero height): scale by the range instead
+    let range = mx.abs().max(mn.abs());
+    let a = if e0 != 0.0 && e0.abs() > 1e-12 * range {
         e0.abs()
     } else {
-        mx.abs().max(mn.abs()).max(1e-12)
+        range.max(1e-12)
     };
     let (lo, hi) = (mn.max(e0 - 2.0 * a), mx.min(e0 + 2.0 * a));
     let clipped = lo > mn || hi < mx;
@@ -966,7 +968,9 @@ fn energy_behaviour(s: &EnergySeries, rows: &[ResultRow]) -> Option<String> {
     let row = rows.iter().find(|r| r.run_index == s.run_index);
     let (first, last) = (s.rows.first()?, s.rows.last()?);
     let e0 = first[3];
-    if e0 == 0.0 {
+    // E(0) = 0 up to round-off (a chain released at zero height: 1e-27 J): no relative verdict
+    let scale = s.rows.iter().map(|r| r[3].abs()).fold(0.0, f64::max);
+    if e0 == 0.0 || e0.abs() <= 1e-12 * scale {
         return None;
     }
     let rel = (last[3] - e0) / e0.abs();
