@@ -391,3 +391,59 @@ fn a_bad_reference_file_is_bad_input_naming_the_file_and_key() {
         "{e}"
     );
 }
+
+#[test]
+fn cost_flag_of_the_command_line_is_checked_and_applied() {
+    let tmp = tempfile::tempdir().unwrap();
+    oscillator(tmp.path());
+    let file = tmp.path().join("exp.toml");
+    std::fs::write(
+        &file,
+        "scene = \"osc.toml\"\nintegrators = [\"rk4\", \"rk45\"]\ndt = [0.5]\nt_end = 2.0\n[reference]\nclosed_form = \"damped-oscillator\"\n",
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_stiffbench");
+    let out = tmp.path().join("out");
+    let bad = std::process::Command::new(exe)
+        .args([
+            "experiment",
+            file.to_str().unwrap(),
+            "--cost",
+            "flops",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr)
+        .contains("exp.toml: --cost: expected wall or nfe, found 'flops'"));
+    assert!(!out.exists());
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let ok = std::process::Command::new(exe)
+        .args([
+            "experiment",
+            file.to_str().unwrap(),
+            "--cost",
+            "nfe",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("cost: force evaluations (nfe)"), "{report}");
+    let meta = std::fs::read_to_string(out.join("meta.json")).unwrap();
+    assert!(meta.contains("\"cost\": \"nfe\""), "{meta}");
+    // merge keeps the cost of the runs
+    let merged = tmp.path().join("merged");
+    experiment::merge(std::slice::from_ref(&out), &merged).unwrap();
+    let report = std::fs::read_to_string(merged.join("report.md")).unwrap();
+    assert!(report.contains("cost: force evaluations (nfe)"));
+}

@@ -344,13 +344,17 @@ fn condition_estimate_grows_like_h2_ks_over_m_on_the_chain() {
 }
 
 #[test]
-fn condition_estimate_is_the_last_column_of_results_csv() {
+fn condition_estimate_follows_divergence_kind_in_results_csv() {
     let (dir, file) = setup(&SMALL.replace("NORM", "final-rms"));
     let out = dir.path().join("out");
     assert_eq!(experiment(&file, &out).0, 0);
     let mut r = csv::Reader::from_path(out.join("results.csv")).unwrap();
     let h: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
-    assert_eq!(&h[h.len() - 2..], ["divergence_kind", "condition_estimate"]);
+    // after them only the columns appended since (experiment::data::EXTRA), none moved
+    let extra = stiffbench::experiment::data::EXTRA.len();
+    let k = h.len() - extra;
+    assert_eq!(&h[k - 2..k], ["divergence_kind", "condition_estimate"]);
+    assert_eq!(&h[k..], stiffbench::experiment::data::EXTRA);
     for row in results(&out) {
         assert!(num(&row, "condition_estimate") >= 1.0, "{row:?}");
     }
