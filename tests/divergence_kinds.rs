@@ -6,7 +6,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use stiffbench::divergence::DivergenceKind;
-use stiffbench::experiment::data::{results_header, APPENDED, KIND_COLUMN};
+use stiffbench::experiment::data::{results_header, APPENDED, EXTRA, KIND_COLUMN};
 use stiffbench::linalg::SolverKind;
 use stiffbench::run::{simulate, RunConfig};
 use stiffbench::scene;
@@ -127,8 +127,10 @@ fn kinds_serialize_as_kebab_case() {
     assert_eq!(DivergenceKind::from_name("diverged"), None);
     // the new column came after every other one; only the columns appended since follow it
     let h = results_header(&[]);
-    assert_eq!(h[h.len() - 1 - APPENDED.len()], KIND_COLUMN);
-    assert_eq!(h[h.len() - APPENDED.len()..], APPENDED);
+    let tail = APPENDED.len() + EXTRA.len();
+    assert_eq!(h[h.len() - 1 - tail], KIND_COLUMN);
+    assert_eq!(h[h.len() - tail..h.len() - EXTRA.len()], APPENDED);
+    assert_eq!(h[h.len() - EXTRA.len()..], EXTRA);
 }
 
 #[test]
@@ -263,7 +265,7 @@ fn results_csv_names_each_kind_in_its_last_column() {
             chain.display().to_string()
         ),
     );
-    assert_eq!(h[h.len() - 1 - APPENDED.len()], KIND_COLUMN);
+    assert_eq!(h[h.len() - 1 - APPENDED.len() - EXTRA.len()], KIND_COLUMN);
     let kinds: Vec<(&str, &str, &str, &str)> = rows
         .iter()
         .map(|r| {
