@@ -1,4 +1,4 @@
-//! Integration tests of the nine integrators: convergence orders, energy laws, stability, statistics
+//! Integration tests of every integrator: convergence orders, energy laws, stability, statistics
 //! and fixed bodies, on systems with closed-form behaviour.
 
 mod common;

@@ -174,7 +174,9 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         if matches!(kind, IntegratorKind::Bdf | IntegratorKind::Radau5) {
             // they need vector positions: they refuse rigid bodies, by name
             let e = Stepper::new(kind, &sys, &opts).err().map(|e| e.to_string());
-            let want = format!("{name} does not step rigid bodies (particles only): use bdf2, implicit-euler or rk45");
+            let want = format!(
+                "{name} does not step rigid bodies (particles only): use bdf2, implicit-euler or rk45"
+            );
             assert_eq!(e.as_deref(), Some(want.as_str()));
             continue;
         }

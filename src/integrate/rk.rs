@@ -376,6 +376,7 @@ impl Integrator for ExplicitRk {
                 }
             } else {
                 stats.rejected_steps += 1;
+                stats.error_test_failures += 1;
                 hs = hh * fac.min(1.0);
                 self.fsal = Some(s.t);
             }
