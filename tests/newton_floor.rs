@@ -118,3 +118,47 @@ fn primal_bdf2_at_ks_1e12_moves_as_the_rods() {
     // measured 8.1e-11 m (3.3e-3 m when the floor alone ended the solve)
     assert!(d < 1e-8, "{d} m from the rods");
 }
+
+/// Where the mass dominates the Newton matrix (1e10 N/m springs on 1 g beads at steps of 5e-8 to
+/// 3e-7 s, the stability frontier's trials, seeded with 1e-6 m of every mode) a floor-level
+/// residual is noise the Newton step cannot remove: the update it gives is within its own
+/// round-off (`update_floor`) and the solve ends. Without that bound every such trial failed
+/// after 50 iterations at a scaled residual of 1.4e-10 m/s, and the frontier reported implicit
+/// Euler, the midpoint rule and BDF2 limited to h omega = 0.14 to 0.33 where they are unlimited.
+#[test]
+fn implicit_methods_stay_unlimited_on_the_stiff_hanging_chain() {
+    let dir = std::env::temp_dir().join(format!("stiffbench-newton-floor-frontier-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let exp = dir.join("frontier.toml");
+    let scene = scenes().join("chain.toml");
+    std::fs::write(
+        &exp,
+        format!(
+            "name = \"frontier\"\nscene = {:?}\nintegrators = [\"implicit-euler\", \"implicit-midpoint\", \"bdf2\"]\n\
+             dt = []\n[sweep]\n\"spring.*.ks\" = [1e10]\n[stability]\nstiffness_key = \"spring.*.ks\"\n\
+             periods = 20\nh_min = 1e-10\nh_max = 0.1\ntolerance = 1e-3\nenergy_factor = 1\nlinear = true\n\
+             perturbation = 1e-6\n",
+            scene.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_stiffbench"))
+        .arg("experiment")
+        .arg(&exp)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("out/stability.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3);
+    for r in rows {
+        assert_eq!(r[col("limit")], "h_max", "{}: {:?}", r[col("integrator")], r);
+        assert_eq!(r[col("h_max_stable")], "0.1", "{}", r[col("integrator")]);
+    }
+}

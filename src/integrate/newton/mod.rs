@@ -136,6 +136,25 @@ fn roundoff_floor(matrix: &ImplicitMatrix, x: &[f64], sys: &System, g: f64) -> f
     floor
 }
 
+/// Round-off of the Newton update a residual at [`roundoff_floor`] gives (m/s): the floor's noise
+/// `4 eps g K_ii |x| / m_i` maps through `A^-1 ~ 1/A_ii` to `4 eps |x| (A_ii - m_i) / (g A_ii)`.
+/// Where the springs dominate (`A_ii >> m_i`: the chain at ks = 1e14, h = 0.1) it is
+/// `4 eps |x| / g`, far below the tolerance, so a floor-level residual must still give a small
+/// update; where the mass dominates (ks = 1e10 on 1 g at h = 4.5e-8, the stability frontier's
+/// trials) it is the floor itself, noise that no Newton step can remove.
+fn update_floor(matrix: &ImplicitMatrix, x: &[f64], sys: &System, g: f64) -> f64 {
+    let xscale = 1.0 + vmax(x);
+    let mut floor = 0.0f64;
+    for (i, &d) in matrix.dof_of.iter().enumerate() {
+        let a = matrix.diag(i);
+        if a > 0.0 {
+            let spring = (a - sys.mass.m[d]).abs() / a;
+            floor = floor.max(FLOOR_FACTOR * f64::EPSILON * xscale * spring / g);
+        }
+    }
+    floor
+}
+
 /// The switch both strategies share from the projected to the exact stiffness: on when an
 /// iteration reduces the residual by less than a factor of 4, off for the rest of the solve once
 /// an exact step found no descent.
@@ -286,7 +305,7 @@ fn iterate<S: Strategy>(
         if !s.merit().is_finite() {
             return Err(StepError::NonFinite);
         }
-        if at_floor(s, opts.newton_tolerance(vmax(v)), floor, m, w, counts)? {
+        if at_floor(s, p, opts.newton_tolerance(vmax(v)), floor, m, w, counts)? {
             return Ok(());
         }
         stats.newton_iterations += 1;
@@ -330,7 +349,7 @@ fn iterate<S: Strategy>(
         }
         s.after_step(m, opts);
     }
-    if at_floor(s, opts.newton_tolerance(vmax(v)), floor, m, w, counts)? {
+    if at_floor(s, p, opts.newton_tolerance(vmax(v)), floor, m, w, counts)? {
         return Ok(());
     }
     Err(StepError::NewtonNotConverged {
@@ -340,7 +359,8 @@ fn iterate<S: Strategy>(
 }
 
 /// The stopping test: the residual meets the tolerance `tolv`, or it is at its round-off `floor`
-/// and the Newton step from it ([`Strategy::floor_update`]) is within `tolv` too.
+/// and the Newton step from it ([`Strategy::floor_update`]) is within `tolv` too, or within the
+/// round-off such a step carries ([`update_floor`]).
 ///
 /// The floor bounds the round-off of the residual's stiff components (`eps g K |x| / m` along
 /// the springs), which the Jacobian maps to updates of `eps |x| / g`; a residual below it in the
@@ -348,8 +368,10 @@ fn iterate<S: Strategy>(
 /// sideways at ks = 1e14 and h = 0.1 (primal) the floor is 24 m/s: without the update test
 /// Newton stopped after one iteration a step, and bdf2 "completed" with a final energy of
 /// -4.3e-5 J where the compliant solve (and the limit of the ladder) gives -0.067 J.
+#[allow(clippy::too_many_arguments)]
 fn at_floor<S: Strategy>(
     s: &mut S,
+    p: &Problem,
     tolv: f64,
     floor: f64,
     m: &ImplicitMatrix,
@@ -362,7 +384,9 @@ fn at_floor<S: Strategy>(
     if floor <= tolv || s.converged(tolv, 0.0) {
         return Ok(true);
     }
-    Ok(s.floor_update(m, w, counts)? <= tolv)
+    // the update's own round-off (`update_floor`) is as far as Newton can get
+    let reachable = tolv.max(update_floor(m, &w.x, p.sys, p.g));
+    Ok(s.floor_update(m, w, counts)? <= reachable)
 }
 
 /// Backtracking from `v` along `w.dv`: on an accepted or watchdog step `v`, `w.x` and `w.r` are
