@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use stiffbench::integrate::adaptive::bdf::Bdf;
 use stiffbench::integrate::adaptive::driver::Adaptive;
-use stiffbench::integrate::adaptive::{Method, Tolerance};
+use stiffbench::integrate::adaptive::{AdaptiveMethod, Tolerance};
 use stiffbench::integrate::{Integrator, IntegratorStats, Options};
 use stiffbench::state::State;
 use stiffbench::system::System;

@@ -49,7 +49,7 @@
 
 use super::control::{position_of, ErrorWeights, PiController};
 use super::stage::StageSolver;
-use super::{Method, Tolerance};
+use super::{AdaptiveMethod, Tolerance};
 use crate::integrate::dynamics::Dynamics;
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::state::BodyKind;
@@ -530,7 +530,7 @@ impl Bdf {
     }
 }
 
-impl Method for Bdf {
+impl AdaptiveMethod for Bdf {
     fn kind(&self) -> IntegratorKind {
         IntegratorKind::Bdf
     }

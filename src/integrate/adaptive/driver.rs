@@ -11,7 +11,7 @@
 //! the run that changed it), the method starts afresh from it.
 
 use super::control::PiController;
-use super::{Method, Tolerance};
+use super::{AdaptiveMethod, Tolerance};
 use crate::integrate::{Integrator, IntegratorKind, IntegratorStats, StepError};
 use crate::state::State;
 use crate::system::System;
@@ -20,7 +20,7 @@ use crate::system::System;
 pub const MAX_STAGE_FAILURES: usize = 10;
 
 /// An adaptive method behind the [`Integrator`] interface.
-pub struct Adaptive<M: Method> {
+pub struct Adaptive<M: AdaptiveMethod> {
     method: M,
     tol: Tolerance,
     ctl: PiController,
@@ -33,7 +33,7 @@ pub struct Adaptive<M: Method> {
     adaptive: bool,
 }
 
-impl<M: Method> Adaptive<M> {
+impl<M: AdaptiveMethod> Adaptive<M> {
     /// Drives `method` to the tolerances `tol`; without `adaptive`, at the fixed step of the run.
     pub fn new(method: M, tol: Tolerance, adaptive: bool) -> Self {
         Adaptive {
@@ -138,7 +138,7 @@ impl<M: Method> Adaptive<M> {
     }
 }
 
-impl<M: Method> Integrator for Adaptive<M> {
+impl<M: AdaptiveMethod> Integrator for Adaptive<M> {
     fn kind(&self) -> IntegratorKind {
         self.method.kind()
     }

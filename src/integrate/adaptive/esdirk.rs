@@ -48,7 +48,7 @@
 
 use super::control::ErrorWeights;
 use super::stage::StageSolver;
-use super::{Method, Tolerance};
+use super::{AdaptiveMethod, Tolerance};
 use crate::integrate::dynamics::Dynamics;
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::system::System;
@@ -172,7 +172,7 @@ impl Tableau {
 
 /// The step's vectors: the stages' velocities `V_i` and accelerations `A_i`, the stage's base
 /// `(xb, vb)`, the end position and the error.
-struct Stages {
+struct StageValues {
     v: Vec<Vec<f64>>,
     a: Vec<Vec<f64>>,
     xb: Vec<f64>,
@@ -185,15 +185,15 @@ struct Stages {
 }
 
 /// A point `(t, x, v)` with its acceleration `a = M^-1 f` (the last stage's `A_s`).
-struct Point {
+struct StepEnd {
     t: f64,
     x: Vec<f64>,
     v: Vec<f64>,
     a: Vec<f64>,
 }
 
-impl Point {
-    fn copy_from(&mut self, o: &Point) {
+impl StepEnd {
+    fn copy_from(&mut self, o: &StepEnd) {
         self.t = o.t;
         self.x.copy_from_slice(&o.x);
         self.v.copy_from_slice(&o.v);
@@ -212,13 +212,13 @@ pub struct Esdirk {
     /// hard constraints in the stages (KKT): the velocities are index-2 components
     index2: bool,
     /// the current point
-    now: Point,
+    now: StepEnd,
     /// the start of the last accepted step (for the dense output); `None` before one
-    prev: Point,
+    prev: StepEnd,
     has_prev: bool,
     /// the tangent-space displacement `x_now (-) x_prev` of the last accepted step
     disp: Vec<f64>,
-    st: Stages,
+    st: StageValues,
     /// the step of the last attempt
     h_try: f64,
     /// force evaluations done outside an attempt (at a reset), counted in the next attempt
@@ -229,7 +229,7 @@ impl Esdirk {
     /// The method of `tab` for `sys` (hard constraints in the KKT system when `kkt`).
     pub fn new(sys: &System, opts: &Options, tab: Tableau, kkt: bool) -> Result<Self, StepError> {
         let (nx, nv) = (sys.layout.nx(), sys.nv());
-        let point = || Point {
+        let point = || StepEnd {
             t: 0.0,
             x: vec![0.0; nx],
             v: vec![0.0; nv],
@@ -245,7 +245,7 @@ impl Esdirk {
             prev: point(),
             has_prev: false,
             disp: vec![0.0; nv],
-            st: Stages {
+            st: StageValues {
                 v: vec![vec![0.0; nv]; tab.stages],
                 a: vec![vec![0.0; nv]; tab.stages],
                 xb: vec![0.0; nx],
@@ -377,7 +377,7 @@ fn hermite(s: f64) -> (f64, f64, f64, f64) {
     )
 }
 
-impl Method for Esdirk {
+impl AdaptiveMethod for Esdirk {
     fn kind(&self) -> IntegratorKind {
         self.tab.kind
     }

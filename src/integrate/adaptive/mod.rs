@@ -1,7 +1,7 @@
 //! Adaptive stiff integrators: tolerance-driven, variable-step implicit methods behind one driver.
 //!
 //! Files:
-//! - `mod.rs` (this file): the [`Method`] trait each adaptive method implements, and
+//! - `mod.rs` (this file): the [`AdaptiveMethod`] trait each adaptive method implements, and
 //!   [`Tolerance`];
 //! - [`control`]: the weighted RMS norm of the local error ([`control::ErrorWeights`]) and the PI
 //!   step-size controller (Gustafsson 1991);
@@ -40,7 +40,7 @@ pub struct Tolerance {
 /// One adaptive method, as the [`driver::Adaptive`] driver sees it: a current point `(t_n, x_n,
 /// v_n)` (with whatever history the method keeps), attempted steps from it that are accepted or
 /// rejected, and a dense output over the last accepted step.
-pub trait Method: Send {
+pub trait AdaptiveMethod: Send {
     /// Which integrator it is.
     fn kind(&self) -> IntegratorKind;
     /// The order `q` of the local error estimate at the current step: the controller's exponent

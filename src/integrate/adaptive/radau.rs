@@ -61,7 +61,7 @@
 //! (`--solver cg` is not used: the complex system is not symmetric positive definite).
 
 use super::control::ErrorWeights;
-use super::{Method, Tolerance};
+use super::{AdaptiveMethod, Tolerance};
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::linalg::{DirectSolver, ImplicitMatrix, LinalgError, SolverSettings};
 use crate::model::Stiffness;
@@ -341,7 +341,7 @@ fn build<E: std::fmt::Debug>(e: E) -> LinalgError {
 }
 
 /// A first-order vector `(x, v)` of the three stages (`x` first, then `v`; `n` each).
-type Stages = [Vec<f64>; 3];
+type StageVectors = [Vec<f64>; 3];
 
 /// The Radau IIA method of order 5.
 pub struct Radau5 {
@@ -357,9 +357,9 @@ pub struct Radau5 {
     h_try: f64,
     y1: Vec<f64>,
     /// stage increments `Z`, transformed `W`, stage derivatives `F`
-    z: Stages,
-    w: Stages,
-    f: Stages,
+    z: StageVectors,
+    w: StageVectors,
+    f: StageVectors,
     /// Newton scratch: real residual and increment, complex residual and increment (re, im)
     r: [Vec<f64>; 3],
     dw: [Vec<f64>; 3],
@@ -371,7 +371,7 @@ pub struct Radau5 {
     dense_t: f64,
     dense_h: f64,
     dense_y: Vec<f64>,
-    q: Stages,
+    q: StageVectors,
     have_dense: bool,
     /// the Jacobian is at the current point / must be renewed before the next attempt
     jac_current: bool,
@@ -632,7 +632,7 @@ impl Radau5 {
     }
 }
 
-impl Method for Radau5 {
+impl AdaptiveMethod for Radau5 {
     fn kind(&self) -> IntegratorKind {
         IntegratorKind::Radau5
     }
