@@ -48,7 +48,7 @@ pub struct IntegratorInfo {
     pub implicit: bool,
     /// symplectic for separable Hamiltonian systems
     pub symplectic: bool,
-    /// linear stability: "conditional", "A-stable" or "L-stable"
+    /// linear stability: "conditional", "A-stable", "L-stable" or "A(alpha)" (bdf's orders 3-5)
     pub stability: &'static str,
     /// adapts its internal step to a tolerance
     pub adaptive: bool,

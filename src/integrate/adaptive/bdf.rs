@@ -61,9 +61,10 @@ pub const BDF: IntegratorInfo = IntegratorInfo {
     order: 5,
     implicit: true,
     symplectic: false,
-    stability: "A(alpha)-stable (orders 1-2 A-stable, 5: alpha = 51.8 deg)",
+    stability: "A(alpha)",
     adaptive: true,
-    summary: "variable-order (1-5) variable-step NDF/BDF (ode15s, scipy BDF), error control, dense output",
+    summary:
+        "variable-order (1-5) variable-step NDF/BDF (ode15s, scipy BDF); orders 1-2 A-stable, 5 A(51.8 deg)",
     // unused: adaptive implicit methods refuse contacts
     position_weight: 1.0,
     projection_inside: false,
