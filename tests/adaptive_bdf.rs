@@ -17,7 +17,7 @@ const KD: f64 = 0.1;
 const X0: [f64; 2] = [1.0, -0.5];
 const V0: [f64; 2] = [0.3, 1.0];
 
-fn tol_opts(tol: f64, adaptive: bool) -> Options {
+fn opts_at(tol: f64, adaptive: bool) -> Options {
     Options {
         rtol: tol,
         atol: tol,
@@ -57,7 +57,7 @@ fn start() -> State {
 /// the records, the statistics and the method.
 fn oscillator_run(tol: f64, dt: f64, t_end: f64) -> (f64, IntegratorStats, Adaptive<Bdf>) {
     let sys = oscillator(M, KS, KD);
-    let mut d = driver(&sys, &tol_opts(tol, true));
+    let mut d = driver(&sys, &opts_at(tol, true));
     let mut s = start();
     let mut stats = IntegratorStats::default();
     let mut err = 0.0f64;
@@ -92,7 +92,7 @@ fn error_is_proportional_to_the_tolerance() {
 fn dense_output_matches_the_closed_form_inside_steps() {
     let tol = 1e-8;
     let sys = oscillator(M, KS, KD);
-    let mut d = driver(&sys, &tol_opts(tol, true));
+    let mut d = driver(&sys, &opts_at(tol, true));
     let mut s = start();
     let mut stats = IntegratorStats::default();
     let (mut dense, mut ends) = (0.0f64, 0.0f64);
@@ -163,7 +163,7 @@ fn rejects_and_recovers_on_a_stiff_transient() {
     // roots -1, -1e4: kd = 10001, ks = 1e4 (m = 1)
     let sys = oscillator(1.0, 1e4, 10001.0);
     let tol = 1e-6;
-    let mut d = driver(&sys, &tol_opts(tol, true));
+    let mut d = driver(&sys, &opts_at(tol, true));
     let (x0, v0) = ([1.0, -0.5], [-2e3, 1e3]);
     let mut s = State {
         t: 0.0,
@@ -232,7 +232,7 @@ fn p2_reference() -> Vec<f64> {
 fn p2_stiff_chain_reaches_1e_5_m() {
     let sc = load_scene(&p2_scene());
     let sys = &sc.system;
-    let mut d = driver(sys, &tol_opts(1e-6, true));
+    let mut d = driver(sys, &opts_at(1e-6, true));
     let mut s = sc.state.clone();
     let mut st = IntegratorStats::default();
     for _ in 0..1000 {
@@ -279,7 +279,7 @@ fn fixed_step_is_order_5() {
         .map(|&h| {
             let opts = Options {
                 newton_tol: 1e-13,
-                ..tol_opts(1e-6, false)
+                ..opts_at(1e-6, false)
             };
             let mut d = driver(&sys, &opts);
             let mut s = start();

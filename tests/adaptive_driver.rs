@@ -13,19 +13,6 @@ const M: f64 = 1.0;
 const KS: f64 = 4.0;
 const KD: f64 = 0.4;
 
-/// The global error bound of a method of order `p` at tolerance `tol` (as in adaptive_esdirk.rs).
-fn bound(p: u32, tol: f64) -> f64 {
-    10.0 * tol.powf(p as f64 / (p as f64 + 1.0))
-}
-
-fn tol_opts(tol: f64) -> Options {
-    Options {
-        rtol: tol,
-        atol: tol,
-        ..Options::default()
-    }
-}
-
 /// The largest error against the closed form from `(x0, v0)` at `t0`.
 fn error(s: &State, t0: f64, x0: &[f64], v0: &[f64]) -> f64 {
     (0..2)
@@ -84,7 +71,7 @@ fn records_land_on_the_output_times_with_long_and_short_internal_steps() {
             st_coarse.accepted_steps
         );
         assert!(
-            e_fine.max(e_coarse) < bound(p, tol),
+            e_fine.max(e_coarse) < tolerance_bound(p, tol),
             "{name}: {e_fine:e} {e_coarse:e}"
         );
         // about the same internal steps whatever the output interval
@@ -130,6 +117,9 @@ fn a_state_changed_between_steps_restarts_the_method() {
             integ.step(&sys, &mut s, 0.1).unwrap();
             err = err.max(error(&s, t0, &x0, &v0));
         }
-        assert!(err < bound(p, tol), "{name}: error {err:e} after the change");
+        assert!(
+            err < tolerance_bound(p, tol),
+            "{name}: error {err:e} after the change"
+        );
     }
 }

@@ -11,20 +11,6 @@ use stiffbench::state::State;
 
 const METHODS: [(&str, u32); 2] = [("tr-bdf2", 2), ("esdirk34", 4)];
 
-/// The global error a method of order `p` whose local error per step is held at `tol` reaches:
-/// `10 tol^(p/(p+1))` (the steps scale like `tol^(1/(p+1))`).
-fn bound(p: u32, tol: f64) -> f64 {
-    10.0 * tol.powf(p as f64 / (p as f64 + 1.0))
-}
-
-fn tol_opts(tol: f64) -> Options {
-    Options {
-        rtol: tol,
-        atol: tol,
-        ..Options::default()
-    }
-}
-
 /// Runs the 2D oscillator `(m, ks, kd)` from `(x0, v0)` with records every `dt` to `t_end`;
 /// returns the largest position and velocity errors of the records against `exact(k, t)`
 /// (coordinate `k`) and the statistics.
@@ -133,7 +119,7 @@ fn error_is_proportional_to_the_tolerance() {
         eprintln!("{name}: tol {tols:?} errors {errs:?} steps {steps:?}");
         for (&tol, &e) in tols.iter().zip(&errs) {
             // the global error over 5 s (3 oscillations)
-            assert!(e < bound(p, tol), "{name}: tol {tol:e}: error {e:e}");
+            assert!(e < tolerance_bound(p, tol), "{name}: tol {tol:e}: error {e:e}");
         }
         for w in errs.windows(2) {
             // 100x tighter: smaller by at least a third of 100^(p/(p+1))
@@ -173,7 +159,7 @@ fn dense_output_matches_the_closed_form() {
             "{name}: {} steps",
             stats.accepted_steps
         );
-        assert!(err < bound(p, tol), "{name}: error {err:e}");
+        assert!(err < tolerance_bound(p, tol), "{name}: error {err:e}");
     }
 }
 
@@ -204,7 +190,7 @@ fn rejection_and_recovery_on_a_stiff_transient() {
         let strict = name == "tr-bdf2";
         let rejected = stats.error_test_failures > 0 || !strict;
         let err = if strict { ex.max(ev) } else { ex };
-        if !rejected || err > bound(order, tol) || stats.accepted_steps > 300 {
+        if !rejected || err > tolerance_bound(order, tol) || stats.accepted_steps > 300 {
             failures.push(name);
         }
         assert!(stats.rejected_steps >= stats.error_test_failures);

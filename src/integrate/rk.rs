@@ -12,9 +12,10 @@
 //!   Accepted and rejected substeps are counted. With `adaptive = false` it takes one fifth-order
 //!   step of `h`.
 
+use super::adaptive::control::{position_of, NO_POSITION};
 use super::dynamics::Dynamics;
 use super::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
-use crate::state::{BodyKind, Layout, State};
+use crate::state::State;
 use crate::system::System;
 
 /// Classical RK4.
@@ -281,26 +282,6 @@ impl ExplicitRk {
         }
         (sum / (2 * nv) as f64).sqrt()
     }
-}
-
-/// A velocity coordinate whose position error has no position coordinate of its own.
-const NO_POSITION: usize = usize::MAX;
-
-/// For each velocity coordinate of `layout`, the position coordinate it moves: a particle's `k`-th
-/// velocity moves its `k`-th position, a rigid body's centre velocity its centre; a rigid body's
-/// angular velocity turns its quaternion ([`NO_POSITION`]).
-fn position_of(layout: &Layout) -> Vec<usize> {
-    let mut out = vec![NO_POSITION; layout.nv()];
-    for b in 0..layout.n_bodies() {
-        let paired = match layout.kind(b) {
-            BodyKind::Particle => layout.dim,
-            BodyKind::Rigid => 3,
-        };
-        for (dv, dx) in layout.dofs(b).zip(layout.positions(b)).take(paired) {
-            out[dv] = dx;
-        }
-    }
-    out
 }
 
 impl Integrator for ExplicitRk {

@@ -230,3 +230,18 @@ pub fn swing_chain(links: &str, ks: &str) -> String {
     }
     s
 }
+
+/// Options with `rtol = atol = tol` (the adaptive methods' tolerances).
+pub fn tol_opts(tol: f64) -> Options {
+    Options {
+        rtol: tol,
+        atol: tol,
+        ..Options::default()
+    }
+}
+
+/// The global error a method of order `p` whose local error per step is held at `tol` reaches:
+/// `10 tol^(p/(p+1))` (the steps scale like `tol^(1/(p+1))`).
+pub fn tolerance_bound(p: u32, tol: f64) -> f64 {
+    10.0 * tol.powf(p as f64 / (p as f64 + 1.0))
+}
