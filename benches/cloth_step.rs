@@ -22,9 +22,8 @@
 //! timed). Run: `cargo bench --bench cloth_step`; medians are in
 //! `target/criterion/<group>/<seq|par>/<N>/new/estimates.json`.
 
-use criterion::{
-    black_box, criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, SamplingMode,
-};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, SamplingMode};
+use std::hint::black_box;
 use std::time::{Duration, Instant};
 use stiffbench::bench::{p1_cloth, p1_cloth_with_springs, p1_spring_pairs, P1_H};
 use stiffbench::integrate::{self, Integrator, Options};

@@ -227,11 +227,11 @@ fn random_springs(
     let mut count = 0;
     while specs.len() < n_between + n_anchored {
         let anchored = specs.len() >= n_between;
-        let a = r.gen_range(0..n);
+        let a = r.random_range(0..n);
         let (b, anchor) = if anchored {
             (None, arr3(&rand_vec(r, dim, -1.0, 1.0)))
         } else {
-            let b = r.gen_range(0..n);
+            let b = r.random_range(0..n);
             if b == a {
                 continue;
             }
@@ -242,8 +242,8 @@ fn random_springs(
             b,
             anchor,
             rest: 0.0,
-            ks: r.gen_range(1.0..100.0),
-            kd: if damped { r.gen_range(0.1..5.0) } else { 0.0 },
+            ks: r.random_range(1.0..100.0),
+            kd: if damped { r.random_range(0.1..5.0) } else { 0.0 },
             damping: if specs.len() % 3 == 2 {
                 Damping::Isotropic
             } else {
@@ -256,12 +256,12 @@ fn random_springs(
         }
         s.rest = match rest {
             Rest::Zero => 0.0,
-            Rest::Ratio(lo, hi) => r.gen_range(lo..hi) * l,
+            Rest::Ratio(lo, hi) => r.random_range(lo..hi) * l,
             Rest::Mixed => {
                 if count % 2 == 0 {
                     0.0
                 } else {
-                    r.gen_range(0.5..1.5) * l
+                    r.random_range(0.5..1.5) * l
                 }
             }
         };
@@ -1131,7 +1131,7 @@ fn spring_at_rest_length() {
 // ---------------------------------------------------------------------------------------------------
 
 fn random_fixed(r: &mut ChaCha8Rng, n: usize) -> Vec<bool> {
-    let mut fixed: Vec<bool> = (0..n).map(|_| r.gen_bool(0.25)).collect();
+    let mut fixed: Vec<bool> = (0..n).map(|_| r.random_bool(0.25)).collect();
     fixed[0] = false;
     fixed[n - 1] = true;
     fixed
@@ -1181,7 +1181,7 @@ fn drag_force_and_jacobians() {
         for cfg in 0..N_CONFIGS {
             let n = 6;
             let fixed = random_fixed(&mut r, n);
-            let kd = r.gen_range(0.1..5.0);
+            let kd = r.random_range(0.1..5.0);
             let term = Drag::new(dim, kd, &fixed);
             let x = rand_vec(&mut r, n * dim, -2.0, 2.0);
             let v = rand_vec(&mut r, n * dim, -1.0, 1.0);
@@ -1267,11 +1267,11 @@ fn wind_with_gust() {
             let fixed = random_fixed(&mut r, n);
             let w0 = arr3(&rand_vec(&mut r, dim, -5.0, 5.0));
             let (gust, frequency, kd) = (
-                r.gen_range(0.1..0.9),
-                r.gen_range(0.5..3.0),
-                r.gen_range(0.1..2.0),
+                r.random_range(0.1..0.9),
+                r.random_range(0.5..3.0),
+                r.random_range(0.1..2.0),
             );
-            let t = r.gen_range(0.05..2.0);
+            let t = r.random_range(0.05..2.0);
             let term = Field::new(
                 dim,
                 FieldKind::Wind {
@@ -1333,8 +1333,8 @@ fn vortex(r: &mut ChaCha8Rng, dim: usize) -> (FieldKind, [f64; 3], [f64; 3], f64
     } else {
         [0.0, 0.0, 1.0]
     };
-    let strength = r.gen_range(-3.0..3.0);
-    let core = r.gen_range(0.1..0.5);
+    let strength = r.random_range(-3.0..3.0);
+    let core = r.random_range(0.1..0.5);
     (
         FieldKind::Vortex {
             centre,
@@ -1359,7 +1359,7 @@ fn vortex_2d_and_3d() {
             let m = rand_vec(&mut r, n, 0.1, 3.0);
             let fixed = random_fixed(&mut r, n);
             let (kind, centre, axis, strength, core) = vortex(&mut r, dim);
-            let kd = r.gen_range(0.1..2.0);
+            let kd = r.random_range(0.1..2.0);
             let term = Field::new(dim, kind, kd, &m, &fixed);
             let mut x = rand_vec(&mut r, n * dim, -1.5, 1.5);
             // particle 1 on the axis (through the centre, plus some distance along the axis in 3D)
@@ -1444,11 +1444,11 @@ fn attractor_and_repeller() {
             let fixed = random_fixed(&mut r, n);
             let centre = arr3(&rand_vec(&mut r, dim, -0.5, 0.5));
             let strength = if cfg % 2 == 0 {
-                r.gen_range(0.5..5.0)
+                r.random_range(0.5..5.0)
             } else {
-                -r.gen_range(0.5..5.0)
+                -r.random_range(0.5..5.0)
             };
-            let eps = r.gen_range(0.1..0.5);
+            let eps = r.random_range(0.1..0.5);
             let kind = FieldKind::Attractor {
                 centre,
                 strength,
@@ -1507,7 +1507,7 @@ fn attractor_and_repeller() {
 // ---------------------------------------------------------------------------------------------------
 
 fn random_symmetric(r: &mut ChaCha8Rng, k: usize) -> DMatrix<f64> {
-    let a = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+    let a = DMatrix::from_fn(k, k, |_, _| r.random_range(-1.0..1.0));
     (&a + a.transpose()) * 0.5
 }
 
@@ -1524,7 +1524,7 @@ fn project_psd_random_symmetric_matches_nalgebra_clamp() {
     let mut indefinite = 0;
     for k in 2..=12 {
         for cfg in 0..N_CONFIGS {
-            let scale = 10f64.powi(r.gen_range(-3..4));
+            let scale = 10f64.powi(r.random_range(-3..4));
             let a = random_symmetric(&mut r, k) * scale;
             if min_eigenvalue(&a) < -1e-3 * a.norm() {
                 indefinite += 1;
@@ -1552,8 +1552,8 @@ fn project_psd_keeps_psd_input() {
     for k in 2..=12 {
         for cfg in 0..N_CONFIGS {
             // B B^T, of full rank or rank-deficient
-            let rank = if cfg % 2 == 0 { k } else { r.gen_range(1..k) };
-            let b = DMatrix::from_fn(k, rank, |_, _| r.gen_range(-1.0..1.0));
+            let rank = if cfg % 2 == 0 { k } else { r.random_range(1..k) };
+            let b = DMatrix::from_fn(k, rank, |_, _| r.random_range(-1.0..1.0));
             let a = &b * b.transpose();
             let p = project(&a);
             let e = (&p - &a).norm() / a.norm();
@@ -1563,7 +1563,7 @@ fn project_psd_keeps_psd_input() {
             );
         }
         // negative semi-definite -> zero; zero -> zero
-        let b = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+        let b = DMatrix::from_fn(k, k, |_, _| r.random_range(-1.0..1.0));
         let a = -(&b * b.transpose());
         assert!(
             project(&a).norm() <= 1e-12 * a.norm(),
@@ -1571,7 +1571,7 @@ fn project_psd_keeps_psd_input() {
         );
         assert_eq!(project(&DMatrix::zeros(k, k)).norm(), 0.0);
         // diagonal: entries clamped
-        let d = DVector::from_fn(k, |_, _| r.gen_range(-1.0..1.0));
+        let d = DVector::from_fn(k, |_, _| r.random_range(-1.0..1.0));
         let p = project(&DMatrix::from_diagonal(&d));
         assert!((p - DMatrix::from_diagonal(&d.map(|a| a.max(0.0)))).norm() <= 1e-15);
     }
@@ -1583,7 +1583,7 @@ fn project_psd_projects_the_symmetric_part() {
     let mut r = rng(2000);
     for k in 2..=12 {
         for cfg in 0..N_CONFIGS / 2 {
-            let a = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+            let a = DMatrix::from_fn(k, k, |_, _| r.random_range(-1.0..1.0));
             let p = project(&a);
             assert_psd(&format!("nonsymmetric k {k} cfg {cfg}"), &p);
             let e = (&p - clamp_psd(&a)).norm() / a.norm();
@@ -1599,7 +1599,7 @@ fn project_psd_of_antisymmetric_is_zero() {
     let mut r = rng(2100);
     for k in 2..=12 {
         for cfg in 0..4 {
-            let b = DMatrix::from_fn(k, k, |_, _| r.gen_range(-1.0..1.0));
+            let b = DMatrix::from_fn(k, k, |_, _| r.random_range(-1.0..1.0));
             let a = &b - b.transpose();
             let p = project(&a);
             assert!(

@@ -86,7 +86,7 @@ fn check_condition<C: Condition>(label: &str, cond: &C, xl: &[f64]) -> (f64, f64
     }
     let ej = assert_close(&format!("{label}: jac vs dc/dx"), &jac, &fd_jac, TOL_GRAD);
     let mut rd = rng(0xD1);
-    let dirs = DMatrix::identity(k, k) + DMatrix::from_fn(k, k, |_, _| 0.25 * rd.gen_range(-1.0..1.0));
+    let dirs = DMatrix::identity(k, k) + DMatrix::from_fn(k, k, |_, _| 0.25 * rd.random_range(-1.0..1.0));
     let mut fd_hd = vec![DMatrix::zeros(k, k); rows];
     for j in 0..k {
         let xp: Vec<f64> = (0..k).map(|i| xl[i] + H * dirs[(i, j)]).collect();
@@ -315,7 +315,7 @@ fn check_each<C: Condition>(label: &str, dim: usize, x: &[f64], els: &[Element<C
 fn pick(r: &mut ChaCha8Rng, n: usize, m: usize) -> Vec<usize> {
     let mut out = Vec::new();
     while out.len() < m {
-        let p = r.gen_range(0..n);
+        let p = r.random_range(0..n);
         if !out.contains(&p) {
             out.push(p);
         }
@@ -341,8 +341,8 @@ fn random_elements<C>(
         if let Some(cond) = make(r, &s) {
             out.push(Element {
                 cond,
-                ks: r.gen_range(1.0..100.0),
-                kd: r.gen_range(0.1..5.0),
+                ks: r.random_range(1.0..100.0),
+                kd: r.random_range(0.1..5.0),
             });
         }
     }
@@ -369,7 +369,12 @@ fn triangle2_random_derivatives() {
         // rest: either side of the current value (stretched, compressed, or the opposite sign)
         let els = random_elements(&mut r, n, 3, 5, |r, s| {
             let t = Triangle2::at_rest(s[0], s[1], s[2], &x);
-            Some(Triangle2::new(s[0], s[1], s[2], t.rest * r.gen_range(-1.5..1.5)))
+            Some(Triangle2::new(
+                s[0],
+                s[1],
+                s[2],
+                t.rest * r.random_range(-1.5..1.5),
+            ))
         });
         let label = format!("tri2 cfg {cfg}");
         let (a, b) = check_each(&label, 2, &x, &els);
@@ -519,7 +524,7 @@ fn triangle3_random_derivatives() {
         let els = random_elements(&mut r, n, 3, 5, |r, s| {
             good_triangle3(&x, s).then(|| {
                 let t = Triangle3::at_rest(s[0], s[1], s[2], &x);
-                Triangle3::new(s[0], s[1], s[2], t.rest * r.gen_range(0.5..1.5))
+                Triangle3::new(s[0], s[1], s[2], t.rest * r.random_range(0.5..1.5))
             })
         });
         let label = format!("tri3 cfg {cfg}");
@@ -607,7 +612,7 @@ fn tetra_random_derivatives() {
                 s[1],
                 s[2],
                 s[3],
-                t.rest * r.gen_range(-1.5..1.5),
+                t.rest * r.random_range(-1.5..1.5),
             ))
         });
         let label = format!("tetra cfg {cfg}");
@@ -640,9 +645,9 @@ fn tetra_closed_forms() {
         assert!((Tetra::volume(&xl) - m.determinant() / 6.0).abs() < 1e-14);
         // a rigid motion keeps the volume
         let rot = Rotation3::from_euler_angles(
-            r.gen_range(-3.0..3.0),
-            r.gen_range(-1.5..1.5),
-            r.gen_range(-3.0..3.0),
+            r.random_range(-3.0..3.0),
+            r.random_range(-1.5..1.5),
+            r.random_range(-3.0..3.0),
         );
         let moved: Vec<f64> = (0..4)
             .flat_map(|p| {
@@ -716,9 +721,9 @@ fn tetra_degenerate() {
 fn random_rest(r: &mut ChaCha8Rng) -> ClothRest {
     loop {
         let uv: [[f64; 2]; 3] = [
-            [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)],
-            [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)],
-            [r.gen_range(-1.0..1.0), r.gen_range(-1.0..1.0)],
+            [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)],
+            [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)],
+            [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)],
         ];
         let d = (uv[1][0] - uv[0][0]) * (uv[2][1] - uv[0][1]) - (uv[2][0] - uv[0][0]) * (uv[1][1] - uv[0][1]);
         if d.abs() > 0.2 {
@@ -756,7 +761,7 @@ fn cloth_stretch_random_derivatives() {
                     let (lu, lv) = w_norms(&rest, dim, s, &x);
                     // |w| resolved by differences; b around |w| (stretched and compressed)
                     (lu > 0.3 && lv > 0.3).then(|| {
-                        let b = [lu * r.gen_range(0.5..1.5), lv * r.gen_range(0.5..1.5)];
+                        let b = [lu * r.random_range(0.5..1.5), lv * r.random_range(0.5..1.5)];
                         ClothStretch::new(dim, [s[0], s[1], s[2]], rest, b, axes)
                     })
                 });
@@ -821,11 +826,11 @@ fn cloth_closed_forms_on_a_square_patch() {
     let mut r = rng(30);
     for _ in 0..N_CONFIGS {
         let rot = Rotation3::from_euler_angles(
-            r.gen_range(-3.0..3.0),
-            r.gen_range(-1.5..1.5),
-            r.gen_range(-3.0..3.0),
+            r.random_range(-3.0..3.0),
+            r.random_range(-1.5..1.5),
+            r.random_range(-3.0..3.0),
         );
-        let (su, sv) = (r.gen_range(0.5..2.0), r.gen_range(0.5..2.0));
+        let (su, sv) = (r.random_range(0.5..2.0), r.random_range(0.5..2.0));
         // stretched by (su, sv): C_stretch = a (s - 1), a = 1/2; no shear
         let x = square_positions(su, sv, 0.0, &rot);
         for tri in SQUARE_TRIS {
@@ -853,7 +858,7 @@ fn cloth_closed_forms_on_a_square_patch() {
             assert!(sh[0].abs() < 1e-14, "no shear: {sh}");
         }
         // sheared by g: w_u = (1,0,0), w_v = (g,1,0): shear a g, stretch_v a (sqrt(1 + g^2) - 1)
-        let g = r.gen_range(-0.8..0.8);
+        let g = r.random_range(-0.8..0.8);
         let x = square_positions(1.0, 1.0, g, &rot);
         for tri in SQUARE_TRIS {
             let rest = tri_rest(&tri);
@@ -1101,10 +1106,10 @@ fn bend_random_derivatives() {
         let v = rand_vec(&mut r, 3 * n, -1.0, 1.0);
         let els = random_elements(&mut r, n, 4, 4, |r, s| {
             let xl = gather(&Bend::new(s[0], s[1], s[2], s[3], 0.0), 3, &x);
-            let rest = if r.gen_bool(0.5) {
+            let rest = if r.random_bool(0.5) {
                 0.0
             } else {
-                r.gen_range(-2.5..2.5)
+                r.random_range(-2.5..2.5)
             };
             let b = Bend::new(s[0], s[1], s[2], s[3], rest);
             // keep C = wrap(theta - theta0) away from its own jump at +-pi too
@@ -1134,18 +1139,18 @@ fn bend_known_hinges() {
     let mut r = rng(41);
     for cfg in 0..N_CONFIGS {
         let rot = Rotation3::from_euler_angles(
-            r.gen_range(-3.0..3.0),
-            r.gen_range(-1.5..1.5),
-            r.gen_range(-3.0..3.0),
+            r.random_range(-3.0..3.0),
+            r.random_range(-1.5..1.5),
+            r.random_range(-3.0..3.0),
         );
         let t = Vector3::new(
-            r.gen_range(-1.0..1.0),
-            r.gen_range(-1.0..1.0),
-            r.gen_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
         );
-        let l = [r.gen_range(0.2..1.0), r.gen_range(0.2..1.0)];
-        let s = [r.gen_range(-0.5..0.5), r.gen_range(-0.5..0.5)];
-        let rr = [r.gen_range(0.3..1.0), r.gen_range(0.3..1.0)];
+        let l = [r.random_range(0.2..1.0), r.random_range(0.2..1.0)];
+        let s = [r.random_range(-0.5..0.5), r.random_range(-0.5..0.5)];
+        let rr = [r.random_range(0.3..1.0), r.random_range(0.3..1.0)];
         // 90 degrees, mountain (+) and valley (-)
         for phi in [PI / 2.0, -PI / 2.0, PI / 3.0, -2.0] {
             let xl = moved(&hinge(l, s, rr, phi), &rot, t);

@@ -83,7 +83,7 @@ fn nodes_are_the_particles_and_the_ordering_is_a_permutation() {
 fn nested_dissection_solves_the_cloth() {
     let (_, _, m) = cloth_matrix(24, 10);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let b: Vec<f64> = (0..m.n()).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let b: Vec<f64> = (0..m.n()).map(|_| rng.random_range(-1.0..1.0)).collect();
     for settings in [nd_settings(), SolverSettings::default()] {
         let mut solver = LinearSolver::new(&m, settings).unwrap();
         let mut counts = SolveCounts::default();
@@ -104,13 +104,13 @@ fn nested_dissection_solves_a_random_spd_matrix() {
     let mut t = Vec::new();
     let mut diag = vec![1.0; n];
     for _ in 0..3 * nodes {
-        let (p, q) = (rng.gen_range(0..nodes), rng.gen_range(0..nodes));
+        let (p, q) = (rng.random_range(0..nodes), rng.random_range(0..nodes));
         if p == q {
             continue;
         }
         for (a, b) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
             let (i, j) = (2 * p + a, 2 * q + b);
-            let v: f64 = rng.gen_range(-1.0..1.0);
+            let v: f64 = rng.random_range(-1.0..1.0);
             t.push(Triplet::new(i, j, v));
             t.push(Triplet::new(j, i, v));
             diag[i] += v.abs();
@@ -147,7 +147,7 @@ fn nested_dissection_solves_a_random_spd_matrix() {
         Default::default(),
     )
     .unwrap();
-    let b: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let b: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
     let mut z = b.clone();
     LltRef::<usize, f64>::new(&sym, &l).solve_in_place_with_conj(
         Conj::No,

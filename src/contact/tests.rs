@@ -15,7 +15,7 @@ fn rng() -> ChaCha8Rng {
 }
 
 fn random(r: &mut ChaCha8Rng, n: usize, scale: f64) -> Vec<f64> {
-    (0..n).map(|_| r.gen_range(-scale..scale)).collect()
+    (0..n).map(|_| r.random_range(-scale..scale)).collect()
 }
 
 /// Checks `jac` and the Hessian of the one-row condition `c` against central differences at `xl`.
@@ -128,7 +128,7 @@ fn limit_gaps_are_the_rods_condition() {
     for dim in [2, 3] {
         for _ in 0..50 {
             let xl = random(&mut r, 2 * dim, 1.0);
-            let (min, max) = (r.gen_range(0.01..0.5), r.gen_range(0.5..2.0));
+            let (min, max) = (r.random_range(0.01..0.5), r.random_range(0.5..2.0));
             let lim = limit([0, 1], 2, [0.0; 3], Some(min), Some(max));
             for (upper, bound, s) in [(false, min, 1.0), (true, max, -1.0)] {
                 let (mut c, mut j) = ([0.0], [0.0; 6]);

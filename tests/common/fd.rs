@@ -12,7 +12,7 @@ pub fn rng(seed: u64) -> ChaCha8Rng {
 }
 
 pub fn rand_vec(r: &mut ChaCha8Rng, n: usize, lo: f64, hi: f64) -> Vec<f64> {
-    (0..n).map(|_| r.gen_range(lo..hi)).collect()
+    (0..n).map(|_| r.random_range(lo..hi)).collect()
 }
 
 /// `add_force(t, x, v)` as a vector.
