@@ -104,19 +104,27 @@ impl ParticleCoords {
     /// `particles.len() * dim` of them); returns that count.
     #[inline]
     pub fn gather_x(&self, particles: &[usize], x: &[f64], out: &mut [f64]) -> usize {
-        let d = self.dim;
-        for (i, &p) in particles.iter().enumerate() {
-            out[i * d..i * d + d].copy_from_slice(&x[self.x(p)]);
-        }
-        particles.len() * d
+        self.gather(particles, x, out)
     }
     /// Copies the velocities (or any `v`-shaped vector: forces, accelerations) of `particles`
     /// into `out`; returns the count.
     #[inline]
     pub fn gather_v(&self, particles: &[usize], v: &[f64], out: &mut [f64]) -> usize {
+        self.gather(particles, v, out)
+    }
+    /// The copy behind `gather_x` and `gather_v` (a particle's `x` and `v` coordinates share their
+    /// offsets). The copies have the constant lengths 2 and 3 where they can, so they compile to
+    /// moves rather than a `memcpy` call per particle (which cost more than the spring force itself
+    /// on the P2 chain).
+    #[inline]
+    fn gather(&self, particles: &[usize], src: &[f64], out: &mut [f64]) -> usize {
         let d = self.dim;
         for (i, &p) in particles.iter().enumerate() {
-            out[i * d..i * d + d].copy_from_slice(&v[self.v(p)]);
+            match d {
+                2 => out[i * 2..i * 2 + 2].copy_from_slice(&src[p * 2..p * 2 + 2]),
+                3 => out[i * 3..i * 3 + 3].copy_from_slice(&src[p * 3..p * 3 + 3]),
+                _ => out[i * d..i * d + d].copy_from_slice(&src[self.x(p)]),
+            }
         }
         particles.len() * d
     }
@@ -292,8 +300,14 @@ impl Layout {
     /// bodies (also out of the free set) keep their constant velocity and move with it.
     pub fn advance(&self, x: &mut [f64], v: &[f64], h: f64) {
         // every body, the fixed ones too: a fixed body's velocity is zero, a prescribed one moves
-        // at its constant velocity (no force changes it, its inverse mass being zero)
-        for b in 0..self.n_bodies() {
+        // at its constant velocity (no force changes it, its inverse mass being zero). The
+        // particles come first and share their offsets in x and v: one pass over them.
+        let np = self.kinds.partition_point(|k| *k == BodyKind::Particle);
+        let n = np * self.dim;
+        for (xk, vk) in x[..n].iter_mut().zip(&v[..n]) {
+            *xk += h * vk;
+        }
+        for b in np..self.n_bodies() {
             match self.kinds[b] {
                 BodyKind::Particle => {
                     let (xo, vo) = (self.x_offset[b], self.v_offset[b]);

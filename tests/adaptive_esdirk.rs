@@ -166,11 +166,11 @@ fn dense_output_matches_the_closed_form() {
 /// A stiff transient: the overdamped oscillator `x'' + 10001 x' + 1e4 x = 0` (eigenvalues -1 and
 /// -1e4), released at rest, with a first step of 0.1 s: the error test rejects, the step shrinks
 /// to the fast mode's time scale (1e-4 s), then grows on the slow mode once the transient has
-/// decayed; the records follow the closed form `x = c1 e^-t + c2 e^-1e4 t`. Measured: tr-bdf2
-/// rejects 6 steps and meets the tolerance in positions and velocities; esdirk34's filtered
-/// estimate accepts the first 0.1 s step across the transient (velocity error 9e-5 at tol 1e-6,
-/// positions 1e-8), and its dense velocity between step ends carries the stiff acceleration
-/// (`|lambda h|` times the velocity error): only its positions are held to the bound.
+/// decayed; the records follow the closed form `x = c1 e^-t + c2 e^-1e4 t`. Measured at tol 1e-6:
+/// tr-bdf2 rejects 6 steps (errors x 2.2e-6, v 2.2e-6); esdirk34 rejects 10 (x 2.7e-7,
+/// v 1.8e-7), because its first step after a start is judged by the unfiltered estimate (the
+/// filter presumes the stiff modes on their slow manifold; with it, the first 0.1 s step was
+/// accepted and left a velocity error of 9e-5).
 #[test]
 fn rejection_and_recovery_on_a_stiff_transient() {
     let (l1, l2) = (-1.0, -1e4);
@@ -187,9 +187,9 @@ fn rejection_and_recovery_on_a_stiff_transient() {
         let p = (1.0, l1 * l2, -(l1 + l2));
         let ((ex, ev), stats) = run_against(name, p, x0, v0, 0.1, 2.0, &tol_opts(tol), exact);
         eprintln!("{name}: errors x {ex:.3e} v {ev:.3e} stats {stats:?}");
-        let strict = name == "tr-bdf2";
-        let rejected = stats.error_test_failures > 0 || !strict;
-        let err = if strict { ex.max(ev) } else { ex };
+        // both must reject the first step across the transient and meet the bound in x and v
+        let rejected = stats.error_test_failures > 0;
+        let err = ex.max(ev);
         if !rejected || err > tolerance_bound(order, tol) || stats.accepted_steps > 300 {
             failures.push(name);
         }

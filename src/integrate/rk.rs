@@ -111,6 +111,8 @@ pub struct ExplicitRk {
     dynamics: Dynamics,
     xs: Vec<f64>,
     incr: Vec<f64>,
+    /// the velocity error `sum e_i A_i` of the last attempt (its position error goes in `incr`)
+    err_v: Vec<f64>,
     x1: Vec<f64>,
     v1: Vec<f64>,
     /// for each velocity coordinate, the position coordinate whose size scales its position error
@@ -121,6 +123,16 @@ pub struct ExplicitRk {
     h_sub: Option<f64>,
     /// FSAL: the last stage's acceleration is valid at this time
     fsal: Option<f64>,
+}
+
+/// `y += a x` and `z += b w` in one pass (the stage sums of [`ExplicitRk::attempt`]; zipped
+/// slices, so the loop carries no bounds checks).
+#[inline]
+fn axpy_pair(a: f64, x: &[f64], y: &mut [f64], b: f64, w: &[f64], z: &mut [f64]) {
+    for ((yk, xk), (zk, wk)) in y.iter_mut().zip(x).zip(z.iter_mut().zip(w)) {
+        *yk += a * xk;
+        *zk += b * wk;
+    }
 }
 
 impl ExplicitRk {
@@ -151,6 +163,7 @@ impl ExplicitRk {
             dynamics: Dynamics::new(sys, multipliers)?,
             xs: vec![0.0; nx],
             incr: vec![0.0; nv],
+            err_v: vec![0.0; nv],
             x1: vec![0.0; nx],
             v1: vec![0.0; nv],
             position_of: if e.is_some() {
@@ -219,12 +232,8 @@ impl ExplicitRk {
                 vi.copy_from_slice(v);
                 self.incr.iter_mut().for_each(|q| *q = 0.0);
                 for (j, &aij) in ai.iter().enumerate() {
-                    if aij == 0.0 {
-                        continue;
-                    }
-                    for k in 0..v.len() {
-                        vi[k] += h * aij * self.acc[j][k];
-                        self.incr[k] += aij * done[j][k];
+                    if aij != 0.0 {
+                        axpy_pair(h * aij, &self.acc[j], vi, aij, &done[j], &mut self.incr);
                     }
                 }
             }
@@ -240,12 +249,15 @@ impl ExplicitRk {
         self.incr.iter_mut().for_each(|q| *q = 0.0);
         for i in 0..s {
             let bi = self.b[i];
-            if bi == 0.0 {
-                continue;
-            }
-            for k in 0..v.len() {
-                self.v1[k] += h * bi * self.acc[i][k];
-                self.incr[k] += bi * self.vs[i][k];
+            if bi != 0.0 {
+                axpy_pair(
+                    h * bi,
+                    &self.acc[i],
+                    &mut self.v1,
+                    bi,
+                    &self.vs[i],
+                    &mut self.incr,
+                );
             }
         }
         self.x1.copy_from_slice(x);
@@ -260,15 +272,23 @@ impl ExplicitRk {
     fn error(&mut self, x: &[f64], v: &[f64], h: f64) -> f64 {
         let e = self.e.expect("embedded pair");
         let nv = v.len();
+        self.err_v.iter_mut().for_each(|q| *q = 0.0);
+        self.incr.iter_mut().for_each(|q| *q = 0.0);
+        for (i, &ei) in e.iter().enumerate() {
+            if ei != 0.0 {
+                axpy_pair(
+                    h * ei,
+                    &self.acc[i],
+                    &mut self.err_v,
+                    h * ei,
+                    &self.vs[i],
+                    &mut self.incr,
+                );
+            }
+        }
         let mut sum = 0.0;
         for k in 0..nv {
-            let (mut ev, mut ex) = (0.0, 0.0);
-            for i in 0..e.len() {
-                ev += e[i] * self.acc[i][k];
-                ex += e[i] * self.vs[i][k];
-            }
-            ev *= h;
-            ex *= h;
+            let (ev, ex) = (self.err_v[k], self.incr[k]);
             let sv = self.atol + self.rtol * v[k].abs().max(self.v1[k].abs());
             sum += (ev / sv).powi(2);
             let j = self.position_of[k];

@@ -55,6 +55,17 @@ pub trait Condition: Send + Sync {
     ) -> bool {
         false
     }
+    /// The force in closed form, for a two-particle condition whose force is `[f_a, -f_a]`
+    /// (springs) or a one-particle condition whose force is `f_a` alone (anchored springs):
+    /// writes `f_a` (`d` values) of the element's energy `ks/2 |C|^2` and damping `kd` at the
+    /// stencil positions `xl` and velocities `vl` (`vl` is read only when `kd != 0`) and returns
+    /// true. It must equal the general path's `-jac^T (ks c + kd jac v) - kd D^T D v`
+    /// (`tests/model_derivatives.rs` checks it); it exists because the force alone is what the
+    /// explicit integrators evaluate, and the general path fills the whole Jacobian to get it.
+    /// The default (false) sends the element through the general path.
+    fn pair_force(&self, _xl: &[f64], _vl: &[f64], _ks: f64, _kd: f64, _out: &mut [f64; 3]) -> bool {
+        false
+    }
     /// The rows `D` of the damped rates `D v`, when the condition is not damped along its own rows:
     /// writes `D` (`m x k`, row-major, `m <= MAX_ROWS`) at `xl` and returns `Some(m)`. The damping
     /// is then `f = -kd D^T D v`, `dfdv = -kd D^T D`, `Psi = kd/2 |D v|^2`; the row forces `s`

@@ -248,23 +248,53 @@ impl<C: Condition> SoftCondition<C> {
     fn add_force_masked(&self, x: &[f64], v: &[f64], skip: Option<&[bool]>, f: &mut [f64]) {
         let mut l = Local::new();
         for (i, e) in self.elements.iter().enumerate() {
-            if skip.is_some_and(|s| s[i]) {
+            if skip.is_some_and(|s| s[i]) || self.add_pair_force(e, x, v, &mut l, f) {
                 continue;
             }
-            l.load(self, e, x, v);
-            // f_l = -jac^T s - D^T sd
-            let (k, rows, nd) = (l.k, l.rows, l.nd);
-            for i in 0..k {
-                let mut fi = 0.0;
-                for r in 0..rows {
-                    fi -= l.jac[r * k + i] * l.s[r];
-                }
-                for r in 0..nd {
-                    fi -= l.drows[r * k + i] * l.sd[r];
-                }
-                f[l.dofs[i]] += fi;
+            self.add_general_force(e, x, v, &mut l, f);
+        }
+    }
+
+    /// `f += ` element `e`'s force `f_l = -jac^T s - D^T sd` from its rows.
+    fn add_general_force(&self, e: &Element<C>, x: &[f64], v: &[f64], l: &mut Local, f: &mut [f64]) {
+        l.load(self, e, x, v);
+        let (k, rows, nd) = (l.k, l.rows, l.nd);
+        for i in 0..k {
+            let mut fi = 0.0;
+            for r in 0..rows {
+                fi -= l.jac[r * k + i] * l.s[r];
+            }
+            for r in 0..nd {
+                fi -= l.drows[r * k + i] * l.sd[r];
+            }
+            f[l.dofs[i]] += fi;
+        }
+    }
+}
+
+impl<C: Condition> SoftCondition<C> {
+    /// `f += ` element `e`'s force through [`Condition::pair_force`], when the condition gives it in
+    /// closed form (`f_a` on its first particle, `-f_a` on its second); returns whether it did.
+    #[inline]
+    fn add_pair_force(&self, e: &Element<C>, x: &[f64], v: &[f64], l: &mut Local, f: &mut [f64]) -> bool {
+        let (d, parts) = (self.coords.dim(), e.cond.particles());
+        if parts.len() > 2 {
+            return false;
+        }
+        let k = self.coords.gather_x(parts, x, &mut l.xl);
+        if e.kd != 0.0 {
+            self.coords.gather_v(parts, v, &mut l.vl);
+        }
+        let mut fa = [0.0; 3];
+        if !e.cond.pair_force(&l.xl[..k], &l.vl[..k], e.ks, e.kd, &mut fa) {
+            return false;
+        }
+        for (p, sign) in parts.iter().zip([1.0, -1.0]) {
+            for (a, fa_a) in fa[..d].iter().enumerate() {
+                f[self.coords.v_dof(*p, a)] += sign * fa_a;
             }
         }
+        true
     }
 }
 
@@ -371,5 +401,61 @@ impl<C: Condition> SoftCondition<C> {
             None
         };
         sink.add_block(&l.dofs[..k], Some(&kx[..kk]), dfdv);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::spring::{Damping, Spring};
+
+    /// The closed-form spring force ([`Condition::pair_force`]) equals the general path's
+    /// `-jac^T s - D^T sd`, for every damping mode, rest length (zero included), anchored or not,
+    /// in 2D and 3D, and at coincident points.
+    #[test]
+    fn pair_force_equals_the_general_path() {
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut checked = 0;
+        for dim in [2, 3] {
+            for case in 0..64 {
+                let rest = [0.0, 0.3, 1.0, 2.5][case % 4];
+                let damping = [Damping::Along, Damping::Isotropic][(case / 4) % 2];
+                let anchored = (case / 8) % 2 == 1;
+                let coincide = (case / 16) % 4 == 0;
+                let x: Vec<f64> = (0..2 * dim).map(|_| rnd()).collect();
+                let mut x = x;
+                if coincide {
+                    let (a, b) = x.split_at_mut(dim);
+                    b.copy_from_slice(a);
+                }
+                let v: Vec<f64> = (0..2 * dim).map(|_| rnd()).collect();
+                let spring = if anchored {
+                    Spring::anchored(dim, 0, &x[dim..], rest)
+                } else {
+                    Spring::between(dim, 0, 1, rest)
+                }
+                .with_damping(damping);
+                let (ks, kd) = (10.0 + 90.0 * rnd().abs(), 2.0 * rnd().abs());
+                let term = SoftCondition::new("s", dim, vec![Element { cond: spring, ks, kd }]);
+                let mut l = Local::new();
+                let (mut fast, mut general) = (vec![0.0; 2 * dim], vec![0.0; 2 * dim]);
+                assert!(term.add_pair_force(&term.elements[0], &x, &v, &mut l, &mut fast));
+                term.add_general_force(&term.elements[0], &x, &v, &mut l, &mut general);
+                for (a, b) in fast.iter().zip(&general) {
+                    assert!(
+                        (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                        "{fast:?} vs {general:?}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 128);
     }
 }

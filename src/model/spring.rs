@@ -163,13 +163,18 @@ impl Spring {
     /// `u = d / l` (zero at coincident points, `l = 0`). The distance limits of
     /// [`crate::contact`] measure their gaps with it.
     pub fn length_and_dir(&self, xl: &[f64]) -> (f64, [f64; 3]) {
-        let d = self.d(xl);
-        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        if l > 0.0 {
-            (l, [d[0] / l, d[1] / l, d[2] / l])
-        } else {
-            (0.0, [0.0; 3])
-        }
+        length_and_dir_of(self.d(xl))
+    }
+}
+
+/// `(|d|, d / |d|)`, with the direction zero at `d = 0`.
+#[inline]
+fn length_and_dir_of(d: [f64; 3]) -> (f64, [f64; 3]) {
+    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if l > 0.0 {
+        (l, [d[0] / l, d[1] / l, d[2] / l])
+    } else {
+        (0.0, [0.0; 3])
     }
 }
 
@@ -240,6 +245,38 @@ impl Condition for Spring {
         out: &mut [f64; 9],
     ) -> bool {
         self.stiffness_block(xl, s, sd, ks, mode, out);
+        true
+    }
+
+    /// `f_a = -ks (l - L) u - kd ldot u` (along) or `-ks (l - L) u - kd v_rel` (isotropic), with
+    /// `-ks d` for the elastic part of a zero-length spring: the module's force, in closed form.
+    fn pair_force(&self, xl: &[f64], vl: &[f64], ks: f64, kd: f64, out: &mut [f64; 3]) -> bool {
+        let dim = self.dim;
+        let d = self.d(xl);
+        let (l, u) = length_and_dir_of(d);
+        let mut vrel = [0.0; 3];
+        if kd != 0.0 {
+            for (a, r) in vrel.iter_mut().enumerate().take(dim) {
+                *r = if self.n_parts == 2 {
+                    vl[a] - vl[dim + a]
+                } else {
+                    vl[a]
+                };
+            }
+        }
+        // f_a = -(elastic + along) u - iso: the terms of the damping mode, the others zero
+        let (along, iso) = match self.damping {
+            Damping::Along => (kd * (u[0] * vrel[0] + u[1] * vrel[1] + u[2] * vrel[2]), 0.0),
+            Damping::Isotropic => (0.0, kd),
+        };
+        let (tension, spring_d) = if self.rest > 0.0 {
+            (ks * (l - self.rest), 0.0)
+        } else {
+            (0.0, ks)
+        };
+        for a in 0..3 {
+            out[a] = -(tension + along) * u[a] - spring_d * d[a] - iso * vrel[a];
+        }
         true
     }
 

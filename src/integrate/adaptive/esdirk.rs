@@ -22,7 +22,9 @@
 //! `(I - gamma h J)^-1` ([`StageSolver::filter`]: one force evaluation and one solve with the kept
 //! factors; unfiltered with the KKT system) so that the stiff components the L-stable solution
 //! damps do not inflate it (Hairer & Wanner, "Solving ODEs II", IV.8, eq. 8.20; OrdinaryDiffEq's
-//! `smooth_est`), measured by [`ErrorWeights::norm`]. With hard constraints in the stages (KKT)
+//! `smooth_est`), measured by [`ErrorWeights::norm`]. The first step after a start or a reset
+//! is judged unfiltered: the filter presumes the stiff components on their slow manifold, which
+//! a start does not give. With hard constraints in the stages (KKT)
 //! the velocities are index-2 components of the DAE and their error is measured times `h`
 //! (Hairer & Wanner II, VII.8, as RADAU5 does); the estimate is then unfiltered.
 //!
@@ -338,17 +340,21 @@ impl Esdirk {
         }
         let t1 = self.now.t + h;
         let g = self.tab.gamma * h;
-        self.stage.filter(
-            sys,
-            t1,
-            &st.x1,
-            &st.v[s - 1],
-            &st.f1,
-            g,
-            &mut st.ex,
-            &mut st.ev,
-            stats,
-        );
+        // the first step after a reset is judged unfiltered: the filter presumes the stiff
+        // components already on their slow manifold, which a start or an impact does not give
+        if self.has_prev {
+            self.stage.filter(
+                sys,
+                t1,
+                &st.x1,
+                &st.v[s - 1],
+                &st.f1,
+                g,
+                &mut st.ex,
+                &mut st.ev,
+                stats,
+            );
+        }
         if self.index2 {
             // the velocities under position constraints are index-2 components: their error is
             // measured times h (Hairer & Wanner II, VII.8, as RADAU5 does)
