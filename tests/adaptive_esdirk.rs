@@ -198,15 +198,6 @@ fn rejection_and_recovery_on_a_stiff_transient() {
     assert!(failures.is_empty(), "{failures:?}: see the figures above");
 }
 
-/// The complete elliptic integral of the first kind `K(k)` by the arithmetic-geometric mean.
-fn elliptic_k(k: f64) -> f64 {
-    let (mut a, mut b) = (1.0f64, (1.0 - k * k).sqrt());
-    for _ in 0..30 {
-        (a, b) = (0.5 * (a + b), (a * b).sqrt());
-    }
-    std::f64::consts::PI / (2.0 * a)
-}
-
 /// The rod pendulum (experiments/scenes/rod-pendulum.toml: 1 kg, 1 m, released at 1 rad) through
 /// the velocity-level KKT system: after one exact period `T = 4 sqrt(l/g) K(sin(theta0/2))` it is
 /// back at its start, on the rod's length.

@@ -255,10 +255,44 @@ fn jacobian_and_factorizations_are_reused_on_a_linear_problem() {
     assert_eq!(s.newton_failures, 0);
 }
 
+/// The KKT path (the velocity-level rows `0 = J(x) v` as algebraic equations of the stages, with
+/// the multipliers bordering both transformed systems): the rod pendulum of
+/// experiments/scenes/rod-pendulum.toml (1 kg, 1 m, released at 1 rad) is back at its start after
+/// one exact period `T = 4 sqrt(l/g) K(sin(theta0/2))`, on its rod; `auto` resolves to `kkt`.
 #[test]
-fn hard_constraints_are_kept_by_projection() {
-    // a rod pendulum released horizontally: radau5 reports (and does) the projection after its
-    // steps for `auto`, and swings as rk45 with the same projection does
+fn rod_pendulum_through_the_kkt_rows_returns_after_its_exact_period() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/experiments/scenes/rod-pendulum.toml"
+    ))
+    .unwrap();
+    let sc = load_scene(&text);
+    let period = 4.0 * (1.0 / 9.81f64).sqrt() * elliptic_k((0.5f64).sin());
+    let mut integ = make("radau5", &sc.system, &opts(1e-8, 1e-8, true));
+    let mut s = sc.state.clone();
+    let n = 20;
+    let mut stats = IntegratorStats::default();
+    let (mut drift, mut vdrift) = (0.0f64, 0.0f64);
+    for _ in 0..n {
+        stats += integ.step(&sc.system, &mut s, period / n as f64).unwrap();
+        drift = drift.max(((s.x[0].powi(2) + s.x[1].powi(2)).sqrt() - 1.0).abs());
+        vdrift = vdrift.max((s.x[0] * s.v[0] + s.x[1] * s.v[1]).abs());
+    }
+    let err = (0..2)
+        .map(|k| (s.x[k] - sc.state.x[k]).abs().max(s.v[k].abs()))
+        .fold(0.0, f64::max);
+    eprintln!("radau5 kkt: error after one period {err:.3e}, rod drift {drift:.3e}, radial velocity {vdrift:.3e}, {stats:?}");
+    assert!(err < 1e-5, "error {err:e} after one period");
+    assert!(drift < 1e-6, "rod length drift {drift:e}");
+    assert!(vdrift < 1e-6, "radial velocity {vdrift:e}");
+    assert!(stats.accepted_steps > n && stats.projection_sweeps == 0);
+    assert!(stats.factorizations < stats.newton_iterations / 2, "{stats:?}");
+}
+
+#[test]
+fn hard_constraints_are_kept_by_kkt_or_by_projection() {
+    // a rod pendulum released horizontally: radau5 keeps it through its KKT rows for `auto` and
+    // `kkt`, by the projection after its steps for `projection`, and swings as rk45 does
     let text = |method: &str| {
         format!(
             "dim = 2\ngravity = [0.0, -9.81]\n[constraints]\nmethod = \"{method}\"\n\
@@ -268,22 +302,23 @@ fn hard_constraints_are_kept_by_projection() {
         )
     };
     let o45 = run_completed(&load_scene(&text("projection")), "rk45", 1e-3, 1.0);
-    let sc = load_scene(&text("auto"));
-    let o = run_completed(&sc, "radau5", 1e-3, 1.0);
-    assert_eq!(o.summary.constraint_method.as_deref(), Some("projection"));
-    assert!(
-        o.summary.max_constraint_violation < 1e-9,
-        "{}",
-        o.summary.max_constraint_violation
-    );
-    assert!(o.summary.stats.projection_sweeps > 0);
-    let (x, y) = (o.state.x[2], o.state.x[3]);
-    assert!(((x * x + y * y).sqrt() - 1.0).abs() < 1e-9);
     let (x45, y45) = (o45.state.x[2], o45.state.x[3]);
-    eprintln!("pendulum at 1 s: radau5 ({x:.6}, {y:.6}), rk45 ({x45:.6}, {y45:.6})");
-    assert!((x - x45).abs() < 1e-3 && (y - y45).abs() < 1e-3);
-    // past the bottom (a quarter period from horizontal is 0.59 s), on the other side
-    assert!(x < -0.5 && y < 0.0, "({x}, {y})");
+    for (method, reported, bound) in [
+        ("auto", "kkt", 1e-6),
+        ("kkt", "kkt", 1e-6),
+        ("projection", "projection", 1e-9),
+    ] {
+        let o = run_completed(&load_scene(&text(method)), "radau5", 1e-3, 1.0);
+        assert_eq!(o.summary.constraint_method.as_deref(), Some(reported));
+        let viol = o.summary.max_constraint_violation;
+        assert!(viol < bound, "{method}: violation {viol:e}");
+        assert_eq!(o.summary.stats.projection_sweeps > 0, method == "projection");
+        let (x, y) = (o.state.x[2], o.state.x[3]);
+        eprintln!("{method}: pendulum at 1 s: radau5 ({x:.6}, {y:.6}), rk45 ({x45:.6}, {y45:.6}), violation {viol:.2e}");
+        assert!((x - x45).abs() < 1e-3 && (y - y45).abs() < 1e-3);
+        // past the bottom (a quarter period from horizontal is 0.59 s), on the other side
+        assert!(x < -0.5 && y < 0.0, "({x}, {y})");
+    }
 }
 
 #[test]

@@ -376,8 +376,6 @@ fn constraint_method_tells_the_truth_for_every_integrator() {
             let symplectic = matches!(info.name, "symplectic-euler" | "velocity-verlet");
             let expected = match setting {
                 "auto" if symplectic => "projection",
-                // radau5 has no KKT rows in its transformed Newton: the projection after its step
-                "auto" | "multipliers" | "kkt" if info.name == "radau5" => "projection",
                 "auto" | "multipliers" | "kkt" if info.implicit => "kkt",
                 "auto" | "multipliers" | "kkt" => "multipliers",
                 other => other,

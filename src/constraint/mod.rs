@@ -67,10 +67,6 @@ pub struct ConstraintSupport {
     /// it interleaves SHAKE/RATTLE with its own stages (symplectic Euler, velocity Verlet), and
     /// `auto` means projection for it
     pub projection_inside: bool,
-    /// an implicit integrator without the KKT rows in its Newton iterations (`radau5`, whose three
-    /// coupled stages are solved in transformed variables): `auto`, `multipliers` and `kkt` mean
-    /// the projection after its step for it
-    pub projection_after: bool,
 }
 
 /// How the hard constraints are kept.
@@ -124,9 +120,6 @@ impl Method {
     pub fn resolve(self, support: ConstraintSupport) -> Method {
         match self {
             Method::Auto if support.projection_inside => Method::Projection,
-            Method::Auto | Method::Multipliers | Method::Kkt if support.projection_after => {
-                Method::Projection
-            }
             Method::Auto | Method::Multipliers | Method::Kkt if support.implicit => Method::Kkt,
             Method::Auto | Method::Kkt => Method::Multipliers,
             m => m,

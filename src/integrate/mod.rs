@@ -161,7 +161,6 @@ impl IntegratorKind {
         ConstraintSupport {
             implicit: i.implicit,
             projection_inside: i.projection_inside,
-            projection_after: matches!(self, IntegratorKind::Radau5),
         }
     }
 
@@ -201,7 +200,7 @@ impl IntegratorKind {
             K::Esdirk34 => esdirk(adaptive::esdirk::Tableau::esdirk34()),
             K::Bdf => adaptive::bdf::Bdf::new(sys, opts, kkt)
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
-            K::Radau5 => adaptive::radau::Radau5::new(sys, opts)
+            K::Radau5 => adaptive::radau::Radau5::new(sys, opts, kkt)
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
         }
     }

@@ -370,6 +370,29 @@ impl KktMatrix {
         }
     }
 
+    /// The values of `K` in another scalar type (the complex systems of `radau5`), into `out`
+    /// (values on `self.k`'s pattern): `a` on the primal block (values on the pattern of the
+    /// [`ImplicitMatrix`] `K` was built from), `jac` on the border (as in [`KktMatrix::fill`]),
+    /// and the regularization of the last [`KktMatrix::fill`] on the rows' diagonal.
+    pub fn fill_values<T>(&self, a: &[T], jac: &[f64], out: &mut [T])
+    where
+        T: Copy + From<f64> + core::ops::AddAssign,
+    {
+        out.iter_mut().for_each(|x| *x = T::from(0.0));
+        for (&s, &v) in self.a_slots.iter().zip(a) {
+            out[s as usize] += v;
+        }
+        for e in &self.j_entries {
+            let j = T::from(jac[e.jac as usize]);
+            out[e.lower as usize] += j;
+            out[e.upper as usize] += j;
+        }
+        for (r, &s) in self.row_diag.iter().enumerate() {
+            let d = if self.inert[r] { -1.0 } else { -self.row_eps[r] };
+            out[s as usize] = T::from(d);
+        }
+    }
+
     /// Numeric factorization of the current values: LDL^T, or LU when LDL^T fails.
     pub fn factor(&mut self) -> Result<(), LinalgError> {
         self.use_lu = false;

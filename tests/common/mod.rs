@@ -245,3 +245,12 @@ pub fn tol_opts(tol: f64) -> Options {
 pub fn tolerance_bound(p: u32, tol: f64) -> f64 {
     10.0 * tol.powf(p as f64 / (p as f64 + 1.0))
 }
+
+/// The complete elliptic integral of the first kind `K(k)` by the arithmetic-geometric mean.
+pub fn elliptic_k(k: f64) -> f64 {
+    let (mut a, mut b) = (1.0f64, (1.0 - k * k).sqrt());
+    for _ in 0..30 {
+        (a, b) = (0.5 * (a + b), (a * b).sqrt());
+    }
+    std::f64::consts::PI / (2.0 * a)
+}

@@ -54,16 +54,31 @@
 //! Dense output: the collocation polynomial through `y0` and the three stages, cubic in
 //! `s = (t - t0)/h`: `y(t0 + s h) = y0 + sum_k q_k s^k`, `q = Z^T P`.
 //!
+//! With hard constraints kept by the KKT system (`auto`, `multipliers`, `kkt`), the stages solve
+//! the index-2 DAE `x' = v`, `M v' = f + J^T lambda`, `0 = J(x) v` (the velocity-level rows; Hairer &
+//! Wanner II, VII.8 treat it as `B y' = F(y)` with `B = diag(I, I, 0)`): the multipliers `lambda` are
+//! part of the first-order vector, and each transformed system gains the border
+//! `[[M - s D - s^2 K, J^T], [J, -eps I]] (dv, nu) = (s M rv + s^2 K rx, -rl)`, `dlambda = -nu / s`,
+//! with `J` at the step start (simplified Newton). The real one is factored by the quasi-definite
+//! LDL^T of `crate::linalg::kkt`, the complex one by the same complex sparse LU on the bordered
+//! pattern (`KktMatrix::fill_values`). The rows have no mass, so `B` zeroes their part of the
+//! residual and of the error estimate's `sum e_i Z_i / h`; the multipliers are left out of the
+//! Newton and error norms (index-2 variables; the positions and velocities carry the error). A reset
+//! starts from the acceleration-level multipliers (`J W J^T lambda = -Jdot v - J W f`), so that
+//! `F(t0, y0)` is the constrained motion's. The rows hold at every stage (stiffly accurate: at the
+//! step's end) to Newton's tolerance; positions drift only as the index-2 solution does (rod pendulum
+//! at tol 1e-8: 1.6e-9 m after one period). `projection` still projects after each output step.
+//!
 //! Scope: particles only (a rigid body is refused at construction,
-//! [`StepError::RigidBodiesUnsupported`]); hard constraints by the projection after each output
-//! step (the constraint method `auto`, `multipliers` and `kkt` resolve to `projection` for it,
-//! `crate::constraint::ConstraintSupport::projection_after`); the linear solves are always direct
-//! (`--solver cg` is not used: the complex system is not symmetric positive definite).
+//! [`StepError::RigidBodiesUnsupported`]); the linear solves are always direct (`--solver cg` is
+//! not used: the complex system is not symmetric positive definite).
 
 use super::control::ErrorWeights;
 use super::{AdaptiveMethod, Tolerance};
+use crate::constraint::rows::{border_rows, Multipliers};
+use crate::constraint::{ConstraintError, RowValues};
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
-use crate::linalg::{DirectSolver, ImplicitMatrix, LinalgError, SolverSettings};
+use crate::linalg::{DirectSolver, ImplicitMatrix, KktMatrix, LinalgError, SolverSettings};
 use crate::model::Stiffness;
 use crate::state::BodyKind;
 use crate::system::System;
@@ -145,10 +160,24 @@ struct Systems {
     kw2: Vec<f64>,
     g: Vec<f64>,
     cb: Vec<c64>,
+    /// the hard constraints' rows when they are kept by the KKT system
+    border: Option<Border>,
+}
+
+/// The constraint rows bordering both systems (`--constraints kkt`): the real bordered matrix
+/// ([`KktMatrix`]: LDL^T, quasi-definite), the rows' Jacobian `J` at the step start, and the
+/// complex matrix's values on the bordered pattern before they go to the LU.
+struct Border {
+    kkt: KktMatrix,
+    vals: RowValues,
+    /// the complex `M - s D - s^2 K` on the implicit matrix's pattern
+    ca: Vec<c64>,
+    /// real right side / solution of the bordered system (free coordinates, then the rows)
+    z: Vec<f64>,
 }
 
 impl Systems {
-    fn new(sys: &System, opts: &Options) -> Result<Self, LinalgError> {
+    fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, LinalgError> {
         let mat = ImplicitMatrix::new(sys, opts.stiffness)?;
         let settings = SolverSettings {
             refactor_every: 1,
@@ -156,11 +185,26 @@ impl Systems {
         };
         let real = DirectSolver::with_settings(&mat, &settings)?;
         let nnz = mat.a.val().len();
-        let n = mat.n();
-        let cmat = SparseColMat::new(
-            mat.a.symbolic().to_owned().map_err(build)?,
-            vec![c64::new(0.0, 0.0); nnz],
-        );
+        let border = if kkt {
+            let kkt = KktMatrix::new(&mat, &border_rows(&sys.constraints))?;
+            Some(Border {
+                z: vec![0.0; kkt.size()],
+                kkt,
+                vals: sys.constraints.values(),
+                ca: vec![c64::new(0.0, 0.0); nnz],
+            })
+        } else {
+            None
+        };
+        // the complex system: on the bordered pattern with rows, on the implicit matrix's without
+        let pattern = match &border {
+            Some(b) => b.kkt.k.symbolic().to_owned(),
+            None => mat.a.symbolic().to_owned(),
+        }
+        .map_err(build)?;
+        let (n, nc) = (mat.n(), pattern.nrows());
+        let cnnz = pattern.compute_nnz();
+        let cmat = SparseColMat::new(pattern, vec![c64::new(0.0, 0.0); cnnz]);
         let params = LuSymbolicParams {
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
             ..Default::default()
@@ -186,7 +230,8 @@ impl Systems {
             kw: vec![0.0; n],
             kw2: vec![0.0; n],
             g: vec![0.0; n],
-            cb: vec![c64::new(0.0, 0.0); n],
+            cb: vec![c64::new(0.0, 0.0); nc],
+            border,
         })
     }
 
@@ -194,12 +239,15 @@ impl Systems {
     fn jacobian(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64], stats: &mut IntegratorStats) {
         self.mat
             .assemble_parts(sys, t, x, v, self.mode, &mut self.m, &mut self.d, &mut self.k);
+        if let Some(b) = &mut self.border {
+            sys.constraints.eval(x, None, &mut b.vals);
+        }
         stats.jacobian_evals += 1;
         self.h = None;
     }
 
     /// Factorizes the real and the complex matrix for the step `h` (one setup).
-    fn factor(&mut self, h: f64, stats: &mut IntegratorStats) -> Result<(), LinalgError> {
+    fn factor(&mut self, sys: &System, h: f64, stats: &mut IntegratorStats) -> Result<(), LinalgError> {
         self.h = None;
         stats.factorizations += 1;
         let s = h / MU_REAL;
@@ -212,19 +260,31 @@ impl Systems {
         {
             *a = m - s * d - s * s * k;
         }
-        self.real.factor(&self.mat)?;
-        if let Some(c) = self.real.pivot_ratio() {
+        let pivots = match &mut self.border {
+            Some(b) => {
+                b.kkt.fill(&self.mat, &b.vals.jac, &sys.mass.inv_m, None, None);
+                b.kkt.factor()?;
+                b.kkt.pivot_ratio()
+            }
+            None => {
+                self.real.factor(&self.mat)?;
+                self.real.pivot_ratio()
+            }
+        };
+        if let Some(c) = pivots {
             stats.condition_estimate = stats.condition_estimate.max(c);
         }
         let s = c64::new(h, 0.0) / c64::new(MU_COMPLEX.0, MU_COMPLEX.1);
         let s2 = s * s;
-        for (a, ((m, d), k)) in self
-            .cmat
-            .val_mut()
-            .iter_mut()
-            .zip(self.m.iter().zip(&self.d).zip(&self.k))
-        {
+        let out = match &mut self.border {
+            Some(b) => &mut b.ca[..],
+            None => self.cmat.val_mut(),
+        };
+        for (a, ((m, d), k)) in out.iter_mut().zip(self.m.iter().zip(&self.d).zip(&self.k)) {
             *a = c64::new(*m, 0.0) - s * d - s2 * k;
+        }
+        if let Some(b) = &self.border {
+            b.kkt.fill_values(&b.ca, &b.vals.jac, self.cmat.val_mut());
         }
         self.lu_sym
             .factorize_numeric_lu(
@@ -253,16 +313,15 @@ impl Systems {
         }
     }
 
-    /// Solves `(g/h I - J) (dx, dv) = (rx, rv)` (full vectors) with the real factorization.
+    /// Solves `(g/h B - J) (dx, dv, dl) = (rx, rv, rl)` (full vectors; `rl`, `dl` the rows',
+    /// empty without them) with the real factorization.
     #[allow(clippy::too_many_arguments)]
     fn solve_real(
         &mut self,
         sys: &System,
         h: f64,
-        rx: &[f64],
-        rv: &[f64],
-        dx: &mut [f64],
-        dv: &mut [f64],
+        [rx, rv, rl]: [&[f64]; 3],
+        [dx, dv, dl]: [&mut [f64]; 3],
         stats: &mut IntegratorStats,
     ) -> Result<(), LinalgError> {
         let s = h / MU_REAL;
@@ -273,7 +332,22 @@ impl Systems {
             self.b[i] = s * sys.mass.m[dof] * rv[dof] + s * s * kw[i];
         }
         self.kw = kw;
-        self.real.solve(&self.mat, &mut self.b)?;
+        match &mut self.border {
+            Some(bd) => {
+                // the rows `J dv = -rl` bordered by `nu = -s dl`
+                let nf = self.b.len();
+                bd.z[..nf].copy_from_slice(&self.b);
+                for (z, r) in bd.z[nf..].iter_mut().zip(rl) {
+                    *z = -r;
+                }
+                bd.kkt.solve(&mut bd.z)?;
+                self.b.copy_from_slice(&bd.z[..nf]);
+                for (d, z) in dl.iter_mut().zip(&bd.z[nf..]) {
+                    *d = -z / s;
+                }
+            }
+            None => self.real.solve(&self.mat, &mut self.b)?,
+        }
         stats.linear_solves += 1;
         for (o, r) in dv.iter_mut().zip(rv) {
             *o = s * r;
@@ -293,11 +367,11 @@ impl Systems {
         &mut self,
         sys: &System,
         h: f64,
-        r: [&[f64]; 4],
-        d: [&mut [f64]; 4],
+        r: [&[f64]; 6],
+        d: [&mut [f64]; 6],
         stats: &mut IntegratorStats,
     ) {
-        let [rxr, rxi, rvr, rvi] = r;
+        let [rxr, rxi, rvr, rvi, rlr, rli] = r;
         let s = c64::new(h, 0.0) / c64::new(MU_COMPLEX.0, MU_COMPLEX.1);
         let s2 = s * s;
         let (mut kw, mut kw2) = (std::mem::take(&mut self.kw), std::mem::take(&mut self.kw2));
@@ -311,6 +385,17 @@ impl Systems {
         }
         self.kw = kw;
         self.kw2 = kw2;
+        let nf = self.mat.n();
+        if let Some(bd) = &self.border {
+            for r in 0..rlr.len() {
+                let inert = bd.kkt.inert[r];
+                self.cb[nf + r] = if inert {
+                    c64::new(0.0, 0.0)
+                } else {
+                    -c64::new(rlr[r], rli[r])
+                };
+            }
+        }
         LuRef::new_unchecked(&self.lu_sym, &self.lu).solve_in_place_with_conj(
             Conj::No,
             ColMut::from_slice_mut(&mut self.cb).as_mat_mut(),
@@ -318,7 +403,12 @@ impl Systems {
             MemStack::new(&mut self.mem),
         );
         stats.linear_solves += 1;
-        let [dxr, dxi, dvr, dvi] = d;
+        let [dxr, dxi, dvr, dvi, dlr, dli] = d;
+        for r in 0..dlr.len() {
+            let z = -self.cb[nf + r] / s;
+            dlr[r] = z.re;
+            dli[r] = z.im;
+        }
         for j in 0..rvr.len() {
             let z = s * c64::new(rvr[j], rvi[j]);
             dvr[j] = z.re;
@@ -336,16 +426,36 @@ impl Systems {
     }
 }
 
+/// A first-order vector's `x`, `v` and rows' parts (`n`, `n`, the rest).
+fn split3(y: &[f64], n: usize) -> [&[f64]; 3] {
+    let (x, rest) = y.split_at(n);
+    let (v, l) = rest.split_at(n);
+    [x, v, l]
+}
+
+/// [`split3`] of a mutable vector.
+fn split3_mut(y: &mut [f64], n: usize) -> [&mut [f64]; 3] {
+    let (x, rest) = y.split_at_mut(n);
+    let (v, l) = rest.split_at_mut(n);
+    [x, v, l]
+}
+
 fn build<E: std::fmt::Debug>(e: E) -> LinalgError {
     LinalgError::Build(format!("radau5 complex system: {e:?}"))
 }
 
-/// A first-order vector `(x, v)` of the three stages (`x` first, then `v`; `n` each).
+/// A first-order vector `(x, v, lambda)` of the three stages (`x` first, then `v`, `n` each,
+/// then the `m` multipliers when the hard constraints are kept by the KKT system).
 type StageVectors = [Vec<f64>; 3];
 
 /// The Radau IIA method of order 5.
 pub struct Radau5 {
     n: usize,
+    /// constraint rows in the stages (zero without KKT)
+    m: usize,
+    /// the rows at a stage, and the consistent multipliers of a reset
+    rows: RowValues,
+    mult: Option<Multipliers>,
     weights: ErrorWeights,
     lin: Systems,
     /// the current point, and `F` there
@@ -391,20 +501,30 @@ pub struct Radau5 {
 impl Radau5 {
     /// Builds the method for `sys`: the pattern, the symbolic factorizations and all scratch.
     /// Refuses rigid bodies.
-    pub fn new(sys: &System, opts: &Options) -> Result<Self, StepError> {
+    pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
         let layout = &sys.layout;
         if (0..layout.n_bodies()).any(|b| layout.kind(b) == BodyKind::Rigid) {
             return Err(StepError::RigidBodiesUnsupported {
                 integrator: RADAU5.name,
             });
         }
-        let n = sys.nv();
-        let v2 = || vec![0.0; 2 * n];
+        let kkt = kkt && !sys.constraints.is_empty();
+        let (n, m) = (sys.nv(), if kkt { sys.constraints.n_rows() } else { 0 });
+        let mult = if kkt {
+            let set = &sys.constraints;
+            Some(Multipliers::new(set, &sys.mass.inv_m).map_err(ConstraintError::from)?)
+        } else {
+            None
+        };
+        let v2 = || vec![0.0; 2 * n + m];
         let st = || [v2(), v2(), v2()];
         Ok(Radau5 {
             n,
+            m,
+            rows: sys.constraints.values(),
+            mult,
             weights: ErrorWeights::new(layout),
-            lin: Systems::new(sys, opts)?,
+            lin: Systems::new(sys, opts, kkt)?,
             t: 0.0,
             y: v2(),
             f0: v2(),
@@ -436,7 +556,8 @@ impl Radau5 {
         })
     }
 
-    /// `out = F(t, y0 + dy)` (first-order), one force evaluation.
+    /// `out = F(t, y0 + dy)` (first-order), one force evaluation: `(v, M^-1 (f + J^T lambda),
+    /// J v)` with rows, the last part the algebraic equations `0 = J(x) v`.
     fn eval(
         &mut self,
         sys: &System,
@@ -447,25 +568,55 @@ impl Radau5 {
     ) {
         let n = self.n;
         self.xs.copy_from_slice(&self.y[..n]);
-        self.vs.copy_from_slice(&self.y[n..]);
+        self.vs.copy_from_slice(&self.y[n..2 * n]);
         if let Some(dy) = dy {
             sys.layout.advance(&mut self.xs, &dy[..n], 1.0);
-            for (v, d) in self.vs.iter_mut().zip(&dy[n..]) {
+            for (v, d) in self.vs.iter_mut().zip(&dy[n..2 * n]) {
                 *v += d;
             }
         }
         sys.force(t, &self.xs, &self.vs, &mut self.fb);
         stats.force_evals += 1;
+        if self.m > 0 {
+            let set = &sys.constraints;
+            set.eval(&self.xs, Some(&self.vs), &mut self.rows);
+            let l = &mut out[2 * n..];
+            l.copy_from_slice(&self.y[2 * n..]);
+            if let Some(dy) = dy {
+                l.iter_mut().zip(&dy[2 * n..]).for_each(|(a, d)| *a += d);
+            }
+            set.add_jt(&self.rows, l, &mut self.fb);
+            l.copy_from_slice(&self.rows.cdot);
+        }
         out[..n].copy_from_slice(&self.vs);
-        sys.mass.solve(&self.fb, &mut out[n..]);
+        sys.mass.solve(&self.fb, &mut out[n..2 * n]);
+    }
+
+    /// The multipliers of a reset: the acceleration-level ones at the current point (Witkin's
+    /// `J W J^T lambda = -Jdot v - J W f`), so that `F(t0, y0)` of the first error estimate is the
+    /// constrained motion's (zero when that solve fails: the stages do not depend on them).
+    fn consistent_multipliers(&mut self, sys: &System, t: f64) {
+        let n = self.n;
+        let Some(mult) = &mut self.mult else { return };
+        let (x, v) = (&self.y[..n], &self.y[n..2 * n]);
+        sys.force(t, x, v, &mut self.fb);
+        let ok = mult
+            .add_force(&sys.constraints, &sys.mass.inv_m, x, v, &mut self.fb, 0.0, 0.0)
+            .is_ok();
+        let l = &mut self.y[2 * n..];
+        if ok && mult.lambda.iter().all(|e| e.is_finite()) {
+            l.copy_from_slice(&mult.lambda);
+        } else {
+            l.iter_mut().for_each(|e| *e = 0.0);
+        }
     }
 
     /// The weighted RMS norm of a first-order vector `e` between the points `y0` and `y1`.
     fn norm(&self, tol: &Tolerance, e: &[f64], y1: &[f64]) -> f64 {
         let n = self.n;
-        let (y0, x1, v1) = (&self.y, &y1[..n], &y1[n..]);
+        let (y0, x1, v1) = (&self.y, &y1[..n], &y1[n..2 * n]);
         self.weights
-            .norm(tol, &e[..n], &e[n..], &y0[..n], x1, &y0[n..], v1)
+            .norm(tol, &e[..n], &e[n..2 * n], &y0[..n], x1, &y0[n..2 * n], v1)
     }
 
     /// The Newton start: the last collocation polynomial extrapolated to the stages, or zero.
@@ -473,7 +624,7 @@ impl Radau5 {
         for i in 0..3 {
             if self.have_dense {
                 let s = (self.t + C[i] * h - self.dense_t) / self.dense_h;
-                for j in 0..2 * self.n {
+                for j in 0..self.y.len() {
                     let p = self.dense_y[j] + s * (self.q[0][j] + s * (self.q[1][j] + s * self.q[2][j]));
                     self.z[i][j] = p - self.y[j];
                 }
@@ -482,7 +633,7 @@ impl Radau5 {
             }
         }
         for i in 0..3 {
-            for j in 0..2 * self.n {
+            for j in 0..self.y.len() {
                 self.w[i][j] = TI[i][0] * self.z[0][j] + TI[i][1] * self.z[1][j] + TI[i][2] * self.z[2][j];
             }
         }
@@ -499,27 +650,31 @@ impl Radau5 {
     ) -> Result<f64, StepError> {
         let n = self.n;
         let (mr, (mcr, mci)) = (MU_REAL / h, (MU_COMPLEX.0 / h, MU_COMPLEX.1 / h));
-        for j in 0..2 * n {
+        for j in 0..self.y.len() {
             let f = [self.f[0][j], self.f[1][j], self.f[2][j]];
             let tf = |row: &[f64; 3]| row[0] * f[0] + row[1] * f[1] + row[2] * f[2];
-            let (w0, w1, w2) = (self.w[0][j], self.w[1][j], self.w[2][j]);
+            // the rows' algebraic equations have no mass (`B = diag(I, I, 0)`)
+            let (w0, w1, w2) = if j < 2 * n {
+                (self.w[0][j], self.w[1][j], self.w[2][j])
+            } else {
+                (0.0, 0.0, 0.0)
+            };
             self.r[0][j] = tf(&TI[0]) - mr * w0;
             // (mcr + i mci) (w1 + i w2)
             self.r[1][j] = tf(&TI[1]) - (mcr * w1 - mci * w2);
             self.r[2][j] = tf(&TI[2]) - (mci * w1 + mcr * w2);
         }
         let [d0, d1, d2] = &mut self.dw;
-        let (d0x, d0v) = d0.split_at_mut(n);
+        let r0 = &self.r[0];
         self.lin
-            .solve_real(sys, h, &self.r[0][..n], &self.r[0][n..], d0x, d0v, stats)?;
-        let (d1x, d1v) = d1.split_at_mut(n);
-        let (d2x, d2v) = d2.split_at_mut(n);
-        let (r1, r2) = (&self.r[1], &self.r[2]);
+            .solve_real(sys, h, split3(r0, n), split3_mut(d0, n), stats)?;
+        let ([r1x, r1v, r1l], [r2x, r2v, r2l]) = (split3(&self.r[1], n), split3(&self.r[2], n));
+        let ([d1x, d1v, d1l], [d2x, d2v, d2l]) = (split3_mut(d1, n), split3_mut(d2, n));
         self.lin.solve_complex(
             sys,
             h,
-            [&r1[..n], &r2[..n], &r1[n..], &r2[n..]],
-            [d1x, d2x, d1v, d2v],
+            [r1x, r2x, r1v, r2v, r1l, r2l],
+            [d1x, d2x, d1v, d2v, d1l, d2l],
             stats,
         );
         let mut sum = 0.0;
@@ -574,7 +729,7 @@ impl Radau5 {
                 }
             }
             for i in 0..3 {
-                for j in 0..2 * self.n {
+                for j in 0..self.y.len() {
                     self.z[i][j] = T[i][0] * self.w[0][j] + T[i][1] * self.w[1][j] + T[i][2] * self.w[2][j];
                 }
             }
@@ -621,13 +776,19 @@ impl Radau5 {
         let n = self.n;
         let f0 = std::mem::take(&mut self.f0);
         let f = f.unwrap_or(&f0);
-        for j in 0..2 * n {
-            self.r[0][j] = f[j] + (E[0] * self.z[0][j] + E[1] * self.z[1][j] + E[2] * self.z[2][j]) / h;
+        for j in 0..self.y.len() {
+            let ez = E[0] * self.z[0][j] + E[1] * self.z[1][j] + E[2] * self.z[2][j];
+            // `B (sum e_i Z_i) / h`: none on the rows' algebraic equations
+            self.r[0][j] = f[j] + if j < 2 * n { ez / h } else { 0.0 };
         }
         self.f0 = f0;
-        let (ex, ev) = self.dw[1].split_at_mut(n);
-        self.lin
-            .solve_real(sys, h, &self.r[0][..n], &self.r[0][n..], ex, ev, stats)?;
+        self.lin.solve_real(
+            sys,
+            h,
+            split3(&self.r[0], n),
+            split3_mut(&mut self.dw[1], n),
+            stats,
+        )?;
         Ok(self.norm(tol, &self.dw[1], &self.y1))
     }
 }
@@ -641,10 +802,12 @@ impl AdaptiveMethod for Radau5 {
         3
     }
 
-    fn reset(&mut self, _sys: &System, t: f64, x: &[f64], v: &[f64]) {
+    fn reset(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64]) {
+        let n = self.n;
         self.t = t;
-        self.y[..self.n].copy_from_slice(x);
-        self.y[self.n..].copy_from_slice(v);
+        self.y[..n].copy_from_slice(x);
+        self.y[n..2 * n].copy_from_slice(v);
+        self.consistent_multipliers(sys, t);
         self.f0_valid = false;
         self.have_dense = false;
         self.jac_stale = true;
@@ -676,13 +839,14 @@ impl AdaptiveMethod for Radau5 {
         }
         loop {
             if self.jac_stale {
-                self.lin.jacobian(sys, self.t, &self.y[..n], &self.y[n..], stats);
+                self.lin
+                    .jacobian(sys, self.t, &self.y[..n], &self.y[n..2 * n], stats);
                 self.jac_stale = false;
                 self.jac_current = true;
             }
             if self.lin.h != Some(h) {
                 self.lin
-                    .factor(h, stats)
+                    .factor(sys, h, stats)
                     .inspect_err(|_| stats.newton_failures += 1)?;
             }
             match self.newton(sys, h, tol, stats) {
@@ -696,7 +860,7 @@ impl AdaptiveMethod for Radau5 {
             }
         }
         self.h_try = h;
-        for j in n..2 * n {
+        for j in n..self.y.len() {
             self.y1[j] = self.y[j] + self.z[2][j];
         }
         self.y1[..n].copy_from_slice(&self.y[..n]);
@@ -712,7 +876,7 @@ impl AdaptiveMethod for Radau5 {
         self.dense_h = h;
         self.dense_y.copy_from_slice(&self.y);
         for k in 0..3 {
-            for j in 0..2 * self.n {
+            for j in 0..self.y.len() {
                 self.q[k][j] = self.z[0][j] * P[0][k] + self.z[1][j] * P[1][k] + self.z[2][j] * P[2][k];
             }
         }
@@ -779,6 +943,6 @@ impl AdaptiveMethod for Radau5 {
     }
 
     fn current(&self) -> (&[f64], &[f64]) {
-        self.y.split_at(self.n)
+        (&self.y[..self.n], &self.y[self.n..2 * self.n])
     }
 }
