@@ -45,12 +45,15 @@ pub struct EnergyWatch {
     pub last: f64,
     /// energy scale (J) used by the blow-up test
     pub scale: f64,
-    /// maximum over steps of |E(t) - E(0)| (J)
+    /// maximum over steps of |E(t) - offset - E(0)| (J; see [`EnergyWatch::offset`])
     pub max_abs_drift: f64,
     /// blow-up threshold factor
     pub factor: f64,
     /// scratch for per-term energies
     pub energies: Energies,
+    /// energy brought in less energy taken out by particles born and removed (J; 0 without
+    /// emitters): the drift is `|E - offset - E(0)|`
+    pub offset: f64,
 }
 
 impl EnergyWatch {
@@ -66,6 +69,7 @@ impl EnergyWatch {
             max_abs_drift: 0.0,
             factor,
             energies,
+            offset: 0.0,
         }
     }
 
@@ -78,7 +82,7 @@ impl EnergyWatch {
         if !e.is_finite() {
             return Some(Instability::NonFiniteEnergy);
         }
-        let drift = (e - self.initial).abs();
+        let drift = (e - self.offset - self.initial).abs();
         self.max_abs_drift = self.max_abs_drift.max(drift);
         if drift > self.factor * self.scale {
             return Some(Instability::EnergyBlowUp {

@@ -37,6 +37,7 @@ pub mod limits;
 pub mod linalg;
 pub mod model;
 pub mod output;
+pub mod particles;
 pub mod provenance;
 pub mod run;
 pub mod scene;

@@ -17,6 +17,7 @@ use crate::diagnostics::{EnergyWatch, Instability, DEFAULT_ENERGY_FACTOR};
 pub use crate::divergence::DivergenceKind;
 use crate::divergence::RunEnd;
 use crate::integrate::{IntegratorKind, Options};
+use crate::particles::Lifecycle;
 use crate::state::State;
 use crate::step::{resolve_method, StepStats, Stepper};
 use crate::system::System;
@@ -108,9 +109,11 @@ impl RunConfig {
     /// of `sys` from `state` (`n_steps / every + 2` energy rows, and states when `trajectory`),
     /// against the memory limit [`crate::limits::max_memory`].
     pub fn check_budget(&self, sys: &System, state: &State) -> Result<(), BudgetError> {
+        // with emitters, each record also holds every particle's id (8 bytes, as a number)
+        let ids = sys.population.as_ref().map_or(0, |p| p.n_particles());
         self.check_limits(
             sys.potential_terms(&state.x).len(),
-            state.x.len() + state.v.len(),
+            state.x.len() + state.v.len() + ids,
             crate::limits::max_steps(),
             crate::limits::max_memory(),
         )
@@ -394,6 +397,10 @@ pub struct Summary {
     pub solver: String,
     /// how the run was made (filled by the command line; null when not recorded)
     pub provenance: Option<crate::provenance::Provenance>,
+    /// scenes with emitters: births, deaths, refused births and alive particles over the run,
+    /// and the energy born and removed (J); absent otherwise
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub particles: Option<crate::particles::ParticleCounts>,
 }
 
 /// Recorded rows.
@@ -411,6 +418,13 @@ pub struct Record {
     pub v: Vec<f64>,
     /// energy rows end with `constraint_violation, constraint_velocity, constraint_force`
     pub constraint_columns: bool,
+    /// scenes with emitters: the id of each particle's occupant at each trajectory record
+    /// (`crate::particles::lifecycle::NO_ID` for an empty slot), one per particle; empty otherwise
+    pub ids: Vec<u64>,
+    /// scenes with emitters: at each energy row, its time, the births, deaths and refusals since
+    /// the previous row, the alive count and the cumulative energies (particles.csv); and the
+    /// accounted energy `E - energy_born + energy_removed` (J)
+    pub particles: Vec<(f64, crate::particles::ParticleCounts, f64)>,
 }
 
 /// Bytes of one record: an energy row (`4 + terms + 6 + 3` numbers at most) and, with
@@ -532,8 +546,16 @@ fn record(
     rec: &mut Record,
     trajectory: bool,
     mon: &mut Monitor,
+    lc: Option<&mut Lifecycle>,
 ) {
     let e = &watch.energies;
+    if let Some(lc) = lc {
+        rec.particles
+            .push((s.t, lc.take_row(), e.total() - lc.energy_offset()));
+        if trajectory {
+            rec.ids.extend_from_slice(lc.ids());
+        }
+    }
     rec.energy.push(s.t);
     rec.energy.push(e.kinetic);
     rec.energy.push(e.potential());
@@ -586,7 +608,7 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn new(sys: &System, state: &State, cfg: &RunConfig, method: Method) -> Self {
+    fn new(sys: &System, state: &State, cfg: &RunConfig, method: Method, lc: Option<&mut Lifecycle>) -> Self {
         let n = cfg.n_steps();
         let every = cfg.every.max(1);
         let has_constraints = !sys.constraints.is_empty() || !sys.contacts.is_empty();
@@ -616,29 +638,50 @@ impl Recorder {
             has_constraints,
             trajectory: cfg.trajectory,
         };
-        r.record(sys, state);
+        if lc.is_some() && cfg.trajectory {
+            let n = sys.population.as_ref().map_or(0, |p| p.n_particles());
+            r.rec.ids.reserve(n_rec * n);
+            r.rec.particles.reserve(n_rec);
+        }
+        r.record(sys, state, lc);
         r
     }
 
-    fn record(&mut self, sys: &System, s: &State) {
-        record(sys, s, &self.watch, &mut self.rec, self.trajectory, &mut self.mon);
+    fn record(&mut self, sys: &System, s: &State, lc: Option<&mut Lifecycle>) {
+        record(
+            sys,
+            s,
+            &self.watch,
+            &mut self.rec,
+            self.trajectory,
+            &mut self.mon,
+            lc,
+        );
     }
 
     /// After a completed step: the constraint monitor, the finiteness and energy tests (a reason
     /// when the run diverged) and the record every `every`-th step.
-    fn after_step(&mut self, sys: &System, s: &State, record: bool) -> Option<Instability> {
+    fn after_step(
+        &mut self,
+        sys: &System,
+        s: &State,
+        record: bool,
+        mut lc: Option<&mut Lifecycle>,
+    ) -> Option<Instability> {
         if self.has_constraints {
             self.mon.observe(sys, s);
         }
         if !s.is_finite() {
             return Some(Instability::NonFiniteState);
         }
+        // the energy check watches E - energy_born + energy_removed
+        self.watch.offset = lc.as_deref().map_or(0.0, |l| l.energy_offset());
         if let Some(found) = self.watch.observe(sys, &s.x, &s.v) {
-            self.record(sys, s);
+            self.record(sys, s, lc.as_deref_mut());
             return Some(found);
         }
         if record {
-            self.record(sys, s);
+            self.record(sys, s, lc);
         }
         None
     }
@@ -647,7 +690,9 @@ impl Recorder {
 /// [`simulate`] on the calling thread.
 fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let method = resolve_method(sys.constraints.settings.method, &cfg.integrator);
-    let mut recorder = Recorder::new(sys, &state, cfg, method);
+    // with emitters: the run's births and deaths (it holds the activity's run lock to the end)
+    let mut lifecycle = Lifecycle::new(sys, &mut state);
+    let mut recorder = Recorder::new(sys, &state, cfg, method, lifecycle.as_mut());
     let setup_start = Instant::now();
     let made = match IntegratorKind::from_name(&cfg.integrator) {
         None => Err((
@@ -683,10 +728,18 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
                 kind,
             }),
         },
-        Ok(mut stepper) => step_loop(sys, &mut state, cfg, &mut stepper, &mut recorder, &loop_start),
+        Ok(mut stepper) => step_loop(
+            sys,
+            &mut state,
+            cfg,
+            (&mut stepper, lifecycle.as_mut()),
+            &mut recorder,
+            &loop_start,
+        ),
     };
     let wall_s = loop_start.elapsed().as_secs_f64();
-    let summary = summarize(sys, &state, cfg, method, &recorder, end, [setup_s, wall_s]);
+    let mut summary = summarize(sys, &state, cfg, method, &recorder, end, [setup_s, wall_s]);
+    summary.particles = lifecycle.as_ref().map(|l| l.totals());
     Outcome {
         summary,
         state,
@@ -699,7 +752,7 @@ fn step_loop(
     sys: &System,
     state: &mut State,
     cfg: &RunConfig,
-    stepper: &mut Stepper,
+    (stepper, mut lifecycle): (&mut Stepper, Option<&mut Lifecycle>),
     recorder: &mut Recorder,
     loop_start: &Instant,
 ) -> LoopEnd {
@@ -739,8 +792,15 @@ fn step_loop(
         }
         state.t = t_next;
         end.steps = i + 1;
+        // deaths and births at the step's end; a multistep method restarts after them
+        if lifecycle
+            .as_deref_mut()
+            .is_some_and(|lc| lc.after_step(sys, state))
+        {
+            stepper.integrator().restart();
+        }
         let record = end.steps.is_multiple_of(every) || end.steps == n;
-        if let Some(found) = recorder.after_step(sys, state, record) {
+        if let Some(found) = recorder.after_step(sys, state, record, lifecycle.as_deref_mut()) {
             end.divergence = diverged(found.to_string(), DivergenceKind::of(&RunEnd::Diagnostic(found)));
             break;
         }
@@ -800,6 +860,7 @@ fn summarize(
         stiffness: cfg.opts.stiffness.name().to_string(),
         solver: cfg.opts.solver.kind.name().to_string(),
         provenance: None,
+        particles: None,
     }
 }
 

@@ -24,6 +24,9 @@ pub struct System {
     pub plans: Vec<Option<TermPlan>>,
     /// the soft terms' default formulation, as the scene set it (`[integrator] formulation`)
     pub formulation: Formulation,
+    /// the emitters and the active flags of their slots (`crate::particles`); `None`: every
+    /// particle is always active
+    pub population: Option<std::sync::Arc<crate::particles::Population>>,
 }
 
 /// The formulation asked of a soft term's elements, and what `auto` needs to decide.
@@ -71,6 +74,25 @@ impl System {
             contacts: ContactSet::empty(dim),
             plans: Vec::new(),
             formulation: Formulation::Auto,
+            population: None,
+        }
+    }
+
+    /// The active flags (`None`: every particle active).
+    #[inline]
+    pub fn activity(&self) -> Option<&crate::particles::Activity> {
+        self.population.as_deref().map(|p| p.activity.as_ref())
+    }
+
+    /// Zeroes `f` (`v`-shaped) on the coordinates of inactive particles.
+    fn mask_inactive(&self, f: &mut [f64]) {
+        let Some(act) = self.activity() else {
+            return;
+        };
+        let flags = act.read();
+        let pc = crate::state::ParticleCoords::new(self.layout.dim);
+        for (p, _) in flags.iter().enumerate().filter(|(_, on)| !**on) {
+            f[pc.v(p)].iter_mut().for_each(|fi| *fi = 0.0);
         }
     }
 
@@ -188,6 +210,7 @@ impl System {
                 *fi = 0.0;
             }
         }
+        self.mask_inactive(f);
     }
 
     /// The same system with the hard constraints `set`.
@@ -218,6 +241,7 @@ impl System {
                 *fi = 0.0;
             }
         }
+        self.mask_inactive(f);
     }
 
     /// `a = M^-1 f(t, x, v)`, using `f` as scratch.
@@ -329,7 +353,24 @@ impl System {
 
     /// Adds the Jacobian blocks of every term that has a Jacobian to `sink` (one
     /// [`Force::jacobian`] look-up per term; a term without one contributes zero).
+    /// With emitters, the blocks go through [`crate::particles::MaskedSink`]: an inactive
+    /// particle's rows and columns are zero.
     pub fn add_jacobians(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+        if let Some(act) = self.activity() {
+            let view = crate::particles::ActiveView::of(Some(act));
+            let mut masked = crate::particles::MaskedSink {
+                inner: sink,
+                view: &view,
+                dim: self.layout.dim,
+                particle_dofs: act.len() * self.layout.dim,
+            };
+            for term in &self.forces {
+                if let Some(jac) = term.jacobian() {
+                    jac.add_blocks(t, x, v, mode, &mut masked);
+                }
+            }
+            return;
+        }
         for term in &self.forces {
             if let Some(jac) = term.jacobian() {
                 jac.add_blocks(t, x, v, mode, sink);

@@ -179,6 +179,8 @@ pub struct ContactSet {
     pub limits: Vec<Limit>,
     /// settings
     pub settings: ContactSettings,
+    /// the active flags of a scene with emitters: obstacles make no rows for inactive particles
+    pub activity: Option<std::sync::Arc<crate::particles::Activity>>,
 }
 
 impl ContactSet {

@@ -224,9 +224,10 @@ impl ContactSet {
         out.clear();
         let coords = layout.particle_coords();
         let n = n_particles(layout);
+        let on = crate::particles::ActiveView::of(self.activity.as_deref());
         for o in 0..self.obstacles.len() {
             for p in 0..n {
-                if layout.is_fixed(p) {
+                if layout.is_fixed(p) || !on.on(p) {
                     continue;
                 }
                 let row = self.row(coords, Source::Obstacle(o, p), x);

@@ -305,6 +305,7 @@ fn rows_are_the_hand_made_rows_bit_for_bit() {
             obstacles,
             limits,
             settings: ContactSettings::default(),
+            activity: None,
         };
         let coords = ParticleCoords::new(dim);
         for trial in 0..40 {
@@ -352,6 +353,7 @@ fn with_rigid_body() -> (ContactSet, Layout, Mass, Vec<f64>, Vec<f64>) {
         }],
         limits: vec![],
         settings: ContactSettings::default(),
+        activity: None,
     };
     // particle 0 just below the floor, the fixed one far below, particle 2 above; the rigid body's
     // centre and quaternion would read as deep penetrations if taken for particles
@@ -424,6 +426,7 @@ fn coincident_particles_under_a_lower_limit_are_pushed_apart_along_x() {
         obstacles: vec![],
         limits: vec![limit([0, 1], 2, [0.0; 3], Some(0.1), None)],
         settings: ContactSettings::default(),
+        activity: None,
     };
     let start = vec![0.2, 0.3, 0.4, 0.2, 0.3, 0.4];
     let want = [0.25, 0.3, 0.4, 0.15, 0.3, 0.4];

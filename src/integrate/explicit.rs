@@ -329,4 +329,11 @@ impl Integrator for VelocityVerlet {
             ..stats
         })
     }
+    /// The state was changed between steps (births and deaths of particles, an impact): the
+    /// cached acceleration is stale. Its buffer is kept (no allocation), only its time forgotten.
+    fn restart(&mut self) {
+        if let Some((t, _)) = &mut self.cached {
+            *t = f64::NAN;
+        }
+    }
 }

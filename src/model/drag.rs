@@ -13,6 +13,8 @@ pub struct Drag {
     coords: ParticleCoords,
     kd: f64,
     moving: Vec<usize>,
+    /// the active flags of a scene with emitters
+    activity: Option<std::sync::Arc<crate::particles::Activity>>,
 }
 
 impl Drag {
@@ -22,6 +24,7 @@ impl Drag {
             coords: ParticleCoords::new(dim),
             kd,
             moving: (0..fixed.len()).filter(|&p| !fixed[p]).collect(),
+            activity: None,
         }
     }
 }
@@ -53,10 +56,14 @@ impl Force for Drag {
             }
         }
     }
+    fn attach_activity(&mut self, activity: &std::sync::Arc<crate::particles::Activity>) {
+        self.activity = Some(activity.clone());
+    }
     /// `Psi = kd/2 |v|^2`
     fn dissipation(&self, _t: f64, _x: &[f64], v: &[f64]) -> Option<f64> {
         let mut psi = 0.0;
-        for &p in &self.moving {
+        let on = crate::particles::ActiveView::of(self.activity.as_deref());
+        for &p in self.moving.iter().filter(|p| on.on(**p)) {
             for vk in &v[self.coords.v(p)] {
                 psi += 0.5 * self.kd * vk * vk;
             }

@@ -64,6 +64,8 @@ pub struct Field {
     kd: f64,
     moving: Vec<(usize, f64)>,
     name: String,
+    /// the active flags of a scene with emitters
+    activity: Option<std::sync::Arc<crate::particles::Activity>>,
 }
 
 impl Field {
@@ -81,6 +83,7 @@ impl Field {
             kd,
             moving: (0..m.len()).filter(|&p| !fixed[p]).map(|p| (p, m[p])).collect(),
             name: name.to_string(),
+            activity: None,
         }
     }
 
@@ -196,6 +199,10 @@ impl Force for Field {
         }
     }
 
+    fn attach_activity(&mut self, activity: &std::sync::Arc<crate::particles::Activity>) {
+        self.activity = Some(activity.clone());
+    }
+
     fn potential(&self, x: &[f64]) -> Option<f64> {
         match &self.kind {
             FieldKind::Attractor {
@@ -204,7 +211,8 @@ impl Force for Field {
                 eps,
             } => {
                 let mut e = 0.0;
-                for &(p, m) in &self.moving {
+                let on = crate::particles::ActiveView::of(self.activity.as_deref());
+                for &(p, m) in self.moving.iter().filter(|(p, _)| on.on(*p)) {
                     let r = self.rel(x, p, centre);
                     let rho2 = r.iter().map(|a| a * a).sum::<f64>() + eps * eps;
                     e -= m * strength / rho2.sqrt();
@@ -227,7 +235,8 @@ impl Force for Field {
             } => {
                 let s = gust_factor(*gust, *frequency, t);
                 let mut psi = 0.0;
-                for &(p, _) in &self.moving {
+                let on = crate::particles::ActiveView::of(self.activity.as_deref());
+                for &(p, _) in self.moving.iter().filter(|(p, _)| on.on(*p)) {
                     for k in 0..d {
                         psi += 0.5 * self.kd * (v[self.coords.v_dof(p, k)] - velocity[k] * s).powi(2);
                     }

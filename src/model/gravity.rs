@@ -14,6 +14,8 @@ pub struct Gravity {
     g: [f64; 3],
     /// (particle, mass) of each moving particle
     moving: Vec<(usize, f64)>,
+    /// the active flags of a scene with emitters (inactive particles feel nothing)
+    activity: Option<std::sync::Arc<crate::particles::Activity>>,
 }
 
 impl Gravity {
@@ -25,6 +27,7 @@ impl Gravity {
             coords: ParticleCoords::new(dim),
             g: gg,
             moving: (0..m.len()).filter(|&p| !fixed[p]).map(|p| (p, m[p])).collect(),
+            activity: None,
         }
     }
 }
@@ -47,8 +50,12 @@ impl Force for Gravity {
     fn jacobian(&self) -> Option<&dyn ForceJacobian> {
         None
     }
+    fn attach_activity(&mut self, activity: &std::sync::Arc<crate::particles::Activity>) {
+        self.activity = Some(activity.clone());
+    }
     fn add_force(&self, _t: f64, _x: &[f64], _v: &[f64], f: &mut [f64]) {
-        for &(p, m) in &self.moving {
+        let on = crate::particles::ActiveView::of(self.activity.as_deref());
+        for &(p, m) in self.moving.iter().filter(|(p, _)| on.on(*p)) {
             for (fk, gk) in f[self.coords.v(p)].iter_mut().zip(&self.g) {
                 *fk += m * gk;
             }
@@ -56,7 +63,8 @@ impl Force for Gravity {
     }
     fn potential(&self, x: &[f64]) -> Option<f64> {
         let mut e = 0.0;
-        for &(p, m) in &self.moving {
+        let on = crate::particles::ActiveView::of(self.activity.as_deref());
+        for &(p, m) in self.moving.iter().filter(|(p, _)| on.on(*p)) {
             for (xk, gk) in x[self.coords.x(p)].iter().zip(&self.g) {
                 e -= m * gk * xk;
             }
@@ -72,6 +80,7 @@ impl Force for Gravity {
         let g = (self.g.iter().map(|a| a * a).sum::<f64>()).sqrt();
         let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
         let mut mass = 0.0;
+        // every slot counts (a scene's emitters are full at some time); at its parking place
         for &(p, m) in &self.moving {
             mass += m;
             for (k, &xk) in x[self.coords.x(p)].iter().enumerate() {

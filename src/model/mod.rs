@@ -224,6 +224,12 @@ pub trait Force: Send + Sync {
     fn compliant(&self) -> Option<&dyn CompliantRows> {
         None
     }
+    /// Gives a term that acts on every particle (gravity, drag, fields, pair forces) the active
+    /// flags of a scene with emitters (`crate::particles`): it then leaves inactive particles out
+    /// of its potential, dissipation and energy scale (the system zeroes their force and Jacobian
+    /// rows whatever the term does). Nothing (the default) for terms on fixed stencils, which
+    /// never name an emitter's slot.
+    fn attach_activity(&mut self, _activity: &std::sync::Arc<crate::particles::Activity>) {}
 }
 
 /// The Jacobian capability of a [`Force`]: blocks `dfdx`, `dfdv` on small stencils of velocity

@@ -32,7 +32,7 @@ use std::io::{self, Write};
 use std::path::Path;
 
 /// The files of a run's folder (the frames, when asked for, go into `frames/`).
-pub const RUN_FILES: [&str; 3] = ["summary.json", "energy.csv", "trajectory.csv"];
+pub const RUN_FILES: [&str; 4] = ["summary.json", "energy.csv", "trajectory.csv", "particles.csv"];
 
 /// Writes the three files of a run into the folder `dir` (stiffbench's own output of `run`, or a
 /// fresh or empty folder; anything else is refused, see [`folder::stage`]).
@@ -47,7 +47,31 @@ pub fn write_run(dir: &Path, outcome: &Outcome, dim: usize) -> Result<(), folder
 pub fn write_run_files(dir: &Path, outcome: &Outcome, dim: usize) -> io::Result<()> {
     write_summary(&dir.join("summary.json"), outcome)?;
     write_energy(&dir.join("energy.csv"), outcome)?;
+    if !outcome.record.particles.is_empty() {
+        write_particles(&dir.join("particles.csv"), outcome)?;
+    }
     write_trajectory(&dir.join("trajectory.csv"), outcome, dim)
+}
+
+/// particles.csv (scenes with emitters): `t,births,deaths,refused,alive,energy_born,
+/// energy_removed,total_accounted`, one row per energy row; births, deaths and refused count
+/// since the previous row, the energies are cumulative (J), and `total_accounted` is
+/// `total - energy_born + energy_removed`, what the energy check compares with `E(0)`.
+pub fn write_particles(path: &Path, outcome: &Outcome) -> io::Result<()> {
+    let file = fs::File::create(path)?;
+    let mut w = io::BufWriter::new(file);
+    writeln!(
+        w,
+        "t,births,deaths,refused,alive,energy_born,energy_removed,total_accounted"
+    )?;
+    for (t, c, acc) in &outcome.record.particles {
+        writeln!(
+            w,
+            "{t},{},{},{},{},{},{},{acc}",
+            c.births, c.deaths, c.refused, c.alive, c.energy_born, c.energy_removed
+        )?;
+    }
+    w.flush()
 }
 
 /// summary.json
@@ -91,14 +115,26 @@ pub fn write_trajectory(path: &Path, outcome: &Outcome, dim: usize) -> io::Resul
     let nv = outcome.state.v.len();
     let n = nx / dim;
     let pc = ParticleCoords::new(dim);
+    // with emitters: only the particles alive at the record, by id
+    let n_ids = if rec.times.is_empty() {
+        0
+    } else {
+        rec.ids.len() / rec.times.len()
+    };
     for (r, t) in rec.times.iter().enumerate() {
         let x = &rec.x[r * nx..(r + 1) * nx];
         let v = &rec.v[r * nv..(r + 1) * nv];
+        let ids = &rec.ids[r * n_ids..(r + 1) * n_ids];
         for p in 0..n {
+            let p_id = match ids.get(p) {
+                None => p as u64,
+                Some(&crate::particles::lifecycle::NO_ID) => continue,
+                Some(&id) => id,
+            };
             let (px, pv) = (&x[pc.x(p)], &v[pc.v(p)]);
             let z = if dim == 3 { px[2] } else { 0.0 };
             let vz = if dim == 3 { pv[2] } else { 0.0 };
-            writeln!(w, "{t},{p},{},{},{z},{},{},{vz}", px[0], px[1], pv[0], pv[1])?;
+            writeln!(w, "{t},{p_id},{},{},{z},{},{},{vz}", px[0], px[1], pv[0], pv[1])?;
         }
     }
     w.flush()

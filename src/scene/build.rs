@@ -91,6 +91,7 @@ pub(crate) fn build(spec: &CheckedScene) -> (System, State, SceneCounts) {
         obstacles: spec.obstacles.clone(),
         limits: spec.limits.clone(),
         settings: spec.contact_settings,
+        activity: None,
     };
     let system = System::new(layout, Mass::particles(dim, &m, &fixed), forces)
         .with_constraints(constraints)

@@ -25,6 +25,8 @@
 //! - `validate.rs`: range checks and defaults of the core tables, one function per table, into a
 //!   `CheckedScene`;
 //! - `constraints.rs`: the `[[constraint]]` kinds and the `[constraints]` settings;
+//! - `emitters.rs`: the `[[emitter]]` tables, their slots and the system's
+//!   [`crate::particles::Population`];
 //! - `build.rs`: the `CheckedScene` as a [`System`] and its initial [`State`];
 //! - `builtin.rs`: the scenes shipped in the binary.
 
@@ -33,6 +35,7 @@ mod builtin;
 mod check;
 mod constraints;
 pub mod deform;
+mod emitters;
 pub mod formulation;
 mod generators;
 mod overrides;
@@ -236,9 +239,13 @@ fn one_line(message: &str) -> String {
 pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     // generators and element energies (deform.rs) expand into particles before the core checks
     let mut doc = doc.clone();
+    // emitters (emitters.rs) are read first; their slots follow every other particle
+    let emitters = emitters::take(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     let extras = deform::expand(&mut doc, file)?;
-    let spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let mut spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     formulation::check_springs(&spec).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let base = spec.particles.len();
+    emitters::append_slots(&mut spec, &emitters);
     let (mut system, state, mut counts) = build::build(&spec);
     let springs = system.forces.iter().position(|f| f.name() == "spring");
     let mut own = Vec::new();
@@ -248,6 +255,7 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
         own = requests;
     }
     formulation::plan(&spec, &mut system, springs, &own, &state.x);
+    emitters::attach(&mut system, spec.dim, base, emitters);
     Ok(Scene {
         path: PathBuf::from(file),
         dim: spec.dim,

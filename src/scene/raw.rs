@@ -144,6 +144,8 @@ table! {
         sphere: Option<Vec<Value>>,
         contact: Option<Value>,
         divergence: Option<Value>,
+        /// read by `emitters.rs`; here only whether there is any
+        emitter: Option<Vec<Value>>,
     }
 }
 

@@ -166,7 +166,8 @@ pub(crate) fn validate(doc: &Value) -> R<CheckedScene> {
     let dim = dimension(raw.dim)?;
     let gravity = gravity(raw.gravity.as_deref(), dim)?;
     let integrator = integrator(raw.integrator.as_ref())?;
-    let particles = particles(raw.particle.as_deref(), dim)?;
+    let emitters = raw.emitter.as_ref().is_some_and(|e| !e.is_empty());
+    let particles = particles(raw.particle.as_deref(), dim, emitters)?;
     let springs = springs(raw.spring.as_deref(), &particles, dim)?;
     let drags = drags(raw.drag.as_deref())?;
     let fields = fields(raw.field.as_deref(), dim)?;
@@ -274,15 +275,15 @@ fn integrator(v: Option<&Value>) -> R<IntegratorSection> {
     })
 }
 
-/// `[[particle]]`: at least one.
-fn particles(tables: Option<&[Value]>, dim: usize) -> R<Vec<ParticleSpec>> {
+/// `[[particle]]`: at least one, unless the scene has emitters.
+fn particles(tables: Option<&[Value]>, dim: usize, emitters: bool) -> R<Vec<ParticleSpec>> {
     let particles = tables
         .unwrap_or_default()
         .iter()
         .enumerate()
         .map(|(i, v)| particle(v, &element("particle", i), dim))
         .collect::<R<Vec<_>>>()?;
-    if particles.is_empty() {
+    if particles.is_empty() && !emitters {
         return Err(Bad::new(
             "particle",
             "the scene has no particles: add at least one [[particle]] table",
