@@ -109,8 +109,9 @@ impl RunConfig {
     /// of `sys` from `state` (`n_steps / every + 2` energy rows, and states when `trajectory`),
     /// against the memory limit [`crate::limits::max_memory`].
     pub fn check_budget(&self, sys: &System, state: &State) -> Result<(), BudgetError> {
-        // with emitters, each record also holds every particle's id (8 bytes, as a number)
-        let ids = sys.population.as_ref().map_or(0, |p| p.n_particles());
+        // with emitters, each record also holds every particle's id (8 bytes, as a number) and
+        // age fraction (4 bytes, counted as a number)
+        let ids = 2 * sys.population.as_ref().map_or(0, |p| p.n_particles());
         self.check_limits(
             sys.potential_terms(&state.x).len(),
             state.x.len() + state.v.len() + ids,
@@ -421,6 +422,10 @@ pub struct Record {
     /// scenes with emitters: the id of each particle's occupant at each trajectory record
     /// (`crate::particles::lifecycle::NO_ID` for an empty slot), one per particle; empty otherwise
     pub ids: Vec<u64>,
+    /// scenes with emitters: each particle's age fraction at each trajectory record, as
+    /// [`crate::particles::Lifecycle::ages_into`] gives it (the pictures' colour and opacity);
+    /// empty otherwise
+    pub ages: Vec<f32>,
     /// scenes with emitters: at each energy row, its time, the births, deaths and refusals since
     /// the previous row, the alive count and the cumulative energies (particles.csv); and the
     /// accounted energy `E - energy_born + energy_removed` (J)
@@ -554,6 +559,7 @@ fn record(
             .push((s.t, lc.take_row(), e.total() - lc.energy_offset()));
         if trajectory {
             rec.ids.extend_from_slice(lc.ids());
+            lc.ages_into(s.t, &mut rec.ages);
         }
     }
     rec.energy.push(s.t);
@@ -638,10 +644,13 @@ impl Recorder {
             has_constraints,
             trajectory: cfg.trajectory,
         };
+        if lc.is_some() {
+            r.rec.particles.reserve(n_rec);
+        }
         if lc.is_some() && cfg.trajectory {
             let n = sys.population.as_ref().map_or(0, |p| p.n_particles());
             r.rec.ids.reserve(n_rec * n);
-            r.rec.particles.reserve(n_rec);
+            r.rec.ages.reserve(n_rec * n);
         }
         r.record(sys, state, lc);
         r
@@ -692,6 +701,9 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
     let method = resolve_method(sys.constraints.settings.method, &cfg.integrator);
     // with emitters: the run's births and deaths (it holds the activity's run lock to the end)
     let mut lifecycle = Lifecycle::new(sys, &mut state);
+    if let Some(lc) = lifecycle.as_mut() {
+        lc.set_horizon(cfg.t_end - state.t);
+    }
     let mut recorder = Recorder::new(sys, &state, cfg, method, lifecycle.as_mut());
     let setup_start = Instant::now();
     let made = match IntegratorKind::from_name(&cfg.integrator) {

@@ -93,6 +93,10 @@ pub struct StepStats {
     /// null when nothing was factorized (explicit integrators, CG, the LU fallback, the two-domain
     /// split). A maximum, not a sum, over the steps
     pub condition_estimate: Option<f64>,
+    /// rebuilds of the implicit integrators' matrix pattern and symbolic factorization because
+    /// the coupled set changed (`crate::system::System::pattern_epoch`; 0 for a fixed pattern,
+    /// births and deaths included). In summary.json, not (yet) in results.csv
+    pub pattern_rebuilds: usize,
 }
 
 impl AddAssign for StepStats {
@@ -114,6 +118,7 @@ impl AddAssign for StepStats {
             (Some(a), Some(b)) => Some(a.max(b)),
             (a, b) => a.or(b),
         };
+        self.pattern_rebuilds += o.pattern_rebuilds;
     }
 }
 
@@ -135,6 +140,7 @@ impl From<IntegratorStats> for StepStats {
             qp_iterations: 0,
             newton_failures: s.newton_failures,
             condition_estimate: (s.condition_estimate > 0.0).then_some(s.condition_estimate),
+            pattern_rebuilds: s.pattern_rebuilds,
         }
     }
 }

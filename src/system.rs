@@ -78,6 +78,16 @@ impl System {
         }
     }
 
+    /// The epoch of the coupled set: the wrapping sum of every term's [`Force::pattern_epoch`].
+    /// It changes when some term's Jacobian stencils change (never with births and deaths alone:
+    /// an emitter's slots are in the pattern from the start); the implicit integrators compare it
+    /// with the epoch of their pattern before each step and rebuild on a change.
+    pub fn pattern_epoch(&self) -> u64 {
+        self.forces
+            .iter()
+            .fold(0u64, |a, f| a.wrapping_add(f.pattern_epoch()))
+    }
+
     /// The active flags (`None`: every particle active).
     #[inline]
     pub fn activity(&self) -> Option<&crate::particles::Activity> {

@@ -528,7 +528,10 @@ closed_form = "harmonic-oscillator"
     let stats = serde_json::to_value(stiffbench::step::StepStats::default()).unwrap();
     let names: Vec<&String> = stats.as_object().unwrap().keys().collect();
     assert!(names.len() >= 11, "{names:?}");
-    for n in &names {
+    for n in names
+        .iter()
+        .filter(|n| !stiffbench::experiment::data::SUMMARY_ONLY.contains(&n.as_str()))
+    {
         assert_eq!(h.iter().filter(|c| c == n).count(), 1, "column {n} once in {h:?}");
     }
     // the older columns keep their places: the new ones come after `t_reached`

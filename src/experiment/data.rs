@@ -49,6 +49,9 @@ pub const KIND_COLUMN: &str = "divergence_kind";
 /// when it was added) rather than among the other statistics, which would move `divergence_kind`.
 pub const APPENDED: [&str; 1] = ["condition_estimate"];
 
+/// Statistics of `StepStats` in summary.json only, not in results.csv (yet).
+pub const SUMMARY_ONLY: [&str; 1] = ["pattern_rebuilds"];
+
 /// Columns of results.csv after [`APPENDED`]: the tolerances of an adaptive run (empty for
 /// fixed-step ones), the further error norms (`error_max`: the largest absolute position
 /// coordinate error over the moving particles at t_end, m; `error_v`: the root mean square over
@@ -180,6 +183,7 @@ fn more_stat_fields(stats: &StepStats) -> Vec<(String, String)> {
     stat_fields(stats)
         .into_iter()
         .filter(|(n, _)| !RESULT_TAIL.contains(&n.as_str()) && !APPENDED.contains(&n.as_str()))
+        .filter(|(n, _)| !SUMMARY_ONLY.contains(&n.as_str()))
         .collect()
 }
 

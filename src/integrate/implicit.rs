@@ -266,6 +266,10 @@ impl Implicit {
         h: f64,
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
+        // a changed coupled set (a pair list): a new pattern and symbolic factorization
+        if self.newton.refresh(sys, stats)? {
+            self.rhs.resize(self.newton.matrix.n(), 0.0);
+        }
         match self.method {
             ImplicitScheme::Euler => self.euler(sys, s, h, stats)?,
             ImplicitScheme::Linearized => self.linearized(sys, s, h, stats)?,

@@ -262,6 +262,9 @@ pub struct IntegratorStats {
     /// the largest condition estimate of the Newton matrices factorized (the pivot ratio of
     /// `crate::linalg::direct::pivot_ratio`; 0 when none was measured); kept as a maximum
     pub condition_estimate: f64,
+    /// rebuilds of the matrix pattern and symbolic factorization because the coupled set changed
+    /// ([`crate::system::System::pattern_epoch`]; docs/particles.md)
+    pub pattern_rebuilds: usize,
 }
 
 impl AddAssign for IntegratorStats {
@@ -278,6 +281,7 @@ impl AddAssign for IntegratorStats {
         self.projection_sweeps += o.projection_sweeps;
         self.newton_failures += o.newton_failures;
         self.condition_estimate = self.condition_estimate.max(o.condition_estimate);
+        self.pattern_rebuilds += o.pattern_rebuilds;
     }
 }
 

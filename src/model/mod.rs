@@ -230,6 +230,14 @@ pub trait Force: Send + Sync {
     /// rows whatever the term does). Nothing (the default) for terms on fixed stencils, which
     /// never name an emitter's slot.
     fn attach_activity(&mut self, _activity: &std::sync::Arc<crate::particles::Activity>) {}
+    /// A number that changes whenever the stencils of [`ForceJacobian::pattern`] change (a pair
+    /// list rebuilt, so that other particles are coupled); constant (the default, 0) for a term
+    /// whose pattern is fixed when it is built. It may change only between steps; the implicit
+    /// integrators then rebuild their matrix pattern and symbolic factorization
+    /// ([`crate::system::System::pattern_epoch`], docs/particles.md).
+    fn pattern_epoch(&self) -> u64 {
+        0
+    }
 }
 
 /// The Jacobian capability of a [`Force`]: blocks `dfdx`, `dfdv` on small stencils of velocity

@@ -296,14 +296,14 @@ impl Canvas {
             }
         }
     }
-    fn disc(&mut self, p: [f64; 2], r: f64, c: Rgb, aa: bool) {
+    fn disc(&mut self, p: [f64; 2], r: f64, c: Rgb, aa: bool, alpha: f64) {
         let xs = Self::range(p[0] - r - 1.0, p[0] + r + 1.0, self.w);
         let ys = Self::range(p[1] - r - 1.0, p[1] + r + 1.0, self.h);
         for y in ys {
             for x in xs.clone() {
                 let (dx, dy) = (x as f64 + 0.5 - p[0], y as f64 + 0.5 - p[1]);
                 let d = (dx * dx + dy * dy).sqrt();
-                self.blend(x, y, c, coverage(d, r, aa));
+                self.blend(x, y, c, alpha * coverage(d, r, aa));
             }
         }
     }
@@ -349,6 +349,19 @@ impl Canvas {
 
 /// Draws positions `x` (`dim` per particle) with `topo` into a picture showing the box `fit`.
 pub fn render_with_fit(x: &[f64], dim: usize, topo: &Topology, opts: &RenderOptions, fit: &Fit) -> Picture {
+    render_aged(x, None, dim, topo, opts, fit)
+}
+
+/// [`render_with_fit`] with the particles' age fractions `ages` (scenes with emitters): each
+/// particle in the colour and opacity of its age ([`super::age::style`]; empty slots not drawn).
+pub fn render_aged(
+    x: &[f64],
+    ages: Option<&[f32]>,
+    dim: usize,
+    topo: &Topology,
+    opts: &RenderOptions,
+    fit: &Fit,
+) -> Picture {
     let (w, h) = (opts.width.max(1) as usize, opts.height.max(1) as usize);
     let mut cv = Canvas::new(w, h, opts.background);
     let n = x.len() / dim;
@@ -417,8 +430,14 @@ pub fn render_with_fit(x: &[f64], dim: usize, topo: &Topology, opts: &RenderOpti
                 (opts.point_radius, opts.point_color)
             };
             for (p, &h) in hl.iter().enumerate() {
-                if h == pass && ok(p) {
-                    cv.disc(screen(p), r, c, opts.antialias);
+                if h != pass || !ok(p) {
+                    continue;
+                }
+                let aged = ages.and_then(|a| a.get(p)).map(|&u| super::age::style(u, c));
+                match aged {
+                    None => cv.disc(screen(p), r, c, opts.antialias, 1.0),
+                    Some(Some((col, alpha))) => cv.disc(screen(p), r, col, opts.antialias, alpha),
+                    Some(None) => {} // an empty slot
                 }
             }
         }
@@ -460,7 +479,11 @@ pub fn write_png_frame(
             format!("frame {r} of {}", frames.len()),
         ));
     }
-    write_png(path, frames.frame(r), frames.dim, topo, opts)
+    let x = frames.frame(r);
+    check_topology(topo, x.len() / frames.dim)?;
+    let t = [frames.times[r]];
+    let fit = Fit::of_frames(&Frames::single(frames.dim, &t, x), &[0], opts.view);
+    render_aged(x, frames.ages(r), frames.dim, topo, opts, &fit).write_png(path)
 }
 
 /// Which frames an animated GIF shows and how fast.
@@ -557,7 +580,7 @@ pub fn write_gif(
             .map_err(io::Error::other)?;
     }
     for &r in &which {
-        let pic = render_with_fit(frames.frame(r), frames.dim, topo, opts, &fit);
+        let pic = render_aged(frames.frame(r), frames.ages(r), frames.dim, topo, opts, &fit);
         let idx: Vec<u8> = pic.rgb.chunks(3).map(quantize).collect();
         let mut frame = ::gif::Frame::from_indexed_pixels(w, h, idx, None);
         frame.delay = gif.delay_cs;

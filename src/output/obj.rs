@@ -35,6 +35,11 @@ pub struct Frames<'a> {
     pub x: &'a [f64],
     /// velocities, frame after frame (same length as `x`), when known
     pub v: Option<&'a [f64]>,
+    /// scenes with emitters: each particle's age fraction, frame after frame (one per particle;
+    /// NaN: an empty slot, negative: not aged; `crate::output::age`)
+    pub ages: Option<&'a [f32]>,
+    /// scenes with emitters: each particle's id, frame after frame (`u64::MAX`: an empty slot)
+    pub ids: Option<&'a [u64]>,
 }
 
 impl<'a> Frames<'a> {
@@ -45,11 +50,17 @@ impl<'a> Frames<'a> {
         } else {
             None
         };
+        let per_frame = |len: usize| {
+            let n = if dim == 0 { 0 } else { rec.x.len() / dim };
+            !rec.times.is_empty() && len > 0 && len == n
+        };
         Frames {
             dim,
             times: &rec.times,
             x: &rec.x,
             v,
+            ages: per_frame(rec.ages.len()).then_some(rec.ages.as_slice()),
+            ids: per_frame(rec.ids.len()).then_some(rec.ids.as_slice()),
         }
     }
     /// A single frame at time `t`.
@@ -59,6 +70,8 @@ impl<'a> Frames<'a> {
             times: t,
             x,
             v: None,
+            ages: None,
+            ids: None,
         }
     }
     /// Number of frames.
@@ -90,6 +103,16 @@ impl<'a> Frames<'a> {
     pub fn velocity(&self, r: usize) -> Option<&'a [f64]> {
         let nx = self.nx();
         self.v.map(|v| &v[r * nx..(r + 1) * nx])
+    }
+    /// Age fractions of frame `r` (scenes with emitters).
+    pub fn ages(&self, r: usize) -> Option<&'a [f32]> {
+        let n = self.n_particles();
+        self.ages.map(|a| &a[r * n..(r + 1) * n])
+    }
+    /// Particle ids of frame `r` (scenes with emitters).
+    pub fn ids(&self, r: usize) -> Option<&'a [u64]> {
+        let n = self.n_particles();
+        self.ids.map(|a| &a[r * n..(r + 1) * n])
     }
     /// Particle `p` of frame `r` as a 3-vector (z = 0 in 2D).
     pub fn point(&self, r: usize, p: usize) -> [f64; 3] {

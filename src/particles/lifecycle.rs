@@ -56,6 +56,10 @@ pub struct Lifecycle<'a> {
     ids: Vec<u64>,
     /// the death time of each particle (s; infinite: immortal)
     death: Vec<f64>,
+    /// the birth time of each particle (s; the scene's own: the run's start)
+    birth: Vec<f64>,
+    /// the age scale of immortal particles (s; the run's length, see [`Lifecycle::set_horizon`])
+    horizon: f64,
     next_id: u64,
     dying: Vec<usize>,
     energies: Energies,
@@ -96,6 +100,8 @@ impl<'a> Lifecycle<'a> {
             free,
             ids,
             death: vec![f64::INFINITY; n],
+            birth: vec![state.t; n],
+            horizon: 1.0,
             next_id: pop.base as u64,
             dying: Vec::with_capacity(pop.capacity()),
             energies,
@@ -117,6 +123,37 @@ impl<'a> Lifecycle<'a> {
     /// The id of each particle's occupant ([`NO_ID`]: an empty slot), by particle index.
     pub fn ids(&self) -> &[u64] {
         &self.ids
+    }
+
+    /// The age scale of immortal particles in [`Lifecycle::ages_into`] (s; the run's length).
+    pub fn set_horizon(&mut self, horizon: f64) {
+        if horizon.is_finite() && horizon > 0.0 {
+            self.horizon = horizon;
+        }
+    }
+
+    /// Appends each particle's age fraction at time `t` to `out` (what the pictures colour by,
+    /// `crate::output::age`): `(t - birth) / lifetime` in `[0, 1]` for an emitted particle (its
+    /// own drawn lifetime; `(t - birth) / horizon`, at most 1, for an immortal one), NaN for an
+    /// empty slot, -1 for a particle of the scene's own (not aged).
+    pub fn ages_into(&self, t: f64, out: &mut Vec<f32>) {
+        let base = self.pop.base;
+        for (p, &id) in self.ids.iter().enumerate() {
+            let u = if p < base {
+                -1.0
+            } else if id == NO_ID {
+                f64::NAN
+            } else {
+                let life = self.death[p] - self.birth[p];
+                let scale = if life.is_finite() { life } else { self.horizon };
+                if scale > 0.0 {
+                    ((t - self.birth[p]) / scale).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                }
+            };
+            out.push(u as f32);
+        }
     }
 
     /// Births, deaths and refusals since the last call (alive and the energies: the totals), and
@@ -218,6 +255,7 @@ impl<'a> Lifecycle<'a> {
                 self.ids[p] = self.next_id;
                 self.next_id += 1;
                 self.death[p] = t + b.lifetime;
+                self.birth[p] = t;
             }
             self.total.births += made;
             self.since.births += made;

@@ -156,6 +156,10 @@ impl<M: AdaptiveMethod> Integrator for Adaptive<M> {
     }
 
     fn restart(&mut self) {
-        self.last = None;
+        // the record's buffer is kept (births and deaths restart every few steps: no allocation
+        // at the next record); a NaN time matches no state
+        if let Some(l) = &mut self.last {
+            l.t = f64::NAN;
+        }
     }
 }

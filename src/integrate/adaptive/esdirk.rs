@@ -413,6 +413,7 @@ impl AdaptiveMethod for Esdirk {
     ) -> Result<f64, StepError> {
         stats.force_evals += std::mem::take(&mut self.pending_fe);
         self.h_try = h;
+        self.stage.refresh(sys, stats)?;
         self.stage.begin_step();
         self.stages(sys, h, tol, stats)?;
         let err = self.error(sys, h, tol, stats);

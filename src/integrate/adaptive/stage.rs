@@ -129,6 +129,16 @@ impl StageSolver {
         self.newton.constrained()
     }
 
+    /// Rebuilds the pattern and symbolic factorization when the coupled set of `sys` changed
+    /// ([`Newton::refresh`]); a kept factorization of the old pattern is dropped.
+    pub fn refresh(&mut self, sys: &System, stats: &mut IntegratorStats) -> Result<(), StepError> {
+        if self.newton.refresh(sys, stats)? {
+            self.kept = Kept::default();
+            self.r.resize(self.newton.matrix.n(), 0.0);
+        }
+        Ok(())
+    }
+
     /// A new step begins (counts the age of the matrix, CVODE's `msbp`).
     pub fn begin_step(&mut self) {
         let k = &mut self.kept;

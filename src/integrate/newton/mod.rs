@@ -462,6 +462,9 @@ pub struct Newton {
     pub rows: Option<Box<KktRows>>,
     /// the soft elements stepped as compliant rows (one list per term; empty: primal)
     compliant: Vec<Vec<bool>>,
+    /// how it was built (`kkt`, `formulation` of [`Newton::new`]) and the system's
+    /// [`System::pattern_epoch`] then, for [`Newton::refresh`]
+    built: (bool, bool, u64),
 }
 
 impl Newton {
@@ -514,7 +517,22 @@ impl Newton {
             r_free: vec![0.0; n],
             rows,
             compliant,
+            built: (kkt, formulation, sys.pattern_epoch()),
         })
+    }
+
+    /// Rebuilds the matrix pattern, the ordering and symbolic factorization (and the KKT rows)
+    /// when the coupled set of `sys` changed since they were built (its
+    /// [`System::pattern_epoch`]); counts the rebuild in `stats` and returns whether there was
+    /// one. Only a rebuild allocates; otherwise this is one pass over the terms' epochs.
+    pub fn refresh(&mut self, sys: &System, stats: &mut IntegratorStats) -> Result<bool, StepError> {
+        let (kkt, formulation, epoch) = self.built;
+        if sys.pattern_epoch() == epoch {
+            return Ok(false);
+        }
+        *self = Newton::new(sys, &self.opts, kkt, formulation)?;
+        stats.pattern_rebuilds += 1;
+        Ok(true)
     }
 
     /// The soft elements stepped as compliant rows (one list per term; empty: primal).
