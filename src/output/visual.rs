@@ -68,6 +68,10 @@ pub fn render_options(system: &System, view: View, size: (u32, u32)) -> RenderOp
         opts.point_radius = 4.0;
         opts.line_width = 2.0;
     }
+    if system.population.is_some() {
+        // particle systems: discs coloured by age (`super::age`) need a few pixels to show it
+        opts.point_radius = 2.5;
+    }
     opts
 }
 
