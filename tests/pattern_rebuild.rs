@@ -180,8 +180,8 @@ fn a_changed_coupled_set_rebuilds_once_and_steps_as_a_fresh_integrator() {
 }
 
 #[test]
-fn adaptive_stiff_integrators_count_one_rebuild_a_change() {
-    for name in ["bdf", "tr-bdf2", "esdirk34"] {
+fn adaptive_stiff_integrators_and_verlets_drag_kick_count_one_rebuild_a_change() {
+    for name in ["bdf", "tr-bdf2", "esdirk34", "radau5", "velocity-verlet"] {
         let (sc, on, epoch) = tethered();
         let mut integ = common::make(name, &sc.system, &Options::default());
         let mut s = sc.state.clone();

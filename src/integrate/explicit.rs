@@ -263,6 +263,8 @@ pub struct VelocityVerlet {
     x_cached: Vec<f64>,
     /// the implicit second half kick, when a force depends on the velocity
     kick: Option<ImplicitKick>,
+    /// the system's `pattern_epoch` the kick's matrix was built at
+    epoch: u64,
 }
 impl VelocityVerlet {
     /// For `sys`; `multipliers` or `projection` keep the hard constraints.
@@ -272,6 +274,7 @@ impl VelocityVerlet {
             cached: None,
             x_cached: vec![0.0; sys.layout.nx()],
             kick: ImplicitKick::new(sys)?,
+            epoch: sys.pattern_epoch(),
         })
     }
 }
@@ -297,8 +300,19 @@ impl Integrator for VelocityVerlet {
         self.w.acceleration(sys, s.t + h, &s.x, &s.v)?;
         evals += 1;
         let mut stats = IntegratorStats::default();
+        // a changed coupled set (a pair list): the kick's matrix pattern is built again
+        if self.kick.is_some() && sys.pattern_epoch() != self.epoch {
+            self.kick = ImplicitKick::new(sys)?;
+            self.epoch = sys.pattern_epoch();
+            stats.pattern_rebuilds = 1;
+        }
         match &mut self.kick {
-            Some(k) => stats = k.kick(sys, s.t + h, &s.x, &mut s.v, &self.w.a, h)?,
+            Some(k) => {
+                stats = IntegratorStats {
+                    pattern_rebuilds: stats.pattern_rebuilds,
+                    ..k.kick(sys, s.t + h, &s.x, &mut s.v, &self.w.a, h)?
+                }
+            }
             None => {
                 for (v, a) in s.v.iter_mut().zip(&self.w.a) {
                     *v += 0.5 * h * a;

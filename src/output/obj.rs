@@ -51,7 +51,7 @@ impl<'a> Frames<'a> {
             None
         };
         let per_frame = |len: usize| {
-            let n = if dim == 0 { 0 } else { rec.x.len() / dim };
+            let n = rec.x.len().checked_div(dim).unwrap_or(0);
             !rec.times.is_empty() && len > 0 && len == n
         };
         Frames {

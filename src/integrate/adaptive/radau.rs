@@ -386,6 +386,10 @@ pub struct Radau5 {
     rejected: bool,
     /// the largest step the controller proposes after a Newton failure (relaxed each step)
     h_cap: f64,
+    /// the options and the system's `pattern_epoch` the systems were built with (a changed
+    /// coupled set builds them again)
+    opts: Options,
+    epoch: u64,
 }
 
 impl Radau5 {
@@ -433,6 +437,8 @@ impl Radau5 {
             first: true,
             rejected: false,
             h_cap: f64::INFINITY,
+            opts: *opts,
+            epoch: sys.pattern_epoch(),
         })
     }
 
@@ -668,6 +674,13 @@ impl AdaptiveMethod for Radau5 {
         stats: &mut IntegratorStats,
     ) -> Result<f64, StepError> {
         let n = self.n;
+        if sys.pattern_epoch() != self.epoch {
+            // a changed coupled set (a pair list): new patterns and symbolic factorizations
+            self.lin = Systems::new(sys, &self.opts)?;
+            self.epoch = sys.pattern_epoch();
+            (self.jac_stale, self.jac_current) = (true, false);
+            stats.pattern_rebuilds += 1;
+        }
         if !self.f0_valid {
             let mut f0 = std::mem::take(&mut self.f0);
             self.eval(sys, self.t, None, &mut f0, stats);
