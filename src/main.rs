@@ -12,6 +12,7 @@ use stiffbench::model::{Formulation, Stiffness};
 use stiffbench::output::folder::{self, FolderError};
 use stiffbench::output::visual::VisualOptions;
 use stiffbench::provenance::Provenance;
+use stiffbench::request::{RunRequest, TrajectoryFormat};
 use stiffbench::run::{simulate, RunConfig};
 use stiffbench::scene;
 
@@ -96,6 +97,13 @@ struct VisualArgs {
     view: Option<String>,
 }
 
+impl VisualArgs {
+    /// Whether a frame file or picture is asked for (they need the recorded states).
+    fn wants_states(&self) -> bool {
+        self.frames.is_some() || self.image.is_some() || self.gif.is_some()
+    }
+}
+
 /// `stiffbench run`
 #[derive(clap::Args)]
 struct RunArgs {
@@ -119,6 +127,10 @@ struct RunArgs {
     /// output folder (default results/<scene>-<integrator>-dt<dt>)
     #[arg(long)]
     out: Option<PathBuf>,
+    /// how to write the recorded states: trajectory.csv (csv), x.npy, v.npy and t.npy (npy,
+    /// float64 (T, N, 3) and (T,) arrays for numpy.load), or nothing (none)
+    #[arg(long, value_parser = named(&TrajectoryFormat::ALL, TrajectoryFormat::name), default_value = "csv")]
+    trajectory: TrajectoryFormat,
     /// write into an --out that holds other files (they are kept; only stiffbench's own files
     /// there are replaced), and replace an existing --image/--gif file
     #[arg(long)]
@@ -488,73 +500,33 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     Ok(())
 }
 
-/// `--constraints` and `--contact` as scene table overrides.
-fn method_tables(a: &RunArgs) -> Vec<(&'static str, &'static str, &'static str)> {
-    let mut tables = Vec::new();
-    if let Some(c) = a.constraints {
-        tables.push(("constraints", "method", c.name()));
+/// The request the flags make (checked by [`RunRequest::config`], which the Python package
+/// shares).
+fn request(a: &RunArgs) -> RunRequest {
+    let s = &a.solve;
+    RunRequest {
+        integrator: a.integrator.clone(),
+        dt: a.dt,
+        t_end: a.t_end,
+        every: a.every,
+        constraints: a.constraints,
+        contact: a.contact,
+        formulation: a.formulation,
+        stiffness: s.stiffness,
+        solver: s.solver,
+        parallel: s.parallel,
+        rtol: s.rtol,
+        atol: s.atol,
+        newton_tol: s.newton_tol,
+        newton_atol: s.newton_atol,
+        newton_rtol: s.newton_rtol,
+        newton_max_iter: s.newton_max_iter,
     }
-    if let Some(c) = a.contact {
-        tables.push(("contact", "method", c.name()));
-    }
-    if let Some(f) = a.formulation {
-        tables.push(("integrator", "formulation", f.name()));
-    }
-    tables
 }
 
 /// The run's configuration from the flags and the scene's `[integrator]` table, validated.
 fn run_config(a: &RunArgs, sc: &scene::Scene) -> Result<RunConfig, Failure> {
-    let path = a.scene.as_path();
-    let name = a
-        .integrator
-        .clone()
-        .or(sc.integrator.name.clone())
-        .ok_or_else(|| {
-            bad(
-                path,
-                "integrator.name",
-                "no integrator: give --integrator or [integrator] name",
-            )
-        })?;
-    if IntegratorKind::from_name(&name).is_none() {
-        return Err(bad(
-            path,
-            "--integrator",
-            &format!("unknown integrator '{name}' (known: {})", IntegratorKind::names()),
-        ));
-    }
-    scene::formulation::check_integrator(&sc.system, &name).map_err(|(key, m)| bad(path, &key, &m))?;
-    let dt = a.dt.or(sc.integrator.dt).ok_or_else(|| {
-        bad(
-            path,
-            "integrator.dt",
-            "no time step: give --dt or [integrator] dt",
-        )
-    })?;
-    let t_end = a.t_end.or(sc.integrator.t_end).ok_or_else(|| {
-        bad(
-            path,
-            "integrator.t_end",
-            "no end time: give --t-end or [integrator] t_end",
-        )
-    })?;
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(bad(path, "--dt", "the time step must be a positive number"));
-    }
-    if !(t_end.is_finite() && t_end > 0.0) {
-        return Err(bad(path, "--t-end", "the end time must be a positive number"));
-    }
-    if a.every == 0 {
-        return Err(bad(path, "--every", "must be at least 1"));
-    }
-    let mut cfg = RunConfig::new(&name, dt, t_end);
-    cfg.every = a.every;
-    apply_solve_args(&mut cfg, &a.solve, sc, path)?;
-    cfg.check_budget(&sc.system, &sc.state).map_err(|e| match e {
-        stiffbench::run::BudgetError::Steps { .. } => bad(path, "--dt", &e.to_string()),
-        stiffbench::run::BudgetError::Records { .. } => bad(path, "--every", &e.to_string()),
-    })?;
+    let mut cfg = request(a).config(&a.scene.display().to_string(), sc)?;
     cfg.progress = true;
     Ok(cfg)
 }
@@ -570,17 +542,22 @@ fn default_run_dir(scene: &Path, cfg: &RunConfig) -> PathBuf {
 
 fn run(a: &RunArgs) -> Result<(), Failure> {
     let path = a.scene.as_path();
-    let tables = method_tables(a);
+    let tables = request(a).tables();
     let sc = scene::load_with(path, &a.set, &tables)?;
     let cfg = run_config(a, &sc)?;
     let dir = a.out.clone().unwrap_or_else(|| default_run_dir(path, &cfg));
-    let mut staged = folder::stage(&dir, "run", &[path], &stiffbench::output::RUN_FILES, a.force)
-        .map_err(|e| in_file(path, e))?;
+    let mut expected = vec!["summary.json", "energy.csv"];
+    expected.extend(a.trajectory.files());
+    let mut staged =
+        folder::stage(&dir, "run", &[path], &expected, a.force).map_err(|e| in_file(path, e))?;
     let (inside, outside) = visual_options(&a.visual, &mut staged, path)?;
+    let mut cfg = cfg;
+    // the states are recorded for the trajectory file and for the frames and pictures
+    cfg.trajectory = a.trajectory != TrajectoryFormat::None || a.visual.wants_states();
     let mut outcome = simulate(&sc.system, sc.state.clone(), &cfg);
     let options = cfg.options_record(&sc.system);
     outcome.summary.provenance = Some(Provenance::new(path, &a.set, options));
-    stiffbench::output::write_run_files(staged.dir(), &outcome, sc.dim)
+    stiffbench::output::write_run_files_as(staged.dir(), &outcome, &sc.system.layout, a.trajectory)
         .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
     let visuals = |vis| {
         stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, vis)
@@ -672,72 +649,6 @@ fn visual_options(
         }
     }
     Ok((inside, outside))
-}
-
-fn apply_solve_args(
-    cfg: &mut RunConfig,
-    solve: &SolveArgs,
-    sc: &scene::Scene,
-    path: &Path,
-) -> Result<(), Failure> {
-    cfg.opts.stiffness = solve.stiffness;
-    cfg.opts.solver.kind = solve.solver;
-    cfg.opts.solver.parallel = solve.parallel;
-    let positive = |v: Option<f64>, key: &str| -> Result<Option<f64>, Failure> {
-        match v {
-            Some(x) if !(x.is_finite() && x > 0.0) => Err(bad(path, key, "must be a positive number")),
-            other => Ok(other),
-        }
-    };
-    if let Some(r) = positive(solve.rtol.or(sc.integrator.rtol), "rtol")? {
-        cfg.opts.rtol = r;
-    }
-    if let Some(a) = positive(solve.atol.or(sc.integrator.atol), "atol")? {
-        cfg.opts.atol = a;
-    }
-    if let Some(t) = positive(solve.newton_tol, "--newton-tol")? {
-        cfg.opts.newton_tol = t;
-        cfg.opts.newton_rtol = None;
-    }
-    apply_newton_tolerances(cfg, solve, path)?;
-    if let Some(n) = solve.newton_max_iter {
-        if n == 0 {
-            return Err(bad(path, "--newton-max-iter", "must be at least 1"));
-        }
-        cfg.opts.newton_max_iter = n;
-    }
-    if let Some(f) = sc.divergence_energy_factor {
-        cfg.energy_factor = f;
-    }
-    Ok(())
-}
-
-/// `--newton-atol` and `--newton-rtol` (after `--newton-tol`, whose parts they replace): numbers
-/// >= 0, not both 0.
-fn apply_newton_tolerances(cfg: &mut RunConfig, solve: &SolveArgs, path: &Path) -> Result<(), Failure> {
-    let nonnegative = |v: Option<f64>, key: &str| -> Result<Option<f64>, Failure> {
-        match v {
-            Some(x) if !(x.is_finite() && x >= 0.0) => Err(bad(path, key, "must be a number >= 0")),
-            other => Ok(other),
-        }
-    };
-    let o = &mut cfg.opts;
-    if let Some(a) = nonnegative(solve.newton_atol, "--newton-atol")? {
-        // keep the relative part as it was
-        o.newton_rtol = Some(o.newton_rtol.unwrap_or(o.newton_tol));
-        o.newton_tol = a;
-    }
-    if let Some(r) = nonnegative(solve.newton_rtol, "--newton-rtol")? {
-        o.newton_rtol = Some(r);
-    }
-    if o.newton_tol == 0.0 && o.newton_rtol == Some(0.0) {
-        return Err(bad(
-            path,
-            "--newton-atol",
-            "--newton-atol and --newton-rtol cannot both be 0",
-        ));
-    }
-    Ok(())
 }
 
 /// `cargo run --release` with no arguments: the built-in showcase.

@@ -16,7 +16,7 @@ use crate::contact::ContactRow;
 use crate::diagnostics::{EnergyWatch, Instability, DEFAULT_ENERGY_FACTOR};
 pub use crate::divergence::DivergenceKind;
 use crate::divergence::RunEnd;
-use crate::integrate::{IntegratorKind, Options};
+use crate::integrate::{Integrator, IntegratorKind, Options};
 use crate::state::State;
 use crate::step::{resolve_method, StepStats, Stepper};
 use crate::system::System;
@@ -42,8 +42,8 @@ pub struct RunConfig {
     pub energy_factor: f64,
     /// record states for trajectory.csv
     pub trajectory: bool,
-    /// show progress on stderr when the run is long (a bar on a terminal, else a line every
-    /// [`PROGRESS_EVERY_S`] seconds after the first [`PROGRESS_AFTER_S`])
+    /// show progress on stderr when the run is long: an indicatif bar after the first
+    /// [`PROGRESS_AFTER_S`] seconds, only when stderr is a terminal (see [`PROGRESS_LINES`])
     pub progress: bool,
 }
 
@@ -53,8 +53,12 @@ pub const RESERVE_BYTES: usize = 64 << 20;
 /// A run shows progress once it has taken this long (s).
 pub const PROGRESS_AFTER_S: f64 = 3.0;
 
-/// Without a terminal, a progress line is printed this often (s).
+/// Without a terminal, a progress line is printed this often (s), when [`PROGRESS_LINES`].
 pub const PROGRESS_EVERY_S: f64 = 10.0;
+
+/// Whether a run without a terminal on stderr prints progress lines: no, so that files and pipes
+/// (logs, notebooks, CI) get no progress at all; the bar shows only on a terminal.
+pub const PROGRESS_LINES: bool = false;
 
 /// A run that cannot start within the limits: its message names what to change.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -644,10 +648,31 @@ impl Recorder {
     }
 }
 
+/// [`simulate`] with a user's own integrator: `integrator` takes the place of the one
+/// `cfg.integrator` would name (which then only names the run in its summary), and gets the
+/// same pipeline (projection and contact stages as its [`Integrator::kind`]'s constraint support
+/// asks), diagnostics, divergence tests and records as the built-in ones. A custom integrator
+/// reports its own kind's properties through [`Integrator::kind`] and [`Integrator::info`].
+pub fn simulate_with(sys: &System, state: State, cfg: &RunConfig, integrator: Box<dyn Integrator>) -> Outcome {
+    if cfg.opts.solver.parallel && rayon::current_thread_index().is_none() {
+        // as in `simulate`: the parallel solver's joins from inside rayon's pool
+        let mut out = None;
+        rayon::scope(|_| out = Some(simulate_with(sys, state, cfg, integrator)));
+        return out.expect("the scope ran");
+    }
+    let setup_start = Instant::now();
+    let made = Stepper::with_integrator(integrator, sys).map_err(|e| {
+        (
+            format!("set-up failed: {e}"),
+            DivergenceKind::of(&RunEnd::Step(&e)),
+        )
+    });
+    let setup_s = setup_start.elapsed().as_secs_f64();
+    simulate_setup(sys, state, cfg, made, setup_s)
+}
+
 /// [`simulate`] on the calling thread.
-fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
-    let method = resolve_method(sys.constraints.settings.method, &cfg.integrator);
-    let mut recorder = Recorder::new(sys, &state, cfg, method);
+fn simulate_here(sys: &System, state: State, cfg: &RunConfig) -> Outcome {
     let setup_start = Instant::now();
     let made = match IntegratorKind::from_name(&cfg.integrator) {
         None => Err((
@@ -671,6 +696,22 @@ fn simulate_here(sys: &System, mut state: State, cfg: &RunConfig) -> Outcome {
         }),
     };
     let setup_s = setup_start.elapsed().as_secs_f64();
+    simulate_setup(sys, state, cfg, made, setup_s)
+}
+
+/// The run of a stepper made (or not) in `setup_s` seconds.
+fn simulate_setup(
+    sys: &System,
+    mut state: State,
+    cfg: &RunConfig,
+    made: Result<Stepper, (String, DivergenceKind)>,
+    setup_s: f64,
+) -> Outcome {
+    let method = match &made {
+        Ok(st) if IntegratorKind::from_name(&cfg.integrator).is_none() => st.method(),
+        _ => resolve_method(sys.constraints.settings.method, &cfg.integrator),
+    };
+    let mut recorder = Recorder::new(sys, &state, cfg, method);
     let loop_start = Instant::now();
     let end = match made {
         Err((reason, kind)) => LoopEnd {
@@ -806,8 +847,8 @@ fn summarize(
 /// The loop looks at the clock every this many steps.
 const PROGRESS_STRIDE: usize = 1024;
 
-/// Progress of a long run on stderr: an indicatif bar on a terminal, otherwise a plain line every
-/// [`PROGRESS_EVERY_S`]; nothing before [`PROGRESS_AFTER_S`], nothing when not asked for.
+/// Progress of a long run on stderr: an indicatif bar on a terminal, nothing in a file or pipe
+/// (unless [`PROGRESS_LINES`]); nothing before [`PROGRESS_AFTER_S`], nothing when not asked for.
 struct Progress {
     on: bool,
     total: usize,
@@ -845,7 +886,7 @@ impl Progress {
             }
             b.set_position(steps as u64);
             self.bar = Some(b);
-        } else if el - self.last_line >= PROGRESS_EVERY_S || self.last_line == 0.0 {
+        } else if PROGRESS_LINES && (el - self.last_line >= PROGRESS_EVERY_S || self.last_line == 0.0) {
             self.last_line = el;
             eprintln!(
                 "step {steps} of {} ({:.1} %), t = {t} s, {el:.0} s",

@@ -248,6 +248,33 @@ impl Stepper {
         })
     }
 
+    /// The pipeline of a user's own `integrator` on `sys`: the constraint method and the stages
+    /// after it as for a built-in integrator of its [`Integrator::kind`].
+    pub fn with_integrator(integrator: Box<dyn Integrator>, sys: &System) -> Result<Stepper, StepFailure> {
+        let kind = integrator.kind();
+        let support: ConstraintSupport = kind.constraint_support();
+        let method = sys.constraints.settings.method.resolve(support);
+        if !sys.contacts.is_empty() && !integrator.info().steps_contacts() {
+            return Err(StepError::ContactsUnsupported {
+                integrator: kind.name(),
+            }
+            .into());
+        }
+        let project =
+            !sys.constraints.is_empty() && method == Method::Projection && !support.projection_inside;
+        let stages = if project || !sys.contacts.is_empty() {
+            Some(Box::new(Stages::new(sys, project)?))
+        } else {
+            None
+        };
+        Ok(Stepper {
+            kind,
+            method,
+            integrator,
+            stages,
+        })
+    }
+
     /// The integrator.
     pub fn kind(&self) -> IntegratorKind {
         self.kind

@@ -11,13 +11,15 @@
 //!   a file stiffbench did not write;
 //! - `obj.rs`: frames as Wavefront OBJ files; [`obj::Topology`] (what to draw) and [`obj::Frames`]
 //!   (the recorded positions), shared with `vtk.rs` and `image.rs`;
-//! - `vtk.rs`: frames as legacy VTK polydata files;
+//! - `vtk.rs`: frames as legacy VTK polydata files, with a ParaView `.pvd` index;
+//! - `npy.rs`: the particle states as `(T, N, 3)` arrays, and as x.npy, v.npy, t.npy;
 //! - `image.rs`: a small software rasteriser: PNG pictures and animated GIFs of frames;
 //! - `visual.rs`: the pictures and frame files of one run as the command line asks for them;
 //! - `topology.rs`: [`topology_of`], the lines and triangles of a system's force elements.
 
 pub mod folder;
 pub mod image;
+pub mod npy;
 pub mod obj;
 pub mod topology;
 pub mod visual;
@@ -48,6 +50,24 @@ pub fn write_run_files(dir: &Path, outcome: &Outcome, dim: usize) -> io::Result<
     write_summary(&dir.join("summary.json"), outcome)?;
     write_energy(&dir.join("energy.csv"), outcome)?;
     write_trajectory(&dir.join("trajectory.csv"), outcome, dim)
+}
+
+/// Writes summary.json, energy.csv and the trajectory in `format` (trajectory.csv; x.npy, v.npy
+/// and t.npy; or nothing) into the existing folder `dir`, for a run on `layout`.
+pub fn write_run_files_as(
+    dir: &Path,
+    outcome: &Outcome,
+    layout: &crate::state::Layout,
+    format: crate::request::TrajectoryFormat,
+) -> io::Result<()> {
+    use crate::request::TrajectoryFormat as F;
+    write_summary(&dir.join("summary.json"), outcome)?;
+    write_energy(&dir.join("energy.csv"), outcome)?;
+    match format {
+        F::Csv => write_trajectory(&dir.join("trajectory.csv"), outcome, layout.dim),
+        F::Npy => npy::write_trajectory_npy(dir, &outcome.record, layout),
+        F::None => Ok(()),
+    }
 }
 
 /// summary.json

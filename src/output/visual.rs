@@ -6,7 +6,7 @@
 use super::image::{write_gif, write_png_frame, GifOptions, RenderOptions, View};
 use super::obj::{write_obj_sequence, Frames, Topology};
 use super::topology::{fixed_particles, topology_of};
-use super::vtk::write_vtk_sequence;
+use super::vtk::write_vtk_series;
 use crate::run::Outcome;
 use crate::system::System;
 use std::io;
@@ -97,7 +97,7 @@ pub fn write_visuals(
         std::fs::create_dir_all(dir)?;
         let files = match format {
             FrameFormat::Obj => write_obj_sequence(dir, "frame", &frames, &topo, 1, 0)?,
-            FrameFormat::Vtk => write_vtk_sequence(dir, "frame", &frames, &topo, 1, 0)?,
+            FrameFormat::Vtk => write_vtk_series(dir, "frame", &frames, &topo, 1, 0)?,
         };
         written.extend(files);
     }

@@ -96,3 +96,44 @@ pub fn write_vtk_sequence(
         )
     })
 }
+
+/// Writes a ParaView collection (`.pvd`, VTKFile type `Collection`) at `path` listing `files`
+/// (paths relative to the `.pvd`'s folder) with their `times` (s), so that ParaView opens them
+/// as one time series with the run's times (not the frame numbers).
+pub fn write_pvd(path: &Path, times: &[f64], files: &[String]) -> io::Result<()> {
+    let mut w = BufWriter::new(fs::File::create(path)?);
+    writeln!(w, "<?xml version=\"1.0\"?>")?;
+    writeln!(w, "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">")?;
+    writeln!(w, "  <Collection>")?;
+    for (t, f) in times.iter().zip(files) {
+        let f = f.replace('&', "&amp;").replace('"', "&quot;").replace('<', "&lt;");
+        writeln!(w, "    <DataSet timestep=\"{t}\" group=\"\" part=\"0\" file=\"{f}\"/>")?;
+    }
+    writeln!(w, "  </Collection>")?;
+    writeln!(w, "</VTKFile>")?;
+    w.flush()
+}
+
+/// [`write_vtk_sequence`], then `{prefix}.pvd` beside the frames ([`write_pvd`]). Returns the
+/// frames' paths (the index not among them).
+pub fn write_vtk_series(
+    dir: &Path,
+    prefix: &str,
+    frames: &Frames,
+    topo: &Topology,
+    every: usize,
+    max: usize,
+) -> io::Result<Vec<PathBuf>> {
+    let paths = write_vtk_sequence(dir, prefix, frames, topo, every, max)?;
+    let times: Vec<f64> = frames
+        .selection(every, max)
+        .into_iter()
+        .map(|r| frames.times[r])
+        .collect();
+    let names: Vec<String> = paths
+        .iter()
+        .map(|p| p.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned()))
+        .collect();
+    write_pvd(&dir.join(format!("{prefix}.pvd")), &times, &names)?;
+    Ok(paths)
+}
