@@ -80,6 +80,18 @@ pub fn write_summary(path: &Path, outcome: &Outcome) -> io::Result<()> {
 pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
     let rec = &outcome.record;
     let mut w = csv::Writer::from_path(path)?;
+    w.write_record(energy_columns(rec))?;
+    let width = rec.energy_width();
+    for row in rec.energy.chunks(width) {
+        w.write_record(row.iter().map(|v| v.to_string()))?;
+    }
+    w.flush()
+}
+
+/// The names of the columns of `rec`'s energy rows (energy.csv's header): `t, kinetic,
+/// potential, total`, one per potential term, the momenta `px .. lz`, and the constraint columns
+/// when the system has constraints or contacts.
+pub fn energy_columns(rec: &crate::run::Record) -> Vec<String> {
     let mut header: Vec<String> = ["t", "kinetic", "potential", "total"]
         .iter()
         .map(|s| s.to_string())
@@ -93,12 +105,7 @@ pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
                 .map(|s| s.to_string()),
         );
     }
-    w.write_record(&header)?;
-    let width = rec.energy_width();
-    for row in rec.energy.chunks(width) {
-        w.write_record(row.iter().map(|v| v.to_string()))?;
-    }
-    w.flush()
+    header
 }
 
 /// trajectory.csv: `t,particle,x,y,z,vx,vy,vz`, one row per particle per recorded step.

@@ -101,3 +101,32 @@ pub fn write_trajectory_npy(dir: &Path, rec: &Record, layout: &Layout) -> io::Re
     write_array(&dir.join("v.npy"), &shape, &f.v)?;
     write_array(&dir.join("t.npy"), &[f.t.len() as u64], &f.t)
 }
+
+/// Numbers per body per record in [`body_frames`]: `x, y, z, qw, qx, qy, qz, vx, vy, vz, wx, wy,
+/// wz` (bodies.csv's columns after `t,body`).
+pub const BODY_WIDTH: usize = 13;
+
+/// The rigid bodies' states of `rec` as a `(T, B, 13)` array (the columns of [`BODY_WIDTH`]) and
+/// `B`, or `None` when `layout` has no rigid body. This is the one place where the Python
+/// package's `bodies` come from: a body's 7 position coordinates (centre, then the unit quaternion
+/// `w, x, y, z`) and its 6 velocity coordinates (centre velocity, then the angular velocity in
+/// world axes, [`BodyKind::Rigid`]) are copied as they are in the state.
+pub fn body_frames(rec: &Record, layout: &Layout) -> Option<(Vec<f64>, usize)> {
+    let bodies: Vec<usize> = (0..layout.n_bodies())
+        .filter(|&b| layout.kind(b) == BodyKind::Rigid)
+        .collect();
+    if bodies.is_empty() || layout.nx() == 0 || layout.nv() == 0 {
+        return None;
+    }
+    let records = rec.times.len();
+    let mut out = Vec::with_capacity(records * bodies.len() * BODY_WIDTH);
+    for r in 0..records {
+        let x = &rec.x[r * layout.nx()..(r + 1) * layout.nx()];
+        let v = &rec.v[r * layout.nv()..(r + 1) * layout.nv()];
+        for &b in &bodies {
+            out.extend_from_slice(&x[layout.positions(b)]);
+            out.extend_from_slice(&v[layout.dofs(b)]);
+        }
+    }
+    Some((out, bodies.len()))
+}

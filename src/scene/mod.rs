@@ -154,7 +154,20 @@ pub fn load_with(
     let file = path.display().to_string();
     let text = crate::limits::read_input(path)
         .map_err(|e| InputError::new(&file, "file", format!("cannot read the scene: {e}")))?;
-    let mut doc = parse(&text, &file)?;
+    let mut scene = load_str_with(&text, &file, overrides, settings)?;
+    scene.path = path.to_path_buf();
+    Ok(scene)
+}
+
+/// Like [`load_with`], from the text of a scene; `file` names it in errors.
+pub fn load_str_with(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+    settings: &[(&str, &str, &str)],
+) -> Result<Scene, InputError> {
+    let file = file.to_string();
+    let mut doc = parse(text, &file)?;
     if let toml::Value::Table(t) = &mut doc {
         for (table, key, value) in settings {
             let entry = t
@@ -178,9 +191,7 @@ pub fn load_with(
         overrides::apply(&mut doc, assignment)
             .map_err(|(key, message)| InputError::new(&file, key, format!("--set: {message}")))?;
     }
-    let mut scene = from_value(&doc, &file)?;
-    scene.path = path.to_path_buf();
-    Ok(scene)
+    from_value(&doc, &file)
 }
 
 /// Like [`load`], from the text of a scene; `file` names it in errors.
