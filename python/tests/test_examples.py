@@ -19,18 +19,32 @@ def run_example(name, tmp_path):
     return p.stdout
 
 
+def rows(out):
+    """The example's printed table: {integrator: [columns after the name]}."""
+    return {line.split()[0]: line.split()[1:] for line in out.splitlines()
+            if line.strip() and not line.startswith("#")}
+
+
 def test_energy_laws_example(tmp_path):
-    out = run_example("energy_laws", tmp_path)
-    # the example prints each integrator's final energy ratio E(t_end)/E(0)
-    ratios = dict(line.split()[:2] for line in out.splitlines() if line and not line.startswith("#"))
-    assert float(ratios["explicit-euler"]) > 1.5        # gains energy
-    assert float(ratios["implicit-euler"]) < 0.7        # loses it
-    assert abs(float(ratios["velocity-verlet"]) - 1.0) < 0.01
+    # --quick: 100 steps of 0.1 s; the example prints E(t_end)/E(0) and the closed-form law
+    r = rows(run_example("energy_laws", tmp_path))
+    assert len(r) == 8
+    ee, ie, mid = (float(r[k][0]) for k in ("explicit-euler", "implicit-euler", "implicit-midpoint"))
+    assert abs(ee / 1.01 ** 100 - 1) < 1e-10            # gains (1 + h^2) a step
+    assert abs(ie * 1.01 ** 100 - 1) < 1e-10            # loses it
+    assert abs(mid - 1.0) < 1e-12                       # keeps E
+    assert abs(float(r["velocity-verlet"][0]) - 1.0) < 0.01   # a bounded modified energy
+    assert abs(float(r["symplectic-euler"][0]) - 1.0) < 0.06
 
 
 def test_work_precision_example(tmp_path):
-    out = run_example("work_precision", tmp_path)
-    assert "velocity-verlet" in out
+    r = rows(run_example("work_precision", tmp_path))
+    assert set(r) == {"velocity-verlet", "rk4", "implicit-euler", "bdf2"}
+    err = {k: float(v[1]) for k, v in r.items()}
+    # at the smallest step (1e-4 s, 500 steps to 0.05 s): rk4 (order 4) beats velocity-verlet
+    # (order 2), which beats the first-order implicit Euler
+    assert err["rk4"] < err["velocity-verlet"] < err["implicit-euler"] < 1e-4
+    assert int(r["rk4"][0]) == 4 * 500 and int(r["velocity-verlet"][0]) == 500 + 1
 
 
 def test_readme_python_example():
