@@ -548,8 +548,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     let dir = a.out.clone().unwrap_or_else(|| default_run_dir(path, &cfg));
     let mut expected = vec!["summary.json", "energy.csv"];
     expected.extend(a.trajectory.files());
-    let mut staged =
-        folder::stage(&dir, "run", &[path], &expected, a.force).map_err(|e| in_file(path, e))?;
+    let mut staged = folder::stage(&dir, "run", &[path], &expected, a.force).map_err(|e| in_file(path, e))?;
     let (inside, outside) = visual_options(&a.visual, &mut staged, path)?;
     let mut cfg = cfg;
     // the states are recorded for the trajectory file and for the frames and pictures

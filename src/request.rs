@@ -27,7 +27,11 @@ pub enum TrajectoryFormat {
 
 impl TrajectoryFormat {
     /// Every format, in the order `--help` lists them.
-    pub const ALL: [TrajectoryFormat; 3] = [TrajectoryFormat::None, TrajectoryFormat::Csv, TrajectoryFormat::Npy];
+    pub const ALL: [TrajectoryFormat; 3] = [
+        TrajectoryFormat::None,
+        TrajectoryFormat::Csv,
+        TrajectoryFormat::Npy,
+    ];
 
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
@@ -213,9 +217,16 @@ impl RunRequest {
             key: key.to_string(),
             message: msg.to_string(),
         };
-        let name = self.integrator.clone().or(sc.integrator.name.clone()).ok_or_else(|| {
-            bad("integrator.name", "no integrator: give --integrator or [integrator] name")
-        })?;
+        let name = self
+            .integrator
+            .clone()
+            .or(sc.integrator.name.clone())
+            .ok_or_else(|| {
+                bad(
+                    "integrator.name",
+                    "no integrator: give --integrator or [integrator] name",
+                )
+            })?;
         if IntegratorKind::from_name(&name).is_none() {
             return Err(bad(
                 "--integrator",
@@ -227,10 +238,12 @@ impl RunRequest {
             .dt
             .or(sc.integrator.dt)
             .ok_or_else(|| bad("integrator.dt", "no time step: give --dt or [integrator] dt"))?;
-        let t_end = self
-            .t_end
-            .or(sc.integrator.t_end)
-            .ok_or_else(|| bad("integrator.t_end", "no end time: give --t-end or [integrator] t_end"))?;
+        let t_end = self.t_end.or(sc.integrator.t_end).ok_or_else(|| {
+            bad(
+                "integrator.t_end",
+                "no end time: give --t-end or [integrator] t_end",
+            )
+        })?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(bad("--dt", "the time step must be a positive number"));
         }
@@ -256,7 +269,9 @@ impl RunRequest {
         cfg.opts.solver.kind = self.solver;
         cfg.opts.solver.parallel = self.parallel;
         let positive = |v: Option<f64>, key: &str| match v {
-            Some(x) if !(x.is_finite() && x > 0.0) => Err((key.to_string(), "must be a positive number".to_string())),
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                Err((key.to_string(), "must be a positive number".to_string()))
+            }
             other => Ok(other),
         };
         if let Some(r) = positive(self.rtol.or(sc.integrator.rtol), "rtol")? {
@@ -286,7 +301,9 @@ impl RunRequest {
     /// numbers >= 0, not both 0.
     fn apply_newton_tolerances(&self, cfg: &mut RunConfig) -> Result<(), (String, String)> {
         let nonnegative = |v: Option<f64>, key: &str| match v {
-            Some(x) if !(x.is_finite() && x >= 0.0) => Err((key.to_string(), "must be a number >= 0".to_string())),
+            Some(x) if !(x.is_finite() && x >= 0.0) => {
+                Err((key.to_string(), "must be a number >= 0".to_string()))
+            }
             other => Ok(other),
         };
         let o = &mut cfg.opts;

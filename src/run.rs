@@ -653,7 +653,12 @@ impl Recorder {
 /// same pipeline (projection and contact stages as its [`Integrator::kind`]'s constraint support
 /// asks), diagnostics, divergence tests and records as the built-in ones. A custom integrator
 /// reports its own kind's properties through [`Integrator::kind`] and [`Integrator::info`].
-pub fn simulate_with(sys: &System, state: State, cfg: &RunConfig, integrator: Box<dyn Integrator>) -> Outcome {
+pub fn simulate_with(
+    sys: &System,
+    state: State,
+    cfg: &RunConfig,
+    integrator: Box<dyn Integrator>,
+) -> Outcome {
     if cfg.opts.solver.parallel && rayon::current_thread_index().is_none() {
         // as in `simulate`: the parallel solver's joins from inside rayon's pool
         let mut out = None;

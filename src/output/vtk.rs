@@ -103,11 +103,20 @@ pub fn write_vtk_sequence(
 pub fn write_pvd(path: &Path, times: &[f64], files: &[String]) -> io::Result<()> {
     let mut w = BufWriter::new(fs::File::create(path)?);
     writeln!(w, "<?xml version=\"1.0\"?>")?;
-    writeln!(w, "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">")?;
+    writeln!(
+        w,
+        "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">"
+    )?;
     writeln!(w, "  <Collection>")?;
     for (t, f) in times.iter().zip(files) {
-        let f = f.replace('&', "&amp;").replace('"', "&quot;").replace('<', "&lt;");
-        writeln!(w, "    <DataSet timestep=\"{t}\" group=\"\" part=\"0\" file=\"{f}\"/>")?;
+        let f = f
+            .replace('&', "&amp;")
+            .replace('"', "&quot;")
+            .replace('<', "&lt;");
+        writeln!(
+            w,
+            "    <DataSet timestep=\"{t}\" group=\"\" part=\"0\" file=\"{f}\"/>"
+        )?;
     }
     writeln!(w, "  </Collection>")?;
     writeln!(w, "</VTKFile>")?;
@@ -132,7 +141,10 @@ pub fn write_vtk_series(
         .collect();
     let names: Vec<String> = paths
         .iter()
-        .map(|p| p.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned()))
+        .map(|p| {
+            p.file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        })
         .collect();
     write_pvd(&dir.join(format!("{prefix}.pvd")), &times, &names)?;
     Ok(paths)
