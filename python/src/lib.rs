@@ -28,6 +28,9 @@ use stiffbench::scene::{self, InputError, Scene};
 use stiffbench::step::{StepStats, Stepper};
 use stiffbench::system::Energies;
 
+mod force;
+use force::{take_error, ErrorSlot, PyForce};
+
 /// The name a scene given as text has in messages and in the provenance.
 const TEXT_NAME: &str = "<string>";
 
@@ -64,12 +67,32 @@ fn prepare(
     is_text: bool,
     set: &[String],
     options: &[(String, String)],
-) -> PyResult<(Scene, RunConfig, String)> {
+    force: Option<Py<PyAny>>,
+) -> PyResult<(Scene, RunConfig, String, Option<ErrorSlot>)> {
     let name = if is_text { TEXT_NAME } else { scene_arg };
     let req = request(name, options)?;
-    let (sc, file) = load_scene(scene_arg, is_text, set, &req)?;
+    let (mut sc, file) = load_scene(scene_arg, is_text, set, &req)?;
     let cfg = req.config(&file, &sc).map_err(value_error)?;
-    Ok((sc, cfg, file))
+    let slot = match force {
+        None => None,
+        Some(callable) => Some(add_python_force(&mut sc, &cfg, &file, callable)?),
+    };
+    Ok((sc, cfg, file, slot))
+}
+
+/// Adds the Python force `callable` to the scene's terms, for an explicit integrator only.
+fn add_python_force(sc: &mut Scene, cfg: &RunConfig, file: &str, callable: Py<PyAny>) -> PyResult<ErrorSlot> {
+    let implicit = IntegratorKind::from_name(&cfg.integrator).is_some_and(|k| k.info().implicit);
+    if implicit {
+        return Err(PyValueError::new_err(format!(
+            "{file}: force: a Python force has no Jacobian, so it runs with explicit integrators only \
+             (not {})",
+            cfg.integrator
+        )));
+    }
+    let (term, slot) = PyForce::new(callable);
+    sc.system.forces.push(Box::new(term));
+    Ok(slot)
 }
 
 /// A `(rows, width)` view of the flat row-major `data`, moved into numpy without a copy.
@@ -79,8 +102,17 @@ fn table<'py>(py: Python<'py>, data: Vec<f64>, width: usize) -> PyResult<Bound<'
 }
 
 /// A `(T, N, 3)` array of the flat `data`, moved into numpy without a copy.
-fn frames3<'py>(py: Python<'py>, data: Vec<f64>, n: usize, width: usize) -> PyResult<Bound<'py, PyArray3<f64>>> {
-    let rows = if n * width == 0 { 0 } else { data.len() / (n * width) };
+fn frames3<'py>(
+    py: Python<'py>,
+    data: Vec<f64>,
+    n: usize,
+    width: usize,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let rows = if n * width == 0 {
+        0
+    } else {
+        data.len() / (n * width)
+    };
     PyArray1::from_vec(py, data).reshape([rows, n, width])
 }
 
@@ -89,22 +121,27 @@ fn frames3<'py>(py: Python<'py>, data: Vec<f64>, n: usize, width: usize) -> PyRe
 /// `bodies` (None without rigid bodies), `energy_table` (rows of energy.csv), `energy_columns`,
 /// `summary_json` (summary.json's text).
 #[pyfunction]
-#[pyo3(signature = (scene_arg, is_text, set, options))]
+#[pyo3(signature = (scene_arg, is_text, set, options, force = None))]
 fn run<'py>(
     py: Python<'py>,
     scene_arg: &str,
     is_text: bool,
     set: Vec<String>,
     options: Vec<(String, String)>,
+    force: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (sc, cfg, file) = prepare(scene_arg, is_text, &set, &options)?;
+    let (sc, cfg, file, slot) = prepare(scene_arg, is_text, &set, &options, force)?;
     let mut outcome = py.detach(|| simulate(&sc.system, sc.state.clone(), &cfg));
+    if let Some(e) = slot.as_ref().and_then(take_error) {
+        return Err(e);
+    }
     let mut prov = Provenance::new(Path::new(&file), &set, cfg.options_record(&sc.system));
     if is_text {
         prov.scene_sha256 = Some(sha256_hex(scene_arg.as_bytes()));
     }
     outcome.summary.provenance = Some(prov);
-    let summary = serde_json::to_string(&outcome.summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    let summary =
+        serde_json::to_string(&outcome.summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     let layout = &sc.system.layout;
     let out = PyDict::new(py);
     // rigid bodies (T, B, 13) first: the particle frames below may move the records out
@@ -188,6 +225,8 @@ impl Inner {
 struct Sim {
     inner: Mutex<Inner>,
     file: String,
+    /// the error slot of a Python force, if the scene has one
+    force_error: Option<ErrorSlot>,
 }
 
 impl Sim {
@@ -198,9 +237,15 @@ impl Sim {
 
 /// Loads a scene for stepping from Python (the options as for [`run`]).
 #[pyfunction]
-#[pyo3(signature = (scene_arg, is_text, set, options))]
-fn load(scene_arg: &str, is_text: bool, set: Vec<String>, options: Vec<(String, String)>) -> PyResult<Sim> {
-    let (sc, cfg, file) = prepare(scene_arg, is_text, &set, &options)?;
+#[pyo3(signature = (scene_arg, is_text, set, options, force = None))]
+fn load(
+    scene_arg: &str,
+    is_text: bool,
+    set: Vec<String>,
+    options: Vec<(String, String)>,
+    force: Option<Py<PyAny>>,
+) -> PyResult<Sim> {
+    let (sc, cfg, file, force_error) = prepare(scene_arg, is_text, &set, &options, force)?;
     let kind = IntegratorKind::from_name(&cfg.integrator)
         .ok_or_else(|| PyValueError::new_err(format!("{file}: --integrator: unknown integrator")))?;
     let opts = stiffbench::integrate::Options {
@@ -224,18 +269,30 @@ fn load(scene_arg: &str, is_text: bool, set: Vec<String>, options: Vec<(String, 
             energies: Energies::default(),
         }),
         file,
+        force_error,
     })
 }
 
 #[pymethods]
 impl Sim {
-    /// Takes `n` steps of `dt` (the GIL released); returns the number taken (fewer when a step
+    /// Takes `n` steps of `dt` (the GIL released, unless the scene has a Python force); returns the
+    /// number taken (fewer when a step
     /// failed or the state turned non-finite: then `diverged` says why).
     #[pyo3(signature = (n = 1))]
-    fn step(&self, py: Python<'_>, n: usize) -> usize {
+    fn step(&self, py: Python<'_>, n: usize) -> PyResult<usize> {
         let mut inner = self.lock();
         let inner: &mut Inner = &mut inner;
-        py.detach(move || inner.advance(n))
+        // with a Python force the GIL stays held: the force takes it at every evaluation anyway,
+        // and another thread holding it must not wait for this Sim's lock while we wait for it
+        let taken = if self.force_error.is_some() {
+            inner.advance(n)
+        } else {
+            py.detach(move || inner.advance(n))
+        };
+        match self.force_error.as_ref().and_then(take_error) {
+            Some(e) => Err(e),
+            None => Ok(taken),
+        }
     }
 
     /// The state now: `(t, x, v)` with `x`, `v` of shape `(N, 3)` (copies).

@@ -17,7 +17,7 @@ import math
 import os
 import shutil
 import tempfile
-from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 
@@ -117,6 +117,7 @@ class Result:
 
 def run(scene: Scene, integrator: Optional[str] = None, dt: Optional[float] = None,
         t_end: Optional[float] = None, set: Optional[Mapping[str, Any]] = None,
+        force: Optional[Callable[[float, np.ndarray, np.ndarray], np.ndarray]] = None,
         **options: Any) -> Result:
     """Runs a scene as `stiffbench run` does and returns its records in memory.
 
@@ -124,9 +125,14 @@ def run(scene: Scene, integrator: Optional[str] = None, dt: Optional[float] = No
     and values ({"spring.*.ks": 1e6}); options are the other flags of `stiffbench run` with `_`
     for `-`: every, stiffness, solver, parallel, rtol, atol, newton_tol, newton_atol,
     newton_rtol, newton_max_iter, constraints, contact, formulation.
+
+    force: an optional callable force(t, x, v) -> f added to the scene's forces, for explicit
+    integrators only; x, v and f are flat float64 arrays of the state's coordinates (dim numbers
+    a particle). An exception it raises ends the run and is raised here.
     """
     text, is_text = _scene_arg(scene)
-    return Result(_native.run(text, is_text, _set_list(set), _options(integrator, dt, t_end, options)))
+    return Result(_native.run(text, is_text, _set_list(set), _options(integrator, dt, t_end, options),
+                              force))
 
 
 class State(NamedTuple):
@@ -183,10 +189,14 @@ class Sim:
 
 
 def load(scene: Scene, set: Optional[Mapping[str, Any]] = None, integrator: Optional[str] = None,
-         dt: Optional[float] = None, t_end: Optional[float] = None, **options: Any) -> Sim:
-    """Loads a scene to inspect it and step it from Python (sim.step(n), sim.state())."""
+         dt: Optional[float] = None, t_end: Optional[float] = None,
+         force: Optional[Callable[[float, np.ndarray, np.ndarray], np.ndarray]] = None,
+         **options: Any) -> Sim:
+    """Loads a scene to inspect it and step it from Python (sim.step(n), sim.state()); force as
+    for run."""
     text, is_text = _scene_arg(scene)
-    return Sim(_native.load(text, is_text, _set_list(set), _options(integrator, dt, t_end, options)))
+    return Sim(_native.load(text, is_text, _set_list(set), _options(integrator, dt, t_end, options),
+                            force))
 
 
 def _cell(text: str) -> Any:
