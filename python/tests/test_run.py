@@ -32,6 +32,12 @@ def test_python_steps_equal_the_command_line_bit_for_bit(chain_file, tmp_path):
         s = sim.state()
         ts.append(s.t), xs.append(s.x), vs.append(s.v)
     assert sim.diverged is None
+    # against the command line's x.npy, v.npy, t.npy (--trajectory npy) and trajectory.csv
+    npy = tmp_path / "npy"
+    cli("run", chain_file, "--out", npy, "--trajectory", "npy")
+    assert np.array_equal(np.stack(xs), np.load(npy / "x.npy"))
+    assert np.array_equal(np.stack(vs), np.load(npy / "v.npy"))
+    assert np.array_equal(np.array(ts), np.load(npy / "t.npy"))
     assert np.array_equal(np.array(ts), t_csv)
     assert np.array_equal(np.stack(xs), x_csv)
     assert np.array_equal(np.stack(vs), v_csv)
