@@ -11,7 +11,8 @@
 //!   a file stiffbench did not write;
 //! - `obj.rs`: frames as Wavefront OBJ files; [`obj::Topology`] (what to draw) and [`obj::Frames`]
 //!   (the recorded positions), shared with `vtk.rs` and `image.rs`;
-//! - `vtk.rs`: frames as legacy VTK polydata files;
+//! - `vtk.rs`: frames as legacy VTK polydata files, with a ParaView `.pvd` index;
+//! - `npy.rs`: the particle states as `(T, N, 3)` arrays, and as x.npy, v.npy, t.npy;
 //! - `image.rs`: a small software rasteriser: PNG pictures and animated GIFs of frames;
 //! - `visual.rs`: the pictures and frame files of one run as the command line asks for them;
 //! - `topology.rs`: [`topology_of`], the lines and triangles of a system's force elements.
@@ -19,6 +20,7 @@
 pub mod age;
 pub mod folder;
 pub mod image;
+pub mod npy;
 pub mod obj;
 pub mod topology;
 pub mod visual;
@@ -75,6 +77,27 @@ pub fn write_particles(path: &Path, outcome: &Outcome) -> io::Result<()> {
     w.flush()
 }
 
+/// Writes summary.json, energy.csv and the trajectory in `format` (trajectory.csv; x.npy, v.npy
+/// and t.npy; or nothing) into the existing folder `dir`, for a run on `layout`.
+pub fn write_run_files_as(
+    dir: &Path,
+    outcome: &Outcome,
+    layout: &crate::state::Layout,
+    format: crate::request::TrajectoryFormat,
+) -> io::Result<()> {
+    use crate::request::TrajectoryFormat as F;
+    write_summary(&dir.join("summary.json"), outcome)?;
+    write_energy(&dir.join("energy.csv"), outcome)?;
+    if !outcome.record.particles.is_empty() {
+        write_particles(&dir.join("particles.csv"), outcome)?;
+    }
+    match format {
+        F::Csv => write_trajectory(&dir.join("trajectory.csv"), outcome, layout.dim),
+        F::Npy => npy::write_trajectory_npy(dir, &outcome.record, layout),
+        F::None => Ok(()),
+    }
+}
+
 /// summary.json
 pub fn write_summary(path: &Path, outcome: &Outcome) -> io::Result<()> {
     let text = serde_json::to_string_pretty(&outcome.summary).map_err(io::Error::other)?;
@@ -85,6 +108,18 @@ pub fn write_summary(path: &Path, outcome: &Outcome) -> io::Result<()> {
 pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
     let rec = &outcome.record;
     let mut w = csv::Writer::from_path(path)?;
+    w.write_record(energy_columns(rec))?;
+    let width = rec.energy_width();
+    for row in rec.energy.chunks(width) {
+        w.write_record(row.iter().map(|v| v.to_string()))?;
+    }
+    w.flush()
+}
+
+/// The names of the columns of `rec`'s energy rows (energy.csv's header): `t, kinetic,
+/// potential, total`, one per potential term, the momenta `px .. lz`, and the constraint columns
+/// when the system has constraints or contacts.
+pub fn energy_columns(rec: &crate::run::Record) -> Vec<String> {
     let mut header: Vec<String> = ["t", "kinetic", "potential", "total"]
         .iter()
         .map(|s| s.to_string())
@@ -98,12 +133,7 @@ pub fn write_energy(path: &Path, outcome: &Outcome) -> io::Result<()> {
                 .map(|s| s.to_string()),
         );
     }
-    w.write_record(&header)?;
-    let width = rec.energy_width();
-    for row in rec.energy.chunks(width) {
-        w.write_record(row.iter().map(|v| v.to_string()))?;
-    }
-    w.flush()
+    header
 }
 
 /// trajectory.csv: `t,particle,x,y,z,vx,vy,vz`, one row per particle per recorded step.
