@@ -839,7 +839,7 @@ impl AdaptiveMethod for Radau5 {
         let n = self.n;
         if sys.pattern_epoch() != self.epoch {
             // a changed coupled set (a pair list): new patterns and symbolic factorizations
-            self.lin = Systems::new(sys, &self.opts)?;
+            self.lin = Systems::new(sys, &self.opts, self.m > 0)?;
             self.epoch = sys.pattern_epoch();
             (self.jac_stale, self.jac_current) = (true, false);
             stats.pattern_rebuilds += 1;
