@@ -117,6 +117,7 @@ impl DivergenceKind {
                 StepError::Constraint(c) => constraint(c),
                 StepError::ContactsUnsupported { .. } => Solver,
                 StepError::RigidBodiesUnsupported { .. } => Solver,
+                StepError::TermUnsupported { .. } => Solver,
                 // `cause()` never returns the wrapper; read as the solver's failure if it did
                 StepError::AfterWork { .. } => Solver,
             },

@@ -681,6 +681,7 @@ fn apply_solve_args(
     path: &Path,
 ) -> Result<(), Failure> {
     cfg.opts.stiffness = solve.stiffness;
+    sc.integrator.apply(&mut cfg.opts);
     cfg.opts.solver.kind = solve.solver;
     cfg.opts.solver.parallel = solve.parallel;
     let positive = |v: Option<f64>, key: &str| -> Result<Option<f64>, Failure> {

@@ -169,6 +169,12 @@ impl RunConfig {
             ("newton_rtol", json!(o.newton_rtol.unwrap_or(o.newton_tol))),
             ("newton_max_iter", json!(o.newton_max_iter)),
             (
+                "pbd",
+                json!({"iterations": o.pbd.iterations, "substeps": o.pbd.substeps,
+                       "variant": o.pbd.variant.name(), "relaxation": o.pbd.relaxation,
+                       "chebyshev": o.pbd.chebyshev}),
+            ),
+            (
                 "solver",
                 json!({"kind": s.kind.name(), "parallel": s.parallel, "cg_tol": s.cg_tol,
                        "cg_max_iter": s.cg_max_iter, "ordering": s.ordering.name(),

@@ -96,6 +96,9 @@ pub enum LinearError {
     /// the integrator has no fixed step
     #[error("none: {0} is adaptive, its step is not fixed")]
     Adaptive(String),
+    /// a position-based method: its step is an iteration stopped after a set count
+    #[error("none: {0} stops its iterations after a set count (no closed amplification matrix)")]
+    Iterative(String),
     /// `[stability] linear = false`
     #[error("off")]
     Off,
@@ -279,6 +282,7 @@ pub fn amplification(
         I::Rk45 | I::Bdf | I::TrBdf2 | I::Esdirk34 | I::Radau5 => {
             return Err(LinearError::Adaptive(kind.name().to_string()))
         }
+        I::Xpbd | I::ProjectiveDynamics => return Err(LinearError::Iterative(kind.name().to_string())),
     })
 }
 

@@ -11,6 +11,7 @@
 //! - [`newton`]: the Newton solve the implicit integrators share (with the KKT rows of hard
 //!   constraints);
 //! - [`adaptive`]: the adaptive stiff integrators behind one driver (`radau5`, ...);
+//! - [`pbd`]: the position-based comparators, `xpbd` and `projective-dynamics`;
 //! - [`dynamics`]: the acceleration `M^-1 (f + J^T lambda)` the explicit integrators evaluate.
 //!
 //! An integrator keeps hard constraints only in the ways that live inside its own step
@@ -27,6 +28,7 @@ pub mod dynamics;
 pub mod explicit;
 pub mod implicit;
 pub mod newton;
+pub mod pbd;
 pub mod rk;
 
 use crate::constraint::{ConstraintError, ConstraintSupport, Method};
@@ -101,11 +103,15 @@ pub enum IntegratorKind {
     Bdf,
     /// adaptive Radau IIA of order 5 (Hairer & Wanner's RADAU5)
     Radau5,
+    /// XPBD, compliant position-based dynamics with substeps
+    Xpbd,
+    /// projective dynamics, local/global iterations of the backward Euler step
+    ProjectiveDynamics,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 13] = [
+    pub const ALL: [IntegratorKind; 15] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -119,6 +125,8 @@ impl IntegratorKind {
         IntegratorKind::TrBdf2,
         IntegratorKind::Esdirk34,
         IntegratorKind::Radau5,
+        IntegratorKind::Xpbd,
+        IntegratorKind::ProjectiveDynamics,
     ];
 
     /// Its static properties.
@@ -137,6 +145,8 @@ impl IntegratorKind {
             IntegratorKind::Esdirk34 => adaptive::esdirk::ESDIRK34,
             IntegratorKind::Bdf => adaptive::bdf::BDF,
             IntegratorKind::Radau5 => adaptive::radau::RADAU5,
+            IntegratorKind::Xpbd => pbd::xpbd::XPBD,
+            IntegratorKind::ProjectiveDynamics => pbd::projective::PROJECTIVE_DYNAMICS,
         }
     }
 
@@ -161,7 +171,12 @@ impl IntegratorKind {
         ConstraintSupport {
             implicit: i.implicit,
             projection_inside: i.projection_inside,
-            projection_after: matches!(self, IntegratorKind::Radau5),
+            // xpbd keeps the hard rows inside (compliance 0): a projection, whatever the setting;
+            // projective dynamics has no rows for them and projects after its step
+            projection_after: matches!(
+                self,
+                IntegratorKind::Radau5 | IntegratorKind::Xpbd | IntegratorKind::ProjectiveDynamics
+            ),
         }
     }
 
@@ -203,12 +218,14 @@ impl IntegratorKind {
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
             K::Radau5 => adaptive::radau::Radau5::new(sys, opts)
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
+            K::Xpbd => pbd::xpbd::Xpbd::new(sys, opts.pbd).map(|i| Box::new(i) as _),
+            K::ProjectiveDynamics => pbd::projective::Projective::new(sys, opts.pbd).map(|i| Box::new(i) as _),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 13] = [
+pub const INTEGRATORS: [IntegratorInfo; 15] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -222,6 +239,8 @@ pub const INTEGRATORS: [IntegratorInfo; 13] = [
     IntegratorKind::TrBdf2.info(),
     IntegratorKind::Esdirk34.info(),
     IntegratorKind::Radau5.info(),
+    IntegratorKind::Xpbd.info(),
+    IntegratorKind::ProjectiveDynamics.info(),
 ];
 
 /// Looks up an integrator by name.
@@ -330,6 +349,17 @@ pub enum StepError {
         /// the integrator's name
         integrator: &'static str,
     },
+    /// a position-based integrator cannot step a term of the scene (projective dynamics needs
+    /// energies that are distances to projections)
+    #[error("{integrator} cannot step the term `{term}`: {why}")]
+    TermUnsupported {
+        /// the integrator's name
+        integrator: &'static str,
+        /// the term's name
+        term: String,
+        /// why, and what to use instead
+        why: &'static str,
+    },
     /// a step that failed after doing work: the cause, and the work done before it failed (so a
     /// failed run still reports what it cost; see [`StepError::work`])
     #[error("{cause}")]
@@ -398,6 +428,8 @@ pub struct Options {
     /// the run's step `h` (s), when known: the `auto` formulation of the soft terms reads it
     /// (`crate::system::System::compliant_mask`); `None`: `auto` is primal (unless `ks = inf`)
     pub step: Option<f64>,
+    /// the position-based integrators' settings (`[integrator] iterations`, `substeps`, ...)
+    pub pbd: pbd::PbdSettings,
 }
 
 impl Default for Options {
@@ -412,6 +444,7 @@ impl Default for Options {
             newton_rtol: None,
             newton_max_iter: 50,
             step: None,
+            pbd: pbd::PbdSettings::default(),
         }
     }
 }

@@ -23,6 +23,7 @@
 //! - [`lu`]: the sparse LU fallback shared by the direct and KKT solvers.
 
 pub mod cg;
+pub mod constant;
 pub mod direct;
 pub mod kkt;
 pub mod lu;

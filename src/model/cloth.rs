@@ -58,7 +58,7 @@
 //! ([`ClothRest::from_positions`]: `u` along `x1 - x0`, `v` normal to it in the triangle's plane, so
 //! that the rest configuration is unstretched and unsheared).
 
-use super::condition::Condition;
+use super::condition::{Condition, NormTerm};
 
 /// The rest data of a cloth triangle: the deformation-map coefficients `alpha`, `beta` and the rest
 /// area `a` (see the module documentation).
@@ -197,6 +197,26 @@ impl ClothStretch {
 }
 
 impl Condition for ClothStretch {
+    /// Row `r` is `a (|w| - b)` with `w = sum_i gamma_i x_i` (`gamma = alpha` for `u`, `beta` for
+    /// `v`): one term per row, weights `gamma`, radius `b`, scale `a` (a triangle strain energy in
+    /// projective dynamics' sense: the distance of each stretch direction to its rest length).
+    fn norm_terms(&self, out: &mut [NormTerm; 2]) -> usize {
+        let (axes, rows) = self.row_axes();
+        for r in 0..rows {
+            let (g, b) = if axes[r] == 0 {
+                (self.rest.alpha, self.b[0])
+            } else {
+                (self.rest.beta, self.b[1])
+            };
+            out[r] = NormTerm {
+                weights: [g[0], g[1], g[2], 0.0],
+                offset: [0.0; 3],
+                rest: b,
+                scale: self.rest.area,
+            };
+        }
+        rows
+    }
     fn rows(&self) -> usize {
         self.row_axes().1
     }

@@ -64,6 +64,29 @@ pub trait Condition: Send + Sync {
     fn damping_rows(&self, _xl: &[f64], _out: &mut [f64]) -> Option<usize> {
         None
     }
+    /// The projective-dynamics form of the energy `ks/2 |C|^2`, when it has one: writes terms
+    /// `t` with `ks/2 |C|^2 = sum_t ks/2 s_t^2 (|y_t| - L_t)^2`, `y_t = sum_j c_tj x_j + o_t`
+    /// (a constant weighted sum of the stencil's particle positions plus an offset: a spring's
+    /// `x_a - x_b`, a cloth triangle's `w_u`), and returns how many (0, the default: none). The
+    /// energy is then the distance of `y_t` to its projection `L_t y_t / |y_t|` onto a sphere
+    /// (Bouaziz et al. 2014; Liu et al. 2013 for springs): `crate::integrate::pbd::projective`.
+    fn norm_terms(&self, _out: &mut [NormTerm; 2]) -> usize {
+        0
+    }
+}
+
+/// One term of a condition's projective-dynamics form ([`Condition::norm_terms`]):
+/// `s (|y| - L)` with `y = sum_j weights[j] x_j + offset` over the stencil's particles `j`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NormTerm {
+    /// weight `c_j` of each stencil particle (unused entries 0)
+    pub weights: [f64; 4],
+    /// constant offset `o` (m; a spring's `-anchor`)
+    pub offset: [f64; 3],
+    /// the projection's radius `L` (m; 0 projects onto the origin)
+    pub rest: f64,
+    /// scale `s` of the row (1 for a spring, the rest area for a cloth triangle)
+    pub scale: f64,
 }
 
 /// `out = ks jac^T jac + sum_i s_i H_i` (`k x k`): the stiffness with row forces `s` (`s = ks c`

@@ -46,7 +46,7 @@
 //! Source: Witkin, "Physically Based Modeling: Particle System Dynamics" (SIGGRAPH 2001 course), damped
 //! springs; Baraff & Witkin, "Large Steps in Cloth Simulation" (SIGGRAPH 1998), section 5.
 
-use super::condition::Condition;
+use super::condition::{Condition, NormTerm};
 use super::Stiffness;
 
 /// What a spring's damper acts on.
@@ -174,6 +174,25 @@ impl Spring {
 }
 
 impl Condition for Spring {
+    /// `ks/2 (|d| - L)^2` (and `ks/2 |d|^2` for `L = 0`), `d = x_a - x_b` or `x_a - anchor`:
+    /// one term with weights `(1, -1)` (or `1` and the offset `-anchor`), radius `L`.
+    fn norm_terms(&self, out: &mut [NormTerm; 2]) -> usize {
+        let mut t = NormTerm {
+            rest: self.rest,
+            scale: 1.0,
+            ..NormTerm::default()
+        };
+        t.weights[0] = 1.0;
+        if self.n_parts == 2 {
+            t.weights[1] = -1.0;
+        } else {
+            for k in 0..self.dim {
+                t.offset[k] = -self.anchor[k];
+            }
+        }
+        out[0] = t;
+        1
+    }
     fn rows(&self) -> usize {
         if self.rest > 0.0 {
             1

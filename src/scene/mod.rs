@@ -85,6 +85,17 @@ pub struct IntegratorSection {
     pub atol: Option<f64>,
     /// the soft terms' default formulation (`auto` when not given)
     pub formulation: Option<crate::model::Formulation>,
+    /// the position-based integrators' settings (`iterations`, `substeps`, `variant`,
+    /// `relaxation`, `chebyshev`; defaults where not given)
+    pub pbd: crate::integrate::pbd::PbdSettings,
+}
+
+impl IntegratorSection {
+    /// The scene's integrator settings that shape every run's [`crate::integrate::Options`]
+    /// (the position-based ones; tolerances are read where flags can override them).
+    pub fn apply(&self, opts: &mut crate::integrate::Options) {
+        opts.pbd = self.pbd;
+    }
 }
 
 /// What a scene contains, for `stiffbench check`.

@@ -156,6 +156,11 @@ table! {
         rtol: Option<f64>,
         atol: Option<f64>,
         formulation: Option<String>,
+        iterations: Option<usize>,
+        substeps: Option<usize>,
+        variant: Option<String>,
+        relaxation: Option<f64>,
+        chebyshev: Option<f64>,
     }
 }
 

@@ -271,7 +271,42 @@ fn integrator(v: Option<&Value>) -> R<IntegratorSection> {
         rtol: positive("integrator.rtol", r.rtol, "")?,
         atol: positive("integrator.atol", r.atol, "")?,
         formulation: super::formulation::parse("integrator.formulation", r.formulation.as_deref())?,
+        pbd: pbd_settings(&r)?,
     })
+}
+
+/// `iterations`, `substeps` (1 ..= MAX_COUNT), `variant`, `relaxation` in (0, 2), `chebyshev`
+/// in (0, 1) of `[integrator]`.
+fn pbd_settings(r: &RawIntegrator) -> R<crate::integrate::pbd::PbdSettings> {
+    use crate::integrate::pbd::{PbdSettings, Variant, MAX_COUNT};
+    let mut s = PbdSettings::default();
+    let count = |key: &str, n: Option<usize>, default: usize| -> R<usize> {
+        match n {
+            None => Ok(default),
+            Some(n) if (1..=MAX_COUNT).contains(&n) => Ok(n),
+            Some(n) => Err(Bad::new(key, format!("must be between 1 and {MAX_COUNT}, found {n}"))),
+        }
+    };
+    s.iterations = count("integrator.iterations", r.iterations, s.iterations)?;
+    s.substeps = count("integrator.substeps", r.substeps, s.substeps)?;
+    if let Some(v) = &r.variant {
+        let names: Vec<&str> = Variant::ALL.iter().map(|v| v.name()).collect();
+        s.variant = Variant::from_name(v).ok_or_else(|| {
+            Bad::new("integrator.variant", format!("unknown variant \"{v}\" (expected one of {})", names.join(", ")))
+        })?;
+    }
+    let open = |key: &str, x: f64, hi: f64| -> R<f64> {
+        if x.is_finite() && x > 0.0 && x < hi {
+            Ok(x)
+        } else {
+            Err(Bad::new(key, format!("must be in (0, {hi}), found {x}")))
+        }
+    };
+    if let Some(w) = r.relaxation {
+        s.relaxation = open("integrator.relaxation", w, 2.0)?;
+    }
+    s.chebyshev = r.chebyshev.map(|c| open("integrator.chebyshev", c, 1.0)).transpose()?;
+    Ok(s)
 }
 
 /// `[[particle]]`: at least one.

@@ -9,6 +9,7 @@ use crate::scene::Scene;
 /// The integrator options of the runs on scene `sc`: the experiment's tolerances, else the scene's.
 pub fn options(spec: &Spec, sc: &Scene) -> Options {
     let mut opts = Options::default();
+    sc.integrator.apply(&mut opts);
     if let Some(r) = spec.rtol.or(sc.integrator.rtol) {
         opts.rtol = r;
     }

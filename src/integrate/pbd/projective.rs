@@ -1,0 +1,371 @@
+//! Projective dynamics: the backward Euler step solved by local/global iterations (Bouaziz,
+//! Martin, Liu, Kavan & Pauly 2014, "Projective Dynamics: Fusing Constraint Projections for Fast
+//! Simulation"; Liu, Bargteil, O'Brien & Kavan 2013, "Fast Simulation of Mass-Spring Systems"),
+//! with Chebyshev acceleration as an option (Wang 2015, "A Chebyshev Semi-Iterative Approach for
+//! Accelerating Projective and Position-Based Dynamics").
+//!
+//! Backward Euler with the forces at the step's end, `x = x0 + h v`, is the minimiser of
+//!
+//! ```text
+//! g(x) = 1/(2 h^2) |x - y|_M^2 + sum_t w_t/2 |y_t(x) - p_t|^2,     y = x0 + h v0 + h^2 W f_ext
+//! ```
+//! when every soft element's energy `ks/2 |C|^2` is a sum of distances of `y_t = sum_j c_tj x_j
+//! + o_t` to its projection `p_t = L_t y_t / |y_t|` onto a sphere
+//! ([`crate::model::Condition::norm_terms`]): `ks/2 (|x_a - x_b| - L)^2` for a spring,
+//! `ks/2 a^2 (|w_u| - b_u)^2 + ..` for a cloth triangle's stretch (its strain along the two
+//! material directions), each with weight `w_t = ks s_t^2`. The iteration alternates
+//!
+//! ```text
+//! local:   p_t = L_t y_t(x) / |y_t(x)|                         (each element on its own)
+//! global:  (M/h^2 + sum_t w_t c_t c_t^T) x = M/h^2 y + sum_t w_t c_t (p_t - o_t)
+//! ```
+//! The global matrix is constant (a scalar `n x n` matrix over the moving particles, the same for
+//! each of the `d` coordinates): assembled and factored once by faer
+//! ([`crate::linalg::constant::ConstantSpd`]) and reused by every iteration of every step (it is
+//! refactored only if the step `h` changes); a step costs `iterations` local steps and
+//! `iterations * d` pairs of triangular solves. Each iteration does not increase `g`, and its
+//! fixed points are the stationary points of `g`: with enough iterations the step is backward
+//! Euler's (tests/pbd.rs, to 1e-4 m on a cloth). Fixed and prescribed particles are known, at
+//! `x0 + h v0`, and move to the right-hand side.
+//!
+//! Chebyshev (`chebyshev = rho`, the estimated spectral radius of the plain iteration): from the
+//! second iterate on, `x_k+1 = omega_k+1 (x^_k+1 - x_k-1) + x_k-1` with `omega_2 = 2 / (2 -
+//! rho^2)`, `omega_k+1 = 4 / (4 - rho^2 omega_k)` (Wang 2015, equation 10 with `gamma = 1`).
+//!
+//! Other terms: gravity, drag and fields, and the damping `-kd J^T J v` of the projected
+//! elements, act explicitly, at the step's start (in `y`). A soft term without a distance form
+//! (triangle area, tetrahedron volume, cloth shear and bending) is refused, as is a rigid element
+//! (`ks = inf`); hard constraints are kept by the projection stage after the step (SHAKE/RATTLE).
+//! Counts: `newton_iterations` the local/global iterations (projective dynamics is a quasi-Newton
+//! method with a constant Hessian, Liu et al. 2017), `linear_solves` the solves,
+//! `factorizations` one per scene.
+
+use super::{particles_only, soft_elements, PbdSettings};
+use crate::integrate::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, StepError};
+use crate::linalg::constant::ConstantSpd;
+use crate::model::condition::NormTerm;
+use crate::model::{MAX_K, MAX_ROWS};
+use crate::state::{ParticleCoords, State};
+use crate::system::System;
+
+/// `projective-dynamics` in `stiffbench list`.
+pub const PROJECTIVE_DYNAMICS: IntegratorInfo = IntegratorInfo {
+    name: "projective-dynamics",
+    order: 1,
+    implicit: true,
+    symplectic: false,
+    stability: "unconditional (dissipative)",
+    adaptive: false,
+    summary: "projective dynamics (Bouaziz et al. 2014): local/global iterations of backward Euler, one \
+              constant matrix factored once; springs and cloth stretch; Chebyshev (Wang 2015) optional",
+    position_weight: 1.0,
+    projection_inside: false,
+};
+
+/// Unused entry of [`Row::free`]: the particle is known (fixed or prescribed).
+const KNOWN: usize = usize::MAX;
+
+/// One distance term `w/2 |sum_j c_j x_j + o - p|^2`.
+#[derive(Clone, Copy, Debug)]
+struct Row {
+    parts: [usize; 4],
+    /// free index of each part (`KNOWN` for a fixed or prescribed particle)
+    free: [usize; 4],
+    n: usize,
+    t: NormTerm,
+    w: f64,
+}
+
+/// The projective dynamics integrator.
+pub struct Projective {
+    settings: PbdSettings,
+    coords: ParticleCoords,
+    skip: Vec<Vec<bool>>,
+    /// projected elements with damping, stepped explicitly
+    damped: Vec<(usize, usize)>,
+    rows: Vec<Row>,
+    /// particle of each free index
+    particle_of: Vec<usize>,
+    /// lower triangle of `sum_t w_t c_t c_t^T` on the free particles
+    stiffness: Vec<(usize, usize, f64)>,
+    matrix: Option<ConstantSpd>,
+    /// the step `matrix` was factored for
+    h: f64,
+    f: Vec<f64>,
+    x0: Vec<f64>,
+    y: Vec<f64>,
+    /// the velocity that carries `x0` to `y`
+    v1: Vec<f64>,
+    /// the iterate before the current one, and the current one (Chebyshev)
+    prev: Vec<f64>,
+    cur: Vec<f64>,
+    /// one right-hand side per coordinate, `n_free` long each
+    rhs: Vec<f64>,
+}
+
+impl Projective {
+    /// Projective dynamics on `sys` with `settings`; refuses soft terms without a distance form.
+    pub fn new(sys: &System, settings: PbdSettings) -> Result<Self, StepError> {
+        let name = PROJECTIVE_DYNAMICS.name;
+        particles_only(sys, name)?;
+        let coords = ParticleCoords::new(sys.layout.dim);
+        let n_particles = sys.nv() / coords.dim().max(1);
+        let mut free_of = vec![KNOWN; n_particles];
+        let mut particle_of = Vec::new();
+        for (p, f) in free_of.iter_mut().enumerate() {
+            if sys.mass.inv_m[coords.v_dof(p, 0)] > 0.0 {
+                *f = particle_of.len();
+                particle_of.push(p);
+            }
+        }
+        let (skip, soft) = soft_elements(sys);
+        let mut rows = Vec::new();
+        let mut damped = Vec::new();
+        let mut terms = [NormTerm::default(); 2];
+        for (t, e) in soft {
+            let term = &sys.forces[t];
+            let (cond, ks, kd, _) = term.compliant().expect("listed").element(e);
+            let unsupported = |why| StepError::TermUnsupported {
+                integrator: name,
+                term: term.name().to_string(),
+                why,
+            };
+            if ks.is_infinite() {
+                return Err(unsupported("a rigid element (ks = inf) has no finite weight: use xpbd"));
+            }
+            let nt = cond.norm_terms(&mut terms);
+            if nt == 0 {
+                return Err(unsupported(
+                    "its energy is not a distance to a projection (projective dynamics steps springs \
+                     and cloth stretch): use xpbd or implicit-euler",
+                ));
+            }
+            if kd != 0.0 {
+                damped.push((t, e));
+            }
+            let parts = cond.particles();
+            for nt in &terms[..nt] {
+                let mut row = Row {
+                    parts: [0; 4],
+                    free: [KNOWN; 4],
+                    n: parts.len(),
+                    t: *nt,
+                    w: ks * nt.scale * nt.scale,
+                };
+                for (j, &p) in parts.iter().enumerate() {
+                    row.parts[j] = p;
+                    row.free[j] = free_of[p];
+                }
+                rows.push(row);
+            }
+        }
+        let stiffness = stiffness_entries(&rows);
+        let (nv, nf, d) = (sys.nv(), particle_of.len(), coords.dim());
+        Ok(Projective {
+            settings,
+            coords,
+            skip,
+            damped,
+            rows,
+            particle_of,
+            stiffness,
+            matrix: None,
+            h: f64::NAN,
+            f: vec![0.0; nv],
+            x0: vec![0.0; sys.layout.nx()],
+            y: vec![0.0; sys.layout.nx()],
+            v1: vec![0.0; nv],
+            prev: vec![0.0; sys.layout.nx()],
+            cur: vec![0.0; sys.layout.nx()],
+            rhs: vec![0.0; nf * d],
+        })
+    }
+
+    /// The factorizations done so far (one per scene unless the step changes).
+    pub fn factorizations(&self) -> usize {
+        self.matrix.as_ref().map_or(0, |m| m.factorizations())
+    }
+
+    /// Assembles and factors `M/h^2 + sum_t w_t c_t c_t^T` for step `h` (a rebuild: only when
+    /// `h` differs from the factored one); returns the factorizations done.
+    fn prepare(&mut self, sys: &System, h: f64) -> Result<usize, StepError> {
+        if self.matrix.is_some() && self.h == h {
+            return Ok(0);
+        }
+        let mut lower = self.stiffness.clone();
+        for (i, &p) in self.particle_of.iter().enumerate() {
+            lower.push((i, i, sys.mass.m[self.coords.v_dof(p, 0)] / (h * h)));
+        }
+        let mut m = ConstantSpd::from_lower(self.particle_of.len(), &lower)?;
+        if !self.particle_of.is_empty() {
+            m.factor()?;
+        }
+        let done = m.factorizations();
+        self.matrix = Some(m);
+        self.h = h;
+        Ok(done)
+    }
+
+    /// `f += -kd J^T (J v)` of the damped projected elements at `(x, v)` (damping along the rows,
+    /// or along the condition's own damping rows).
+    fn add_damping(&self, sys: &System, x: &[f64], v: &[f64], f: &mut [f64]) {
+        let pc = self.coords;
+        let (mut xl, mut vl, mut dofs) = ([0.0; MAX_K], [0.0; MAX_K], [0usize; MAX_K]);
+        let (mut c, mut jac) = ([0.0; MAX_ROWS], [0.0; MAX_ROWS * MAX_K]);
+        for &(t, e) in &self.damped {
+            let (cond, _, kd, _) = sys.forces[t].compliant().expect("listed").element(e);
+            let k = pc.gather_x(cond.particles(), x, &mut xl);
+            pc.gather_v(cond.particles(), v, &mut vl);
+            pc.stencil_dofs(cond.particles(), &mut dofs);
+            let m = match cond.damping_rows(&xl[..k], &mut jac) {
+                Some(m) => m,
+                None => {
+                    let m = cond.rows();
+                    cond.eval(&xl[..k], &mut c[..m], &mut jac[..m * k]);
+                    m
+                }
+            };
+            for r in 0..m {
+                let rate: f64 = (0..k).map(|i| jac[r * k + i] * vl[i]).sum();
+                for i in 0..k {
+                    f[dofs[i]] -= kd * jac[r * k + i] * rate;
+                }
+            }
+        }
+    }
+
+    /// One local/global iteration from `x` (the free particles' positions change in place).
+    fn iterate(&mut self, sys: &System, x: &mut [f64], h: f64) -> Result<(), StepError> {
+        let (d, nf) = (self.coords.dim(), self.particle_of.len());
+        for (i, &p) in self.particle_of.iter().enumerate() {
+            let m = sys.mass.m[self.coords.v_dof(p, 0)] / (h * h);
+            for a in 0..d {
+                self.rhs[a * nf + i] = m * self.y[self.coords.x_dof(p, a)];
+            }
+        }
+        for r in &self.rows {
+            let (z, known) = row_values(r, x, self.coords);
+            let l = (z[0] * z[0] + z[1] * z[1] + z[2] * z[2]).sqrt();
+            let s = if l > 0.0 { r.t.rest / l } else { 0.0 };
+            for j in 0..r.n {
+                if r.free[j] == KNOWN {
+                    continue;
+                }
+                let wc = r.w * r.t.weights[j];
+                for a in 0..d {
+                    // p - o - (the known particles' part of y_t)
+                    self.rhs[a * nf + r.free[j]] += wc * (s * z[a] - r.t.offset[a] - known[a]);
+                }
+            }
+        }
+        let m = self.matrix.as_mut().expect("prepared");
+        for a in 0..d {
+            m.solve_in_place(&mut self.rhs[a * nf..(a + 1) * nf])?;
+        }
+        for (i, &p) in self.particle_of.iter().enumerate() {
+            for a in 0..d {
+                x[self.coords.x_dof(p, a)] = self.rhs[a * nf + i];
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Wang's `omega_k+1` after iteration `k` (0-based) with spectral radius `rho`, from
+/// `omega_k` (`omega`).
+#[inline]
+fn chebyshev_omega(k: usize, rho: f64, omega: f64) -> f64 {
+    match k {
+        0 => 1.0,
+        1 => 2.0 / (2.0 - rho * rho),
+        _ => 4.0 / (4.0 - rho * rho * omega),
+    }
+}
+
+/// `y_t = sum_j c_j x_j + o` of row `r` at `x`, and the known particles' part `sum_known c_j x_j`.
+#[inline]
+fn row_values(r: &Row, x: &[f64], pc: ParticleCoords) -> ([f64; 3], [f64; 3]) {
+    let mut z = r.t.offset;
+    let mut known = [0.0; 3];
+    for j in 0..r.n {
+        for a in 0..pc.dim() {
+            let v = r.t.weights[j] * x[pc.x_dof(r.parts[j], a)];
+            z[a] += v;
+            if r.free[j] == KNOWN {
+                known[a] += v;
+            }
+        }
+    }
+    (z, known)
+}
+
+/// The lower triangle of `sum_t w_t c_t c_t^T` over the free particles.
+fn stiffness_entries(rows: &[Row]) -> Vec<(usize, usize, f64)> {
+    let mut out = Vec::new();
+    for r in rows {
+        for i in 0..r.n {
+            for j in 0..r.n {
+                let (fi, fj) = (r.free[i], r.free[j]);
+                if fi == KNOWN || fj == KNOWN || fi < fj {
+                    continue;
+                }
+                out.push((fi, fj, r.w * r.t.weights[i] * r.t.weights[j]));
+            }
+        }
+    }
+    out
+}
+
+impl Integrator for Projective {
+    fn kind(&self) -> IntegratorKind {
+        IntegratorKind::ProjectiveDynamics
+    }
+
+    fn step(&mut self, sys: &System, state: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
+        let mut stats = IntegratorStats {
+            accepted_steps: 1,
+            force_evals: 1,
+            ..IntegratorStats::default()
+        };
+        stats.factorizations += self.prepare(sys, h).map_err(|e| e.with_work(stats))?;
+        sys.force_except(state.t, &state.x, &state.v, &self.skip, &mut self.f);
+        let mut f = std::mem::take(&mut self.f);
+        self.add_damping(sys, &state.x, &state.v, &mut f);
+        self.x0.copy_from_slice(&state.x);
+        // y = x0 + h v0 + h^2 W f: the inertial target (and the known particles' end positions)
+        for (((v1, v), fi), im) in self.v1.iter_mut().zip(&state.v).zip(&f).zip(&sys.mass.inv_m) {
+            *v1 = v + h * im * fi;
+        }
+        self.f = f;
+        self.y.copy_from_slice(&state.x);
+        sys.layout.advance(&mut self.y, &self.v1, h);
+        state.x.copy_from_slice(&self.y);
+        let rho = self.settings.chebyshev;
+        let mut omega = 1.0;
+        for k in 0..self.settings.iterations {
+            if rho.is_some() {
+                self.cur.copy_from_slice(&state.x);
+            }
+            let r = self.iterate(sys, &mut state.x, h);
+            stats.newton_iterations += 1;
+            stats.linear_solves += self.coords.dim();
+            r.map_err(|e| e.with_work(stats))?;
+            if let Some(rho) = rho {
+                omega = chebyshev_omega(k, rho, omega);
+                if k > 0 {
+                    // x_k+1 = omega (x^_k+1 - x_k-1) + x_k-1
+                    for (xi, pi) in state.x.iter_mut().zip(&self.prev) {
+                        *xi = omega * (*xi - pi) + pi;
+                    }
+                }
+                std::mem::swap(&mut self.prev, &mut self.cur);
+            }
+        }
+        sys.layout.difference(&state.x, &self.x0, h, &mut state.v);
+        state.t += h;
+        if !state.x.iter().chain(&state.v).all(|q| q.is_finite()) {
+            return Err(StepError::NonFinite.with_work(stats));
+        }
+        Ok(stats)
+    }
+}
