@@ -219,7 +219,9 @@ impl IntegratorKind {
             K::Radau5 => adaptive::radau::Radau5::new(sys, opts)
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
             K::Xpbd => pbd::xpbd::Xpbd::new(sys, opts.pbd).map(|i| Box::new(i) as _),
-            K::ProjectiveDynamics => pbd::projective::Projective::new(sys, opts.pbd).map(|i| Box::new(i) as _),
+            K::ProjectiveDynamics => {
+                pbd::projective::Projective::new(sys, opts.pbd).map(|i| Box::new(i) as _)
+            }
         }
     }
 }

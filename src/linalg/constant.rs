@@ -11,7 +11,9 @@
 use super::LinalgError;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{ColMut, Conj, Par, Side};
 
@@ -37,8 +39,10 @@ impl std::fmt::Debug for ConstantSpd {
 impl ConstantSpd {
     /// The `n x n` matrix with the lower-triangle entries `lower` (`i >= j`; summed when repeated).
     pub fn from_lower(n: usize, lower: &[(usize, usize, f64)]) -> Result<Self, LinalgError> {
-        let trip: Vec<Triplet<usize, usize, f64>> =
-            lower.iter().map(|&(i, j, v)| Triplet::new(i.max(j), i.min(j), v)).collect();
+        let trip: Vec<Triplet<usize, usize, f64>> = lower
+            .iter()
+            .map(|&(i, j, v)| Triplet::new(i.max(j), i.min(j), v))
+            .collect();
         let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &trip)
             .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         Ok(ConstantSpd {

@@ -284,7 +284,10 @@ fn pbd_settings(r: &RawIntegrator) -> R<crate::integrate::pbd::PbdSettings> {
         match n {
             None => Ok(default),
             Some(n) if (1..=MAX_COUNT).contains(&n) => Ok(n),
-            Some(n) => Err(Bad::new(key, format!("must be between 1 and {MAX_COUNT}, found {n}"))),
+            Some(n) => Err(Bad::new(
+                key,
+                format!("must be between 1 and {MAX_COUNT}, found {n}"),
+            )),
         }
     };
     s.iterations = count("integrator.iterations", r.iterations, s.iterations)?;
@@ -292,7 +295,10 @@ fn pbd_settings(r: &RawIntegrator) -> R<crate::integrate::pbd::PbdSettings> {
     if let Some(v) = &r.variant {
         let names: Vec<&str> = Variant::ALL.iter().map(|v| v.name()).collect();
         s.variant = Variant::from_name(v).ok_or_else(|| {
-            Bad::new("integrator.variant", format!("unknown variant \"{v}\" (expected one of {})", names.join(", ")))
+            Bad::new(
+                "integrator.variant",
+                format!("unknown variant \"{v}\" (expected one of {})", names.join(", ")),
+            )
         })?;
     }
     let open = |key: &str, x: f64, hi: f64| -> R<f64> {
@@ -305,7 +311,10 @@ fn pbd_settings(r: &RawIntegrator) -> R<crate::integrate::pbd::PbdSettings> {
     if let Some(w) = r.relaxation {
         s.relaxation = open("integrator.relaxation", w, 2.0)?;
     }
-    s.chebyshev = r.chebyshev.map(|c| open("integrator.chebyshev", c, 1.0)).transpose()?;
+    s.chebyshev = r
+        .chebyshev
+        .map(|c| open("integrator.chebyshev", c, 1.0))
+        .transpose()?;
     Ok(s)
 }
 

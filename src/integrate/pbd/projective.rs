@@ -22,7 +22,7 @@
 //! The global matrix is constant (a scalar `n x n` matrix over the moving particles, the same for
 //! each of the `d` coordinates): assembled and factored once by faer
 //! ([`crate::linalg::constant::ConstantSpd`]) and reused by every iteration of every step (it is
-//! refactored only if the step `h` changes); a step costs `iterations` local steps and
+//! refactored only if the step `h` changes by more than 1e-9 relative); a step costs `iterations` local steps and
 //! `iterations * d` pairs of triangular solves. Each iteration does not increase `g`, and its
 //! fixed points are the stationary points of `g`: with enough iterations the step is backward
 //! Euler's (tests/pbd.rs, to 1e-4 m on a cloth). Fixed and prescribed particles are known, at
@@ -131,7 +131,9 @@ impl Projective {
                 why,
             };
             if ks.is_infinite() {
-                return Err(unsupported("a rigid element (ks = inf) has no finite weight: use xpbd"));
+                return Err(unsupported(
+                    "a rigid element (ks = inf) has no finite weight: use xpbd",
+                ));
             }
             let nt = cond.norm_terms(&mut terms);
             if nt == 0 {
@@ -189,7 +191,8 @@ impl Projective {
     /// Assembles and factors `M/h^2 + sum_t w_t c_t c_t^T` for step `h` (a rebuild: only when
     /// `h` differs from the factored one); returns the factorizations done.
     fn prepare(&mut self, sys: &System, h: f64) -> Result<usize, StepError> {
-        if self.matrix.is_some() && self.h == h {
+        // the run's steps differ in their last bits (`t_next - t`): the same step for the matrix
+        if self.matrix.is_some() && (self.h - h).abs() <= 1e-9 * h {
             return Ok(0);
         }
         let mut lower = self.stiffness.clone();
@@ -234,9 +237,10 @@ impl Projective {
         }
     }
 
-    /// One local/global iteration from `x` (the free particles' positions change in place).
-    fn iterate(&mut self, sys: &System, x: &mut [f64], h: f64) -> Result<(), StepError> {
-        let (d, nf) = (self.coords.dim(), self.particle_of.len());
+    /// One local/global iteration from `x` (the free particles' positions change in place), with
+    /// the factored matrix's step.
+    fn iterate(&mut self, sys: &System, x: &mut [f64]) -> Result<(), StepError> {
+        let (d, nf, h) = (self.coords.dim(), self.particle_of.len(), self.h);
         for (i, &p) in self.particle_of.iter().enumerate() {
             let m = sys.mass.m[self.coords.v_dof(p, 0)] / (h * h);
             for a in 0..d {
@@ -346,7 +350,7 @@ impl Integrator for Projective {
             if rho.is_some() {
                 self.cur.copy_from_slice(&state.x);
             }
-            let r = self.iterate(sys, &mut state.x, h);
+            let r = self.iterate(sys, &mut state.x);
             stats.newton_iterations += 1;
             stats.linear_solves += self.coords.dim();
             r.map_err(|e| e.with_work(stats))?;

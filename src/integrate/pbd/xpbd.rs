@@ -153,7 +153,12 @@ impl Xpbd {
         let omega = self.settings.relaxation;
         for it in &mut self.items {
             let moving = |p: &&usize| sys.mass.inv_m[self.coords.v_dof(**p, 0)] > 0.0;
-            let n = cond(sys, it.src).particles().iter().filter(moving).map(|&p| count[p]).max();
+            let n = cond(sys, it.src)
+                .particles()
+                .iter()
+                .filter(moving)
+                .map(|&p| count[p])
+                .max();
             it.jacobi = omega / n.unwrap_or(1).max(1) as f64;
         }
     }
@@ -169,7 +174,17 @@ impl Xpbd {
             let c = cond(sys, it.src);
             let scale = if jacobi { it.jacobi } else { 1.0 };
             let lambda = &mut self.lambda[it.first..it.first + c.rows()];
-            corr.solve(c, it, scale, hs, &sys.mass.inv_m, self.coords, x, &self.xp, lambda);
+            corr.solve(
+                c,
+                it,
+                scale,
+                hs,
+                &sys.mass.inv_m,
+                self.coords,
+                x,
+                &self.xp,
+                lambda,
+            );
             let target: &mut [f64] = if jacobi { &mut self.dx } else { &mut *x };
             for (&g, &d) in corr.dofs[..corr.k].iter().zip(&corr.dx[..corr.k]) {
                 target[g] += d;
@@ -240,7 +255,9 @@ impl Correction {
         let mut b = [0.0; MAX_ROWS];
         for r in 0..m {
             for q in 0..=r {
-                let w: f64 = (0..k).map(|i| jac[r * k + i] * inv_m[self.dofs[i]] * jac[q * k + i]).sum();
+                let w: f64 = (0..k)
+                    .map(|i| jac[r * k + i] * inv_m[self.dofs[i]] * jac[q * k + i])
+                    .sum();
                 a[r * m + q] = (1.0 + gamma) * w;
                 a[q * m + r] = a[r * m + q];
             }
@@ -335,5 +352,44 @@ impl Integrator for Xpbd {
         }
         state.t = t0 + h;
         Ok(stats)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The P1 spring cloth at N = 8 (ks = 1e4 N/m), stepped 3 s at h = 1/60 by Jacobi XPBD with
+    /// 10 iterations and the Jacobi scale `scale` (`None`: the averaged one); the largest speed.
+    fn jacobi_cloth(scale: Option<f64>) -> f64 {
+        let text = "gravity = [0.0, 0.0, -9.81]\n[integrator]\nformulation = \"primal\"\n\
+                    [[cloth]]\nwidth = 1.0\nheight = 1.0\nnx = 8\nny = 8\nmass = 1.0\nplane = \"xy\"\n\
+                    pin = [\"bottom-left\", \"bottom-right\"]\nstructural = { ks = 1e4 }\n\
+                    shear = { ks = 1e4 }\nbend = { ks = 1e4 }\n";
+        let sc = crate::scene::load_str(text, "test.toml", &[]).expect("scene");
+        let settings = PbdSettings {
+            variant: Variant::Jacobi,
+            ..PbdSettings::default()
+        };
+        let mut x = Xpbd::new(&sc.system, settings).expect("xpbd");
+        if let Some(s) = scale {
+            x.items.iter_mut().for_each(|it| it.jacobi = s);
+        }
+        let mut state = sc.state.clone();
+        for _ in 0..180 {
+            if x.step(&sc.system, &mut state, 1.0 / 60.0).is_err() {
+                return f64::INFINITY;
+            }
+        }
+        state.v.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+
+    #[test]
+    fn plain_jacobi_sums_blow_up_on_the_p1_cloth_and_averaged_ones_do_not() {
+        // Warp 1.9.1's Jacobi XPBD (plain sums of the corrections) blows up here; so do ours
+        let plain = jacobi_cloth(Some(1.0));
+        assert!(!(plain < 100.0), "plain Jacobi: max speed {plain} m/s");
+        let averaged = jacobi_cloth(None);
+        assert!(averaged < 20.0, "averaged Jacobi: max speed {averaged} m/s");
     }
 }
