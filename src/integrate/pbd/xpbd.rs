@@ -26,14 +26,14 @@
 //! - Gauss-Seidel (the paper's): the elements one after the other, each at the positions the
 //!   ones before it left.
 //! - Jacobi: every element from the sweep's start positions, the corrections summed. Plain sums
-//!   overshoot (a particle of a cloth sits in up to 8 springs, every one correcting it fully) and
-//!   blow up, as NVIDIA Warp 1.9.1's Jacobi XPBD does on the P1 cloth at N = 8; so each element's
+//!   overshoot (every element correcting its particles fully) and
+//!   blow up (a P1 cloth particle sits in up to 12 springs), as NVIDIA Warp 1.9.1's Jacobi XPBD does on the P1 cloth at N = 8; so each element's
 //!   `dlambda` and correction are scaled by `omega / n`, `n` the largest number of elements on
 //!   one of its moving particles (the constraint averaging of Macklin et al. 2014, "Unified
 //!   Particle Physics for Real-Time Applications", section 4.2, applied per element so that
 //!   `lambda` stays the multiplier of the applied correction), `omega` = `relaxation`.
 //!
-//! Known behaviours (measured in docs/integrators.md): with few iterations the solve stops short
+//! Known behaviours (measured in docs/pbd.md): with few iterations the solve stops short
 //! of `C + alpha~ lambda = 0`, so the material is softer than `ks` (more so as `ks hs^2 / m`
 //! grows); with many substeps of one iteration each it converges to the true dynamics
 //! (symplectic-Euler-like, first order); energy decays (the iteration's error and the implicit
