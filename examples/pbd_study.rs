@@ -196,9 +196,20 @@ fn study(name: &'static str, text: &str, t_end: f64, short: usize) -> Result<Vec
         let s = &o.summary;
         let done = s.status.name() == "completed";
         let steps = s.steps.max(1) as f64;
-        let err = |r: &Outcome| if done { rms(&sc, &o.state.x, &r.state.x) } else { f64::NAN };
-        let err_short =
-            |r: &Outcome| if done { rms(&sc, at(&o, short), at(r, short)) } else { f64::NAN };
+        let err = |r: &Outcome| {
+            if done {
+                rms(&sc, &o.state.x, &r.state.x)
+            } else {
+                f64::NAN
+            }
+        };
+        let err_short = |r: &Outcome| {
+            if done {
+                rms(&sc, at(&o, short), at(r, short))
+            } else {
+                f64::NAN
+            }
+        };
         eprintln!("{name}: {} {} {:.3e}", m.label, s.status.name(), err(&ie));
         rows.push(Row {
             scene: name,
@@ -280,7 +291,12 @@ fn work_precision(rows: &[Row], scene: &str, title: &str, path: &Path) -> Result
             let pts: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|r| r.scene == scene && &r.method.family == f && r.status == "completed")
-                .map(|r| (r.ms_per_frame, if dashed { r.err_rk45_short } else { r.err_ie_short }))
+                .map(|r| {
+                    (
+                        r.ms_per_frame,
+                        if dashed { r.err_rk45_short } else { r.err_ie_short },
+                    )
+                })
                 .filter(|p| p.1 > 0.0 && p.1.is_finite())
                 .collect();
             if pts.is_empty() || (reference == "implicit Euler" && f == "implicit-euler") {
@@ -341,7 +357,7 @@ fn effective_ks(curve: &[(f64, f64)], ext: f64) -> f64 {
     let (Some(&(k0, e0)), Some(&(kn, en))) = (curve.first(), curve.last()) else {
         return f64::NAN;
     };
-    if !(ext > 0.0) {
+    if ext.is_nan() || ext <= 0.0 {
         return f64::NAN;
     }
     if ext >= e0 {
@@ -381,7 +397,11 @@ fn sag_study(text: &str, out: &Path) -> Result<(), String> {
     let rigid = (k1 * s1 - k0 * s0) / (k1 - k0);
     for &(ks, sg) in &sags {
         curve.push((ks, sg - rigid));
-        let _ = writeln!(s, "implicit-euler-linearized,1,1,{ks:e},{sg:.6e},{:.4e},{ks:e},", sg - rigid);
+        let _ = writeln!(
+            s,
+            "implicit-euler-linearized,1,1,{ks:e},{sg:.6e},{:.4e},{ks:e},",
+            sg - rigid
+        );
     }
     let _ = writeln!(s, "inextensible (Richardson),,,inf,{rigid:.6e},0,inf,");
     let ks = 1e4;
@@ -405,12 +425,20 @@ fn sag_study(text: &str, out: &Path) -> Result<(), String> {
         xpbd_pts.push((subs, pts));
     }
     for it in [1, 2, 5, 10, 20, 50, 100] {
-        let o = run(&load(&text, "hanging", &Method::pd(it).sets())?, "projective-dynamics", t_end, |_| {});
+        let o = run(
+            &load(&text, "hanging", &Method::pd(it).sets())?,
+            "projective-dynamics",
+            t_end,
+            |_| {},
+        );
         let sg = sag(&o);
         let ext = sg - rigid;
         let (ke, v) = (effective_ks(&curve, ext), speed(&o));
         eprintln!("hanging pd i={it}: sag {sg} ks_eff {ke:e} max speed {v}");
-        let _ = writeln!(s, "projective-dynamics,1,{it},{ks:e},{sg:.6e},{ext:.4e},{ke:.4e},{v:.3e}");
+        let _ = writeln!(
+            s,
+            "projective-dynamics,1,{it},{ks:e},{sg:.6e},{ext:.4e},{ke:.4e},{v:.3e}"
+        );
     }
     let p = out.join("sag.csv");
     std::fs::write(&p, s).map_err(|e| format!("{}: {e}", p.display()))?;
@@ -446,7 +474,11 @@ fn sag_study(text: &str, out: &Path) -> Result<(), String> {
 
 fn main() -> Result<(), String> {
     let _png = png_while(true);
-    let out = PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "docs/results/pbd".into()));
+    let out = PathBuf::from(
+        std::env::args()
+            .nth(1)
+            .unwrap_or_else(|| "docs/results/pbd".into()),
+    );
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let read = |p: &str| std::fs::read_to_string(p).map_err(|e| format!("{p}: {e}"));
     let cloth = read("experiments/scenes/p1-cloth.toml")?;

@@ -288,7 +288,7 @@ fn cholesky_solve(a: &mut [f64], b: &mut [f64], m: usize) -> bool {
         for p in 0..j {
             d -= a[j * m + p] * a[j * m + p];
         }
-        if !(d > 1e-300) || !d.is_finite() {
+        if d.is_nan() || d <= 1e-300 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
@@ -388,7 +388,10 @@ mod tests {
     fn plain_jacobi_sums_blow_up_on_the_p1_cloth_and_averaged_ones_do_not() {
         // Warp 1.9.1's Jacobi XPBD (plain sums of the corrections) blows up here; so do ours
         let plain = jacobi_cloth(Some(1.0));
-        assert!(!(plain < 100.0), "plain Jacobi: max speed {plain} m/s");
+        assert!(
+            plain.is_nan() || plain >= 100.0,
+            "plain Jacobi: max speed {plain} m/s"
+        );
         let averaged = jacobi_cloth(None);
         assert!(averaged < 20.0, "averaged Jacobi: max speed {averaged} m/s");
     }
