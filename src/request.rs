@@ -266,6 +266,7 @@ impl RunRequest {
     /// The solver settings: stiffness, linear solver, tolerances, Newton limits, blow-up factor.
     fn apply_solve(&self, cfg: &mut RunConfig, sc: &Scene) -> Result<(), (String, String)> {
         cfg.opts.stiffness = self.stiffness;
+        sc.integrator.apply(&mut cfg.opts);
         cfg.opts.solver.kind = self.solver;
         cfg.opts.solver.parallel = self.parallel;
         let positive = |v: Option<f64>, key: &str| match v {

@@ -67,6 +67,11 @@ pub struct ConstraintSupport {
     /// it interleaves SHAKE/RATTLE with its own stages (symplectic Euler, velocity Verlet), and
     /// `auto` means projection for it
     pub projection_inside: bool,
+    /// an integrator that keeps the hard constraints by projection whatever the setting (`xpbd`,
+    /// whose compliance-0 rows are projections inside its iterations, and `projective-dynamics`,
+    /// which has no rows for them and projects after its step): `auto`, `multipliers` and `kkt`
+    /// mean projection for it
+    pub projection_after: bool,
 }
 
 /// How the hard constraints are kept.
@@ -120,6 +125,9 @@ impl Method {
     pub fn resolve(self, support: ConstraintSupport) -> Method {
         match self {
             Method::Auto if support.projection_inside => Method::Projection,
+            Method::Auto | Method::Multipliers | Method::Kkt if support.projection_after => {
+                Method::Projection
+            }
             Method::Auto | Method::Multipliers | Method::Kkt if support.implicit => Method::Kkt,
             Method::Auto | Method::Kkt => Method::Multipliers,
             m => m,
