@@ -3,9 +3,17 @@
 //! `State { t, x, v }` holds generalized positions `x` and velocities `v`. The [`Layout`] knows which
 //! body owns which coordinates, so integrators never write `x += h v` themselves: they call
 //! [`Layout::advance`] (and [`Layout::difference`] for the inverse map, used by BDF2). Particles have
-//! `dim` position and `dim` velocity coordinates; a rigid body (a later issue) will have 7 position
-//! coordinates (a point and a unit quaternion) and 6 velocity coordinates, with `advance` applying the
-//! exponential map. Nothing outside this file assumes `x.len() == v.len()`.
+//! `dim` position and `dim` velocity coordinates. A rigid body in 3D has 7 position coordinates (its
+//! centre of mass and the unit quaternion `q = (w, x, y, z)` of its orientation) and 6 velocity
+//! coordinates (the centre's velocity in world axes, then the angular velocity `Omega` in the
+//! BODY's principal axes); `advance` applies the exponential map `q <- q exp(h Omega / 2)` and
+//! `difference` its inverse `Omega = 2 log(q_b^-1 q_a) / h`. A rigid body in 2D has 3 and 3: `(x, y,
+//! theta)` and `(vx, vy, omega)`. Body-frame angular velocities keep the mass the constant diagonal
+//! `diag(m, m, m, J1, J2, J3)` ([`Mass`]); the price is the gyroscopic torque `-Omega x J Omega`,
+//! a velocity-dependent force term (`crate::rigid::gyroscopic`). The scene's `omega` and
+//! bodies.csv's `wx, wy, wz` are world-frame (`omega_world = R Omega`): they are converted at that
+//! boundary ([`rigid_world_omega`], [`rigid_body_omega`]). Nothing outside this file assumes
+//! `x.len() == v.len()`.
 //!
 //! Particles always come first, in both `x` and `v`: particle `p` owns `x[p d .. p d + d]` and
 //! `v[p d .. p d + d]`. That is the one place this arithmetic is written: models, constraints and
@@ -39,10 +47,13 @@ pub enum BodyKind {
     /// a point mass: `dim` positions, `dim` velocities
     Particle,
     /// a rigid body in 3D: 7 positions (the centre of mass, then the unit quaternion
-    /// `(w, x, y, z)` of its orientation) and 6 velocities (the centre's velocity, then the angular
-    /// velocity `omega` in world axes); [`Layout::advance`] applies the exponential map
-    /// `q <- exp(h omega / 2) q`
+    /// `(w, x, y, z)` of its orientation) and 6 velocities (the centre's velocity in world axes,
+    /// then the angular velocity `Omega` in body axes); [`Layout::advance`] applies the exponential
+    /// map `q <- q exp(h Omega / 2)`
     Rigid,
+    /// a rigid body in 2D: 3 positions `(x, y, theta)`, 3 velocities `(vx, vy, omega)`;
+    /// [`Layout::advance`] is `theta += h omega`
+    Rigid2,
 }
 
 impl BodyKind {
@@ -51,6 +62,7 @@ impl BodyKind {
         match self {
             BodyKind::Particle => dim,
             BodyKind::Rigid => 7,
+            BodyKind::Rigid2 => 3,
         }
     }
     /// Number of velocity coordinates of a body of this kind in `dim` dimensions.
@@ -58,6 +70,7 @@ impl BodyKind {
         match self {
             BodyKind::Particle => dim,
             BodyKind::Rigid => 6,
+            BodyKind::Rigid2 => 3,
         }
     }
 }
@@ -213,17 +226,26 @@ impl Layout {
             nv: n * dim,
         }
     }
-    /// The same layout with a rigid body appended (3D only; after every particle, so particle
-    /// coordinates keep their places). Returns its body index.
+    /// The same layout with a rigid body appended (after every particle, so particle coordinates
+    /// keep their places): [`BodyKind::Rigid`] in 3D, [`BodyKind::Rigid2`] in 2D. Returns its
+    /// body index.
     pub fn push_rigid(&mut self, fixed: bool) -> usize {
-        assert_eq!(self.dim, 3, "rigid bodies live in 3D");
-        self.kinds.push(BodyKind::Rigid);
+        let kind = if self.dim == 2 {
+            BodyKind::Rigid2
+        } else {
+            BodyKind::Rigid
+        };
+        self.kinds.push(kind);
         self.fixed.push(fixed);
         self.x_offset.push(self.nx);
         self.v_offset.push(self.nv);
-        self.nx += BodyKind::Rigid.nx(3);
-        self.nv += BodyKind::Rigid.nv(3);
+        self.nx += kind.nx(self.dim);
+        self.nv += kind.nv(self.dim);
         self.kinds.len() - 1
+    }
+    /// Whether any body is rigid (2D or 3D).
+    pub fn has_rigid(&self) -> bool {
+        self.kinds.iter().any(|k| *k != BodyKind::Particle)
     }
     /// Where the particles' coordinates are (particles come first).
     pub fn particle_coords(&self) -> ParticleCoords {
@@ -305,6 +327,12 @@ impl Layout {
                     let (xo, vo) = (self.x_offset[b], self.v_offset[b]);
                     rigid_advance(&mut x[xo..xo + 7], &v[vo..vo + 6], h);
                 }
+                BodyKind::Rigid2 => {
+                    let (xo, vo) = (self.x_offset[b], self.v_offset[b]);
+                    for k in 0..3 {
+                        x[xo + k] += h * v[vo + k];
+                    }
+                }
             }
         }
     }
@@ -324,33 +352,52 @@ impl Layout {
                     let (xo, vo) = (self.x_offset[body], self.v_offset[body]);
                     rigid_difference(&a[xo..xo + 7], &b[xo..xo + 7], h, &mut out[vo..vo + 6]);
                 }
+                BodyKind::Rigid2 => {
+                    let (xo, vo) = (self.x_offset[body], self.v_offset[body]);
+                    for k in 0..3 {
+                        out[vo + k] = (a[xo + k] - b[xo + k]) / h;
+                    }
+                }
             }
         }
     }
 }
 
-fn quaternion(q: &[f64]) -> nalgebra::UnitQuaternion<f64> {
+/// The unit quaternion stored at `q[0..4]` as `(w, x, y, z)` (normalised).
+pub fn quaternion(q: &[f64]) -> nalgebra::UnitQuaternion<f64> {
     nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
 }
 
+/// A 3D rigid body's world-frame angular velocity `R(q) Omega` from its body-frame one.
+pub fn rigid_world_omega(q: &[f64], omega_body: &[f64]) -> [f64; 3] {
+    let w = quaternion(q) * nalgebra::Vector3::new(omega_body[0], omega_body[1], omega_body[2]);
+    [w.x, w.y, w.z]
+}
+
+/// A 3D rigid body's body-frame angular velocity `R(q)^T omega` from its world-frame one.
+pub fn rigid_body_omega(q: &[f64], omega_world: &[f64]) -> [f64; 3] {
+    let w = quaternion(q).inverse() * nalgebra::Vector3::new(omega_world[0], omega_world[1], omega_world[2]);
+    [w.x, w.y, w.z]
+}
+
 /// A rigid body's `x <- x (+) h v`: the centre moves by `h v`, the orientation turns by the
-/// rotation vector `h omega` in world axes, `q <- exp(h omega / 2) q` (renormalised).
+/// rotation vector `h Omega` in BODY axes, `q <- q exp(h Omega / 2)` (renormalised).
 fn rigid_advance(x: &mut [f64], v: &[f64], h: f64) {
     for k in 0..3 {
         x[k] += h * v[k];
     }
     let turn = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(v[3], v[4], v[5]) * h);
-    let q = turn * quaternion(&x[3..7]);
+    let q = quaternion(&x[3..7]) * turn;
     x[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
 }
 
-/// The inverse of [`rigid_advance`]: the velocity and world angular velocity that carry `b` to `a`
-/// in a time `h` (`omega = log(q_a q_b^-1) / h`, the shorter rotation).
+/// The inverse of [`rigid_advance`]: the velocity and body angular velocity that carry `b` to `a`
+/// in a time `h` (`Omega = log(q_b^-1 q_a) / h`, the shorter rotation).
 fn rigid_difference(a: &[f64], b: &[f64], h: f64, out: &mut [f64]) {
     for k in 0..3 {
         out[k] = (a[k] - b[k]) / h;
     }
-    let w = (quaternion(&a[3..7]) * quaternion(&b[3..7]).inverse()).scaled_axis() / h;
+    let w = (quaternion(&b[3..7]).inverse() * quaternion(&a[3..7])).scaled_axis() / h;
     out[3..6].copy_from_slice(w.as_slice());
 }
 
@@ -407,6 +454,59 @@ mod tests {
                 back[k],
                 v[k]
             );
+        }
+    }
+
+    /// From a turned orientation `q0` (0.9 rad about (1, 2, 2)/3), a body-frame angular velocity
+    /// turns the body by the closed form `q0 exp(t Omega / 2)` (the turn multiplies from the
+    /// right), and the world-frame angular velocity `R Omega` stays constant.
+    #[test]
+    fn body_frame_angular_velocity_multiplies_from_the_right() {
+        let l = mixed();
+        let (s, c) = (0.45f64).sin_cos();
+        let q0 = [c, s / 3.0, 2.0 * s / 3.0, 2.0 * s / 3.0];
+        let mut x = vec![0.0; l.nx()];
+        x[9..13].copy_from_slice(&q0);
+        let mut v = vec![0.0; l.nv()];
+        let omega = [0.3, -0.5, 0.8];
+        v[9..12].copy_from_slice(&omega);
+        let w0 = rigid_world_omega(&x[9..13], &omega);
+        for _ in 0..40 {
+            l.advance(&mut x, &v, 0.05);
+        }
+        let want = quaternion(&q0) * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::from(omega) * 2.0);
+        let got = quaternion(&x[9..13]);
+        assert!(got.angle_to(&want) < 1e-12, "{got:?} against {want:?}");
+        let w1 = rigid_world_omega(&x[9..13], &omega);
+        for k in 0..3 {
+            assert!((w1[k] - w0[k]).abs() < 1e-12);
+        }
+        let back = rigid_body_omega(&x[9..13], &w1);
+        for k in 0..3 {
+            assert!((back[k] - omega[k]).abs() < 1e-12);
+        }
+        let norm: f64 = x[9..13].iter().map(|a| a * a).sum();
+        assert!((norm - 1.0).abs() < 1e-14);
+    }
+
+    /// A 2D body: 3 positions `(x, y, theta)` and 3 velocities, advanced linearly.
+    #[test]
+    fn a_2d_rigid_body_has_three_and_three() {
+        let mut l = Layout::particles(2, vec![false]);
+        let b = l.push_rigid(false);
+        assert_eq!(l.kind(b), BodyKind::Rigid2);
+        assert_eq!((l.nx(), l.nv(), l.positions(b), l.dofs(b)), (5, 5, 2..5, 2..5));
+        let mut x = vec![0.0, 0.0, 1.0, 2.0, 0.5];
+        let v = vec![0.0, 0.0, 0.1, 0.2, -0.3];
+        let x0 = x.clone();
+        l.advance(&mut x, &v, 2.0);
+        for (a, b) in x.iter().zip([0.0, 0.0, 1.2, 2.4, -0.1]) {
+            assert!((a - b).abs() < 1e-15, "{x:?}");
+        }
+        let mut back = vec![0.0; 5];
+        l.difference(&x, &x0, 2.0, &mut back);
+        for k in 2..5 {
+            assert!((back[k] - v[k]).abs() < 1e-15);
         }
     }
 }

@@ -1,7 +1,7 @@
 //! A layout whose position and velocity lengths differ: particles plus a rigid body (7 positions,
 //! 6 velocities) on which no force acts. Every integrator must move the particles exactly as it
 //! moves them without the body, and turn the body at its constant angular velocity by the closed
-//! form `q(t) = exp(t omega / 2) q0`, its centre moving at its constant velocity. An integrator
+//! form `q(t) = q0 exp(t Omega / 2)` (body-frame `Omega`), its centre moving at its constant velocity. An integrator
 //! that assumed `x.len() == v.len()` (indexing `x` by velocity coordinates, copying one into the
 //! other) would turn the quaternion wrongly or panic.
 
@@ -95,12 +95,12 @@ fn with_body() -> (System, State) {
     (System::new(layout, mass, forces()), s)
 }
 
-/// `q(t) = exp(t omega / 2) q0` (world-axis angular velocity: the turn multiplies from the left).
+/// `q(t) = q0 exp(t Omega / 2)` (body-axis angular velocity: the turn multiplies from the right).
 fn closed_form_orientation(t: f64) -> [f64; 4] {
     let w = OMEGA.iter().map(|c| c * c).sum::<f64>().sqrt();
     let (s, c) = (0.5 * w * t).sin_cos();
-    let a = [c, s * OMEGA[0] / w, s * OMEGA[1] / w, s * OMEGA[2] / w];
-    let b = q0();
+    let b = [c, s * OMEGA[0] / w, s * OMEGA[1] / w, s * OMEGA[2] / w];
+    let a = q0();
     [
         a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
         a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],

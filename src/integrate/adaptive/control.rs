@@ -27,6 +27,8 @@ pub fn position_of(layout: &Layout) -> Vec<usize> {
         let paired = match layout.kind(b) {
             BodyKind::Particle => layout.dim,
             BodyKind::Rigid => 3,
+            // the angle moves like a coordinate, but has no length scale: as the quaternion's
+            BodyKind::Rigid2 => 2,
         };
         for (dv, dx) in layout.dofs(b).zip(layout.positions(b)).take(paired) {
             out[dv] = dx;
