@@ -38,6 +38,7 @@ pub mod linalg;
 pub mod model;
 pub mod output;
 pub mod provenance;
+pub mod rigid;
 pub mod run;
 pub mod scene;
 #[doc(hidden)]
