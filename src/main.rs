@@ -439,6 +439,35 @@ fn stiffness_text(m: Stiffness) -> &'static str {
     }
 }
 
+/// bodies.csv, and trajectory.csv rewritten with the particles alone (scenes with rigid bodies).
+fn write_body_files(dir: &Path, outcome: &stiffbench::run::Outcome, sc: &scene::Scene) -> std::io::Result<()> {
+    use stiffbench::output::bodies;
+    let layout = &sc.system.layout;
+    bodies::write_bodies(&dir.join("bodies.csv"), outcome, layout, &sc.bodies)?;
+    bodies::write_particles(&dir.join("trajectory.csv"), outcome, layout, sc.counts.particles)
+}
+
+/// `stiffbench check`'s lines on the rigid bodies.
+fn print_bodies(sc: &scene::Scene) {
+    if sc.bodies.is_empty() {
+        return;
+    }
+    let layout = &sc.system.layout;
+    let fixed = sc.bodies.iter().filter(|b| layout.is_fixed(b.index)).count();
+    println!("  bodies: {} ({fixed} fixed)", sc.bodies.len());
+    for (i, b) in sc.bodies.iter().enumerate() {
+        let p = &b.props;
+        let shape = format!("{:?}", b.shape);
+        let shape = shape.split([' ', '{']).next().unwrap_or("").to_lowercase();
+        let moments = if sc.dim == 3 {
+            format!("[{:.6e}, {:.6e}, {:.6e}]", p.moments[0], p.moments[1], p.moments[2])
+        } else {
+            format!("{:.6e}", p.moments[2])
+        };
+        println!("  body {i}: {shape}, mass {:.6e} kg, principal moments {moments} kg m^2", p.mass);
+    }
+}
+
 fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     let sc = scene::load(path, set)?;
     let c = &sc.counts;
@@ -456,6 +485,7 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
         handles,
         c.particles - c.fixed
     );
+    print_bodies(&sc);
     println!("  degrees of freedom: {} moving ({} in all)", c.dofs, layout.nv());
     for (name, count) in &c.terms {
         println!("  term {name}: {count}");
@@ -582,6 +612,10 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
     outcome.summary.provenance = Some(Provenance::new(path, &a.set, options));
     stiffbench::output::write_run_files(staged.dir(), &outcome, sc.dim)
         .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
+    if !sc.bodies.is_empty() {
+        write_body_files(staged.dir(), &outcome, &sc)
+            .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
+    }
     let visuals = |vis| {
         stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, vis)
             .map_err(|e| Failure::Internal(format!("writing the frames and pictures: {e}")))

@@ -259,8 +259,28 @@ impl System {
         p
     }
 
-    /// Angular momentum about the origin `sum m x cross v` (in 2D only the z component).
+    /// Angular momentum about the origin `sum m x cross v` (in 2D only the z component), plus
+    /// each rigid body's spin `R J Omega` (world axes; 2D: `J omega` about z).
     pub fn angular_momentum(&self, x: &[f64], v: &[f64]) -> [f64; 3] {
+        let mut l = self.orbital_momentum(x, v);
+        for b in 0..self.layout.n_bodies() {
+            let (xo, vo) = (self.layout.x_offset(b), self.layout.v_offset(b));
+            let m = &self.mass.m;
+            match self.layout.kind(b) {
+                crate::state::BodyKind::Particle => {}
+                crate::state::BodyKind::Rigid2 => l[2] += m[vo + 2] * v[vo + 2],
+                crate::state::BodyKind::Rigid => {
+                    let j = [0, 1, 2].map(|k| m[vo + 3 + k] * v[vo + 3 + k]);
+                    let w = crate::state::rigid_world_omega(&x[xo + 3..xo + 7], &j);
+                    (0..3).for_each(|k| l[k] += w[k]);
+                }
+            }
+        }
+        l
+    }
+
+    /// Angular momentum about the origin of the bodies' centres alone, `sum m x cross v`.
+    pub fn orbital_momentum(&self, x: &[f64], v: &[f64]) -> [f64; 3] {
         let d = self.layout.dim;
         let mut l = [0.0; 3];
         for b in 0..self.layout.n_bodies() {

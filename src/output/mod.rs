@@ -16,6 +16,7 @@
 //! - `visual.rs`: the pictures and frame files of one run as the command line asks for them;
 //! - `topology.rs`: [`topology_of`], the lines and triangles of a system's force elements.
 
+pub mod bodies;
 pub mod folder;
 pub mod image;
 pub mod obj;

@@ -28,6 +28,7 @@
 //! - `build.rs`: the `CheckedScene` as a [`System`] and its initial [`State`];
 //! - `builtin.rs`: the scenes shipped in the binary.
 
+mod bodies;
 mod build;
 mod builtin;
 mod check;
@@ -118,6 +119,8 @@ pub struct Scene {
     pub divergence_energy_factor: Option<f64>,
     /// what the scene contains
     pub counts: SceneCounts,
+    /// the rigid bodies (`[[body]]`), after the particles in the layout
+    pub bodies: Vec<crate::rigid::Body>,
 }
 
 impl std::fmt::Debug for Scene {
@@ -236,10 +239,11 @@ fn one_line(message: &str) -> String {
 pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     // generators and element energies (deform.rs) expand into particles before the core checks
     let mut doc = doc.clone();
+    let rigid = bodies::extract(&mut doc, file).map_err(|b| InputError::new(file, b.key, b.message))?;
     let extras = deform::expand(&mut doc, file)?;
     let spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     formulation::check_springs(&spec).map_err(|b| InputError::new(file, b.key, b.message))?;
-    let (mut system, state, mut counts) = build::build(&spec);
+    let (mut system, mut state, mut counts) = build::build(&spec);
     let springs = system.forces.iter().position(|f| f.name() == "spring");
     let mut own = Vec::new();
     if !extras.is_empty() {
@@ -248,7 +252,19 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
         own = requests;
     }
     formulation::plan(&spec, &mut system, springs, &own, &state.x);
+    let mut rigid_bodies = Vec::new();
+    if !rigid.is_empty() {
+        let (b, terms) = bodies::attach(rigid, &spec, &mut system, &mut state)
+            .map_err(|b| InputError::new(file, b.key, b.message))?;
+        counts.dofs = (0..system.layout.n_bodies())
+            .filter(|&b| !system.layout.is_fixed(b))
+            .map(|b| system.layout.dofs(b).len())
+            .sum();
+        counts.terms.extend(terms);
+        rigid_bodies = b;
+    }
     Ok(Scene {
+        bodies: rigid_bodies,
         path: PathBuf::from(file),
         dim: spec.dim,
         system,
