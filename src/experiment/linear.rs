@@ -276,6 +276,8 @@ pub fn amplification(
             g.view_mut((2 * m, 0), (2 * m, 2 * m)).fill_with_identity();
             g
         }),
+        // on particles: velocity Verlet with both kicks explicit
+        I::RigidSplitting => Some(kick(lin, h, 0.5) * drift(m, 1.0) * kick(lin, h, 0.5)),
         I::Rk45 | I::Bdf | I::TrBdf2 | I::Esdirk34 | I::Radau5 => {
             return Err(LinearError::Adaptive(kind.name().to_string()))
         }

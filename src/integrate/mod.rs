@@ -28,6 +28,7 @@ pub mod explicit;
 pub mod implicit;
 pub mod newton;
 pub mod rk;
+pub mod splitting;
 
 use crate::constraint::{ConstraintError, ConstraintSupport, Method};
 use crate::linalg::{LinalgError, SolveCounts, SolverSettings};
@@ -101,11 +102,13 @@ pub enum IntegratorKind {
     Bdf,
     /// adaptive Radau IIA of order 5 (Hairer & Wanner's RADAU5)
     Radau5,
+    /// Dullweber-Leimkuhler-McLachlan splitting for rigid bodies (Verlet for particles)
+    RigidSplitting,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 13] = [
+    pub const ALL: [IntegratorKind; 14] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -119,6 +122,7 @@ impl IntegratorKind {
         IntegratorKind::TrBdf2,
         IntegratorKind::Esdirk34,
         IntegratorKind::Radau5,
+        IntegratorKind::RigidSplitting,
     ];
 
     /// Its static properties.
@@ -137,6 +141,7 @@ impl IntegratorKind {
             IntegratorKind::Esdirk34 => adaptive::esdirk::ESDIRK34,
             IntegratorKind::Bdf => adaptive::bdf::BDF,
             IntegratorKind::Radau5 => adaptive::radau::RADAU5,
+            IntegratorKind::RigidSplitting => splitting::RIGID_SPLITTING,
         }
     }
 
@@ -203,12 +208,13 @@ impl IntegratorKind {
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
             K::Radau5 => adaptive::radau::Radau5::new(sys, opts)
                 .map(|m| Box::new(adaptive::driver::Adaptive::new(m, tol, opts.adaptive)) as _),
+            K::RigidSplitting => splitting::RigidSplitting::new(sys, mult).map(|i| Box::new(i) as _),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 13] = [
+pub const INTEGRATORS: [IntegratorInfo; 14] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -222,6 +228,7 @@ pub const INTEGRATORS: [IntegratorInfo; 13] = [
     IntegratorKind::TrBdf2.info(),
     IntegratorKind::Esdirk34.info(),
     IntegratorKind::Radau5.info(),
+    IntegratorKind::RigidSplitting.info(),
 ];
 
 /// Looks up an integrator by name.
