@@ -68,7 +68,10 @@ impl Force for BodyGravity {
                 hi[k] = hi[k].max(x[xo + k]);
             }
         }
-        let size: f64 = (0..self.dim).map(|k| (hi[k] - lo[k]).max(0.0).powi(2)).sum::<f64>().sqrt();
+        let size: f64 = (0..self.dim)
+            .map(|k| (hi[k] - lo[k]).max(0.0).powi(2))
+            .sum::<f64>()
+            .sqrt();
         mass * g * (size + 1.0)
     }
 }

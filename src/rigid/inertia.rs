@@ -31,7 +31,10 @@ pub enum Shape {
     /// a solid cylinder of radius `radius` and length `length` along the body z axis (m)
     Cylinder { radius: f64, length: f64 },
     /// a closed triangle mesh: vertices in its own frame (m) and outward triangles
-    Mesh { vertices: Vec<[f64; 3]>, triangles: Vec<[usize; 3]> },
+    Mesh {
+        vertices: Vec<[f64; 3]>,
+        triangles: Vec<[usize; 3]>,
+    },
     /// a 2D rectangle of full side lengths `size` (m)
     Rectangle { size: [f64; 2] },
     /// a 2D disk of radius `radius` (m)
@@ -46,6 +49,16 @@ pub enum InertiaError {
     NoVolume {
         /// the signed volume found
         volume: f64,
+    },
+    /// an edge is not shared by exactly two triangles of opposite orientation
+    #[error(
+        "the mesh is not closed: edge {a}-{b} is not shared by exactly two consistently oriented triangles"
+    )]
+    Open {
+        /// first vertex of the edge
+        a: usize,
+        /// second vertex
+        b: usize,
     },
     /// a triangle names a vertex that does not exist
     #[error("triangle {triangle} names vertex {vertex}, but the mesh has {count}")]
@@ -92,28 +105,60 @@ impl Shape {
         let (centre, moments, axes) = match self {
             Shape::Box { size: [a, b, c] } => {
                 let k = mass / 12.0;
-                ([0.0; 3], [k * (b * b + c * c), k * (a * a + c * c), k * (a * a + b * b)], UnitQuaternion::identity())
+                (
+                    [0.0; 3],
+                    [k * (b * b + c * c), k * (a * a + c * c), k * (a * a + b * b)],
+                    UnitQuaternion::identity(),
+                )
             }
-            Shape::Sphere { radius } => ([0.0; 3], [0.4 * mass * radius * radius; 3], UnitQuaternion::identity()),
+            Shape::Sphere { radius } => (
+                [0.0; 3],
+                [0.4 * mass * radius * radius; 3],
+                UnitQuaternion::identity(),
+            ),
             Shape::Cylinder { radius, length } => {
                 let side = mass * (3.0 * radius * radius + length * length) / 12.0;
-                ([0.0; 3], [side, side, 0.5 * mass * radius * radius], UnitQuaternion::identity())
+                (
+                    [0.0; 3],
+                    [side, side, 0.5 * mass * radius * radius],
+                    UnitQuaternion::identity(),
+                )
             }
-            Shape::Rectangle { size: [a, b] } => ([0.0; 3], [0.0, 0.0, mass * (a * a + b * b) / 12.0], UnitQuaternion::identity()),
-            Shape::Disk { radius } => ([0.0; 3], [0.0, 0.0, 0.5 * mass * radius * radius], UnitQuaternion::identity()),
+            Shape::Rectangle { size: [a, b] } => (
+                [0.0; 3],
+                [0.0, 0.0, mass * (a * a + b * b) / 12.0],
+                UnitQuaternion::identity(),
+            ),
+            Shape::Disk { radius } => (
+                [0.0; 3],
+                [0.0, 0.0, 0.5 * mass * radius * radius],
+                UnitQuaternion::identity(),
+            ),
             Shape::Mesh { vertices, triangles } => return mesh_properties(vertices, triangles, mass),
         };
-        Ok(MassProperties { mass, centre, moments, axes })
+        Ok(MassProperties {
+            mass,
+            centre,
+            moments,
+            axes,
+        })
     }
 }
 
 /// Volume, first moment `V c` and covariance `C` about the origin of a closed mesh.
-fn mesh_moments(vertices: &[[f64; 3]], triangles: &[[usize; 3]]) -> Result<(f64, Vector3<f64>, Matrix3<f64>), InertiaError> {
+fn mesh_moments(
+    vertices: &[[f64; 3]],
+    triangles: &[[usize; 3]],
+) -> Result<(f64, Vector3<f64>, Matrix3<f64>), InertiaError> {
     let (mut vol, mut first, mut cov) = (0.0, Vector3::zeros(), Matrix3::zeros());
     for (t, tri) in triangles.iter().enumerate() {
         let mut p = [Vector3::zeros(); 3];
         for (k, &i) in tri.iter().enumerate() {
-            let q = vertices.get(i).ok_or(InertiaError::BadIndex { triangle: t, vertex: i, count: vertices.len() })?;
+            let q = vertices.get(i).ok_or(InertiaError::BadIndex {
+                triangle: t,
+                vertex: i,
+                count: vertices.len(),
+            })?;
             p[k] = Vector3::from(*q);
         }
         let [a, b, c] = p;
@@ -123,15 +168,37 @@ fn mesh_moments(vertices: &[[f64; 3]], triangles: &[[usize; 3]]) -> Result<(f64,
         first += s * (vt / 4.0);
         cov += (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose()) * (vt / 20.0);
     }
+    closed(triangles)?;
     if !(vol > 0.0 && vol.is_finite()) {
         return Err(InertiaError::NoVolume { volume: vol });
     }
     Ok((vol, first, cov))
 }
 
+/// Whether every directed edge `(a, b)` of the triangles appears once, and its reverse `(b, a)`
+/// once: a closed, consistently oriented surface (the divergence theorem needs no less).
+fn closed(triangles: &[[usize; 3]]) -> Result<(), InertiaError> {
+    let mut edges = std::collections::HashMap::with_capacity(3 * triangles.len());
+    for t in triangles {
+        for k in 0..3 {
+            *edges.entry((t[k], t[(k + 1) % 3])).or_insert(0usize) += 1;
+        }
+    }
+    for (&(a, b), &n) in &edges {
+        if n != 1 || edges.get(&(b, a)) != Some(&1) {
+            return Err(InertiaError::Open { a, b });
+        }
+    }
+    Ok(())
+}
+
 /// The inertia tensor about the origin of a closed mesh of mass `mass` (uniform density), with its
 /// volume and centre of mass: the tensor before the shift to the centre.
-pub fn mesh_inertia_about_origin(vertices: &[[f64; 3]], triangles: &[[usize; 3]], mass: f64) -> Result<(Matrix3<f64>, [f64; 3]), InertiaError> {
+pub fn mesh_inertia_about_origin(
+    vertices: &[[f64; 3]],
+    triangles: &[[usize; 3]],
+    mass: f64,
+) -> Result<(Matrix3<f64>, [f64; 3]), InertiaError> {
     let (vol, first, cov) = mesh_moments(vertices, triangles)?;
     let rho = mass / vol;
     Ok((inertia_of_covariance(&(cov * rho)), (first / vol).into()))
@@ -150,13 +217,22 @@ pub fn parallel_axis(i_centre: &Matrix3<f64>, mass: f64, d: &[f64; 3]) -> Matrix
 }
 
 /// The mass properties of a closed mesh: centre, principal moments (ascending) and axes.
-fn mesh_properties(vertices: &[[f64; 3]], triangles: &[[usize; 3]], mass: f64) -> Result<MassProperties, InertiaError> {
+fn mesh_properties(
+    vertices: &[[f64; 3]],
+    triangles: &[[usize; 3]],
+    mass: f64,
+) -> Result<MassProperties, InertiaError> {
     let (vol, first, cov) = mesh_moments(vertices, triangles)?;
     let c = first / vol;
     let cov_c = (cov - c * c.transpose() * vol) * (mass / vol);
     let i = inertia_of_covariance(&cov_c);
     let (moments, axes) = principal(&i);
-    Ok(MassProperties { mass, centre: c.into(), moments, axes })
+    Ok(MassProperties {
+        mass,
+        centre: c.into(),
+        moments,
+        axes,
+    })
 }
 
 /// The principal moments (ascending) of a symmetric inertia tensor and the rotation whose columns
@@ -174,7 +250,10 @@ pub fn principal(i: &Matrix3<f64>) -> ([f64; 3], UnitQuaternion<f64>) {
         r.set_column(2, &c);
     }
     let rot = nalgebra::Rotation3::from_matrix_unchecked(r);
-    (order.map(|o| eig.eigenvalues[o]), UnitQuaternion::from_rotation_matrix(&rot))
+    (
+        order.map(|o| eig.eigenvalues[o]),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    )
 }
 
 #[cfg(test)]
@@ -186,7 +265,11 @@ mod tests {
     }
 
     /// A closed box mesh of full edges `size`, centred at `offset` and turned by `turn`.
-    pub(crate) fn box_mesh(size: [f64; 3], turn: UnitQuaternion<f64>, offset: [f64; 3]) -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
+    pub(crate) fn box_mesh(
+        size: [f64; 3],
+        turn: UnitQuaternion<f64>,
+        offset: [f64; 3],
+    ) -> (Vec<[f64; 3]>, Vec<[usize; 3]>) {
         let mut v = Vec::new();
         for i in 0..8 {
             let p = Vector3::new(
@@ -198,19 +281,37 @@ mod tests {
             v.push([q.x, q.y, q.z]);
         }
         // outward faces, counter-clockwise seen from outside
-        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-        let t = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let t = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
         (v, t)
     }
 
     #[test]
     fn rectangle_and_disk_match_the_course() {
         let (l, w, m) = (0.3, 0.2, 2.5);
-        let p = Shape::Rectangle { size: [2.0 * l, 2.0 * w] }.mass_properties(m).unwrap();
+        let p = Shape::Rectangle {
+            size: [2.0 * l, 2.0 * w],
+        }
+        .mass_properties(m)
+        .unwrap();
         assert!(close(p.moments[2], m * (l * l + w * w) / 3.0, 1e-14));
         let p = Shape::Disk { radius: 0.4 }.mass_properties(m).unwrap();
         assert!(close(p.moments[2], 0.5 * m * 0.16, 1e-14));
-        assert!(close(Shape::Disk { radius: 0.4 }.volume().unwrap(), std::f64::consts::PI * 0.16, 1e-14));
+        assert!(close(
+            Shape::Disk { radius: 0.4 }.volume().unwrap(),
+            std::f64::consts::PI * 0.16,
+            1e-14
+        ));
     }
 
     /// The box, sphere and cylinder closed forms against a brute-force midpoint sum over a grid
@@ -219,9 +320,24 @@ mod tests {
     fn primitives_match_a_grid_integration() {
         let n = 60;
         let shapes: [(Shape, [f64; 3], fn([f64; 3]) -> bool); 3] = [
-            (Shape::Box { size: [0.2, 0.4, 0.6] }, [0.2, 0.4, 0.6], |_| true),
-            (Shape::Sphere { radius: 0.5 }, [1.0; 3], |p| p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= 0.25),
-            (Shape::Cylinder { radius: 0.3, length: 1.0 }, [0.6, 0.6, 1.0], |p| p[0] * p[0] + p[1] * p[1] <= 0.09),
+            (
+                Shape::Box {
+                    size: [0.2, 0.4, 0.6],
+                },
+                [0.2, 0.4, 0.6],
+                |_| true,
+            ),
+            (Shape::Sphere { radius: 0.5 }, [1.0; 3], |p| {
+                p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= 0.25
+            }),
+            (
+                Shape::Cylinder {
+                    radius: 0.3,
+                    length: 1.0,
+                },
+                [0.6, 0.6, 1.0],
+                |p| p[0] * p[0] + p[1] * p[1] <= 0.09,
+            ),
         ];
         for (shape, span, inside) in shapes {
             let (mut vol, mut ii) = (0.0, [0.0; 3]);
@@ -229,7 +345,8 @@ mod tests {
             for i in 0..n {
                 for j in 0..n {
                     for k in 0..n {
-                        let p = [0, 1, 2].map(|a| ([i, j, k][a] as f64 + 0.5) / n as f64 * span[a] - 0.5 * span[a]);
+                        let p = [0, 1, 2]
+                            .map(|a| ([i, j, k][a] as f64 + 0.5) / n as f64 * span[a] - 0.5 * span[a]);
                         if inside(p) {
                             vol += dv;
                             ii[0] += dv * (p[1] * p[1] + p[2] * p[2]);
@@ -243,7 +360,12 @@ mod tests {
             assert!(close(vol, v, 0.01), "{shape:?}: volume {vol} against {v}");
             let p = shape.mass_properties(v).unwrap();
             for a in 0..3 {
-                assert!(close(ii[a], p.moments[a], 0.015), "{shape:?}: I{a} {} against {}", ii[a], p.moments[a]);
+                assert!(
+                    close(ii[a], p.moments[a], 0.015),
+                    "{shape:?}: I{a} {} against {}",
+                    ii[a],
+                    p.moments[a]
+                );
             }
         }
     }
@@ -253,13 +375,21 @@ mod tests {
         let size = [0.2, 0.5, 0.9];
         let want = Shape::Box { size }.mass_properties(3.0).unwrap();
         let (v, t) = box_mesh(size, UnitQuaternion::identity(), [0.0; 3]);
-        let p = Shape::Mesh { vertices: v, triangles: t }.mass_properties(3.0).unwrap();
+        let p = Shape::Mesh {
+            vertices: v,
+            triangles: t,
+        }
+        .mass_properties(3.0)
+        .unwrap();
         for a in 0..3 {
             assert!(close(p.moments[a], want.moments[a], 1e-12), "{p:?}");
         }
         let turn = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.4));
         let (v, t) = box_mesh(size, turn, [1.0, -2.0, 0.5]);
-        let shape = Shape::Mesh { vertices: v.clone(), triangles: t.clone() };
+        let shape = Shape::Mesh {
+            vertices: v.clone(),
+            triangles: t.clone(),
+        };
         assert!(close(shape.volume().unwrap(), 0.09, 1e-12));
         let p = shape.mass_properties(3.0).unwrap();
         for a in 0..3 {
@@ -277,7 +407,10 @@ mod tests {
         let r = p.axes.to_rotation_matrix();
         let i_c = r.matrix() * Matrix3::from_diagonal(&Vector3::from(p.moments)) * r.matrix().transpose();
         let shifted = parallel_axis(&i_c, 3.0, &c);
-        assert!((shifted - about_origin).norm() < 1e-12 * about_origin.norm(), "{shifted} against {about_origin}");
+        assert!(
+            (shifted - about_origin).norm() < 1e-12 * about_origin.norm(),
+            "{shifted} against {about_origin}"
+        );
         // and it changes: a real shift
         assert!((about_origin - i_c).norm() > 1.0);
     }
@@ -287,9 +420,33 @@ mod tests {
         let (v, mut t) = box_mesh([1.0; 3], UnitQuaternion::identity(), [0.0; 3]);
         let mut inside_out = t.clone();
         inside_out.iter_mut().for_each(|tri| tri.swap(1, 2));
-        assert!(matches!(Shape::Mesh { vertices: v.clone(), triangles: inside_out }.volume(), Err(InertiaError::NoVolume { .. })));
+        assert!(matches!(
+            Shape::Mesh {
+                vertices: v.clone(),
+                triangles: inside_out
+            }
+            .volume(),
+            Err(InertiaError::NoVolume { .. })
+        ));
+        let mut open = t.clone();
+        open.pop();
+        assert!(matches!(
+            Shape::Mesh {
+                vertices: v.clone(),
+                triangles: open
+            }
+            .volume(),
+            Err(InertiaError::Open { .. })
+        ));
         t.truncate(2);
         t[0][0] = 99;
-        assert!(matches!(Shape::Mesh { vertices: v, triangles: t }.volume(), Err(InertiaError::BadIndex { vertex: 99, .. })));
+        assert!(matches!(
+            Shape::Mesh {
+                vertices: v,
+                triangles: t
+            }
+            .volume(),
+            Err(InertiaError::BadIndex { vertex: 99, .. })
+        ));
     }
 }

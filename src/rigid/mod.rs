@@ -89,6 +89,9 @@ impl Body {
 
 /// The principal-axes orientation `q_shape * axes` of a body whose shape frame has orientation
 /// `q_shape`.
-pub fn body_orientation(q_shape: &UnitQuaternion<f64>, props: &inertia::MassProperties) -> UnitQuaternion<f64> {
+pub fn body_orientation(
+    q_shape: &UnitQuaternion<f64>,
+    props: &inertia::MassProperties,
+) -> UnitQuaternion<f64> {
     q_shape * props.axes
 }

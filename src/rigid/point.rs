@@ -133,7 +133,8 @@ impl PointState {
             }
             Some(BodyKind::Rigid) => {
                 let rot = Matrix3::from_fn(|i, j| self.rot[i][j]);
-                let h = cross_matrix(&Vector3::from(self.lever_r)) * cross_matrix(&(rot.transpose() * Vector3::from(*f)));
+                let h = cross_matrix(&Vector3::from(self.lever_r))
+                    * cross_matrix(&(rot.transpose() * Vector3::from(*f)));
                 for i in 0..3 {
                     for j in 0..3 {
                         out[(o + 3 + i) * k + o + 3 + j] += h[(i, j)];

@@ -19,7 +19,7 @@
 //! levers and the damping's turn); `projected` gives the symmetric part of `dfdx` projected to
 //! negative semi-definite (eigenvalues clamped, [`crate::model::project_psd`]) and the same `dfdv`
 //! (symmetric, negative semi-definite). Source: Witkin & Baraff 2001, "Rigid Body Dynamics" (forces
-//! at points, `T = r x F`); the Jacobians are checked by finite differences in tests/rigid.rs.
+//! at points, `T = r x F`); the Jacobians are checked by finite differences in tests/rigid_derivatives.rs.
 
 use super::point::{Attach, PointState};
 use crate::model::{project_psd, Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness, MAX_K};
