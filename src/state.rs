@@ -247,6 +247,34 @@ impl Layout {
     pub fn has_rigid(&self) -> bool {
         self.kinds.iter().any(|k| *k != BodyKind::Particle)
     }
+    /// Whether any body turns on the rotation group (a 3D rigid body).
+    pub fn has_rotations(&self) -> bool {
+        self.kinds.contains(&BodyKind::Rigid)
+    }
+    /// `out = d theta/dt`, the rate of the tangent coordinates `theta = h incr` (the displacement
+    /// `x (+) theta` from a base point) moving at velocity `v`: `v` itself for particles, centres
+    /// and 2D angles; for a 3D body's rotation (`R = R0 exp([theta]x)`, body angular velocity
+    /// `Omega`) the inverse derivative of the exponential map, truncated after the second
+    /// Bernoulli term (the next one is `O(|theta|^4)`, enough for Runge-Kutta-Munthe-Kaas methods
+    /// up to order 5): `dexp^-1(Omega) = Omega + 1/2 theta x Omega + 1/12 theta x (theta x Omega)`.
+    pub fn tangent_rate(&self, incr: &[f64], h: f64, v: &[f64], out: &mut [f64]) {
+        out.copy_from_slice(v);
+        for (b, _) in self
+            .kinds
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| **k == BodyKind::Rigid)
+        {
+            let o = self.v_offset[b] + 3;
+            let th = [h * incr[o], h * incr[o + 1], h * incr[o + 2]];
+            let w = [v[o], v[o + 1], v[o + 2]];
+            let c1 = cross3(&th, &w);
+            let c2 = cross3(&th, &c1);
+            for k in 0..3 {
+                out[o + k] = w[k] + 0.5 * c1[k] + c2[k] / 12.0;
+            }
+        }
+    }
     /// Where the particles' coordinates are (particles come first).
     pub fn particle_coords(&self) -> ParticleCoords {
         ParticleCoords::new(self.dim)
@@ -363,6 +391,14 @@ impl Layout {
     }
 }
 
+fn cross3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
 /// The unit quaternion stored at `q[0..4]` as `(w, x, y, z)` (normalised).
 pub fn quaternion(q: &[f64]) -> nalgebra::UnitQuaternion<f64> {
     nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
@@ -474,7 +510,8 @@ mod tests {
         for _ in 0..40 {
             l.advance(&mut x, &v, 0.05);
         }
-        let want = quaternion(&q0) * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::from(omega) * 2.0);
+        let want = quaternion(&q0)
+            * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::from(omega) * 2.0);
         let got = quaternion(&x[9..13]);
         assert!(got.angle_to(&want) < 1e-12, "{got:?} against {want:?}");
         let w1 = rigid_world_omega(&x[9..13], &omega);

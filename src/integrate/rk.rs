@@ -4,6 +4,11 @@
 //! (through [`crate::state::Layout::advance`]), and `A_i = a(t + c_i h, X_i, V_i)`. The step is
 //! `v1 = v0 + h sum_i b_i A_i`, `x1 = x0 (+) h sum_i b_i V_i`.
 //!
+//! On a 3D rigid body's rotation the sums run over the rates of the tangent coordinates instead,
+//! `K_i = dexp^-1_{theta_i}(V_i)` with `theta_i = h sum_j a_ij K_j` ([`crate::state::Layout::tangent_rate`]):
+//! the Runge-Kutta-Munthe-Kaas method (Munthe-Kaas 1998). Summing the body velocities `V_i`
+//! themselves would leave the orientation second order (tests/rigid_dynamics.rs measures both).
+//!
 //! - `rk4`: the classical fourth-order method (Kutta 1901).
 //! - `rk45`: Dormand & Prince (1980) 5(4) with the FSAL property. The run's step `h` is an output
 //!   interval: inside it the method takes adaptive substeps with error control
@@ -107,6 +112,9 @@ pub struct ExplicitRk {
     adaptive: bool,
     /// stage velocities and accelerations
     vs: Vec<Vec<f64>>,
+    /// stage rates of the tangent coordinates `K_i = dexp^-1_{theta_i}(V_i)` (3D rigid bodies:
+    /// Runge-Kutta-Munthe-Kaas); empty when the layout has none (then `K_i = V_i`)
+    rates: Vec<Vec<f64>>,
     acc: Vec<Vec<f64>>,
     dynamics: Dynamics,
     xs: Vec<f64>,
@@ -147,6 +155,11 @@ impl ExplicitRk {
             atol: opts.map_or(1e-9, |o| o.atol),
             adaptive: opts.is_some_and(|o| o.adaptive) && e.is_some(),
             vs: vec![vec![0.0; nv]; s],
+            rates: if sys.layout.has_rotations() {
+                vec![vec![0.0; nv]; s]
+            } else {
+                Vec::new()
+            },
             acc: vec![vec![0.0; nv]; s],
             dynamics: Dynamics::new(sys, multipliers)?,
             xs: vec![0.0; nx],
@@ -205,6 +218,9 @@ impl ExplicitRk {
         for i in 0..s {
             if i == 0 {
                 self.vs[0].copy_from_slice(v);
+                if let Some(k0) = self.rates.first_mut() {
+                    k0.copy_from_slice(v);
+                }
                 if !first_known {
                     self.dynamics.acceleration(sys, t, x, v, &mut self.acc[0])?;
                     evals += 1;
@@ -222,9 +238,14 @@ impl ExplicitRk {
                     if aij == 0.0 {
                         continue;
                     }
+                    let kj = if self.rates.is_empty() {
+                        &done[j]
+                    } else {
+                        &self.rates[j]
+                    };
                     for k in 0..v.len() {
                         vi[k] += h * aij * self.acc[j][k];
-                        self.incr[k] += aij * done[j][k];
+                        self.incr[k] += aij * kj[k];
                     }
                 }
             }
@@ -234,6 +255,10 @@ impl ExplicitRk {
             self.dynamics
                 .acceleration(sys, t + self.c[i] * h, &self.xs, vi, acc_i)?;
             evals += 1;
+            if !self.rates.is_empty() {
+                sys.layout
+                    .tangent_rate(&self.incr, h, &self.vs[i], &mut self.rates[i]);
+            }
         }
         // combine
         self.v1.copy_from_slice(v);
@@ -243,9 +268,14 @@ impl ExplicitRk {
             if bi == 0.0 {
                 continue;
             }
+            let ki = if self.rates.is_empty() {
+                &self.vs[i]
+            } else {
+                &self.rates[i]
+            };
             for k in 0..v.len() {
                 self.v1[k] += h * bi * self.acc[i][k];
-                self.incr[k] += bi * self.vs[i][k];
+                self.incr[k] += bi * ki[k];
             }
         }
         self.x1.copy_from_slice(x);
