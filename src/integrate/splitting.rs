@@ -16,8 +16,11 @@
 //! composition is symmetric (second order), `|Pi|` (so `|L|`) is conserved to round-off by every
 //! rotation, and the energy of the free body stays bounded with no drift. The quaternion is
 //! renormalised by each turn. The gyroscopic torque, which the free rotation contains, is left out
-//! of the kicks (the "gyroscopic" term, when the system has one, is subtracted). Velocity-dependent
-//! forces (damping) are evaluated explicitly in both kicks (first order in them). Hard
+//! of the kicks (the "gyroscopic" term, when the system has one, is subtracted). With
+//! velocity-dependent forces (damping, drag) the second kick is implicit in the velocity,
+//! `v1 = v_half + h/2 M^-1 f(x1, v1)`, solved by [`RigidSplitting::SWEEPS`] fixed-point sweeps from
+//! `v_half` (each gains a factor `h/2 |dfdv|/m`, so the step stays of order 2 with damping, as
+//! velocity Verlet's implicit half kick; an explicit second kick would be of order 1). Hard
 //! constraints are kept by multipliers in the kicks.
 
 use super::dynamics::Dynamics;
@@ -48,6 +51,10 @@ pub struct RigidSplitting {
     gyro_term: Option<usize>,
     /// (x offset, v offset) of each 3D body that moves
     bodies: Vec<(usize, usize)>,
+    /// whether a term other than the gyroscopic one depends on the velocity
+    damped: bool,
+    /// the velocity after the drift (the implicit second kick's start)
+    v_half: Vec<f64>,
 }
 
 impl RigidSplitting {
@@ -64,11 +71,47 @@ impl RigidSplitting {
             gyro: vec![0.0; sys.nv()],
             gyro_term: sys.forces.iter().position(|f| f.name() == "gyroscopic"),
             bodies,
+            damped: sys
+                .forces
+                .iter()
+                .any(|f| f.velocity_dependent() && f.name() != "gyroscopic"),
+            v_half: vec![0.0; sys.nv()],
         })
     }
 
+    /// Fixed-point sweeps of the implicit second kick (with velocity-dependent forces).
+    pub const SWEEPS: usize = 3;
+
     /// `v += s M^-1 (f - f_gyroscopic)` at `(t, x, v)`.
     fn kick(&mut self, sys: &System, t: f64, x: &[f64], v: &mut [f64], s: f64) -> Result<(), StepError> {
+        self.accelerate(sys, t, x, v)?;
+        for (vi, ai) in v.iter_mut().zip(&self.a) {
+            *vi += s * ai;
+        }
+        Ok(())
+    }
+
+    /// `v = v_half + s M^-1 (f - f_gyroscopic)(t, x, v)` by fixed-point sweeps from `v = v_half`.
+    fn implicit_kick(
+        &mut self,
+        sys: &System,
+        t: f64,
+        x: &[f64],
+        v: &mut [f64],
+        s: f64,
+    ) -> Result<(), StepError> {
+        self.v_half.copy_from_slice(v);
+        for _ in 0..Self::SWEEPS {
+            self.accelerate(sys, t, x, v)?;
+            for ((vi, ai), vh) in v.iter_mut().zip(&self.a).zip(&self.v_half) {
+                *vi = vh + s * ai;
+            }
+        }
+        Ok(())
+    }
+
+    /// `a = M^-1 (f - f_gyroscopic)` at `(t, x, v)`.
+    fn accelerate(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64]) -> Result<(), StepError> {
         self.dynamics.acceleration(sys, t, x, v, &mut self.a)?;
         if let Some(g) = self.gyro_term {
             self.gyro.iter_mut().for_each(|c| *c = 0.0);
@@ -76,9 +119,6 @@ impl RigidSplitting {
             for ((a, g), im) in self.a.iter_mut().zip(&self.gyro).zip(&sys.mass.inv_m) {
                 *a -= im * g;
             }
-        }
-        for (vi, ai) in v.iter_mut().zip(&self.a) {
-            *vi += s * ai;
         }
         Ok(())
     }
@@ -129,10 +169,16 @@ impl Integrator for RigidSplitting {
     fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<IntegratorStats, StepError> {
         self.kick(sys, s.t, &s.x, &mut s.v, 0.5 * h)?;
         self.drift(sys, &mut s.x, &mut s.v, h);
-        self.kick(sys, s.t + h, &s.x, &mut s.v, 0.5 * h)?;
+        let evals = if self.damped {
+            self.implicit_kick(sys, s.t + h, &s.x, &mut s.v, 0.5 * h)?;
+            1 + Self::SWEEPS
+        } else {
+            self.kick(sys, s.t + h, &s.x, &mut s.v, 0.5 * h)?;
+            2
+        };
         s.t += h;
         Ok(IntegratorStats {
-            force_evals: 2,
+            force_evals: evals,
             accepted_steps: 1,
             ..Default::default()
         })
