@@ -440,7 +440,11 @@ fn stiffness_text(m: Stiffness) -> &'static str {
 }
 
 /// bodies.csv, and trajectory.csv rewritten with the particles alone (scenes with rigid bodies).
-fn write_body_files(dir: &Path, outcome: &stiffbench::run::Outcome, sc: &scene::Scene) -> std::io::Result<()> {
+fn write_body_files(
+    dir: &Path,
+    outcome: &stiffbench::run::Outcome,
+    sc: &scene::Scene,
+) -> std::io::Result<()> {
     use stiffbench::output::bodies;
     let layout = &sc.system.layout;
     bodies::write_bodies(&dir.join("bodies.csv"), outcome, layout, &sc.bodies)?;
@@ -460,11 +464,17 @@ fn print_bodies(sc: &scene::Scene) {
         let shape = format!("{:?}", b.shape);
         let shape = shape.split([' ', '{']).next().unwrap_or("").to_lowercase();
         let moments = if sc.dim == 3 {
-            format!("[{:.6e}, {:.6e}, {:.6e}]", p.moments[0], p.moments[1], p.moments[2])
+            format!(
+                "[{:.6e}, {:.6e}, {:.6e}]",
+                p.moments[0], p.moments[1], p.moments[2]
+            )
         } else {
             format!("{:.6e}", p.moments[2])
         };
-        println!("  body {i}: {shape}, mass {:.6e} kg, principal moments {moments} kg m^2", p.mass);
+        println!(
+            "  body {i}: {shape}, mass {:.6e} kg, principal moments {moments} kg m^2",
+            p.mass
+        );
     }
 }
 

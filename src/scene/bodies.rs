@@ -7,7 +7,7 @@
 //! Every error names the key at fault (`body[1].density`, `spring[3].a.at`).
 
 use super::check::{above, index, positive, vector};
-use super::raw::{join, typed, type_name, Bad, R};
+use super::raw::{join, type_name, typed, Bad, R};
 use super::validate::CheckedScene;
 use crate::rigid::gravity::BodyGravity;
 use crate::rigid::gyroscopic::{Gyroscopic, GyroscopicTorque};
@@ -88,7 +88,10 @@ fn is_body_point(v: Option<&Value>) -> bool {
 /// Takes `[[body]]`, `[rigid]` and the body-point springs out of `doc`.
 pub(crate) fn extract(doc: &mut Value, file: &str) -> R<RigidTables> {
     let mut out = RigidTables {
-        folder: Path::new(file).parent().map(Path::to_path_buf).unwrap_or_default(),
+        folder: Path::new(file)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default(),
         ..Default::default()
     };
     let Some(t) = doc.as_table_mut() else {
@@ -97,7 +100,12 @@ pub(crate) fn extract(doc: &mut Value, file: &str) -> R<RigidTables> {
     match t.remove("body") {
         None => {}
         Some(Value::Array(a)) => out.bodies = a,
-        Some(v) => return Err(Bad::new("body", format!("expected an array of tables ([[body]]), found {}", type_name(&v)))),
+        Some(v) => {
+            return Err(Bad::new(
+                "body",
+                format!("expected an array of tables ([[body]]), found {}", type_name(&v)),
+            ))
+        }
     }
     out.rigid = t.remove("rigid");
     if let Some(Value::Array(springs)) = t.get_mut("spring") {
@@ -116,7 +124,10 @@ pub(crate) fn extract(doc: &mut Value, file: &str) -> R<RigidTables> {
     }
     if out.bodies.is_empty() && !out.springs.is_empty() {
         let (i, _) = out.springs[0];
-        return Err(Bad::new(format!("spring[{i}]"), "names a body point, but the scene has no [[body]]"));
+        return Err(Bad::new(
+            format!("spring[{i}]"),
+            "names a body point, but the scene has no [[body]]",
+        ));
     }
     Ok(out)
 }
@@ -137,43 +148,80 @@ struct BodySpec {
 fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<Shape> {
     let need = |key: &str, v: Option<f64>| -> R<f64> {
         let k = join(path, key);
-        positive(&k, v.ok_or_else(|| Bad::new(k.clone(), format!("missing (required by shape = \"{}\")", r.shape)))?)
+        positive(
+            &k,
+            v.ok_or_else(|| {
+                Bad::new(
+                    k.clone(),
+                    format!("missing (required by shape = \"{}\")", r.shape),
+                )
+            })?,
+        )
     };
     let size = |n: usize| -> R<Vec<f64>> {
         let k = join(path, "size");
-        let s = r.size.as_ref().ok_or_else(|| Bad::new(k.clone(), format!("missing (required by shape = \"{}\")", r.shape)))?;
+        let s = r.size.as_ref().ok_or_else(|| {
+            Bad::new(
+                k.clone(),
+                format!("missing (required by shape = \"{}\")", r.shape),
+            )
+        })?;
         let a = vector(&k, s, n)?;
         for c in &a[..n] {
             positive(&k, *c)?;
         }
         Ok(a[..n].to_vec())
     };
-    let shapes: &[&str] = if dim == 3 { &["box", "sphere", "cylinder", "mesh"] } else { &["rectangle", "disk"] };
+    let shapes: &[&str] = if dim == 3 {
+        &["box", "sphere", "cylinder", "mesh"]
+    } else {
+        &["rectangle", "disk"]
+    };
     Ok(match (r.shape.as_str(), dim) {
         ("box", 3) => {
             let s = size(3)?;
-            Shape::Box { size: [s[0], s[1], s[2]] }
+            Shape::Box {
+                size: [s[0], s[1], s[2]],
+            }
         }
-        ("sphere", 3) => Shape::Sphere { radius: need("radius", r.radius)? },
-        ("cylinder", 3) => Shape::Cylinder { radius: need("radius", r.radius)?, length: need("length", r.length)? },
+        ("sphere", 3) => Shape::Sphere {
+            radius: need("radius", r.radius)?,
+        },
+        ("cylinder", 3) => Shape::Cylinder {
+            radius: need("radius", r.radius)?,
+            length: need("length", r.length)?,
+        },
         ("mesh", 3) => mesh(r, path, folder)?,
         ("rectangle", 2) => {
             let s = size(2)?;
             Shape::Rectangle { size: [s[0], s[1]] }
         }
-        ("disk", 2) => Shape::Disk { radius: need("radius", r.radius)? },
+        ("disk", 2) => Shape::Disk {
+            radius: need("radius", r.radius)?,
+        },
         (s, _) => {
-            let list = shapes.iter().map(|s| format!("\"{s}\"")).collect::<Vec<_>>().join(", ");
-            return Err(Bad::new(join(path, "shape"), format!("unknown shape \"{s}\" in {dim}D (expected one of {list})")));
+            let list = shapes
+                .iter()
+                .map(|s| format!("\"{s}\""))
+                .collect::<Vec<_>>()
+                .join(", ");
+            return Err(Bad::new(
+                join(path, "shape"),
+                format!("unknown shape \"{s}\" in {dim}D (expected one of {list})"),
+            ));
         }
     })
 }
 
 fn mesh(r: &RawBody, path: &str, folder: &Path) -> R<Shape> {
     let key = join(path, "path");
-    let p = r.path.as_ref().ok_or_else(|| Bad::new(key.clone(), "missing (required by shape = \"mesh\")"))?;
+    let p = r
+        .path
+        .as_ref()
+        .ok_or_else(|| Bad::new(key.clone(), "missing (required by shape = \"mesh\")"))?;
     let full = folder.join(p);
-    let s = crate::generate::obj::read_obj(&full, &Default::default()).map_err(|e| Bad::new(key.clone(), e.to_string()))?;
+    let s = crate::generate::obj::read_obj(&full, &Default::default())
+        .map_err(|e| Bad::new(key.clone(), e.to_string()))?;
     let vertices = s.x.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     let triangles = s.triangles.iter().map(|t| t.v).collect();
     let shape = Shape::Mesh { vertices, triangles };
@@ -186,7 +234,8 @@ fn numbers(v: &Value, key: &str, n: usize) -> R<[f64; 3]> {
     let list: Vec<f64> = match v {
         Value::Integer(i) => vec![*i as f64],
         Value::Float(f) => vec![*f],
-        other => Vec::<f64>::deserialize(other.clone()).map_err(|_| Bad::new(key, format!("expected {n} numbers, found {}", type_name(other))))?,
+        other => Vec::<f64>::deserialize(other.clone())
+            .map_err(|_| Bad::new(key, format!("expected {n} numbers, found {}", type_name(other))))?,
     };
     vector(key, &list, n)
 }
@@ -194,13 +243,24 @@ fn numbers(v: &Value, key: &str, n: usize) -> R<[f64; 3]> {
 fn body(v: &Value, path: &str, index: usize, dim: usize, folder: &Path) -> R<BodySpec> {
     let r: RawBody = typed(v.clone(), path)?;
     let shape = shape(&r, path, dim, folder)?;
-    let vol = shape.volume().map_err(|e| Bad::new(join(path, "shape"), e.to_string()))?;
+    let vol = shape
+        .volume()
+        .map_err(|e| Bad::new(join(path, "shape"), e.to_string()))?;
     let mass = match (r.mass, r.density) {
         (Some(m), None) => above(&join(path, "mass"), m, 0.0, "kg")?,
-        (None, Some(d)) => above(&join(path, "density"), d, 0.0, if dim == 3 { "kg/m^3" } else { "kg/m^2" })? * vol,
+        (None, Some(d)) => {
+            above(
+                &join(path, "density"),
+                d,
+                0.0,
+                if dim == 3 { "kg/m^3" } else { "kg/m^2" },
+            )? * vol
+        }
         _ => return Err(Bad::new(path, "give either `mass` or `density`, exactly one")),
     };
-    let mut props = shape.mass_properties(mass).map_err(|e| Bad::new(join(path, "shape"), e.to_string()))?;
+    let mut props = shape
+        .mass_properties(mass)
+        .map_err(|e| Bad::new(join(path, "shape"), e.to_string()))?;
     if let Some(i) = &r.inertia {
         let key = join(path, "inertia");
         let m = numbers(i, &key, if dim == 3 { 3 } else { 1 })?;
@@ -218,7 +278,10 @@ fn body(v: &Value, path: &str, index: usize, dim: usize, folder: &Path) -> R<Bod
         (Some(q), 3) => {
             let key = join(path, "q");
             if q.len() != 4 || q.iter().any(|c| !c.is_finite()) || q.iter().all(|c| *c == 0.0) {
-                return Err(Bad::new(key, "expected 4 finite numbers (w, x, y, z), not all zero"));
+                return Err(Bad::new(
+                    key,
+                    "expected 4 finite numbers (w, x, y, z), not all zero",
+                ));
             }
             UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))
         }
@@ -226,7 +289,10 @@ fn body(v: &Value, path: &str, index: usize, dim: usize, folder: &Path) -> R<Bod
         (None, _) => UnitQuaternion::identity(),
     };
     if r.angle.is_some() && dim == 3 {
-        return Err(Bad::new(join(path, "angle"), "3D bodies take `q` (w, x, y, z), not `angle`"));
+        return Err(Bad::new(
+            join(path, "angle"),
+            "3D bodies take `q` (w, x, y, z), not `angle`",
+        ));
     }
     let angle = super::check::finite(&join(path, "angle"), r.angle.unwrap_or(0.0))?;
     let omega = match &r.omega {
@@ -234,10 +300,22 @@ fn body(v: &Value, path: &str, index: usize, dim: usize, folder: &Path) -> R<Bod
         None => [0.0; 3],
     };
     let omega = if dim == 3 { omega } else { [0.0, 0.0, omega[0]] };
-    let nonneg = |k: &str, x: Option<f64>| -> R<f64> { super::check::at_least(&join(path, k), x.unwrap_or(0.0), 0.0, "") };
+    let nonneg = |k: &str, x: Option<f64>| -> R<f64> {
+        super::check::at_least(&join(path, k), x.unwrap_or(0.0), 0.0, "")
+    };
     let (drag, angular_drag) = (nonneg("drag", r.drag)?, nonneg("angular_drag", r.angular_drag)?);
     let fixed = r.fixed.unwrap_or(false);
-    Ok(BodySpec { body: Body { index, shape, props }, x, q, angle, v, omega, fixed, drag, angular_drag })
+    Ok(BodySpec {
+        body: Body { index, shape, props },
+        x,
+        q,
+        angle,
+        v,
+        omega,
+        fixed,
+        drag,
+        angular_drag,
+    })
 }
 
 /// One end of a body-point spring.
@@ -247,31 +325,64 @@ fn end(v: &Value, key: &str, n_particles: usize, bodies: &[Body], dim: usize) ->
         Value::Table(t) => {
             for k in t.keys() {
                 if k != "body" && k != "at" {
-                    return Err(Bad::new(format!("{key}.{k}"), "unknown key (expected one of `body`, `at`)"));
+                    return Err(Bad::new(
+                        format!("{key}.{k}"),
+                        "unknown key (expected one of `body`, `at`)",
+                    ));
                 }
             }
             let b = match t.get("body") {
                 Some(Value::Integer(i)) if *i >= 0 && (*i as usize) < bodies.len() => *i as usize,
-                Some(Value::Integer(i)) => return Err(Bad::new(format!("{key}.body"), format!("body {i} does not exist (the scene has {}, numbered from 0)", bodies.len()))),
-                Some(o) => return Err(Bad::new(format!("{key}.body"), format!("expected a body index, found {}", type_name(o)))),
+                Some(Value::Integer(i)) => {
+                    return Err(Bad::new(
+                        format!("{key}.body"),
+                        format!(
+                            "body {i} does not exist (the scene has {}, numbered from 0)",
+                            bodies.len()
+                        ),
+                    ))
+                }
+                Some(o) => {
+                    return Err(Bad::new(
+                        format!("{key}.body"),
+                        format!("expected a body index, found {}", type_name(o)),
+                    ))
+                }
                 None => return Err(Bad::new(format!("{key}.body"), "missing (required)")),
             };
             let at = match t.get("at") {
                 None => [0.0; 3],
                 Some(a) => {
-                    let list = Vec::<f64>::deserialize(a.clone()).map_err(|_| Bad::new(format!("{key}.at"), "expected an array of numbers"))?;
+                    let list = Vec::<f64>::deserialize(a.clone())
+                        .map_err(|_| Bad::new(format!("{key}.at"), "expected an array of numbers"))?;
                     vector(&format!("{key}.at"), &list, dim)?
                 }
             };
             // `at` is in the shape's axes from the centre of mass: into the principal axes
             let p = bodies[b].props.axes.inverse() * nalgebra::Vector3::from(at);
-            Ok(Attach::Body { body: bodies[b].index, at: [p.x, p.y, p.z] })
+            Ok(Attach::Body {
+                body: bodies[b].index,
+                at: [p.x, p.y, p.z],
+            })
         }
-        other => Err(Bad::new(key, format!("expected a particle index or a body point {{ body = i, at = [...] }}, found {}", type_name(other)))),
+        other => Err(Bad::new(
+            key,
+            format!(
+                "expected a particle index or a body point {{ body = i, at = [...] }}, found {}",
+                type_name(other)
+            ),
+        )),
     }
 }
 
-fn spring(v: &Value, path: &str, spec: &CheckedScene, bodies: &[Body], sys: &System, state: &State) -> R<PointSpring> {
+fn spring(
+    v: &Value,
+    path: &str,
+    spec: &CheckedScene,
+    bodies: &[Body],
+    sys: &System,
+    state: &State,
+) -> R<PointSpring> {
     let r: RawPointSpring = typed(v.clone(), path)?;
     let (n, dim) = (spec.particles.len(), spec.dim);
     let a = end(&r.a, &join(path, "a"), n, bodies, dim)?;
@@ -285,7 +396,13 @@ fn spring(v: &Value, path: &str, spec: &CheckedScene, bodies: &[Body], sys: &Sys
     }
     let ks = super::check::at_least(&join(path, "ks"), r.ks, 0.0, "N/m")?;
     let kd = super::check::at_least(&join(path, "kd"), r.kd.unwrap_or(0.0), 0.0, "N s/m")?;
-    let mut s = PointSpring { a, b, ks, kd, rest: 0.0 };
+    let mut s = PointSpring {
+        a,
+        b,
+        ks,
+        kd,
+        rest: 0.0,
+    };
     s.rest = match r.rest {
         Some(l) => super::check::at_least(&join(path, "rest"), l, 0.0, "m")?,
         None => {
@@ -299,7 +416,12 @@ fn spring(v: &Value, path: &str, spec: &CheckedScene, bodies: &[Body], sys: &Sys
 
 /// Appends the bodies of `tables` to `sys` and `state` and their terms to `sys.forces`; returns
 /// the bodies and the terms' (name, count) for `stiffbench check`.
-pub(crate) fn attach(tables: RigidTables, spec: &CheckedScene, sys: &mut System, state: &mut State) -> R<(Vec<Body>, Vec<(String, usize)>)> {
+pub(crate) fn attach(
+    tables: RigidTables,
+    spec: &CheckedScene,
+    sys: &mut System,
+    state: &mut State,
+) -> R<(Vec<Body>, Vec<(String, usize)>)> {
     let dim = spec.dim;
     let mut specs = Vec::new();
     for (i, v) in tables.bodies.iter().enumerate() {
@@ -312,14 +434,25 @@ pub(crate) fn attach(tables: RigidTables, spec: &CheckedScene, sys: &mut System,
             let r: RawRigid = typed(v.clone(), "rigid")?;
             match r.gyroscopic.as_deref() {
                 None => Gyroscopic::default(),
-                Some(g) => Gyroscopic::parse(g).ok_or_else(|| Bad::new("rigid.gyroscopic", format!("unknown \"{g}\" (expected one of {})", super::validate::quoted_list(&Gyroscopic::NAMES, ", "))))?,
+                Some(g) => Gyroscopic::parse(g).ok_or_else(|| {
+                    Bad::new(
+                        "rigid.gyroscopic",
+                        format!(
+                            "unknown \"{g}\" (expected one of {})",
+                            super::validate::quoted_list(&Gyroscopic::NAMES, ", ")
+                        ),
+                    )
+                })?,
             }
         }
     };
     let (mut grav, mut gyros, mut drags) = (Vec::new(), Vec::new(), Vec::new());
     for s in &specs {
         push_body(s, sys, state);
-        let (xo, vo) = (sys.layout.positions(s.body.index).start, sys.layout.dofs(s.body.index).start);
+        let (xo, vo) = (
+            sys.layout.positions(s.body.index).start,
+            sys.layout.dofs(s.body.index).start,
+        );
         if s.fixed {
             continue;
         }
@@ -338,7 +471,10 @@ pub(crate) fn attach(tables: RigidTables, spec: &CheckedScene, sys: &mut System,
         terms.push(Box::new(BodyGravity::new(dim, g, grav)));
     }
     if !gyros.is_empty() {
-        terms.push(Box::new(GyroscopicTorque::new(gyros, gyro == Gyroscopic::Implicit)));
+        terms.push(Box::new(GyroscopicTorque::new(
+            gyros,
+            gyro == Gyroscopic::Implicit,
+        )));
     }
     if !drags.is_empty() {
         terms.push(Box::new(BodyDrag::new(drags)));
@@ -363,7 +499,11 @@ fn push_body(s: &BodySpec, sys: &mut System, state: &mut State) {
     let inv = |m: f64| if s.fixed { 0.0 } else { 1.0 / m };
     if sys.layout.kind(b) == BodyKind::Rigid2 {
         state.x.extend_from_slice(&[s.x[0], s.x[1], s.angle]);
-        let v = if s.fixed { [0.0; 3] } else { [s.v[0], s.v[1], s.omega[2]] };
+        let v = if s.fixed {
+            [0.0; 3]
+        } else {
+            [s.v[0], s.v[1], s.omega[2]]
+        };
         state.v.extend_from_slice(&v);
         for m in [p.mass, p.mass, p.moments[2]] {
             sys.mass.m.push(m);

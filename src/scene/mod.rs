@@ -241,7 +241,8 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     let mut doc = doc.clone();
     let rigid = bodies::extract(&mut doc, file).map_err(|b| InputError::new(file, b.key, b.message))?;
     let extras = deform::expand(&mut doc, file)?;
-    let spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let spec = validate::validate_with(&doc, !rigid.is_empty())
+        .map_err(|b| InputError::new(file, b.key, b.message))?;
     formulation::check_springs(&spec).map_err(|b| InputError::new(file, b.key, b.message))?;
     let (mut system, mut state, mut counts) = build::build(&spec);
     let springs = system.forces.iter().position(|f| f.name() == "spring");

@@ -160,13 +160,19 @@ pub(crate) fn initial_length(a: usize, end: &End, particles: &[ParticleSpec]) ->
 }
 
 /// Checks every value of the scene document `doc` (overrides already applied).
+#[allow(dead_code)] // the entry point of scenes without rigid bodies (`validate_with` in scene::from_value)
 pub(crate) fn validate(doc: &Value) -> R<CheckedScene> {
+    validate_with(doc, false)
+}
+
+/// [`validate`], accepting a scene without particles when it has rigid bodies (`bodies`).
+pub(crate) fn validate_with(doc: &Value, bodies: bool) -> R<CheckedScene> {
     arrays_of_tables(doc)?;
     let raw = RawScene::from_value(doc, "")?;
     let dim = dimension(raw.dim)?;
     let gravity = gravity(raw.gravity.as_deref(), dim)?;
     let integrator = integrator(raw.integrator.as_ref())?;
-    let particles = particles(raw.particle.as_deref(), dim)?;
+    let particles = particles(raw.particle.as_deref(), dim, bodies)?;
     let springs = springs(raw.spring.as_deref(), &particles, dim)?;
     let drags = drags(raw.drag.as_deref())?;
     let fields = fields(raw.field.as_deref(), dim)?;
@@ -274,15 +280,15 @@ fn integrator(v: Option<&Value>) -> R<IntegratorSection> {
     })
 }
 
-/// `[[particle]]`: at least one.
-fn particles(tables: Option<&[Value]>, dim: usize) -> R<Vec<ParticleSpec>> {
+/// `[[particle]]`: at least one (or none beside rigid bodies, `bodies`).
+fn particles(tables: Option<&[Value]>, dim: usize, bodies: bool) -> R<Vec<ParticleSpec>> {
     let particles = tables
         .unwrap_or_default()
         .iter()
         .enumerate()
         .map(|(i, v)| particle(v, &element("particle", i), dim))
         .collect::<R<Vec<_>>>()?;
-    if particles.is_empty() {
+    if particles.is_empty() && !bodies {
         return Err(Bad::new(
             "particle",
             "the scene has no particles: add at least one [[particle]] table",
