@@ -9,7 +9,8 @@
 //! - [`point`]: body points, their velocities `v + w x r` and Jacobians (where forces act);
 //! - [`spring`]: damped springs between body points, particles and anchors ("body-spring");
 //! - [`gyroscopic`]: `-Omega x J Omega` of Euler's equations ("gyroscopic"), explicit, implicit or off;
-//! - [`gravity`], [`drag`]: gravity and linear/angular drag on bodies.
+//! - [`gravity`], [`drag`]: gravity and linear/angular drag on bodies;
+//! - [`impulse`]: the course's particle-body collision impulse (a building block: no contact calls it yet).
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
 //! it, and the rotation from its principal axes to its shape's frame).
@@ -17,6 +18,7 @@
 pub mod drag;
 pub mod gravity;
 pub mod gyroscopic;
+pub mod impulse;
 pub mod inertia;
 pub mod point;
 pub mod spring;
