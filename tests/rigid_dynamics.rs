@@ -13,6 +13,7 @@
 mod common;
 
 use stiffbench::integrate::IntegratorKind;
+use stiffbench::model::Stiffness;
 use stiffbench::run::{simulate, Outcome, RunConfig};
 use stiffbench::scene::Scene;
 use stiffbench::state::BodyKind;
@@ -422,8 +423,8 @@ fn every_fixed_step_integrator_converges_at_its_order_on_bodies() {
 /// Two boxes joined by a stiff spring (1e5 N/m, `h sqrt(k/m) = 4.5`): implicit Euler with the
 /// exact body blocks completes with energy never above its start (damped by the method) in at
 /// most 4 Newton iterations a step, and symplectic Euler diverges at the same step. (With the
-/// default projected stiffness, which keeps only the symmetric part of the levers' blocks, Newton
-/// converges linearly and stalls at this stiffness: docs/rigid.md.)
+/// default projected blocks Newton converges linearly and stalls at this stiffness, with or
+/// without the levers' skew part kept: docs/rigid.md.)
 #[test]
 fn stiff_springs_between_bodies_under_implicit_euler() {
     let text = r#"
@@ -448,25 +449,31 @@ ks = 1e5
 rest = 0.25
 "#;
     let sc = common::load_scene(text);
-    let mut cfg = RunConfig::new("implicit-euler", 0.01, 2.0);
-    cfg.opts.stiffness = stiffbench::model::Stiffness::Exact;
-    let o = simulate(&sc.system, sc.state.clone(), &cfg);
-    assert_eq!(o.summary.status.name(), "completed", "{:?}", o.summary.reason);
-    let e = &o.record.energy;
-    let cols = e.len() / o.record.times.len();
-    let e0 = e[3];
-    for r in 0..o.record.times.len() {
-        assert!(
-            e[r * cols + 3] <= e0 * (1.0 + 1e-9),
-            "total energy {} > {e0}",
-            e[r * cols + 3]
+    // the default projected blocks stall Newton here (docs/rigid.md): exact
+    for mode in [Stiffness::Exact] {
+        let mut cfg = RunConfig::new("implicit-euler", 0.01, 2.0);
+        cfg.opts.stiffness = mode;
+        let o = simulate(&sc.system, sc.state.clone(), &cfg);
+        assert_eq!(
+            o.summary.status.name(),
+            "completed",
+            "{mode:?}: {:?}",
+            o.summary.reason
         );
+        let e = &o.record.energy;
+        let cols = e.len() / o.record.times.len();
+        let e0 = e[3];
+        for r in 0..o.record.times.len() {
+            assert!(
+                e[r * cols + 3] <= e0 * (1.0 + 1e-9),
+                "total energy {} > {e0}",
+                e[r * cols + 3]
+            );
+        }
+        let it = o.summary.stats.newton_iterations;
+        eprintln!("{mode:?}: {it} Newton iterations in {} steps", o.summary.steps);
+        assert!(it <= 4 * o.summary.steps, "{mode:?}: {:?}", o.summary.stats);
     }
-    assert!(
-        o.summary.stats.newton_iterations <= 4 * o.summary.steps,
-        "{:?}",
-        o.summary.stats
-    );
     let s = simulate(
         &sc.system,
         sc.state.clone(),
