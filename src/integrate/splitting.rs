@@ -16,7 +16,9 @@
 //! composition is symmetric (second order), `|Pi|` (so `|L|`) is conserved to round-off by every
 //! rotation, and the energy of the free body stays bounded with no drift. The quaternion is
 //! renormalised by each turn. The gyroscopic torque, which the free rotation contains, is left out
-//! of the kicks (the "gyroscopic" term, when the system has one, is subtracted). With
+//! of the kicks (the "gyroscopic" term is subtracted). A system without that term
+//! (`[rigid] gyroscopic = "off"`, or one built without it) has no free turn either: its drift is
+//! the layout's exponential map at constant `Omega`, velocity Verlet on `dOmega/dt = J^-1 T`. With
 //! velocity-dependent forces (damping, drag) the second kick is implicit in the velocity,
 //! `v1 = v_half + h/2 M^-1 f(x1, v1)`, solved by [`RigidSplitting::SWEEPS`] fixed-point sweeps from
 //! `v_half` (each gains a factor `h/2 |dfdv|/m`, so the step stays of order 2 with damping, as
@@ -61,15 +63,17 @@ impl RigidSplitting {
     /// For `sys`; with `multipliers` the hard constraints add their force.
     pub fn new(sys: &System, multipliers: bool) -> Result<Self, StepError> {
         let l = &sys.layout;
+        let gyro_term = sys.forces.iter().position(|f| f.name() == "gyroscopic");
+        // without the gyroscopic term the system's rotation is `dOmega/dt = J^-1 T`: no free turn
         let bodies = (0..l.n_bodies())
-            .filter(|&b| l.kind(b) == BodyKind::Rigid && !l.is_fixed(b))
+            .filter(|&b| gyro_term.is_some() && l.kind(b) == BodyKind::Rigid && !l.is_fixed(b))
             .map(|b| (l.x_offset(b), l.v_offset(b)))
             .collect();
         Ok(RigidSplitting {
             dynamics: Dynamics::new(sys, multipliers)?,
             a: vec![0.0; sys.nv()],
             gyro: vec![0.0; sys.nv()],
-            gyro_term: sys.forces.iter().position(|f| f.name() == "gyroscopic"),
+            gyro_term,
             bodies,
             damped: sys
                 .forces
