@@ -81,6 +81,7 @@ pub mod output;
 pub mod particles;
 pub mod provenance;
 pub mod request;
+pub mod rigid;
 pub mod run;
 pub mod scene;
 #[doc(hidden)]

@@ -30,6 +30,7 @@ pub mod implicit;
 pub mod newton;
 pub mod pbd;
 pub mod rk;
+pub mod splitting;
 
 use crate::constraint::{ConstraintError, ConstraintSupport, Method};
 use crate::linalg::{LinalgError, SolveCounts, SolverSettings};
@@ -107,11 +108,13 @@ pub enum IntegratorKind {
     Xpbd,
     /// projective dynamics, local/global iterations of the backward Euler step
     ProjectiveDynamics,
+    /// Dullweber-Leimkuhler-McLachlan splitting for rigid bodies (Verlet for particles)
+    RigidSplitting,
 }
 
 impl IntegratorKind {
     /// Every integrator, in the order `stiffbench list` prints them.
-    pub const ALL: [IntegratorKind; 15] = [
+    pub const ALL: [IntegratorKind; 16] = [
         IntegratorKind::ExplicitEuler,
         IntegratorKind::SymplecticEuler,
         IntegratorKind::VelocityVerlet,
@@ -127,6 +130,7 @@ impl IntegratorKind {
         IntegratorKind::Radau5,
         IntegratorKind::Xpbd,
         IntegratorKind::ProjectiveDynamics,
+        IntegratorKind::RigidSplitting,
     ];
 
     /// Its static properties.
@@ -147,6 +151,7 @@ impl IntegratorKind {
             IntegratorKind::Radau5 => adaptive::radau::RADAU5,
             IntegratorKind::Xpbd => pbd::xpbd::XPBD,
             IntegratorKind::ProjectiveDynamics => pbd::projective::PROJECTIVE_DYNAMICS,
+            IntegratorKind::RigidSplitting => splitting::RIGID_SPLITTING,
         }
     }
 
@@ -219,12 +224,13 @@ impl IntegratorKind {
             K::ProjectiveDynamics => {
                 pbd::projective::Projective::new(sys, opts.pbd).map(|i| Box::new(i) as _)
             }
+            K::RigidSplitting => splitting::RigidSplitting::new(sys, mult).map(|i| Box::new(i) as _),
         }
     }
 }
 
 /// The integrators of the contract, in the order `stiffbench list` prints them.
-pub const INTEGRATORS: [IntegratorInfo; 15] = [
+pub const INTEGRATORS: [IntegratorInfo; 16] = [
     IntegratorKind::ExplicitEuler.info(),
     IntegratorKind::SymplecticEuler.info(),
     IntegratorKind::VelocityVerlet.info(),
@@ -240,6 +246,7 @@ pub const INTEGRATORS: [IntegratorInfo; 15] = [
     IntegratorKind::Radau5.info(),
     IntegratorKind::Xpbd.info(),
     IntegratorKind::ProjectiveDynamics.info(),
+    IntegratorKind::RigidSplitting.info(),
 ];
 
 /// Looks up an integrator by name.

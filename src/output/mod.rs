@@ -18,6 +18,7 @@
 //! - `topology.rs`: [`topology_of`], the lines and triangles of a system's force elements.
 
 pub mod age;
+pub mod bodies;
 pub mod folder;
 pub mod image;
 pub mod npy;

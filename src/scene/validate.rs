@@ -160,14 +160,20 @@ pub(crate) fn initial_length(a: usize, end: &End, particles: &[ParticleSpec]) ->
 }
 
 /// Checks every value of the scene document `doc` (overrides already applied).
+#[allow(dead_code)] // the entry point of scenes without rigid bodies (`validate_with` in scene::from_value)
 pub(crate) fn validate(doc: &Value) -> R<CheckedScene> {
+    validate_with(doc, false)
+}
+
+/// [`validate`], accepting a scene without particles when it has rigid bodies (`bodies`).
+pub(crate) fn validate_with(doc: &Value, bodies: bool) -> R<CheckedScene> {
     arrays_of_tables(doc)?;
     let raw = RawScene::from_value(doc, "")?;
     let dim = dimension(raw.dim)?;
     let gravity = gravity(raw.gravity.as_deref(), dim)?;
     let integrator = integrator(raw.integrator.as_ref())?;
     let emitters = raw.emitter.as_ref().is_some_and(|e| !e.is_empty());
-    let particles = particles(raw.particle.as_deref(), dim, emitters)?;
+    let particles = particles(raw.particle.as_deref(), dim, emitters || bodies)?;
     let springs = springs(raw.spring.as_deref(), &particles, dim)?;
     let drags = drags(raw.drag.as_deref())?;
     let fields = fields(raw.field.as_deref(), dim)?;
@@ -319,15 +325,15 @@ fn pbd_settings(r: &RawIntegrator) -> R<crate::integrate::pbd::PbdSettings> {
     Ok(s)
 }
 
-/// `[[particle]]`: at least one, unless the scene has emitters.
-fn particles(tables: Option<&[Value]>, dim: usize, emitters: bool) -> R<Vec<ParticleSpec>> {
+/// `[[particle]]`: at least one, unless the scene has emitters or rigid bodies (`others`).
+fn particles(tables: Option<&[Value]>, dim: usize, others: bool) -> R<Vec<ParticleSpec>> {
     let particles = tables
         .unwrap_or_default()
         .iter()
         .enumerate()
         .map(|(i, v)| particle(v, &element("particle", i), dim))
         .collect::<R<Vec<_>>>()?;
-    if particles.is_empty() && !emitters {
+    if particles.is_empty() && !others {
         return Err(Bad::new(
             "particle",
             "the scene has no particles: add at least one [[particle]] table",
