@@ -381,8 +381,9 @@ mod tests {
         }
         .mass_properties(3.0)
         .unwrap();
+        // the mesh's moments ascend; the box's edges grow, so its moments descend: axis a is edge 2 - a
         for a in 0..3 {
-            assert!(close(p.moments[a], want.moments[a], 1e-12), "{p:?}");
+            assert!(close(p.moments[a], want.moments[2 - a], 1e-12), "{p:?}");
         }
         let turn = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.4));
         let (v, t) = box_mesh(size, turn, [1.0, -2.0, 0.5]);
@@ -393,13 +394,13 @@ mod tests {
         assert!(close(shape.volume().unwrap(), 0.09, 1e-12));
         let p = shape.mass_properties(3.0).unwrap();
         for a in 0..3 {
-            assert!(close(p.moments[a], want.moments[a], 1e-10), "{p:?}");
+            assert!(close(p.moments[a], want.moments[2 - a], 1e-10), "{p:?}");
             assert!((p.centre[a] - [1.0, -2.0, 0.5][a]).abs() < 1e-12);
         }
         // the principal axes are the box's turned edges (up to sign)
         for a in 0..3 {
             let axis = p.axes * Vector3::ith(a, 1.0);
-            let edge = turn * Vector3::ith(a, 1.0);
+            let edge = turn * Vector3::ith(2 - a, 1.0);
             assert!((axis.dot(&edge).abs() - 1.0).abs() < 1e-10, "axis {a}");
         }
         // the parallel-axis theorem: the tensor about the origin is the centred one shifted
