@@ -26,6 +26,7 @@
 
 #[doc(hidden)]
 pub mod bench;
+pub mod bench_lj;
 pub mod constraint;
 pub mod contact;
 pub mod diagnostics;
@@ -37,6 +38,7 @@ pub mod limits;
 pub mod linalg;
 pub mod model;
 pub mod output;
+pub mod pair;
 pub mod provenance;
 pub mod run;
 pub mod scene;

@@ -188,6 +188,36 @@ enum Command {
     },
     /// List integrators, models and linear solvers
     List,
+    /// Benchmarks: `lj` is LAMMPS's bench/in.lj (peer: benches/peers/lammps_lj.sh); prints CSV
+    Bench {
+        /// which benchmark: lj
+        #[arg(value_parser = ["lj"])]
+        what: String,
+        /// fcc cells on each axis (20: 32 000 atoms)
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=400))]
+        cells: u64,
+        /// steps
+        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        steps: u64,
+        /// velocity seeds, one run each
+        #[arg(long, value_delimiter = ',', default_value = "87287")]
+        seeds: Vec<u64>,
+        /// rayon-parallel force (per-thread buffers)
+        #[arg(long)]
+        parallel: bool,
+    },
+}
+
+/// `stiffbench bench lj`: one CSV row per seed.
+fn bench_lj(cells: usize, steps: usize, seeds: &[u64], parallel: bool) -> Result<(), Failure> {
+    use stiffbench::bench_lj::{run_lj, LjBench, HEADER};
+    println!("{HEADER}");
+    for &seed in seeds {
+        let b = LjBench { cells, steps, seed, parallel };
+        let r = run_lj(&b).map_err(|m| Failure::Input(BadInput(format!("bench lj: {m}"))))?;
+        println!("{}", r.row(seed, steps));
+    }
+    Ok(())
 }
 
 /// Bad input: exit 2 with a message naming the file and key.
@@ -234,6 +264,13 @@ fn main() -> ExitCode {
             stiffbench::experiment::merge_with(&dirs, &out, force).map_err(Failure::from)
         }
         Some(Command::Run(args)) => run(&args),
+        Some(Command::Bench {
+            cells,
+            steps,
+            seeds,
+            parallel,
+            ..
+        }) => bench_lj(cells as usize, steps as usize, &seeds, parallel),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -202,6 +202,16 @@ impl System {
         self
     }
 
+    /// The version of the Jacobian pattern: the sum of the terms' pattern epochs (a pair force's
+    /// list builds; zero when every pattern is fixed). It only grows.
+    pub fn pattern_epoch(&self) -> u64 {
+        self.forces
+            .iter()
+            .filter_map(|t| t.jacobian())
+            .map(|j| j.pattern_epoch())
+            .fold(0u64, u64::wrapping_add)
+    }
+
     /// Number of velocity coordinates.
     pub fn nv(&self) -> usize {
         self.layout.nv()
@@ -369,6 +379,10 @@ impl crate::linalg::BlockStructure for System {
     #[inline]
     fn add_blocks(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
         self.add_jacobians(t, x, v, mode, sink);
+    }
+    #[inline]
+    fn pattern_epoch(&self) -> u64 {
+        self.pattern_epoch()
     }
 }
 

@@ -19,12 +19,15 @@
 //! - `chain.rs`: [`Chain`], a line of masses (hair);
 //! - `cloth.rs`: [`ClothGrid`], a rectangular grid, with its [`Plane`], [`Corner`] and
 //!   [`ClothPin`];
+//! - `crystal.rs`: [`crystal::Crystal`], fcc, bcc and sc lattices at a number density with
+//!   seeded thermal velocities (particles only: pair forces act on them, `crate::pair`);
 //! - `lattice.rs`: [`Lattice`], a 3D box of particles with braces and tetrahedra ([`TetSplit`]);
 //! - `obj.rs`: [`read_obj`] and [`parse_obj`], a triangle mesh from a Wavefront OBJ file
 //!   ([`ObjOptions`], [`ObjError`]).
 
 pub mod chain;
 pub mod cloth;
+pub mod crystal;
 pub mod lattice;
 pub mod obj;
 

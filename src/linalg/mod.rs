@@ -99,6 +99,12 @@ pub trait BlockStructure {
     fn blocks_symmetric(&self, mode: Self::Mode) -> bool;
     /// Adds every block at `(t, x, v)` to `sink`, in declared order.
     fn add_blocks(&self, t: f64, x: &[f64], v: &[f64], mode: Self::Mode, sink: &mut dyn JacobianSink);
+    /// The version of the block pattern ([`Self::declare_blocks`]): a matrix built at one epoch
+    /// is rebuilt before it is filled at another ([`ImplicitMatrix::is_current`]). Zero (the
+    /// default) for a fixed pattern.
+    fn pattern_epoch(&self) -> u64 {
+        0
+    }
 }
 
 pub(crate) const NONE: u32 = u32::MAX;
@@ -155,6 +161,8 @@ pub struct ImplicitMatrix {
     pub symmetric: bool,
     /// slot ranges of `block_slots` (in declared order) whose blocks assembly leaves out
     muted: Vec<(usize, usize)>,
+    /// the system's pattern epoch when the pattern was built ([`BlockStructure::pattern_epoch`])
+    pub epoch: u64,
 }
 
 impl ImplicitMatrix {
@@ -192,7 +200,14 @@ impl ImplicitMatrix {
             block_slots,
             symmetric: sys.blocks_symmetric(mode),
             muted: Vec::new(),
+            epoch: sys.pattern_epoch(),
         })
+    }
+
+    /// Whether the pattern is still `sys`'s (same pattern epoch); when not, the matrix (and any
+    /// symbolic factorization of it) must be built again before the next assembly.
+    pub fn is_current<S: BlockStructure + ?Sized>(&self, sys: &S) -> bool {
+        self.epoch == sys.pattern_epoch()
     }
 
     /// Leaves the blocks in the slot ranges `ranges` (sorted, disjoint; counted in declared

@@ -235,6 +235,13 @@ pub trait ForceJacobian {
     fn pattern(&self, block: &mut dyn FnMut(&[usize]));
     /// Adds the blocks at `(t, x, v)` in `mode`, one [`JacobianSink`] call per declared stencil.
     fn add_blocks(&self, t: f64, x: &[f64], v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink);
+    /// The version of the declared pattern: it changes when [`ForceJacobian::pattern`] would
+    /// declare other stencils (a pair force's list was rebuilt, `crate::pair`). Zero (the default)
+    /// for a term whose pattern is fixed when it is built. A matrix built at one epoch must be
+    /// rebuilt before it is filled at another.
+    fn pattern_epoch(&self) -> u64 {
+        0
+    }
 }
 
 /// The accessors derived from [`Force::declared`] and [`Force::jacobian`] (the names callers and

@@ -16,6 +16,8 @@
 //! - `deform.rs`: the generator and element tables (`[[chain]]`, `[[cloth]]`, `[[lattice]]`,
 //!   `[[mesh]]`, `[[area]]`, `[[volume]]`), expanded into particles before the core checks and
 //!   attached as force terms after the build;
+//! - `pairs.rs`: the particle-system tables (`[[pair]]`, `[box]`, `[[crystal]]`), crystals
+//!   expanded into particles first, pair forces attached after the build;
 //! - `generators.rs`: each generator table read, checked and built into a
 //!   [`crate::generate::Structure`] (one function per table);
 //! - `raw.rs`: the core tables as typed structs (the `table!` macro), `typed` for the generator
@@ -36,6 +38,7 @@ pub mod deform;
 pub mod formulation;
 mod generators;
 mod overrides;
+pub mod pairs;
 mod raw;
 mod validate;
 
@@ -236,6 +239,7 @@ fn one_line(message: &str) -> String {
 pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     // generators and element energies (deform.rs) expand into particles before the core checks
     let mut doc = doc.clone();
+    let pair_extras = pairs::expand(&mut doc, file)?;
     let extras = deform::expand(&mut doc, file)?;
     let spec = validate::validate(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     formulation::check_springs(&spec).map_err(|b| InputError::new(file, b.key, b.message))?;
@@ -246,6 +250,9 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
         let (terms, requests) = deform::attach(extras, &mut system, &state.x);
         counts.terms.extend(terms);
         own = requests;
+    }
+    if !pair_extras.is_empty() {
+        counts.terms.extend(pairs::attach(pair_extras, &mut system, &state.x));
     }
     formulation::plan(&spec, &mut system, springs, &own, &state.x);
     Ok(Scene {

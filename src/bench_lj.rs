@@ -1,0 +1,142 @@
+#![doc(hidden)]
+//! The LAMMPS LJ benchmark (its `bench/in.lj`), built as LAMMPS builds it, so that stiffbench
+//! can be timed against `lmp` on the same problem (`stiffbench bench lj`, peer
+//! `benches/peers/lammps_lj.sh`).
+//!
+//! ```text
+//! fcc lattice at number density 0.8442 (a = 1.6796), n^3 cells (n = 20: 32 000 atoms), mass 1
+//! periodic box n a on each axis, Lennard-Jones epsilon = sigma = 1, cutoff 2.5 (not shifted)
+//! Verlet list skin 0.3 (LAMMPS's `neighbor 0.3 bin`; we rebuild on a half-skin move, LAMMPS
+//!   every 20 steps without a check)
+//! velocities at kT = 1.44 (our generator: LAMMPS's numbers cannot be reproduced, only their
+//!   statistics), velocity-verlet (LAMMPS's `fix nve`) at dt = 0.005 for 100 steps
+//! energies every 10 steps (LAMMPS's `thermo 10`), inside the timed loop as in LAMMPS's
+//! ```
+
+use crate::generate::crystal::{Crystal, CrystalKind};
+use crate::integrate::{IntegratorKind, Options};
+use crate::pair::{LennardJones, NeighborList, PairForce, PeriodicBox, DEFAULT_SKIN};
+use crate::state::{Layout, State};
+use crate::system::{Energies, Mass, System};
+
+/// The benchmark's settings.
+#[derive(Clone, Copy, Debug)]
+pub struct LjBench {
+    /// fcc cells on each axis (20: 32 000 atoms)
+    pub cells: usize,
+    /// steps (100)
+    pub steps: usize,
+    /// velocity seed
+    pub seed: u64,
+    /// rayon-parallel force
+    pub parallel: bool,
+}
+
+/// One run's figures (per atom, LJ units), as the peer script prints them.
+#[derive(Clone, Copy, Debug)]
+pub struct LjResult {
+    /// atoms
+    pub atoms: usize,
+    /// E_pair per atom at t = 0
+    pub epair0: f64,
+    /// temperature `2 KE / (3 N - 3)` after the last step
+    pub temp_end: f64,
+    /// total energy per atom at t = 0 and after the last step
+    pub etotal0: f64,
+    /// total energy per atom after the last step
+    pub etotal_end: f64,
+    /// max |E(t) - E(0)| per atom over the records every 10 steps
+    pub max_abs_drift: f64,
+    /// the step loop's wall time (s)
+    pub loop_s: f64,
+    /// list rebuilds during the loop
+    pub rebuilds: u64,
+}
+
+/// The benchmark's system and initial state: `cells^3` fcc cells in a periodic box.
+pub fn lj_system(cells: usize, seed: u64, parallel: bool) -> Result<(System, State), String> {
+    let crystal = Crystal {
+        kind: CrystalKind::Fcc,
+        cells: [cells; 3],
+        density: 0.8442,
+        mass: 1.0,
+        temperature: Some(1.44),
+        seed,
+    };
+    let built = crystal.build(0.0)?;
+    let n = built.x.len() / 3;
+    let pbox = PeriodicBox {
+        size: built.extent,
+        periodic: [true; 3],
+    };
+    let list = NeighborList::new(3, 2.5, DEFAULT_SKIN, Some(pbox)).map_err(|e| e.to_string())?;
+    let law = LennardJones::new(1.0, 1.0, 2.5, false);
+    let force = PairForce::new("lennard-jones", law, 3, n, list, &built.x, parallel);
+    let fixed = vec![false; n];
+    let sys = System::new(
+        Layout::particles(3, fixed.clone()),
+        Mass::particles(3, &vec![1.0; n], &fixed),
+        vec![Box::new(force)],
+    );
+    Ok((sys, State { t: 0.0, x: built.x, v: built.v }))
+}
+
+/// Runs the benchmark.
+pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
+    let (sys, mut state) = lj_system(b.cells, b.seed, b.parallel)?;
+    let n = state.x.len() / 3;
+    let mut integ = IntegratorKind::VelocityVerlet
+        .make(&sys, &Options::default())
+        .map_err(|e| e.to_string())?;
+    let mut e = Energies::default();
+    sys.energies(&state.x, &state.v, &mut e);
+    let (epair0, etotal0) = (e.potential() / n as f64, e.total() / n as f64);
+    let rebuilds0 = pair_rebuilds(&sys);
+    let mut drift: f64 = 0.0;
+    let start = std::time::Instant::now();
+    for step in 1..=b.steps {
+        integ.step(&sys, &mut state, 0.005).map_err(|e| e.to_string())?;
+        if step % 10 == 0 || step == b.steps {
+            sys.energies(&state.x, &state.v, &mut e);
+            drift = drift.max((e.total() / n as f64 - etotal0).abs());
+        }
+    }
+    let loop_s = start.elapsed().as_secs_f64();
+    sys.energies(&state.x, &state.v, &mut e);
+    Ok(LjResult {
+        atoms: n,
+        epair0,
+        temp_end: 2.0 * e.kinetic / (3 * n - 3) as f64,
+        etotal0,
+        etotal_end: e.total() / n as f64,
+        max_abs_drift: drift,
+        loop_s,
+        rebuilds: pair_rebuilds(&sys) - rebuilds0,
+    })
+}
+
+/// List builds so far (the system's pattern epoch: one a build).
+fn pair_rebuilds(sys: &System) -> u64 {
+    sys.pattern_epoch()
+}
+
+/// The CSV header of [`LjResult::row`] (the peer script's columns, then ours).
+pub const HEADER: &str = "seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms,rebuilds";
+
+impl LjResult {
+    /// One CSV row.
+    pub fn row(&self, seed: u64, steps: usize) -> String {
+        format!(
+            "{seed},{},{:.7},{:.6},{:.7},{:.7},{:.3e},{:.4},{:.3},{}",
+            self.atoms,
+            self.epair0,
+            self.temp_end,
+            self.etotal0,
+            self.etotal_end,
+            self.max_abs_drift,
+            self.loop_s,
+            1e3 * self.loop_s / steps.max(1) as f64,
+            self.rebuilds
+        )
+    }
+}

@@ -1,0 +1,348 @@
+//! A pair potential as a force term: the sum of a [`PairLaw`] over the pairs of a
+//! [`NeighborList`], with its Jacobian on the list's pattern.
+//!
+//! ```text
+//! U = sum over pairs i < j with r_ij < r_c of U(r_ij)
+//! f_i += g d_ij,  f_j -= g d_ij                 (one pass over the half list: Newton's third law)
+//! dfdx block of (i, j) = [[B, -B], [-B, B]],    B = g I + ((-U'' - g)/r^2) d d^T (the law's file)
+//! projected: -B replaced by max(0, U'') u u^T + max(0, -g) (I - u u^T)
+//! ```
+//! The list is refreshed inside [`Force::add_force`] and [`Force::potential`] when a particle
+//! has moved half the skin (a named rebuild, the only place that may allocate, and only when the
+//! list grows). The Jacobian declares one block per listed pair and fills the same list, so its
+//! pattern changes exactly when the list is rebuilt: [`ForceJacobian::pattern_epoch`] says when,
+//! and the implicit integrators rebuild their matrix then.
+//!
+//! The potential is computed in the same pass as the force and kept with a copy of the positions,
+//! so the energy of the state the integrator just evaluated costs a comparison, not a second pass.
+//!
+//! Parallel force (`parallel`): the particles are split into as many ranges as rayon has threads
+//! (balanced by pair counts), each range accumulates into its own force buffer (the half list
+//! writes to `j` of other ranges), then the buffers are summed. The buffers are allocated once.
+
+use super::neighbors::NeighborList;
+use super::PairLaw;
+use crate::model::{Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness};
+use std::sync::Mutex;
+
+/// What the force keeps between evaluations.
+struct Cache {
+    list: NeighborList,
+    active: Option<Vec<bool>>,
+    /// positions less their wrap offsets, refreshed at each evaluation
+    xw: Vec<f64>,
+    /// the positions and potential of the last force evaluation
+    last_x: Vec<f64>,
+    last_u: f64,
+    /// per-thread force buffers and range bounds of the parallel force
+    buffers: Vec<Vec<f64>>,
+    bounds: Vec<usize>,
+    rebuilds: u64,
+}
+
+/// The sum of a pair law over all pairs closer than its cutoff.
+pub struct PairForce<L: PairLaw> {
+    name: String,
+    law: L,
+    dim: usize,
+    n: usize,
+    parallel: bool,
+    cache: Mutex<Cache>,
+}
+
+impl<L: PairLaw> PairForce<L> {
+    /// The pair force of `law` on the first `n` particles (`dim` coordinates each, the first
+    /// `n dim` of `x`), its list built at `x`.
+    pub fn new(name: &str, law: L, dim: usize, n: usize, list: NeighborList, x: &[f64], parallel: bool) -> Self {
+        let x = &x[..(n * dim).min(x.len())];
+        let threads = if parallel { rayon::current_num_threads().max(1) } else { 1 };
+        let mut cache = Cache {
+            list,
+            active: None,
+            xw: vec![0.0; n * dim],
+            last_x: Vec::with_capacity(n * dim),
+            last_u: 0.0,
+            buffers: if threads > 1 { vec![vec![0.0; n * dim]; threads] } else { Vec::new() },
+            bounds: Vec::with_capacity(threads + 1),
+            rebuilds: 0,
+        };
+        cache.list.build(x, None);
+        PairForce {
+            name: name.to_string(),
+            law,
+            dim,
+            n,
+            parallel: threads > 1,
+            cache: Mutex::new(cache),
+        }
+    }
+
+    /// Sets the particles that take part (all when `None`); the list is rebuilt at the next
+    /// evaluation.
+    pub fn set_active(&self, active: Option<&[bool]>) {
+        let mut c = self.lock();
+        c.active = active.map(<[bool]>::to_vec);
+        c.last_x.clear();
+        c.list.invalidate();
+    }
+
+    /// How many times the list was rebuilt after the first build.
+    pub fn rebuilds(&self) -> u64 {
+        self.lock().rebuilds
+    }
+
+    /// Number of pairs in the current list.
+    pub fn listed_pairs(&self) -> usize {
+        self.lock().list.pairs()
+    }
+
+    /// The pairs `(i, j)`, `i < j`, of the current list closer than the cutoff at `x` (for tests).
+    pub fn close_pairs(&self, x: &[f64]) -> Vec<(usize, usize)> {
+        let mut c = self.lock();
+        self.refresh(&mut c, x);
+        let rc2 = self.law.cutoff().powi(2);
+        let mut out = Vec::new();
+        let d = self.dim;
+        for i in 0..self.n {
+            for k in c.list.start[i] as usize..c.list.start[i + 1] as usize {
+                let j = c.list.nbr[k] as usize;
+                let s = c.list.shift(c.list.img[k]);
+                let r2: f64 = (0..d).map(|a| (c.xw[i * d + a] - c.xw[j * d + a] + s[a]).powi(2)).sum();
+                if r2 < rc2 {
+                    out.push((i, j));
+                }
+            }
+        }
+        out
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Cache> {
+        self.cache.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Rebuilds the list when needed and refreshes the wrapped positions.
+    fn refresh(&self, c: &mut Cache, x: &[f64]) {
+        let x = &x[..(self.n * self.dim).min(x.len())];
+        if c.list.needs_rebuild(x) {
+            let Cache { list, active, .. } = &mut *c;
+            list.build(x, active.as_deref());
+            c.rebuilds += 1;
+        }
+        let c = &mut *c;
+        for ((w, xi), o) in c.xw.iter_mut().zip(x).zip(&c.list.wrap) {
+            *w = xi - o;
+        }
+    }
+
+    /// Energy and force (`f += `) over the particles `lo..hi`.
+    fn accumulate(&self, list: &NeighborList, xw: &[f64], lo: usize, hi: usize, f: &mut [f64]) -> f64 {
+        match self.dim {
+            3 => kernel::<L, 3>(&self.law, list, xw, lo, hi, f),
+            _ => kernel::<L, 2>(&self.law, list, xw, lo, hi, f),
+        }
+    }
+
+    fn energy_and_force(&self, c: &mut Cache, x: &[f64], f: Option<&mut [f64]>) -> f64 {
+        self.refresh(c, x);
+        let Some(f) = f else {
+            let mut scratch = std::mem::take(&mut c.buffers);
+            let u = if let Some(b) = scratch.first_mut() {
+                b.iter_mut().for_each(|e| *e = 0.0);
+                self.accumulate(&c.list, &c.xw, 0, self.n, b)
+            } else {
+                let mut tmp = vec![0.0; self.n * self.dim];
+                self.accumulate(&c.list, &c.xw, 0, self.n, &mut tmp)
+            };
+            c.buffers = scratch;
+            return u;
+        };
+        if !self.parallel {
+            return self.accumulate(&c.list, &c.xw, 0, self.n, f);
+        }
+        self.parallel_force(c, f)
+    }
+
+    fn parallel_force(&self, c: &mut Cache, f: &mut [f64]) -> f64 {
+        use rayon::prelude::*;
+        let Cache { list, xw, buffers, bounds, .. } = c;
+        let t = buffers.len();
+        bounds.clear();
+        bounds.push(0);
+        let total = list.pairs().max(1);
+        let mut i = 0;
+        for k in 1..t {
+            let target = (total * k / t) as u32;
+            while i < self.n && list.start[i] < target {
+                i += 1;
+            }
+            bounds.push(i);
+        }
+        bounds.push(self.n);
+        let (list, xw, bounds) = (&*list, &*xw, &*bounds);
+        let u: f64 = buffers
+            .par_iter_mut()
+            .enumerate()
+            .map(|(k, b)| {
+                b.iter_mut().for_each(|e| *e = 0.0);
+                self.accumulate(list, xw, bounds[k], bounds[k + 1], b)
+            })
+            .sum();
+        let chunk = f.len().div_ceil(t).max(1);
+        let bufs = &*buffers;
+        f.par_chunks_mut(chunk).enumerate().for_each(|(k, fc)| {
+            let (off, len) = (k * chunk, fc.len());
+            for b in bufs {
+                for (e, v) in fc.iter_mut().zip(&b[off..off + len]) {
+                    *e += v;
+                }
+            }
+        });
+        u
+    }
+}
+
+/// The force loop over the half list for particles `lo..hi` (`D` the dimension); returns the
+/// energy of those pairs.
+#[inline]
+fn kernel<L: PairLaw, const D: usize>(law: &L, list: &NeighborList, xw: &[f64], lo: usize, hi: usize, f: &mut [f64]) -> f64 {
+    let rc2 = law.cutoff() * law.cutoff();
+    let mut u = 0.0;
+    for i in lo..hi {
+        let mut xi = [0.0; D];
+        xi.copy_from_slice(&xw[i * D..i * D + D]);
+        let mut fi = [0.0; D];
+        let (s, e) = (list.start[i] as usize, list.start[i + 1] as usize);
+        for (&j, &c) in list.nbr[s..e].iter().zip(&list.img[s..e]) {
+            let j = j as usize;
+            let sh = list.shift(c);
+            let mut d = [0.0; D];
+            let mut r2 = 0.0;
+            for a in 0..D {
+                d[a] = xi[a] - xw[j * D + a] + sh[a];
+                r2 += d[a] * d[a];
+            }
+            if r2 < rc2 {
+                let (ui, g) = law.energy_force(r2);
+                u += ui;
+                for a in 0..D {
+                    fi[a] += g * d[a];
+                    f[j * D + a] -= g * d[a];
+                }
+            }
+        }
+        for a in 0..D {
+            f[i * D + a] += fi[a];
+        }
+    }
+    u
+}
+
+crate::model::derived_accessors!([L: PairLaw] PairForce<L>);
+
+impl<L: PairLaw> Force for PairForce<L> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    /// One element per particle; conservative, no velocity dependence, symmetric blocks.
+    fn declared(&self) -> ForceDecl {
+        ForceDecl {
+            elements: self.n,
+            variational: true,
+            velocity_dependent: false,
+            symmetric_exact: true,
+            symmetric_projected: true,
+        }
+    }
+    fn add_force(&self, _t: f64, x: &[f64], _v: &[f64], f: &mut [f64]) {
+        let mut c = self.lock();
+        let u = self.energy_and_force(&mut c, x, Some(f));
+        c.last_x.clear();
+        c.last_x.extend_from_slice(&x[..(self.n * self.dim).min(x.len())]);
+        c.last_u = u;
+    }
+    fn potential(&self, x: &[f64]) -> Option<f64> {
+        let mut c = self.lock();
+        if c.last_x.as_slice() == &x[..(self.n * self.dim).min(x.len())] {
+            return Some(c.last_u);
+        }
+        Some(self.energy_and_force(&mut c, x, None))
+    }
+    fn jacobian(&self) -> Option<&dyn ForceJacobian> {
+        Some(self)
+    }
+}
+
+impl<L: PairLaw> ForceJacobian for PairForce<L> {
+    /// One `[i, j]` block per pair of the current list.
+    fn pattern(&self, block: &mut dyn FnMut(&[usize])) {
+        let c = self.lock();
+        let d = self.dim;
+        let mut dofs = [0usize; 6];
+        for i in 0..self.n {
+            for &j in &c.list.nbr[c.list.start[i] as usize..c.list.start[i + 1] as usize] {
+                for a in 0..d {
+                    dofs[a] = i * d + a;
+                    dofs[d + a] = j as usize * d + a;
+                }
+                block(&dofs[..2 * d]);
+            }
+        }
+    }
+    /// The blocks of the pairs of the current list (zero beyond the cutoff), as declared; the list
+    /// is not rebuilt here (the force evaluation before it did, and changed the epoch).
+    fn add_blocks(&self, _t: f64, x: &[f64], _v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
+        let mut guard = self.lock();
+        let c = &mut *guard;
+        for ((w, xi), o) in c.xw.iter_mut().zip(x).zip(&c.list.wrap) {
+            *w = xi - o;
+        }
+        let d = self.dim;
+        let rc2 = self.law.cutoff().powi(2);
+        let mut dofs = [0usize; 6];
+        for i in 0..self.n {
+            let (s, e) = (c.list.start[i] as usize, c.list.start[i + 1] as usize);
+            for k in s..e {
+                let j = c.list.nbr[k] as usize;
+                let sh = c.list.shift(c.list.img[k]);
+                let mut dv = [0.0; 3];
+                for a in 0..d {
+                    dofs[a] = i * d + a;
+                    dofs[d + a] = j * d + a;
+                    dv[a] = c.xw[i * d + a] - c.xw[j * d + a] + sh[a];
+                }
+                let r2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2];
+                let b = if r2 < rc2 && r2 > 0.0 {
+                    pair_block(&self.law, &dv, r2, mode)
+                } else {
+                    [0.0; 9]
+                };
+                sink.add_pair_block(&dofs[..2 * d], &b, None);
+            }
+        }
+    }
+    fn pattern_epoch(&self) -> u64 {
+        self.lock().list.epoch()
+    }
+}
+
+/// The block `B = d f_i / d x_i` of one pair at `d` (`r2 = |d|^2 > 0`, inside the cutoff), in
+/// `mode` (row-major, stride 3).
+pub fn pair_block<L: PairLaw>(law: &L, d: &[f64; 3], r2: f64, mode: Stiffness) -> [f64; 9] {
+    let (g, upp) = law.curvature(r2);
+    // B = alpha I + beta u u^T with u = d / r
+    let (alpha, beta) = if mode.is_projected() {
+        // K = max(0, U'') u u^T + max(0, -g) (I - u u^T), B = -K
+        let across = (-g).max(0.0);
+        (-across, -upp.max(0.0) + across)
+    } else {
+        (g, -upp - g)
+    };
+    let mut b = [0.0; 9];
+    for p in 0..3 {
+        for q in 0..3 {
+            b[p * 3 + q] = beta * d[p] * d[q] / r2 + if p == q { alpha } else { 0.0 };
+        }
+    }
+    b
+}
+
