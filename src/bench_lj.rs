@@ -49,8 +49,28 @@ pub struct LjResult {
     pub max_abs_drift: f64,
     /// the step loop's wall time (s)
     pub loop_s: f64,
+    /// the step loop's processor time, all threads (s; `None` where the platform has no clock)
+    pub loop_cpu_s: Option<f64>,
     /// list rebuilds during the loop
     pub rebuilds: u64,
+}
+
+/// The process's processor time (s), all threads: on a shared machine the loop's own cost.
+fn cpu_time() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec; the call only writes it
+        let ok = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) } == 0;
+        ok.then(|| ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
 }
 
 /// The benchmark's system and initial state: `cells^3` fcc cells in a periodic box.
@@ -78,7 +98,14 @@ pub fn lj_system(cells: usize, seed: u64, parallel: bool) -> Result<(System, Sta
         Mass::particles(3, &vec![1.0; n], &fixed),
         vec![Box::new(force)],
     );
-    Ok((sys, State { t: 0.0, x: built.x, v: built.v }))
+    Ok((
+        sys,
+        State {
+            t: 0.0,
+            x: built.x,
+            v: built.v,
+        },
+    ))
 }
 
 /// Runs the benchmark.
@@ -93,7 +120,7 @@ pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
     let (epair0, etotal0) = (e.potential() / n as f64, e.total() / n as f64);
     let rebuilds0 = pair_rebuilds(&sys);
     let mut drift: f64 = 0.0;
-    let start = std::time::Instant::now();
+    let (start, cpu0) = (std::time::Instant::now(), cpu_time());
     for step in 1..=b.steps {
         integ.step(&sys, &mut state, 0.005).map_err(|e| e.to_string())?;
         if step % 10 == 0 || step == b.steps {
@@ -102,6 +129,7 @@ pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
         }
     }
     let loop_s = start.elapsed().as_secs_f64();
+    let loop_cpu_s = cpu_time().zip(cpu0).map(|(a, b)| a - b);
     sys.energies(&state.x, &state.v, &mut e);
     Ok(LjResult {
         atoms: n,
@@ -111,6 +139,7 @@ pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
         etotal_end: e.total() / n as f64,
         max_abs_drift: drift,
         loop_s,
+        loop_cpu_s,
         rebuilds: pair_rebuilds(&sys) - rebuilds0,
     })
 }
@@ -121,13 +150,14 @@ fn pair_rebuilds(sys: &System) -> u64 {
 }
 
 /// The CSV header of [`LjResult::row`] (the peer script's columns, then ours).
-pub const HEADER: &str = "seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms,rebuilds";
+pub const HEADER: &str =
+    "seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms,cpu_step_ms,builds";
 
 impl LjResult {
     /// One CSV row.
     pub fn row(&self, seed: u64, steps: usize) -> String {
         format!(
-            "{seed},{},{:.7},{:.6},{:.7},{:.7},{:.3e},{:.4},{:.3},{}",
+            "{seed},{},{:.7},{:.6},{:.7},{:.7},{:.3e},{:.4},{:.3},{},{}",
             self.atoms,
             self.epair0,
             self.temp_end,
@@ -136,6 +166,8 @@ impl LjResult {
             self.max_abs_drift,
             self.loop_s,
             1e3 * self.loop_s / steps.max(1) as f64,
+            self.loop_cpu_s
+                .map_or("".into(), |c| format!("{:.3}", 1e3 * c / steps.max(1) as f64)),
             self.rebuilds
         )
     }

@@ -6,9 +6,11 @@
 # Writes in.lj (bench/in.lj with the cell count, the seed and `thermo 10`) into a scratch folder,
 # runs `lmp` (Debian: `apt-get install -y lammps`) on one process and one thread, and prints one
 # CSV row per seed:
-#   seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms
+#   seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms,cpu_step_ms,builds
 # (per-atom LJ units; max_abs_drift is max |E(t) - E(0)| per atom over the thermo rows every 10
-# steps; step_ms is LAMMPS's "Loop time" over 100 steps).
+# steps; step_ms is LAMMPS's "Loop time" over 100 steps, cpu_step_ms the same times its "% CPU
+# use" (the loop's processor time, what a shared machine leaves comparable); builds its
+# "Neighbor list builds"). The same columns as `stiffbench bench lj` prints.
 set -euo pipefail
 CELLS=${1:-20}
 shift || true
@@ -17,7 +19,7 @@ SEEDS=("$@")
 LMP=${LMP:-lmp}
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
-echo "seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms"
+echo "seed,atoms,epair0,temp100,etotal0,etotal100,max_abs_drift,loop_s,step_ms,cpu_step_ms,builds"
 for SEED in "${SEEDS[@]}"; do
   cat > "$WORK/in.lj" <<IN
 # 3d Lennard-Jones melt (LAMMPS bench/in.lj; thermo every 10 steps)
@@ -42,7 +44,7 @@ IN
 import sys, re
 log, seed = sys.argv[1], sys.argv[2]
 lines = open(log).read().splitlines()
-rows, atoms, loop = [], None, None
+rows, atoms, loop, cpu, builds = [], None, None, 100.0, ""
 i = 0
 while i < len(lines):
     l = lines[i]
@@ -56,9 +58,15 @@ while i < len(lines):
     m = re.match(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", l)
     if m:
         loop, steps, atoms = float(m.group(1)), int(m.group(2)), int(m.group(3))
+    m = re.match(r"\s*([0-9.]+)% CPU use", l)
+    if m:
+        cpu = float(m.group(1))
+    m = re.match(r"Neighbor list builds = (\d+)", l)
+    if m:
+        builds = m.group(1)
     i += 1
 e0 = rows[0]["TotEng"]
 drift = max(abs(r["TotEng"] - e0) for r in rows)
-print(f"{seed},{atoms},{rows[0]['E_pair']:.7f},{rows[-1]['Temp']:.6f},{e0:.7f},{rows[-1]['TotEng']:.7f},{drift:.3e},{loop:.4f},{1e3*loop/steps:.3f}")
+print(f"{seed},{atoms},{rows[0]['E_pair']:.7f},{rows[-1]['Temp']:.6f},{e0:.7f},{rows[-1]['TotEng']:.7f},{drift:.3e},{loop:.4f},{1e3*loop/steps:.3f},{1e3*loop*cpu/100/steps:.3f},{builds}")
 PY
 done

@@ -53,16 +53,32 @@ pub struct PairForce<L: PairLaw> {
 impl<L: PairLaw> PairForce<L> {
     /// The pair force of `law` on the first `n` particles (`dim` coordinates each, the first
     /// `n dim` of `x`), its list built at `x`.
-    pub fn new(name: &str, law: L, dim: usize, n: usize, list: NeighborList, x: &[f64], parallel: bool) -> Self {
+    pub fn new(
+        name: &str,
+        law: L,
+        dim: usize,
+        n: usize,
+        list: NeighborList,
+        x: &[f64],
+        parallel: bool,
+    ) -> Self {
         let x = &x[..(n * dim).min(x.len())];
-        let threads = if parallel { rayon::current_num_threads().max(1) } else { 1 };
+        let threads = if parallel {
+            rayon::current_num_threads().max(1)
+        } else {
+            1
+        };
         let mut cache = Cache {
             list,
             active: None,
             xw: vec![0.0; n * dim],
             last_x: Vec::with_capacity(n * dim),
             last_u: 0.0,
-            buffers: if threads > 1 { vec![vec![0.0; n * dim]; threads] } else { Vec::new() },
+            buffers: if threads > 1 {
+                vec![vec![0.0; n * dim]; threads]
+            } else {
+                Vec::new()
+            },
             bounds: Vec::with_capacity(threads + 1),
             rebuilds: 0,
         };
@@ -96,24 +112,33 @@ impl<L: PairLaw> PairForce<L> {
         self.lock().list.pairs()
     }
 
-    /// The pairs `(i, j)`, `i < j`, of the current list closer than the cutoff at `x` (for tests).
+    /// The pairs `(i, j)`, `i < j`, of the current list closer than the cutoff at `x`, sorted
+    /// (for tests).
     pub fn close_pairs(&self, x: &[f64]) -> Vec<(usize, usize)> {
         let mut c = self.lock();
         self.refresh(&mut c, x);
         let rc2 = self.law.cutoff().powi(2);
-        let mut out = Vec::new();
         let d = self.dim;
-        for i in 0..self.n {
-            for k in c.list.start[i] as usize..c.list.start[i + 1] as usize {
-                let j = c.list.nbr[k] as usize;
-                let s = c.list.shift(c.list.img[k]);
-                let r2: f64 = (0..d).map(|a| (c.xw[i * d + a] - c.xw[j * d + a] + s[a]).powi(2)).sum();
-                if r2 < rc2 {
-                    out.push((i, j));
-                }
-            }
-        }
+        let mut out: Vec<(usize, usize)> = c
+            .list
+            .iter_pairs()
+            .filter(|&(i, j, code)| {
+                let s = c.list.shift(code);
+                let r2: f64 = (0..d)
+                    .map(|a| (c.xw[i * d + a] - c.xw[j * d + a] + s[a]).powi(2))
+                    .sum();
+                r2 < rc2
+            })
+            .map(|(i, j, _)| (i.min(j), i.max(j)))
+            .collect();
+        out.sort_unstable();
         out
+    }
+
+    /// Candidate distances computed by the list builds so far, and the number of builds.
+    pub fn build_work(&self) -> (u64, u64) {
+        let c = self.lock();
+        (c.list.checked(), c.list.epoch())
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Cache> {
@@ -134,7 +159,7 @@ impl<L: PairLaw> PairForce<L> {
         }
     }
 
-    /// Energy and force (`f += `) over the particles `lo..hi`.
+    /// Energy and force (`f += `) over the rows `lo..hi` of the list.
     fn accumulate(&self, list: &NeighborList, xw: &[f64], lo: usize, hi: usize, f: &mut [f64]) -> f64 {
         match self.dim {
             3 => kernel::<L, 3>(&self.law, list, xw, lo, hi, f),
@@ -148,36 +173,43 @@ impl<L: PairLaw> PairForce<L> {
             let mut scratch = std::mem::take(&mut c.buffers);
             let u = if let Some(b) = scratch.first_mut() {
                 b.iter_mut().for_each(|e| *e = 0.0);
-                self.accumulate(&c.list, &c.xw, 0, self.n, b)
+                self.accumulate(&c.list, &c.xw, 0, c.list.rows.len(), b)
             } else {
                 let mut tmp = vec![0.0; self.n * self.dim];
-                self.accumulate(&c.list, &c.xw, 0, self.n, &mut tmp)
+                self.accumulate(&c.list, &c.xw, 0, c.list.rows.len(), &mut tmp)
             };
             c.buffers = scratch;
             return u;
         };
         if !self.parallel {
-            return self.accumulate(&c.list, &c.xw, 0, self.n, f);
+            return self.accumulate(&c.list, &c.xw, 0, c.list.rows.len(), f);
         }
         self.parallel_force(c, f)
     }
 
     fn parallel_force(&self, c: &mut Cache, f: &mut [f64]) -> f64 {
         use rayon::prelude::*;
-        let Cache { list, xw, buffers, bounds, .. } = c;
+        let Cache {
+            list,
+            xw,
+            buffers,
+            bounds,
+            ..
+        } = c;
         let t = buffers.len();
         bounds.clear();
         bounds.push(0);
         let total = list.pairs().max(1);
-        let mut i = 0;
+        let rows = list.rows.len();
+        let mut r = 0;
         for k in 1..t {
             let target = (total * k / t) as u32;
-            while i < self.n && list.start[i] < target {
-                i += 1;
+            while r < rows && list.start[r] < target {
+                r += 1;
             }
-            bounds.push(i);
+            bounds.push(r);
         }
-        bounds.push(self.n);
+        bounds.push(rows);
         let (list, xw, bounds) = (&*list, &*xw, &*bounds);
         let u: f64 = buffers
             .par_iter_mut()
@@ -201,32 +233,41 @@ impl<L: PairLaw> PairForce<L> {
     }
 }
 
-/// The force loop over the half list for particles `lo..hi` (`D` the dimension); returns the
+/// The force loop over the rows `lo..hi` of the half list (`D` the dimension); returns the
 /// energy of those pairs.
 #[inline]
-fn kernel<L: PairLaw, const D: usize>(law: &L, list: &NeighborList, xw: &[f64], lo: usize, hi: usize, f: &mut [f64]) -> f64 {
+fn kernel<L: PairLaw, const D: usize>(
+    law: &L,
+    list: &NeighborList,
+    xw: &[f64],
+    lo: usize,
+    hi: usize,
+    f: &mut [f64],
+) -> f64 {
     let rc2 = law.cutoff() * law.cutoff();
     let mut u = 0.0;
-    for i in lo..hi {
-        let mut xi = [0.0; D];
-        xi.copy_from_slice(&xw[i * D..i * D + D]);
+    for r in lo..hi {
+        let i = list.rows[r] as usize;
+        let xi: [f64; D] = xw[i * D..i * D + D].try_into().unwrap_or([0.0; D]);
         let mut fi = [0.0; D];
-        let (s, e) = (list.start[i] as usize, list.start[i + 1] as usize);
+        let (s, e) = (list.start[r] as usize, list.start[r + 1] as usize);
         for (&j, &c) in list.nbr[s..e].iter().zip(&list.img[s..e]) {
             let j = j as usize;
             let sh = list.shift(c);
+            let xj = &xw[j * D..j * D + D];
             let mut d = [0.0; D];
             let mut r2 = 0.0;
             for a in 0..D {
-                d[a] = xi[a] - xw[j * D + a] + sh[a];
+                d[a] = xi[a] - xj[a] + sh[a];
                 r2 += d[a] * d[a];
             }
             if r2 < rc2 {
                 let (ui, g) = law.energy_force(r2);
                 u += ui;
+                let fj = &mut f[j * D..j * D + D];
                 for a in 0..D {
                     fi[a] += g * d[a];
-                    f[j * D + a] -= g * d[a];
+                    fj[a] -= g * d[a];
                 }
             }
         }
@@ -278,14 +319,12 @@ impl<L: PairLaw> ForceJacobian for PairForce<L> {
         let c = self.lock();
         let d = self.dim;
         let mut dofs = [0usize; 6];
-        for i in 0..self.n {
-            for &j in &c.list.nbr[c.list.start[i] as usize..c.list.start[i + 1] as usize] {
-                for a in 0..d {
-                    dofs[a] = i * d + a;
-                    dofs[d + a] = j as usize * d + a;
-                }
-                block(&dofs[..2 * d]);
+        for (i, j, _) in c.list.iter_pairs() {
+            for a in 0..d {
+                dofs[a] = i * d + a;
+                dofs[d + a] = j * d + a;
             }
+            block(&dofs[..2 * d]);
         }
     }
     /// The blocks of the pairs of the current list (zero beyond the cutoff), as declared; the list
@@ -299,25 +338,21 @@ impl<L: PairLaw> ForceJacobian for PairForce<L> {
         let d = self.dim;
         let rc2 = self.law.cutoff().powi(2);
         let mut dofs = [0usize; 6];
-        for i in 0..self.n {
-            let (s, e) = (c.list.start[i] as usize, c.list.start[i + 1] as usize);
-            for k in s..e {
-                let j = c.list.nbr[k] as usize;
-                let sh = c.list.shift(c.list.img[k]);
-                let mut dv = [0.0; 3];
-                for a in 0..d {
-                    dofs[a] = i * d + a;
-                    dofs[d + a] = j * d + a;
-                    dv[a] = c.xw[i * d + a] - c.xw[j * d + a] + sh[a];
-                }
-                let r2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2];
-                let b = if r2 < rc2 && r2 > 0.0 {
-                    pair_block(&self.law, &dv, r2, mode)
-                } else {
-                    [0.0; 9]
-                };
-                sink.add_pair_block(&dofs[..2 * d], &b, None);
+        for (i, j, code) in c.list.iter_pairs() {
+            let sh = c.list.shift(code);
+            let mut dv = [0.0; 3];
+            for a in 0..d {
+                dofs[a] = i * d + a;
+                dofs[d + a] = j * d + a;
+                dv[a] = c.xw[i * d + a] - c.xw[j * d + a] + sh[a];
             }
+            let r2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2];
+            let b = if r2 < rc2 && r2 > 0.0 {
+                pair_block(&self.law, &dv, r2, mode)
+            } else {
+                [0.0; 9]
+            };
+            sink.add_pair_block(&dofs[..2 * d], &b, None);
         }
     }
     fn pattern_epoch(&self) -> u64 {
@@ -345,4 +380,3 @@ pub fn pair_block<L: PairLaw>(law: &L, d: &[f64; 3], r2: f64, mode: Stiffness) -
     }
     b
 }
-

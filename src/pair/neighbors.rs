@@ -3,10 +3,13 @@
 //!
 //! ```text
 //! list radius  r_l = r_c + skin
-//! build:  bin every active particle into cells of edge >= r_l (counting sort, O(n)); for each
-//!         particle i, visit the <= 27 cells around its own (9 in 2D) and keep each j > i with
-//!         |d_ij| < r_l: a half list (each pair once, Newton's third law in the force), stored
-//!         CSR (start[i]..start[i+1] into nbr) with the periodic image of each pair
+//! build:  bin every active particle into cells of edge >= r_l (counting sort, O(n)), copy the
+//!         positions in cell order; for each cell, visit itself and the 13 cells of the half
+//!         stencil ((dz, dy, dx) lexicographically > 0: 4 in 2D) and keep each pair closer than
+//!         r_l (inside the own cell only the later particle of the cell order): a half list (each
+//!         pair once, Newton's third law in the force), stored CSR by rows in cell order
+//!         (row r is particle rows[r]; start[r]..start[r+1] into nbr) with the periodic image
+//!         of each pair
 //! reuse:  while every active particle has moved less than skin/2 since the build, no pair at
 //!         distance < r_c can be missing (two particles approach by at most skin), so the force
 //!         loops over the list alone: O(n) per step at a fixed density
@@ -15,10 +18,13 @@
 //! the integrators know nothing of the box). At each build every particle gets a wrap offset
 //! `w_i = L floor(x_i / L)` on each periodic axis, the grid bins the wrapped positions
 //! `x_i - w_i` in `[0, L)`, and each pair keeps the image shift `s in {-1, 0, 1}^3` (code 0..27) of
-//! its minimum image at the build: `d_ij = (x_i - w_i) - (x_j - w_j) + s L`. While the list lives
-//! (moves below skin/2) that image stays the minimum one, since `r_l <= L/2` is required (checked
-//! when the list is made: [`NeighborList::new`]). On a periodic axis with fewer than 3 cells the
-//! neighbouring cells are deduplicated, so no pair is found twice.
+//! its minimum image at the build: `d_ij = (x_i - w_i) - (x_j - w_j) + s L`. On a periodic axis of
+//! at least 3 cells the image is the one of the cell offset (a neighbour cell across the box edge
+//! is its periodic image); an axis too short for 3 cells is one cell, and each candidate takes its
+//! minimum image on it by rounding. Either way each pair is found once. While the list lives
+//! (moves below skin/2) that image stays the minimum one, since `r_l <= L/2` is required (the skin
+//! is reduced to fit, and a box with `L < 2 r_c` refused when the list is made:
+//! [`NeighborList::new`]).
 //!
 //! Open axes: the grid spans the bounding box of the active positions at the build. The number
 //! of cells is capped at `max(64, 2 n)` (larger cells when the particles are spread far apart),
@@ -26,7 +32,7 @@
 //! empty list (the run's non-finite state check reports them).
 //!
 //! Activity: [`NeighborList::build`] takes `Option<&[bool]>` (all particles active when `None`);
-//! inactive particles are in no pair.
+//! inactive particles are in no pair and own no row.
 
 /// A box with periodic axes (`size` is read on the periodic ones only).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,9 +65,11 @@ pub struct NeighborList {
     cutoff: f64,
     skin: f64,
     pbox: Option<PeriodicBox>,
-    /// `start[i]..start[i + 1]` are particle `i`'s entries of [`Self::nbr`] and [`Self::img`]
+    /// the particle of each row, in cell order (the active particles only)
+    pub rows: Vec<u32>,
+    /// `start[r]..start[r + 1]` are row `r`'s entries of [`Self::nbr`] and [`Self::img`]
     pub start: Vec<u32>,
-    /// the neighbours `j > i` of each particle `i`
+    /// the neighbours of each row's particle
     pub nbr: Vec<u32>,
     /// each pair's periodic image code (`0..27`, see [`Self::shift`])
     pub img: Vec<u8>,
@@ -70,19 +78,33 @@ pub struct NeighborList {
     pub wrap: Vec<f64>,
     x_ref: Vec<f64>,
     epoch: u64,
-    cell_of: Vec<u32>,
+    checked: u64,
     cell_start: Vec<u32>,
-    sorted: Vec<u32>,
+    cell_of: Vec<u32>,
+    /// wrapped positions, by particle (`dim` a particle), then in cell order (3 a particle)
     wrapped: Vec<f64>,
+    xs: Vec<[f64; 3]>,
 }
 
-/// One axis of the grid: origin, cell edge, cell count, periodic or not.
+/// How an axis of the grid treats neighbours.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Wrap {
+    /// clipped at the grid's ends
+    Open,
+    /// periodic with at least 3 cells: the image is the cell offset's
+    Cells,
+    /// periodic and a single cell: each candidate's minimum image by rounding
+    Round,
+}
+
+/// One axis of the grid: origin, cell edge, cell count, how it wraps, the box length.
 #[derive(Clone, Copy, Debug)]
 struct Axis {
     lo: f64,
     cell: f64,
     n: usize,
-    periodic: bool,
+    wrap: Wrap,
+    length: f64,
 }
 
 impl Axis {
@@ -94,24 +116,32 @@ impl Axis {
             0
         }
     }
-    /// The distinct cells at `c - 1, c, c + 1` (wrapped or clipped); returns how many.
-    fn around(&self, c: usize, out: &mut [usize; 3]) -> usize {
-        let mut k = 0;
-        for off in [-1i64, 0, 1] {
-            let mut cc = c as i64 + off;
-            if self.periodic {
-                cc = cc.rem_euclid(self.n as i64);
-            } else if cc < 0 || cc >= self.n as i64 {
-                continue;
-            }
-            let cc = cc as usize;
-            if !out[..k].contains(&cc) {
-                out[k] = cc;
-                k += 1;
-            }
+    /// The neighbour cell at `c + off` and its image digit (0, 1, 2 for `s = -1, 0, 1`), or
+    /// `None` off an open grid.
+    fn neighbour(&self, c: usize, off: i64) -> Option<(usize, usize)> {
+        let cc = c as i64 + off;
+        let n = self.n as i64;
+        match self.wrap {
+            Wrap::Round | Wrap::Open if cc < 0 || cc >= n => None,
+            Wrap::Cells if cc < 0 => Some(((cc + n) as usize, 2)),
+            Wrap::Cells if cc >= n => Some(((cc - n) as usize, 0)),
+            _ => Some((cc as usize, 1)),
         }
-        k
     }
+}
+
+/// The half stencil: offsets `(dx, dy, dz)` with `(dz, dy, dx) > 0` lexicographically, in 3D
+/// (13) or in the plane `dz = 0` (4).
+fn half_stencil(dim: usize) -> impl Iterator<Item = [i64; 3]> {
+    let zs: &[i64] = if dim == 3 { &[0, 1] } else { &[0] };
+    zs.iter().flat_map(move |&dz| {
+        [-1i64, 0, 1].into_iter().flat_map(move |dy| {
+            [-1i64, 0, 1]
+                .into_iter()
+                .map(move |dx| [dx, dy, dz])
+                .filter(|o| (o[2], o[1], o[0]) > (0, 0, 0))
+        })
+    })
 }
 
 impl NeighborList {
@@ -146,6 +176,7 @@ impl NeighborList {
             cutoff,
             skin,
             pbox,
+            rows: Vec::new(),
             start: vec![0],
             nbr: Vec::new(),
             img: Vec::new(),
@@ -153,10 +184,11 @@ impl NeighborList {
             wrap: Vec::new(),
             x_ref: Vec::new(),
             epoch: 0,
-            cell_of: Vec::new(),
+            checked: 0,
             cell_start: Vec::new(),
-            sorted: Vec::new(),
+            cell_of: Vec::new(),
             wrapped: Vec::new(),
+            xs: Vec::new(),
         })
     }
 
@@ -176,14 +208,24 @@ impl NeighborList {
     pub fn pairs(&self) -> usize {
         self.nbr.len()
     }
+    /// Candidate distances computed by all builds so far (the build's work count).
+    pub fn checked(&self) -> u64 {
+        self.checked
+    }
     /// The image shift of code `c` (`d_ij = x_i - w_i - (x_j - w_j) + shift(c)`).
     #[inline(always)]
     pub fn shift(&self, c: u8) -> &[f64; 3] {
         &self.shifts[c as usize]
     }
-    /// The number of particles of the last build.
-    pub fn particles(&self) -> usize {
-        self.start.len() - 1
+    /// The pairs `(i, j, image code)` of the list, row by row.
+    pub fn iter_pairs(&self) -> impl Iterator<Item = (usize, usize, u8)> + '_ {
+        self.rows.iter().enumerate().flat_map(move |(r, &i)| {
+            let (s, e) = (self.start[r] as usize, self.start[r + 1] as usize);
+            self.nbr[s..e]
+                .iter()
+                .zip(&self.img[s..e])
+                .map(move |(&j, &c)| (i as usize, j as usize, c))
+        })
     }
 
     /// Whether the list must be rebuilt for positions `x`: never built, another particle count,
@@ -219,16 +261,16 @@ impl NeighborList {
         self.x_ref.clear();
         self.x_ref.extend_from_slice(&x[..n * d]);
         self.compute_wrap(x, n);
+        self.rows.clear();
         self.start.clear();
         self.start.push(0);
         self.nbr.clear();
         self.img.clear();
         let Some(axes) = self.grid(n, &is_active) else {
-            self.start.resize(n + 1, 0);
             return;
         };
         self.bin(n, &axes, &is_active);
-        self.collect(n, &axes, &is_active);
+        self.collect(&axes);
     }
 
     fn compute_wrap(&mut self, x: &[f64], n: usize) {
@@ -247,7 +289,12 @@ impl NeighborList {
                     let w = l * (x[i * d + a] / l).floor();
                     if w.is_finite() {
                         self.wrap[i * d + a] = w;
-                        self.wrapped[i * d + a] = x[i * d + a] - w;
+                        // rounding may give exactly l: keep the wrapped value in [0, l)
+                        let y = x[i * d + a] - w;
+                        self.wrapped[i * d + a] = if y >= l { y - l } else { y.max(0.0) };
+                        if y >= l {
+                            self.wrap[i * d + a] += l;
+                        }
                     }
                 }
             }
@@ -276,7 +323,14 @@ impl NeighborList {
         if count == 0 {
             return None;
         }
-        let mut axes = [Axis { lo: 0.0, cell: 1.0, n: 1, periodic: false }; 3];
+        let one = Axis {
+            lo: 0.0,
+            cell: 1.0,
+            n: 1,
+            wrap: Wrap::Open,
+            length: 0.0,
+        };
+        let mut axes = [one; 3];
         for a in 0..d {
             let periodic = self.pbox.is_some_and(|b| b.periodic[a]);
             let (l0, extent) = if periodic {
@@ -285,7 +339,20 @@ impl NeighborList {
                 (lo[a], hi[a] - lo[a])
             };
             let cells = (extent / rl).floor().clamp(1.0, 1e9) as usize;
-            axes[a] = Axis { lo: l0, cell: 1.0, n: cells, periodic };
+            let wrap = if !periodic {
+                Wrap::Open
+            } else if cells >= 3 {
+                Wrap::Cells
+            } else {
+                Wrap::Round
+            };
+            axes[a] = Axis {
+                lo: l0,
+                cell: 1.0,
+                n: cells,
+                wrap,
+                length: extent,
+            };
         }
         let cap = (2 * count).max(64) as f64;
         let total: f64 = axes[..d].iter().map(|ax| ax.n as f64).product();
@@ -295,19 +362,21 @@ impl NeighborList {
                 ax.n = ((ax.n as f64 / f).floor() as usize).max(1);
             }
         }
-        for a in 0..d {
-            let periodic = axes[a].periodic;
-            let extent = if periodic {
-                self.pbox.map_or(0.0, |b| b.size[a])
+        for ax in &mut axes[..d] {
+            if ax.wrap != Wrap::Open && ax.n < 3 {
+                (ax.n, ax.wrap) = (1, Wrap::Round);
+            }
+            ax.cell = if ax.length > 0.0 {
+                ax.length / ax.n as f64
             } else {
-                hi[a] - lo[a]
+                1.0
             };
-            axes[a].cell = if extent > 0.0 { extent / axes[a].n as f64 } else { 1.0 };
         }
         Some(axes)
     }
 
-    /// Counting sort of the active particles into cells.
+    /// Counting sort of the active particles into cells: `rows` (the particles in cell order),
+    /// `cell_start` and the positions in cell order `xs`.
     fn bin(&mut self, n: usize, axes: &[Axis; 3], is_active: &dyn Fn(usize) -> bool) {
         let d = self.dim;
         let n_cells = axes[0].n * axes[1].n * axes[2].n;
@@ -327,80 +396,105 @@ impl NeighborList {
             self.cell_start[c + 1] += self.cell_start[c];
         }
         let filled = self.cell_start[n_cells] as usize;
-        self.sorted.clear();
-        self.sorted.resize(filled, 0);
-        let mut fill = std::mem::take(&mut self.cell_start);
+        self.rows.resize(filled, 0);
+        self.xs.clear();
+        self.xs.resize(filled, [0.0; 3]);
         for i in 0..n {
             let c = self.cell_of[i];
             if c != u32::MAX {
-                self.sorted[fill[c as usize] as usize] = i as u32;
-                fill[c as usize] += 1;
+                // `cell_start[c]` walks through cell c; shifted back below
+                let slot = self.cell_start[c as usize] as usize;
+                self.rows[slot] = i as u32;
+                self.xs[slot][..d].copy_from_slice(&self.wrapped[i * d..i * d + d]);
+                self.cell_start[c as usize] += 1;
             }
         }
-        // `fill[c]` is now the end of cell c: shift back to starts
         for c in (1..=n_cells).rev() {
-            fill[c] = fill[c - 1];
+            self.cell_start[c] = self.cell_start[c - 1];
         }
-        fill[0] = 0;
-        self.cell_start = fill;
+        self.cell_start[0] = 0;
     }
 
-    /// The half list from the binned particles.
-    fn collect(&mut self, n: usize, axes: &[Axis; 3], is_active: &dyn Fn(usize) -> bool) {
-        let d = self.dim;
+    /// The half list from the binned particles, row by row in cell order.
+    fn collect(&mut self, axes: &[Axis; 3]) {
         let rl2 = (self.cutoff + self.skin).powi(2);
-        let size = self.pbox.map_or([0.0; 3], |b| b.size);
-        for i in 0..n {
-            if is_active(i) {
-                let c = self.cell_of[i] as usize;
-                let cc = [c % axes[0].n, (c / axes[0].n) % axes[1].n, c / (axes[0].n * axes[1].n)];
-                let (mut around, mut k) = ([[0usize; 3]; 3], [1usize; 3]);
-                for a in 0..d {
-                    k[a] = axes[a].around(cc[a], &mut around[a]);
+        let mut stencil = [[0i64; 3]; 13];
+        let mut k = 0;
+        for o in half_stencil(self.dim) {
+            stencil[k] = o;
+            k += 1;
+        }
+        let stencil = &stencil[..k];
+        let mut around = [(0usize, 0usize); 13];
+        let (nx, ny) = (axes[0].n, axes[1].n);
+        for c in 0..nx * ny * axes[2].n {
+            let cc = [c % nx, (c / nx) % ny, c / (nx * ny)];
+            let mut m = 0;
+            'offsets: for o in stencil {
+                let (mut cell, mut code, mut mult, mut stride) = (0, 0, 1, 1);
+                for a in 0..3 {
+                    let Some((k, digit)) = axes[a].neighbour(cc[a], o[a]) else {
+                        continue 'offsets;
+                    };
+                    cell += k * stride;
+                    code += digit * mult;
+                    stride *= axes[a].n;
+                    mult *= 3;
                 }
-                for iz in 0..k[2] {
-                    for iy in 0..k[1] {
-                        for ix in 0..k[0] {
-                            let cell = (around[2][iz] * axes[1].n + around[1][iy]) * axes[0].n + around[0][ix];
-                            self.pairs_in_cell(i, cell, axes, &size, rl2);
-                        }
-                    }
-                }
+                around[m] = (cell, code);
+                m += 1;
             }
-            self.start.push(self.nbr.len() as u32);
+            let (s, e) = (self.cell_start[c] as usize, self.cell_start[c + 1] as usize);
+            for p in s..e {
+                self.scan(p, p + 1, e, 13, axes, rl2);
+                for &(cell, code) in &around[..m] {
+                    let (s2, e2) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
+                    self.scan(p, s2, e2, code, axes, rl2);
+                }
+                self.start.push(self.nbr.len() as u32);
+            }
         }
     }
 
+    /// The pairs of slot `p` with the slots `s..e` (cell-offset image `code`) closer than
+    /// `sqrt(rl2)`.
     #[inline]
-    fn pairs_in_cell(&mut self, i: usize, cell: usize, axes: &[Axis; 3], size: &[f64; 3], rl2: f64) {
-        let d = self.dim;
-        let (s, e) = (self.cell_start[cell] as usize, self.cell_start[cell + 1] as usize);
-        for k in s..e {
-            let j = self.sorted[k] as usize;
-            if j <= i {
-                continue;
+    fn scan(&mut self, p: usize, s: usize, e: usize, code: usize, axes: &[Axis; 3], rl2: f64) {
+        let sh = self.shifts[code];
+        let xi = self.xs[p];
+        let round = axes.iter().any(|a| a.wrap == Wrap::Round);
+        self.checked += (e - s) as u64;
+        for q in s..e {
+            let xj = self.xs[q];
+            let mut d = [
+                xi[0] - xj[0] + sh[0],
+                xi[1] - xj[1] + sh[1],
+                xi[2] - xj[2] + sh[2],
+            ];
+            let mut code = code;
+            if round {
+                code = self.round_image(&mut d, code, axes);
             }
-            let mut r2 = 0.0;
-            let mut code = 0usize;
-            let mut mult = 1usize;
-            for a in 0..3 {
-                let mut sa = 1usize;
-                if a < d {
-                    let mut da = self.wrapped[i * d + a] - self.wrapped[j * d + a];
-                    if axes[a].periodic {
-                        let s = -(da / size[a]).round().clamp(-1.0, 1.0);
-                        da += s * size[a];
-                        sa = (s + 1.0) as usize;
-                    }
-                    r2 += da * da;
-                }
-                code += sa * mult;
-                mult *= 3;
-            }
-            if r2 < rl2 {
-                self.nbr.push(j as u32);
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < rl2 {
+                self.nbr.push(self.rows[q]);
                 self.img.push(code as u8);
             }
         }
+    }
+
+    /// The minimum image on the one-cell periodic axes: `d` and the code updated.
+    fn round_image(&self, d: &mut [f64; 3], mut code: usize, axes: &[Axis; 3]) -> usize {
+        let mut mult = 1;
+        for a in 0..3 {
+            if axes[a].wrap == Wrap::Round {
+                let l = axes[a].length;
+                let s = -(d[a] / l).round().clamp(-1.0, 1.0);
+                d[a] += s * l;
+                // the digit of this axis was 1 (offset 0): it becomes s + 1
+                code = code - mult + (s + 1.0) as usize * mult;
+            }
+            mult *= 3;
+        }
+        code
     }
 }
