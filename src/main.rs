@@ -213,7 +213,12 @@ fn bench_lj(cells: usize, steps: usize, seeds: &[u64], parallel: bool) -> Result
     use stiffbench::bench_lj::{run_lj, LjBench, HEADER};
     println!("{HEADER}");
     for &seed in seeds {
-        let b = LjBench { cells, steps, seed, parallel };
+        let b = LjBench {
+            cells,
+            steps,
+            seed,
+            parallel,
+        };
         let r = run_lj(&b).map_err(|m| Failure::Input(BadInput(format!("bench lj: {m}"))))?;
         println!("{}", r.row(seed, steps));
     }

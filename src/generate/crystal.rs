@@ -102,7 +102,10 @@ impl Crystal {
     /// Checks the description and the memory limit (`used` bytes taken by the scene already).
     pub fn check(&self, used: f64) -> Result<(), String> {
         if self.cells.contains(&0) {
-            return Err(format!("crystal: cells must be at least 1, found {:?}", self.cells));
+            return Err(format!(
+                "crystal: cells must be at least 1, found {:?}",
+                self.cells
+            ));
         }
         if !(self.density.is_finite() && self.density > 0.0) {
             return Err(format!("crystal: density must be > 0, found {}", self.density));
@@ -153,7 +156,12 @@ impl Crystal {
             None => vec![0.0; 3 * n],
         };
         let extent = [0, 1, 2].map(|ax| a * self.cells[ax] as f64);
-        Ok(CrystalParticles { x, v, lattice: a, extent })
+        Ok(CrystalParticles {
+            x,
+            v,
+            lattice: a,
+            extent,
+        })
     }
 }
 

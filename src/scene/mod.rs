@@ -252,7 +252,9 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
         own = requests;
     }
     if !pair_extras.is_empty() {
-        counts.terms.extend(pairs::attach(pair_extras, &mut system, &state.x));
+        counts
+            .terms
+            .extend(pairs::attach(pair_extras, &mut system, &state.x));
     }
     formulation::plan(&spec, &mut system, springs, &own, &state.x);
     Ok(Scene {

@@ -69,8 +69,16 @@ struct CrystalTable {
 /// A checked `[[pair]]` table.
 #[derive(Clone, Copy, Debug)]
 enum PairSpec {
-    Lj { law: LennardJones, skin: f64, parallel: bool },
-    Repulsion { law: Repulsion, skin: f64, parallel: bool },
+    Lj {
+        law: LennardJones,
+        skin: f64,
+        parallel: bool,
+    },
+    Repulsion {
+        law: Repulsion,
+        skin: f64,
+        parallel: bool,
+    },
 }
 
 /// What [`expand`] took out of the document.
@@ -97,7 +105,10 @@ fn array(root: &mut toml::Table, name: &str) -> R<Vec<toml::Value>> {
     match root.remove(name) {
         None => Ok(Vec::new()),
         Some(toml::Value::Array(a)) => Ok(a),
-        Some(_) => Err(Bad::new(name, format!("expected an array of tables: write [[{name}]]"))),
+        Some(_) => Err(Bad::new(
+            name,
+            format!("expected an array of tables: write [[{name}]]"),
+        )),
     }
 }
 
@@ -129,7 +140,10 @@ fn expand_tables(doc: &mut toml::Value) -> R<PairExtras> {
         None => None,
         Some(b) => Some(box_table(b, dim, first_extent)?),
     };
-    let mut extras = PairExtras { pairs: Vec::new(), pbox };
+    let mut extras = PairExtras {
+        pairs: Vec::new(),
+        pbox,
+    };
     for (i, p) in pairs.into_iter().enumerate() {
         let key = format!("pair[{i}]");
         let spec = pair_table(p, &key)?;
@@ -147,13 +161,25 @@ fn expand_tables(doc: &mut toml::Value) -> R<PairExtras> {
             PairSpec::Repulsion { .. } => "repulsion",
         };
         let same = extras.pairs.iter().filter(|(n, _)| n.starts_with(base)).count();
-        let name = if same == 0 { base.to_string() } else { format!("{base}-{same}") };
+        let name = if same == 0 {
+            base.to_string()
+        } else {
+            format!("{base}-{same}")
+        };
         extras.pairs.push((name, spec));
     }
     if !generated.is_empty() {
-        match root.entry("particle").or_insert_with(|| toml::Value::Array(Vec::new())) {
+        match root
+            .entry("particle")
+            .or_insert_with(|| toml::Value::Array(Vec::new()))
+        {
             toml::Value::Array(a) => a.extend(generated),
-            _ => return Err(Bad::new("particle", "expected an array of tables: write [[particle]]")),
+            _ => {
+                return Err(Bad::new(
+                    "particle",
+                    "expected an array of tables: write [[particle]]",
+                ))
+            }
         }
     }
     Ok(extras)
@@ -191,7 +217,10 @@ fn box_table(b: toml::Value, dim: usize, extent: Option<[f64; 3]>) -> R<Periodic
     let size = match (t.size, extent) {
         (Some(s), _) => {
             if s.len() != dim {
-                return Err(Bad::new("box.size", format!("expected {dim} numbers, found {}", s.len())));
+                return Err(Bad::new(
+                    "box.size",
+                    format!("expected {dim} numbers, found {}", s.len()),
+                ));
             }
             let mut out = [0.0; 3];
             for (k, v) in s.iter().enumerate() {
@@ -200,7 +229,12 @@ fn box_table(b: toml::Value, dim: usize, extent: Option<[f64; 3]>) -> R<Periodic
             out
         }
         (None, Some(e)) => e,
-        (None, None) => return Err(Bad::new("box.size", "missing (required when the scene has no [[crystal]])")),
+        (None, None) => {
+            return Err(Bad::new(
+                "box.size",
+                "missing (required when the scene has no [[crystal]])",
+            ))
+        }
     };
     let periodic = match t.periodic {
         None => [dim > 0, dim > 1, dim > 2],
@@ -209,7 +243,12 @@ fn box_table(b: toml::Value, dim: usize, extent: Option<[f64; 3]>) -> R<Periodic
             out[..dim].copy_from_slice(&p);
             out
         }
-        Some(p) => return Err(Bad::new("box.periodic", format!("expected {dim} booleans, found {}", p.len()))),
+        Some(p) => {
+            return Err(Bad::new(
+                "box.periodic",
+                format!("expected {dim} booleans, found {}", p.len()),
+            ))
+        }
     };
     Ok(PeriodicBox { size, periodic })
 }
@@ -219,10 +258,19 @@ fn box_table(b: toml::Value, dim: usize, extent: Option<[f64; 3]>) -> R<Periodic
 fn crystal(c: toml::Value, key: &str, out: &mut Vec<toml::Value>) -> R<[f64; 3]> {
     let t: CrystalTable = typed(c, key)?;
     let kind = CrystalKind::parse(&t.structure).ok_or_else(|| {
-        Bad::new(format!("{key}.structure"), format!("unknown structure \"{}\" (expected one of \"fcc\", \"bcc\", \"sc\")", t.structure))
+        Bad::new(
+            format!("{key}.structure"),
+            format!(
+                "unknown structure \"{}\" (expected one of \"fcc\", \"bcc\", \"sc\")",
+                t.structure
+            ),
+        )
     })?;
     if t.cells.len() != 3 {
-        return Err(Bad::new(format!("{key}.cells"), format!("expected 3 counts, found {}", t.cells.len())));
+        return Err(Bad::new(
+            format!("{key}.cells"),
+            format!("expected 3 counts, found {}", t.cells.len()),
+        ));
     }
     let desc = Crystal {
         kind,
@@ -246,8 +294,14 @@ fn crystal(c: toml::Value, key: &str, out: &mut Vec<toml::Value>) -> R<[f64; 3]>
     out.reserve(built.x.len() / 3);
     for (x, v) in built.x.chunks_exact(3).zip(built.v.chunks_exact(3)) {
         let mut t = toml::Table::new();
-        t.insert("x".into(), toml::Value::Array(x.iter().map(|e| toml::Value::Float(*e)).collect()));
-        t.insert("v".into(), toml::Value::Array(v.iter().map(|e| toml::Value::Float(*e)).collect()));
+        t.insert(
+            "x".into(),
+            toml::Value::Array(x.iter().map(|e| toml::Value::Float(*e)).collect()),
+        );
+        t.insert(
+            "v".into(),
+            toml::Value::Array(v.iter().map(|e| toml::Value::Float(*e)).collect()),
+        );
         t.insert("mass".into(), toml::Value::Float(desc.mass));
         out.push(toml::Value::Table(t));
     }
