@@ -75,37 +75,85 @@ fn cpu_time() -> Option<f64> {
 
 /// The benchmark's system and initial state: `cells^3` fcc cells in a periodic box.
 pub fn lj_system(cells: usize, seed: u64, parallel: bool) -> Result<(System, State), String> {
-    let crystal = Crystal {
-        kind: CrystalKind::Fcc,
-        cells: [cells; 3],
-        density: 0.8442,
-        mass: 1.0,
-        temperature: Some(1.44),
+    LjSetup {
+        cells,
         seed,
-    };
-    let built = crystal.build(0.0)?;
-    let n = built.x.len() / 3;
-    let pbox = PeriodicBox {
-        size: built.extent,
-        periodic: [true; 3],
-    };
-    let list = NeighborList::new(3, 2.5, DEFAULT_SKIN, Some(pbox)).map_err(|e| e.to_string())?;
-    let law = LennardJones::new(1.0, 1.0, 2.5, false);
-    let force = PairForce::new("lennard-jones", law, 3, n, list, &built.x, parallel);
-    let fixed = vec![false; n];
-    let sys = System::new(
-        Layout::particles(3, fixed.clone()),
-        Mass::particles(3, &vec![1.0; n], &fixed),
-        vec![Box::new(force)],
-    );
-    Ok((
-        sys,
-        State {
-            t: 0.0,
-            x: built.x,
-            v: built.v,
-        },
-    ))
+        parallel,
+        ..LjSetup::default()
+    }
+    .build()
+}
+
+/// An LJ crystal in its periodic box: the benchmark's with other settings (the NVE experiment's
+/// small systems).
+#[derive(Clone, Copy, Debug)]
+pub struct LjSetup {
+    /// fcc cells on each axis
+    pub cells: usize,
+    /// number density
+    pub density: f64,
+    /// `kT` of the initial velocities
+    pub kt: f64,
+    /// the cutoff
+    pub cutoff: f64,
+    /// whether the potential is shifted to zero at the cutoff
+    pub shift: bool,
+    /// velocity seed
+    pub seed: u64,
+    /// rayon-parallel force
+    pub parallel: bool,
+}
+
+impl Default for LjSetup {
+    /// LAMMPS's bench/in.lj.
+    fn default() -> Self {
+        LjSetup {
+            cells: 20,
+            density: 0.8442,
+            kt: 1.44,
+            cutoff: 2.5,
+            shift: false,
+            seed: 87287,
+            parallel: false,
+        }
+    }
+}
+
+impl LjSetup {
+    /// The system (one Lennard-Jones term, epsilon = sigma = mass = 1) and its initial state.
+    pub fn build(&self) -> Result<(System, State), String> {
+        let crystal = Crystal {
+            kind: CrystalKind::Fcc,
+            cells: [self.cells; 3],
+            density: self.density,
+            mass: 1.0,
+            temperature: Some(self.kt),
+            seed: self.seed,
+        };
+        let built = crystal.build(0.0)?;
+        let n = built.x.len() / 3;
+        let pbox = PeriodicBox {
+            size: built.extent,
+            periodic: [true; 3],
+        };
+        let list = NeighborList::new(3, self.cutoff, DEFAULT_SKIN, Some(pbox)).map_err(|e| e.to_string())?;
+        let law = LennardJones::new(1.0, 1.0, self.cutoff, self.shift);
+        let force = PairForce::new("lennard-jones", law, 3, n, list, &built.x, self.parallel);
+        let fixed = vec![false; n];
+        let sys = System::new(
+            Layout::particles(3, fixed.clone()),
+            Mass::particles(3, &vec![1.0; n], &fixed),
+            vec![Box::new(force)],
+        );
+        Ok((
+            sys,
+            State {
+                t: 0.0,
+                x: built.x,
+                v: built.v,
+            },
+        ))
+    }
 }
 
 /// Runs the benchmark.
