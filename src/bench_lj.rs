@@ -18,6 +18,7 @@ use crate::integrate::{IntegratorKind, Options};
 use crate::pair::{LennardJones, NeighborList, PairForce, PeriodicBox, DEFAULT_SKIN};
 use crate::state::{Layout, State};
 use crate::system::{Energies, Mass, System};
+use std::sync::Arc;
 
 /// The benchmark's settings.
 #[derive(Clone, Copy, Debug)]
@@ -122,6 +123,11 @@ impl Default for LjSetup {
 impl LjSetup {
     /// The system (one Lennard-Jones term, epsilon = sigma = mass = 1) and its initial state.
     pub fn build(&self) -> Result<(System, State), String> {
+        self.build_with_handle().map(|(sys, s, _)| (sys, s))
+    }
+
+    /// [`Self::build`], with a handle on the pair force (its rebuild count).
+    pub fn build_with_handle(&self) -> Result<(System, State, Arc<PairForce<LennardJones>>), String> {
         let crystal = Crystal {
             kind: CrystalKind::Fcc,
             cells: [self.cells; 3],
@@ -138,27 +144,39 @@ impl LjSetup {
         };
         let list = NeighborList::new(3, self.cutoff, DEFAULT_SKIN, Some(pbox)).map_err(|e| e.to_string())?;
         let law = LennardJones::new(1.0, 1.0, self.cutoff, self.shift);
-        let force = PairForce::new("lennard-jones", law, 3, n, list, &built.x, self.parallel);
+        let force = Arc::new(PairForce::new(
+            "lennard-jones",
+            law,
+            3,
+            n,
+            list,
+            &built.x,
+            self.parallel,
+        ));
         let fixed = vec![false; n];
         let sys = System::new(
             Layout::particles(3, fixed.clone()),
             Mass::particles(3, &vec![1.0; n], &fixed),
-            vec![Box::new(force)],
+            vec![Box::new(force.clone())],
         );
-        Ok((
-            sys,
-            State {
-                t: 0.0,
-                x: built.x,
-                v: built.v,
-            },
-        ))
+        let state = State {
+            t: 0.0,
+            x: built.x,
+            v: built.v,
+        };
+        Ok((sys, state, force))
     }
 }
 
 /// Runs the benchmark.
 pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
-    let (sys, mut state) = lj_system(b.cells, b.seed, b.parallel)?;
+    let setup = LjSetup {
+        cells: b.cells,
+        seed: b.seed,
+        parallel: b.parallel,
+        ..LjSetup::default()
+    };
+    let (sys, mut state, pair) = setup.build_with_handle()?;
     let n = state.x.len() / 3;
     let mut integ = IntegratorKind::VelocityVerlet
         .make(&sys, &Options::default())
@@ -166,7 +184,7 @@ pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
     let mut e = Energies::default();
     sys.energies(&state.x, &state.v, &mut e);
     let (epair0, etotal0) = (e.potential() / n as f64, e.total() / n as f64);
-    let rebuilds0 = pair_rebuilds(&sys);
+    let rebuilds0 = pair.rebuilds();
     let mut drift: f64 = 0.0;
     let (start, cpu0) = (std::time::Instant::now(), cpu_time());
     for step in 1..=b.steps {
@@ -188,13 +206,8 @@ pub fn run_lj(b: &LjBench) -> Result<LjResult, String> {
         max_abs_drift: drift,
         loop_s,
         loop_cpu_s,
-        rebuilds: pair_rebuilds(&sys) - rebuilds0,
+        rebuilds: pair.rebuilds() - rebuilds0,
     })
-}
-
-/// List builds so far (the system's pattern epoch: one a build).
-fn pair_rebuilds(sys: &System) -> u64 {
-    sys.pattern_epoch()
 }
 
 /// The CSV header of [`LjResult::row`] (the peer script's columns, then ours).

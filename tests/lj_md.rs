@@ -277,27 +277,60 @@ periodic = [true, true, true]
 fn scene_tables_build_the_same_system_as_the_bench() {
     let sc = common::load_scene(LJ_SCENE);
     assert_eq!(sc.state.x.len(), 3 * 108);
-    let (sys, state) = LjSetup { cells: 3, ..LjSetup::default() }.build().unwrap();
+    let (sys, state) = LjSetup {
+        cells: 3,
+        ..LjSetup::default()
+    }
+    .build()
+    .unwrap();
     assert_eq!(sc.state.x, state.x);
     assert_eq!(sc.state.v, state.v, "the same seed, the same velocities");
     let (mut e1, mut e2) = (Energies::default(), Energies::default());
     sc.system.energies(&sc.state.x, &sc.state.v, &mut e1);
     sys.energies(&state.x, &state.v, &mut e2);
     assert_eq!(e1.potential(), e2.potential());
-    assert!(e1.potential() < -5.0 * 108.0, "a dense LJ crystal: {}", e1.potential());
+    assert!(
+        e1.potential() < -5.0 * 108.0,
+        "a dense LJ crystal: {}",
+        e1.potential()
+    );
     let o = common::run_completed(&sc, "velocity-verlet", 0.005, 0.05);
     assert_eq!(o.summary.steps, 10);
+    // implicit steps across list rebuilds (the crystal melts): the Jacobian pattern stays the
+    // first one, the runs complete, and implicit Euler loses energy, as it does
+    for integ in ["implicit-euler", "bdf2"] {
+        let o = common::run_completed(&sc, integ, 0.005, 0.5);
+        let (e0, e1) = (o.summary.energy.initial, o.summary.energy.final_);
+        assert!(e1 < e0, "{integ}: E {e0} -> {e1}");
+    }
     // bad input names the key
     for (from, to, key) in [
         ("cutoff = 2.5", "cutoff = 2.5\nrange = 1", "pair[0]"),
         ("cutoff = 2.5", "cutoff = -1.0", "pair[0].cutoff"),
-        ("structure = \"fcc\"", "structure = \"hcp\"", "crystal[0].structure"),
+        (
+            "structure = \"fcc\"",
+            "structure = \"hcp\"",
+            "crystal[0].structure",
+        ),
         ("density = 0.8442", "density = 0.0", "crystal[0].density"),
-        ("periodic = [true, true, true]", "periodic = [true, true]", "box.periodic"),
-        ("periodic = [true, true, true]", "size = [4.0, 9.0, 9.0]", "box.size"),
+        (
+            "periodic = [true, true, true]",
+            "periodic = [true, true]",
+            "box.periodic",
+        ),
+        (
+            "periodic = [true, true, true]",
+            "size = [4.0, 9.0, 9.0]",
+            "box.size",
+        ),
     ] {
         let text = LJ_SCENE.replace(from, to);
         let err = stiffbench::scene::load_str(&text, "t.toml", &[]).err().expect(to);
-        assert!(err.key.starts_with(key), "{to}: key {} ({})", err.key, err.message);
+        assert!(
+            err.key.starts_with(key),
+            "{to}: key {} ({})",
+            err.key,
+            err.message
+        );
     }
 }

@@ -341,8 +341,13 @@ fn list_is_rebuilt_exactly_when_a_particle_moved_half_the_skin() {
     assert_eq!(t.build_work().1, 3);
     assert_eq!(t.rebuilds(), 2, "rebuilds after the first build");
     same_pairs("diagonal", &t, &z, 1.2, Some(pbox));
-    // the Jacobian's pattern epoch follows the builds
-    assert_eq!(stiffbench::model::ForceJacobian::pattern_epoch(&t), 3);
+    // the Jacobian's pattern is the first declaration's, frozen across the rebuilds
+    let mut blocks = 0;
+    t.jacobian_pattern(&mut |_| blocks += 1);
+    let mut again = 0;
+    t.add_force(0.0, &x, &v, &mut f);
+    t.jacobian_pattern(&mut |_| again += 1);
+    assert_eq!(blocks, again);
 }
 
 #[test]

@@ -9,9 +9,13 @@
 //! ```
 //! The list is refreshed inside [`Force::add_force`] and [`Force::potential`] when a particle
 //! has moved half the skin (a named rebuild, the only place that may allocate, and only when the
-//! list grows). The Jacobian declares one block per listed pair and fills the same list, so its
-//! pattern changes exactly when the list is rebuilt: [`ForceJacobian::pattern_epoch`] says when,
-//! and the implicit integrators rebuild their matrix then.
+//! list grows). The Jacobian's pattern is the list's pairs at its first declaration
+//! ([`ForceJacobian::pattern`], once per scene as the interface asks), frozen: the blocks are
+//! filled for those pairs at the current minimum image (zero beyond the cutoff), so the implicit
+//! integrators' matrices stay valid across list rebuilds. Pairs that come within the cutoff later
+//! are missing from the Jacobian (the force always has them): Newton converges more slowly on a
+//! liquid that has rearranged, but the residual, and so the solution, is exact. Rebuilding the
+//! matrix at a list rebuild (the pattern epoch hook, `ImplicitMatrix::is_current`) is not done yet.
 //!
 //! The potential is computed in the same pass as the force and kept with a copy of the positions,
 //! so the energy of the state the integrator just evaluated costs a comparison, not a second pass.
@@ -38,6 +42,8 @@ struct Cache {
     buffers: Vec<Vec<f64>>,
     bounds: Vec<usize>,
     rebuilds: u64,
+    /// the Jacobian's frozen pattern: the pairs of the list at the first declaration
+    jac_pairs: Option<Vec<(u32, u32)>>,
 }
 
 /// The sum of a pair law over all pairs closer than its cutoff.
@@ -81,6 +87,7 @@ impl<L: PairLaw> PairForce<L> {
             },
             bounds: Vec::with_capacity(threads + 1),
             rebuilds: 0,
+            jac_pairs: None,
         };
         cache.list.build(x, None);
         PairForce {
@@ -314,38 +321,45 @@ impl<L: PairLaw> Force for PairForce<L> {
 }
 
 impl<L: PairLaw> ForceJacobian for PairForce<L> {
-    /// One `[i, j]` block per pair of the current list.
+    /// One `[i, j]` block per pair of the list at the first call (frozen; see the module doc).
     fn pattern(&self, block: &mut dyn FnMut(&[usize])) {
-        let c = self.lock();
+        let mut guard = self.lock();
+        let c = &mut *guard;
+        let list = &c.list;
+        let pairs = c
+            .jac_pairs
+            .get_or_insert_with(|| list.iter_pairs().map(|(i, j, _)| (i as u32, j as u32)).collect());
         let d = self.dim;
         let mut dofs = [0usize; 6];
-        for (i, j, _) in c.list.iter_pairs() {
+        for &(i, j) in pairs.iter() {
             for a in 0..d {
-                dofs[a] = i * d + a;
-                dofs[d + a] = j * d + a;
+                dofs[a] = i as usize * d + a;
+                dofs[d + a] = j as usize * d + a;
             }
             block(&dofs[..2 * d]);
         }
     }
-    /// The blocks of the pairs of the current list (zero beyond the cutoff), as declared; the list
-    /// is not rebuilt here (the force evaluation before it did, and changed the epoch).
+    /// The blocks of the declared pairs at `x` (minimum image; zero beyond the cutoff), in the
+    /// declared order.
     fn add_blocks(&self, _t: f64, x: &[f64], _v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
         let mut guard = self.lock();
         let c = &mut *guard;
-        for ((w, xi), o) in c.xw.iter_mut().zip(x).zip(&c.list.wrap) {
-            *w = xi - o;
-        }
+        let list = &c.list;
+        let pairs = c
+            .jac_pairs
+            .get_or_insert_with(|| list.iter_pairs().map(|(i, j, _)| (i as u32, j as u32)).collect());
         let d = self.dim;
         let rc2 = self.law.cutoff().powi(2);
         let mut dofs = [0usize; 6];
-        for (i, j, code) in c.list.iter_pairs() {
-            let sh = c.list.shift(code);
+        for &(i, j) in pairs.iter() {
+            let (i, j) = (i as usize, j as usize);
             let mut dv = [0.0; 3];
             for a in 0..d {
                 dofs[a] = i * d + a;
                 dofs[d + a] = j * d + a;
-                dv[a] = c.xw[i * d + a] - c.xw[j * d + a] + sh[a];
+                dv[a] = x[i * d + a] - x[j * d + a];
             }
+            list.min_image(&mut dv);
             let r2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2];
             let b = if r2 < rc2 && r2 > 0.0 {
                 pair_block(&self.law, &dv, r2, mode)
@@ -354,9 +368,6 @@ impl<L: PairLaw> ForceJacobian for PairForce<L> {
             };
             sink.add_pair_block(&dofs[..2 * d], &b, None);
         }
-    }
-    fn pattern_epoch(&self) -> u64 {
-        self.lock().list.epoch()
     }
 }
 
@@ -379,4 +390,24 @@ pub fn pair_block<L: PairLaw>(law: &L, d: &[f64; 3], r2: f64, mode: Stiffness) -
         }
     }
     b
+}
+
+/// A shared pair force is a force (so that a caller may keep a handle to read
+/// [`PairForce::rebuilds`] while the system owns the term).
+impl<L: PairLaw> Force for std::sync::Arc<PairForce<L>> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+    fn declared(&self) -> ForceDecl {
+        (**self).declared()
+    }
+    fn add_force(&self, t: f64, x: &[f64], v: &[f64], f: &mut [f64]) {
+        (**self).add_force(t, x, v, f)
+    }
+    fn potential(&self, x: &[f64]) -> Option<f64> {
+        (**self).potential(x)
+    }
+    fn jacobian(&self) -> Option<&dyn ForceJacobian> {
+        (**self).jacobian()
+    }
 }

@@ -217,6 +217,16 @@ impl NeighborList {
     pub fn shift(&self, c: u8) -> &[f64; 3] {
         &self.shifts[c as usize]
     }
+    /// `d` replaced by its minimum image on the periodic axes.
+    pub fn min_image(&self, d: &mut [f64; 3]) {
+        if let Some(b) = self.pbox {
+            for a in 0..self.dim {
+                if b.periodic[a] {
+                    d[a] -= b.size[a] * (d[a] / b.size[a]).round();
+                }
+            }
+        }
+    }
     /// The pairs `(i, j, image code)` of the list, row by row.
     pub fn iter_pairs(&self) -> impl Iterator<Item = (usize, usize, u8)> + '_ {
         self.rows.iter().enumerate().flat_map(move |(r, &i)| {
