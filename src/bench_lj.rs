@@ -66,7 +66,7 @@ fn cpu_time() -> Option<f64> {
         };
         // SAFETY: `ts` is a valid, writable timespec; the call only writes it
         let ok = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) } == 0;
-        ok.then(|| ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64)
+        ok.then_some(ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64)
     }
     #[cfg(not(unix))]
     {

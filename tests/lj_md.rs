@@ -2,6 +2,7 @@
 //! temperature, seeds), LAMMPS's bench/in.lj (E_pair per atom at step 0 to 1e-7, the temperature
 //! after 100 steps inside LAMMPS's spread over seeds) and velocity-verlet's energy law on a small
 //! LJ system (fluctuation ~ dt^2, no drift).
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 
@@ -325,7 +326,9 @@ fn scene_tables_build_the_same_system_as_the_bench() {
         ),
     ] {
         let text = LJ_SCENE.replace(from, to);
-        let err = stiffbench::scene::load_str(&text, "t.toml", &[]).err().expect(to);
+        let Err(err) = stiffbench::scene::load_str(&text, "t.toml", &[]) else {
+            panic!("accepted: {to}")
+        };
         assert!(
             err.key.starts_with(key),
             "{to}: key {} ({})",

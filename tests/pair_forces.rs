@@ -415,3 +415,28 @@ fn inactive_particles_are_in_no_pair() {
     assert!(want.len() > 20);
     assert_eq!(t.close_pairs(&x), want);
 }
+
+#[test]
+fn parallel_force_equals_the_serial_force() {
+    let pbox = PeriodicBox {
+        size: [9.0; 3],
+        periodic: [true; 3],
+    };
+    let mut r = rng(22);
+    let x: Vec<f64> = (0..1500).map(|_| r.random_range(0.0..9.0)).collect();
+    let law = Repulsion::new(10.0, 1.0);
+    let serial = term(law, &x, 0.3, Some(pbox));
+    let list = NeighborList::new(3, 1.0, 0.3, Some(pbox)).unwrap();
+    let par = PairForce::new("pair", law, 3, 500, list, &x, true);
+    let v = vec![0.0; x.len()];
+    let (mut f1, mut f2) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    serial.add_force(0.0, &x, &v, &mut f1);
+    par.add_force(0.0, &x, &v, &mut f2);
+    let scale = f1.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    assert!(scale > 1.0);
+    for (a, b) in f1.iter().zip(&f2) {
+        assert!((a - b).abs() <= 1e-12 * scale, "{a} vs {b}");
+    }
+    let (u1, u2) = (serial.potential(&x).unwrap(), par.potential(&x).unwrap());
+    assert!((u1 - u2).abs() <= 1e-12 * u1.abs());
+}

@@ -157,7 +157,7 @@ impl NeighborList {
                     continue;
                 }
                 let length = b.size[axis];
-                if !(length >= 2.0 * cutoff) {
+                if length.is_nan() || length < 2.0 * cutoff {
                     return Err(NeighborError::BoxTooSmall { axis, length, cutoff });
                 }
                 skin = skin.min(0.5 * length - cutoff);
