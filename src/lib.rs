@@ -66,6 +66,7 @@
 
 #[doc(hidden)]
 pub mod bench;
+pub mod bench_lj;
 pub mod constraint;
 pub mod contact;
 pub mod diagnostics;
@@ -79,6 +80,7 @@ pub mod linalg;
 pub mod model;
 pub mod output;
 pub mod particles;
+pub mod pair;
 pub mod provenance;
 pub mod request;
 pub mod rigid;

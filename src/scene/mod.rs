@@ -16,6 +16,8 @@
 //! - `deform.rs`: the generator and element tables (`[[chain]]`, `[[cloth]]`, `[[lattice]]`,
 //!   `[[mesh]]`, `[[area]]`, `[[volume]]`), expanded into particles before the core checks and
 //!   attached as force terms after the build;
+//! - `pairs.rs`: the particle-system tables (`[[pair]]`, `[box]`, `[[crystal]]`), crystals
+//!   expanded into particles first, pair forces attached after the build;
 //! - `generators.rs`: each generator table read, checked and built into a
 //!   [`crate::generate::Structure`] (one function per table);
 //! - `raw.rs`: the core tables as typed structs (the `table!` macro), `typed` for the generator
@@ -40,6 +42,7 @@ mod emitters;
 pub mod formulation;
 mod generators;
 mod overrides;
+pub mod pairs;
 mod raw;
 mod validate;
 
@@ -268,6 +271,7 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     // rigid bodies (bodies.rs) come after all particles
     let emitters = emitters::take(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     let rigid = bodies::extract(&mut doc, file).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let pair_extras = pairs::expand(&mut doc, file)?;
     let extras = deform::expand(&mut doc, file)?;
     let mut spec = validate::validate_with(&doc, !rigid.is_empty())
         .map_err(|b| InputError::new(file, b.key, b.message))?;
@@ -281,6 +285,11 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
         let (terms, requests) = deform::attach(extras, &mut system, &state.x);
         counts.terms.extend(terms);
         own = requests;
+    }
+    if !pair_extras.is_empty() {
+        counts
+            .terms
+            .extend(pairs::attach(pair_extras, &mut system, &state.x));
     }
     formulation::plan(&spec, &mut system, springs, &own, &state.x);
     emitters::attach(&mut system, spec.dim, base, emitters);
