@@ -372,10 +372,18 @@ fn constraint_method_tells_the_truth_for_every_integrator() {
     for setting in ["auto", "multipliers", "kkt", "projection", "penalty"] {
         let sc = load(&pendulum(1.0, 0.5, setting, "penalty_ks = 1e4"));
         for info in INTEGRATORS {
+            if setting == "penalty" && info.name == "projective-dynamics" {
+                // a penalty term has no distance form: refused by name (tests/pbd.rs,
+                // projective_dynamics_refuses_terms_without_a_distance_form)
+                continue;
+            }
             let o = run(&sc, info.name, 1e-3, 0.05, 10);
             let symplectic = matches!(info.name, "symplectic-euler" | "velocity-verlet");
+            // the position-based methods keep hard rows by projection whatever the setting
+            let position_based = matches!(info.name, "xpbd" | "projective-dynamics");
             let expected = match setting {
                 "auto" if symplectic => "projection",
+                "auto" | "multipliers" | "kkt" if position_based => "projection",
                 "auto" | "multipliers" | "kkt" if info.implicit => "kkt",
                 "auto" | "multipliers" | "kkt" => "multipliers",
                 other => other,

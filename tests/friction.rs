@@ -61,9 +61,13 @@ fn discrete_distance(integrator: &str, a: f64, h: f64, n: usize) -> f64 {
     let n = n as f64;
     match integrator {
         "explicit-euler" => a * h * h * n * (n - 1.0) / 2.0,
-        "symplectic-euler" | "implicit-euler" | "implicit-euler-linearized" => {
-            a * h * h * n * (n + 1.0) / 2.0
-        }
+        // xpbd at one substep: symplectic Euler's kick, drift, then the contact projection;
+        // projective dynamics: backward Euler (a constant force)
+        "symplectic-euler"
+        | "implicit-euler"
+        | "implicit-euler-linearized"
+        | "xpbd"
+        | "projective-dynamics" => a * h * h * n * (n + 1.0) / 2.0,
         // started by one backward Euler step (x1 = a h^2, v exact from there on): the start's
         // position error a h^2 / 2 propagates through BDF2's roots 1 and 1/3
         "bdf2" => a * (n * h).powi(2) / 2.0 + 0.75 * a * h * h * (1.0 - 3f64.powf(-n)),

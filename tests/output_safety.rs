@@ -227,7 +227,9 @@ fn run_frames_twice_leaves_no_stale_frames() {
     };
     let o = sb(&d, &args("0.01"));
     assert_eq!(code(&o), 0, "{}", stderr(&o));
-    assert_eq!(fs::read_dir(d.join("R/frames")).unwrap().count(), 101);
+    // 101 frames and their ParaView index frame.pvd
+    assert_eq!(fs::read_dir(d.join("R/frames")).unwrap().count(), 102);
+    assert!(d.join("R/frames/frame.pvd").is_file());
     fs::write(d.join("R/notes.txt"), "mine").unwrap();
     fs::write(d.join("R/frames/camera.pvsm"), "mine").unwrap();
     let o = sb(&d, &args("0.1"));

@@ -384,7 +384,9 @@ fn every_fixed_step_integrator_converges_at_its_order_on_bodies() {
         let reference = simulate(&sc.system, sc.state.clone(), &RunConfig::new("rk4", 1e-4, 1.0));
         for kind in IntegratorKind::ALL {
             let info = kind.info();
-            if info.adaptive {
+            // the position-based methods refuse bodies (tests/layout_lengths.rs)
+            let particles_only = matches!(kind, IntegratorKind::Xpbd | IntegratorKind::ProjectiveDynamics);
+            if info.adaptive || particles_only {
                 continue;
             }
             let h = match info.order {

@@ -232,9 +232,15 @@ fn momentum_of_a_free_system() {
         let (first, last) = (rows[0], rows[rows.len() - 1]);
         let p0 = &first[w - 6..w - 3];
         let p1 = &last[w - 6..w - 3];
+        // projective dynamics: its global solves conserve momentum to their round-off only
+        let tol = if info.name == "projective-dynamics" {
+            1e-10
+        } else {
+            1e-12
+        };
         for k in 0..3 {
             assert!(
-                (p0[k] - p1[k]).abs() < 1e-12,
+                (p0[k] - p1[k]).abs() < tol,
                 "{}: linear momentum {p0:?} -> {p1:?}",
                 info.name
             );

@@ -366,6 +366,13 @@ impl Integrator for Projective {
             }
         }
         sys.layout.difference(&state.x, &self.x0, h, &mut state.v);
+        // a coordinate no force moves (zero inverse mass) keeps its velocity `v1 = v0`, not the
+        // rounding of `(x - x0) / h`
+        for ((v, v1), im) in state.v.iter_mut().zip(&self.v1).zip(&sys.mass.inv_m) {
+            if *im == 0.0 {
+                *v = *v1;
+            }
+        }
         state.t += h;
         if !state.x.iter().chain(&state.v).all(|q| q.is_finite()) {
             return Err(StepError::NonFinite.with_work(stats));

@@ -94,6 +94,8 @@ pub struct Xpbd {
     lambda: Vec<f64>,
     f: Vec<f64>,
     xp: Vec<f64>,
+    /// the velocities after the kick (fixed and prescribed coordinates keep theirs exactly)
+    vp: Vec<f64>,
     /// the Jacobi sweep's summed corrections
     dx: Vec<f64>,
 }
@@ -135,6 +137,7 @@ impl Xpbd {
             lambda: vec![0.0; rows],
             f: vec![0.0; sys.nv()],
             xp: vec![0.0; sys.layout.nx()],
+            vp: vec![0.0; sys.nv()],
             dx: vec![0.0; sys.nv()],
         };
         x.jacobi_scales(sys);
@@ -345,7 +348,15 @@ impl Integrator for Xpbd {
                 self.sweep(sys, &mut state.x, hs);
                 stats.newton_iterations += 1;
             }
+            self.vp.copy_from_slice(&state.v);
             sys.layout.difference(&state.x, &self.xp, hs, &mut state.v);
+            // a coordinate no force moves (zero inverse mass) keeps its velocity, not the
+            // rounding of `(x - xp) / hs`
+            for ((v, vp), im) in state.v.iter_mut().zip(&self.vp).zip(&sys.mass.inv_m) {
+                if *im == 0.0 {
+                    *v = *vp;
+                }
+            }
             if !state.x.iter().chain(&state.v).all(|q| q.is_finite()) {
                 return Err(StepError::NonFinite.with_work(stats));
             }
