@@ -83,7 +83,7 @@ fn the_2d_impulse_is_the_course_formula_and_keeps_the_laws() {
         );
         let p = [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)];
         let cs = [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)];
-        let ang: f64 = r.random_range(0.0..6.28);
+        let ang: f64 = r.random_range(0.0..std::f64::consts::TAU);
         let n = [ang.cos(), ang.sin()];
         let v: Vec<f64> = (0..5).map(|_| r.random_range(-2.0..2.0)).collect();
         let mut c = case(2, mp, ms, [0.0, 0.0, j], vec![p[0], p[1], cs[0], cs[1], 0.3], v);

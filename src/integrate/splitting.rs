@@ -158,9 +158,7 @@ impl RigidSplitting {
         sys.layout.advance(x, v, h);
         for &b in &self.bodies {
             let vo = b.1;
-            for k in 3..6 {
-                v[vo + k] = self.gyro[vo + k];
-            }
+            v[vo + 3..vo + 6].copy_from_slice(&self.gyro[vo + 3..vo + 6]);
             Self::rotate(sys, x, v, b, h);
         }
     }

@@ -319,7 +319,8 @@ mod tests {
     #[test]
     fn primitives_match_a_grid_integration() {
         let n = 60;
-        let shapes: [(Shape, [f64; 3], fn([f64; 3]) -> bool); 3] = [
+        type Inside = fn([f64; 3]) -> bool;
+        let shapes: [(Shape, [f64; 3], Inside); 3] = [
             (
                 Shape::Box {
                     size: [0.2, 0.4, 0.6],

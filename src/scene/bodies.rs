@@ -414,6 +414,9 @@ fn spring(
     Ok(s)
 }
 
+/// Each term's name and count, as `stiffbench check` lists them.
+type TermCounts = Vec<(String, usize)>;
+
 /// Appends the bodies of `tables` to `sys` and `state` and their terms to `sys.forces`; returns
 /// the bodies and the terms' (name, count) for `stiffbench check`.
 pub(crate) fn attach(
@@ -421,7 +424,7 @@ pub(crate) fn attach(
     spec: &CheckedScene,
     sys: &mut System,
     state: &mut State,
-) -> R<(Vec<Body>, Vec<(String, usize)>)> {
+) -> R<(Vec<Body>, TermCounts)> {
     let dim = spec.dim;
     let mut specs = Vec::new();
     for (i, v) in tables.bodies.iter().enumerate() {
