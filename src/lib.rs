@@ -75,6 +75,7 @@ pub mod experiment;
 pub mod extend;
 pub mod generate;
 pub mod integrate;
+pub mod lifecycle;
 pub mod limits;
 pub mod linalg;
 pub mod model;

@@ -13,44 +13,7 @@ use crate::model::{Formulation, Stiffness};
 use crate::run::{BudgetError, RunConfig};
 use crate::scene::{InputError, Scene};
 
-/// How `stiffbench run` writes the recorded states (`--trajectory`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum TrajectoryFormat {
-    /// trajectory.csv (the default)
-    #[default]
-    Csv,
-    /// x.npy, v.npy and t.npy (numpy's format, float64, shapes (T, N, 3), (T, N, 3), (T,))
-    Npy,
-    /// no trajectory file (the states are not even recorded unless a picture needs them)
-    None,
-}
-
-impl TrajectoryFormat {
-    /// Every format, in the order `--help` lists them.
-    pub const ALL: [TrajectoryFormat; 3] = [
-        TrajectoryFormat::None,
-        TrajectoryFormat::Csv,
-        TrajectoryFormat::Npy,
-    ];
-
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            TrajectoryFormat::Csv => "csv",
-            TrajectoryFormat::Npy => "npy",
-            TrajectoryFormat::None => "none",
-        }
-    }
-
-    /// The files it writes into a run's folder.
-    pub fn files(self) -> &'static [&'static str] {
-        match self {
-            TrajectoryFormat::Csv => &["trajectory.csv"],
-            TrajectoryFormat::Npy => &["x.npy", "v.npy", "t.npy"],
-            TrajectoryFormat::None => &[],
-        }
-    }
-}
+pub use crate::output::TrajectoryFormat;
 
 /// The settings of one run before they are checked: what `stiffbench run`'s flags or the Python
 /// keywords say (`None`: not given).

@@ -17,7 +17,7 @@ use crate::diagnostics::{EnergyWatch, Instability, DEFAULT_ENERGY_FACTOR};
 pub use crate::divergence::DivergenceKind;
 use crate::divergence::RunEnd;
 use crate::integrate::{Integrator, IntegratorKind, Options};
-use crate::particles::Lifecycle;
+use crate::lifecycle::Lifecycle;
 use crate::state::State;
 use crate::step::{resolve_method, StepStats, Stepper};
 use crate::system::System;
@@ -411,7 +411,7 @@ pub struct Summary {
     /// scenes with emitters: births, deaths, refused births and alive particles over the run,
     /// and the energy born and removed (J); absent otherwise
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub particles: Option<crate::particles::ParticleCounts>,
+    pub particles: Option<crate::lifecycle::ParticleCounts>,
 }
 
 /// Recorded rows.
@@ -430,16 +430,16 @@ pub struct Record {
     /// energy rows end with `constraint_violation, constraint_velocity, constraint_force`
     pub constraint_columns: bool,
     /// scenes with emitters: the id of each particle's occupant at each trajectory record
-    /// (`crate::particles::lifecycle::NO_ID` for an empty slot), one per particle; empty otherwise
+    /// (`crate::particles::NO_ID` for an empty slot), one per particle; empty otherwise
     pub ids: Vec<u64>,
     /// scenes with emitters: each particle's age fraction at each trajectory record, as
-    /// [`crate::particles::Lifecycle::ages_into`] gives it (the pictures' colour and opacity);
+    /// [`crate::lifecycle::Lifecycle::ages_into`] gives it (the pictures' colour and opacity);
     /// empty otherwise
     pub ages: Vec<f32>,
     /// scenes with emitters: at each energy row, its time, the births, deaths and refusals since
     /// the previous row, the alive count and the cumulative energies (particles.csv); and the
     /// accounted energy `E - energy_born + energy_removed` (J)
-    pub particles: Vec<(f64, crate::particles::ParticleCounts, f64)>,
+    pub particles: Vec<(f64, crate::lifecycle::ParticleCounts, f64)>,
 }
 
 /// Bytes of one record: an energy row (`4 + terms + 6 + 3` numbers at most) and, with

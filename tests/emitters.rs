@@ -3,8 +3,8 @@
 mod common;
 
 use stiffbench::integrate::Options;
-use stiffbench::particles::lifecycle::NO_ID;
-use stiffbench::particles::Lifecycle;
+use stiffbench::lifecycle::Lifecycle;
+use stiffbench::particles::NO_ID;
 use stiffbench::run::{simulate, RunConfig};
 use stiffbench::scene::{load_str, Scene};
 

@@ -11,9 +11,9 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use stiffbench::integrate::Options;
+use stiffbench::lifecycle::Lifecycle;
 use stiffbench::linalg::JacobianSink;
 use stiffbench::model::{Force, ForceDecl, ForceJacobian, Stiffness};
-use stiffbench::particles::Lifecycle;
 use stiffbench::scene::{load_str, Scene};
 use stiffbench::state::State;
 

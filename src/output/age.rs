@@ -9,7 +9,7 @@
 //! ```
 //! so a particle is born bright yellow and opaque, is red at half its life and fades to a faint
 //! grey as it dies. The age fractions come from the run's record
-//! (`crate::run::Record::ages`, from [`crate::particles::Lifecycle::ages_into`]): NaN marks an
+//! (`crate::run::Record::ages`, from [`crate::lifecycle::Lifecycle::ages_into`]): NaN marks an
 //! empty slot (not drawn), a negative number a particle of the scene's own (drawn plainly).
 
 use super::image::Rgb;

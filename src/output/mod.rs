@@ -35,6 +35,45 @@ use std::fs;
 use std::io::{self, Write};
 use std::path::Path;
 
+/// How `stiffbench run` writes the recorded states (`--trajectory`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TrajectoryFormat {
+    /// trajectory.csv (the default)
+    #[default]
+    Csv,
+    /// x.npy, v.npy and t.npy (numpy's format, float64, shapes (T, N, 3), (T, N, 3), (T,))
+    Npy,
+    /// no trajectory file (the states are not even recorded unless a picture needs them)
+    None,
+}
+
+impl TrajectoryFormat {
+    /// Every format, in the order `--help` lists them.
+    pub const ALL: [TrajectoryFormat; 3] = [
+        TrajectoryFormat::None,
+        TrajectoryFormat::Csv,
+        TrajectoryFormat::Npy,
+    ];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrajectoryFormat::Csv => "csv",
+            TrajectoryFormat::Npy => "npy",
+            TrajectoryFormat::None => "none",
+        }
+    }
+
+    /// The files it writes into a run's folder.
+    pub fn files(self) -> &'static [&'static str] {
+        match self {
+            TrajectoryFormat::Csv => &["trajectory.csv"],
+            TrajectoryFormat::Npy => &["x.npy", "v.npy", "t.npy"],
+            TrajectoryFormat::None => &[],
+        }
+    }
+}
+
 /// The files of a run's folder (the frames, when asked for, go into `frames/`).
 pub const RUN_FILES: [&str; 4] = ["summary.json", "energy.csv", "trajectory.csv", "particles.csv"];
 
@@ -84,9 +123,9 @@ pub fn write_run_files_as(
     dir: &Path,
     outcome: &Outcome,
     layout: &crate::state::Layout,
-    format: crate::request::TrajectoryFormat,
+    format: TrajectoryFormat,
 ) -> io::Result<()> {
-    use crate::request::TrajectoryFormat as F;
+    use TrajectoryFormat as F;
     write_summary(&dir.join("summary.json"), outcome)?;
     write_energy(&dir.join("energy.csv"), outcome)?;
     if !outcome.record.particles.is_empty() {
@@ -160,7 +199,7 @@ pub fn write_trajectory(path: &Path, outcome: &Outcome, dim: usize) -> io::Resul
         for p in 0..n {
             let p_id = match ids.get(p) {
                 None => p as u64,
-                Some(&crate::particles::lifecycle::NO_ID) => continue,
+                Some(&crate::particles::NO_ID) => continue,
                 Some(&id) => id,
             };
             let (px, pv) = (&x[pc.x(p)], &v[pc.v(p)]);

@@ -6,7 +6,7 @@
 //! energy, constraint and contact (see `crate::particles` for how each part honours the flags).
 //!
 //! The flags are shared (`Arc`) by the system, the per-particle force terms and the contact set,
-//! and are changed only between steps, by the run's [`crate::particles::Lifecycle`]. A system is
+//! and are changed only between steps, by the run's [`crate::lifecycle::Lifecycle`]. A system is
 //! shared by the runs of an experiment, so a run takes the activity's run lock
 //! ([`Activity::lock_run`]) for its whole length: two runs of one emitter scene never interleave
 //! (they run one after the other). Readers take a read lock for one pass over the particles.
@@ -60,7 +60,7 @@ impl Activity {
         f.copy_from_slice(&self.initial);
     }
 
-    /// Exclusive use of the flags for one run (held by [`crate::particles::Lifecycle`]).
+    /// Exclusive use of the flags for one run (held by [`crate::lifecycle::Lifecycle`]).
     pub fn lock_run(&self) -> MutexGuard<'_, ()> {
         self.run.lock().unwrap_or_else(|e| e.into_inner())
     }

@@ -6,7 +6,8 @@
 //!   and the contacts, and [`ActiveView`], one pass's view of them;
 //! - `emitter.rs`: [`EmitterSpec`], the birth count `n = floor((t - t_last) rate)`, the birth
 //!   regions and the seeded draws;
-//! - `lifecycle.rs`: [`Lifecycle`], one run's births, deaths, ids and energy accounting.
+//! - [`crate::lifecycle`] (a module of its own above the system, whose energies it reads):
+//!   `Lifecycle`, one run's births, deaths, ids and energy accounting.
 //!
 //! # The design: fixed capacity, active flags
 //! A scene with emitters is built once, at load, with every slot of every emitter (its
@@ -28,7 +29,7 @@
 //! `base, base + 1, ...` in birth order (a slot is reused, its id is not). A birth with every slot
 //! of its emitter taken is counted (`refused`) and not made.
 //!
-//! At the end of each step the run's [`Lifecycle`] kills the particles whose death time has come
+//! At the end of each step the run's [`crate::lifecycle::Lifecycle`] kills the particles whose death time has come
 //! (`birth + lifetime`, at the end of the step that contains it) or that left their emitter's
 //! `kill_box`, then makes the step's births; the energy the particles take away or bring is
 //! accumulated (`energy_removed`, `energy_born`: the system's total energy just before less just
@@ -36,11 +37,12 @@
 
 pub mod activity;
 pub mod emitter;
-pub mod lifecycle;
 
 pub use activity::{ActiveView, Activity};
 pub use emitter::{EmitterSpec, KillBox, Region};
-pub use lifecycle::{Lifecycle, ParticleCounts};
+
+/// The id of an empty slot.
+pub const NO_ID: u64 = u64::MAX;
 
 use crate::linalg::{JacobianSink, MAX_BLOCK};
 use std::ops::Range;

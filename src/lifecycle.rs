@@ -1,4 +1,6 @@
-//! One run's particle lifecycle: deaths, births, ids and the energy they carry.
+//! One run's particle lifecycle: deaths, births, ids and the energy they carry (issue 14; the
+//! slots, flags and emitters it works on are in [`crate::particles`], which knows no system: this
+//! module, which needs the system's energies, sits above both).
 //!
 //! At the end of every step (time `t`), [`Lifecycle::after_step`]:
 //! 1. kills every emitted particle whose death time `birth + lifetime` is `<= t` (so it dies at
@@ -14,15 +16,13 @@
 //!
 //! Everything is allocated in [`Lifecycle::new`]: steps with births and deaths do not allocate.
 
-use super::Population;
+use crate::particles::Population;
+pub use crate::particles::NO_ID;
 use crate::state::ParticleCoords;
 use crate::state::State;
 use crate::system::{Energies, System};
 use rand_chacha::ChaCha8Rng;
 use std::sync::MutexGuard;
-
-/// The id of an empty slot.
-pub const NO_ID: u64 = u64::MAX;
 
 /// Counts of a run's lifecycle (births and deaths since the run's start, or since the last
 /// [`Lifecycle::take_row`]).
