@@ -145,7 +145,7 @@ fn run<'py>(
     let layout = &sc.system.layout;
     let out = PyDict::new(py);
     // rigid bodies (T, B, 13) first: the particle frames below may move the records out
-    match body_frames(&outcome.record, layout) {
+    match body_frames(&outcome.record, layout, &sc.bodies) {
         Some((b, n)) => out.set_item("bodies", frames3(py, b, n, BODY_WIDTH)?)?,
         None => out.set_item("bodies", py.None())?,
     }

@@ -132,3 +132,20 @@ def test_arrays_are_not_copied(chain_file):
     assert r.x.base is not None and r.x.flags["C_CONTIGUOUS"]
     # the energy columns are views of one table
     assert np.shares_memory(r.energy["total"], r.energy_table)
+
+
+RIGID = ROOT / "experiments" / "scenes" / "rigid-bodies.toml"
+
+
+def test_bodies_equal_bodies_csv(tmp_path):
+    # the (T, B, 13) bodies are the command line's bodies.csv rows (world-frame angular velocity,
+    # the body's own frame), to the digits the CSV keeps
+    out = tmp_path / "rigid"
+    cli("run", RIGID, "--out", out, "--t-end", "0.2")
+    rows = np.loadtxt(out / "bodies.csv", delimiter=",", skiprows=1)
+    r = stiffbench.run(RIGID, t_end=0.2)
+    nb = int(rows[:, 1].max()) + 1
+    assert r.bodies.shape == (len(r.t), nb, 13)
+    assert np.allclose(r.bodies.reshape(-1, 13), rows[:, 2:], rtol=1e-12, atol=1e-12)
+    q = r.bodies[:, :, 3:7]
+    assert np.allclose(np.linalg.norm(q, axis=2), 1.0, atol=1e-12)

@@ -106,15 +106,16 @@ pub fn write_trajectory_npy(dir: &Path, rec: &Record, layout: &Layout) -> io::Re
 /// wz` (bodies.csv's columns after `t,body`).
 pub const BODY_WIDTH: usize = 13;
 
-/// The rigid bodies' states of `rec` as a `(T, B, 13)` array (the columns of [`BODY_WIDTH`]) and
-/// `B`, or `None` when `layout` has no rigid body. This is the one place where the Python
-/// package's `bodies` come from: a body's 7 position coordinates (centre, then the unit quaternion
-/// `w, x, y, z`) and its 6 velocity coordinates (centre velocity, then the angular velocity in
-/// world axes, [`BodyKind::Rigid`]) are copied as they are in the state.
-pub fn body_frames(rec: &Record, layout: &Layout) -> Option<(Vec<f64>, usize)> {
-    let bodies: Vec<usize> = (0..layout.n_bodies())
-        .filter(|&b| layout.kind(b) == BodyKind::Rigid)
-        .collect();
+/// The records of the rigid `bodies` (2D and 3D) as `(T, B, 13)` values, with the row count `B`
+/// (`None` without bodies): each body's row is its bodies.csv row ([`crate::rigid::Body::row`]:
+/// the centre, the orientation of the body's own frame, the centre velocity and the angular
+/// velocity in world axes; a 2D body as a turn about z), where the Python package's `bodies` come
+/// from.
+pub fn body_frames(
+    rec: &Record,
+    layout: &Layout,
+    bodies: &[crate::rigid::Body],
+) -> Option<(Vec<f64>, usize)> {
     if bodies.is_empty() || layout.nx() == 0 || layout.nv() == 0 {
         return None;
     }
@@ -123,9 +124,8 @@ pub fn body_frames(rec: &Record, layout: &Layout) -> Option<(Vec<f64>, usize)> {
     for r in 0..records {
         let x = &rec.x[r * layout.nx()..(r + 1) * layout.nx()];
         let v = &rec.v[r * layout.nv()..(r + 1) * layout.nv()];
-        for &b in &bodies {
-            out.extend_from_slice(&x[layout.positions(b)]);
-            out.extend_from_slice(&v[layout.dofs(b)]);
+        for b in bodies {
+            out.extend_from_slice(&b.row(layout, x, v));
         }
     }
     Some((out, bodies.len()))
