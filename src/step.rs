@@ -230,28 +230,14 @@ impl Stepper {
     /// The pipeline of integrator `kind` on `sys`: resolves the constraint method, builds the
     /// integrator (with what it keeps inside) and the stages after it.
     pub fn new(kind: IntegratorKind, sys: &System, opts: &Options) -> Result<Stepper, StepFailure> {
-        let support: ConstraintSupport = kind.constraint_support();
-        let method = sys.constraints.settings.method.resolve(support);
+        // refused before the integrator is built (its set-up may be costly)
         if !sys.contacts.is_empty() && !kind.info().steps_contacts() {
             return Err(StepError::ContactsUnsupported {
                 integrator: kind.name(),
             }
             .into());
         }
-        let integrator = kind.make(sys, opts)?;
-        let project =
-            !sys.constraints.is_empty() && method == Method::Projection && !support.projection_inside;
-        let stages = if project || !sys.contacts.is_empty() {
-            Some(Box::new(Stages::new(sys, project)?))
-        } else {
-            None
-        };
-        Ok(Stepper {
-            kind,
-            method,
-            integrator,
-            stages,
-        })
+        Self::with_integrator(kind.make(sys, opts)?, sys)
     }
 
     /// The pipeline of a user's own `integrator` on `sys`: the constraint method and the stages
