@@ -23,7 +23,7 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 /// A shape whose mass properties are known.
 #[allow(missing_docs)] // the fields are named in each variant's line
 #[derive(Clone, Debug, PartialEq)]
-pub enum Shape {
+pub enum BodyShape {
     /// a box of full edge lengths `size` (m), centred, edges along the body axes
     Box { size: [f64; 3] },
     /// a ball of radius `radius` (m)
@@ -86,24 +86,24 @@ pub struct MassProperties {
     pub axes: UnitQuaternion<f64>,
 }
 
-impl Shape {
+impl BodyShape {
     /// Its volume (m^3; in 2D its area, m^2).
     pub fn volume(&self) -> Result<f64, InertiaError> {
         use std::f64::consts::PI;
         Ok(match self {
-            Shape::Box { size } => size[0] * size[1] * size[2],
-            Shape::Sphere { radius } => 4.0 / 3.0 * PI * radius.powi(3),
-            Shape::Cylinder { radius, length } => PI * radius * radius * length,
-            Shape::Mesh { vertices, triangles } => mesh_moments(vertices, triangles)?.0,
-            Shape::Rectangle { size } => size[0] * size[1],
-            Shape::Disk { radius } => PI * radius * radius,
+            BodyShape::Box { size } => size[0] * size[1] * size[2],
+            BodyShape::Sphere { radius } => 4.0 / 3.0 * PI * radius.powi(3),
+            BodyShape::Cylinder { radius, length } => PI * radius * radius * length,
+            BodyShape::Mesh { vertices, triangles } => mesh_moments(vertices, triangles)?.0,
+            BodyShape::Rectangle { size } => size[0] * size[1],
+            BodyShape::Disk { radius } => PI * radius * radius,
         })
     }
 
     /// Its mass properties at mass `mass` (kg, > 0), uniform density.
     pub fn mass_properties(&self, mass: f64) -> Result<MassProperties, InertiaError> {
         let (centre, moments, axes) = match self {
-            Shape::Box { size: [a, b, c] } => {
+            BodyShape::Box { size: [a, b, c] } => {
                 let k = mass / 12.0;
                 (
                     [0.0; 3],
@@ -111,12 +111,12 @@ impl Shape {
                     UnitQuaternion::identity(),
                 )
             }
-            Shape::Sphere { radius } => (
+            BodyShape::Sphere { radius } => (
                 [0.0; 3],
                 [0.4 * mass * radius * radius; 3],
                 UnitQuaternion::identity(),
             ),
-            Shape::Cylinder { radius, length } => {
+            BodyShape::Cylinder { radius, length } => {
                 let side = mass * (3.0 * radius * radius + length * length) / 12.0;
                 (
                     [0.0; 3],
@@ -124,17 +124,17 @@ impl Shape {
                     UnitQuaternion::identity(),
                 )
             }
-            Shape::Rectangle { size: [a, b] } => (
+            BodyShape::Rectangle { size: [a, b] } => (
                 [0.0; 3],
                 [0.0, 0.0, mass * (a * a + b * b) / 12.0],
                 UnitQuaternion::identity(),
             ),
-            Shape::Disk { radius } => (
+            BodyShape::Disk { radius } => (
                 [0.0; 3],
                 [0.0, 0.0, 0.5 * mass * radius * radius],
                 UnitQuaternion::identity(),
             ),
-            Shape::Mesh { vertices, triangles } => return mesh_properties(vertices, triangles, mass),
+            BodyShape::Mesh { vertices, triangles } => return mesh_properties(vertices, triangles, mass),
         };
         Ok(MassProperties {
             mass,
@@ -299,16 +299,16 @@ mod tests {
     #[test]
     fn rectangle_and_disk_match_the_course() {
         let (l, w, m) = (0.3, 0.2, 2.5);
-        let p = Shape::Rectangle {
+        let p = BodyShape::Rectangle {
             size: [2.0 * l, 2.0 * w],
         }
         .mass_properties(m)
         .unwrap();
         assert!(close(p.moments[2], m * (l * l + w * w) / 3.0, 1e-14));
-        let p = Shape::Disk { radius: 0.4 }.mass_properties(m).unwrap();
+        let p = BodyShape::Disk { radius: 0.4 }.mass_properties(m).unwrap();
         assert!(close(p.moments[2], 0.5 * m * 0.16, 1e-14));
         assert!(close(
-            Shape::Disk { radius: 0.4 }.volume().unwrap(),
+            BodyShape::Disk { radius: 0.4 }.volume().unwrap(),
             std::f64::consts::PI * 0.16,
             1e-14
         ));
@@ -320,19 +320,19 @@ mod tests {
     fn primitives_match_a_grid_integration() {
         let n = 60;
         type Inside = fn([f64; 3]) -> bool;
-        let shapes: [(Shape, [f64; 3], Inside); 3] = [
+        let shapes: [(BodyShape, [f64; 3], Inside); 3] = [
             (
-                Shape::Box {
+                BodyShape::Box {
                     size: [0.2, 0.4, 0.6],
                 },
                 [0.2, 0.4, 0.6],
                 |_| true,
             ),
-            (Shape::Sphere { radius: 0.5 }, [1.0; 3], |p| {
+            (BodyShape::Sphere { radius: 0.5 }, [1.0; 3], |p| {
                 p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= 0.25
             }),
             (
-                Shape::Cylinder {
+                BodyShape::Cylinder {
                     radius: 0.3,
                     length: 1.0,
                 },
@@ -374,9 +374,9 @@ mod tests {
     #[test]
     fn an_obj_box_has_the_box_inertia_turned_and_offset_too() {
         let size = [0.2, 0.5, 0.9];
-        let want = Shape::Box { size }.mass_properties(3.0).unwrap();
+        let want = BodyShape::Box { size }.mass_properties(3.0).unwrap();
         let (v, t) = box_mesh(size, UnitQuaternion::identity(), [0.0; 3]);
-        let p = Shape::Mesh {
+        let p = BodyShape::Mesh {
             vertices: v,
             triangles: t,
         }
@@ -388,7 +388,7 @@ mod tests {
         }
         let turn = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.7, 0.4));
         let (v, t) = box_mesh(size, turn, [1.0, -2.0, 0.5]);
-        let shape = Shape::Mesh {
+        let shape = BodyShape::Mesh {
             vertices: v.clone(),
             triangles: t.clone(),
         };
@@ -423,7 +423,7 @@ mod tests {
         let mut inside_out = t.clone();
         inside_out.iter_mut().for_each(|tri| tri.swap(1, 2));
         assert!(matches!(
-            Shape::Mesh {
+            BodyShape::Mesh {
                 vertices: v.clone(),
                 triangles: inside_out
             }
@@ -433,7 +433,7 @@ mod tests {
         let mut open = t.clone();
         open.pop();
         assert!(matches!(
-            Shape::Mesh {
+            BodyShape::Mesh {
                 vertices: v.clone(),
                 triangles: open
             }
@@ -443,7 +443,7 @@ mod tests {
         t.truncate(2);
         t[0][0] = 99;
         assert!(matches!(
-            Shape::Mesh {
+            BodyShape::Mesh {
                 vertices: v,
                 triangles: t
             }

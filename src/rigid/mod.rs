@@ -32,7 +32,7 @@ pub struct Body {
     /// the layout's body index
     pub index: usize,
     /// its shape (what is drawn)
-    pub shape: inertia::Shape,
+    pub shape: inertia::BodyShape,
     /// its mass properties (moments possibly overridden by `inertia = [...]`)
     pub props: inertia::MassProperties,
 }

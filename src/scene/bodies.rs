@@ -11,7 +11,7 @@ use super::raw::{join, type_name, typed, Bad, R};
 use super::validate::CheckedScene;
 use crate::rigid::gravity::BodyGravity;
 use crate::rigid::gyroscopic::{Gyroscopic, GyroscopicTorque};
-use crate::rigid::inertia::Shape;
+use crate::rigid::inertia::BodyShape;
 use crate::rigid::point::Attach;
 use crate::rigid::spring::{BodySprings, PointSpring};
 use crate::rigid::{drag::BodyDrag, Body};
@@ -145,7 +145,7 @@ struct BodySpec {
     angular_drag: f64,
 }
 
-fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<Shape> {
+fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<BodyShape> {
     let need = |key: &str, v: Option<f64>| -> R<f64> {
         let k = join(path, key);
         positive(
@@ -180,23 +180,23 @@ fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<Shape> {
     Ok(match (r.shape.as_str(), dim) {
         ("box", 3) => {
             let s = size(3)?;
-            Shape::Box {
+            BodyShape::Box {
                 size: [s[0], s[1], s[2]],
             }
         }
-        ("sphere", 3) => Shape::Sphere {
+        ("sphere", 3) => BodyShape::Sphere {
             radius: need("radius", r.radius)?,
         },
-        ("cylinder", 3) => Shape::Cylinder {
+        ("cylinder", 3) => BodyShape::Cylinder {
             radius: need("radius", r.radius)?,
             length: need("length", r.length)?,
         },
         ("mesh", 3) => mesh(r, path, folder)?,
         ("rectangle", 2) => {
             let s = size(2)?;
-            Shape::Rectangle { size: [s[0], s[1]] }
+            BodyShape::Rectangle { size: [s[0], s[1]] }
         }
-        ("disk", 2) => Shape::Disk {
+        ("disk", 2) => BodyShape::Disk {
             radius: need("radius", r.radius)?,
         },
         (s, _) => {
@@ -213,7 +213,7 @@ fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<Shape> {
     })
 }
 
-fn mesh(r: &RawBody, path: &str, folder: &Path) -> R<Shape> {
+fn mesh(r: &RawBody, path: &str, folder: &Path) -> R<BodyShape> {
     let key = join(path, "path");
     let p = r
         .path
@@ -224,7 +224,7 @@ fn mesh(r: &RawBody, path: &str, folder: &Path) -> R<Shape> {
         .map_err(|e| Bad::new(key.clone(), e.to_string()))?;
     let vertices = s.x.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     let triangles = s.triangles.iter().map(|t| t.v).collect();
-    let shape = Shape::Mesh { vertices, triangles };
+    let shape = BodyShape::Mesh { vertices, triangles };
     shape.volume().map_err(|e| Bad::new(key, e.to_string()))?;
     Ok(shape)
 }
