@@ -3,6 +3,8 @@
 //! Every test crate includes this module with `mod common;`; not every crate uses every helper.
 #![allow(dead_code)]
 
+pub mod alloc;
+
 pub mod fd;
 
 use stiffbench::integrate::{self, Integrator, IntegratorStats as StepStats, Options, StepError};
