@@ -379,6 +379,20 @@ impl Layout {
         }
     }
 
+    /// `x_b <- x_b (+) h w` for body `b` alone, `w` its own velocity coordinates (`dofs(b).len()`
+    /// values): SHAKE moves one constraint's bodies along its correction with it.
+    pub fn advance_body(&self, b: usize, x: &mut [f64], w: &[f64], h: f64) {
+        let xo = self.x_offset[b];
+        match self.kinds[b] {
+            BodyKind::Rigid => rigid_advance(&mut x[xo..xo + 7], &w[..6], h),
+            kind => {
+                for k in 0..kind.nv(self.dim) {
+                    x[xo + k] += h * w[k];
+                }
+            }
+        }
+    }
+
     /// `out <- (a (-) b) / h`: the velocity that carries `b` to `a` in a time `h` (the inverse of
     /// [`Layout::advance`]).
     pub fn difference(&self, a: &[f64], b: &[f64], h: f64, out: &mut [f64]) {

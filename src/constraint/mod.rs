@@ -36,7 +36,8 @@ pub mod sphere;
 
 use crate::model::soft::Condition;
 use crate::model::{MAX_K, MAX_ROWS};
-use crate::state::ParticleCoords;
+use crate::rigid::joint::{BodyRow, RowOut as BodyRowOut};
+use crate::state::{Layout, ParticleCoords};
 use projection::ProjectionError;
 use rows::RowError;
 
@@ -243,6 +244,11 @@ pub struct ConstraintSet {
     pub items: Vec<Hard>,
     /// method and parameters
     pub settings: Settings,
+    /// rows on body points (joints; `crate::rigid::joint`), after `items`: element
+    /// `items.len() + j` is `bodies[j]`
+    pub bodies: Vec<BodyRow>,
+    /// the layout the body rows read (set with them)
+    body_layout: Option<Layout>,
     offsets: Vec<usize>,
     n_rows: usize,
 }
@@ -260,9 +266,101 @@ impl ConstraintSet {
             dim,
             items,
             settings,
+            bodies: Vec::new(),
+            body_layout: None,
             offsets,
             n_rows: n,
         }
+    }
+
+    /// The same set with the body rows `rows` appended (on the bodies of `layout`).
+    pub fn with_bodies(mut self, layout: &Layout, rows: Vec<BodyRow>) -> Self {
+        for r in &rows {
+            self.offsets.push(self.n_rows);
+            self.n_rows += r.rows();
+        }
+        self.bodies.extend(rows);
+        self.body_layout = Some(layout.clone());
+        self
+    }
+
+    /// Number of elements (the particle constraints, then the body rows).
+    pub fn n_elements(&self) -> usize {
+        self.items.len() + self.bodies.len()
+    }
+
+    /// The body rows' layout (set by [`ConstraintSet::with_bodies`]).
+    pub fn body_layout(&self) -> Option<&Layout> {
+        self.body_layout.as_ref()
+    }
+
+    /// Rows of element `e`.
+    pub fn element_rows(&self, e: usize) -> usize {
+        match self.items.get(e) {
+            Some(it) => it.rows(),
+            None => self.bodies[e - self.items.len()].rows(),
+        }
+    }
+
+    /// The velocity coordinates of element `e`'s stencil into `out`; returns their count `k`.
+    pub fn element_dofs(&self, e: usize, out: &mut [usize]) -> usize {
+        match self.items.get(e) {
+            Some(it) => self.coords().stencil_dofs(it.particles(), out),
+            None => {
+                let layout = self
+                    .body_layout
+                    .as_ref()
+                    .expect("body rows come with their layout");
+                self.bodies[e - self.items.len()].dofs(layout, out)
+            }
+        }
+    }
+
+    /// The stencil of element `e` as blocks `(layout body, first velocity coordinate, count)`, in
+    /// the order of its Jacobian's columns; returns the number of blocks.
+    pub fn element_blocks(&self, e: usize, out: &mut [(usize, usize, usize); MAX_K]) -> usize {
+        match self.items.get(e) {
+            Some(it) => {
+                let pc = self.coords();
+                for (i, &p) in it.particles().iter().enumerate() {
+                    out[i] = (p, pc.v(p).start, self.dim);
+                }
+                it.particles().len()
+            }
+            None => {
+                let layout = self
+                    .body_layout
+                    .as_ref()
+                    .expect("body rows come with their layout");
+                let mut n = 0;
+                for end in self.bodies[e - self.items.len()].ends() {
+                    let r = crate::rigid::joint::end_dofs(layout, &end);
+                    if let (false, Some(b)) = (r.is_empty(), crate::rigid::joint::end_body(&end)) {
+                        out[n] = (b, r.start, r.len());
+                        n += 1;
+                    }
+                }
+                n
+            }
+        }
+    }
+
+    /// Body row `j`'s `C`, `J` (and the rates when `v` is given) into `c`, `jac` (and `cdot`,
+    /// `jdot`).
+    pub fn eval_body(
+        &self,
+        j: usize,
+        x: &[f64],
+        v: Option<&[f64]>,
+        c: &mut [f64],
+        jac: &mut [f64],
+        rates: Option<(&mut [f64], &mut [f64])>,
+    ) {
+        let layout = self
+            .body_layout
+            .as_ref()
+            .expect("body rows come with their layout");
+        self.bodies[j].eval(layout, x, v, BodyRowOut { c, jac, rates });
     }
     /// An empty set.
     pub fn empty(dim: usize) -> Self {
@@ -270,7 +368,7 @@ impl ConstraintSet {
     }
     /// No constraints.
     pub fn is_empty(&self) -> bool {
-        self.items.is_empty()
+        self.items.is_empty() && self.bodies.is_empty()
     }
     /// Total number of rows.
     pub fn n_rows(&self) -> usize {
@@ -287,7 +385,7 @@ impl ConstraintSet {
             c: vec![0.0; self.n_rows],
             cdot: vec![0.0; self.n_rows],
             jdot_v: vec![0.0; self.n_rows],
-            jac: vec![0.0; self.items.len() * JAC_STRIDE],
+            jac: vec![0.0; self.n_elements() * JAC_STRIDE],
         }
     }
 
@@ -335,6 +433,18 @@ impl ConstraintSet {
                 }
             }
         }
+        let ni = self.items.len();
+        for j in 0..self.bodies.len() {
+            let e = ni + j;
+            let (o, rows) = (self.offsets[e], self.bodies[j].rows());
+            let (c, cdot, jdot) = (
+                &mut out.c[o..o + rows],
+                &mut out.cdot[o..o + rows],
+                &mut out.jdot_v[o..o + rows],
+            );
+            let jac = &mut out.jac[e * JAC_STRIDE..(e + 1) * JAC_STRIDE];
+            self.eval_body(j, x, v, c, jac, v.map(|_| (cdot, jdot)));
+        }
     }
 
     /// `(max |C|, max |Cdot|)` at `(x, v)`, using `buf` as scratch.
@@ -350,9 +460,9 @@ impl ConstraintSet {
     /// `out += J^T lambda` (full-length `out`).
     pub fn add_jt(&self, vals: &RowValues, lambda: &[f64], out: &mut [f64]) {
         let mut dofs = [0usize; MAX_K];
-        for (e, it) in self.items.iter().enumerate() {
-            let rows = it.rows();
-            let k = self.coords().stencil_dofs(it.particles(), &mut dofs);
+        for e in 0..self.n_elements() {
+            let rows = self.element_rows(e);
+            let k = self.element_dofs(e, &mut dofs);
             let jac = &vals.jac[e * JAC_STRIDE..];
             let o = self.offsets[e];
             for (i, &g) in dofs[..k].iter().enumerate() {
@@ -368,9 +478,9 @@ impl ConstraintSet {
     /// `out = J w` (one value per row).
     pub fn mul_j(&self, vals: &RowValues, w: &[f64], out: &mut [f64]) {
         let mut dofs = [0usize; MAX_K];
-        for (e, it) in self.items.iter().enumerate() {
-            let rows = it.rows();
-            let k = self.coords().stencil_dofs(it.particles(), &mut dofs);
+        for e in 0..self.n_elements() {
+            let rows = self.element_rows(e);
+            let k = self.element_dofs(e, &mut dofs);
             let jac = &vals.jac[e * JAC_STRIDE..];
             let o = self.offsets[e];
             for r in 0..rows {

@@ -19,6 +19,25 @@ use crate::model::soft::Condition;
 use crate::model::MAX_K;
 use crate::state::Layout;
 
+/// Element `e`'s `C` and `J` at `x` (into `c`, `jac`); returns the stencil's `k`.
+fn element_eval(set: &ConstraintSet, e: usize, x: &[f64], c: &mut [f64], jac: &mut [f64]) -> usize {
+    let rows = c.len();
+    match set.items.get(e) {
+        Some(it) => {
+            let mut xl = [0.0; MAX_K];
+            let k = set.gather(it, x, &mut xl);
+            it.eval(&xl[..k], c, &mut jac[..rows * k]);
+            k
+        }
+        None => {
+            let j = e - set.items.len();
+            let k = set.element_dofs(e, &mut [0; MAX_K]);
+            set.eval_body(j, x, None, c, jac, None);
+            k
+        }
+    }
+}
+
 /// Failures of the projection.
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum ProjectionError {
@@ -43,8 +62,10 @@ pub struct Projector {
     /// velocity projection (shares the sparse `J W J^T` solve)
     pub mult: Multipliers,
     start: RowValues,
-    /// per constraint: every particle it names is fixed (SHAKE skips its degenerate rows)
+    /// per element: every particle it names is fixed (SHAKE skips its degenerate rows)
     all_fixed: Vec<bool>,
+    /// the bodies (SHAKE moves a rigid body through [`Layout::advance_body`])
+    layout: Layout,
     /// sweeps of the last position projection
     pub last_sweeps: usize,
 }
@@ -65,11 +86,13 @@ impl Projector {
             .items
             .iter()
             .map(|it| it.particles().iter().all(|&p| layout.is_fixed(p)))
+            .chain(set.bodies.iter().map(|r| r.all_fixed(layout)))
             .collect();
         Ok(Projector {
             mult: Multipliers::new(set, inv_m)?,
             start: set.values(),
             all_fixed,
+            layout: layout.clone(),
             last_sweeps: 0,
         })
     }
@@ -115,27 +138,23 @@ impl Projector {
         v: &mut Option<(&mut [f64], f64)>,
         correct: bool,
     ) -> Result<f64, ProjectionError> {
-        let coords = set.coords();
-        let mut xl = [0.0; MAX_K];
         let mut dofs = [0usize; MAX_K];
         let mut c = [0.0; 4];
         let mut jac = [0.0; 4 * MAX_K];
         let mut worst = 0.0f64;
-        for (e, it) in set.items.iter().enumerate() {
-            let rows = it.rows();
-            let k = set.gather(it, x, &mut xl);
-            it.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+        for e in 0..set.n_elements() {
+            let rows = set.element_rows(e);
+            let k = element_eval(set, e, x, &mut c[..rows], &mut jac);
             worst = worst.max(c[..rows].iter().fold(0.0f64, |m, a| m.max(a.abs())));
             if !correct {
                 continue;
             }
-            coords.stencil_dofs(it.particles(), &mut dofs);
+            set.element_dofs(e, &mut dofs);
             let j0 = &self.start.jac[e * JAC_STRIDE..e * JAC_STRIDE + rows * k];
             for r in 0..rows {
                 if r > 0 {
                     // re-evaluate after the previous row's correction
-                    set.gather(it, x, &mut xl);
-                    it.eval(&xl[..k], &mut c[..rows], &mut jac[..rows * k]);
+                    element_eval(set, e, x, &mut c[..rows], &mut jac);
                 }
                 let row = RowStep {
                     c: c[r],
@@ -143,7 +162,11 @@ impl Projector {
                     j0: &j0[r * k..(r + 1) * k],
                     dofs: &dofs[..k],
                 };
-                self.correct_row(e, &row, inv_m, x, v)?;
+                if e < set.items.len() {
+                    self.correct_row(e, &row, inv_m, x, v)?;
+                } else {
+                    self.correct_body_row(set, e, &row, inv_m, x, v)?;
+                }
             }
         }
         Ok(worst)
@@ -178,6 +201,49 @@ impl Projector {
             if let Some((v, h)) = v.as_mut() {
                 v[g] += dx / *h;
             }
+        }
+        Ok(())
+    }
+
+    /// [`Projector::correct_row`] for a body row: the correction `W J0^T dmu` is a velocity-space
+    /// vector, and each body of the stencil moves along it through [`Layout::advance_body`] (the
+    /// exponential map for a rigid body's turn).
+    fn correct_body_row(
+        &self,
+        set: &ConstraintSet,
+        e: usize,
+        row: &RowStep,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+    ) -> Result<(), ProjectionError> {
+        if row.c == 0.0 {
+            return Ok(());
+        }
+        let mut denom = 0.0;
+        for (i, &g) in row.dofs.iter().enumerate() {
+            denom += row.jac[i] * inv_m[g] * row.j0[i];
+        }
+        if denom.abs() <= 1e-300 {
+            if self.all_fixed[e] {
+                return Ok(());
+            }
+            return Err(ProjectionError::Degenerate(e));
+        }
+        let dmu = -row.c / denom;
+        let mut dx = [0.0; MAX_K];
+        for (i, &g) in row.dofs.iter().enumerate() {
+            dx[i] = inv_m[g] * row.j0[i] * dmu;
+            if let Some((v, h)) = v.as_mut() {
+                v[g] += dx[i] / *h;
+            }
+        }
+        let mut blocks = [(0usize, 0usize, 0usize); MAX_K];
+        let nb = set.element_blocks(e, &mut blocks);
+        let mut col = 0;
+        for &(b, _, len) in &blocks[..nb] {
+            self.layout.advance_body(b, x, &dx[col..col + len], 1.0);
+            col += len;
         }
         Ok(())
     }

@@ -37,6 +37,8 @@ struct RowPairProduct {
     jb: u32,
     /// first velocity coordinate of p
     dof: u32,
+    /// p's velocity coordinates (dim for a particle, 6 or 3 for a rigid body)
+    len: u32,
 }
 
 /// `K = J W J^T + eps I` with a fixed pattern and its factorization.
@@ -47,7 +49,6 @@ pub struct RowSolver {
     symbolic: SymbolicCholesky<usize>,
     l_values: Vec<f64>,
     mem: MemBuffer,
-    dim: usize,
 }
 
 /// Failures of the constraint solve.
@@ -81,8 +82,36 @@ pub fn border_rows(set: &ConstraintSet) -> BorderRows {
             e * JAC_STRIDE,
         );
     }
+    for j in 0..set.bodies.len() {
+        let e = set.items.len() + j;
+        let mut dofs = [0usize; crate::model::MAX_K];
+        let k = set.element_dofs(e, &mut dofs);
+        push_dofs(
+            &mut border,
+            &dofs[..k],
+            set.element_rows(e),
+            set.offset(e),
+            e * JAC_STRIDE,
+        );
+    }
     border.m = set.n_rows();
     border
+}
+
+/// Adds one element's rows on the stencil coordinates `dofs` (its Jacobian block at
+/// `jac[base..]`, `rows x k` row-major) and its stencil block to `border`.
+pub fn push_dofs(border: &mut BorderRows, dofs: &[usize], rows: usize, first: usize, base: usize) {
+    let k = dofs.len();
+    for r in 0..rows {
+        for (col, &coord) in dofs.iter().enumerate() {
+            border.entries.push(BorderEntry {
+                row: first + r,
+                coord,
+                value: base + r * k + col,
+            });
+        }
+    }
+    border.push_block(dofs);
 }
 
 /// Adds one element's rows (`rows` of them from row `first`, on the stencil `particles`, its
@@ -125,28 +154,32 @@ pub fn row_weights(rows: &BorderRows, jac: &[f64], inv_m: &[f64], w: &mut [f64])
     }
 }
 
-/// For each moving particle of `set`: the (global row, offset of the row's block for that
-/// particle in [`RowValues::jac`]) of every row it is in. A particle moves when its velocity
-/// coordinates have a nonzero inverse mass.
-fn rows_of_particles(set: &ConstraintSet, inv_m: &[f64]) -> Vec<Vec<(usize, usize)>> {
-    let pc = ParticleCoords::new(set.dim);
-    let n_particles = set
-        .items
-        .iter()
-        .flat_map(|it| it.particles())
-        .max()
-        .map_or(0, |&p| p + 1);
-    let mut touch: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n_particles];
-    for (e, it) in set.items.iter().enumerate() {
-        let k = it.particles().len() * set.dim;
+/// Per body: its (first velocity coordinate, count) and the (row, Jacobian offset) of its rows.
+type Touch = Vec<((usize, usize), Vec<(usize, usize)>)>;
+
+/// For each moving body (particle or rigid) of `set`: its (first velocity coordinate, count) and
+/// the (global row, offset of the row's block for that body in [`RowValues::jac`]) of every row
+/// it is in. A body moves when its velocity coordinates have a nonzero inverse mass.
+fn rows_of_bodies(set: &ConstraintSet, inv_m: &[f64]) -> Touch {
+    let mut blocks = [(0usize, 0usize, 0usize); crate::model::MAX_K];
+    let mut n_bodies = 0;
+    for e in 0..set.n_elements() {
+        let nb = set.element_blocks(e, &mut blocks);
+        n_bodies = blocks[..nb].iter().fold(n_bodies, |m, b| m.max(b.0 + 1));
+    }
+    let mut touch: Touch = vec![((0, 0), Vec::new()); n_bodies];
+    for e in 0..set.n_elements() {
+        let nb = set.element_blocks(e, &mut blocks);
+        let k: usize = blocks[..nb].iter().map(|b| b.2).sum();
         let mut col = 0;
-        for &p in it.particles() {
-            if pc.v(p).any(|i| inv_m[i] != 0.0) {
-                for r in 0..it.rows() {
-                    touch[p].push((set.offset(e) + r, e * JAC_STRIDE + r * k + col));
+        for &(b, start, len) in &blocks[..nb] {
+            if (start..start + len).any(|i| inv_m[i] != 0.0) {
+                touch[b].0 = (start, len);
+                for r in 0..set.element_rows(e) {
+                    touch[b].1.push((set.offset(e) + r, e * JAC_STRIDE + r * k + col));
                 }
             }
-            col += set.dim;
+            col += len;
         }
     }
     touch
@@ -155,7 +188,6 @@ fn rows_of_particles(set: &ConstraintSet, inv_m: &[f64]) -> Vec<Vec<(usize, usiz
 impl RowSolver {
     /// Builds the pattern for `set` with inverse masses `inv_m` (zero on fixed coordinates).
     pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
-        let pc = ParticleCoords::new(set.dim);
         let n = set.n_rows();
         let build = |e: LinalgError| match e {
             LinalgError::Build(s) => RowError::Build(s),
@@ -167,12 +199,12 @@ impl RowSolver {
             pattern.push(i, i);
         }
         let mut raw_pairs = Vec::new();
-        for (p, list) in rows_of_particles(set, inv_m).iter().enumerate() {
-            for &(ra, ja) in list {
-                for &(rb, jb) in list {
+        for ((start, len), list) in rows_of_bodies(set, inv_m) {
+            for &(ra, ja) in &list {
+                for &(rb, jb) in &list {
                     if ra >= rb {
                         pattern.push(ra as u32, rb as u32);
-                        raw_pairs.push((ja, jb, pc.v(p).start));
+                        raw_pairs.push((ja, jb, start, len));
                     }
                 }
             }
@@ -182,11 +214,12 @@ impl RowSolver {
         let pairs = raw_pairs
             .iter()
             .zip(pair_slots)
-            .map(|(&(ja, jb, dof), slot)| RowPairProduct {
+            .map(|(&(ja, jb, dof, len), slot)| RowPairProduct {
                 slot,
                 ja: ja as u32,
                 jb: jb as u32,
                 dof: dof as u32,
+                len: len as u32,
             })
             .collect();
         let symbolic = factorize_symbolic_cholesky(
@@ -210,19 +243,17 @@ impl RowSolver {
             symbolic,
             l_values,
             mem,
-            dim: set.dim,
         })
     }
 
     /// Refills `K` from the Jacobians in `vals` and factorizes it.
     pub fn factor(&mut self, vals: &RowValues, inv_m: &[f64]) -> Result<(), RowError> {
-        let d = self.dim;
         let kv = self.k.val_mut();
         kv.iter_mut().for_each(|a| *a = 0.0);
         for p in &self.pairs {
             let (ja, jb, dof) = (p.ja as usize, p.jb as usize, p.dof as usize);
             let mut s = 0.0;
-            for a in 0..d {
+            for a in 0..p.len as usize {
                 s += vals.jac[ja + a] * inv_m[dof + a] * vals.jac[jb + a];
             }
             kv[p.slot as usize] += s;

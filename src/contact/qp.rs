@@ -347,7 +347,11 @@ impl ContactQp {
                 a.end(jv[cs.offset(e) + r]);
             }
         }
-        a.cones.push(SupportedConeT::ZeroConeT(n_eq));
+        // body rows (joints) are not QP rows yet: only the particle constraints' rows
+        let n_items: usize = cs.items.iter().map(|it| it.rows()).sum();
+        if n_items > 0 {
+            a.cones.push(SupportedConeT::ZeroConeT(n_items));
+        }
     }
 
     /// The normal rows `J_n v >= target` over the unknowns (a nonnegative cone). A particle that

@@ -30,6 +30,9 @@ pub enum BodyShape {
     Sphere { radius: f64 },
     /// a solid cylinder of radius `radius` and length `length` along the body z axis (m)
     Cylinder { radius: f64, length: f64 },
+    /// a capsule: a cylinder of radius `radius` and length `length` along the body z axis (m),
+    /// closed by two hemispheres of the same radius (tip to tip `length + 2 radius`)
+    Capsule { radius: f64, length: f64 },
     /// a closed triangle mesh: vertices in its own frame (m) and outward triangles
     Mesh {
         vertices: Vec<[f64; 3]>,
@@ -86,6 +89,22 @@ pub struct MassProperties {
     pub axes: UnitQuaternion<f64>,
 }
 
+/// The principal moments `(I_x, I_y, I_z)` of a uniform capsule of mass `m`, radius `r` and
+/// cylinder length `l` along z. The cylinder takes `m_c = m l / (l + 4r/3)`, the two hemispheres
+/// together `m_s = m - m_c`; each hemisphere's centre of mass is `3r/8` from its flat face, so
+/// about its own centre it has `I = (m_s/2) (2/5 r^2 - (3r/8)^2)` across the axis, and the
+/// parallel-axis shift by `l/2 + 3r/8` gives
+/// ```text
+/// I_z = m_c r^2 / 2 + 2/5 m_s r^2
+/// I_x = I_y = m_c (l^2/12 + r^2/4) + m_s (2/5 r^2 + l^2/4 + 3 l r / 8)
+/// ```
+pub fn capsule_moments(m: f64, r: f64, l: f64) -> [f64; 3] {
+    let mc = m * l / (l + 4.0 / 3.0 * r);
+    let ms = m - mc;
+    let side = mc * (l * l / 12.0 + r * r / 4.0) + ms * (0.4 * r * r + l * l / 4.0 + 3.0 * l * r / 8.0);
+    [side, side, 0.5 * mc * r * r + 0.4 * ms * r * r]
+}
+
 impl BodyShape {
     /// Its volume (m^3; in 2D its area, m^2).
     pub fn volume(&self) -> Result<f64, InertiaError> {
@@ -94,6 +113,7 @@ impl BodyShape {
             BodyShape::Box { size } => size[0] * size[1] * size[2],
             BodyShape::Sphere { radius } => 4.0 / 3.0 * PI * radius.powi(3),
             BodyShape::Cylinder { radius, length } => PI * radius * radius * length,
+            BodyShape::Capsule { radius, length } => PI * radius * radius * (length + 4.0 / 3.0 * radius),
             BodyShape::Mesh { vertices, triangles } => mesh_moments(vertices, triangles)?.0,
             BodyShape::Rectangle { size } => size[0] * size[1],
             BodyShape::Disk { radius } => PI * radius * radius,
@@ -124,6 +144,11 @@ impl BodyShape {
                     UnitQuaternion::identity(),
                 )
             }
+            BodyShape::Capsule { radius, length } => (
+                [0.0; 3],
+                capsule_moments(mass, *radius, *length),
+                UnitQuaternion::identity(),
+            ),
             BodyShape::Rectangle { size: [a, b] } => (
                 [0.0; 3],
                 [0.0, 0.0, mass * (a * a + b * b) / 12.0],

@@ -10,6 +10,7 @@
 //! - [`spring`]: damped springs between body points, particles and anchors ("body-spring");
 //! - [`gyroscopic`]: `-Omega x J Omega` of Euler's equations ("gyroscopic"), explicit, implicit or off;
 //! - [`gravity`], [`drag`]: gravity and linear/angular drag on bodies;
+//! - [`joint`]: joints (ball, hinge, fixed) and rods on body points, as hard rows or a penalty;
 //! - [`impulse`]: the course's particle-body collision impulse (a building block: no contact calls it yet).
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
@@ -20,6 +21,7 @@ pub mod gravity;
 pub mod gyroscopic;
 pub mod impulse;
 pub mod inertia;
+pub mod joint;
 pub mod point;
 pub mod spring;
 

@@ -173,7 +173,7 @@ fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<BodyShape> {
         Ok(a[..n].to_vec())
     };
     let shapes: &[&str] = if dim == 3 {
-        &["box", "sphere", "cylinder", "mesh"]
+        &["box", "sphere", "cylinder", "capsule", "mesh"]
     } else {
         &["rectangle", "disk"]
     };
@@ -188,6 +188,10 @@ fn shape(r: &RawBody, path: &str, dim: usize, folder: &Path) -> R<BodyShape> {
             radius: need("radius", r.radius)?,
         },
         ("cylinder", 3) => BodyShape::Cylinder {
+            radius: need("radius", r.radius)?,
+            length: need("length", r.length)?,
+        },
+        ("capsule", 3) => BodyShape::Capsule {
             radius: need("radius", r.radius)?,
             length: need("length", r.length)?,
         },
@@ -319,7 +323,7 @@ fn body(v: &Value, path: &str, index: usize, dim: usize, folder: &Path) -> R<Bod
 }
 
 /// One end of a body-point spring.
-fn end(v: &Value, key: &str, n_particles: usize, bodies: &[Body], dim: usize) -> R<Attach> {
+pub(crate) fn end(v: &Value, key: &str, n_particles: usize, bodies: &[Body], dim: usize) -> R<Attach> {
     match v {
         Value::Integer(i) if *i >= 0 => Ok(Attach::Particle(index(key, *i as usize, n_particles)?)),
         Value::Table(t) => {

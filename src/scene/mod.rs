@@ -41,6 +41,7 @@ pub mod deform;
 mod emitters;
 pub mod formulation;
 mod generators;
+mod joints;
 mod overrides;
 pub mod pairs;
 mod raw;
@@ -271,6 +272,7 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     // rigid bodies (bodies.rs) come after all particles
     let emitters = emitters::take(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     let rigid = bodies::extract(&mut doc, file).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let joint_tables = joints::extract(&mut doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     let pair_extras = pairs::expand(&mut doc, file)?;
     let extras = deform::expand(&mut doc, file)?;
     let mut spec = validate::validate_with(&doc, !rigid.is_empty())
@@ -303,6 +305,11 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
             .sum();
         counts.terms.extend(terms);
         rigid_bodies = b;
+    }
+    if !joint_tables.is_empty() {
+        let terms = joints::attach(joint_tables, &spec, &rigid_bodies, &mut system, &state)
+            .map_err(|b| InputError::new(file, b.key, b.message))?;
+        counts.terms.extend(terms);
     }
     Ok(Scene {
         bodies: rigid_bodies,

@@ -165,7 +165,7 @@ impl KktRows {
         let set = &sys.constraints;
         let soft = CompliantSet::new(&sys.forces, sys.layout.dim, mask);
         let (mh, ih) = if hard {
-            (set.n_rows(), set.items.len())
+            (set.n_rows(), set.n_elements())
         } else {
             (0, 0)
         };
@@ -331,24 +331,60 @@ impl KktRows {
         let (mu, g) = (&self.mu, p.g);
         let mut off = 0;
         let hv = &mut self.hvals;
-        let mut block = |cond: &dyn Condition, first: usize| {
+        let block = |cond: &dyn Condition, first: usize, off: &mut usize, hv: &mut [f64]| {
             let mut xl = [0.0; MAX_K];
             let k = pc.gather_x(cond.particles(), x, &mut xl);
             let rows = cond.rows();
-            let out = &mut hv[off..off + k * k];
-            off += k * k;
+            let out = &mut hv[*off..*off + k * k];
+            *off += k * k;
             row_block(cond, &xl[..k], &mu[first..first + rows], -g, projected, out);
         };
         if self.hard {
             let set = &p.sys.constraints;
             for (e, it) in set.items.iter().enumerate() {
-                block(it, set.offset(e));
+                block(it, set.offset(e), &mut off, hv);
             }
+            off = body_blocks(set, x, mu, -g, projected, hv, off);
         }
         let mh = self.mh;
         self.soft
-            .for_elements(&p.sys.forces, |cond, first| block(cond, mh + first));
+            .for_elements(&p.sys.forces, |cond, first| block(cond, mh + first, &mut off, hv));
     }
+}
+
+/// The body rows' geometric stiffness `scale sum_r mu_r K_r` (symmetrized; projected to PSD when
+/// `projected`), one `k x k` block per element from `hv[off..]`, in [`border_rows`]' order;
+/// returns the offset after them.
+fn body_blocks(
+    set: &crate::constraint::ConstraintSet,
+    x: &[f64],
+    mu: &[f64],
+    scale: f64,
+    projected: bool,
+    hv: &mut [f64],
+    mut off: usize,
+) -> usize {
+    let Some(layout) = set.body_layout() else {
+        return off;
+    };
+    let mut raw = [0.0; MAX_K * MAX_K];
+    for (j, r) in set.bodies.iter().enumerate() {
+        let e = set.items.len() + j;
+        let k = set.element_dofs(e, &mut [0; MAX_K]);
+        let o = set.offset(e);
+        r.geometric(layout, x, &mu[o..o + r.rows()], &mut raw);
+        let out = &mut hv[off..off + k * k];
+        for i in 0..k {
+            for c in 0..k {
+                out[i * k + c] = 0.5 * scale * (raw[i * k + c] + raw[c * k + i]);
+            }
+        }
+        if projected {
+            crate::model::project_psd(out, k);
+        }
+        off += k * k;
+    }
+    off
 }
 
 /// The constrained solve on `(v, mu)` with the KKT system (see [`KktRows`]).
