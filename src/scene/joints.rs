@@ -169,6 +169,17 @@ fn joint(v: &Value, path: &str, cx: &Cx) -> R<Vec<BodyRow>> {
             }
         }
     }
+    let (pa, pb) = (cx.point(&a), cx.point(&b));
+    let gap = (0..3).map(|k| (pa[k] - pb[k]).powi(2)).sum::<f64>().sqrt();
+    if gap > 1e-6 {
+        let key = join(path, if r.b.is_some() { "b" } else { "anchor" });
+        return Err(Bad::new(
+            key,
+            format!(
+                "the joint's two points are {gap:.3e} m apart at the start ({pa:?} and {pb:?}): they must coincide"
+            ),
+        ));
+    }
     if r.kind == "ball" {
         return Ok(vec![BodyRow::Ball(Ball { a, b, dim })]);
     }
