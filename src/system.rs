@@ -212,6 +212,9 @@ impl System {
         for (i, term) in self.forces.iter().enumerate() {
             match (skip.get(i), term.compliant()) {
                 (Some(s), Some(rows)) if !s.is_empty() => rows.add_force_except(x, v, s, f),
+                // a term without rows whose every element is taken over (tetrahedral strain in
+                // projective dynamics): left out
+                (Some(s), None) if !s.is_empty() && s.iter().all(|&b| b) => {}
                 _ => term.add_force(t, x, v, f),
             }
         }

@@ -137,6 +137,7 @@ origin = [5.0, 0.0, 0.0]
 mass = 1.0
 structural = {{ ks = 10.0, kd = {kd} }}
 volume_energy = {{ ks = 10.0, kd = {kd} }}
+strain_energy = {{ ks = 10.0 }}
 "#
     )
 }

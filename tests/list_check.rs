@@ -132,6 +132,7 @@ origin = [5.0, 0.0, 0.0]
 mass = 1.0
 structural = { ks = 10.0 }
 volume_energy = { ks = 10.0 }
+strain_energy = { ks = 10.0 }
 "#;
 
 /// Issue 10: `list` omitted the area, volume, cloth and bend models and the generators.

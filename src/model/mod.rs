@@ -19,6 +19,7 @@
 //! - `spring.rs`: the spring condition (rest length, anchors, damping along or isotropic);
 //! - `triangle.rs`: triangle area in 2D and 3D (and small 3-vector helpers);
 //! - `tetra.rs`: tetrahedron volume;
+//! - `tet_strain.rs`: tetrahedral strain (co-rotated, `|F - R|^2`), also projective dynamics' strain term;
 //! - `cloth.rs`: Baraff-Witkin stretch and shear;
 //! - `bend.rs`: the dihedral bending angle;
 //! - `gravity.rs`, `drag.rs`, `field.rs`: forces on particles (gravity, viscous drag, wind,
@@ -42,6 +43,7 @@ pub mod field;
 pub mod gravity;
 pub mod soft;
 pub mod spring;
+pub mod tet_strain;
 pub mod tetra;
 pub mod triangle;
 
@@ -237,6 +239,11 @@ pub trait Force: Send + Sync {
     /// ([`crate::system::System::pattern_epoch`], docs/particles.md).
     fn pattern_epoch(&self) -> u64 {
         0
+    }
+    /// The term as tetrahedral strain elements, when it is one (projective dynamics steps them
+    /// as distances to a rotation, `crate::integrate::pbd::projective`); `None` (the default).
+    fn tet_strain(&self) -> Option<&tet_strain::TetStrain> {
+        None
     }
 }
 
@@ -436,7 +443,7 @@ const fn model(term: &'static str, table: &'static str, what: &'static str) -> M
 
 /// Every model a scene can name, for `stiffbench list`: one entry per force term a scene can build
 /// (`tests/list_check.rs` checks that every term of a scene using every table is listed).
-pub const MODELS: [ModelInfo; 16] = [
+pub const MODELS: [ModelInfo; 17] = [
     model("particle", "[[particle]]", "point mass; fixed particles never move and leave the linear systems, prescribed ones move at their velocity"),
     model("gravity", "gravity = [..]", "uniform gravity m g, any direction; E = -m g.x"),
     model("spring", "[[spring]]", "damped spring between particles or to an anchor; C = |x_a - x_b| - L (or C = x_a - x_b when L = 0); damping along the spring (default) or isotropic (damping = ...)"),
@@ -449,6 +456,7 @@ pub const MODELS: [ModelInfo; 16] = [
     model("bend", "generators' `bend`", "springs between second neighbours or across a shared edge"),
     model("area", "[[area]]", "triangle area: C = (b - a) x (c - a) - A in 2D (twice the signed area), C = |n|/2 - A in 3D"),
     model("volume", "[[volume]], lattice `volume_energy`", "tetrahedron volume: C = (b - a).((c - a) x (d - a))/6 - V0 (signed)"),
+    model("tet-strain", "lattice `strain_energy`", "tetrahedral strain (co-rotated): E = ks V/2 |F - R|^2, F = Ds Dm^-1, R its polar rotation"),
     model("stretch", "cloth `stretch_energy`", "Baraff-Witkin stretch: C = a (|w_u| - b_u, |w_v| - b_v)"),
     model("cloth-shear", "cloth `shear_energy`", "Baraff-Witkin shear: C = a w_u.w_v"),
     model("cloth-bend", "cloth `bend_energy`", "dihedral bending across an inner edge: C = theta - theta0"),

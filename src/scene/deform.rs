@@ -22,6 +22,7 @@ use crate::model::bend::Bend;
 use crate::model::cloth::{ClothRest, ClothShear, ClothStretch, StretchAxes};
 use crate::model::soft::{Condition, Element};
 use crate::model::spring::Spring;
+use crate::model::tet_strain::{TetElement, TetStrain};
 use crate::model::tetra::Tetra;
 use crate::model::triangle::{Triangle2, Triangle3};
 use crate::model::{Force, Formulation, SoftCondition};
@@ -75,6 +76,8 @@ pub struct Extras {
     area: Vec<AreaElement>,
     /// explicit and generated volume elements: (a, b, c, d, ks, kd, rest)
     volume: Vec<VolumeElement>,
+    /// generated tetrahedral strain elements (lattice `strain_energy`)
+    strain: Vec<TetElement>,
     /// each term's own formulation requests, one an element in the order above (`None`: the
     /// element asks nothing, `[integrator] formulation` applies)
     requests: HashMap<&'static str, Vec<Option<Formulation>>>,
@@ -134,6 +137,7 @@ impl Extras {
             && self.cloth_bend.is_empty()
             && self.area.is_empty()
             && self.volume.is_empty()
+            && self.strain.is_empty()
     }
 
     /// Records that the next `n` elements of the term `term` ask for `f`.
@@ -372,6 +376,9 @@ fn attach_energies(
     if let Some(bd) = energies.bend {
         bend_elements(bd, s, off, ex, key)?;
     }
+    if let Some(st) = energies.strain {
+        strain_elements(st, s, off, ex, key)?;
+    }
     if let Some(vol) = energies.volume {
         for t in &s.tetrahedra {
             ex.volume.push((
@@ -384,6 +391,28 @@ fn attach_energies(
                 None,
             ));
         }
+    }
+    Ok(())
+}
+
+/// The tetrahedral strain elements (lattice `strain_energy`): one on every tetrahedron, at rest
+/// in the generated positions; undamped (`kd` must be 0).
+fn strain_elements(st: Stiff, s: &Structure, off: usize, ex: &mut Extras, key: &str) -> R<()> {
+    let key = format!("{key}.strain_energy");
+    if st.kd != 0.0 {
+        return Err(Bad::new(
+            format!("{key}.kd"),
+            "the tetrahedral strain energy is undamped: kd must be 0 (add [[drag]] for damping)",
+        ));
+    }
+    let pc: ParticleCoords = s.coords();
+    let mut rest = [0.0; 12];
+    for (n, t) in s.tetrahedra.iter().enumerate() {
+        pc.gather_x(t, &s.x, &mut rest);
+        let parts = [t[0] + off, t[1] + off, t[2] + off, t[3] + off];
+        let e = TetElement::at_rest(parts, &rest, st.ks)
+            .ok_or_else(|| Bad::new(&key, format!("tetrahedron {n}: degenerate rest shape")))?;
+        ex.strain.push(e);
     }
     Ok(())
 }
@@ -562,6 +591,9 @@ pub fn attach(mut extras: Extras, system: &mut System, x: &[f64]) -> Attached {
             })
             .collect();
         terms.extend(term("volume", dim, e));
+        if !extras.strain.is_empty() {
+            terms.push(Box::new(TetStrain::new("tet-strain", extras.strain)));
+        }
     }
     let counts = terms.iter().map(|t| (t.name().to_string(), t.len())).collect();
     let first = system.forces.len();

@@ -116,6 +116,7 @@ struct LatticeTable {
     body_diagonals: bool,
     bend: Option<Stiff>,
     volume_energy: Option<Stiff>,
+    strain_energy: Option<Stiff>,
     split: Option<String>,
     #[serde(default)]
     pin: Vec<usize>,
@@ -140,6 +141,8 @@ pub(super) struct StructureEnergies {
     pub shear: Option<Stiff>,
     pub bend: Option<Stiff>,
     pub volume: Option<Stiff>,
+    /// tetrahedral strain (`tet-strain`) on the tetrahedra
+    pub strain: Option<Stiff>,
 }
 
 /// Where a generator table is read: its key (`cloth[0]`), the scene's dimension, the folder of
@@ -270,6 +273,7 @@ fn cloth(entry: Value, cx: &mut GenContext) -> R<(Structure, StructureEnergies)>
         shear: t.shear_energy,
         bend: t.bend_energy,
         volume: None,
+        strain: None,
     };
     Ok((s, energies))
 }
@@ -378,6 +382,7 @@ fn lattice(entry: Value, cx: &mut GenContext) -> R<(Structure, StructureEnergies
             ("braces", t.braces),
             ("bend", t.bend),
             ("volume_energy", t.volume_energy),
+            ("strain_energy", t.strain_energy),
         ],
         key,
     )?;
@@ -394,6 +399,7 @@ fn lattice(entry: Value, cx: &mut GenContext) -> R<(Structure, StructureEnergies
     let s = cx.built(l.build())?;
     let energies = StructureEnergies {
         volume: t.volume_energy,
+        strain: t.strain_energy,
         ..Default::default()
     };
     Ok((s, energies))

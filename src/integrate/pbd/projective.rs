@@ -44,9 +44,11 @@ use super::{particles_only, soft_elements, PbdSettings};
 use crate::integrate::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, StepError};
 use crate::linalg::constant::ConstantSpd;
 use crate::model::condition::NormTerm;
+use crate::model::tet_strain::Polar;
 use crate::model::{MAX_K, MAX_ROWS};
 use crate::state::{ParticleCoords, State};
 use crate::system::System;
+use nalgebra::{Matrix3, Vector3};
 
 /// `projective-dynamics` in `stiffbench list`.
 pub const PROJECTIVE_DYNAMICS: IntegratorInfo = IntegratorInfo {
@@ -76,6 +78,16 @@ struct Row {
     w: f64,
 }
 
+/// One tetrahedral strain term `w/2 |F(x) - R|^2`, `F = sum_k x_k g_k^T`, `w = ks V`
+/// ([`crate::model::tet_strain`]); its projection `R` is the polar rotation of `F`.
+#[derive(Clone, Copy, Debug)]
+struct TetRow {
+    parts: [usize; 4],
+    free: [usize; 4],
+    g: [[f64; 3]; 4],
+    w: f64,
+}
+
 /// The projective dynamics integrator.
 pub struct Projective {
     settings: PbdSettings,
@@ -84,6 +96,8 @@ pub struct Projective {
     /// projected elements with damping, stepped explicitly
     damped: Vec<(usize, usize)>,
     rows: Vec<Row>,
+    /// tetrahedral strain terms (3D)
+    tets: Vec<TetRow>,
     /// particle of each free index
     particle_of: Vec<usize>,
     /// lower triangle of `sum_t w_t c_t c_t^T` on the free particles
@@ -118,7 +132,7 @@ impl Projective {
                 particle_of.push(p);
             }
         }
-        let (skip, soft) = soft_elements(sys);
+        let (mut skip, soft) = soft_elements(sys);
         let mut rows = Vec::new();
         let mut damped = Vec::new();
         let mut terms = [NormTerm::default(); 2];
@@ -161,7 +175,9 @@ impl Projective {
                 rows.push(row);
             }
         }
-        let stiffness = stiffness_entries(&rows);
+        let tets = tet_rows(sys, &free_of, &mut skip);
+        let mut stiffness = stiffness_entries(&rows);
+        tet_stiffness_entries(&tets, &mut stiffness);
         let (nv, nf, d) = (sys.nv(), particle_of.len(), coords.dim());
         Ok(Projective {
             settings,
@@ -169,6 +185,7 @@ impl Projective {
             skip,
             damped,
             rows,
+            tets,
             particle_of,
             stiffness,
             matrix: None,
@@ -262,6 +279,7 @@ impl Projective {
                 }
             }
         }
+        self.add_tet_projections(x);
         let m = self.matrix.as_mut().expect("prepared");
         for a in 0..d {
             m.solve_in_place(&mut self.rhs[a * nf..(a + 1) * nf])?;
@@ -272,6 +290,77 @@ impl Projective {
             }
         }
         Ok(())
+    }
+}
+
+impl Projective {
+    /// The local step of the tetrahedra and their right-hand side: `rhs_j += w (R - F_known) g_j`
+    /// for each free vertex `j`, `R` the polar rotation of `F(x)`, `F_known` the known vertices'
+    /// part of `F`.
+    fn add_tet_projections(&mut self, x: &[f64]) {
+        let (pc, nf) = (self.coords, self.particle_of.len());
+        for t in &self.tets {
+            let mut f = Matrix3::zeros();
+            let mut known = Matrix3::zeros();
+            for k in 0..4 {
+                for a in 0..3 {
+                    for i in 0..3 {
+                        let v = x[pc.x_dof(t.parts[k], a)] * t.g[k][i];
+                        f[(a, i)] += v;
+                        if t.free[k] == KNOWN {
+                            known[(a, i)] += v;
+                        }
+                    }
+                }
+            }
+            let target = (Polar::of(&f).rotation() - known) * t.w;
+            for j in 0..4 {
+                if t.free[j] == KNOWN {
+                    continue;
+                }
+                let tg = target * Vector3::from(t.g[j]);
+                for a in 0..3 {
+                    self.rhs[a * nf + t.free[j]] += tg[a];
+                }
+            }
+        }
+    }
+}
+
+/// The tetrahedral strain terms of `sys` (every element of every [`crate::model::tet_strain::TetStrain`] term), their
+/// terms marked in `skip` (all elements taken over).
+fn tet_rows(sys: &System, free_of: &[usize], skip: &mut [Vec<bool>]) -> Vec<TetRow> {
+    let mut out = Vec::new();
+    for (t, term) in sys.forces.iter().enumerate() {
+        let Some(ts) = term.tet_strain() else {
+            continue;
+        };
+        skip[t] = vec![true; ts.elements().len()];
+        for e in ts.elements() {
+            out.push(TetRow {
+                parts: e.parts,
+                free: e.parts.map(|p| free_of[p]),
+                g: e.g,
+                w: e.ks * e.volume,
+            });
+        }
+    }
+    out
+}
+
+/// Adds the lower triangle of `sum w (g_k . g_l)` of the tetrahedra over the free particles.
+fn tet_stiffness_entries(tets: &[TetRow], out: &mut Vec<(usize, usize, f64)>) {
+    for t in tets {
+        for k in 0..4 {
+            for l in 0..4 {
+                let (fk, fl) = (t.free[k], t.free[l]);
+                if fk == KNOWN || fl == KNOWN || fk < fl {
+                    continue;
+                }
+                let gg: f64 = (0..3).map(|i| t.g[k][i] * t.g[l][i]).sum();
+                out.push((fk, fl, t.w * gg));
+            }
+        }
     }
 }
 

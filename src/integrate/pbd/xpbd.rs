@@ -104,6 +104,13 @@ impl Xpbd {
     /// XPBD on `sys` with `settings`: every soft element with `ks > 0` and every hard constraint.
     pub fn new(sys: &System, settings: PbdSettings) -> Result<Self, StepError> {
         particles_only(sys, XPBD.name)?;
+        if let Some(term) = sys.forces.iter().find(|t| t.tet_strain().is_some()) {
+            return Err(StepError::TermUnsupported {
+                integrator: XPBD.name,
+                term: term.name().to_string(),
+                why: "tetrahedral strain has no constraint rows here: use projective-dynamics or implicit-euler",
+            });
+        }
         let (skip, soft) = soft_elements(sys);
         let mut items = Vec::new();
         let mut rows = 0;
