@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# One-time setup of the cloth peer (Debian, root): CHOLMOD with OpenBLAS, and a virtualenv.
+# One-time setup of the peers (Debian, root): CHOLMOD with OpenBLAS, and a virtualenv with
+# requirements.txt (numpy, scipy, scikit-sparse for the cloth peer; mujoco for the rigid-body peer).
 # Usage, from the repository's root: bash benches/peers/setup.sh [VENV_DIR]
 #   (default: a folder .peer-venv in the current directory, which .gitignore leaves out)
 set -euo pipefail
@@ -13,3 +14,4 @@ fi
 "$venv/bin/pip" install -q --upgrade pip
 "$venv/bin/pip" install -q -r "$here/requirements.txt"
 echo "peer ready: $venv/bin/python $here/cloth.py bench --n 64 --solvers cholmod --steps 20 --runs 3"
+echo "            $venv/bin/python $here/rigid_vs_mujoco.py   (MuJoCo beside stiffbench, rigid bodies)"
