@@ -13,12 +13,19 @@
 //! + o_t` to its projection `p_t = L_t y_t / |y_t|` onto a sphere
 //! ([`crate::model::Condition::norm_terms`]): `ks/2 (|x_a - x_b| - L)^2` for a spring,
 //! `ks/2 a^2 (|w_u| - b_u)^2 + ..` for a cloth triangle's stretch (its strain along the two
-//! material directions), each with weight `w_t = ks s_t^2`. The iteration alternates
+//! material directions), each with weight `w_t = ks s_t^2`; and the tetrahedral strain
+//! `ks V/2 |F - R|^2` ([`crate::model::tet_strain`]), a distance of `F = sum_k x_k g_k^T` (linear
+//! in the positions: the three columns of `F` are three such `y_t` with weights `g_k`) to its
+//! projection onto the rotations, `R` the polar rotation of `F` (by SVD, a reflection flipped:
+//! Bouaziz et al. 2014, section 5), weight `w = ks V`. The iteration alternates
 //!
 //! ```text
-//! local:   p_t = L_t y_t(x) / |y_t(x)|                         (each element on its own)
-//! global:  (M/h^2 + sum_t w_t c_t c_t^T) x = M/h^2 y + sum_t w_t c_t (p_t - o_t)
+//! local:   p_t = L_t y_t(x) / |y_t(x)|,   R_i = polar rotation of F_i(x)   (each element alone)
+//! global:  (M/h^2 + sum_t w_t c_t c_t^T + sum_i w_i G_i G_i^T) x
+//!              = M/h^2 y + sum_t w_t c_t (p_t - o_t) + sum_i w_i G_i R_i^T
 //! ```
+//! (`G_i` the `4 x 3` matrix of a tetrahedron's rows `g_k`, on its four particles: the scalar
+//! form of `w_i A_i^T A_i`, the same for each coordinate.)
 //! The global matrix is constant (a scalar `n x n` matrix over the moving particles, the same for
 //! each of the `d` coordinates): assembled and factored once by faer
 //! ([`crate::linalg::constant::ConstantSpd`]) and reused by every iteration of every step (it is
@@ -33,7 +40,8 @@
 //! rho^2)`, `omega_k+1 = 4 / (4 - rho^2 omega_k)` (Wang 2015, equation 10 with `gamma = 1`).
 //!
 //! Other terms: gravity, drag and fields, and the damping `-kd J^T J v` of the projected
-//! elements, act explicitly, at the step's start (in `y`). A soft term without a distance form
+//! elements, act explicitly, at the step's start (in `y`); the tetrahedral strain is undamped.
+//! A soft term without a distance form
 //! (triangle area, tetrahedron volume, cloth shear and bending) is refused, as is a rigid element
 //! (`ks = inf`); hard constraints are kept by the projection stage after the step (SHAKE/RATTLE).
 //! Counts: `newton_iterations` the local/global iterations (projective dynamics is a quasi-Newton
@@ -59,7 +67,7 @@ pub const PROJECTIVE_DYNAMICS: IntegratorInfo = IntegratorInfo {
     stability: "unconditional (dissipative)",
     adaptive: false,
     summary: "projective dynamics (Bouaziz et al. 2014): local/global iterations of backward Euler, one \
-              constant matrix factored once; springs and cloth stretch; Chebyshev (Wang 2015) optional",
+              constant matrix factored once; springs, cloth stretch, tetrahedral strain; Chebyshev (Wang 2015) optional",
     position_weight: 1.0,
     projection_inside: false,
 };
@@ -152,8 +160,8 @@ impl Projective {
             let nt = cond.norm_terms(&mut terms);
             if nt == 0 {
                 return Err(unsupported(
-                    "its energy is not a distance to a projection (projective dynamics steps springs \
-                     and cloth stretch): use xpbd or implicit-euler",
+                    "its energy is not a distance to a projection (projective dynamics steps springs, \
+                     cloth stretch and tetrahedral strain): use xpbd or implicit-euler",
                 ));
             }
             if kd != 0.0 {
