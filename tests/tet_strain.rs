@@ -330,3 +330,67 @@ fn xpbd_refuses_tet_strain_and_a_damped_strain_is_refused_by_key() {
         Err(e) => assert!(e.to_string().contains("lattice[0].strain_energy.kd"), "{e}"),
     }
 }
+
+#[global_allocator]
+static GLOBAL: common::alloc::Counting = common::alloc::Counting;
+
+#[test]
+fn tet_strain_steps_do_not_allocate() {
+    let sc = load(&beam(2e4, ""));
+    for name in ["projective-dynamics", "implicit-euler", "rk4"] {
+        let mut opts = stiffbench::integrate::Options::default();
+        opts.pbd.iterations = 20;
+        let mut integ = common::make(name, &sc.system, &opts);
+        let mut s = sc.state.clone();
+        for _ in 0..3 {
+            integ.step(&sc.system, &mut s, 1e-3).unwrap();
+        }
+        let n = common::alloc::allocations_during(|| {
+            for _ in 0..10 {
+                integ.step(&sc.system, &mut s, 1e-3).unwrap();
+            }
+        });
+        assert_eq!(n, 0, "{name} allocated {n} times in 10 steps");
+    }
+}
+
+#[test]
+fn newton_with_the_exact_and_the_projected_strain_stiffness_reach_the_same_step() {
+    // the exact stiffness (indefinite where the beam is compressed) and its projection give
+    // Newton different iterates, the same converged backward Euler steps
+    let h = 1.0 / 60.0;
+    let sc = load(&beam(2e4, ""));
+    let mut out = Vec::new();
+    for mode in [Stiffness::Projected, Stiffness::Exact] {
+        let mut cfg = RunConfig::new("implicit-euler", h, 10.0 * h);
+        sc.integrator.apply(&mut cfg.opts);
+        cfg.opts.stiffness = mode;
+        let o = simulate(&sc.system, sc.state.clone(), &cfg);
+        assert_eq!(o.summary.status, "completed", "{mode:?}: {:?}", o.summary.reason);
+        out.push(o);
+    }
+    let d = max_distance(&out[0].state.x, &out[1].state.x);
+    assert!(d < 1e-8, "exact and projected Newton end {d:.3e} m apart");
+    // and Newton converged in few iterations a step with either
+    for o in &out {
+        let it = o.summary.stats.newton_iterations as f64 / o.summary.steps as f64;
+        assert!(it < 8.0, "{it} Newton iterations a step");
+    }
+}
+
+#[test]
+fn rk4_conserves_the_energy_of_a_swinging_strained_beam() {
+    // gravity, kinetic and strain energy exchange as the pinned beam swings down; with rk4 at a
+    // small step the total is conserved, which it is not if the force is not -dE/dx
+    let sc = load(&beam(2e4, ""));
+    let mut cfg = RunConfig::new("rk4", 2e-4, 0.3);
+    cfg.every = 100;
+    let o = simulate(&sc.system, sc.state.clone(), &cfg);
+    assert_eq!(o.summary.status, "completed", "{:?}", o.summary.reason);
+    let drift = o.summary.energy.max_abs_drift;
+    let fall = max_distance(&o.state.x, &sc.state.x);
+    // the beam's weight times its fall sets the scale: about 9.81 * 0.1 J
+    assert!(fall > 0.05, "fell {fall} m");
+    assert!(drift < 1e-6, "rk4 energy drift {drift:.3e} J");
+    eprintln!("rk4 tet beam: fall {fall:.3e} m, energy drift {drift:.3e} J");
+}
