@@ -394,3 +394,34 @@ fn rk4_conserves_the_energy_of_a_swinging_strained_beam() {
     assert!(drift < 1e-6, "rk4 energy drift {drift:.3e} J");
     eprintln!("rk4 tet beam: fall {fall:.3e} m, energy drift {drift:.3e} J");
 }
+
+#[test]
+fn projective_dynamics_converges_slower_on_a_stiffer_strained_beam() {
+    // PD's constant matrix holds the full ks V A^T A in the rotational modes the true Hessian
+    // leaves soft: the error after a fixed number of iterations grows with h^2 ks / m
+    let h = 1.0 / 60.0;
+    let t_end = 10.0 * h;
+    let mut table = Vec::new();
+    for ks in [2e4, 1e6] {
+        let newton = run(&load(&beam(ks, "")), "implicit-euler", h, t_end);
+        assert_eq!(newton.summary.status, "completed", "{:?}", newton.summary.reason);
+        let mut errs = Vec::new();
+        for it in [10, 50, 500] {
+            let pd = run(
+                &load(&beam(ks, &format!("iterations = {it}"))),
+                "projective-dynamics",
+                h,
+                t_end,
+            );
+            assert_eq!(pd.summary.status, "completed", "{:?}", pd.summary.reason);
+            errs.push(max_distance(&pd.state.x, &newton.state.x));
+        }
+        assert!(errs[0] > errs[1] && errs[1] > errs[2], "ks {ks}: {errs:?}");
+        table.push(errs);
+    }
+    for j in 0..3 {
+        assert!(table[1][j] > table[0][j], "{table:?}");
+    }
+    eprintln!("PD error vs Newton after 10 frames (10 / 50 / 500 it.): ks 2e4 {:.2e} {:.2e} {:.2e}; ks 1e6 {:.2e} {:.2e} {:.2e}",
+        table[0][0], table[0][1], table[0][2], table[1][0], table[1][1], table[1][2]);
+}
