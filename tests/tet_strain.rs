@@ -425,3 +425,96 @@ fn projective_dynamics_converges_slower_on_a_stiffer_strained_beam() {
     eprintln!("PD error vs Newton after 10 frames (10 / 50 / 500 it.): ks 2e4 {:.2e} {:.2e} {:.2e}; ks 1e6 {:.2e} {:.2e} {:.2e}",
         table[0][0], table[0][1], table[0][2], table[1][0], table[1][1], table[1][2]);
 }
+
+#[test]
+fn strain_limits_derivatives_match_finite_differences_and_inside_costs_nothing() {
+    use stiffbench::model::tet_strain::Polar;
+    let mut r = common::fd::rng(33);
+    let (lo, hi) = (0.8, 1.25);
+    let mut checked = 0;
+    while checked < 40 {
+        let e = random_tet(&mut r).with_limits(lo, hi);
+        let f0 = match checked % 4 {
+            0 => Matrix3::from_fn(|_, _| r.random_range(-1.5..1.5)),
+            1 => Matrix3::from_diagonal(&Vector3::new(1.5, 1.1, 0.5)),
+            2 => Matrix3::from_diagonal(&Vector3::new(1.4, 0.9, -0.3)),
+            _ => Matrix3::from_diagonal(&Vector3::new(1.2, 1.0, 1e-4)),
+        };
+        let rot = Rotation3::from_scaled_axis(Vector3::new(
+            r.random_range(-3.0..3.0),
+            r.random_range(-3.0..3.0),
+            r.random_range(-3.0..3.0),
+        ));
+        let x = deformed(&e, &(rot.matrix() * f0), 1e-3, &mut r);
+        // the energy is C1 only: stay off the kinks s = s_min, s_max and the ridge s_p + s_q = 0
+        let s = Polar::of(&e.deformation(&x)).s;
+        if s.iter()
+            .any(|si| (si - lo).abs() < 1e-3 || (si - hi).abs() < 1e-3)
+            || s[1] + s[2] < 1e-3
+        {
+            continue;
+        }
+        check(&format!("limits case {checked}"), &e, &x);
+        checked += 1;
+    }
+    // singular values inside the limits: no energy, no force (any rotation)
+    let e = random_tet(&mut r).with_limits(lo, hi);
+    let rot = Rotation3::from_scaled_axis(Vector3::new(0.3, -1.2, 2.0));
+    let x = deformed(
+        &e,
+        &(rot.matrix() * Matrix3::from_diagonal(&Vector3::new(1.2, 0.85, 1.0))),
+        0.0,
+        &mut r,
+    );
+    assert!(e.energy(&x) < 1e-20 * e.ks * e.volume);
+    assert!(grad(&e, &x).iter().all(|g| g.abs() < 1e-12 * e.ks * e.volume));
+    // outside: s = (1.5, 1, 0.5) against [0.8, 1.25] costs ks V / 2 (0.25^2 + 0.3^2)
+    let x = deformed(
+        &e,
+        &(rot.matrix() * Matrix3::from_diagonal(&Vector3::new(1.5, 1.0, 0.5))),
+        0.0,
+        &mut r,
+    );
+    let want = 0.5 * e.ks * e.volume * (0.25f64.powi(2) + 0.3f64.powi(2));
+    assert!(
+        (e.energy(&x) - want).abs() < 1e-12 * want,
+        "{} vs {want}",
+        e.energy(&x)
+    );
+}
+
+#[test]
+fn projective_dynamics_with_strain_limits_converges_to_backward_euler() {
+    let h = 1.0 / 60.0;
+    let t_end = 10.0 * h;
+    let text =
+        |extra: &str| beam(2e4, extra).replace("{ ks = 20000 }", "{ ks = 2e4, s_min = 0.95, s_max = 1.05 }");
+    let newton = run(&load(&text("")), "implicit-euler", h, t_end);
+    assert_eq!(newton.summary.status, "completed", "{:?}", newton.summary.reason);
+    let pd = run(&load(&text("iterations = 500")), "projective-dynamics", h, t_end);
+    assert_eq!(pd.summary.status, "completed", "{:?}", pd.summary.reason);
+    let d = max_distance(&pd.state.x, &newton.state.x);
+    assert!(
+        d < 1e-5,
+        "PD with strain limits at 500 iterations: {d:.3e} m from Newton"
+    );
+    // the limits make the beam softer: it sags farther than without them
+    let plain = run(&load(&beam(2e4, "")), "implicit-euler", h, t_end);
+    let start = load(&beam(2e4, "")).state.x;
+    let (sag, sag0) = (
+        max_distance(&newton.state.x, &start),
+        max_distance(&plain.state.x, &start),
+    );
+    assert!(sag > sag0 + 1e-3, "with limits {sag:.4} m, without {sag0:.4} m");
+    eprintln!("limits: PD 500 it. {d:.3e} m from Newton; sag {sag:.4} m (without limits {sag0:.4} m)");
+    for (bad, key) in [("s_min = 1.5", "s_min"), ("s_max = 0.5", "s_max")] {
+        let t = beam(2e4, "").replace("{ ks = 20000 }", &format!("{{ ks = 2e4, {bad} }}"));
+        match scene::load_str(&t, "t.toml", &[]) {
+            Ok(_) => panic!("{bad} loaded"),
+            Err(e) => assert!(
+                e.to_string().contains(&format!("lattice[0].strain_energy.{key}")),
+                "{e}"
+            ),
+        }
+    }
+}

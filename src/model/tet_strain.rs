@@ -8,34 +8,44 @@
 //! ```text
 //! F  = Ds Dm^-1 = sum_k x_k g_k^T      g_b, g_c, g_d = rows 0, 1, 2 of Dm^-1, g_a = -(g_b + g_c + g_d)
 //! E  = ks V / 2 |F - R(F)|_F^2          R(F) = argmin_{R in SO(3)} |F - R|_F  (the polar rotation)
+//!                                       (or its strain-limited T(F), below)
 //! ```
 //! `R` from the SVD `F = U S V^T` made proper: `U`, `V` rotations and `S = diag(s1, s2, s3)`
 //! with `s1 >= s2 >= |s3|`, `s3 < 0` for an inverted tetrahedron (a reflection in `U` or `V`
 //! flips the column of the smallest singular value and the sign of `s3`; Irving, Teran & Fedkiw
 //! 2004), `R = U V^T`. Then `s_p + s_q >= 0` for every pair.
 //!
+//! **Strain limits** `[s_min, s_max]` (`s_min <= 1 <= s_max`, both 1 by default): the projection is
+//! `T(F) = U clamp(S, s_min, s_max) V^T`, the closest matrix with singular values in the limits
+//! (Bouaziz et al.'s strain constraint), and `E = ks V / 2 |F - T(F)|^2 = ks V / 2 sum_i d(s_i)^2`,
+//! `d(s) = s - clamp(s, s_min, s_max)`: an isotropic energy of the singular values, `R = T` with
+//! the default limits. With `d_i = d(s_i)`, `d'_i = 0` strictly inside the limits and 1 elsewhere:
+//!
 //! ```text
-//! dE/dF   = P = ks V (F - R)                    (envelope theorem: R minimises |F - R|)
-//! f_k     = -P g_k                              (force on vertex k)
-//! d2E/dF2 = ks V (I_9 - dR/dF),   dR/dF = sum_{p<q} lambda_pq t_pq t_pq^T,
-//!           lambda_pq = 2 / (s_p + s_q),   t_pq = U (e_p e_q^T - e_q e_p^T) V^T / sqrt(2)
-//! K_kl    = ks V [ (g_k . g_l) I_3 - sum_{p<q} c_pq (t_pq g_k)(t_pq g_l)^T ]    (3 x 3 block)
-//!           exact:      c_pq = lambda_pq  (indefinite when s_p + s_q < 2: compressed or bent)
-//!           projected:  c_pq = min(lambda_pq, 1)  (the eigenvalues 1 - lambda_pq of the twist
-//!                       modes clamped at 0; the six other eigenvalues of d2E/dF2 are ks V)
-//!           Gauss-Newton: c_pq = 0, `K = ks V A^T A` (projective dynamics' constant matrix)
+//! dE/dF   = P = ks V (F - T) = ks V U diag(d) V^T     (envelope theorem: T minimises |F - T|)
+//! f_k     = -P g_k                                    (force on vertex k)
+//! d2E/dF2 = ks V sum_m lambda_m n_m n_m^T             (nine eigenpairs, |n_m|_F = 1)
+//!   scaling  n = U e_i e_i^T V^T                                  lambda = d'_i
+//!   twist    n = U (e_p e_q^T - e_q e_p^T) V^T / sqrt 2  (p < q)   lambda = (d_p + d_q) / (s_p + s_q)
+//!   flip     n = U (e_p e_q^T + e_q e_p^T) V^T / sqrt 2  (p < q)   lambda = (d_p - d_q) / (s_p - s_q)
+//! K_kl    = ks V [ (g_k . g_l) I_3 - sum_m (1 - lambda_m) (n_m g_k)(n_m g_l)^T ]   (3 x 3 block)
+//!   exact:        lambda_m as above (the co-rotated twist 1 - 2/(s_p + s_q) is negative when
+//!                 s_p + s_q < 2: compressed or bent)
+//!   projected:    max(lambda_m, 0)  (analytic: the eigenvectors are known)
+//!   Gauss-Newton: lambda_m = 1, `K = ks V A^T A` (projective dynamics' constant matrix)
 //! ```
-//! (`dR/dF`: in the SVD frame `dF' = U^T dF V = w S + dS'` with `w` antisymmetric and `dS'`
-//! symmetric, so `w_pq = (dF'_pq - dF'_qp) / (s_p + s_q)`; Twistin' and "Analytic Eigensystems for
-//! Isotropic Distortion Energies", Smith, de Goes & Kim 2019, give the same three twist
-//! eigenpairs.) `A` is the linear map `x -> vec F` (`vec F = A x`); the projective-dynamics term
-//! is `ks V / 2 |A x - vec R|^2`, its global matrix gets `ks V A^T A = ks V (g_k . g_l) I_3`
-//! blocks and its local step is `R` (`crate::integrate::pbd::projective`). Rigid motions leave
-//! `F` a rotation: `E = 0`, `f = 0`.
+//! (The eigensystem of an isotropic energy: Smith, de Goes & Kim 2019, "Analytic Eigensystems for
+//! Isotropic Distortion Energies"; for the co-rotated energy it is `I - dR/dF` with `dR/dF`'s
+//! three twist modes, from `dF' = U^T dF V = w S + dS'`, `w_pq = (dF'_pq - dF'_qp)/(s_p + s_q)`.
+//! The flip's divided difference becomes the mean of `d'_p, d'_q` when `s_p = s_q`.) `E` is C1
+//! only at `s_i = s_min, s_max` (`d'` jumps there) when the limits differ. `A` is the linear map
+//! `x -> vec F` (`vec F = A x`); the projective-dynamics term is `ks V / 2 |A x - vec T|^2`, its
+//! global matrix gets `ks V A^T A = ks V (g_k . g_l) I_3` blocks and its local step is `T`
+//! (`crate::integrate::pbd::projective`). Rigid motions leave `F` a rotation: `E = 0`, `f = 0`.
 //!
 //! Degenerate shapes: a flat tetrahedron (`s3 = 0`) and an inverted one are smooth points of `E`;
 //! where `s_p + s_q = 0` (two singular values of opposite sign and equal size, `F = 0` among
-//! them) `R` is not unique, `E` has a ridge and `lambda` is floored at `2 / 1e-12`. Nothing is
+//! them) `R` is not unique, `E` has a ridge and the twist's `s_p + s_q` is floored at 1e-12. Nothing is
 //! non-finite for finite positions.
 //!
 //! Sources: Bouaziz, Martin, Liu, Kavan & Pauly 2014, "Projective Dynamics", section 5
@@ -57,6 +67,9 @@ pub struct TetElement {
     pub volume: f64,
     /// stiffness `ks` (Pa = J/m^3)
     pub ks: f64,
+    /// the strain limits `[s_min, s_max]` of the singular values (`s_min <= 1 <= s_max`; both 1:
+    /// the rotations, the co-rotated energy)
+    pub limits: [f64; 2],
 }
 
 impl TetElement {
@@ -84,7 +97,20 @@ impl TetElement {
             g,
             volume: det.abs() / 6.0,
             ks,
+            limits: [1.0, 1.0],
         })
+    }
+
+    /// The same element with strain limits `[s_min, s_max]`.
+    pub fn with_limits(mut self, s_min: f64, s_max: f64) -> Self {
+        self.limits = [s_min, s_max];
+        self
+    }
+
+    /// The projection `T = U clamp(S) V^T` of `F` onto the strain set (`R` when `s_min = s_max
+    /// = 1`) from its proper SVD.
+    pub fn projection(&self, pol: &Polar) -> Matrix3<f64> {
+        pol.clamped(self.limits)
     }
 
     /// `F = sum_k x_k g_k^T` at the local positions `xl` (12 values).
@@ -103,14 +129,14 @@ impl TetElement {
     /// `E = ks V / 2 |F - R|^2` at `xl`.
     pub fn energy(&self, xl: &[f64]) -> f64 {
         let f = self.deformation(xl);
-        let r = Polar::of(&f).rotation();
-        0.5 * self.ks * self.volume * (f - r).norm_squared()
+        let t = self.projection(&Polar::of(&f));
+        0.5 * self.ks * self.volume * (f - t).norm_squared()
     }
 
     /// `grad = dE/dx` (12 values) at `xl`.
     pub fn gradient(&self, xl: &[f64], grad: &mut [f64]) {
         let f = self.deformation(xl);
-        let p = (f - Polar::of(&f).rotation()) * (self.ks * self.volume);
+        let p = (f - self.projection(&Polar::of(&f))) * (self.ks * self.volume);
         for k in 0..4 {
             let pg = p * Vector3::from(self.g[k]);
             grad[3 * k..3 * k + 3].copy_from_slice(pg.as_slice());
@@ -122,17 +148,21 @@ impl TetElement {
     pub fn stiffness(&self, xl: &[f64], mode: Stiffness, out: &mut [f64]) {
         let w = self.ks * self.volume;
         let pol = Polar::of(&self.deformation(xl));
-        let twists = pol.twists();
-        let mut tg = [[Vector3::zeros(); 4]; 3];
-        let mut coef = [0.0; 3];
-        for (m, (t, lambda)) in twists.iter().enumerate() {
-            coef[m] = match mode {
+        // the nine eigenpairs of d2E/dF2 / w: I - sum c_m n_m n_m^T with c_m = 1 - eigenvalue
+        let modes = self.modes(&pol);
+        let mut ng = [[Vector3::zeros(); 4]; 9];
+        let mut coef = [0.0; 9];
+        for (m, (n, lambda)) in modes.iter().enumerate() {
+            let lambda = match mode {
                 Stiffness::Exact => *lambda,
-                Stiffness::Projected => lambda.min(1.0),
-                Stiffness::GaussNewton => 0.0,
+                Stiffness::Projected => lambda.max(0.0),
+                Stiffness::GaussNewton => 1.0,
             };
-            for k in 0..4 {
-                tg[m][k] = t * Vector3::from(self.g[k]);
+            coef[m] = 1.0 - lambda;
+            if coef[m] != 0.0 {
+                for k in 0..4 {
+                    ng[m][k] = n * Vector3::from(self.g[k]);
+                }
             }
         }
         for k in 0..4 {
@@ -141,14 +171,51 @@ impl TetElement {
                 for a in 0..3 {
                     for b in 0..3 {
                         let mut v = if a == b { gg } else { 0.0 };
-                        for m in 0..3 {
-                            v -= coef[m] * tg[m][k][a] * tg[m][l][b];
+                        for m in 0..9 {
+                            if coef[m] != 0.0 {
+                                v -= coef[m] * ng[m][k][a] * ng[m][l][b];
+                            }
                         }
                         out[(3 * k + a) * 12 + 3 * l + b] = w * v;
                     }
                 }
             }
         }
+    }
+
+    /// The eigenpairs `(n_m, lambda_m)` of `d2E/dF2 / (ks V)` (`|n_m|_F = 1`): three scaling
+    /// modes `U e_i e_i^T V^T` with `d'(s_i)`, and for each pair `p < q` a twist
+    /// `U (e_p e_q^T - e_q e_p^T) V^T / sqrt 2` with `(d_p + d_q)/(s_p + s_q)` and a flip
+    /// `U (e_p e_q^T + e_q e_p^T) V^T / sqrt 2` with `(d_p - d_q)/(s_p - s_q)` (`d'` averaged
+    /// when `s_p = s_q`); `d(s) = s - clamp(s, s_min, s_max)`.
+    pub fn modes(&self, pol: &Polar) -> [(Matrix3<f64>, f64); 9] {
+        let [lo, hi] = self.limits;
+        let d = pol.s.map(|si| si - si.clamp(lo, hi));
+        // d' = 0 strictly inside the limits, 1 elsewhere (everywhere when s_min = s_max)
+        let dd = pol.s.map(|si| if lo < si && si < hi { 0.0 } else { 1.0 });
+        let frame = |e: Matrix3<f64>| pol.u * e * pol.v.transpose();
+        let mut out = [(Matrix3::zeros(), 0.0); 9];
+        for i in 0..3 {
+            let mut e = Matrix3::zeros();
+            e[(i, i)] = 1.0;
+            out[i] = (frame(e), dd[i]);
+        }
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        for (m, (p, q)) in [(0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
+            let (mut tw, mut fl) = (Matrix3::zeros(), Matrix3::zeros());
+            (tw[(p, q)], tw[(q, p)]) = (r, -r);
+            (fl[(p, q)], fl[(q, p)]) = (r, r);
+            let sum = (pol.s[p] + pol.s[q]).max(1e-12);
+            let diff = pol.s[p] - pol.s[q];
+            let flip = if diff.abs() > 1e-9 * (1.0 + pol.s[p].abs()) {
+                (d[p] - d[q]) / diff
+            } else {
+                0.5 * (dd[p] + dd[q])
+            };
+            out[3 + m] = (frame(tw), (d[p] + d[q]) / sum);
+            out[6 + m] = (frame(fl), flip);
+        }
+        out
     }
 }
 
@@ -199,21 +266,16 @@ impl Polar {
         Polar { u: pu, s, v: pv }
     }
 
+    /// `U clamp(S, s_min, s_max) V^T` with `limits = [s_min, s_max]`: the closest matrix with
+    /// singular values in the limits and a positive determinant (`R` for `[1, 1]`).
+    pub fn clamped(&self, limits: [f64; 2]) -> Matrix3<f64> {
+        let c = self.s.map(|si| si.clamp(limits[0], limits[1]));
+        self.u * Matrix3::from_diagonal(&Vector3::from(c)) * self.v.transpose()
+    }
+
     /// The closest rotation `R = U V^T`.
     pub fn rotation(&self) -> Matrix3<f64> {
         self.u * self.v.transpose()
-    }
-
-    /// The three twist modes `(t_pq, lambda_pq)` of `dR/dF` (`|t_pq|_F = 1`).
-    pub fn twists(&self) -> [(Matrix3<f64>, f64); 3] {
-        let mode = |p: usize, q: usize| {
-            let mut e = Matrix3::zeros();
-            e[(p, q)] = std::f64::consts::FRAC_1_SQRT_2;
-            e[(q, p)] = -std::f64::consts::FRAC_1_SQRT_2;
-            let sum = (self.s[p] + self.s[q]).max(1e-12);
-            (self.u * e * self.v.transpose(), 2.0 / sum)
-        };
-        [mode(0, 1), mode(0, 2), mode(1, 2)]
     }
 }
 

@@ -396,22 +396,23 @@ fn attach_energies(
 }
 
 /// The tetrahedral strain elements (lattice `strain_energy`): one on every tetrahedron, at rest
-/// in the generated positions; undamped (`kd` must be 0).
-fn strain_elements(st: Stiff, s: &Structure, off: usize, ex: &mut Extras, key: &str) -> R<()> {
+/// in the generated positions, with the table's strain limits (checked when the table was read).
+fn strain_elements(
+    st: generators::StrainTable,
+    s: &Structure,
+    off: usize,
+    ex: &mut Extras,
+    key: &str,
+) -> R<()> {
     let key = format!("{key}.strain_energy");
-    if st.kd != 0.0 {
-        return Err(Bad::new(
-            format!("{key}.kd"),
-            "the tetrahedral strain energy is undamped: kd must be 0 (add [[drag]] for damping)",
-        ));
-    }
     let pc: ParticleCoords = s.coords();
     let mut rest = [0.0; 12];
     for (n, t) in s.tetrahedra.iter().enumerate() {
         pc.gather_x(t, &s.x, &mut rest);
         let parts = [t[0] + off, t[1] + off, t[2] + off, t[3] + off];
         let e = TetElement::at_rest(parts, &rest, st.ks)
-            .ok_or_else(|| Bad::new(&key, format!("tetrahedron {n}: degenerate rest shape")))?;
+            .ok_or_else(|| Bad::new(&key, format!("tetrahedron {n}: degenerate rest shape")))?
+            .with_limits(st.s_min, st.s_max);
         ex.strain.push(e);
     }
     Ok(())

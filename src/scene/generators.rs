@@ -43,6 +43,40 @@ impl Stiff {
     }
 }
 
+/// A lattice's `strain_energy = { ks, s_min, s_max }` (tetrahedral strain, undamped: `kd` must
+/// be 0 when given).
+#[derive(Deserialize, Clone, Copy, Debug)]
+#[serde(deny_unknown_fields)]
+pub(super) struct StrainTable {
+    pub ks: f64,
+    #[serde(default)]
+    pub kd: f64,
+    #[serde(default = "one")]
+    pub s_min: f64,
+    #[serde(default = "one")]
+    pub s_max: f64,
+}
+
+impl StrainTable {
+    /// Checks `ks >= 0` (finite), `kd = 0` and `0 <= s_min <= 1 <= s_max` (finite), at `key`.
+    fn check(self, key: &str) -> R<()> {
+        non_negative(&format!("{key}.ks"), self.ks)?;
+        if self.kd != 0.0 {
+            return Err(Bad::new(
+                format!("{key}.kd"),
+                "the tetrahedral strain energy is undamped: kd must be 0 (add [[drag]] for damping)",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.s_min) {
+            return Err(Bad::new(format!("{key}.s_min"), "must be in [0, 1]"));
+        }
+        if !(self.s_max >= 1.0 && self.s_max.is_finite()) {
+            return Err(Bad::new(format!("{key}.s_max"), "must be a finite number >= 1"));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 struct ChainTable {
@@ -116,7 +150,7 @@ struct LatticeTable {
     body_diagonals: bool,
     bend: Option<Stiff>,
     volume_energy: Option<Stiff>,
-    strain_energy: Option<Stiff>,
+    strain_energy: Option<StrainTable>,
     split: Option<String>,
     #[serde(default)]
     pin: Vec<usize>,
@@ -142,7 +176,7 @@ pub(super) struct StructureEnergies {
     pub bend: Option<Stiff>,
     pub volume: Option<Stiff>,
     /// tetrahedral strain (`tet-strain`) on the tetrahedra
-    pub strain: Option<Stiff>,
+    pub strain: Option<StrainTable>,
 }
 
 /// Where a generator table is read: its key (`cloth[0]`), the scene's dimension, the folder of
@@ -382,10 +416,12 @@ fn lattice(entry: Value, cx: &mut GenContext) -> R<(Structure, StructureEnergies
             ("braces", t.braces),
             ("bend", t.bend),
             ("volume_energy", t.volume_energy),
-            ("strain_energy", t.strain_energy),
         ],
         key,
     )?;
+    if let Some(st) = t.strain_energy {
+        st.check(&format!("{key}.strain_energy"))?;
+    }
     l.tets = match t.split.as_deref() {
         None => Some(TetSplit::Five),
         Some(name) => Some(TetSplit::from_name(name).ok_or_else(|| {

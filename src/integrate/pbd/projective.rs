@@ -94,6 +94,7 @@ struct TetRow {
     free: [usize; 4],
     g: [[f64; 3]; 4],
     w: f64,
+    limits: [f64; 2],
 }
 
 /// The projective dynamics integrator.
@@ -321,7 +322,8 @@ impl Projective {
                     }
                 }
             }
-            let target = (Polar::of(&f).rotation() - known) * t.w;
+            // the projection U clamp(S) V^T (the rotation R with the default limits [1, 1])
+            let target = (Polar::of(&f).clamped(t.limits) - known) * t.w;
             for j in 0..4 {
                 if t.free[j] == KNOWN {
                     continue;
@@ -350,6 +352,7 @@ fn tet_rows(sys: &System, free_of: &[usize], skip: &mut [Vec<bool>]) -> Vec<TetR
                 free: e.parts.map(|p| free_of[p]),
                 g: e.g,
                 w: e.ks * e.volume,
+                limits: e.limits,
             });
         }
     }
