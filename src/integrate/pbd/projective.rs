@@ -13,12 +13,19 @@
 //! + o_t` to its projection `p_t = L_t y_t / |y_t|` onto a sphere
 //! ([`crate::model::Condition::norm_terms`]): `ks/2 (|x_a - x_b| - L)^2` for a spring,
 //! `ks/2 a^2 (|w_u| - b_u)^2 + ..` for a cloth triangle's stretch (its strain along the two
-//! material directions), each with weight `w_t = ks s_t^2`. The iteration alternates
+//! material directions), each with weight `w_t = ks s_t^2`; and the tetrahedral strain
+//! `ks V/2 |F - R|^2` ([`crate::model::tet_strain`]), a distance of `F = sum_k x_k g_k^T` (linear
+//! in the positions: the three columns of `F` are three such `y_t` with weights `g_k`) to its
+//! projection onto the rotations, `R` the polar rotation of `F` (by SVD, a reflection flipped:
+//! Bouaziz et al. 2014, section 5), weight `w = ks V`. The iteration alternates
 //!
 //! ```text
-//! local:   p_t = L_t y_t(x) / |y_t(x)|                         (each element on its own)
-//! global:  (M/h^2 + sum_t w_t c_t c_t^T) x = M/h^2 y + sum_t w_t c_t (p_t - o_t)
+//! local:   p_t = L_t y_t(x) / |y_t(x)|,   R_i = polar rotation of F_i(x)   (each element alone)
+//! global:  (M/h^2 + sum_t w_t c_t c_t^T + sum_i w_i G_i G_i^T) x
+//!              = M/h^2 y + sum_t w_t c_t (p_t - o_t) + sum_i w_i G_i R_i^T
 //! ```
+//! (`G_i` the `4 x 3` matrix of a tetrahedron's rows `g_k`, on its four particles: the scalar
+//! form of `w_i A_i^T A_i`, the same for each coordinate.)
 //! The global matrix is constant (a scalar `n x n` matrix over the moving particles, the same for
 //! each of the `d` coordinates): assembled and factored once by faer
 //! ([`crate::linalg::constant::ConstantSpd`]) and reused by every iteration of every step (it is
@@ -33,7 +40,8 @@
 //! rho^2)`, `omega_k+1 = 4 / (4 - rho^2 omega_k)` (Wang 2015, equation 10 with `gamma = 1`).
 //!
 //! Other terms: gravity, drag and fields, and the damping `-kd J^T J v` of the projected
-//! elements, act explicitly, at the step's start (in `y`). A soft term without a distance form
+//! elements, act explicitly, at the step's start (in `y`); the tetrahedral strain is undamped.
+//! A soft term without a distance form
 //! (triangle area, tetrahedron volume, cloth shear and bending) is refused, as is a rigid element
 //! (`ks = inf`); hard constraints are kept by the projection stage after the step (SHAKE/RATTLE).
 //! Counts: `newton_iterations` the local/global iterations (projective dynamics is a quasi-Newton
@@ -44,9 +52,11 @@ use super::{particles_only, soft_elements, PbdSettings};
 use crate::integrate::{Integrator, IntegratorInfo, IntegratorKind, IntegratorStats, StepError};
 use crate::linalg::constant::ConstantSpd;
 use crate::model::condition::NormTerm;
+use crate::model::tet_strain::Polar;
 use crate::model::{MAX_K, MAX_ROWS};
 use crate::state::{ParticleCoords, State};
 use crate::system::System;
+use nalgebra::{Matrix3, Vector3};
 
 /// `projective-dynamics` in `stiffbench list`.
 pub const PROJECTIVE_DYNAMICS: IntegratorInfo = IntegratorInfo {
@@ -57,7 +67,7 @@ pub const PROJECTIVE_DYNAMICS: IntegratorInfo = IntegratorInfo {
     stability: "unconditional (dissipative)",
     adaptive: false,
     summary: "projective dynamics (Bouaziz et al. 2014): local/global iterations of backward Euler, one \
-              constant matrix factored once; springs and cloth stretch; Chebyshev (Wang 2015) optional",
+              constant matrix factored once; springs, cloth stretch, tetrahedral strain; Chebyshev (Wang 2015) optional",
     position_weight: 1.0,
     projection_inside: false,
 };
@@ -76,6 +86,17 @@ struct Row {
     w: f64,
 }
 
+/// One tetrahedral strain term `w/2 |F(x) - R|^2`, `F = sum_k x_k g_k^T`, `w = ks V`
+/// ([`crate::model::tet_strain`]); its projection `R` is the polar rotation of `F`.
+#[derive(Clone, Copy, Debug)]
+struct TetRow {
+    parts: [usize; 4],
+    free: [usize; 4],
+    g: [[f64; 3]; 4],
+    w: f64,
+    limits: [f64; 2],
+}
+
 /// The projective dynamics integrator.
 pub struct Projective {
     settings: PbdSettings,
@@ -84,6 +105,8 @@ pub struct Projective {
     /// projected elements with damping, stepped explicitly
     damped: Vec<(usize, usize)>,
     rows: Vec<Row>,
+    /// tetrahedral strain terms (3D)
+    tets: Vec<TetRow>,
     /// particle of each free index
     particle_of: Vec<usize>,
     /// lower triangle of `sum_t w_t c_t c_t^T` on the free particles
@@ -118,7 +141,7 @@ impl Projective {
                 particle_of.push(p);
             }
         }
-        let (skip, soft) = soft_elements(sys);
+        let (mut skip, soft) = soft_elements(sys);
         let mut rows = Vec::new();
         let mut damped = Vec::new();
         let mut terms = [NormTerm::default(); 2];
@@ -138,8 +161,8 @@ impl Projective {
             let nt = cond.norm_terms(&mut terms);
             if nt == 0 {
                 return Err(unsupported(
-                    "its energy is not a distance to a projection (projective dynamics steps springs \
-                     and cloth stretch): use xpbd or implicit-euler",
+                    "its energy is not a distance to a projection (projective dynamics steps springs, \
+                     cloth stretch and tetrahedral strain): use xpbd or implicit-euler",
                 ));
             }
             if kd != 0.0 {
@@ -161,7 +184,9 @@ impl Projective {
                 rows.push(row);
             }
         }
-        let stiffness = stiffness_entries(&rows);
+        let tets = tet_rows(sys, &free_of, &mut skip);
+        let mut stiffness = stiffness_entries(&rows);
+        tet_stiffness_entries(&tets, &mut stiffness);
         let (nv, nf, d) = (sys.nv(), particle_of.len(), coords.dim());
         Ok(Projective {
             settings,
@@ -169,6 +194,7 @@ impl Projective {
             skip,
             damped,
             rows,
+            tets,
             particle_of,
             stiffness,
             matrix: None,
@@ -262,6 +288,7 @@ impl Projective {
                 }
             }
         }
+        self.add_tet_projections(x);
         let m = self.matrix.as_mut().expect("prepared");
         for a in 0..d {
             m.solve_in_place(&mut self.rhs[a * nf..(a + 1) * nf])?;
@@ -272,6 +299,79 @@ impl Projective {
             }
         }
         Ok(())
+    }
+}
+
+impl Projective {
+    /// The local step of the tetrahedra and their right-hand side: `rhs_j += w (R - F_known) g_j`
+    /// for each free vertex `j`, `R` the polar rotation of `F(x)`, `F_known` the known vertices'
+    /// part of `F`.
+    fn add_tet_projections(&mut self, x: &[f64]) {
+        let (pc, nf) = (self.coords, self.particle_of.len());
+        for t in &self.tets {
+            let mut f = Matrix3::zeros();
+            let mut known = Matrix3::zeros();
+            for k in 0..4 {
+                for a in 0..3 {
+                    for i in 0..3 {
+                        let v = x[pc.x_dof(t.parts[k], a)] * t.g[k][i];
+                        f[(a, i)] += v;
+                        if t.free[k] == KNOWN {
+                            known[(a, i)] += v;
+                        }
+                    }
+                }
+            }
+            // the projection U clamp(S) V^T (the rotation R with the default limits [1, 1])
+            let target = (Polar::of(&f).clamped(t.limits) - known) * t.w;
+            for j in 0..4 {
+                if t.free[j] == KNOWN {
+                    continue;
+                }
+                let tg = target * Vector3::from(t.g[j]);
+                for a in 0..3 {
+                    self.rhs[a * nf + t.free[j]] += tg[a];
+                }
+            }
+        }
+    }
+}
+
+/// The tetrahedral strain terms of `sys` (every element of every [`crate::model::tet_strain::TetStrain`] term), their
+/// terms marked in `skip` (all elements taken over).
+fn tet_rows(sys: &System, free_of: &[usize], skip: &mut [Vec<bool>]) -> Vec<TetRow> {
+    let mut out = Vec::new();
+    for (t, term) in sys.forces.iter().enumerate() {
+        let Some(ts) = term.tet_strain() else {
+            continue;
+        };
+        skip[t] = vec![true; ts.elements().len()];
+        for e in ts.elements() {
+            out.push(TetRow {
+                parts: e.parts,
+                free: e.parts.map(|p| free_of[p]),
+                g: e.g,
+                w: e.ks * e.volume,
+                limits: e.limits,
+            });
+        }
+    }
+    out
+}
+
+/// Adds the lower triangle of `sum w (g_k . g_l)` of the tetrahedra over the free particles.
+fn tet_stiffness_entries(tets: &[TetRow], out: &mut Vec<(usize, usize, f64)>) {
+    for t in tets {
+        for k in 0..4 {
+            for l in 0..4 {
+                let (fk, fl) = (t.free[k], t.free[l]);
+                if fk == KNOWN || fl == KNOWN || fk < fl {
+                    continue;
+                }
+                let gg: f64 = (0..3).map(|i| t.g[k][i] * t.g[l][i]).sum();
+                out.push((fk, fl, t.w * gg));
+            }
+        }
     }
 }
 
