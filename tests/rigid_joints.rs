@@ -387,3 +387,39 @@ fn body_point_rods_and_pins_and_the_penalty_term() {
     let d = max_violation(&o, &pen);
     assert!(d > 1e-6 && d < 1e-3, "penalty violation {d:e}: soft, but small");
 }
+
+/// The 2D compound pendulum: a rectangle bar (1.0 x 0.02 m, 1 kg) on a ball joint (the planar
+/// hinge) at its top end, started 0.5 rad from hanging: the same period as the 3D bar,
+/// `T0 2 K(sin 0.25) / pi` = 1.663995 s, within 1e-5 under rk4 (multipliers), symplectic Euler
+/// (projection) and implicit midpoint (kkt).
+#[test]
+fn the_planar_hinged_bar_has_the_same_period() {
+    let (s, c) = 0.5f64.sin_cos();
+    let text = format!(
+        "dim = 2\ngravity = [0.0, -9.81]\n[[body]]\nshape = \"rectangle\"\nsize = [0.02, 1.0]\nmass = 1.0\n\
+         x = [{}, {}]\nangle = 0.5\n[[joint]]\nkind = \"ball\"\na = {{ body = 0, at = [0.0, 0.5] }}\nanchor = [0.0, 0.0]\n",
+        0.5 * s,
+        -0.5 * c
+    );
+    let sc = common::load_scene(&text);
+    let i_pivot = (1.0 + 0.02f64 * 0.02) / 12.0 + 0.25;
+    let t0 = 2.0 * std::f64::consts::PI * (i_pivot / (G * 0.5)).sqrt();
+    let t = t0 * 2.0 * common::elliptic_k(0.25f64.sin()) / std::f64::consts::PI;
+    let xo = sc.system.layout.positions(0).start;
+    for name in ["rk4", "symplectic-euler", "implicit-midpoint"] {
+        let o = common::run_completed(&sc, name, 1e-3, 10.0);
+        let a: Vec<f64> = (0..o.record.times.len())
+            .map(|r| {
+                let (x, _) = at(&o, &sc, r);
+                x[xo].atan2(-x[xo + 1])
+            })
+            .collect();
+        let p = period(&o.record.times, &a);
+        let e = (p - t).abs() / t;
+        eprintln!(
+            "2D {name}: period {p:.6} against {t:.6} (rel {e:.2e}), max |C| {:.2e}",
+            max_violation(&o, &sc)
+        );
+        assert!(e < 1e-5, "2D {name}: period {p} against {t}");
+    }
+}
