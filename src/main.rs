@@ -558,7 +558,7 @@ fn check(path: &Path, set: &[String]) -> Result<(), Failure> {
     if !cs.is_empty() {
         println!(
             "  constraints: {} ({} rows), method {}",
-            cs.items.len(),
+            cs.n_elements(),
             cs.n_rows(),
             cs.settings.method.name()
         );
