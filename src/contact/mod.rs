@@ -26,6 +26,10 @@
 //!   push-out;
 //! - `qp.rs`: [`ContactQp`], the velocity QP with friction (clarabel), and its [`ContactStats`];
 //! - `simple.rs`: [`SimpleResponse`], the course's reflection with push-back or interpolation;
+//! - `body.rs`, `body_pair.rs`: rows of rigid bodies ([`BodyRow`], over the bodies' velocity
+//!   coordinates through `G = dp/dq`): body points against obstacles, and ball-ball and
+//!   ball-cuboid pairs (particles as balls of radius 0); `body_qp.rs` the QP over them (it runs
+//!   instead of `qp.rs`'s when there are body contacts), `body_simple.rs` the course's impulse;
 //! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
 //!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
@@ -33,12 +37,17 @@
 //! [`Layout`]: crate::state::Layout
 //! [`Mass`]: crate::state::Mass
 
+pub mod body;
+pub mod body_pair;
+pub mod body_qp;
+pub mod body_simple;
 pub mod limit;
 pub mod obstacle;
 pub mod qp;
 pub mod row;
 pub mod simple;
 
+pub use body::{BodyContacts, BodyRow, BodySource};
 pub use limit::LimitGap;
 pub use obstacle::ObstacleGap;
 pub use qp::{ContactQp, ContactStats};
@@ -181,6 +190,8 @@ pub struct ContactSet {
     pub settings: ContactSettings,
     /// the active flags of a scene with emitters: obstacles make no rows for inactive particles
     pub activity: Option<std::sync::Arc<crate::particles::Activity>>,
+    /// the rigid bodies' colliders and the body pairs' settings (`body.rs`)
+    pub bodies: BodyContacts,
 }
 
 impl ContactSet {
@@ -193,7 +204,9 @@ impl ContactSet {
     }
     /// Whether there is nothing to collide with.
     pub fn is_empty(&self) -> bool {
-        self.obstacles.is_empty() && self.limits.is_empty()
+        self.obstacles.is_empty()
+            && self.limits.is_empty()
+            && !(self.bodies.pairs && !self.bodies.colliders.is_empty())
     }
 }
 

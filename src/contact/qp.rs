@@ -67,6 +67,8 @@ pub struct ContactQp {
     lambda: Vec<f64>,
     var_of: Vec<usize>,
     dofs: Vec<usize>,
+    /// the QP over rows of bodies, when the system has body contacts (`body_qp.rs`)
+    body: super::body_qp::BodyQp,
 }
 
 const NONE: usize = usize::MAX;
@@ -108,6 +110,7 @@ impl ContactQp {
             lambda: Vec::new(),
             var_of: Vec::new(),
             dofs: Vec::new(),
+            body: Default::default(),
         }
     }
 
@@ -126,6 +129,10 @@ impl ContactQp {
         h: f64,
         w: f64,
     ) -> Result<ContactStats, ContactError> {
+        if set.has_body_contacts() {
+            let eq = self.eq.as_ref();
+            return self.body.resolve(set, layout, mass, eq, v0, x, v, (h, w));
+        }
         let coords = layout.particle_coords();
         let mut stats = ContactStats::default();
         set.active(layout, x, set.settings.margin, &mut self.rows);

@@ -259,7 +259,8 @@ impl ContactSet {
             return 0.0;
         }
         self.active(layout, x, 0.0, buf);
-        buf.iter().fold(0.0f64, |m, r| m.max(-r.phi))
+        let particles = buf.iter().fold(0.0f64, |m, r| m.max(-r.phi));
+        particles.max(self.body_max_penetration(layout, x))
     }
 
     /// Pushes the positions out of every penetrating row (`phi < 0`) along `W J_n^T`, by

@@ -21,6 +21,7 @@ const K: usize = 6;
 #[derive(Default)]
 pub struct SimpleResponse {
     rows: Vec<ContactRow>,
+    body_rows: Vec<super::BodyRow>,
 }
 
 impl SimpleResponse {
@@ -56,7 +57,11 @@ impl SimpleResponse {
             let row = set.row(coords, src, x);
             reflect(&row, inv_m, v0, v);
         }
-        self.rows.len()
+        let mut n = self.rows.len();
+        if set.has_body_contacts() {
+            n += super::body_simple::resolve(set, layout, mass, v0, x, v, &mut self.body_rows);
+        }
+        n
     }
 }
 

@@ -306,6 +306,7 @@ fn rows_are_the_hand_made_rows_bit_for_bit() {
             limits,
             settings: ContactSettings::default(),
             activity: None,
+            bodies: Default::default(),
         };
         let coords = ParticleCoords::new(dim);
         for trial in 0..40 {
@@ -354,6 +355,7 @@ fn with_rigid_body() -> (ContactSet, Layout, Mass, Vec<f64>, Vec<f64>) {
         limits: vec![],
         settings: ContactSettings::default(),
         activity: None,
+        bodies: Default::default(),
     };
     // particle 0 just below the floor, the fixed one far below, particle 2 above; the rigid body's
     // centre and quaternion would read as deep penetrations if taken for particles
@@ -427,6 +429,7 @@ fn coincident_particles_under_a_lower_limit_are_pushed_apart_along_x() {
         limits: vec![limit([0, 1], 2, [0.0; 3], Some(0.1), None)],
         settings: ContactSettings::default(),
         activity: None,
+        bodies: Default::default(),
     };
     let start = vec![0.2, 0.3, 0.4, 0.2, 0.3, 0.4];
     let want = [0.25, 0.3, 0.4, 0.15, 0.3, 0.4];

@@ -10,11 +10,14 @@
 //! - [`spring`]: damped springs between body points, particles and anchors ("body-spring");
 //! - [`gyroscopic`]: `-Omega x J Omega` of Euler's equations ("gyroscopic"), explicit, implicit or off;
 //! - [`gravity`], [`drag`]: gravity and linear/angular drag on bodies;
-//! - [`impulse`]: the course's particle-body collision impulse (a building block: no contact calls it yet).
+//! - [`impulse`]: the course's particle-body collision impulse (the contact rows of
+//!   `crate::contact::body` give the same impulse; tests/rigid_contact.rs compares them);
+//! - [`collider`]: what a body's shape offers to contacts (points, pose, the tangent nudge).
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
 //! it, and the rotation from its principal axes to its shape's frame).
 
+pub mod collider;
 pub mod drag;
 pub mod gravity;
 pub mod gyroscopic;

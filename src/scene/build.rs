@@ -92,6 +92,7 @@ pub(crate) fn build(spec: &CheckedScene) -> (System, State, SceneCounts) {
         limits: spec.limits.clone(),
         settings: spec.contact_settings,
         activity: None,
+        bodies: Default::default(),
     };
     let system = System::new(layout, Mass::particles(dim, &m, &fixed), forces)
         .with_constraints(constraints)

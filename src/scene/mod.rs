@@ -33,6 +33,7 @@
 //! - `builtin.rs`: the scenes shipped in the binary.
 
 mod bodies;
+mod body_contact;
 mod build;
 mod builtin;
 mod check;
@@ -271,6 +272,7 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
     // rigid bodies (bodies.rs) come after all particles
     let emitters = emitters::take(&doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     let rigid = bodies::extract(&mut doc, file).map_err(|b| InputError::new(file, b.key, b.message))?;
+    let body_pairs = body_contact::take(&mut doc).map_err(|b| InputError::new(file, b.key, b.message))?;
     let pair_extras = pairs::expand(&mut doc, file)?;
     let extras = deform::expand(&mut doc, file)?;
     let mut spec = validate::validate_with(&doc, !rigid.is_empty())
@@ -302,6 +304,7 @@ pub fn from_value(doc: &toml::Value, file: &str) -> Result<Scene, InputError> {
             .map(|b| system.layout.dofs(b).len())
             .sum();
         counts.terms.extend(terms);
+        body_contact::attach(&mut system, &b, body_pairs);
         rigid_bodies = b;
     }
     Ok(Scene {
