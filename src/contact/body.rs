@@ -214,6 +214,13 @@ impl BodyRow {
         }
     }
 
+    /// Sets this row's bodies at `x0 (+) delta` (`delta` shaped like `v`).
+    pub fn place(&self, layout: &Layout, x0: &[f64], delta: &[f64], x: &mut [f64]) {
+        for &b in &self.bodies[..self.nb] {
+            place(layout, b, x0, delta, x);
+        }
+    }
+
     /// Moves the positions out of the gap, `x (+)= W J_n^T (-phi / J_n W J_n^T)`.
     pub fn push(&self, layout: &Layout, inv_m: &[f64], x: &mut [f64]) {
         let k = self.jwj(inv_m);
@@ -221,6 +228,14 @@ impl BodyRow {
             self.nudge_x(layout, inv_m, -self.phi / k, x);
         }
     }
+}
+
+/// Sets layout body `b` at `x0 (+) delta` (its positions from `x0`, moved along its part of
+/// `delta`).
+pub fn place(layout: &Layout, b: usize, x0: &[f64], delta: &[f64], x: &mut [f64]) {
+    let xs = layout.positions(b);
+    x[xs.clone()].copy_from_slice(&x0[xs]);
+    nudge(layout, b, x, &delta[layout.dofs(b)]);
 }
 
 impl ContactSet {
@@ -283,13 +298,13 @@ impl ContactSet {
         let (n, phi, at) = match col {
             Collider::Round(r) => {
                 let (n, dist) = self.obstacle_normal(o, &pose.c);
-                let mut pts = [[0.0; 3]; 8];
+                let mut pts = [[0.0; 3]; Collider::MAX_POINTS];
                 col.points_towards(&pose, &n, &mut pts);
                 (n, dist - r, pts[0])
             }
             _ => {
                 let (nc, _) = self.obstacle_normal(o, &pose.c);
-                let mut pts = [[0.0; 3]; 8];
+                let mut pts = [[0.0; 3]; Collider::MAX_POINTS];
                 col.points_towards(&pose, &nc, &mut pts);
                 let p = pose.to_world(&pts[k]);
                 let (n, dist) = self.obstacle_normal(o, &p);
@@ -321,12 +336,7 @@ impl ContactSet {
                 if layout.is_fixed(body) {
                     continue;
                 }
-                let count = match col {
-                    Collider::Round(_) => 1,
-                    Collider::Cuboid(a) if a[2] == 0.0 => 4,
-                    _ => 8,
-                };
-                for k in 0..count {
+                for k in 0..col.n_points() {
                     let row = self.obstacle_row(layout, o, c, k, x, v);
                     if row.phi < margin {
                         out.push(row);
@@ -339,8 +349,12 @@ impl ContactSet {
         }
     }
 
-    /// Pushes the positions out of every penetrating row along `W J_n^T` (Gauss-Seidel sweeps, at
-    /// most `sweeps`, each row re-evaluated); returns the deepest penetration left.
+    /// Pushes the positions out of the rows' gaps along `W J_n^T`: Hildreth's projection
+    /// (Gauss-Seidel over the rows, each re-evaluated at the current positions, with each row's
+    /// accumulated push `lambda_i >= 0`, so that a row may take back what it pushed too far),
+    /// which converges to the nearest non-penetrating positions in the metric `M` (a box flat on
+    /// a plane is pushed straight up, not tilted by the first corner's push). At most `sweeps`
+    /// sweeps; returns the deepest penetration left.
     pub fn body_push_out(
         &self,
         layout: &Layout,
@@ -350,22 +364,36 @@ impl ContactSet {
         v: &[f64],
         sweeps: usize,
     ) -> f64 {
-        let mut worst = 0.0f64;
+        // the pushes add up in the tangent space of the starting positions, `x = x_0 (+) delta`:
+        // turns applied one after another would leave their commutators (a box pushed at its four
+        // corners would yaw by the square of the tilts)
+        let x0 = x.to_vec();
+        let mut delta = vec![0.0; layout.nv()];
+        let mut pushed = vec![0.0; rows.len()];
         for _ in 0..sweeps {
-            worst = 0.0;
-            for r in rows {
-                let row = self.body_row(layout, r.source, x, v);
-                if row.phi >= 0.0 {
+            let mut moved = 0.0f64;
+            for (r, acc) in rows.iter().zip(pushed.iter_mut()) {
+                // the gap at the current positions, the direction of the rows as given (a chord
+                // iteration: directions from one linearization keep the pushes' sum exact)
+                let phi = self.body_row(layout, r.source, x, v).phi;
+                let k = r.jwj(&mass.inv_m);
+                if k <= 0.0 || (phi >= 0.0 && *acc == 0.0) {
                     continue;
                 }
-                worst = worst.max(-row.phi);
-                row.push(layout, &mass.inv_m, x);
+                let next = (*acc - phi / k).max(0.0);
+                let s = next - *acc;
+                *acc = next;
+                moved = moved.max((s * k).abs());
+                r.add_wjt_v(&mass.inv_m, s, &mut delta);
+                r.place(layout, &x0, &delta, x);
             }
-            if worst == 0.0 {
+            if moved <= 1e-15 {
                 break;
             }
         }
-        worst
+        rows.iter()
+            .map(|r| self.body_row(layout, r.source, x, v).phi)
+            .fold(0.0, |m: f64, p| m.max(-p))
     }
 
     /// The deepest penetration of the body rows at `x` (m).

@@ -171,15 +171,18 @@ impl BodyQp {
     /// Moves each body by `wh W J_t^T z_t` (the friction impulse's velocity change, during the
     /// step).
     fn move_by_friction(&self, layout: &Layout, mass: &Mass, sol: &Solved, x: &mut [f64], wh: f64) {
-        let mut k = 0;
-        for r in self.rows.iter().filter(|r| r.nt > 0) {
-            let z = sol.zt[k];
-            k += 1;
-            let mut moved = *r;
+        // summed in the tangent space first, then each body moved once (no commutators)
+        let mut delta = vec![0.0; layout.nv()];
+        for (r, z) in self.rows.iter().filter(|r| r.nt > 0).zip(&sol.zt) {
             for i in 0..r.n {
-                moved.jn[i] = (0..r.nt).map(|t| r.jt[t][i] * z[t]).sum();
+                let g = r.dofs[i];
+                let jt_z: f64 = (0..r.nt).map(|t| r.jt[t][i] * z[t]).sum();
+                delta[g] += wh * mass.inv_m[g] * jt_z;
             }
-            moved.nudge_x(layout, &mass.inv_m, wh, x);
+        }
+        let x0 = x.to_vec();
+        for r in self.rows.iter().filter(|r| r.nt > 0) {
+            r.place(layout, &x0, &delta, x);
         }
     }
 

@@ -1,5 +1,5 @@
-//! The simple response on body rows: for each penetrating row, push the bodies out along
-//! `W J_n^T` and apply the course's collision impulse,
+//! The simple response on body rows: push the bodies out of the penetrating rows along `W J_n^T`
+//! (together), then for each row apply the course's collision impulse,
 //!
 //! ```text
 //! vn = J_n v < 0:   v += W J_n^T I,   I = -(1 + e) vn / (J_n W J_n^T)
@@ -8,8 +8,9 @@
 //! formula with `1/m_s = 0`); for a particle on a body it is `1/m_p + 1/m_s + (r_s x n).J^-1
 //! (r_s x n)`, and `v += W J_n^T I` is `v_p += I n/m_p`, `v_s -= I n/m_s`,
 //! `omega_s -= J^-1 (r_s x I n)` ([`crate::rigid::impulse`], tests/rigid_contact.rs). A row that
-//! is not an impact gets `e = 0` (resting contact rests), rows are treated one at a time, there is
-//! no friction, and bodies are always pushed back (`penetration = "interpolate"` acts on the
+//! is not an impact gets `e = 0`, rows are treated one at a time in one sweep (a body resting
+//! on several contacts keeps a small residual velocity: the QP is the method for resting
+//! contact), there is no friction, and bodies are always pushed back (`penetration = "interpolate"` acts on the
 //! particles' own rows only).
 
 use super::body::{BodyRow, BodySource};
@@ -27,15 +28,15 @@ pub fn resolve(
     rows: &mut Vec<BodyRow>,
 ) -> usize {
     set.body_active(layout, &[], x, v, 0.0, rows);
+    if rows.is_empty() {
+        return 0;
+    }
     let inv_m = &mass.inv_m;
-    for i in 0..rows.len() {
-        let src = rows[i].source;
-        let row = set.body_row(layout, src, x, v);
-        if row.phi >= 0.0 {
-            continue;
-        }
-        row.push(layout, inv_m, x);
-        let row = set.body_row(layout, src, x, v);
+    // all rows pushed out together (`ContactSet::body_push_out`): a body's several contacts
+    // pushed one by one would turn it by their commutators
+    set.body_push_out(layout, mass, rows, x, v, 100);
+    for r in rows.iter() {
+        let row = set.body_row(layout, r.source, x, v);
         reflect(&row, inv_m, v0, v);
     }
     rows.iter()

@@ -7,10 +7,11 @@
 //! sphere / disk (radius r), against a direction n (unit, world, from the obstacle to the body):
 //!     the closest point  at = R^T (-r n)            (the point of the surface nearest the obstacle)
 //! box / rectangle (half edges a):  the 8 (4) vertices  at = (+-a1, +-a2, +-a3)
-//! cylinder (radius r, half length l along z), against n (pointing into the body's obstacle):
-//!     on each end z = +-l, the rim point furthest along n, nb = R^T n,
-//!     at = (r d, +-l), d = (nb_x, nb_y)/|(nb_x, nb_y)|, and the three rim points at quarter turns
-//!     from it (an upright cylinder rests on four of them; d = (1, 0) when nb is along z)
+//! cylinder (radius r, half length l along z), against n:
+//!     on each end z = +-l, the rim point deepest against n, nb = R^T n,
+//!     at = (r d, +-l), d = -(nb_x, nb_y)/|(nb_x, nb_y)| (d = (1, 0) when nb is along z), then
+//!     the four rim points at the body angles 0, 90, 180, 270 degrees on each end (fixed in the
+//!     body: an upright cylinder rests on them)
 //! ```
 //! A mesh has no collider (docs/rigid.md). [`Pose`] is a body's world centre and rotation `R`
 //! at a state, [`nudge`] moves one body along a tangent increment (`c += dc`,
@@ -44,10 +45,23 @@ impl Collider {
         }
     }
 
-    /// The candidate contact points (principal frame) of a polytope or cylinder against the
-    /// world direction `n` pointing away from the obstacle (into the body); returns how many
-    /// were written (a round body has one, `R^T (-r n)`).
-    pub fn points_towards(&self, pose: &Pose, n: &[f64; 3], out: &mut [[f64; 3]; 8]) -> usize {
+    /// The most candidate points of a collider.
+    pub const MAX_POINTS: usize = 10;
+
+    /// How many candidate points [`Collider::points_towards`] gives.
+    pub fn n_points(&self) -> usize {
+        match *self {
+            Collider::Round(_) => 1,
+            Collider::Cuboid(a) if a[2] == 0.0 => 4,
+            Collider::Cuboid(_) => 8,
+            Collider::Cylinder(..) => 10,
+        }
+    }
+
+    /// The candidate contact points (principal frame) of a collider against the world direction
+    /// `n` from the obstacle towards the body; returns how many were written (a round body has
+    /// one, `R^T (-r n)`).
+    pub fn points_towards(&self, pose: &Pose, n: &[f64; 3], out: &mut [[f64; 3]; 10]) -> usize {
         match *self {
             Collider::Round(r) => {
                 let b = pose.to_body(&[-r * n[0], -r * n[1], -r * n[2]]);
@@ -71,11 +85,12 @@ impl Collider {
                 } else {
                     [1.0, 0.0]
                 };
-                let mut k = 0;
+                out[0] = [r * d[0], r * d[1], -l];
+                out[1] = [r * d[0], r * d[1], l];
+                let mut k = 2;
                 for z in [-l, l] {
                     for (c, s) in [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)] {
-                        let (x, y) = (c * d[0] - s * d[1], s * d[0] + c * d[1]);
-                        out[k] = [r * x, r * y, z];
+                        out[k] = [r * c, r * s, z];
                         k += 1;
                     }
                 }
