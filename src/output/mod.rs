@@ -184,7 +184,9 @@ pub fn write_trajectory(path: &Path, outcome: &Outcome, dim: usize) -> io::Resul
     writeln!(w, "t,particle,x,y,z,vx,vy,vz")?;
     let nx = outcome.state.x.len();
     let nv = outcome.state.v.len();
-    let n = nx / dim;
+    // rigid bodies (7 positions, 6 velocities) follow the particles: never read past either
+    // array (main.rs rewrites the file with the particles alone when there are bodies)
+    let n = (nx / dim).min(nv / dim);
     let pc = ParticleCoords::new(dim);
     // with emitters: only the particles alive at the record, by id
     let n_ids = if rec.times.is_empty() {
