@@ -290,6 +290,8 @@ impl Stepper {
     /// Advances `s` by `h` through every stage. A failed projection or contact stage leaves `s`
     /// at the step's start.
     pub fn step(&mut self, sys: &System, s: &mut State, h: f64) -> Result<StepStats, StepFailure> {
+        // pair lists follow the configuration between steps ([`System::between_steps`])
+        sys.between_steps(s.t, &s.x);
         let Some(st) = self.stages.as_deref_mut() else {
             return Ok(self.integrator.step(sys, s, h)?.into());
         };

@@ -88,6 +88,14 @@ impl System {
             .fold(0u64, |a, f| a.wrapping_add(f.pattern_epoch()))
     }
 
+    /// Every term's [`Force::between_steps`] at the state `(t, x)` a step starts from: pair lists
+    /// are rebuilt here (and their pattern epochs changed), never inside a Newton solve.
+    pub fn between_steps(&self, t: f64, x: &[f64]) {
+        for f in &self.forces {
+            f.between_steps(t, x);
+        }
+    }
+
     /// The active flags (`None`: every particle active).
     #[inline]
     pub fn activity(&self) -> Option<&crate::particles::Activity> {

@@ -267,6 +267,7 @@ impl Implicit {
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         // a changed coupled set (a pair list): a new pattern and symbolic factorization
+        sys.between_steps(s.t, &s.x);
         if self.newton.refresh(sys, stats)? {
             self.rhs.resize(self.newton.matrix.n(), 0.0);
         }

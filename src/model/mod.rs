@@ -238,6 +238,13 @@ pub trait Force: Send + Sync {
     fn pattern_epoch(&self) -> u64 {
         0
     }
+    /// Called between steps with the time and positions the next step starts from, by the step
+    /// pipeline and by the integrators before they read [`Force::pattern_epoch`] (at each attempt
+    /// of the adaptive ones): a term whose structure follows the configuration (a pair list)
+    /// updates it here, and changes its `pattern_epoch` here only. Nothing (the default) for a
+    /// fixed term; it must allocate nothing when nothing changes
+    /// ([`crate::system::System::between_steps`], docs/pairs.md).
+    fn between_steps(&self, _t: f64, _x: &[f64]) {}
 }
 
 /// The Jacobian capability of a [`Force`]: blocks `dfdx`, `dfdv` on small stencils of velocity

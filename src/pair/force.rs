@@ -7,17 +7,20 @@
 //! dfdx block of (i, j) = [[B, -B], [-B, B]],    B = g I + ((-U'' - g)/r^2) d d^T (the law's file)
 //! projected: -B replaced by max(0, U'') u u^T + max(0, -g) (I - u u^T)
 //! ```
-//! The list is refreshed inside [`Force::add_force`] and [`Force::potential`] when a particle
-//! has moved half the skin (a named rebuild, the only place that may allocate, and only when the
-//! list grows). The Jacobian's pattern is the list's pairs at its first declaration
-//! ([`ForceJacobian::pattern`], once per scene as the interface asks), frozen: the blocks are
-//! filled for those pairs at the current minimum image (zero beyond the cutoff), so the implicit
-//! integrators' matrices stay valid across list rebuilds. Pairs that come within the cutoff later
-//! are missing from the Jacobian (the force always has them): Newton converges more slowly on a
-//! liquid that has rearranged, but the residual, and so the solution, is exact. Re-declaring the
-//! pattern at a list rebuild ([`Force::pattern_epoch`], which the implicit integrators follow
-//! between steps) is not done yet: the list is rebuilt inside a force evaluation, in the middle
-//! of a Newton solve, where a new pattern would not match the matrix being solved.
+//! The list follows the configuration between steps: [`Force::between_steps`] (called by the
+//! step pipeline and by the implicit integrators before each step, or each attempt, next to
+//! where they read [`Force::pattern_epoch`]) rebuilds it when a particle has moved half the
+//! skin since its build, and then declares its pairs (within `r_c + skin` at the build) as the
+//! Jacobian's pattern and sets [`Force::pattern_epoch`] to the list's epoch, so the implicit
+//! integrators rebuild their matrix pattern and symbolic factorization exactly then
+//! (`Newton::refresh`). While no particle has moved half the skin, every pair closer than `r_c`
+//! is in the list, so the pattern holds every nonzero block: the Jacobian is exact. A step that
+//! moves some particle half the skin inside a Newton solve triggers a safety rebuild inside
+//! [`Force::add_force`] / [`Force::potential`] (the force stays exact); the pattern and its
+//! epoch then stay as declared until the next [`Force::between_steps`] re-declares them (the
+//! blocks of the declared pairs are filled at the current minimum image, zero beyond the
+//! cutoff, so the matrix being solved stays consistent). A list build is the only place that
+//! may allocate, and only when the list grows.
 //!
 //! The potential is computed in the same pass as the force and kept with a copy of the positions,
 //! so the energy of the state the integrator just evaluated costs a comparison, not a second pass.
@@ -44,8 +47,27 @@ struct Cache {
     buffers: Vec<Vec<f64>>,
     bounds: Vec<usize>,
     rebuilds: u64,
-    /// the Jacobian's frozen pattern: the pairs of the list at the first declaration
-    jac_pairs: Option<Vec<(u32, u32)>>,
+    /// rebuilds made by [`Force::between_steps`] (the others were safety rebuilds inside an
+    /// evaluation)
+    step_rebuilds: u64,
+    /// the positions at the last [`Force::between_steps`] (empty before the first)
+    x_hook: Vec<f64>,
+    /// the list epoch the Jacobian's pattern was declared at ([`Force::pattern_epoch`])
+    published: u64,
+    /// the Jacobian's pattern: the pairs of the list at `published`
+    jac_pairs: Vec<(u32, u32)>,
+}
+
+impl Cache {
+    /// Declares the list's pairs as the Jacobian's pattern, at the list's epoch (allocates only
+    /// when the pattern grows).
+    fn publish(&mut self) {
+        self.published = self.list.epoch();
+        self.jac_pairs.clear();
+        let list = &self.list;
+        self.jac_pairs
+            .extend(list.iter_pairs().map(|(i, j, _)| (i as u32, j as u32)));
+    }
 }
 
 /// The sum of a pair law over all pairs closer than its cutoff.
@@ -82,16 +104,17 @@ impl<L: PairLaw> PairForce<L> {
             xw: vec![0.0; n * dim],
             last_x: Vec::with_capacity(n * dim),
             last_u: 0.0,
-            buffers: if threads > 1 {
-                vec![vec![0.0; n * dim]; threads]
-            } else {
-                Vec::new()
-            },
+            // one buffer at least: the energy without the force (a line search's) sums into it
+            buffers: vec![vec![0.0; n * dim]; threads],
             bounds: Vec::with_capacity(threads + 1),
             rebuilds: 0,
-            jac_pairs: None,
+            step_rebuilds: 0,
+            x_hook: Vec::with_capacity(n * dim),
+            published: 0,
+            jac_pairs: Vec::new(),
         };
         cache.list.build(x, None);
+        cache.publish();
         PairForce {
             name: name.to_string(),
             law,
@@ -114,6 +137,22 @@ impl<L: PairLaw> PairForce<L> {
     /// How many times the list was rebuilt after the first build.
     pub fn rebuilds(&self) -> u64 {
         self.lock().rebuilds
+    }
+
+    /// How many of [`Self::rebuilds`] were made between steps ([`Force::between_steps`]); the
+    /// others were safety rebuilds inside an evaluation (a particle moved half the skin within
+    /// a step), re-declared at the next step.
+    pub fn step_rebuilds(&self) -> u64 {
+        self.lock().step_rebuilds
+    }
+
+    /// The pairs `(i, j)` of the Jacobian's pattern (the list's pairs at the last declaration).
+    pub fn pattern_pairs(&self) -> Vec<(usize, usize)> {
+        let c = self.lock();
+        c.jac_pairs
+            .iter()
+            .map(|&(i, j)| (i as usize, j as usize))
+            .collect()
     }
 
     /// Number of pairs in the current list.
@@ -180,13 +219,9 @@ impl<L: PairLaw> PairForce<L> {
         self.refresh(c, x);
         let Some(f) = f else {
             let mut scratch = std::mem::take(&mut c.buffers);
-            let u = if let Some(b) = scratch.first_mut() {
-                b.iter_mut().for_each(|e| *e = 0.0);
-                self.accumulate(&c.list, &c.xw, 0, c.list.rows.len(), b)
-            } else {
-                let mut tmp = vec![0.0; self.n * self.dim];
-                self.accumulate(&c.list, &c.xw, 0, c.list.rows.len(), &mut tmp)
-            };
+            let b = &mut scratch[0];
+            b.iter_mut().for_each(|e| *e = 0.0);
+            let u = self.accumulate(&c.list, &c.xw, 0, c.list.rows.len(), b);
             c.buffers = scratch;
             return u;
         };
@@ -240,6 +275,26 @@ impl<L: PairLaw> PairForce<L> {
         });
         u
     }
+}
+
+/// The look-ahead of [`Force::between_steps`]: the list is rebuilt between steps when some
+/// particle is within `LOOKAHEAD` times the last step's largest move of half the skin, so that
+/// the step that follows needs no safety rebuild inside its Newton solve (the iterates of a step
+/// reach its end position before the next step starts).
+const LOOKAHEAD: f64 = 1.5;
+
+/// The largest distance a particle moved from `a` to `b` (`dim` coordinates each; 0 when `a` is
+/// not of `b`'s length).
+fn max_move(a: &[f64], b: &[f64], dim: usize) -> f64 {
+    if a.len() != b.len() {
+        return 0.0;
+    }
+    let mut m = 0.0f64;
+    for (p, q) in a.chunks_exact(dim).zip(b.chunks_exact(dim)) {
+        let d2: f64 = p.iter().zip(q).map(|(u, v)| (u - v) * (u - v)).sum();
+        m = m.max(d2);
+    }
+    m.sqrt()
 }
 
 /// The force loop over the rows `lo..hi` of the half list (`D` the dimension); returns the
@@ -320,20 +375,42 @@ impl<L: PairLaw> Force for PairForce<L> {
     fn jacobian(&self) -> Option<&dyn ForceJacobian> {
         Some(self)
     }
+    /// The list's epoch at the last declaration of the pattern (changed only between steps).
+    fn pattern_epoch(&self) -> u64 {
+        self.lock().published
+    }
+    /// Rebuilds the list when a particle moved half the skin since its build, less a look-ahead
+    /// of 1.5 times the largest move since the last call ([`LOOKAHEAD`]), and declares the
+    /// list's pairs as the Jacobian's pattern when the list changed since the last declaration
+    /// (by this rebuild or by a safety rebuild inside the last step). Otherwise one pass over
+    /// the positions, no allocation.
+    fn between_steps(&self, _t: f64, x: &[f64]) {
+        let mut guard = self.lock();
+        let c = &mut *guard;
+        let x = &x[..(self.n * self.dim).min(x.len())];
+        // look ahead: the last step's largest move, with a margin, as the next step's
+        let margin = LOOKAHEAD * max_move(&c.x_hook, x, self.dim);
+        c.x_hook.clear();
+        c.x_hook.extend_from_slice(x);
+        if c.list.needs_rebuild_within(x, margin) {
+            c.list.build(x, c.active.as_deref());
+            c.rebuilds += 1;
+            c.step_rebuilds += 1;
+        }
+        if c.list.epoch() != c.published {
+            c.publish();
+        }
+    }
 }
 
 impl<L: PairLaw> ForceJacobian for PairForce<L> {
-    /// One `[i, j]` block per pair of the list at the first call (frozen; see the module doc).
+    /// One `[i, j]` block per pair of the list at the last declaration ([`Force::between_steps`];
+    /// see the module doc).
     fn pattern(&self, block: &mut dyn FnMut(&[usize])) {
-        let mut guard = self.lock();
-        let c = &mut *guard;
-        let list = &c.list;
-        let pairs = c
-            .jac_pairs
-            .get_or_insert_with(|| list.iter_pairs().map(|(i, j, _)| (i as u32, j as u32)).collect());
+        let c = self.lock();
         let d = self.dim;
         let mut dofs = [0usize; 6];
-        for &(i, j) in pairs.iter() {
+        for &(i, j) in c.jac_pairs.iter() {
             for a in 0..d {
                 dofs[a] = i as usize * d + a;
                 dofs[d + a] = j as usize * d + a;
@@ -344,16 +421,12 @@ impl<L: PairLaw> ForceJacobian for PairForce<L> {
     /// The blocks of the declared pairs at `x` (minimum image; zero beyond the cutoff), in the
     /// declared order.
     fn add_blocks(&self, _t: f64, x: &[f64], _v: &[f64], mode: Stiffness, sink: &mut dyn JacobianSink) {
-        let mut guard = self.lock();
-        let c = &mut *guard;
+        let c = self.lock();
         let list = &c.list;
-        let pairs = c
-            .jac_pairs
-            .get_or_insert_with(|| list.iter_pairs().map(|(i, j, _)| (i as u32, j as u32)).collect());
         let d = self.dim;
         let rc2 = self.law.cutoff().powi(2);
         let mut dofs = [0usize; 6];
-        for &(i, j) in pairs.iter() {
+        for &(i, j) in c.jac_pairs.iter() {
             let (i, j) = (i as usize, j as usize);
             let mut dv = [0.0; 3];
             for a in 0..d {
@@ -411,5 +484,11 @@ impl<L: PairLaw> Force for std::sync::Arc<PairForce<L>> {
     }
     fn jacobian(&self) -> Option<&dyn ForceJacobian> {
         (**self).jacobian()
+    }
+    fn pattern_epoch(&self) -> u64 {
+        (**self).pattern_epoch()
+    }
+    fn between_steps(&self, t: f64, x: &[f64]) {
+        (**self).between_steps(t, x)
     }
 }

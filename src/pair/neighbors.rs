@@ -241,10 +241,17 @@ impl NeighborList {
     /// Whether the list must be rebuilt for positions `x`: never built, another particle count,
     /// or some particle moved more than half the skin since the build.
     pub fn needs_rebuild(&self, x: &[f64]) -> bool {
+        self.needs_rebuild_within(x, 0.0)
+    }
+
+    /// [`Self::needs_rebuild`] with a look-ahead: true also when some particle moved more than
+    /// `skin/2 - margin` (a step that moves no particle more than `margin` will then need no
+    /// rebuild inside it).
+    pub fn needs_rebuild_within(&self, x: &[f64], margin: f64) -> bool {
         if self.epoch == 0 || x.len() != self.x_ref.len() {
             return true;
         }
-        let lim = 0.25 * self.skin * self.skin;
+        let lim = (0.5 * self.skin - margin.max(0.0)).max(0.0).powi(2);
         let d = self.dim;
         x.chunks_exact(d).zip(self.x_ref.chunks_exact(d)).any(|(a, b)| {
             let mut s = 0.0;

@@ -341,6 +341,7 @@ impl Bdf {
         self.set_step(h);
         self.predict();
         // the age of the kept matrix counts in attempted steps (CVODE's msbp)
+        sys.between_steps(self.t, &self.d[..self.nx]);
         self.stage.refresh(sys, stats)?;
         self.stage.begin_step();
         let c = h / alpha(self.order);

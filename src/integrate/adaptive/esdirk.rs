@@ -419,6 +419,7 @@ impl AdaptiveMethod for Esdirk {
     ) -> Result<f64, StepError> {
         stats.force_evals += std::mem::take(&mut self.pending_fe);
         self.h_try = h;
+        sys.between_steps(self.now.t, &self.now.x);
         self.stage.refresh(sys, stats)?;
         self.stage.begin_step();
         self.stages(sys, h, tol, stats)?;

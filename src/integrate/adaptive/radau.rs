@@ -837,6 +837,7 @@ impl AdaptiveMethod for Radau5 {
         stats: &mut IntegratorStats,
     ) -> Result<f64, StepError> {
         let n = self.n;
+        sys.between_steps(self.t, &self.y[..n]);
         if sys.pattern_epoch() != self.epoch {
             // a changed coupled set (a pair list): new patterns and symbolic factorizations
             self.lin = Systems::new(sys, &self.opts, self.m > 0)?;
