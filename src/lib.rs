@@ -67,6 +67,7 @@
 #[doc(hidden)]
 pub mod bench;
 pub mod bench_lj;
+pub mod bench_pairs;
 pub mod constraint;
 pub mod contact;
 pub mod diagnostics;

@@ -200,10 +200,12 @@ enum Command {
     },
     /// List integrators, models and linear solvers
     List,
-    /// Benchmarks: `lj` is LAMMPS's bench/in.lj (peer: benches/peers/lammps_lj.sh); prints CSV
+    /// Benchmarks: `lj` is LAMMPS's bench/in.lj (peer: benches/peers/lammps_lj.sh); `lj-rebuild`
+    /// the neighbour list's and the implicit pattern's rebuilds (how often, what they cost);
+    /// `lj-scaling` the serial and the parallel force at `--sizes`; prints CSV (docs/pairs.md)
     Bench {
-        /// which benchmark: lj
-        #[arg(value_parser = ["lj"])]
+        /// which benchmark: lj, lj-rebuild, lj-scaling
+        #[arg(value_parser = ["lj", "lj-rebuild", "lj-scaling"])]
         what: String,
         /// fcc cells on each axis (20: 32 000 atoms)
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=400))]
@@ -217,6 +219,18 @@ enum Command {
         /// rayon-parallel force (per-thread buffers)
         #[arg(long)]
         parallel: bool,
+        /// lj-rebuild: the integrator of the counted run
+        #[arg(long, default_value = "velocity-verlet")]
+        integrator: String,
+        /// lj-rebuild: the step
+        #[arg(long, default_value_t = 0.005)]
+        dt: f64,
+        /// lj-rebuild: repetitions of each timed build (the median is printed)
+        #[arg(long, default_value_t = 21, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+        repeats: u64,
+        /// lj-scaling: fcc cells on each axis, one row each (10, 20, 40: 4000, 32 000, 256 000 atoms)
+        #[arg(long, value_delimiter = ',', default_value = "10,20,40")]
+        sizes: Vec<u64>,
     },
 }
 
@@ -233,6 +247,42 @@ fn bench_lj(cells: usize, steps: usize, seeds: &[u64], parallel: bool) -> Result
         };
         let r = run_lj(&b).map_err(|m| Failure::Input(BadInput(format!("bench lj: {m}"))))?;
         println!("{}", r.row(seed, steps));
+    }
+    Ok(())
+}
+
+/// `stiffbench bench lj-rebuild`: one CSV row.
+fn bench_rebuild(cells: u64, steps: u64, integrator: String, dt: f64, repeats: u64) -> Result<(), Failure> {
+    use stiffbench::bench_pairs::{rebuild_bench, RebuildBench, REBUILD_HEADER};
+    let bad = |m: String| Failure::Input(BadInput(format!("bench lj-rebuild: {m}")));
+    if !(dt > 0.0 && dt.is_finite()) {
+        return Err(bad(format!("--dt must be positive, got {dt}")));
+    }
+    let b = RebuildBench {
+        cells: cells as usize,
+        steps: steps as usize,
+        integrator,
+        h: dt,
+        repeats: repeats as usize,
+    };
+    let row = rebuild_bench(&b).map_err(bad)?;
+    println!("{REBUILD_HEADER}\n{row}");
+    Ok(())
+}
+
+/// `stiffbench bench lj-scaling`: one CSV row a size.
+fn bench_scaling(sizes: &[u64], steps: u64) -> Result<(), Failure> {
+    use stiffbench::bench_pairs::{scaling_bench, SCALING_HEADER};
+    if let Some(c) = sizes.iter().find(|c| !(1..=400).contains(*c)) {
+        return Err(Failure::Input(BadInput(format!(
+            "bench lj-scaling: --sizes {c} is not in 1..=400"
+        ))));
+    }
+    println!("{SCALING_HEADER}");
+    for &c in sizes {
+        let row = scaling_bench(c as usize, steps as usize)
+            .map_err(|m| Failure::Input(BadInput(format!("bench lj-scaling: {m}"))))?;
+        println!("{row}");
     }
     Ok(())
 }
@@ -282,12 +332,20 @@ fn main() -> ExitCode {
         }
         Some(Command::Run(args)) => run(&args),
         Some(Command::Bench {
+            what,
             cells,
             steps,
             seeds,
             parallel,
-            ..
-        }) => bench_lj(cells as usize, steps as usize, &seeds, parallel),
+            integrator,
+            dt,
+            repeats,
+            sizes,
+        }) => match what.as_str() {
+            "lj-rebuild" => bench_rebuild(cells, steps, integrator, dt, repeats),
+            "lj-scaling" => bench_scaling(&sizes, steps),
+            _ => bench_lj(cells as usize, steps as usize, &seeds, parallel),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -34,6 +34,22 @@ use super::PairLaw;
 use crate::model::{Force, ForceDecl, ForceJacobian, JacobianSink, Stiffness};
 use std::sync::Mutex;
 
+/// The particle count from which a pair force runs in parallel when its table does not say
+/// (`[[pair]] parallel` left out): [`parallel_by_default`].
+pub const PARALLEL_MIN_PARTICLES: usize = 4096;
+
+/// The default rule of the parallel force: parallel when rayon has more than one thread and
+/// there are at least [`PARALLEL_MIN_PARTICLES`] particles. Why this size: a parallel evaluation
+/// adds a fork-join (some microseconds) and the zeroing and summing of one force buffer a thread
+/// (`3 n` coordinates each), against about 40 pairs an atom at LJ liquid density; below a few
+/// thousand atoms a serial evaluation is a fraction of a millisecond, where the fixed cost and
+/// the loss of bit-reproducibility across thread counts (the buffers are summed in thread order)
+/// are not worth it. The threshold is an estimate to be checked against the lead's timings
+/// (`stiffbench bench lj-scaling`, docs/pairs.md); the rule lives here only.
+pub fn parallel_by_default(n: usize) -> bool {
+    n >= PARALLEL_MIN_PARTICLES && rayon::current_num_threads() > 1
+}
+
 /// What the force keeps between evaluations.
 struct Cache {
     list: NeighborList,

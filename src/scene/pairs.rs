@@ -32,8 +32,7 @@ struct LjTable {
     #[serde(default)]
     shift: bool,
     skin: Option<f64>,
-    #[serde(default)]
-    parallel: bool,
+    parallel: Option<bool>,
 }
 
 #[derive(Deserialize, Debug)]
@@ -44,8 +43,7 @@ struct RepulsionTable {
     ks: f64,
     cutoff: f64,
     skin: Option<f64>,
-    #[serde(default)]
-    parallel: bool,
+    parallel: Option<bool>,
 }
 
 #[derive(Deserialize, Debug)]
@@ -72,12 +70,12 @@ enum PairSpec {
     Lj {
         law: LennardJones,
         skin: f64,
-        parallel: bool,
+        parallel: Option<bool>,
     },
     Repulsion {
         law: Repulsion,
         skin: f64,
-        parallel: bool,
+        parallel: Option<bool>,
     },
 }
 
@@ -320,10 +318,12 @@ pub fn attach(extras: PairExtras, system: &mut System, x: &[f64]) -> Vec<(String
         let force: Box<dyn crate::model::Force> = match spec {
             PairSpec::Lj { law, skin, parallel } => {
                 let list = neighbor_list(dim, crate::pair::PairLaw::cutoff(&law), skin, extras.pbox);
+                let parallel = parallel.unwrap_or_else(|| crate::pair::force::parallel_by_default(n));
                 Box::new(PairForce::new(&name, law, dim, n, list, x, parallel))
             }
             PairSpec::Repulsion { law, skin, parallel } => {
                 let list = neighbor_list(dim, crate::pair::PairLaw::cutoff(&law), skin, extras.pbox);
+                let parallel = parallel.unwrap_or_else(|| crate::pair::force::parallel_by_default(n));
                 Box::new(PairForce::new(&name, law, dim, n, list, x, parallel))
             }
         };
