@@ -414,3 +414,56 @@ fn the_jacobian_after_a_rebuild_matches_finite_differences_and_holds_every_close
         }
     }
 }
+
+#[test]
+fn emitted_particles_enter_the_pair_list_and_parked_slots_stay_out() {
+    // 40 slots parked at one point: were they in the list, E(0) = ks/2 rc^2 C(40, 2) = 195 J
+    let text =
+        "dim = 3\ngravity = [0.0, 0.0, -1.0]\n[[pair]]\nkind = \"repulsion\"\nks = 50.0\ncutoff = 0.1\n\
+                [[emitter]]\nrate = 100.0\nposition = [0.0, 0.0, 0.0]\nregion = \"ball\"\nspread = 0.15\n\
+                velocity = [0.0, 0.0, 0.0]\nvelocity_spread = 0.2\nmass = 0.01\ncapacity = 40\n\
+                lifetime = 0.25\nseed = 3\n";
+    let sc = stiffbench::scene::load_str(text, "pairs-emitter.toml", &[]).unwrap_or_else(|e| panic!("{e}"));
+    let cfg = stiffbench::run::RunConfig::new("implicit-euler", 0.01, 0.6);
+    let o = stiffbench::run::simulate(&sc.system, sc.state.clone(), &cfg);
+    assert_eq!(o.summary.energy.initial, 0.0, "parked slots are in no pair");
+    assert_eq!(o.summary.steps, 60, "{:?}", o.summary.divergence);
+    let p = o
+        .summary
+        .particles
+        .unwrap_or_else(|| panic!("no particle counts"));
+    assert!(p.births >= 50 && p.deaths >= 20, "{p:?}");
+    let rebuilds = o.summary.stats.pattern_rebuilds;
+    println!("{p:?}; pattern rebuilds {rebuilds} in 60 steps");
+    assert!(
+        rebuilds >= 10,
+        "births and deaths change the pair list: {rebuilds}"
+    );
+    // the term's energy at the end equals the sum over the active pairs
+    let x = &o.state.x;
+    let names: Vec<&str> = sc.system.forces.iter().map(|f| f.name()).collect();
+    let term = sc.system.forces.iter().find(|f| f.name().contains("repulsion"));
+    let term = term.unwrap_or_else(|| panic!("no pair term in {names:?}"));
+    term.between_steps(o.state.t, x);
+    let flags = sc.system.activity().map(|a| a.read().clone()).unwrap_or_default();
+    let active: Vec<usize> = (0..flags.len()).filter(|&i| flags[i]).collect();
+    let mut brute = 0.0;
+    for (k, &i) in active.iter().enumerate() {
+        for &j in &active[k + 1..] {
+            let r = (0..3)
+                .map(|a| (x[3 * i + a] - x[3 * j + a]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if r < 0.1 {
+                brute += 25.0 * (0.1 - r).powi(2);
+            }
+        }
+    }
+    let u = term.potential(x).unwrap_or(f64::NAN);
+    println!(
+        "{} active, pair energy {u:.6e} (brute force {brute:.6e})",
+        active.len()
+    );
+    assert!(active.len() >= 10, "{}", active.len());
+    assert!((u - brute).abs() <= 1e-12 * (1.0 + brute), "{u} vs {brute}");
+}

@@ -94,6 +94,8 @@ pub struct PairForce<L: PairLaw> {
     n: usize,
     parallel: bool,
     cache: Mutex<Cache>,
+    /// the emitters' active flags, followed between steps ([`Force::attach_activity`])
+    activity: Option<std::sync::Arc<crate::particles::Activity>>,
 }
 
 impl<L: PairLaw> PairForce<L> {
@@ -138,6 +140,7 @@ impl<L: PairLaw> PairForce<L> {
             n,
             parallel: threads > 1,
             cache: Mutex::new(cache),
+            activity: None,
         }
     }
 
@@ -212,6 +215,10 @@ impl<L: PairLaw> PairForce<L> {
     /// Rebuilds the list when needed and refreshes the wrapped positions.
     fn refresh(&self, c: &mut Cache, x: &[f64]) {
         let x = &x[..(self.n * self.dim).min(x.len())];
+        // births and deaths happen between steps, before the lifecycle measures their energy
+        if let Some(a) = &self.activity {
+            Self::follow_flags(c, &a.read(), self.n);
+        }
         if c.list.needs_rebuild(x) {
             let Cache { list, active, .. } = &mut *c;
             list.build(x, active.as_deref());
@@ -220,6 +227,22 @@ impl<L: PairLaw> PairForce<L> {
         let c = &mut *c;
         for ((w, xi), o) in c.xw.iter_mut().zip(x).zip(&c.list.wrap) {
             *w = xi - o;
+        }
+    }
+
+    /// Takes the emitters' flags (of the first `n` particles) when they differ from the list's;
+    /// the list is then rebuilt (births and deaths change the coupled set). No allocation when
+    /// they are equal.
+    fn follow_flags(c: &mut Cache, flags: &[bool], n: usize) {
+        let flags = &flags[..n.min(flags.len())];
+        let same = c.active.as_deref().is_some_and(|m| m == flags);
+        if !same {
+            let m = c.active.get_or_insert_with(Vec::new);
+            m.clear();
+            m.extend_from_slice(flags);
+            m.resize(n, true);
+            c.list.invalidate();
+            c.last_x.clear();
         }
     }
 
@@ -383,6 +406,9 @@ impl<L: PairLaw> Force for PairForce<L> {
     }
     fn potential(&self, x: &[f64]) -> Option<f64> {
         let mut c = self.lock();
+        if let Some(a) = &self.activity {
+            Self::follow_flags(&mut c, &a.read(), self.n);
+        }
         if c.last_x.as_slice() == &x[..(self.n * self.dim).min(x.len())] {
             return Some(c.last_u);
         }
@@ -390,6 +416,13 @@ impl<L: PairLaw> Force for PairForce<L> {
     }
     fn jacobian(&self) -> Option<&dyn ForceJacobian> {
         Some(self)
+    }
+    /// Parked emitter slots take part in no pair: the list follows the flags (rebuilt at the
+    /// next evaluation, and between steps whenever a birth or death changed them).
+    fn attach_activity(&mut self, activity: &std::sync::Arc<crate::particles::Activity>) {
+        let c = self.cache.get_mut().unwrap_or_else(|e| e.into_inner());
+        Self::follow_flags(c, &activity.read(), self.n);
+        self.activity = Some(activity.clone());
     }
     /// The list's epoch at the last declaration of the pattern (changed only between steps).
     fn pattern_epoch(&self) -> u64 {
@@ -408,6 +441,9 @@ impl<L: PairLaw> Force for PairForce<L> {
         let margin = LOOKAHEAD * max_move(&c.x_hook, x, self.dim);
         c.x_hook.clear();
         c.x_hook.extend_from_slice(x);
+        if let Some(a) = &self.activity {
+            Self::follow_flags(c, &a.read(), self.n);
+        }
         if c.list.needs_rebuild_within(x, margin) {
             c.list.build(x, c.active.as_deref());
             c.rebuilds += 1;
@@ -506,5 +542,11 @@ impl<L: PairLaw> Force for std::sync::Arc<PairForce<L>> {
     }
     fn between_steps(&self, t: f64, x: &[f64]) {
         (**self).between_steps(t, x)
+    }
+    /// Only while the handle is the sole owner (a scene's terms are boxed, not shared).
+    fn attach_activity(&mut self, activity: &std::sync::Arc<crate::particles::Activity>) {
+        if let Some(p) = std::sync::Arc::get_mut(self) {
+            p.attach_activity(activity);
+        }
     }
 }
