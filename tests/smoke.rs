@@ -29,7 +29,12 @@ fn power(x: &[f64], v: &[f64]) -> f64 {
 #[test]
 fn smoke_births_deaths_and_accounted_energy() {
     let text = std::fs::read_to_string(SCENE).unwrap_or_else(|e| panic!("{SCENE}: {e}"));
-    for key in ["kd = 0.003", "strength = 0.4", "core = 0.1", "gravity = [0.0, 0.0, 2.0]"] {
+    for key in [
+        "kd = 0.003",
+        "strength = 0.4",
+        "core = 0.1",
+        "gravity = [0.0, 0.0, 2.0]",
+    ] {
         assert!(text.contains(key), "the test's constants follow the scene: {key}");
     }
     let sc = load_str(&text, SCENE, &[]).unwrap_or_else(|e| panic!("{e}"));
@@ -37,7 +42,10 @@ fn smoke_births_deaths_and_accounted_energy() {
     let mut cfg = RunConfig::new("symplectic-euler", h, t_end);
     cfg.trajectory = true;
     let o = simulate(&sc.system, sc.state.clone(), &cfg);
-    let p = o.summary.particles.unwrap_or_else(|| panic!("no particle counts"));
+    let p = o
+        .summary
+        .particles
+        .unwrap_or_else(|| panic!("no particle counts"));
     // 200/s for 6 s: floor(6 * 200) births, none refused (deaths free the 1000 slots in time)
     assert_eq!((p.births, p.refused), (1200, 0), "{p:?}");
     assert_eq!(p.births, p.deaths + p.alive);
