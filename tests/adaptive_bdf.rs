@@ -297,9 +297,10 @@ fn fixed_step_is_order_5() {
     }
 }
 
-/// Rigid bodies are refused at construction with the typed error.
+/// Rigid bodies are stepped (in the chart of their rotations, tests/rigid_adaptive.rs): a 3D
+/// body builds, beside a particle.
 #[test]
-fn refuses_rigid_bodies() {
+fn builds_on_rigid_bodies() {
     use stiffbench::integrate::StepError;
     use stiffbench::state::Layout;
     let mut layout = Layout::particles(3, vec![false]);
@@ -311,7 +312,7 @@ fn refuses_rigid_bodies() {
     }
     let sys = System::new(layout, mass, vec![]);
     let e = Bdf::new(&sys, &Options::default(), false).err();
-    assert_eq!(e, Some(StepError::RigidBodiesUnsupported { integrator: "bdf" }));
+    assert_eq!(e, None::<StepError>);
 }
 
 /// The KKT path: a rod pendulum (1 m, released at 0.1 rad) kept by the corrector's KKT rows stays on

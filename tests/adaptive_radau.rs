@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use stiffbench::integrate::{IntegratorStats, Options, StepError};
+use stiffbench::integrate::{IntegratorStats, Options};
 use stiffbench::run::{simulate, RunConfig};
 use stiffbench::state::{Layout, State};
 use stiffbench::system::{Mass, System};
@@ -322,7 +322,7 @@ fn hard_constraints_are_kept_by_kkt_or_by_projection() {
 }
 
 #[test]
-fn refuses_rigid_bodies_at_construction() {
+fn builds_on_rigid_bodies() {
     let mut layout = Layout::particles(3, vec![false]);
     layout.push_rigid(false);
     let mut mass = Mass::particles(3, &[1.0], &[false]);
@@ -331,12 +331,9 @@ fn refuses_rigid_bodies_at_construction() {
         mass.inv_m.push(1.0 / m);
     }
     let sys = System::new(layout, mass, vec![]);
+    // rigid bodies are stepped in the chart of their rotations (tests/rigid_adaptive.rs)
     let e = stiffbench::integrate::make("radau5", &sys, &Options::default())
         .unwrap()
-        .err()
-        .expect("refused");
-    assert!(
-        matches!(e, StepError::RigidBodiesUnsupported { integrator: "radau5" }),
-        "{e}"
-    );
+        .err();
+    assert!(e.is_none(), "{e:?}");
 }

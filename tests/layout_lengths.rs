@@ -171,13 +171,7 @@ fn every_integrator_moves_particles_unchanged_beside_a_rigid_body() {
         let (sys0, s0) = particles_only();
         let reference = run(kind, &sys0, s0.clone(), &opts);
         let (sys, s) = with_body();
-        if matches!(
-            kind,
-            IntegratorKind::Bdf
-                | IntegratorKind::Radau5
-                | IntegratorKind::Xpbd
-                | IntegratorKind::ProjectiveDynamics
-        ) {
+        if matches!(kind, IntegratorKind::Xpbd | IntegratorKind::ProjectiveDynamics) {
             // they need vector positions (the position-based ones move points): they refuse
             // rigid bodies, by name
             let e = Stepper::new(kind, &sys, &opts).err().map(|e| e.to_string());

@@ -2,9 +2,15 @@
 //! step NDF form of Shampine & Reichelt 1997 ("The MATLAB ODE suite", SIAM J. Sci. Comput. 18,
 //! ode15s), as scipy's `BDF` implements it (scipy/integrate/_ivp/bdf.py).
 //!
-//! The state is `y = (x, v)` and `F(y) = (v, M^-1 f(t, x, v))` (particles only: a rigid body's
-//! quaternion is not a vector the differences can live in, so rigid bodies are refused with
-//! [`StepError::RigidBodiesUnsupported`]).
+//! The state is `y = (xi, v)` and `F(y) = (xi', M^-1 f(t, x, v))`, `xi` holding one position per
+//! velocity coordinate ([`chart`]): a particle's, a centre's or a 2D angle's coordinate itself
+//! (`xi' = v`), and on a 3D body's rotation the chart coordinate `theta` at the current
+//! orientation `R_n` (`R = R_n exp([theta]x)`, `theta' = dexp^-1_theta(Omega)`). The history is
+//! kept in the chart at the current point: after each accepted step the rotation columns of the
+//! differences are carried to the new point's chart exactly (the grid values `(1 - nabla)^j
+//! D_0`, `j = 0..k+1`, turned into orientations and taken back as `log(R_(n+1)^-1 R)`), so the
+//! method is BDF on the chart's smooth ODE and keeps its order on bodies. The corrector's
+//! rotation is `theta = theta_b + c dexp^-1_theta(Omega)` ([`chart::Chart::place`]).
 //!
 //! History: the modified divided differences `D_j = nabla^j y_n` (`j = 0..k`) at the constant
 //! spacing `h` (rows `k+1`, `k+2` keep the last correction and its difference, for the order
@@ -47,12 +53,12 @@
 //! differences of the six grid points start the constant-step order-5 recursion. So the observed
 //! order of a fixed-step study is 5 and not the start's.
 
-use super::control::{position_of, ErrorWeights, PiController};
+use super::chart::{self, log_at};
+use super::control::{ErrorWeights, PiController};
 use super::stage::StageSolver;
 use super::{AdaptiveMethod, Tolerance};
 use crate::integrate::dynamics::Dynamics;
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
-use crate::state::BodyKind;
 use crate::system::System;
 
 /// The `bdf` integrator's properties.
@@ -148,9 +154,22 @@ pub struct Bdf {
     /// the initial slope's acceleration (with the constraint force when they are kept by KKT)
     dynamics: Dynamics,
     weights: ErrorWeights,
+    /// the length of `y`'s position part `xi` (one per velocity coordinate, `nv`)
     nx: usize,
     ny: usize,
-    /// the difference array, `ROWS` rows of `ny = nx + nv`
+    /// the current point's positions (the chart's base)
+    base: Vec<f64>,
+    /// the velocity offsets of the 3D rotations (their chart columns) and the position offsets
+    /// of their quaternions
+    rot: Vec<usize>,
+    rot_q: Vec<usize>,
+    /// the previous point's positions (scratch of the chart's move)
+    old_base: Vec<f64>,
+    /// the corrector's base in chart coordinates
+    xib: Vec<f64>,
+    /// the grid points' positions of the fixed-step start (rows of `layout.nx()`)
+    start_x: Vec<f64>,
+    /// the difference array, `ROWS` rows of `ny = 2 nv`
     d: Vec<f64>,
     /// the current order
     order: usize,
@@ -201,17 +220,21 @@ pub struct Bdf {
 
 impl Bdf {
     /// Builds the stage solver for `sys` (with the hard constraints in the KKT system when
-    /// `kkt`) and every buffer. Refuses rigid bodies.
+    /// `kkt`) and every buffer.
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
         let layout = &sys.layout;
-        let rigid = (0..layout.n_bodies()).any(|b| layout.kind(b) == BodyKind::Rigid);
-        let identity = position_of(layout).iter().enumerate().all(|(k, &j)| j == k);
-        if rigid || !identity || layout.nx() != layout.nv() {
-            return Err(StepError::RigidBodiesUnsupported { integrator: BDF.name });
-        }
-        let (nx, nv) = (layout.nx(), layout.nv());
+        let (nx, nv) = (layout.nv(), layout.nv());
         let ny = nx + nv;
         Ok(Bdf {
+            base: vec![0.0; layout.nx()],
+            rot: chart::rotations(layout),
+            rot_q: (0..layout.n_bodies())
+                .filter(|&b| layout.kind(b) == crate::state::BodyKind::Rigid)
+                .map(|b| layout.x_offset(b) + 3)
+                .collect(),
+            old_base: vec![0.0; layout.nx()],
+            xib: vec![0.0; nv],
+            start_x: vec![0.0; (MAX_ORDER + 1) * layout.nx()],
             stage: StageSolver::new(sys, opts, kkt)?,
             dynamics: Dynamics::new(sys, kkt)?,
             weights: ErrorWeights::new(layout),
@@ -232,9 +255,9 @@ impl Bdf {
                 atol: opts.atol,
             },
             y_pred: vec![0.0; ny],
-            xb: vec![0.0; nx],
+            xb: vec![0.0; layout.nx()],
             vb: vec![0.0; nv],
-            x_new: vec![0.0; nx],
+            x_new: vec![0.0; layout.nx()],
             v_new: vec![0.0; nv],
             corr: vec![0.0; ny],
             ev: vec![0.0; nv],
@@ -306,7 +329,7 @@ impl Bdf {
     }
 
     /// The predictor `y_p`, the corrector's base `(xb, vb) = y_p - psi` and its guess `v = v_p`.
-    fn predict(&mut self) {
+    fn predict(&mut self, sys: &System) {
         let (k, ny, nx) = (self.order, self.ny, self.nx);
         let a = alpha(k);
         let mut g = [0.0; MAX_ORDER + 1];
@@ -322,11 +345,16 @@ impl Bdf {
             }
             self.y_pred[c] = yp;
             if c < nx {
-                self.xb[c] = yp - psi;
+                self.xib[c] = yp - psi;
             } else {
                 self.vb[c - nx] = yp - psi;
                 self.v_new[c - nx] = yp;
             }
+        }
+        let xib = &self.xib;
+        chart::from_chart(&sys.layout, &self.base, |c| xib[c], &mut self.xb);
+        if !self.rot.is_empty() {
+            self.stage.set_chart(&self.base, &self.xib);
         }
     }
 
@@ -339,7 +367,7 @@ impl Bdf {
         stats: &mut IntegratorStats,
     ) -> Result<f64, StepError> {
         self.set_step(h);
-        self.predict();
+        self.predict(sys);
         // the age of the kept matrix counts in attempted steps (CVODE's msbp)
         self.stage.refresh(sys, stats)?;
         self.stage.begin_step();
@@ -359,16 +387,20 @@ impl Bdf {
         self.trial.iters = stats.newton_iterations - before;
         r?;
         let nx = self.nx;
+        // `xi_new = xi_b + c K` (`x_new` itself but on the rotations, whose `K` is `dexp^-1`)
+        let k = self.stage.rates();
         for i in 0..nx {
-            self.corr[i] = self.x_new[i] - self.y_pred[i];
+            self.corr[i] = (self.xib[i] + c * k[i]) - self.y_pred[i];
         }
         for i in 0..self.v_new.len() {
             self.corr[nx + i] = self.v_new[i] - self.y_pred[nx + i];
         }
         let (cx, cv) = self.corr.split_at(nx);
         let cv = velocity_error(cv, self.index2.then_some(h), &mut self.ev);
-        let (x0, v0) = self.d[..self.ny].split_at(nx);
-        let norm = self.weights.norm(tol, cx, cv, x0, &self.x_new, v0, &self.v_new);
+        let v0 = &self.d[nx..self.ny];
+        let norm = self
+            .weights
+            .norm(tol, cx, cv, &self.base, &self.x_new, v0, &self.v_new);
         let err = error_const(self.order) * norm;
         self.trial.err = if err.is_finite() { err } else { f64::INFINITY };
         Ok(self.trial.err)
@@ -379,12 +411,14 @@ impl Bdf {
         let (nx, ny) = (self.nx, self.ny);
         let (ex, ev) = self.d[j * ny..(j + 1) * ny].split_at(nx);
         let ev = velocity_error(ev, self.index2.then_some(self.h), &mut self.ev);
-        let (x0, v0) = self.d[..ny].split_at(nx);
-        self.weights.norm(&self.tol, ex, ev, x0, x0, v0, v0)
+        let v0 = &self.d[nx..ny];
+        self.weights
+            .norm(&self.tol, ex, ev, &self.base, &self.base, v0, v0)
     }
 
-    /// Takes the attempted step: updates the differences with its correction.
-    fn take_step(&mut self) {
+    /// Takes the attempted step: updates the differences with its correction, and moves the
+    /// chart to the new point.
+    fn take_step(&mut self, sys: &System) {
         let (k, ny) = (self.order, self.ny);
         for c in 0..ny {
             let dc = self.corr[c];
@@ -394,6 +428,7 @@ impl Bdf {
                 self.d[i * ny + c] += self.d[(i + 1) * ny + c];
             }
         }
+        self.move_chart(sys, k + 1);
         self.t += self.h;
         self.n_equal += 1;
         self.fails = 0;
@@ -411,6 +446,52 @@ impl Bdf {
         }
     }
 
+    /// The new point `x_(n+1)` from row 0, and the rotation columns of rows `0..=rows` carried
+    /// from the chart at `x_n` to the chart at `x_(n+1)`: the grid values `y_(n+1-j) = (1 -
+    /// nabla)^j D_0` become orientations `R_n exp(theta_j)` and come back as
+    /// `log(R_(n+1)^-1 R_n exp(theta_j))`, whose differences are the new rows. Exact: the method
+    /// uses the history only at its grid points.
+    fn move_chart(&mut self, sys: &System, rows: usize) {
+        let ny = self.ny;
+        if self.rot.is_empty() {
+            self.base.copy_from_slice(&self.d[..self.nx]);
+            return;
+        }
+        let mut old_base = std::mem::take(&mut self.old_base);
+        old_base.copy_from_slice(&self.base);
+        let d0 = &self.d[..ny];
+        chart::from_chart(&sys.layout, &old_base, |c| d0[c], &mut self.base);
+        for (&o, &xq) in self.rot.iter().zip(&self.rot_q) {
+            let (q_old, q_new) = (&old_base[xq..xq + 4], &self.base[xq..xq + 4]);
+            let mut vals = [[0.0; 3]; ROWS];
+            for (j, val) in vals.iter_mut().enumerate().take(rows + 1) {
+                // y_(n+1-j) = sum_i (-1)^i C(j, i) D_i
+                let mut binom = 1.0;
+                let mut th = [0.0; 3];
+                for i in 0..=j {
+                    for (a, t) in th.iter_mut().enumerate() {
+                        *t += binom * self.d[i * ny + o + a];
+                    }
+                    binom *= -((j - i) as f64) / (i + 1) as f64;
+                }
+                let q = rotate(q_old, &th);
+                *val = if j == 0 { [0.0; 3] } else { log_at(q_new, &q) };
+            }
+            for i in 0..=rows {
+                let mut binom = 1.0;
+                let mut di = [0.0; 3];
+                for (j, val) in vals.iter().enumerate().take(i + 1) {
+                    for a in 0..3 {
+                        di[a] += binom * val[a];
+                    }
+                    binom *= -((i - j) as f64) / (j + 1) as f64;
+                }
+                self.d[i * ny + o..i * ny + o + 3].copy_from_slice(&di);
+            }
+        }
+        self.old_base = old_base;
+    }
+
     /// The safety factor of the last attempt (fewer Newton iterations: closer to 0.9... 1).
     fn safety(&self) -> f64 {
         let n = self.trial.iters.max(1) as f64;
@@ -423,7 +504,8 @@ impl Bdf {
         let (nx, ny) = (self.nx, self.ny);
         self.d[ny..].iter_mut().for_each(|e| *e = 0.0);
         let (y, rest) = self.d.split_at_mut(ny);
-        let (x, v) = y.split_at(nx);
+        let (x, v) = (&self.base[..], &y[nx..]);
+        // D_1 = F(y): the rate of xi at the chart's base is the velocity itself
         rest[..nx].copy_from_slice(v);
         let a = &mut rest[nx..ny];
         // the constrained acceleration when the constraints are kept (KKT) by the corrector, so
@@ -446,10 +528,11 @@ impl Bdf {
     /// order method at [`START_TOL`], landing on `t + h`, and records the grid point; the sixth
     /// point starts the constant-step order-5 recursion.
     fn start_step(&mut self, sys: &System, h: f64, stats: &mut IntegratorStats) -> Result<(), StepError> {
-        let (t0, ny) = (self.t, self.ny);
+        let (t0, ny, nxw) = (self.t, self.ny, self.base.len());
         if self.n_start == 0 {
             let (y0, s0) = (&self.d[..ny], &mut self.start[..ny]);
             s0.copy_from_slice(y0);
+            self.start_x[..nxw].copy_from_slice(&self.base);
             self.n_start = 1;
         }
         let t_end = t0 + h;
@@ -466,7 +549,7 @@ impl Bdf {
             }
             match self.try_step(sys, hn, &START_TOL, stats) {
                 Ok(err) if err <= 1.0 => {
-                    self.take_step();
+                    self.take_step(sys);
                     steps += 1;
                     failures = 0;
                     hs = self.propose(hn, err, true, &mut ctl);
@@ -493,6 +576,7 @@ impl Bdf {
         let n = self.n_start;
         let (y, s) = (&self.d[..ny], &mut self.start[n * ny..(n + 1) * ny]);
         s.copy_from_slice(y);
+        self.start_x[n * nxw..(n + 1) * nxw].copy_from_slice(&self.base);
         self.n_start += 1;
         if self.n_start == MAX_ORDER + 1 {
             self.constant_history(h);
@@ -503,19 +587,26 @@ impl Bdf {
     /// After a failed start step: back to the last grid point (at order 1), with a smaller
     /// first step.
     fn restart_from_start(&mut self, sys: &System, hs: f64) {
-        let (n, ny) = (self.n_start - 1, self.ny);
+        let (n, ny, nxw) = (self.n_start - 1, self.ny, self.base.len());
         self.d[..ny].copy_from_slice(&self.start[n * ny..(n + 1) * ny]);
+        self.base.copy_from_slice(&self.start_x[n * nxw..(n + 1) * nxw]);
         self.restart_here(sys, self.t_grid);
         self.start_h = Some(0.25 * hs);
     }
 
     /// The constant-step history of order 5 from the six grid points of the start (spacing `h`):
-    /// `D_j = nabla^j y_5`.
+    /// `D_j = nabla^j y_5`, the rotations in the chart at the last grid point (each grid point
+    /// was recorded in its own chart).
     fn constant_history(&mut self, h: f64) {
-        let (ny, k) = (self.ny, MAX_ORDER);
+        let (ny, k, nxw) = (self.ny, MAX_ORDER, self.base.len());
         for j in 0..=k {
             let src = (k - j) * ny;
             self.d[j * ny..(j + 1) * ny].copy_from_slice(&self.start[src..src + ny]);
+            let xs = &self.start_x[(k - j) * nxw..(k - j + 1) * nxw];
+            for (&o, &xq) in self.rot.iter().zip(&self.rot_q) {
+                let th = log_at(&self.base[xq..xq + 4], &xs[xq..xq + 4]);
+                self.d[j * ny + o..j * ny + o + 3].copy_from_slice(&th);
+            }
         }
         self.d[(k + 1) * ny..].iter_mut().for_each(|e| *e = 0.0);
         for level in 1..=k {
@@ -543,7 +634,8 @@ impl AdaptiveMethod for Bdf {
 
     fn reset(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64]) {
         let nx = self.nx;
-        self.d[..nx].copy_from_slice(x);
+        self.base.copy_from_slice(x);
+        chart::to_chart(&sys.layout, x, &mut self.d[..nx]);
         self.d[nx..self.ny].copy_from_slice(v);
         self.restart_here(sys, t);
         self.stage.invalidate();
@@ -573,12 +665,12 @@ impl AdaptiveMethod for Bdf {
         self.try_step(sys, h, tol, stats)
     }
 
-    fn accept(&mut self, _sys: &System) {
+    fn accept(&mut self, sys: &System) {
         if self.start_done {
             // the start step advanced itself
             self.start_done = false;
         } else {
-            self.take_step();
+            self.take_step(sys);
         }
         self.t_grid = self.t;
     }
@@ -618,7 +710,7 @@ impl AdaptiveMethod for Bdf {
         h * (self.safety() * best.0).min(MAX_FACTOR)
     }
 
-    fn interpolate(&self, _sys: &System, t: f64, x: &mut [f64], v: &mut [f64]) {
+    fn interpolate(&self, sys: &System, t: f64, x: &mut [f64], v: &mut [f64]) {
         let (nx, ny, h) = (self.nx, self.ny, self.h);
         let mut p = [0.0; MAX_ORDER + 1];
         p[0] = 1.0;
@@ -626,17 +718,25 @@ impl AdaptiveMethod for Bdf {
             let m = (j - 1) as f64;
             p[j] = p[j - 1] * (t - (self.t - m * h)) / ((m + 1.0) * h);
         }
-        for c in 0..ny {
-            let y: f64 = (0..=self.dense_order).map(|j| p[j] * self.d[j * ny + c]).sum();
-            if c < nx {
-                x[c] = y;
-            } else {
-                v[c - nx] = y;
-            }
+        let y = |c: usize| {
+            (0..=self.dense_order)
+                .map(|j| p[j] * self.d[j * ny + c])
+                .sum::<f64>()
+        };
+        chart::from_chart(&sys.layout, &self.base, y, x);
+        for c in nx..ny {
+            v[c - nx] = y(c);
         }
     }
 
     fn current(&self) -> (&[f64], &[f64]) {
-        self.d[..self.ny].split_at(self.nx)
+        (&self.base, &self.d[self.nx..self.ny])
     }
+}
+
+/// The quaternion `q exp(theta / 2)` (one body's orientation turned by `theta` in its axes).
+fn rotate(q: &[f64], theta: &[f64; 3]) -> [f64; 4] {
+    let r = crate::state::quaternion(q)
+        * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::from(*theta));
+    [r.w, r.i, r.j, r.k]
 }

@@ -48,6 +48,7 @@
 //! The unit tests check every coefficient against the order conditions (to order 4 for `b`, 3
 //! for `bhat`) and the L-stability of `R(z) = 1 + z b^T (I - z A)^-1 1`.
 
+use super::chart;
 use super::control::ErrorWeights;
 use super::stage::StageSolver;
 use super::{AdaptiveMethod, Tolerance};
@@ -176,6 +177,10 @@ impl Tableau {
 /// `(xb, vb)`, the end position and the error.
 struct StageValues {
     v: Vec<Vec<f64>>,
+    /// the stages' rates `K_i` (`V_i`, and `dexp^-1_{theta_i}(V_i)` on 3D rotations)
+    k: Vec<Vec<f64>>,
+    /// the stage's base tangent sum `h sum_j a_ij K_j` (the chart's `w`)
+    th: Vec<f64>,
     a: Vec<Vec<f64>>,
     xb: Vec<f64>,
     vb: Vec<f64>,
@@ -220,6 +225,11 @@ pub struct Esdirk {
     has_prev: bool,
     /// the tangent-space displacement `x_now (-) x_prev` of the last accepted step
     disp: Vec<f64>,
+    /// the rate of that displacement at its end, `dexp^-1_disp(v_now)` (the dense output's end
+    /// slope; `v_now` but on 3D rotations)
+    rate_end: Vec<f64>,
+    /// the velocity offsets of the 3D rotations
+    rot: Vec<usize>,
     st: StageValues,
     /// the step of the last attempt
     h_try: f64,
@@ -247,8 +257,12 @@ impl Esdirk {
             prev: point(),
             has_prev: false,
             disp: vec![0.0; nv],
+            rate_end: vec![0.0; nv],
+            rot: chart::rotations(&sys.layout),
             st: StageValues {
                 v: vec![vec![0.0; nv]; tab.stages],
+                k: vec![vec![0.0; nv]; tab.stages],
+                th: vec![0.0; nv],
                 a: vec![vec![0.0; nv]; tab.stages],
                 xb: vec![0.0; nx],
                 vb: vec![0.0; nv],
@@ -274,7 +288,8 @@ impl Esdirk {
     }
 
     /// The base of stage `i` of a step of `h`: `vb = v0 + h sum a_ij A_j`,
-    /// `xb = x0 (+) h sum a_ij V_j`.
+    /// `xb = x0 (+) h sum a_ij K_j`; on 3D rotations the stage's chart at `x0` with the tangent
+    /// sum `h sum a_ij K_j` (Munthe-Kaas: the stage sits at `x0 exp(h sum a_ij K_j + g K_i)`).
     fn base(&mut self, sys: &System, i: usize, h: f64) {
         let st = &mut self.st;
         st.vb.copy_from_slice(&self.now.v);
@@ -283,11 +298,17 @@ impl Esdirk {
             let aij = self.tab.a[i][j];
             for k in 0..st.vb.len() {
                 st.vb[k] += h * aij * st.a[j][k];
-                st.w[k] += aij * st.v[j][k];
+                st.w[k] += aij * st.k[j][k];
             }
         }
         st.xb.copy_from_slice(&self.now.x);
         sys.layout.advance(&mut st.xb, &st.w, h);
+        if !self.rot.is_empty() {
+            for (t, w) in st.th.iter_mut().zip(&st.w) {
+                *t = h * w;
+            }
+            self.stage.set_chart(&self.now.x, &st.th);
+        }
     }
 
     /// The stages `2..s` of a step of `h`.
@@ -300,6 +321,7 @@ impl Esdirk {
     ) -> Result<(), StepError> {
         let g = self.tab.gamma * h;
         self.st.v[0].copy_from_slice(&self.now.v);
+        self.st.k[0].copy_from_slice(&self.now.v);
         self.st.a[0].copy_from_slice(&self.now.a);
         for i in 1..self.tab.stages {
             self.base(sys, i, h);
@@ -318,6 +340,7 @@ impl Esdirk {
             for k in 0..vi.len() {
                 st.a[i][k] = (vi[k] - st.vb[k]) / g;
             }
+            st.k[i].copy_from_slice(self.stage.rates());
         }
         Ok(())
     }
@@ -331,7 +354,7 @@ impl Esdirk {
         for i in 0..s {
             let e = h * (self.tab.b[i] - self.tab.bhat[i]);
             for k in 0..st.ev.len() {
-                st.ex[k] += e * st.v[i][k];
+                st.ex[k] += e * st.k[i][k];
                 st.ev[k] += e * st.a[i][k];
             }
         }
@@ -436,6 +459,7 @@ impl AdaptiveMethod for Esdirk {
         self.now.a.copy_from_slice(&self.st.a[s - 1]);
         sys.layout
             .difference(&self.now.x, &self.prev.x, 1.0, &mut self.disp);
+        chart::rate(&self.rot, &self.disp, &self.now.v, &mut self.rate_end);
     }
 
     fn interpolate(&self, sys: &System, t: f64, x: &mut [f64], v: &mut [f64]) {
@@ -449,7 +473,7 @@ impl AdaptiveMethod for Esdirk {
         let (h00, h10, h01, h11) = hermite(((t - p.t) / h).max(0.0));
         // the tangent-space displacement from the step's start, then the velocity
         for k in 0..v.len() {
-            v[k] = h01 * self.disp[k] + h * (h10 * p.v[k] + h11 * n.v[k]);
+            v[k] = h01 * self.disp[k] + h * (h10 * p.v[k] + h11 * self.rate_end[k]);
         }
         x.copy_from_slice(&p.x);
         sys.layout.advance(x, v, 1.0);

@@ -18,6 +18,7 @@
 //! record is then interpolated (CVODE's `CV_NORMAL` mode).
 
 pub mod bdf;
+pub mod chart;
 pub mod control;
 pub mod driver;
 pub mod esdirk;

@@ -69,10 +69,19 @@
 //! step's end) to Newton's tolerance; positions drift only as the index-2 solution does (rod pendulum
 //! at tol 1e-8: 1.6e-9 m after one period). `projection` still projects after each output step.
 //!
-//! Scope: particles only (a rigid body is refused at construction,
-//! [`StepError::RigidBodiesUnsupported`]); the linear solves are always direct (`--solver cg` is
-//! not used: the complex system is not symmetric positive definite).
+//! Rigid bodies: `y`'s position part `xi` has one entry per velocity coordinate ([`chart`]): a
+//! particle's, a centre's or a 2D angle's coordinate itself, and on a 3D body's rotation the chart
+//! coordinate `theta` at the step's start (`R = R0 exp([theta]x)`, zero at the current point).
+//! The stage increments live in that tangent space, `X_i = x0 (+) Z^x_i`, and the rotation's
+//! first-order equation is `theta' = dexp^-1_theta(Omega)` in closed form ([`chart::rate`]),
+//! so the collocation solution is the one of a smooth ODE in a vector space and keeps order 5.
+//! The simplified Newton's `J` leaves out `dexp^-1`'s departure from the identity (`O(|theta|)`:
+//! only the iteration's rate feels it). Each accepted step moves the chart to its end.
+//!
+//! Scope: the linear solves are always direct (`--solver cg` is not used: the complex system is
+//! not symmetric positive definite).
 
+use super::chart::{self, log_at};
 use super::control::ErrorWeights;
 use super::{AdaptiveMethod, Tolerance};
 use crate::constraint::rows::{border_rows, Multipliers};
@@ -80,7 +89,6 @@ use crate::constraint::{ConstraintError, RowValues};
 use crate::integrate::{IntegratorInfo, IntegratorKind, IntegratorStats, Options, StepError};
 use crate::linalg::{DirectSolver, ImplicitMatrix, KktMatrix, LinalgError, SolverSettings};
 use crate::model::Stiffness;
-use crate::state::BodyKind;
 use crate::system::System;
 use faer::c64;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
@@ -458,14 +466,20 @@ pub struct Radau5 {
     mult: Option<Multipliers>,
     weights: ErrorWeights,
     lin: Systems,
-    /// the current point, and `F` there
+    /// the current point, and `F` there (`y = (xi, v, lambda)`; `x` the positions, the chart's
+    /// base)
     t: f64,
+    x: Vec<f64>,
     y: Vec<f64>,
     f0: Vec<f64>,
     f0_valid: bool,
     /// the attempted step and its end
     h_try: f64,
+    x1: Vec<f64>,
     y1: Vec<f64>,
+    /// the velocity offsets of the 3D rotations and the position offsets of their quaternions
+    rot: Vec<usize>,
+    rot_q: Vec<usize>,
     /// stage increments `Z`, transformed `W`, stage derivatives `F`
     z: StageVectors,
     w: StageVectors,
@@ -480,6 +494,7 @@ pub struct Radau5 {
     /// the dense output of the last accepted step: start, step, start point, `q`
     dense_t: f64,
     dense_h: f64,
+    dense_x: Vec<f64>,
     dense_y: Vec<f64>,
     q: StageVectors,
     have_dense: bool,
@@ -504,14 +519,9 @@ pub struct Radau5 {
 
 impl Radau5 {
     /// Builds the method for `sys`: the pattern, the symbolic factorizations and all scratch.
-    /// Refuses rigid bodies.
     pub fn new(sys: &System, opts: &Options, kkt: bool) -> Result<Self, StepError> {
         let layout = &sys.layout;
-        if (0..layout.n_bodies()).any(|b| layout.kind(b) == BodyKind::Rigid) {
-            return Err(StepError::RigidBodiesUnsupported {
-                integrator: RADAU5.name,
-            });
-        }
+        let nxw = layout.nx();
         let kkt = kkt && !sys.constraints.is_empty();
         let (n, m) = (sys.nv(), if kkt { sys.constraints.n_rows() } else { 0 });
         let mult = if kkt {
@@ -530,21 +540,29 @@ impl Radau5 {
             weights: ErrorWeights::new(layout),
             lin: Systems::new(sys, opts, kkt)?,
             t: 0.0,
+            x: vec![0.0; nxw],
             y: v2(),
             f0: v2(),
             f0_valid: false,
             h_try: 0.0,
+            x1: vec![0.0; nxw],
             y1: v2(),
+            rot: chart::rotations(layout),
+            rot_q: (0..layout.n_bodies())
+                .filter(|&b| layout.kind(b) == crate::state::BodyKind::Rigid)
+                .map(|b| layout.x_offset(b) + 3)
+                .collect(),
             z: st(),
             w: st(),
             f: st(),
             r: st(),
             dw: st(),
-            xs: vec![0.0; n],
+            xs: vec![0.0; nxw],
             vs: vec![0.0; n],
             fb: vec![0.0; n],
             dense_t: 0.0,
             dense_h: 0.0,
+            dense_x: vec![0.0; nxw],
             dense_y: v2(),
             q: st(),
             have_dense: false,
@@ -573,7 +591,7 @@ impl Radau5 {
         stats: &mut IntegratorStats,
     ) {
         let n = self.n;
-        self.xs.copy_from_slice(&self.y[..n]);
+        self.xs.copy_from_slice(&self.x);
         self.vs.copy_from_slice(&self.y[n..2 * n]);
         if let Some(dy) = dy {
             sys.layout.advance(&mut self.xs, &dy[..n], 1.0);
@@ -594,7 +612,12 @@ impl Radau5 {
             set.add_jt(&self.rows, l, &mut self.fb);
             l.copy_from_slice(&self.rows.cdot);
         }
-        out[..n].copy_from_slice(&self.vs);
+        match dy {
+            // the chart coordinates' rate, dexp^-1 on the rotations (zero chart coordinate at
+            // the base: the velocity itself)
+            Some(dy) if !self.rot.is_empty() => chart::rate(&self.rot, &dy[..n], &self.vs, &mut out[..n]),
+            _ => out[..n].copy_from_slice(&self.vs),
+        }
         sys.mass.solve(&self.fb, &mut out[n..2 * n]);
     }
 
@@ -604,7 +627,7 @@ impl Radau5 {
     fn consistent_multipliers(&mut self, sys: &System, t: f64) {
         let n = self.n;
         let Some(mult) = &mut self.mult else { return };
-        let (x, v) = (&self.y[..n], &self.y[n..2 * n]);
+        let (x, v) = (&self.x[..], &self.y[n..2 * n]);
         sys.force(t, x, v, &mut self.fb);
         let ok = mult
             .add_force(&sys.constraints, &sys.mass.inv_m, x, v, &mut self.fb, 0.0, 0.0)
@@ -617,12 +640,13 @@ impl Radau5 {
         }
     }
 
-    /// The weighted RMS norm of a first-order vector `e` between the points `y0` and `y1`.
-    fn norm(&self, tol: &Tolerance, e: &[f64], y1: &[f64]) -> f64 {
+    /// The weighted RMS norm of a first-order vector `e` between the current point and the
+    /// point of positions `x1` and first-order vector `y1`.
+    fn norm(&self, tol: &Tolerance, e: &[f64], x1: &[f64], y1: &[f64]) -> f64 {
         let n = self.n;
-        let (y0, x1, v1) = (&self.y, &y1[..n], &y1[n..2 * n]);
+        let (y0, v1) = (&self.y, &y1[n..2 * n]);
         self.weights
-            .norm(tol, &e[..n], &e[n..2 * n], &y0[..n], x1, &y0[n..2 * n], v1)
+            .norm(tol, &e[..n], &e[n..2 * n], &self.x, x1, &y0[n..2 * n], v1)
     }
 
     /// The Newton start: the last collocation polynomial extrapolated to the stages, or zero.
@@ -638,9 +662,39 @@ impl Radau5 {
                 self.z[i].iter_mut().for_each(|e| *e = 0.0);
             }
         }
+        if self.have_dense {
+            self.guess_rotations(h);
+        }
         for i in 0..3 {
             for j in 0..self.y.len() {
                 self.w[i][j] = TI[i][0] * self.z[0][j] + TI[i][1] * self.z[1][j] + TI[i][2] * self.z[2][j];
+            }
+        }
+    }
+
+    /// The Newton start's rotations: the last collocation polynomial's orientations at the new
+    /// stages (in the last step's chart) taken to the current chart.
+    fn guess_rotations(&mut self, h: f64) {
+        for i in 0..3 {
+            let s = (self.t + C[i] * h - self.dense_t) / self.dense_h;
+            for (&o, &xq) in self.rot.iter().zip(&self.rot_q) {
+                let mut th = [0.0; 3];
+                for (a, t) in th.iter_mut().enumerate() {
+                    let j = o + a;
+                    *t = s * (self.q[0][j] + s * (self.q[1][j] + s * self.q[2][j]));
+                }
+                let r = crate::state::quaternion(&self.dense_x[xq..xq + 4])
+                    * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::from(th));
+                let z = log_at(&self.x[xq..xq + 4], &[r.w, r.i, r.j, r.k]);
+                self.z[i][o..o + 3].copy_from_slice(&z);
+            }
+        }
+        for i in 0..3 {
+            for &o in &self.rot {
+                for j in o..o + 3 {
+                    self.w[i][j] =
+                        TI[i][0] * self.z[0][j] + TI[i][1] * self.z[1][j] + TI[i][2] * self.z[2][j];
+                }
             }
         }
     }
@@ -685,7 +739,7 @@ impl Radau5 {
         );
         let mut sum = 0.0;
         for i in 0..3 {
-            sum += self.norm(tol, &self.dw[i], &self.y).powi(2);
+            sum += self.norm(tol, &self.dw[i], &self.x, &self.y).powi(2);
         }
         let norm = (sum / 3.0).sqrt();
         if norm.is_finite() {
@@ -795,7 +849,7 @@ impl Radau5 {
             split3_mut(&mut self.dw[1], n),
             stats,
         )?;
-        Ok(self.norm(tol, &self.dw[1], &self.y1))
+        Ok(self.norm(tol, &self.dw[1], &self.x1, &self.y1))
     }
 }
 
@@ -811,7 +865,8 @@ impl AdaptiveMethod for Radau5 {
     fn reset(&mut self, sys: &System, t: f64, x: &[f64], v: &[f64]) {
         let n = self.n;
         self.t = t;
-        self.y[..n].copy_from_slice(x);
+        self.x.copy_from_slice(x);
+        chart::to_chart(&sys.layout, x, &mut self.y[..n]);
         self.y[n..2 * n].copy_from_slice(v);
         self.consistent_multipliers(sys, t);
         self.f0_valid = false;
@@ -852,8 +907,7 @@ impl AdaptiveMethod for Radau5 {
         }
         loop {
             if self.jac_stale {
-                self.lin
-                    .jacobian(sys, self.t, &self.y[..n], &self.y[n..2 * n], stats);
+                self.lin.jacobian(sys, self.t, &self.x, &self.y[n..2 * n], stats);
                 self.jac_stale = false;
                 self.jac_current = true;
             }
@@ -873,13 +927,15 @@ impl AdaptiveMethod for Radau5 {
             }
         }
         self.h_try = h;
-        for j in n..self.y.len() {
+        for j in 0..self.y.len() {
             self.y1[j] = self.y[j] + self.z[2][j];
         }
-        self.y1[..n].copy_from_slice(&self.y[..n]);
-        let z = std::mem::take(&mut self.z[2]);
-        sys.layout.advance(&mut self.y1[..n], &z[..n], 1.0);
-        self.z[2] = z;
+        // the end's chart is centred on it: zero chart coordinates on the rotations
+        for &o in &self.rot {
+            self.y1[o..o + 3].iter_mut().for_each(|e| *e = 0.0);
+        }
+        self.x1.copy_from_slice(&self.x);
+        sys.layout.advance(&mut self.x1, &self.z[2][..n], 1.0);
         self.error(sys, h, tol, stats)
     }
 
@@ -887,6 +943,7 @@ impl AdaptiveMethod for Radau5 {
         let h = self.h_try;
         self.dense_t = self.t;
         self.dense_h = h;
+        self.dense_x.copy_from_slice(&self.x);
         self.dense_y.copy_from_slice(&self.y);
         for k in 0..3 {
             for j in 0..self.y.len() {
@@ -895,6 +952,7 @@ impl AdaptiveMethod for Radau5 {
         }
         self.have_dense = true;
         self.t += h;
+        self.x.copy_from_slice(&self.x1);
         self.y.copy_from_slice(&self.y1);
         self.f0_valid = false;
         self.jac_current = false;
@@ -938,24 +996,26 @@ impl AdaptiveMethod for Radau5 {
         }
     }
 
-    fn interpolate(&self, _sys: &System, t: f64, x: &mut [f64], v: &mut [f64]) {
+    fn interpolate(&self, sys: &System, t: f64, x: &mut [f64], v: &mut [f64]) {
         let n = self.n;
         let s = if self.dense_h > 0.0 {
             (t - self.dense_t) / self.dense_h
         } else {
             0.0
         };
-        for j in 0..2 * n {
-            let p = self.dense_y[j] + s * (self.q[0][j] + s * (self.q[1][j] + s * self.q[2][j]));
-            if j < n {
-                x[j] = p;
-            } else {
-                v[j - n] = p;
-            }
+        let p = |j: usize| self.dense_y[j] + s * (self.q[0][j] + s * (self.q[1][j] + s * self.q[2][j]));
+        if !self.have_dense {
+            x.copy_from_slice(&self.x);
+            v.copy_from_slice(&self.y[n..2 * n]);
+            return;
+        }
+        chart::from_chart(&sys.layout, &self.dense_x, p, x);
+        for j in n..2 * n {
+            v[j - n] = p(j);
         }
     }
 
     fn current(&self) -> (&[f64], &[f64]) {
-        (&self.y[..self.n], &self.y[self.n..2 * self.n])
+        (&self.x, &self.y[self.n..2 * self.n])
     }
 }

@@ -45,6 +45,7 @@
 //! [`StageSolver::filter`] gives the methods the error filter `(I - g J)^-1` with the kept
 //! factorization (Shampine; Hairer & Wanner IV.8, eq. 8.20).
 
+use super::chart::Chart;
 use super::control::ErrorWeights;
 use super::Tolerance;
 use crate::integrate::newton::Newton;
@@ -100,6 +101,10 @@ pub struct StageSolver {
     dx: Vec<f64>,
     r: Vec<f64>,
     guess: Vec<f64>,
+    /// the stage's chart on the 3D rotations ([`Chart`]: `x0 exp(w + g K)`), when set
+    chart: Chart,
+    /// the solved stage's rate `K` (the velocity, and `dexp^-1` of it on the chart's rotations)
+    k: Vec<f64>,
 }
 
 impl StageSolver {
@@ -121,6 +126,8 @@ impl StageSolver {
             dx: vec![0.0; nv],
             r: vec![0.0; n],
             guess: vec![0.0; nv],
+            chart: Chart::new(&sys.layout),
+            k: vec![0.0; nv],
         })
     }
 
@@ -137,6 +144,21 @@ impl StageSolver {
             self.r.resize(self.newton.matrix.n(), 0.0);
         }
         Ok(())
+    }
+
+    /// The next solves place the 3D rotations in the chart at `x0` with base tangent sum `w`
+    /// (`theta = w + g dexp^-1_theta(V)`, [`Chart::place`]) instead of at `xb (+) g v`; nothing
+    /// without 3D bodies, and ignored by the constrained (full Newton) solves.
+    pub fn set_chart(&mut self, x0: &[f64], w: &[f64]) {
+        if !self.newton.constrained() {
+            self.chart.set(x0, w);
+        }
+    }
+
+    /// The rate `K` of the last solved stage: its velocity, and `(theta - w)/g` on the chart's
+    /// rotations.
+    pub fn rates(&self) -> &[f64] {
+        &self.k
     }
 
     /// A new step begins (counts the age of the matrix, CVODE's `msbp`).
@@ -164,7 +186,9 @@ impl StageSolver {
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
         if self.newton.constrained() {
-            return self.newton.solve(sys, t1, xb, vb, g, g, v, x_out, stats);
+            let r = self.newton.solve(sys, t1, xb, vb, g, g, v, x_out, stats);
+            self.k.copy_from_slice(v);
+            return r;
         }
         let tol = if self.opts.adaptive {
             *tol
@@ -194,8 +218,7 @@ impl StageSolver {
                 Err(e) => Pass::Failed(e),
             };
         }
-        x_out.copy_from_slice(xb);
-        sys.layout.advance(x_out, v, g);
+        self.chart.place(&sys.layout, xb, g, v, x_out, &mut self.k);
         match pass {
             Pass::Converged => Ok(()),
             Pass::Failed(e) => {
@@ -228,8 +251,7 @@ impl StageSolver {
         v: &[f64],
         stats: &mut IntegratorStats,
     ) -> Result<(), StepError> {
-        self.x.copy_from_slice(xb);
-        sys.layout.advance(&mut self.x, v, g);
+        self.chart.place(&sys.layout, xb, g, v, &mut self.x, &mut self.k);
         let mut counts = SolveCounts::default();
         let nw = &mut self.newton;
         nw.matrix
@@ -312,8 +334,7 @@ impl StageSolver {
         stats: &mut IntegratorStats,
         counts: &mut SolveCounts,
     ) -> Result<f64, StepError> {
-        self.x.copy_from_slice(xb);
-        sys.layout.advance(&mut self.x, v, g);
+        self.chart.place(&sys.layout, xb, g, v, &mut self.x, &mut self.k);
         sys.force(t1, &self.x, v, &mut self.f);
         stats.force_evals += 1;
         stats.newton_iterations += 1;
