@@ -426,6 +426,21 @@ fn line_search<S: Strategy>(
     Search::Refused(alpha)
 }
 
+/// Whether a stalled unconstrained solve with the projected stiffness is retried with the exact
+/// one: on systems with rigid bodies, whose springs' levers give `dfdx` an indefinite symmetric
+/// part (tension times lever) that the projection clamps, so that Newton converges linearly and
+/// can stall short of the tolerance (two boxes on a 1e5 N/m spring at 0.01 s: scaled residual
+/// 8.7e-10 after 50 iterations). The projected attempt gets [`STALL_ITERS`] iterations; the
+/// retry counts one `newton_failures` and goes on from the stalled iterate with the full budget. Particle systems keep the plain behaviour.
+fn projected_stall_fallback(sys: &System, opts: &Options) -> bool {
+    // (the projected attempt gets at most STALL_ITERS iterations)
+    opts.stiffness == Stiffness::Projected && sys.layout.has_rigid()
+}
+
+/// Iterations a projected solve on a system of rigid bodies gets before the exact retry
+/// ([`projected_stall_fallback`]).
+const STALL_ITERS: usize = 12;
+
 /// The slot ranges of `A`'s blocks (in declared order) of the soft elements `mask` marks: one
 /// block of `k^2` slots per element of a soft term.
 fn compliant_slots(sys: &System, mask: &[Vec<bool>]) -> Vec<(usize, usize)> {
@@ -587,7 +602,29 @@ impl Newton {
             }
             None => {
                 let mut s = Plain::new(solver, r_free, sys.variational());
-                iterate(&mut s, &p, opts, matrix, work, v, stats, &mut counts)
+                let fallback = projected_stall_fallback(sys, opts);
+                let first = Options {
+                    newton_max_iter: if fallback {
+                        opts.newton_max_iter.min(STALL_ITERS)
+                    } else {
+                        opts.newton_max_iter
+                    },
+                    ..*opts
+                };
+                match iterate(&mut s, &p, &first, matrix, work, v, stats, &mut counts) {
+                    Err(StepError::NewtonNotConverged { .. }) if fallback => {
+                        // the projected body blocks stalled (linear convergence, docs/rigid.md):
+                        // one failure counted, then on from the stalled iterate with the exact ones
+                        stats.newton_failures += 1;
+                        let exact = Options {
+                            stiffness: Stiffness::Exact,
+                            ..*opts
+                        };
+                        let mut s = Plain::new(solver, r_free, sys.variational());
+                        iterate(&mut s, &p, &exact, matrix, work, v, stats, &mut counts)
+                    }
+                    r => r,
+                }
             }
         };
         stats.add_solves(&counts);
