@@ -19,6 +19,7 @@
 
 pub mod age;
 pub mod bodies;
+pub mod body_mesh;
 pub mod folder;
 pub mod image;
 pub mod npy;
