@@ -645,7 +645,7 @@ fn run(a: &RunArgs) -> Result<(), Failure> {
             .map_err(|e| Failure::Internal(format!("writing {}: {e}", dir.display())))?;
     }
     let visuals = |vis| {
-        stiffbench::output::visual::write_visuals(&outcome, &sc.system, sc.dim, vis)
+        stiffbench::output::visual::write_visuals_with_bodies(&outcome, &sc.system, sc.dim, vis, &sc.bodies)
             .map_err(|e| Failure::Internal(format!("writing the frames and pictures: {e}")))
     };
     let frames = visuals(&inside)?;

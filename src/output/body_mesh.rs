@@ -16,9 +16,8 @@
 //! `V = 1/6 sum_t a . (b x c)`, which the tests compare with the shape's volume (exact for a box,
 //! the inscribed polyhedra's closed forms for the sphere and the cylinder).
 //!
-//! Not yet wired into `--image`, `--gif` and `--frames` (the lead's merge: the drawing and file
-//! writers take particle topologies today); a capsule shape, if the joints branch adds
-//! `BodyShape::Capsule`, needs one arm in [`shape_mesh`].
+//! [`super::body_visual`] puts them into `--image`, `--gif` and `--frames`. A capsule shape, if
+//! the joints branch adds `BodyShape::Capsule`, needs one arm in [`shape_mesh`].
 
 use crate::rigid::inertia::BodyShape;
 use crate::rigid::Body;

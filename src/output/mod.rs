@@ -20,6 +20,7 @@
 pub mod age;
 pub mod bodies;
 pub mod body_mesh;
+pub mod body_visual;
 pub mod folder;
 pub mod image;
 pub mod npy;

@@ -83,18 +83,45 @@ pub fn write_visuals(
     dim: usize,
     vis: &VisualOptions,
 ) -> io::Result<Vec<PathBuf>> {
+    write_visuals_with_bodies(outcome, system, dim, vis, &[])
+}
+
+/// [`write_visuals`] with the rigid bodies drawn as their meshes ([`super::body_visual`]).
+pub fn write_visuals_with_bodies(
+    outcome: &Outcome,
+    system: &System,
+    dim: usize,
+    vis: &VisualOptions,
+    bodies: &[crate::rigid::Body],
+) -> io::Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     if vis.frames.is_none() && vis.image.is_none() && vis.gif.is_none() {
         return Ok(written);
     }
-    let frames = Frames::from_record(&outcome.record, dim);
+    let rec = &outcome.record;
+    let meshed = super::body_visual::with_bodies(rec, &system.layout, bodies, &topology_of(system));
+    let (mesh_x, mesh_topo) = match meshed {
+        Some((x, t)) => (Some(x), Some(t)),
+        None => (None, None),
+    };
+    let frames = match &mesh_x {
+        Some(x) => Frames {
+            dim,
+            times: &rec.times,
+            x,
+            v: None,
+            ages: None,
+            ids: None,
+        },
+        None => Frames::from_record(rec, dim),
+    };
     if frames.is_empty() || frames.nx() == 0 {
         return Err(io::Error::new(
             io::ErrorKind::InvalidInput,
             "the run recorded no states",
         ));
     }
-    let topo: Topology = topology_of(system);
+    let topo: Topology = mesh_topo.unwrap_or_else(|| topology_of(system));
     let view = vis.view.unwrap_or_else(|| default_view(dim));
     let opts = render_options(system, view, vis.size.unwrap_or((640, 480)));
     if let Some((dir, format)) = &vis.frames {
