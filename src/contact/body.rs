@@ -44,6 +44,8 @@ pub struct BodyContacts {
     pub restitution: f64,
     /// Coulomb friction of body pairs
     pub friction: f64,
+    /// the hinges' angle limits (`body_limit.rs`)
+    pub hinge_limits: Vec<super::body_limit::HingeLimit>,
 }
 
 /// The ball side of a pair: a particle (radius 0) or a round collider.
@@ -64,6 +66,8 @@ pub enum BodySource {
     Obstacle(usize, usize, usize),
     /// a ball against collider `c` (round or cuboid)
     Pair(Ball, usize),
+    /// hinge limit `i` (`body_limit.rs`), its upper side (`true`) or lower
+    HingeLimit(usize, bool),
 }
 
 /// One contact row over the velocity coordinates of at most two bodies.
@@ -239,6 +243,7 @@ impl ContactSet {
             }
             BodySource::Obstacle(o, c, k) => self.obstacle_row(layout, o, c, k, x, v),
             BodySource::Pair(ball, c) => self.pair_row(layout, ball, c, x, v),
+            BodySource::HingeLimit(i, upper) => self.bodies.hinge_limits[i].row(layout, src, upper, x),
         }
     }
 
@@ -355,7 +360,8 @@ impl ContactSet {
             worst = 0.0;
             for r in rows {
                 let row = self.body_row(layout, r.source, x, v);
-                if row.phi >= 0.0 {
+                // a hinge limit is not pushed in positions (it would break the joint)
+                if row.phi >= 0.0 || matches!(r.source, BodySource::HingeLimit(..)) {
                     continue;
                 }
                 worst = worst.max(-row.phi);

@@ -22,7 +22,8 @@
 
 use super::body::BodyRow;
 use super::{ContactError, ContactRow, ContactSet, ContactStats};
-use crate::constraint::{ConstraintSet, JAC_STRIDE};
+use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
+use crate::model::MAX_K;
 use crate::model::Condition;
 use crate::state::{Layout, Mass};
 use clarabel::algebra::CscMatrix;
@@ -85,15 +86,18 @@ impl BodyQp {
         let margin = set.settings.margin;
         set.active(layout, x, margin, &mut self.prows);
         set.body_active(layout, &self.prows, x, v, margin, &mut self.rows);
+        if !self.rows.is_empty() {
+            set.body_push_out(layout, mass, &self.rows, x, v, 100);
+            for i in 0..self.rows.len() {
+                self.rows[i] = set.body_row(layout, self.rows[i].source, x, v);
+            }
+        }
+        set.hinge_limit_active(layout, x, v, h, &mut self.rows);
         if self.rows.is_empty() {
             return Ok(stats);
         }
-        set.body_push_out(layout, mass, &self.rows, x, v, 100);
-        for i in 0..self.rows.len() {
-            self.rows[i] = set.body_row(layout, self.rows[i].source, x, v);
-        }
         stats.impacts = self.targets(v0, v, h);
-        self.unknowns(layout, mass, eq.is_some());
+        self.unknowns(layout, mass, eq);
         let friction = self.rows.iter().any(|r| r.nt > 0);
         self.lambda.clear();
         self.lambda.resize(self.rows.len(), 0.0);
@@ -139,9 +143,9 @@ impl BodyQp {
         impacts
     }
 
-    /// The unknowns: the free coordinates of the rows' bodies (and of every free particle when
-    /// the hard constraints join).
-    fn unknowns(&mut self, layout: &Layout, mass: &Mass, all_particles: bool) {
+    /// The unknowns: the free coordinates of the rows' bodies (and of every free particle, and
+    /// every body of a joint, when the hard constraints join).
+    fn unknowns(&mut self, layout: &Layout, mass: &Mass, eq: Option<&ConstraintSet>) {
         self.var_of.clear();
         self.var_of.resize(layout.nv(), NONE);
         self.dofs.clear();
@@ -156,9 +160,13 @@ impl BodyQp {
                 }
             }
         };
-        if all_particles {
+        if let Some(cs) = eq {
             for p in 0..super::row::n_particles(layout) {
                 add(p, &mut self.var_of, &mut self.dofs);
+            }
+            let joint_ends = cs.bodies.iter().flat_map(|r| r.ends());
+            for b in joint_ends.filter_map(|e| crate::rigid::joint::end_body(&e)) {
+                add(b, &mut self.var_of, &mut self.dofs);
             }
         }
         for r in &self.rows {
@@ -275,6 +283,7 @@ impl BodyQp {
     fn equality_rows(&self, cs: &ConstraintSet, layout: &Layout, x: &[f64], v: &[f64], a: &mut Rows) {
         let coords = layout.particle_coords();
         let d = coords.dim();
+        let first = a.b.len();
         let mut vals = cs.values();
         cs.eval(x, None, &mut vals);
         let n_eq = cs.n_rows();
@@ -295,7 +304,40 @@ impl BodyQp {
                 a.b.push(jv[cs.offset(e) + r]);
             }
         }
-        a.cones.push(SupportedConeT::ZeroConeT(n_eq));
+        let particle_rows = a.b.len() - first;
+        let n_rows = particle_rows + self.joint_rows(cs, &vals, v, a);
+        if n_rows > 0 {
+            a.cones.push(SupportedConeT::ZeroConeT(n_rows));
+        }
+    }
+
+    /// The body rows (joints) `J v = J v*` over the unknowns (known coordinates cancel on both
+    /// sides); rows with no unknown are left out. Returns the rows written.
+    fn joint_rows(&self, cs: &ConstraintSet, vals: &RowValues, v: &[f64], a: &mut Rows) -> usize {
+        let mut dofs = [0usize; MAX_K];
+        let mut written = 0;
+        for j in 0..cs.bodies.len() {
+            let e = cs.items.len() + j;
+            let k = cs.element_dofs(e, &mut dofs);
+            let jac = &vals.jac[e * JAC_STRIDE..];
+            for r in 0..cs.element_rows(e) {
+                let mut b = 0.0;
+                let mut any = false;
+                for (i, &g) in dofs[..k].iter().enumerate() {
+                    let var = self.var_of[g];
+                    if var != NONE {
+                        a.entry(var, jac[r * k + i]);
+                        b += jac[r * k + i] * v[g];
+                        any = true;
+                    }
+                }
+                if any {
+                    a.b.push(b);
+                    written += 1;
+                }
+            }
+        }
+        written
     }
 
     /// `J_n v >= target`; known coordinates (fixed, prescribed) move to the right-hand side.

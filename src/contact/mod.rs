@@ -30,6 +30,7 @@
 //!   coordinates through `G = dp/dq`): body points against obstacles, and ball-ball and
 //!   ball-cuboid pairs (particles as balls of radius 0); `body_qp.rs` the QP over them (it runs
 //!   instead of `qp.rs`'s when there are body contacts), `body_simple.rs` the course's impulse;
+//! - `body_limit.rs`: hinge angle limits as rows of the body QP;
 //! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
 //!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
@@ -38,6 +39,7 @@
 //! [`Mass`]: crate::state::Mass
 
 pub mod body;
+pub mod body_limit;
 pub mod body_pair;
 pub mod body_qp;
 pub mod body_simple;
@@ -207,6 +209,7 @@ impl ContactSet {
         self.obstacles.is_empty()
             && self.limits.is_empty()
             && !(self.bodies.pairs && !self.bodies.colliders.is_empty())
+            && self.bodies.hinge_limits.is_empty()
     }
 }
 

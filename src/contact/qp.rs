@@ -129,7 +129,7 @@ impl ContactQp {
         h: f64,
         w: f64,
     ) -> Result<ContactStats, ContactError> {
-        if set.has_body_contacts() {
+        if set.has_body_contacts() || set.has_hinge_limits() {
             let eq = self.eq.as_ref();
             return self.body.resolve(set, layout, mass, eq, v0, x, v, (h, w));
         }

@@ -85,5 +85,6 @@ pub(crate) fn attach(system: &mut System, bodies: &[Body], (on, e, mu): PairSett
         pairs: on,
         restitution: e,
         friction: mu,
+        hinge_limits: Vec::new(),
     };
 }

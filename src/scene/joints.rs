@@ -12,6 +12,8 @@ use super::check::{above, vector};
 use super::raw::{join, type_name, typed, Bad, R};
 use super::validate::CheckedScene;
 use crate::constraint::Method;
+use crate::contact::body_limit::HingeLimit;
+use crate::contact::ContactMethod;
 use crate::rigid::joint::ball::Ball;
 use crate::rigid::joint::distance::PointDistance;
 use crate::rigid::joint::hinge::Hinge;
@@ -137,7 +139,7 @@ impl Cx<'_> {
 }
 
 /// One `[[joint]]` as row elements.
-fn joint(v: &Value, path: &str, cx: &Cx) -> R<Vec<BodyRow>> {
+fn joint(v: &Value, path: &str, cx: &Cx, limits: &mut Vec<HingeLimit>) -> R<Vec<BodyRow>> {
     let r: RawJoint = typed(v.clone(), path)?;
     let a = cx.end(&r.a, &join(path, "a"))?;
     let b = cx.other(path, &r.b, &r.anchor)?;
@@ -208,15 +210,47 @@ fn joint(v: &Value, path: &str, cx: &Cx) -> R<Vec<BodyRow>> {
     if n < 1e-12 {
         return Err(Bad::new(key, "must not be zero"));
     }
-    if r.min.is_some() || r.max.is_some() {
-        let k = if r.min.is_some() { "min" } else { "max" };
-        return Err(Bad::new(
-            join(path, k),
-            "hinge angle limits are not built yet (the contact QP holds no body rows): remove `min`/`max`",
-        ));
-    }
+    angle_limits(path, r.min, r.max, cx)?;
     let h = Hinge::new(layout, a, b, axis.map(|c| c / n), &cx.state.x);
+    if r.min.is_some() || r.max.is_some() {
+        limits.push(HingeLimit {
+            hinge: h.clone(),
+            min: r.min,
+            max: r.max,
+        });
+    }
     Ok(h.rows())
+}
+
+/// A hinge's `min`/`max` (rad): finite, within `(-pi, pi)` (the angle wraps there), around the
+/// start's angle 0, `min < max`; the QP contact method only.
+fn angle_limits(path: &str, min: Option<f64>, max: Option<f64>, cx: &Cx) -> R<()> {
+    let pi = std::f64::consts::PI;
+    for (key, val, sign) in [("min", min, -1.0), ("max", max, 1.0)] {
+        let Some(x) = val else { continue };
+        let key = join(path, key);
+        if !x.is_finite() || x.abs() >= pi {
+            return Err(Bad::new(
+                key,
+                format!("must be finite and within (-pi, pi) rad (the hinge angle wraps at +-pi), found {x}"),
+            ));
+        }
+        if sign * x < 0.0 {
+            return Err(Bad::new(
+                key,
+                format!("{x} rad excludes the start: the hinge angle is 0 there (min <= 0 <= max)"),
+            ));
+        }
+        if cx.spec.contact_settings.method != ContactMethod::Qp {
+            return Err(Bad::new(key, "hinge limits need [contact] method = \"qp\""));
+        }
+    }
+    if let (Some(lo), Some(hi)) = (min, max) {
+        if lo >= hi {
+            return Err(Bad::new(join(path, "max"), format!("must be greater than `min` ({lo})")));
+        }
+    }
+    Ok(())
 }
 
 /// One body-point `[[constraint]]` (kinds `distance` and `pin`).
@@ -313,9 +347,10 @@ pub(crate) fn attach(
         rows.extend(new);
         Ok(())
     };
+    let mut limits = Vec::new();
     for (i, v) in tables.joints.iter().enumerate() {
         let path = format!("joint[{i}]");
-        add(path.clone(), joint(v, &path, &cx)?)?;
+        add(path.clone(), joint(v, &path, &cx, &mut limits)?)?;
     }
     for (i, v) in &tables.constraints {
         let path = format!("constraint[{i}]");
@@ -333,6 +368,7 @@ pub(crate) fn attach(
         terms.push(("joint-penalty".to_string(), p.len()));
         sys.forces.push(Box::new(p));
     }
+    sys.contacts.bodies.hinge_limits.extend(limits);
     let set = std::mem::take(&mut sys.constraints);
     sys.constraints = set.with_bodies(&sys.layout, rows);
     Ok(terms)
