@@ -23,8 +23,8 @@
 use super::body::BodyRow;
 use super::{ContactError, ContactRow, ContactSet, ContactStats};
 use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
-use crate::model::MAX_K;
 use crate::model::Condition;
+use crate::model::MAX_K;
 use crate::state::{Layout, Mass};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -86,8 +86,13 @@ impl BodyQp {
         let margin = set.settings.margin;
         set.active(layout, x, margin, &mut self.prows);
         set.body_active(layout, &self.prows, x, v, margin, &mut self.rows);
+        // with joints, no position moves (a push along `W J_n^T` breaks the joints' rows): the
+        // gap closes through the velocity target `-phi/h`, the joints held by the equality rows
+        let joints = eq.is_some_and(|cs| !cs.bodies.is_empty());
         if !self.rows.is_empty() {
-            set.body_push_out(layout, mass, &self.rows, x, v, 100);
+            if !joints {
+                set.body_push_out(layout, mass, &self.rows, x, v, 100);
+            }
             for i in 0..self.rows.len() {
                 self.rows[i] = set.body_row(layout, self.rows[i].source, x, v);
             }
@@ -116,8 +121,10 @@ impl BodyQp {
                     break;
                 }
             }
-            self.move_by_friction(layout, mass, &sol, x, w * h);
-            set.body_push_out(layout, mass, &self.rows, x, v, 100);
+            if !joints {
+                self.move_by_friction(layout, mass, &sol, x, w * h);
+                set.body_push_out(layout, mass, &self.rows, x, v, 100);
+            }
         }
         for (i, &g) in self.dofs.iter().enumerate() {
             v[g] = sol.v[i];

@@ -247,7 +247,10 @@ fn angle_limits(path: &str, min: Option<f64>, max: Option<f64>, cx: &Cx) -> R<()
     }
     if let (Some(lo), Some(hi)) = (min, max) {
         if lo >= hi {
-            return Err(Bad::new(join(path, "max"), format!("must be greater than `min` ({lo})")));
+            return Err(Bad::new(
+                join(path, "max"),
+                format!("must be greater than `min` ({lo})"),
+            ));
         }
     }
     Ok(())
