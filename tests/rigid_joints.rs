@@ -343,7 +343,7 @@ fn bad_joints_name_their_key() {
         ("[[joint]]\nkind = \"ball\"\na = { body = 3 }\nanchor = [0.0, 0.0, 0.0]\n", "joint[0].a.body"),
         ("[[joint]]\nkind = \"ball\"\na = { body = 0 }\n", "joint[0]"),
         ("[[joint]]\nkind = \"ball\"\na = { body = 0 }\nanchor = [0.0, 0.0, 0.0]\naxis = [1.0, 0.0, 0.0]\n", "joint[0].axis"),
-        ("[[joint]]\nkind = \"hinge\"\na = { body = 0 }\nanchor = [0.0, 0.0, 0.0]\naxis = [1.0, 0.0, 0.0]\nmax = 1.0\n", "joint[0].max"),
+        ("[[joint]]\nkind = \"hinge\"\na = { body = 0 }\nanchor = [0.0, 0.0, 0.0]\naxis = [1.0, 0.0, 0.0]\nmax = -1.0\n", "joint[0].max"),
         ("[[joint]]\nkind = \"ball\"\na = { body = 0 }\nanchor = [0.0, 0.0, 0.0]\nstiff = 1\n", "joint[0]"),
         ("[[joint]]\nkind = \"ball\"\na = { body = 0, at = [0.5, 0.0, 0.0] }\nanchor = [0.0, 0.0, 0.0]\n", "joint[0].anchor"),
         ("[[constraint]]\nkind = \"circle\"\na = { body = 0 }\npoint = [0.0, 0.0, 0.0]\n", "constraint[0].kind"),
