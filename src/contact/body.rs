@@ -44,6 +44,8 @@ pub struct BodyContacts {
     pub restitution: f64,
     /// Coulomb friction of body pairs
     pub friction: f64,
+    /// the hinges' angle limits (`body_limit.rs`)
+    pub hinge_limits: Vec<super::body_limit::HingeLimit>,
 }
 
 /// The ball side of a pair: a particle (radius 0) or a round collider.
@@ -64,6 +66,8 @@ pub enum BodySource {
     Obstacle(usize, usize, usize),
     /// a ball against collider `c` (round or cuboid)
     Pair(Ball, usize),
+    /// hinge limit `i` (`body_limit.rs`), its upper side (`true`) or lower
+    HingeLimit(usize, bool),
 }
 
 /// One contact row over the velocity coordinates of at most two bodies.
@@ -254,6 +258,7 @@ impl ContactSet {
             }
             BodySource::Obstacle(o, c, k) => self.obstacle_row(layout, o, c, k, x, v),
             BodySource::Pair(ball, c) => self.pair_row(layout, ball, c, x, v),
+            BodySource::HingeLimit(i, upper) => self.bodies.hinge_limits[i].row(layout, src, upper, x),
         }
     }
 
@@ -373,6 +378,10 @@ impl ContactSet {
         for _ in 0..sweeps {
             let mut moved = 0.0f64;
             for (r, acc) in rows.iter().zip(pushed.iter_mut()) {
+                // a hinge limit is not pushed in positions (it would break the joint)
+                if matches!(r.source, BodySource::HingeLimit(..)) {
+                    continue;
+                }
                 // the gap at the current positions, the direction of the rows as given (a chord
                 // iteration: directions from one linearization keep the pushes' sum exact)
                 let phi = self.body_row(layout, r.source, x, v).phi;
@@ -392,6 +401,7 @@ impl ContactSet {
             }
         }
         rows.iter()
+            .filter(|r| !matches!(r.source, BodySource::HingeLimit(..)))
             .map(|r| self.body_row(layout, r.source, x, v).phi)
             .fold(0.0, |m: f64, p| m.max(-p))
     }
