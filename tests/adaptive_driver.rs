@@ -123,3 +123,51 @@ fn a_state_changed_between_steps_restarts_the_method() {
         );
     }
 }
+
+/// A scene found by tests/prop_scenes.rs on which radau5's step size collapses to ~1e-9 s (a rod
+/// pendulum beside a pinned stiff cloth, under kkt): the driver's attempt bound ends the step as
+/// a step-size underflow, with its reason, instead of running ~1e6 steps per output step.
+/// Either outcome that ends is accepted (a fixed radau5 would complete); a hang is not.
+#[test]
+fn a_collapsed_step_size_ends_as_data_not_a_hang() {
+    use stiffbench::run::{simulate, RunConfig};
+    let text = r#"
+dim = 3
+gravity = [-3.070465186549373, -2.8966321928366, 6.120311097430217]
+[integrator]
+dt = 0.0013568980643435095
+t_end = 0.002713796128687019
+[[particle]]
+x = [-0.16802233171054262, 0.3378434141787568, 0.9034178288446839]
+mass = 5.535179574421332
+v = [-0.7403568764064199, 0.9018280672726684, -0.2643451867448412]
+[[constraint]]
+kind = "distance"
+a = 0
+anchor = [0.27182251078676134, -0.19029766593840905, 0.2916999949122725]
+[[cloth]]
+width = 0.5
+height = 0.5
+nx = 3
+ny = 4
+mass = 0.2
+origin = [2.0, 2.0, 2.0]
+pin = ["top-left"]
+structural = { ks = 76672.81531462698, kd = 0.3487516044364772 }
+"#;
+    let sc = stiffbench::scene::load_str(text, "collapse.toml", &[]).unwrap();
+    let dt = 0.0013568980643435095;
+    let mut cfg = RunConfig::new("radau5", dt, 2.0 * dt);
+    cfg.trajectory = false;
+    let out = simulate(&sc.system, sc.state.clone(), &cfg);
+    let s = &out.summary;
+    let attempts = s.stats.accepted_steps + s.stats.rejected_steps;
+    assert!(
+        attempts <= 2 * stiffbench::integrate::adaptive::driver::MAX_ATTEMPTS_PER_STEP + 2,
+        "{attempts} attempts"
+    );
+    if s.status != stiffbench::run::RunStatus::Completed {
+        let reason = s.reason.as_deref().unwrap_or("");
+        assert!(reason.contains("step size underflow"), "{:?}: {reason}", s.status);
+    }
+}

@@ -19,6 +19,13 @@ use crate::system::System;
 /// Consecutive failed stage solves (each retried at a quarter of the step) before a step fails.
 pub const MAX_STAGE_FAILURES: usize = 10;
 
+/// Internal attempts in one output step before the step fails as a step-size underflow: a step
+/// size that collapsed and stays collapsed (accepted steps far below the output step, each one
+/// capped by the failed Newton solves before it) would otherwise run for hours. The most any
+/// shipped run takes is about 360 (rk45 on P2), so the bound leaves a factor of 280; rk45 has
+/// the same guard at 1e7 cheaper attempts.
+pub const MAX_ATTEMPTS_PER_STEP: usize = 100_000;
+
 /// An adaptive method behind the [`Integrator`] interface.
 pub struct Adaptive<M: AdaptiveMethod> {
     method: M,
@@ -109,8 +116,13 @@ impl<M: AdaptiveMethod> Adaptive<M> {
         }
         let t_out = s.t + h;
         let mut failures = 0;
+        let mut attempts = 0usize;
         while self.method.time() < t_out - 1e-13 * t_out.abs().max(h) {
             let tn = self.method.time();
+            attempts += 1;
+            if attempts > MAX_ATTEMPTS_PER_STEP {
+                return Err(StepError::StepSizeTooSmall(self.h_next.unwrap_or(h)));
+            }
             let hs = if self.adaptive {
                 self.h_next.unwrap_or(h)
             } else {
