@@ -760,8 +760,8 @@ fn touching(kind: usize, method: &str, e: f64, mu: f64, r: &mut impl Rng) -> Sce
             let p = pose.to_world(&local);
             let n = pose.dir_to_world(&[1.0, 0.0, 0.0]);
             let (po, pv) = if kind == 3 { (0, 0) } else { (tx, tv) };
+            x[po..po + 3].copy_from_slice(&p[..3]);
             for k in 0..3 {
-                x[po + k] = p[k];
                 v[pv + k] -= 8.0 * n[k];
             }
         }

@@ -208,7 +208,7 @@ impl ContactSet {
     pub fn is_empty(&self) -> bool {
         self.obstacles.is_empty()
             && self.limits.is_empty()
-            && !(self.bodies.pairs && !self.bodies.colliders.is_empty())
+            && (!self.bodies.pairs || self.bodies.colliders.is_empty())
             && self.bodies.hinge_limits.is_empty()
     }
 }

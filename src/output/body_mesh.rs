@@ -37,7 +37,7 @@ pub struct TriMesh {
 
 /// The mesh of `shape` in its own frame, round shapes with `n` segments (at least 6; even).
 pub fn shape_mesh(shape: &BodyShape, n: usize) -> TriMesh {
-    let n = (n.max(6) + 1) / 2 * 2;
+    let n = n.max(6).div_ceil(2) * 2;
     match shape {
         BodyShape::Box { size } => box_mesh(*size),
         BodyShape::Sphere { radius } => sphere_mesh(*radius, n),

@@ -222,7 +222,7 @@ fn solve_stage(w: &[f64; 3], om: &[f64; 3], g: f64) -> [f64; 3] {
             size = size.max(dj.abs());
         }
         let scale = 1.0 + th.iter().fold(0.0f64, |m, e| m.max(e.abs()));
-        if !(size > 4.0 * f64::EPSILON * scale) {
+        if size.is_nan() || size <= 4.0 * f64::EPSILON * scale {
             break;
         }
     }
