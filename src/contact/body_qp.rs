@@ -21,13 +21,14 @@
 //! of a particle. The QP is built each step (clarabel allocates).
 
 use super::body::BodyRow;
+use super::qp::Rows;
 use super::{ContactError, ContactRow, ContactSet, ContactStats};
 use crate::constraint::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::Condition;
 use crate::model::MAX_K;
 use crate::state::{Layout, Mass};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::SupportedConeT;
 
 const NONE: usize = usize::MAX;
 
@@ -46,24 +47,6 @@ pub struct BodyQp {
 struct Solved {
     v: Vec<f64>,
     zt: Vec<[f64; 2]>,
-}
-
-/// The constraint matrix as triplets, row by row.
-#[derive(Default)]
-struct Rows {
-    i: Vec<usize>,
-    j: Vec<usize>,
-    v: Vec<f64>,
-    b: Vec<f64>,
-    cones: Vec<SupportedConeT<f64>>,
-}
-
-impl Rows {
-    fn entry(&mut self, j: usize, v: f64) {
-        self.i.push(self.b.len());
-        self.j.push(j);
-        self.v.push(v);
-    }
 }
 
 impl BodyQp {
@@ -229,30 +212,7 @@ impl BodyQp {
         self.normal_rows(v, &mut a);
         let first_friction = a.b.len();
         self.friction_rows(&fr, nv, v, &mut a);
-        let a_mat = CscMatrix::new_from_triplets(a.b.len(), n, a.i, a.j, a.v);
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
-            .tol_feas(1e-12)
-            .max_iter(200)
-            .build()
-            .map_err(|e| ContactError::Settings(format!("{e:?}")))?;
-        let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &a.b, &a.cones, settings)
-            .map_err(|e| ContactError::SetUp(e.to_string()))?;
-        solver.solve();
-        let s = &solver.solution;
-        stats.solves += 1;
-        stats.iterations += s.iterations as usize;
-        match s.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            status => {
-                return Err(ContactError::Unsolved {
-                    status,
-                    rows: self.rows.len(),
-                })
-            }
-        }
+        let s = a.solve(n, &p_mat, &q, self.rows.len(), stats)?;
         if s.x.iter().chain(&s.z).any(|a| !a.is_finite()) {
             return Err(ContactError::NonFinite);
         }

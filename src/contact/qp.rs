@@ -45,7 +45,9 @@ use crate::constraint::{ConstraintSet, Method, JAC_STRIDE};
 use crate::model::Condition;
 use crate::state::{Layout, Mass, ParticleCoords};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolution, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 
 /// What one resolution did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -73,20 +75,21 @@ pub struct ContactQp {
 
 const NONE: usize = usize::MAX;
 
-/// The constraint matrix `A` of the QP as triplets, row by row, with its right-hand side `b`.
+/// The constraint matrix `A` of the QP as triplets, row by row, with its right-hand side `b` and
+/// cones (the particle QP's and the body QP's, `super::body_qp`).
 #[derive(Default)]
-struct Rows {
-    i: Vec<usize>,
-    j: Vec<usize>,
-    v: Vec<f64>,
-    b: Vec<f64>,
-    cones: Vec<SupportedConeT<f64>>,
+pub(super) struct Rows {
+    pub(super) i: Vec<usize>,
+    pub(super) j: Vec<usize>,
+    pub(super) v: Vec<f64>,
+    pub(super) b: Vec<f64>,
+    pub(super) cones: Vec<SupportedConeT<f64>>,
 }
 
 impl Rows {
     /// `A[m, j] = v` in the row being written (`m`, the rows finished so far).
     #[inline]
-    fn entry(&mut self, j: usize, v: f64) {
+    pub(super) fn entry(&mut self, j: usize, v: f64) {
         self.i.push(self.b.len());
         self.j.push(j);
         self.v.push(v);
@@ -95,6 +98,40 @@ impl Rows {
     #[inline]
     fn end(&mut self, b: f64) {
         self.b.push(b);
+    }
+
+    /// Solves `min 1/2 u^T P u + q^T u` subject to these rows over `n` unknowns with clarabel
+    /// (tolerances 1e-12, at most 200 iterations), counting the solve and its iterations in
+    /// `stats`; a status other than solved is an error naming `n_contacts` rows.
+    pub(super) fn solve(
+        self,
+        n: usize,
+        p_mat: &CscMatrix<f64>,
+        q: &[f64],
+        n_contacts: usize,
+        stats: &mut ContactStats,
+    ) -> Result<DefaultSolution<f64>, ContactError> {
+        let a_mat = CscMatrix::new_from_triplets(self.b.len(), n, self.i, self.j, self.v);
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(1e-12)
+            .tol_gap_rel(1e-12)
+            .tol_feas(1e-12)
+            .max_iter(200)
+            .build()
+            .map_err(|e| ContactError::Settings(format!("{e:?}")))?;
+        let mut solver = DefaultSolver::new(p_mat, q, &a_mat, &self.b, &self.cones, settings)
+            .map_err(|e| ContactError::SetUp(e.to_string()))?;
+        solver.solve();
+        stats.solves += 1;
+        stats.iterations += solver.solution.iterations as usize;
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution),
+            status => Err(ContactError::Unsolved {
+                status,
+                rows: n_contacts,
+            }),
+        }
     }
 }
 
@@ -280,30 +317,7 @@ impl ContactQp {
         let first_normal = a.b.len();
         self.normal_rows(coords, v, &mut a);
         self.friction_rows(coords, &fr, nv, &mut a);
-        let a_mat = CscMatrix::new_from_triplets(a.b.len(), n, a.i, a.j, a.v);
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
-            .tol_feas(1e-12)
-            .max_iter(200)
-            .build()
-            .map_err(|e| ContactError::Settings(format!("{e:?}")))?;
-        let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &a.b, &a.cones, settings)
-            .map_err(|e| ContactError::SetUp(e.to_string()))?;
-        solver.solve();
-        let s = &solver.solution;
-        stats.solves += 1;
-        stats.iterations += s.iterations as usize;
-        match s.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            status => {
-                return Err(ContactError::Unsolved {
-                    status,
-                    rows: self.rows.len(),
-                })
-            }
-        }
+        let s = a.solve(n, &p_mat, &q, self.rows.len(), stats)?;
         for i in 0..self.rows.len() {
             self.lambda[i] = s.z[first_normal + i];
         }
