@@ -19,15 +19,27 @@ pub enum ErrorNorm {
     Energy,
     /// |phase(t_end) - phase_ref(t_end)| (rad) of an oscillating closed form
     Phase,
+    /// RMS over the moving particles and rigid bodies at t_end of |x - x_ref| for a particle and
+    /// `sqrt(|x_c - x_c,ref|^2 + (r_g theta)^2)` for a body (m): `theta` the geodesic angle of
+    /// `q_ref^-1 q` (rad), `r_g` the body's radius of gyration (m); without bodies it is
+    /// `final-rms`
+    FinalPose,
+    /// maximum over the recorded times of the `final-pose` distance (m)
+    MaxSampledPose,
+    /// RMS over the moving rigid bodies of the geodesic angle of `q_ref^-1 q` at t_end (rad)
+    FinalRotation,
 }
 
 impl ErrorNorm {
     /// Every norm, in the order the messages list them.
-    pub const ALL: [ErrorNorm; 4] = [
+    pub const ALL: [ErrorNorm; 7] = [
         ErrorNorm::FinalRms,
         ErrorNorm::MaxSampled,
         ErrorNorm::Energy,
         ErrorNorm::Phase,
+        ErrorNorm::FinalPose,
+        ErrorNorm::MaxSampledPose,
+        ErrorNorm::FinalRotation,
     ];
     /// The norm named `name` in the experiment file.
     pub fn from_name(name: &str) -> Option<ErrorNorm> {
@@ -40,13 +52,27 @@ impl ErrorNorm {
             ErrorNorm::MaxSampled => "max-sampled",
             ErrorNorm::Energy => "energy",
             ErrorNorm::Phase => "phase",
+            ErrorNorm::FinalPose => "final-pose",
+            ErrorNorm::MaxSampledPose => "max-sampled-pose",
+            ErrorNorm::FinalRotation => "final-rotation",
         }
+    }
+    /// Whether the norm reads every recorded state (so that runs and references record them).
+    pub fn sampled(self) -> bool {
+        matches!(self, ErrorNorm::MaxSampled | ErrorNorm::MaxSampledPose)
+    }
+    /// Whether the norm reads the bodies' orientations.
+    pub fn reads_orientations(self) -> bool {
+        matches!(
+            self,
+            ErrorNorm::FinalPose | ErrorNorm::MaxSampledPose | ErrorNorm::FinalRotation
+        )
     }
     /// Unit of the error.
     pub fn unit(self) -> &'static str {
         match self {
             ErrorNorm::Energy => "J",
-            ErrorNorm::Phase => "rad",
+            ErrorNorm::Phase | ErrorNorm::FinalRotation => "rad",
             _ => "m",
         }
     }
@@ -63,9 +89,19 @@ impl ErrorNorm {
             ErrorNorm::Phase => {
                 "`phase`: |phi(t_end) - phi_ref(t_end)| (rad, wrapped to [0, pi]), the phase of the oscillation along its initial direction, phi = atan2(-(v + gamma y)/omega_d, y) (for the pendulum, of theta and theta'/omega)"
             }
+            ErrorNorm::FinalPose => POSE_TEXT,
+            ErrorNorm::MaxSampledPose => {
+                "`max-sampled-pose`: the largest, over the recorded times t, of the `final-pose` distance at t (m): the root mean square over the moving particles of |x - x_ref| and over the moving rigid bodies of sqrt(|x_c - x_c,ref|^2 + (r_g theta)^2), theta = |log(q_ref^-1 q)| the geodesic rotation angle (rad; 2D: the wrapped angle difference), r_g = sqrt((J1 + J2 + J3)/(3 m)) the body's radius of gyration (m; 2D: sqrt(J/m))"
+            }
+            ErrorNorm::FinalRotation => {
+                "`final-rotation`: the root mean square over the moving rigid bodies of theta = |log(q_ref^-1 q)| at t_end, the geodesic angle of the rotation from the reference's orientation to the run's (rad, in [0, pi]; 2D: the wrapped angle difference); particles and centres are not counted"
+            }
         }
     }
 }
+
+/// The report's sentence for `final-pose`.
+const POSE_TEXT: &str = "`final-pose`: the root mean square at t_end over the moving particles of |x - x_ref| and over the moving rigid bodies of sqrt(|x_c - x_c,ref|^2 + (r_g theta)^2) (m), each particle and each body one term: x_c the body's centre, theta = |log(q_ref^-1 q)| = 2 atan2(|vec|, |w|) of q_ref^-1 q the geodesic rotation angle (rad, q and -q alike; 2D: the wrapped angle difference), r_g = sqrt((J1 + J2 + J3)/(3 m)) the body's radius of gyration (m, the RMS over axes of sqrt(J_n/m); 2D: sqrt(J/m)); without bodies it equals `final-rms`";
 
 /// A closed-form solution computed from the scene's data.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -815,6 +851,15 @@ impl Ctx<'_> {
                 })?
             }
         };
+        if matches!(reference, Reference::File { .. }) && error_norm.reads_orientations() {
+            return Err(self.bad(
+                "error_norm",
+                format!(
+                    "a stored reference (`reference.file`) holds no orientations: \"{}\" needs a reference run",
+                    error_norm.name()
+                ),
+            ));
+        }
         if matches!(reference, Reference::File { .. }) && !matches!(error_norm, ErrorNorm::FinalRms) {
             return Err(self.bad(
                 "error_norm",
@@ -1427,7 +1472,7 @@ mod tests {
         let base = "scene = \"s.toml\"\nintegrators = [\"rk4\"]\ndt = [0.1]\n";
         assert_eq!(
             parse_err(&format!("{base}error_norm = \"l2\"\n")),
-            "x.toml: error_norm: unknown norm \"l2\" (expected one of \"final-rms\", \"max-sampled\", \"energy\", \"phase\")"
+            "x.toml: error_norm: unknown norm \"l2\" (expected one of \"final-rms\", \"max-sampled\", \"energy\", \"phase\", \"final-pose\", \"max-sampled-pose\", \"final-rotation\")"
         );
         assert_eq!(
             parse_err(&format!("{base}[reference]\nclosed_form = \"nope\"\n")),

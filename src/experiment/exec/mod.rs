@@ -8,6 +8,8 @@
 //!   before anything runs ([`Prepared`]);
 //! - `closed.rs`: the closed-form solutions ([`ClosedData`]) and [`closed_data`], which reads them
 //!   off a scene and checks its shape;
+//! - `pose.rs`: the body-aware distances of the pose norms (geodesic rotation angle, radius of
+//!   gyration, the pose RMS over particles and bodies);
 //! - `reference.rs`: the references ([`RefSolution`]: a high-accuracy run of the same scene, or a
 //!   closed form), [`reference`], and the error of a run under each norm;
 //! - `runner.rs`: [`execute`], the runs and stability tasks of a shard, into [`Executed`];
@@ -17,6 +19,7 @@
 
 mod closed;
 mod config;
+pub mod pose;
 mod prepare;
 mod progress;
 mod reference;

@@ -5,6 +5,7 @@ use super::super::spec::{ErrorNorm, Reference, SceneRef, Spec};
 use super::super::ExperimentError;
 use super::closed::{closed_data, ClosedData};
 use super::config::{every_for, reference_dt};
+use super::pose;
 use crate::run::RunConfig;
 use crate::scene::{self, Scene};
 
@@ -87,6 +88,7 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
             )))
         }
     };
+    check_norm_applies(spec, &scenes)?;
     let reference_scene = match &spec.reference {
         Reference::Scene(r) => Some(reference_scene(spec, r, &scenes)?),
         _ => None,
@@ -106,6 +108,22 @@ pub fn prepare(spec: &Spec) -> Result<Prepared, ExperimentError> {
         reference_scene,
         reference_file,
     })
+}
+
+/// Refuses `error_norm = "final-rotation"` on a scene without a moving rigid body (its error
+/// would be undefined, not 0).
+fn check_norm_applies(spec: &Spec, scenes: &[Scene]) -> Result<(), ExperimentError> {
+    if spec.error_norm != ErrorNorm::FinalRotation {
+        return Ok(());
+    }
+    if scenes.iter().all(|s| pose::has_moving_rigid(&s.system.layout)) {
+        return Ok(());
+    }
+    Err(ExperimentError::Input(format!(
+        "{}: error_norm: \"final-rotation\" needs a moving rigid body ([[body]]): the scene {} has none (\"final-pose\" or \"final-rms\" measure particles)",
+        spec.label,
+        spec.scene.display()
+    )))
 }
 
 /// Reads `[reference] file`: one number a line (blank lines and `#` comments skipped), the
@@ -209,6 +227,22 @@ fn reference_scene(spec: &Spec, r: &SceneRef, scenes: &[Scene]) -> Result<Scene,
             ));
         }
     }
+    if spec.error_norm.reads_orientations() {
+        let kinds_ref = pose::moving_kinds(&sc.system.layout);
+        if scenes
+            .iter()
+            .any(|s| pose::moving_kinds(&s.system.layout) != kinds_ref)
+        {
+            return Err(bad(
+                "reference.scene",
+                format!(
+                    "the norm \"{}\" pairs the moving particles and rigid bodies in order: the reference scene {file} does not have the same kinds in the same order as the experiment's scene {}",
+                    spec.error_norm.name(),
+                    spec.scene.display()
+                ),
+            ));
+        }
+    }
     Ok(sc)
 }
 
@@ -233,7 +267,7 @@ fn check_reference_budgets(spec: &Spec, rs: &Scene, t_end: f64) -> Result<(), Ex
     };
     for (key, h) in steps {
         let mut cfg = RunConfig::new("", h, t_end);
-        cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+        cfg.trajectory = spec.error_norm.sampled();
         let bad = |e: crate::run::BudgetError| ExperimentError::Input(format!("{}: {key}: {e}", spec.label));
         cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX)
             .map_err(bad)?;
@@ -266,7 +300,7 @@ fn check_budgets(spec: &Spec, scenes: &[Scene], t_end: f64) -> Result<(), Experi
     }
     for (key, h, is_reference) in steps {
         let mut cfg = RunConfig::new("", h, t_end);
-        cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+        cfg.trajectory = spec.error_norm.sampled();
         let bad = |e: crate::run::BudgetError| ExperimentError::Input(format!("{}: {key}: {e}", spec.label));
         cfg.check_limits(0, 0, crate::limits::max_steps(), u64::MAX)
             .map_err(bad)?;

@@ -6,12 +6,15 @@
 //! Against another scene the moving particles of both scenes are paired in order (prepare checks
 //! that their count and dimension agree): the distance at time t is
 //! `sqrt(1/n sum_k |x_k(t) - y_k(t)|^2)` over the n moving particles, x of the run, y of the
-//! reference scene's run.
+//! reference scene's run. The pose norms (`final-pose`, `max-sampled-pose`, `final-rotation`,
+//! [`super::pose`]) pair the moving bodies in the same way (prepare checks their kinds agree) and
+//! take each body's radius of gyration from the run's scene.
 
 use super::super::data::MoreErrors;
 use super::super::spec::{ErrorNorm, Reference, SceneRef, Spec};
 use super::closed::ClosedData;
 use super::config::{apply_tolerances, reference_dt, run_config};
+use super::pose::{pose_sums, same_pairs, PoseSums};
 use super::prepare::Prepared;
 use crate::experiment::lookup;
 use crate::run::{simulate, Outcome};
@@ -237,6 +240,21 @@ impl RefSolution {
         }
     }
 
+    /// The pose sums of the run's positions `x` (of scene `sc`) against the reference's `xr`:
+    /// every moving particle and body with its own, or paired in order with another scene's.
+    fn pose(&self, sc: &Scene, x: &[f64], xr: &[f64]) -> PoseSums {
+        let lay = &sc.system.layout;
+        let pairs: Vec<(usize, usize)> = match self {
+            RefSolution::Scene { moving, .. } => same_pairs(lay)
+                .into_iter()
+                .zip(moving)
+                .map(|((b, _), &ob)| (b, ob))
+                .collect(),
+            _ => same_pairs(lay),
+        };
+        pose_sums(lay, &sc.system.mass, x, xr, &pairs)
+    }
+
     fn final_energy(&self, sc: &Scene, t_end: f64) -> Option<f64> {
         match self {
             RefSolution::Missing(_) => None,
@@ -268,6 +286,23 @@ impl RefSolution {
                     worst = worst.max(self.distance(sc, frame(&o.record.x, nx, r), &xr));
                 }
                 Some(worst)
+            }
+            ErrorNorm::FinalPose => {
+                let xr = self.positions_at(sc, t_end)?;
+                Some(self.pose(sc, &o.state.x, &xr).pose())
+            }
+            ErrorNorm::MaxSampledPose => {
+                let nx = sc.state.x.len();
+                let mut worst: f64 = 0.0;
+                for (r, &t) in o.record.times.iter().enumerate() {
+                    let xr = self.positions_at(sc, t)?;
+                    worst = worst.max(self.pose(sc, frame(&o.record.x, nx, r), &xr).pose());
+                }
+                Some(worst)
+            }
+            ErrorNorm::FinalRotation => {
+                let xr = self.positions_at(sc, t_end)?;
+                self.pose(sc, &o.state.x, &xr).rotation()
             }
             ErrorNorm::Energy => Some((o.summary.energy.final_ - self.final_energy(sc, t_end)?).abs()),
             ErrorNorm::Phase => match self {
@@ -396,7 +431,7 @@ fn reference_run(
         }
         Tol::Level(level) => apply_tolerances(&mut cfg.opts, level),
     }
-    cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+    cfg.trajectory = spec.error_norm.sampled();
     cfg.every = if cfg.trajectory { 1 } else { cfg.n_steps() };
     let o = simulate(&sc.system, sc.state.clone(), &cfg);
     if lookup::completed(&o) {

@@ -2,7 +2,7 @@
 //! measured against its combination's reference, and the stability tasks; results in index order.
 
 use super::super::data::{EnergySeries, ResultRow, StabRow};
-use super::super::spec::{render_value, ErrorNorm, Reference, Spec};
+use super::super::spec::{render_value, Reference, Spec};
 use super::config::{apply_tolerances, every_for, run_config};
 use super::prepare::Prepared;
 use super::progress::TaskProgress;
@@ -158,7 +158,7 @@ fn config_of(spec: &Spec, prep: &Prepared, i: usize) -> crate::run::RunConfig {
     let level = spec.level_of(i);
     let mut cfg = run_config(spec, sc, &spec.integrators[ii], level.dt, prep.t_end);
     apply_tolerances(&mut cfg.opts, level.tol);
-    cfg.trajectory = spec.error_norm == ErrorNorm::MaxSampled;
+    cfg.trajectory = spec.error_norm.sampled();
     let n = cfg.n_steps();
     cfg.every = if spec.records_energy(i) || cfg.trajectory {
         every_for(spec, n)
