@@ -14,6 +14,7 @@ mod common;
 
 use stiffbench::integrate::IntegratorKind;
 use stiffbench::model::Stiffness;
+use stiffbench::rigid::free_top::flip_period;
 use stiffbench::run::{simulate, Outcome, RunConfig};
 use stiffbench::scene::Scene;
 use stiffbench::state::BodyKind;
@@ -61,33 +62,6 @@ fn euler_reference(times: &[f64], h: f64) -> Vec<[f64; 3]> {
         out.push(w);
     }
     out
-}
-
-/// The complete elliptic integral of the first kind `K(k)` by the arithmetic-geometric mean.
-fn elliptic_k(k: f64) -> f64 {
-    let (mut a, mut b) = (1.0, (1.0 - k * k).sqrt());
-    for _ in 0..40 {
-        let (an, bn) = (0.5 * (a + b), (a * b).sqrt());
-        a = an;
-        b = bn;
-    }
-    std::f64::consts::PI / (2.0 * a)
-}
-
-/// The period of `Omega(t)` of a free top with principal moments `j` from `w` (Landau & Lifshitz
-/// section 37: `T = 4 K(k) / lambda`).
-fn flip_period(j: [f64; 3], w: [f64; 3]) -> f64 {
-    let mut p: Vec<(f64, f64)> = (0..3).map(|i| (j[i], w[i])).collect();
-    p.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let e2: f64 = p.iter().map(|(i, w)| i * w * w).sum();
-    let m2: f64 = p.iter().map(|(i, w)| (i * w).powi(2)).sum();
-    let (mut i1, i2, mut i3) = (p[0].0, p[1].0, p[2].0);
-    if m2 < e2 * i2 {
-        std::mem::swap(&mut i1, &mut i3);
-    }
-    let lambda = ((i3 - i2) * (m2 - e2 * i1) / (i1 * i2 * i3)).sqrt();
-    let k2 = (i2 - i1) * (e2 * i3 - m2) / ((i3 - i2) * (m2 - e2 * i1));
-    4.0 * elliptic_k(k2.sqrt()) / lambda
 }
 
 fn body_omega(o: &Outcome, sc: &Scene, r: usize) -> [f64; 3] {

@@ -13,6 +13,7 @@
 //! - [`joint`]: joints (ball, hinge, fixed) and rods on body points, as hard rows or a penalty;
 //! - [`impulse`]: the course's particle-body collision impulse (the contact rows of
 //!   `crate::contact::body` give the same impulse; tests/rigid_contact.rs compares them);
+//! - [`free_top`]: the torque-free top's flip period from Jacobi's elliptic solution (a closed form);
 //! - [`collider`]: what a body's shape offers to contacts (points, pose, the tangent nudge).
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
@@ -20,6 +21,7 @@
 
 pub mod collider;
 pub mod drag;
+pub mod free_top;
 pub mod gravity;
 pub mod gyroscopic;
 pub mod impulse;
