@@ -357,3 +357,40 @@ fn the_pose_norms_are_refused_where_they_cannot_apply() {
     let (a, b) = (run("final-pose"), run("final-rms"));
     assert!(a > 1e-3 && a == b, "{a} {b}");
 }
+
+/// A 2D body: the angle difference wraps, and the pose distance is `sqrt(J/m) theta` with the
+/// course's rectangle moment `J = 1/3 m (l^2 + w^2)` (half-lengths l, w).
+#[test]
+fn a_planar_body_turned_past_a_full_turn_has_the_wrapped_pose_error() {
+    let sc = common::load_scene(
+        "dim = 2\n[[body]]\nshape = \"rectangle\"\nsize = [0.4, 0.2]\nmass = 2.0\nx = [1.0, 0.5]\n",
+    );
+    let lay = &sc.system.layout;
+    let rg = gyration_radius(lay, &sc.system.mass, 0);
+    let want = ((0.2f64 * 0.2 + 0.1 * 0.1) / 3.0).sqrt();
+    assert!((rg - want).abs() < 1e-12, "{rg} against {want}");
+    let x0 = sc.state.x.clone();
+    let o = lay.x_offset(0);
+    for (turn, theta) in [
+        (0.3, 0.3),
+        (2.0 * std::f64::consts::PI + 0.3, 0.3),
+        (-4.0, 2.0 * std::f64::consts::PI - 4.0),
+    ] {
+        let mut x = x0.clone();
+        x[o + 2] += turn;
+        x[o + 1] += 0.05;
+        let s = pose_sums(lay, &sc.system.mass, &x, &x0, &same_pairs(lay));
+        assert_eq!((s.n, s.n_bodies), (1, 1));
+        assert!(
+            (s.rotation().unwrap() - theta).abs() < 1e-12,
+            "{turn}: {:?}",
+            s.rotation()
+        );
+        let pose = (0.05f64 * 0.05 + (rg * theta).powi(2)).sqrt();
+        assert!(
+            (s.pose() - pose).abs() < 1e-12,
+            "{turn}: {} against {pose}",
+            s.pose()
+        );
+    }
+}
