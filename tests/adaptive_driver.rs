@@ -124,14 +124,15 @@ fn a_state_changed_between_steps_restarts_the_method() {
     }
 }
 
-/// A scene found by tests/prop_scenes.rs on which radau5's step size collapses to ~1e-9 s (a rod
-/// pendulum beside a pinned stiff cloth, under kkt): the driver's attempt bound ends the step as
-/// a step-size underflow, with its reason, instead of running ~1e6 steps per output step.
-/// Either outcome that ends is accepted (a fixed radau5 would complete); a hang is not.
-#[test]
-fn a_collapsed_step_size_ends_as_data_not_a_hang() {
-    use stiffbench::run::{simulate, RunConfig};
-    let text = r#"
+/// The scene tests/prop_scenes.rs found on which radau5's step size collapsed to ~1e-9 s (a rod
+/// pendulum beside a pinned stiff cloth, under kkt): the rod's start had 0.696 m/s along the rod
+/// (`J v != 0`), which the index-2 stages can only meet by a velocity jump inside the first step
+/// (multipliers growing as `1/h`, no step size passing the error test). radau5's reset now makes
+/// the velocities consistent (the mass-metric projection onto `J v = 0`): the pair completes in
+/// 35 accepted steps and 2 rejections (measured), the rod alone in 67 and 4 (it took 221 and 12
+/// before), the rod's velocity along the rod is 0 after the run, and the energy falls by the
+/// impulse's `1/2 m (v.n)^2` = 1.3399 J (and the gravity work over 2.7 ms).
+const ROD_BESIDE_CLOTH: &str = r#"
 dim = 3
 gravity = [-3.070465186549373, -2.8966321928366, 6.120311097430217]
 [integrator]
@@ -145,6 +146,9 @@ v = [-0.7403568764064199, 0.9018280672726684, -0.2643451867448412]
 kind = "distance"
 a = 0
 anchor = [0.27182251078676134, -0.19029766593840905, 0.2916999949122725]
+"#;
+
+const PINNED_CLOTH: &str = r#"
 [[cloth]]
 width = 0.5
 height = 0.5
@@ -155,19 +159,86 @@ origin = [2.0, 2.0, 2.0]
 pin = ["top-left"]
 structural = { ks = 76672.81531462698, kd = 0.3487516044364772 }
 "#;
-    let sc = stiffbench::scene::load_str(text, "collapse.toml", &[]).unwrap();
+
+#[test]
+fn radau5_completes_the_rod_beside_the_stiff_cloth() {
+    use stiffbench::run::{simulate, RunConfig, RunStatus};
     let dt = 0.0013568980643435095;
-    let mut cfg = RunConfig::new("radau5", dt, 2.0 * dt);
+    for (text, most) in [
+        (format!("{ROD_BESIDE_CLOTH}{PINNED_CLOTH}"), 60),
+        (ROD_BESIDE_CLOTH.to_string(), 100),
+    ] {
+        let sc = stiffbench::scene::load_str(&text, "collapse.toml", &[]).unwrap();
+        let mut cfg = RunConfig::new("radau5", dt, 2.0 * dt);
+        cfg.trajectory = false;
+        let out = simulate(&sc.system, sc.state.clone(), &cfg);
+        let s = &out.summary;
+        eprintln!(
+            "radau5: {:?} in {} accepted, {} rejected steps",
+            s.status, s.stats.accepted_steps, s.stats.rejected_steps
+        );
+        assert_eq!(s.status, RunStatus::Completed, "{:?}", s.reason);
+        assert!(s.stats.accepted_steps < most, "{} steps", s.stats.accepted_steps);
+        // the rod's particle moves across its rod only
+        let (x, v) = (&out.state.x[..3], &out.state.v[..3]);
+        let a = [0.27182251078676134, -0.19029766593840905, 0.2916999949122725];
+        let d: Vec<f64> = (0..3).map(|k| x[k] - a[k]).collect();
+        let l = d.iter().map(|e| e * e).sum::<f64>().sqrt();
+        let vn = (0..3).map(|k| v[k] * d[k]).sum::<f64>() / l;
+        assert!(vn.abs() < 1e-6, "velocity along the rod {vn:e}");
+        assert!((l - 0.9201060777593886).abs() < 1e-6, "rod length {l}");
+        // the kinetic energy the projection took: 1/2 m (v.n)^2 at the start
+        let (m, vn0) = (5.535179574421332, 0.6958218771222491);
+        let lost = s.energy.initial - s.energy.final_;
+        assert!(
+            (lost - 0.5 * m * vn0 * vn0).abs() < 0.01,
+            "energy lost {lost} against the impulse's {}",
+            0.5 * m * vn0 * vn0
+        );
+    }
+}
+
+/// The driver's attempt bound ([`MAX_ATTEMPTS_PER_STEP`]) ends an output step whose accepted
+/// steps stay far below it as a step-size underflow, with its reason, instead of running for
+/// hours: an undamped 1e8 N/m spring on 1 kg (period 0.63 ms) under radau5 at rtol = atol =
+/// 1e-10 and one output step of 50 s would need ~1e7 steps (measured: the bound ends it after
+/// 99740 accepted and 260 rejected steps at h = 1.2e-6 s). (The scene of the rod beside the
+/// stiff cloth, which collapsed to 1e-9 s and first tested this bound, completes since radau5's
+/// consistent reset: `radau5_completes_the_rod_beside_the_stiff_cloth`.)
+#[test]
+fn a_collapsed_step_size_ends_as_data_not_a_hang() {
+    use stiffbench::run::{simulate, RunConfig};
+    let text = r#"
+dim = 2
+gravity = [0.0, 0.0]
+[integrator]
+dt = 50.0
+t_end = 50.0
+[[particle]]
+x = [1.01, 0.0]
+mass = 1.0
+[[spring]]
+a = 0
+anchor = [0.0, 0.0]
+ks = 1e8
+kd = 0.0
+rest = 1.0
+"#;
+    let sc = stiffbench::scene::load_str(text, "collapse.toml", &[]).unwrap();
+    let mut cfg = RunConfig::new("radau5", 50.0, 50.0);
+    cfg.opts.rtol = 1e-10;
+    cfg.opts.atol = 1e-10;
     cfg.trajectory = false;
     let out = simulate(&sc.system, sc.state.clone(), &cfg);
     let s = &out.summary;
     let attempts = s.stats.accepted_steps + s.stats.rejected_steps;
+    let max = stiffbench::integrate::adaptive::driver::MAX_ATTEMPTS_PER_STEP;
+    assert!(attempts <= 2 * max + 2, "{attempts} attempts");
     assert!(
-        attempts <= 2 * stiffbench::integrate::adaptive::driver::MAX_ATTEMPTS_PER_STEP + 2,
-        "{attempts} attempts"
+        attempts >= max / 2,
+        "{attempts} attempts: the bound was not what ended it"
     );
-    if s.status != stiffbench::run::RunStatus::Completed {
-        let reason = s.reason.as_deref().unwrap_or("");
-        assert!(reason.contains("step size underflow"), "{:?}: {reason}", s.status);
-    }
+    assert_eq!(s.status, stiffbench::run::RunStatus::Diverged);
+    let reason = s.reason.as_deref().unwrap_or("");
+    assert!(reason.contains("step size underflow"), "{:?}: {reason}", s.status);
 }

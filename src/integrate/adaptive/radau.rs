@@ -621,6 +621,22 @@ impl Radau5 {
         sys.mass.solve(&self.fb, &mut out[n..2 * n]);
     }
 
+    /// The velocities of a reset made consistent with the rows, `J(x) v = 0` (the mass-metric
+    /// projection `v <- v - W J^T (J W J^T)^-1 J v`, an inelastic impulse along the rows). The
+    /// stages solve the index-2 DAE, whose solution has `J v = 0` from `t0` on: from an
+    /// inconsistent start its velocity must jump within the first step, the multipliers grow as
+    /// `1/h` and no step size meets the error test (a rod pendulum started with 0.7 m/s along
+    /// its rod: 221 steps and 12 rejections for two output steps alone, and beside a pinned
+    /// stiff cloth a step collapsing to 1e-9 s). The projection is that jump's limit `h -> 0`;
+    /// a state already consistent is left as it is (to round-off).
+    fn consistent_velocities(&mut self, sys: &System) {
+        let n = self.n;
+        let Some(mult) = &mut self.mult else { return };
+        let (x, v) = (&self.x[..], &mut self.y[n..2 * n]);
+        // a failed solve (degenerate rows) leaves the velocities as they were
+        let _ = mult.project_velocity(&sys.constraints, &sys.mass.inv_m, x, v);
+    }
+
     /// The multipliers of a reset: the acceleration-level ones at the current point (Witkin's
     /// `J W J^T lambda = -Jdot v - J W f`), so that `F(t0, y0)` of the first error estimate is the
     /// constrained motion's (zero when that solve fails: the stages do not depend on them).
@@ -773,6 +789,23 @@ impl Radau5 {
             stats.newton_iterations += 1;
             self.n_iter = k + 1;
             let norm = self.increment(sys, h, tol, stats)?;
+            // an increment a thousandth of Newton's tolerance has converged whatever the rate
+            // (at round-off the ratio of two increments is noise: a hinged body at rest gave
+            // 6e-19 after 4e-19, a "divergence")
+            if norm <= 1e-3 * newton_tol {
+                for i in 0..3 {
+                    for (w, d) in self.w[i].iter_mut().zip(&self.dw[i]) {
+                        *w += d;
+                    }
+                }
+                for i in 0..3 {
+                    for j in 0..self.y.len() {
+                        self.z[i][j] =
+                            T[i][0] * self.w[0][j] + T[i][1] * self.w[1][j] + T[i][2] * self.w[2][j];
+                    }
+                }
+                return Ok(());
+            }
             let rate = old.map(|o| norm / o);
             if let Some(r) = rate {
                 self.rate = r;
@@ -868,6 +901,7 @@ impl AdaptiveMethod for Radau5 {
         self.x.copy_from_slice(x);
         chart::to_chart(&sys.layout, x, &mut self.y[..n]);
         self.y[n..2 * n].copy_from_slice(v);
+        self.consistent_velocities(sys);
         self.consistent_multipliers(sys, t);
         self.f0_valid = false;
         self.have_dense = false;
