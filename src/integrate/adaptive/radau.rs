@@ -765,6 +765,20 @@ impl Radau5 {
         }
     }
 
+    /// `W += dW`, and the stage increments `Z = T W`.
+    fn add_increment(&mut self) {
+        for i in 0..3 {
+            for (w, d) in self.w[i].iter_mut().zip(&self.dw[i]) {
+                *w += d;
+            }
+        }
+        for i in 0..3 {
+            for j in 0..self.y.len() {
+                self.z[i][j] = T[i][0] * self.w[0][j] + T[i][1] * self.w[1][j] + T[i][2] * self.w[2][j];
+            }
+        }
+    }
+
     /// The simplified Newton iteration on the collocation system (scipy's
     /// `solve_collocation_system`); leaves the stage increments in `z`.
     fn newton(
@@ -789,43 +803,27 @@ impl Radau5 {
             stats.newton_iterations += 1;
             self.n_iter = k + 1;
             let norm = self.increment(sys, h, tol, stats)?;
-            // an increment a thousandth of Newton's tolerance has converged whatever the rate
-            // (at round-off the ratio of two increments is noise: a hinged body at rest gave
-            // 6e-19 after 4e-19, a "divergence")
-            if norm <= 1e-3 * newton_tol {
-                for i in 0..3 {
-                    for (w, d) in self.w[i].iter_mut().zip(&self.dw[i]) {
-                        *w += d;
-                    }
-                }
-                for i in 0..3 {
-                    for j in 0..self.y.len() {
-                        self.z[i][j] =
-                            T[i][0] * self.w[0][j] + T[i][1] * self.w[1][j] + T[i][2] * self.w[2][j];
-                    }
-                }
-                return Ok(());
-            }
             let rate = old.map(|o| norm / o);
             if let Some(r) = rate {
                 self.rate = r;
-                if r >= 1.0 || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * norm > newton_tol {
+                let diverging =
+                    r >= 1.0 || r.powi((NEWTON_MAXITER - k) as i32) / (1.0 - r) * norm > newton_tol;
+                // an increment a thousandth of Newton's tolerance has converged whatever the
+                // rate: at round-off the ratio of two increments is noise (a hinged body at rest
+                // gave 6e-19 after 4e-19 of the tolerance, a "divergence" at every step)
+                if diverging && norm <= 1e-3 * newton_tol {
+                    self.rate = 0.0;
+                    self.add_increment();
+                    return Ok(());
+                }
+                if diverging {
                     return Err(StepError::NewtonNotConverged {
                         iterations: k + 1,
                         residual: norm,
                     });
                 }
             }
-            for i in 0..3 {
-                for (w, d) in self.w[i].iter_mut().zip(&self.dw[i]) {
-                    *w += d;
-                }
-            }
-            for i in 0..3 {
-                for j in 0..self.y.len() {
-                    self.z[i][j] = T[i][0] * self.w[0][j] + T[i][1] * self.w[1][j] + T[i][2] * self.w[2][j];
-                }
-            }
+            self.add_increment();
             if norm == 0.0 || rate.is_some_and(|r| r / (1.0 - r) * norm < newton_tol) {
                 return Ok(());
             }
