@@ -5,7 +5,8 @@
 //!   one-parameter subgroup: the scene where a chart would show);
 //! - the hinged bar of `experiments/scenes/hinged-bar.toml` (one rotation axis: rotations commute,
 //!   so the chart cannot matter there; a control);
-//! and radau5 on a hinged body at rest (a Newton increment at round-off is converged).
+//! and radau5 on a hinged body at rest (a Newton increment at round-off is converged), and
+//! bdf2's energy law on the free top (its history kept across steps whose times differ by an ulp).
 
 mod common;
 
@@ -175,4 +176,34 @@ fn radau5_keeps_a_hinged_body_at_rest() {
     let vmax = o.state.v.iter().fold(0.0f64, |m, a| m.max(a.abs()));
     let dz = (o.state.x[2] + 0.5).abs();
     assert!(vmax < 1e-9 && dz < 1e-9, "moved: |v| {vmax:e}, z off by {dz:e}");
+}
+
+/// bdf2 on the free top of `experiments/scenes/rigid-top.toml` over 30 s (three flips): the
+/// energy error falls as the step halves, as order 2 asks (measured -9.85e-5, -2.39e-5, -5.89e-6
+/// of E(0) at 0.005, 0.0025, 0.00125 s: ratios 4.12, 4.06). Before, the history was dropped
+/// whenever the run's step `t0 + (i + 1) dt - t` differed from the last by more than 1e-12 of it
+/// (ulps of t past 16 s at 0.0025 s), and each such step restarted with backward Euler:
+/// -9.9e-5 at 0.005 s, -2.2e-2 at 0.0025 s, -1.7e-2 at 0.00125 s.
+#[test]
+fn bdf2_energy_error_on_the_free_top_is_second_order() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/experiments/scenes/rigid-top.toml"
+    ))
+    .unwrap();
+    let sc = common::load_scene(&text);
+    let drift = |dt: f64| {
+        let o = run(&sc, "bdf2", dt, 30.0, |_| {});
+        (o.summary.energy.final_ - o.summary.energy.initial) / o.summary.energy.initial
+    };
+    let d: Vec<f64> = [0.005, 0.0025, 0.00125].iter().map(|&h| drift(h)).collect();
+    eprintln!("bdf2 free top relative energy error at 0.005, 0.0025, 0.00125 s: {d:?}");
+    for w in d.windows(2) {
+        let ratio = w[0] / w[1];
+        assert!(
+            ratio > 3.0 && ratio < 5.5,
+            "energy error ratio {ratio} as the step halves: {d:?}"
+        );
+    }
+    assert!(d[0].abs() < 2e-4, "{d:?}");
 }

@@ -276,7 +276,14 @@ impl Implicit {
             ImplicitScheme::Linearized => self.linearized(sys, s, h, stats)?,
             ImplicitScheme::Midpoint => self.midpoint(sys, s, h, stats)?,
             ImplicitScheme::Bdf2 => {
-                let usable = matches!(self.history, Some((t, hp)) if t == s.t && (hp - h).abs() <= 1e-12 * h);
+                // the history is this step's when it ended at this step's start with the same step,
+                // both to round-off: the run's `h = t0 + (i + 1) dt - t` varies by ulps of `t`, at
+                // t = 30 s 1.4e-12 of a 0.0025 s step; a bound of 1e-12 h restarted BDF2 with a
+                // backward Euler step at steps past t = 16 s (0.0025 s) or 8 s (0.00125 s), where
+                // the ulp exceeds it: the free top lost 2.2 % of its energy over 30 s at 0.0025 s,
+                // 9.9e-5 at 0.005 s. 1e-9 h is far above the ulps, far below a real change of step.
+                let usable = matches!(self.history, Some((t, hp))
+                    if (t - s.t).abs() <= 1e-9 * h && (hp - h).abs() <= 1e-9 * h);
                 self.bdf2_weight = 2.0 / 3.0;
                 // remember the state this step starts from
                 self.xb.copy_from_slice(&s.x);
