@@ -68,6 +68,8 @@ pub enum BodySource {
     Pair(Ball, usize),
     /// hinge limit `i` (`body_limit.rs`), its upper side (`true`) or lower
     HingeLimit(usize, bool),
+    /// the boxes of colliders `i < j`, one point of their manifold (`box_pair.rs`)
+    BoxBox(usize, usize, crate::rigid::box_box::BoxFeature),
 }
 
 /// One contact row over the velocity coordinates of at most two bodies.
@@ -259,6 +261,7 @@ impl ContactSet {
             BodySource::Obstacle(o, c, k) => self.obstacle_row(layout, o, c, k, x, v),
             BodySource::Pair(ball, c) => self.pair_row(layout, ball, c, x, v),
             BodySource::HingeLimit(i, upper) => self.bodies.hinge_limits[i].row(layout, src, upper, x),
+            BodySource::BoxBox(i, j, f) => self.box_box_row(layout, (i, j), f, x, v),
         }
     }
 

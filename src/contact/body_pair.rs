@@ -105,14 +105,29 @@ impl ContactSet {
         BodyRow::of_points(layout, src, a, Some(b), &n, phi, coef, x, v)
     }
 
-    /// The pair rows below `margin`: round bodies against round bodies and cuboids, and free
-    /// particles against both (every pair, no broad phase).
+    /// The pair rows below `margin`: round bodies against round bodies and cuboids, free
+    /// particles against both, and boxes against boxes, among the broad phase's candidates
+    /// (`pair_search.rs`).
     pub(super) fn pair_active(
         &self,
         layout: &Layout,
         x: &[f64],
         v: &[f64],
         margin: f64,
+        out: &mut Vec<BodyRow>,
+    ) {
+        let near = self.pair_candidates(layout, x, margin, true);
+        self.pair_rows(layout, x, v, margin, &near, out);
+    }
+
+    /// The pair rows below `margin` among the candidate pairs `near`, appended to `out`.
+    pub fn pair_rows(
+        &self,
+        layout: &Layout,
+        x: &[f64],
+        v: &[f64],
+        margin: f64,
+        near: &super::pair_search::Near,
         out: &mut Vec<BodyRow>,
     ) {
         let cols = &self.bodies.colliders;
@@ -126,7 +141,8 @@ impl ContactSet {
             if !matches!(ci, Collider::Round(_)) {
                 continue;
             }
-            for (j, &(bj, cj)) in cols.iter().enumerate() {
+            for &j in near.of(i).iter().filter(|&&j| j < cols.len()) {
+                let (bj, cj) = cols[j];
                 let takes = match cj {
                     Collider::Round(_) => j > i,
                     Collider::Cuboid(_) => true,
@@ -137,14 +153,14 @@ impl ContactSet {
                 }
             }
         }
-        let on = crate::particles::ActiveView::of(self.activity.as_deref());
-        let np = super::row::n_particles(layout);
-        for p in (0..np).filter(|&p| !layout.is_fixed(p) && on.on(p)) {
-            for (j, &(_, cj)) in cols.iter().enumerate() {
+        for (q, &p) in near.particles.iter().enumerate() {
+            for &j in near.of(near.nc + q) {
+                let (_, cj) = cols[j];
                 if !matches!(cj, Collider::Cylinder(..)) {
                     push(Ball::Particle(p), j, out);
                 }
             }
         }
+        self.box_pairs_active(layout, x, v, margin, near, out);
     }
 }

@@ -31,6 +31,8 @@
 //!   ball-cuboid pairs (particles as balls of radius 0); `body_qp.rs` the QP over them (it runs
 //!   instead of `qp.rs`'s when there are body contacts), `body_simple.rs` the course's impulse;
 //! - `body_limit.rs`: hinge angle limits as rows of the body QP;
+//! - `box_pair.rs`: box-box rows (the manifold of `crate::rigid::box_box`); `pair_search.rs`:
+//!   the candidate pairs by the broad phase (`crate::rigid::broad_phase`);
 //! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
 //!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
@@ -43,8 +45,10 @@ pub mod body_limit;
 pub mod body_pair;
 pub mod body_qp;
 pub mod body_simple;
+pub mod box_pair;
 pub mod limit;
 pub mod obstacle;
+pub mod pair_search;
 pub mod qp;
 pub mod row;
 pub mod simple;

@@ -13,11 +13,15 @@
 //! - [`joint`]: joints (ball, hinge, fixed) and rods on body points, as hard rows or a penalty;
 //! - [`impulse`]: the course's particle-body collision impulse (the contact rows of
 //!   `crate::contact::body` give the same impulse; tests/rigid_contact.rs compares them);
-//! - [`collider`]: what a body's shape offers to contacts (points, pose, the tangent nudge).
+//! - [`collider`]: what a body's shape offers to contacts (points, pose, the tangent nudge);
+//! - [`box_box`]: the separating-axis test and contact manifold of two boxes;
+//! - [`broad_phase`]: bounding boxes and sweep and prune for the body pairs.
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
 //! it, and the rotation from its principal axes to its shape's frame).
 
+pub mod box_box;
+pub mod broad_phase;
 pub mod collider;
 pub mod drag;
 pub mod gravity;
