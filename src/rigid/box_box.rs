@@ -13,9 +13,11 @@
 //! difference, whose face normals are exactly these axes: the least overlap over the 15 axes is
 //! the penetration depth (the least translation that separates the boxes), and its axis the
 //! normal. The normal is oriented from `a` to `b` (`n.d >= 0`). For stability the choice is biased
-//! to faces: `b`'s face over `a`'s only when its overlap is smaller by more than
-//! `tol = 1e-3 min(h)`, and an edge axis over the best face only when smaller by more than
-//! `0.05 |overlap_face| + tol` (Box2D and ODE bias the same way).
+//! to faces: `b`'s face over `a`'s only when its overlap is smaller by more than `1e-3 min(h)`,
+//! and an edge axis over the best face only when smaller by more than
+//! `0.05 |overlap_face| + 1e-9 min(h)` (Box2D and ODE bias the same way). When no point of the
+//! chosen axis's manifold is below `margin` (a face preferred over an edge contact: the incident
+//! points fall outside the reference face), the next axis by overlap gives the manifold.
 //!
 //! **Manifold** of a face axis: the reference face (of the box `r` whose axis won, normal `n`
 //! from `r` to the incident box `i`) and the incident face (the face of `i` most anti-parallel
@@ -228,14 +230,31 @@ pub fn min_overlap(a: &Obb, b: &Obb) -> Sat {
 
 /// The separating-axis test with the bias to faces (module doc).
 pub fn separating_axis(a: &Obb, b: &Obb) -> Sat {
+    candidates(a, b)[0].expect("face axes")
+}
+
+/// The axes in the order of preference: the biased choice, then the others of the best face of
+/// `a`, of `b` and the best edge, by increasing overlap.
+fn candidates(a: &Obb, b: &Obb) -> [Option<Sat>; 3] {
     let hmin = a.h.iter().chain(&b.h).fold(f64::MAX, |m, &h| m.min(h));
-    let tol = 1e-3 * hmin;
     let fa = least(a, b, 0..3).expect("face axes");
     let fb = least(a, b, 3..6).expect("face axes");
-    let face = if fb.overlap < fa.overlap - tol { fb } else { fa };
+    let (face, other) = if fb.overlap < fa.overlap - 1e-3 * hmin {
+        (fb, fa)
+    } else {
+        (fa, fb)
+    };
     match least(a, b, 6..15) {
-        Some(e) if e.overlap < face.overlap - (0.05 * face.overlap.abs() + tol) => e,
-        _ => face,
+        Some(e) if e.overlap < face.overlap - (0.05 * face.overlap.abs() + 1e-9 * hmin) => {
+            let (p, q) = if face.overlap <= other.overlap {
+                (face, other)
+            } else {
+                (other, face)
+            };
+            [Some(e), Some(p), Some(q)]
+        }
+        Some(e) if e.overlap < other.overlap => [Some(face), Some(e), Some(other)],
+        e => [Some(face), Some(other), e],
     }
 }
 
@@ -340,10 +359,22 @@ fn edge_point(a: &Obb, b: &Obb, ea: u8, eb: u8) -> BoxPoint {
 /// The points of the contact between `a` and `b` whose gap is below `margin`, written to `out`;
 /// returns how many (none when an axis separates the boxes by more than `margin`).
 pub fn manifold(a: &Obb, b: &Obb, margin: f64, out: &mut [BoxFeature; MAX_MANIFOLD]) -> usize {
-    let sat = separating_axis(a, b);
-    if sat.overlap < -margin {
+    if min_overlap(a, b).overlap < -margin {
         return 0;
     }
+    // the preferred axis; when its points all lie above `margin` (a face chosen by the bias over
+    // an edge contact, whose incident points fall outside the reference face), the next
+    for sat in candidates(a, b).into_iter().flatten() {
+        let n = manifold_on(a, b, &sat, margin, out);
+        if n > 0 {
+            return n;
+        }
+    }
+    0
+}
+
+/// The manifold of the axis `sat`.
+fn manifold_on(a: &Obb, b: &Obb, sat: &Sat, margin: f64, out: &mut [BoxFeature; MAX_MANIFOLD]) -> usize {
     if sat.axis >= 6 {
         let n = V::from(sat.normal);
         let (i, j) = ((sat.axis - 6) / 3, (sat.axis - 6) % 3);
