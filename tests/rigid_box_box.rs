@@ -428,8 +428,8 @@ fn momenta(sc: &Scene, s: &State) -> (V, V) {
     (p, l)
 }
 
-/// One contact resolution of `sc` (no step) by `method`.
-fn resolve_once(sc: &mut Scene, method: &str) {
+/// One contact resolution of `sc` (no step) by `method`, `w` the friction's position weight.
+fn resolve_once(sc: &mut Scene, method: &str, w: f64) {
     let (x0, v0) = (sc.state.x.clone(), sc.state.v.clone());
     let sys = &sc.system;
     let s = &mut sc.state;
@@ -443,7 +443,7 @@ fn resolve_once(sc: &mut Scene, method: &str) {
             &mut s.x,
             &mut s.v,
             1e-3,
-            1.0,
+            w,
         )
         .expect("the QP solves");
     } else {
@@ -474,7 +474,7 @@ fn a_box_dropped_face_down_on_a_resting_box_keeps_the_momentum() {
             sc.state.x[xo + 2] = 0.2 - 1e-12;
             sc.state.v[vo + 2] = -1.0;
             let (p0, l0) = momenta(&sc, &sc.state);
-            resolve_once(&mut sc, method);
+            resolve_once(&mut sc, method, 1.0);
             let (p1, l1) = momenta(&sc, &sc.state);
             let label = format!("{method} e = {e}");
             assert!((p1 - p0).norm() < 1e-12, "{label}: momentum {p0} -> {p1}");
@@ -578,17 +578,12 @@ fn kinetic_energy_never_rises_and_momentum_is_kept_in_random_box_impacts() {
         }
         let before = sc.system.mass.kinetic(&sc.state.v);
         let (p0, l0) = momenta(&sc, &sc.state);
-        let (x0, v0) = (sc.state.x.clone(), sc.state.v.clone());
-        resolve_once(&mut sc, method);
+        let v0 = sc.state.v.clone();
+        resolve_once(&mut sc, method, 0.0);
         let after = sc.system.mass.kinetic(&sc.state.v);
-        // at the positions of the impact (the friction's position move and the push-out moved
-        // the boxes after it)
-        let at_impact = State {
-            t: 0.0,
-            x: x0,
-            v: sc.state.v.clone(),
-        };
-        let (p1, l1) = momenta(&sc, &at_impact);
+        // at the positions of the impact: after the push-out, with no friction position move
+        // (`w = 0`), which would turn the boxes after it
+        let (p1, l1) = momenta(&sc, &sc.state);
         let label = format!("trial {trial} {method} e = {e} mu = {mu}");
         assert!(sc.state.v != v0, "{label}: no contact");
         assert!(after <= before * (1.0 + 1e-9), "{label}: {before} -> {after}");

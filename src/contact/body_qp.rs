@@ -41,6 +41,7 @@ pub struct BodyQp {
     lambda: Vec<f64>,
     var_of: Vec<usize>,
     dofs: Vec<usize>,
+    fresh: Vec<BodyRow>,
 }
 
 /// One solve's result: the unknowns' velocities and the friction cones' tangential duals.
@@ -75,6 +76,9 @@ impl BodyQp {
         if !self.rows.is_empty() {
             if !joints {
                 set.body_push_out(layout, mass, &self.rows, x, v, 100);
+                if self.join_pushed_in(set, layout, x, v, margin) {
+                    set.body_push_out(layout, mass, &self.rows, x, v, 100);
+                }
             }
             for i in 0..self.rows.len() {
                 self.rows[i] = set.body_row(layout, self.rows[i].source, x, v);
@@ -113,6 +117,28 @@ impl BodyQp {
             v[g] = sol.v[i];
         }
         Ok(stats)
+    }
+
+    /// Adds the body rows the push-out moved into penetration (a box pushed up at two corners
+    /// tilts onto the others; a box pushed out of the one above it into the plane): without
+    /// them, a stack rocked from one pair of corners to the other, 1e-4 m deep, each step.
+    /// Returns whether any were added.
+    fn join_pushed_in(
+        &mut self,
+        set: &ContactSet,
+        layout: &Layout,
+        x: &[f64],
+        v: &[f64],
+        margin: f64,
+    ) -> bool {
+        set.body_active(layout, &[], x, v, margin.min(0.0), &mut self.fresh);
+        let before = self.rows.len();
+        for r in self.fresh.drain(..) {
+            if !self.rows[..before].iter().any(|o| o.source == r.source) {
+                self.rows.push(r);
+            }
+        }
+        self.rows.len() > before
     }
 
     /// The targets, as `qp.rs`'s; returns the number of impacts.
