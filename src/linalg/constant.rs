@@ -7,13 +7,26 @@
 //! `A x = b` by the two triangular solves, in a scratch buffer allocated with the factor, so that
 //! a solve allocates nothing. The number of numeric factorizations is kept
 //! ([`ConstantSpd::factorizations`]), so a caller can show that it factored once.
+//!
+//! The factor is simplicial (one sparse column of `L` per unknown, not dense supernodes): on the
+//! cloth and lattice matrices of projective dynamics (2D and 3D grids, 10^3 to 10^5 unknowns) its
+//! solves were faster than the supernodal factor's, 0.5 to 0.7 times its time with three
+//! right-hand sides (A/B, one process; `nnz(L)` is 0.77 times the supernodal's on the 64 x 64
+//! cloth), and the factor is computed once. [`ConstantSpd::solve3_in_place`] solves three
+//! right-hand sides stored interleaved (`[x, y, z]` per unknown, the coordinates of a particle)
+//! in one pass over `L` and one over `L^T`: the three coordinates of projective dynamics' global
+//! step, each entry of `L` read once for all three. It is this file's own loop over the CSC
+//! arrays of faer's factor (column `j` of `L` holds its diagonal first), in the permuted order,
+//! so the result equals three of faer's scalar solves to rounding (`tests/pbd.rs`).
 
 use super::LinalgError;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymbolicCholeskyRaw, SymmetricOrdering,
 };
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
 use faer::{ColMut, Conj, Par, Side};
 
@@ -23,6 +36,11 @@ pub struct ConstantSpd {
     a: SparseColMat<usize, f64>,
     symbolic: Option<SymbolicCholesky<usize>>,
     l_values: Vec<f64>,
+    /// CSC column starts and row indices of `L` (in the permuted order)
+    l_col: Vec<usize>,
+    l_row: Vec<usize>,
+    /// the permuted three-column right-hand side of [`ConstantSpd::solve3_in_place`]
+    work3: Vec<[f64; 3]>,
     mem: MemBuffer,
     factorizations: usize,
 }
@@ -50,6 +68,9 @@ impl ConstantSpd {
             a,
             symbolic: None,
             l_values: Vec::new(),
+            l_col: Vec::new(),
+            l_row: Vec::new(),
+            work3: Vec::new(),
             mem: MemBuffer::new(StackReq::empty()),
             factorizations: 0,
         })
@@ -77,7 +98,10 @@ impl ConstantSpd {
             self.a.symbolic(),
             Side::Lower,
             SymmetricOrdering::Amd,
-            super::cholesky_params(),
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+                ..Default::default()
+            },
         )
         .map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         let req = StackReq::any_of(&[
@@ -86,6 +110,16 @@ impl ConstantSpd {
         ]);
         self.mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Build(format!("{e:?}")))?;
         self.l_values = vec![0.0; sym.len_val()];
+        let SymbolicCholeskyRaw::Simplicial(simplicial) = sym.raw() else {
+            return Err(LinalgError::Build("faer returned a supernodal factor".into()));
+        };
+        let l = simplicial.factor();
+        self.l_col = l.col_ptr().to_vec();
+        self.l_row = l.row_idx().to_vec();
+        if self.l_col.len() != self.n + 1 || self.l_col[self.n] != self.l_values.len() {
+            return Err(LinalgError::Build("unexpected simplicial factor layout".into()));
+        }
+        self.work3 = vec![[0.0; 3]; self.n];
         self.factorizations += 1;
         sym.factorize_numeric_llt::<f64>(
             &mut self.l_values,
@@ -113,6 +147,79 @@ impl ConstantSpd {
             MemStack::new(&mut self.mem),
         );
         Ok(())
+    }
+
+    /// `b <- A^-1 b` for three right-hand sides at once, stored interleaved: `b[i]` holds row
+    /// `i` of the three (`b` is `n` long); an error when not factored. Allocates nothing.
+    pub fn solve3_in_place(&mut self, b: &mut [[f64; 3]]) -> Result<(), LinalgError> {
+        let Some(sym) = &self.symbolic else {
+            return Err(LinalgError::Factorization("the matrix was not factored".into()));
+        };
+        if b.len() != self.n {
+            return Err(LinalgError::Build(format!("{} rows for an order {}", b.len(), self.n)));
+        }
+        let x = &mut self.work3;
+        match sym.perm() {
+            Some(perm) => {
+                for (xi, &p) in x.iter_mut().zip(perm.arrays().0) {
+                    *xi = b[p];
+                }
+            }
+            None => x.copy_from_slice(b),
+        }
+        lower_solve3(&self.l_col, &self.l_row, &self.l_values, x);
+        lower_transpose_solve3(&self.l_col, &self.l_row, &self.l_values, x);
+        match sym.perm() {
+            Some(perm) => {
+                for (bi, &p) in b.iter_mut().zip(perm.arrays().1) {
+                    *bi = x[p];
+                }
+            }
+            None => b.copy_from_slice(x),
+        }
+        Ok(())
+    }
+}
+
+/// `x <- L^-1 x` (three columns, interleaved), `L` in CSC with its diagonal first in each column.
+fn lower_solve3(col: &[usize], row: &[usize], l: &[f64], x: &mut [[f64; 3]]) {
+    for j in 0..x.len() {
+        let (s, e) = (col[j], col[j + 1]);
+        let d = 1.0 / l[s];
+        let xj = x[j].map(|v| v * d);
+        x[j] = xj;
+        for (&i, &v) in row[s + 1..e].iter().zip(&l[s + 1..e]) {
+            let xi = &mut x[i];
+            xi[0] -= v * xj[0];
+            xi[1] -= v * xj[1];
+            xi[2] -= v * xj[2];
+        }
+    }
+}
+
+/// `x <- L^-T x` (three columns, interleaved): column `j`'s dot products, in two interleaved
+/// partial sums (two independent chains of multiply-adds).
+fn lower_transpose_solve3(col: &[usize], row: &[usize], l: &[f64], x: &mut [[f64; 3]]) {
+    for j in (0..x.len()).rev() {
+        let (s, e) = (col[j], col[j + 1]);
+        let (mut a, mut b) = (x[j], [0.0; 3]);
+        let (rows, vals) = (&row[s + 1..e], &l[s + 1..e]);
+        let (mut r2, mut v2) = (rows.chunks_exact(2), vals.chunks_exact(2));
+        for (i2, w2) in (&mut r2).zip(&mut v2) {
+            let (xi, xk) = (x[i2[0]], x[i2[1]]);
+            for c in 0..3 {
+                a[c] -= w2[0] * xi[c];
+                b[c] -= w2[1] * xk[c];
+            }
+        }
+        for (&i, &w) in r2.remainder().iter().zip(v2.remainder()) {
+            let xi = x[i];
+            for c in 0..3 {
+                a[c] -= w * xi[c];
+            }
+        }
+        let d = 1.0 / l[s];
+        x[j] = [(a[0] + b[0]) * d, (a[1] + b[1]) * d, (a[2] + b[2]) * d];
     }
 }
 

@@ -75,7 +75,8 @@ pub const PROJECTIVE_DYNAMICS: IntegratorInfo = IntegratorInfo {
 /// Unused entry of [`Row::free`]: the particle is known (fixed or prescribed).
 const KNOWN: usize = usize::MAX;
 
-/// One distance term `w/2 |sum_j c_j x_j + o - p|^2`.
+/// One distance term `w/2 |sum_j c_j x_j + o - p|^2` (as built, before it is split by its
+/// stencil's size into [`Rows`]).
 #[derive(Clone, Copy, Debug)]
 struct Row {
     parts: [usize; 4],
@@ -84,6 +85,127 @@ struct Row {
     n: usize,
     t: NormTerm,
     w: f64,
+}
+
+/// The distance terms of one stencil size `N` in the step loop's flat form: the particles, their
+/// free indices, the weights `c_j` and `w c_j` (0 for a known particle: its part of `y_t` moves to
+/// the step's constant right-hand side), the offset and the radius.
+#[derive(Clone, Copy, Debug)]
+struct FlatRow<const N: usize> {
+    parts: [usize; N],
+    free: [usize; N],
+    c: [f64; N],
+    wc: [f64; N],
+    offset: [f64; 3],
+    rest: f64,
+}
+
+/// The rows of stencil size 1 to 4 (a spring to an anchor, a spring, a cloth triangle, ..).
+#[derive(Clone, Debug, Default)]
+struct Rows {
+    r1: Vec<FlatRow<1>>,
+    r2: Vec<FlatRow<2>>,
+    r3: Vec<FlatRow<3>>,
+    r4: Vec<FlatRow<4>>,
+}
+
+impl Rows {
+    fn new(rows: &[Row]) -> Self {
+        let mut out = Rows::default();
+        for r in rows {
+            match r.n {
+                1 => out.r1.push(flat(r)),
+                2 => out.r2.push(flat(r)),
+                3 => out.r3.push(flat(r)),
+                _ => out.r4.push(flat(r)),
+            }
+        }
+        out
+    }
+
+    /// `rhs_j -= w c_j (o + y_known)`: the rows' constant part in a step.
+    fn add_known(&self, pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
+        known_part(&self.r1, pos, rhs);
+        known_part(&self.r2, pos, rhs);
+        known_part(&self.r3, pos, rhs);
+        known_part(&self.r4, pos, rhs);
+    }
+
+    /// The local step: `rhs_j += w c_j p_t`, `p_t = L_t y_t / |y_t|` at the positions `pos`.
+    fn add_projections(&self, pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
+        project(&self.r1, pos, rhs);
+        project(&self.r2, pos, rhs);
+        project(&self.r3, pos, rhs);
+        project(&self.r4, pos, rhs);
+    }
+}
+
+fn flat<const N: usize>(r: &Row) -> FlatRow<N> {
+    let mut f = FlatRow {
+        parts: [0; N],
+        free: [KNOWN; N],
+        c: [0.0; N],
+        wc: [0.0; N],
+        offset: r.t.offset,
+        rest: r.t.rest,
+    };
+    for j in 0..N {
+        f.parts[j] = r.parts[j];
+        f.free[j] = r.free[j];
+        f.c[j] = r.t.weights[j];
+        if r.free[j] != KNOWN {
+            f.wc[j] = r.w * r.t.weights[j];
+        }
+    }
+    f
+}
+
+/// `rhs_j -= w c_j (o + sum_known c_k x_k)` for the free parts `j` of `rows`.
+fn known_part<const N: usize>(rows: &[FlatRow<N>], pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
+    for r in rows {
+        let mut z = r.offset;
+        for j in 0..N {
+            if r.free[j] == KNOWN {
+                let p = pos[r.parts[j]];
+                for a in 0..3 {
+                    z[a] += r.c[j] * p[a];
+                }
+            }
+        }
+        for j in 0..N {
+            if r.free[j] != KNOWN {
+                let b = &mut rhs[r.free[j]];
+                for a in 0..3 {
+                    b[a] -= r.wc[j] * z[a];
+                }
+            }
+        }
+    }
+}
+
+/// `rhs_j += w c_j L y / |y|`, `y = sum_j c_j x_j + o`, for the free parts `j` of `rows`.
+#[inline]
+fn project<const N: usize>(rows: &[FlatRow<N>], pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
+    for r in rows {
+        let mut z = r.offset;
+        for j in 0..N {
+            let p = pos[r.parts[j]];
+            for a in 0..3 {
+                z[a] += r.c[j] * p[a];
+            }
+        }
+        let l = (z[0] * z[0] + z[1] * z[1] + z[2] * z[2]).sqrt();
+        let s = if l > 0.0 { r.rest / l } else { 0.0 };
+        for j in 0..N {
+            // a known part has wc = 0 and no free index
+            if r.free[j] != KNOWN {
+                let (k, b) = (r.wc[j] * s, &mut rhs[r.free[j]]);
+                for a in 0..3 {
+                    b[a] += k * z[a];
+                }
+            }
+        }
+    }
 }
 
 /// One tetrahedral strain term `w/2 |F(x) - R|^2`, `F = sum_k x_k g_k^T`, `w = ks V`
@@ -104,7 +226,7 @@ pub struct Projective {
     skip: Vec<Vec<bool>>,
     /// projected elements with damping, stepped explicitly
     damped: Vec<(usize, usize)>,
-    rows: Vec<Row>,
+    rows: Rows,
     /// tetrahedral strain terms (3D)
     tets: Vec<TetRow>,
     /// particle of each free index
@@ -116,14 +238,17 @@ pub struct Projective {
     h: f64,
     f: Vec<f64>,
     x0: Vec<f64>,
-    y: Vec<f64>,
     /// the velocity that carries `x0` to `y`
     v1: Vec<f64>,
+    /// every particle's position, 3 coordinates (0 beyond the dimension): the iterate
+    pos: Vec<[f64; 3]>,
     /// the iterate before the current one, and the current one (Chebyshev)
-    prev: Vec<f64>,
-    cur: Vec<f64>,
-    /// one right-hand side per coordinate, `n_free` long each
-    rhs: Vec<f64>,
+    prev: Vec<[f64; 3]>,
+    cur: Vec<[f64; 3]>,
+    /// the step's constant right-hand side `M/h^2 y - sum_t w_t c_t (o_t + y_known)`, and the
+    /// iteration's (then its solution), one `[x, y, z]` per free particle
+    rhs0: Vec<[f64; 3]>,
+    rhs: Vec<[f64; 3]>,
 }
 
 impl Projective {
@@ -187,13 +312,13 @@ impl Projective {
         let tets = tet_rows(sys, &free_of, &mut skip);
         let mut stiffness = stiffness_entries(&rows);
         tet_stiffness_entries(&tets, &mut stiffness);
-        let (nv, nf, d) = (sys.nv(), particle_of.len(), coords.dim());
+        let (nv, nf) = (sys.nv(), particle_of.len());
         Ok(Projective {
             settings,
             coords,
             skip,
             damped,
-            rows,
+            rows: Rows::new(&rows),
             tets,
             particle_of,
             stiffness,
@@ -201,11 +326,12 @@ impl Projective {
             h: f64::NAN,
             f: vec![0.0; nv],
             x0: vec![0.0; sys.layout.nx()],
-            y: vec![0.0; sys.layout.nx()],
             v1: vec![0.0; nv],
-            prev: vec![0.0; sys.layout.nx()],
-            cur: vec![0.0; sys.layout.nx()],
-            rhs: vec![0.0; nf * d],
+            pos: vec![[0.0; 3]; n_particles],
+            prev: vec![[0.0; 3]; n_particles],
+            cur: vec![[0.0; 3]; n_particles],
+            rhs0: vec![[0.0; 3]; nf],
+            rhs: vec![[0.0; 3]; nf],
         })
     }
 
@@ -263,40 +389,30 @@ impl Projective {
         }
     }
 
-    /// One local/global iteration from `x` (the free particles' positions change in place), with
-    /// the factored matrix's step.
-    fn iterate(&mut self, sys: &System, x: &mut [f64]) -> Result<(), StepError> {
-        let (d, nf, h) = (self.coords.dim(), self.particle_of.len(), self.h);
-        for (i, &p) in self.particle_of.iter().enumerate() {
+    /// The step's constant right-hand side `rhs0 = M/h^2 y - sum_t w_t c_t (o_t + y_known)`
+    /// (`pos` holds `y`: the known particles stay there through the iterations).
+    fn prepare_rhs(&mut self, sys: &System) {
+        let h = self.h;
+        for (b, &p) in self.rhs0.iter_mut().zip(&self.particle_of) {
             let m = sys.mass.m[self.coords.v_dof(p, 0)] / (h * h);
-            for a in 0..d {
-                self.rhs[a * nf + i] = m * self.y[self.coords.x_dof(p, a)];
-            }
+            *b = self.pos[p].map(|y| m * y);
         }
-        for r in &self.rows {
-            let (z, known) = row_values(r, x, self.coords);
-            let l = (z[0] * z[0] + z[1] * z[1] + z[2] * z[2]).sqrt();
-            let s = if l > 0.0 { r.t.rest / l } else { 0.0 };
-            for j in 0..r.n {
-                if r.free[j] == KNOWN {
-                    continue;
-                }
-                let wc = r.w * r.t.weights[j];
-                for a in 0..d {
-                    // p - o - (the known particles' part of y_t)
-                    self.rhs[a * nf + r.free[j]] += wc * (s * z[a] - r.t.offset[a] - known[a]);
-                }
-            }
+        self.rows.add_known(&self.pos, &mut self.rhs0);
+    }
+
+    /// One local/global iteration from `pos` (the free particles' positions change in place),
+    /// with the factored matrix's step: the local step's right-hand side, one three-column solve.
+    fn iterate(&mut self) -> Result<(), StepError> {
+        self.rhs.copy_from_slice(&self.rhs0);
+        self.rows.add_projections(&self.pos, &mut self.rhs);
+        self.add_tet_projections();
+        if self.rhs.is_empty() {
+            return Ok(());
         }
-        self.add_tet_projections(x);
         let m = self.matrix.as_mut().expect("prepared");
-        for a in 0..d {
-            m.solve_in_place(&mut self.rhs[a * nf..(a + 1) * nf])?;
-        }
-        for (i, &p) in self.particle_of.iter().enumerate() {
-            for a in 0..d {
-                x[self.coords.x_dof(p, a)] = self.rhs[a * nf + i];
-            }
+        m.solve3_in_place(&mut self.rhs)?;
+        for (b, &p) in self.rhs.iter().zip(&self.particle_of) {
+            self.pos[p] = *b;
         }
         Ok(())
     }
@@ -306,15 +422,15 @@ impl Projective {
     /// The local step of the tetrahedra and their right-hand side: `rhs_j += w (R - F_known) g_j`
     /// for each free vertex `j`, `R` the polar rotation of `F(x)`, `F_known` the known vertices'
     /// part of `F`.
-    fn add_tet_projections(&mut self, x: &[f64]) {
-        let (pc, nf) = (self.coords, self.particle_of.len());
+    fn add_tet_projections(&mut self) {
         for t in &self.tets {
             let mut f = Matrix3::zeros();
             let mut known = Matrix3::zeros();
             for k in 0..4 {
+                let x = self.pos[t.parts[k]];
                 for a in 0..3 {
                     for i in 0..3 {
-                        let v = x[pc.x_dof(t.parts[k], a)] * t.g[k][i];
+                        let v = x[a] * t.g[k][i];
                         f[(a, i)] += v;
                         if t.free[k] == KNOWN {
                             known[(a, i)] += v;
@@ -329,9 +445,22 @@ impl Projective {
                     continue;
                 }
                 let tg = target * Vector3::from(t.g[j]);
+                let b = &mut self.rhs[t.free[j]];
                 for a in 0..3 {
-                    self.rhs[a * nf + t.free[j]] += tg[a];
+                    b[a] += tg[a];
                 }
+            }
+        }
+    }
+
+    /// `pos <- x` (a particle's unused coordinates 0), or `x <- pos` with `to_state`.
+    fn copy_positions(&mut self, x: &mut [f64], to_state: bool) {
+        let d = self.coords.dim();
+        for (p, xp) in self.pos.iter_mut().zip(x.chunks_exact_mut(d)) {
+            if to_state {
+                xp.copy_from_slice(&p[..d]);
+            } else {
+                p[..d].copy_from_slice(xp);
             }
         }
     }
@@ -386,23 +515,6 @@ fn chebyshev_omega(k: usize, rho: f64, omega: f64) -> f64 {
     }
 }
 
-/// `y_t = sum_j c_j x_j + o` of row `r` at `x`, and the known particles' part `sum_known c_j x_j`.
-#[inline]
-fn row_values(r: &Row, x: &[f64], pc: ParticleCoords) -> ([f64; 3], [f64; 3]) {
-    let mut z = r.t.offset;
-    let mut known = [0.0; 3];
-    for j in 0..r.n {
-        for a in 0..pc.dim() {
-            let v = r.t.weights[j] * x[pc.x_dof(r.parts[j], a)];
-            z[a] += v;
-            if r.free[j] == KNOWN {
-                known[a] += v;
-            }
-        }
-    }
-    (z, known)
-}
-
 /// The lower triangle of `sum_t w_t c_t c_t^T` over the free particles.
 fn stiffness_entries(rows: &[Row]) -> Vec<(usize, usize, f64)> {
     let mut out = Vec::new();
@@ -441,16 +553,16 @@ impl Integrator for Projective {
             *v1 = v + h * im * fi;
         }
         self.f = f;
-        self.y.copy_from_slice(&state.x);
-        sys.layout.advance(&mut self.y, &self.v1, h);
-        state.x.copy_from_slice(&self.y);
+        sys.layout.advance(&mut state.x, &self.v1, h);
+        self.copy_positions(&mut state.x, false);
+        self.prepare_rhs(sys);
         let rho = self.settings.chebyshev;
         let mut omega = 1.0;
         for k in 0..self.settings.iterations {
             if rho.is_some() {
-                self.cur.copy_from_slice(&state.x);
+                self.cur.copy_from_slice(&self.pos);
             }
-            let r = self.iterate(sys, &mut state.x);
+            let r = self.iterate();
             stats.newton_iterations += 1;
             stats.linear_solves += self.coords.dim();
             r.map_err(|e| e.with_work(stats))?;
@@ -458,13 +570,16 @@ impl Integrator for Projective {
                 omega = chebyshev_omega(k, rho, omega);
                 if k > 0 {
                     // x_k+1 = omega (x^_k+1 - x_k-1) + x_k-1
-                    for (xi, pi) in state.x.iter_mut().zip(&self.prev) {
-                        *xi = omega * (*xi - pi) + pi;
+                    for (xi, pi) in self.pos.iter_mut().zip(&self.prev) {
+                        for a in 0..3 {
+                            xi[a] = omega * (xi[a] - pi[a]) + pi[a];
+                        }
                     }
                 }
                 std::mem::swap(&mut self.prev, &mut self.cur);
             }
         }
+        self.copy_positions(&mut state.x, true);
         sys.layout.difference(&state.x, &self.x0, h, &mut state.v);
         // a coordinate no force moves (zero inverse mass) keeps its velocity `v1 = v0`, not the
         // rounding of `(x - x0) / h`
