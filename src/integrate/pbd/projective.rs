@@ -30,7 +30,14 @@
 //! each of the `d` coordinates): assembled and factored once by faer
 //! ([`crate::linalg::constant::ConstantSpd`]) and reused by every iteration of every step (it is
 //! refactored only if the step `h` changes by more than 1e-9 relative); a step costs `iterations` local steps and
-//! `iterations * d` pairs of triangular solves. Each iteration does not increase `g`, and its
+//! `iterations` pairs of triangular solves of three columns (the `d <= 3` coordinates together,
+//! [`ConstantSpd::solve3_in_place`]: one pass over the factor for all three).
+//!
+//! Speed: the known (fixed, prescribed) particles stay at `y` through the iterations, so their
+//! part of each `y_t` and the offsets go into the step's constant right-hand side
+//! `M/h^2 y - sum_t w_t c_t (o_t + y_known)`, computed once a step; an iteration copies it and
+//! adds `w_t c_t p_t` of each row, the rows stored flat by stencil size (1 to 4 particles), the
+//! positions and right-hand sides as `[x, y, z]` per particle (0 beyond the dimension). Each iteration does not increase `g`, and its
 //! fixed points are the stationary points of `g`: with enough iterations the step is backward
 //! Euler's (tests/pbd.rs, to 1e-4 m on a cloth). Fixed and prescribed particles are known, at
 //! `x0 + h v0`, and move to the right-hand side.
