@@ -94,52 +94,98 @@ struct Row {
     w: f64,
 }
 
-/// The distance terms of one stencil size `N` in the step loop's flat form: the particles, their
-/// free indices, the weights `c_j` and `w c_j` (0 for a known particle: its part of `y_t` moves to
-/// the step's constant right-hand side), the offset and the radius.
+/// A distance term of stencil size `N` in the step loop's flat form (48 bytes for a spring): its
+/// particles, the weights `c_j`, `w c_j` (0 for a known particle: its part of `y_t` moves to the
+/// step's constant right-hand side, and its slot of the right-hand side is not solved for) and
+/// the radius. A row with an offset is kept as built, in [`Rows::offset`].
 #[derive(Clone, Copy, Debug)]
 struct FlatRow<const N: usize> {
-    parts: [usize; N],
-    free: [usize; N],
+    parts: [u32; N],
     c: [f64; N],
     wc: [f64; N],
-    offset: [f64; 3],
     rest: f64,
 }
 
-/// The rows of stencil size 1 to 4 (a spring to an anchor, a spring, a cloth triangle, ..).
+/// The rows of stencil size 1 to 4 (a spring to a particle, a cloth triangle, ..), the rows with
+/// an offset (a spring to an anchor), and the few that have a constant part (an offset or a known
+/// particle).
 #[derive(Clone, Debug, Default)]
 struct Rows {
     r1: Vec<FlatRow<1>>,
     r2: Vec<FlatRow<2>>,
     r3: Vec<FlatRow<3>>,
     r4: Vec<FlatRow<4>>,
+    /// the rows with an offset, as built
+    offset: Vec<Row>,
+    /// the rows with an offset or a known particle, as built
+    constant: Vec<Row>,
 }
 
 impl Rows {
-    fn new(rows: &[Row]) -> Self {
+    /// The flat rows; `None` when a particle index does not fit in 32 bits.
+    fn new(rows: &[Row]) -> Option<Self> {
         let mut out = Rows::default();
         for r in rows {
+            if r.parts[..r.n].iter().any(|&p| p > u32::MAX as usize) {
+                return None;
+            }
             match r.n {
+                _ if r.t.offset != [0.0; 3] => out.offset.push(*r),
                 1 => out.r1.push(flat(r)),
                 2 => out.r2.push(flat(r)),
                 3 => out.r3.push(flat(r)),
                 _ => out.r4.push(flat(r)),
             }
+            if r.t.offset != [0.0; 3] || r.free[..r.n].contains(&KNOWN) {
+                out.constant.push(*r);
+            }
         }
-        out
+        Some(out)
     }
 
-    /// `rhs_j -= w c_j (o + y_known)`: the rows' constant part in a step.
-    fn add_known(&self, pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
-        known_part(&self.r1, pos, rhs);
-        known_part(&self.r2, pos, rhs);
-        known_part(&self.r3, pos, rhs);
-        known_part(&self.r4, pos, rhs);
+    /// `rhs_j -= w c_j (o + y_known)` (`rhs` by particle): the rows' constant part in a step.
+    fn add_constant(&self, pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
+        for r in &self.constant {
+            let mut z = r.t.offset;
+            for j in 0..r.n {
+                if r.free[j] == KNOWN {
+                    let p = pos[r.parts[j]];
+                    for a in 0..3 {
+                        z[a] += r.t.weights[j] * p[a];
+                    }
+                }
+            }
+            for j in 0..r.n {
+                if r.free[j] != KNOWN {
+                    let (wc, b) = (r.w * r.t.weights[j], &mut rhs[r.parts[j]]);
+                    for a in 0..3 {
+                        b[a] -= wc * z[a];
+                    }
+                }
+            }
+        }
     }
 
-    /// The local step: `rhs_j += w c_j p_t`, `p_t = L_t y_t / |y_t|` at the positions `pos`.
+    /// The local step: `rhs_j += w c_j p_t` (`rhs` by particle), `p_t = L_t y_t / |y_t|` at the
+    /// positions `pos`, `y_t = sum_j c_j x_j + o_t`.
     fn add_projections(&self, pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
+        for r in &self.offset {
+            let mut z = r.t.offset;
+            for j in 0..r.n {
+                let p = pos[r.parts[j]];
+                for a in 0..3 {
+                    z[a] += r.t.weights[j] * p[a];
+                }
+            }
+            let l = (z[0] * z[0] + z[1] * z[1] + z[2] * z[2]).sqrt();
+            let s = if l > 0.0 { r.t.rest / l } else { 0.0 };
+            for j in (0..r.n).filter(|&j| r.free[j] != KNOWN) {
+                let (k, b) = (r.w * r.t.weights[j] * s, &mut rhs[r.parts[j]]);
+                for a in 0..3 {
+                    b[a] += k * z[a];
+                }
+            }
+        }
         project(&self.r1, pos, rhs);
         project(&self.r2, pos, rhs);
         project(&self.r3, pos, rhs);
@@ -150,15 +196,12 @@ impl Rows {
 fn flat<const N: usize>(r: &Row) -> FlatRow<N> {
     let mut f = FlatRow {
         parts: [0; N],
-        free: [KNOWN; N],
         c: [0.0; N],
         wc: [0.0; N],
-        offset: r.t.offset,
         rest: r.t.rest,
     };
     for j in 0..N {
-        f.parts[j] = r.parts[j];
-        f.free[j] = r.free[j];
+        f.parts[j] = r.parts[j] as u32;
         f.c[j] = r.t.weights[j];
         if r.free[j] != KNOWN {
             f.wc[j] = r.w * r.t.weights[j];
@@ -167,36 +210,14 @@ fn flat<const N: usize>(r: &Row) -> FlatRow<N> {
     f
 }
 
-/// `rhs_j -= w c_j (o + sum_known c_k x_k)` for the free parts `j` of `rows`.
-fn known_part<const N: usize>(rows: &[FlatRow<N>], pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
-    for r in rows {
-        let mut z = r.offset;
-        for j in 0..N {
-            if r.free[j] == KNOWN {
-                let p = pos[r.parts[j]];
-                for a in 0..3 {
-                    z[a] += r.c[j] * p[a];
-                }
-            }
-        }
-        for j in 0..N {
-            if r.free[j] != KNOWN {
-                let b = &mut rhs[r.free[j]];
-                for a in 0..3 {
-                    b[a] -= r.wc[j] * z[a];
-                }
-            }
-        }
-    }
-}
-
-/// `rhs_j += w c_j L y / |y|`, `y = sum_j c_j x_j + o`, for the free parts `j` of `rows`.
+/// `rhs_j += w c_j L y / |y|`, `y = sum_j c_j x_j`, for the parts `j` of `rows` (a known part
+/// has `w c_j = 0`).
 #[inline]
 fn project<const N: usize>(rows: &[FlatRow<N>], pos: &[[f64; 3]], rhs: &mut [[f64; 3]]) {
     for r in rows {
-        let mut z = r.offset;
+        let mut z = [0.0; 3];
         for j in 0..N {
-            let p = pos[r.parts[j]];
+            let p = pos[r.parts[j] as usize];
             for a in 0..3 {
                 z[a] += r.c[j] * p[a];
             }
@@ -204,12 +225,9 @@ fn project<const N: usize>(rows: &[FlatRow<N>], pos: &[[f64; 3]], rhs: &mut [[f6
         let l = (z[0] * z[0] + z[1] * z[1] + z[2] * z[2]).sqrt();
         let s = if l > 0.0 { r.rest / l } else { 0.0 };
         for j in 0..N {
-            // a known part has wc = 0 and no free index
-            if r.free[j] != KNOWN {
-                let (k, b) = (r.wc[j] * s, &mut rhs[r.free[j]]);
-                for a in 0..3 {
-                    b[a] += k * z[a];
-                }
+            let (k, b) = (r.wc[j] * s, &mut rhs[r.parts[j] as usize]);
+            for a in 0..3 {
+                b[a] += k * z[a];
             }
         }
     }
@@ -253,9 +271,11 @@ pub struct Projective {
     prev: Vec<[f64; 3]>,
     cur: Vec<[f64; 3]>,
     /// the step's constant right-hand side `M/h^2 y - sum_t w_t c_t (o_t + y_known)`, and the
-    /// iteration's (then its solution), one `[x, y, z]` per free particle
+    /// iteration's, one `[x, y, z]` per particle (a known particle's slot is not solved for)
     rhs0: Vec<[f64; 3]>,
     rhs: Vec<[f64; 3]>,
+    /// the free particles' right-hand side, then their solution
+    sol: Vec<[f64; 3]>,
 }
 
 impl Projective {
@@ -325,7 +345,11 @@ impl Projective {
             coords,
             skip,
             damped,
-            rows: Rows::new(&rows),
+            rows: Rows::new(&rows).ok_or(StepError::TermUnsupported {
+                integrator: name,
+                term: "particles".to_string(),
+                why: "more than 2^32 particles",
+            })?,
             tets,
             particle_of,
             stiffness,
@@ -337,8 +361,9 @@ impl Projective {
             pos: vec![[0.0; 3]; n_particles],
             prev: vec![[0.0; 3]; n_particles],
             cur: vec![[0.0; 3]; n_particles],
-            rhs0: vec![[0.0; 3]; nf],
-            rhs: vec![[0.0; 3]; nf],
+            rhs0: vec![[0.0; 3]; n_particles],
+            rhs: vec![[0.0; 3]; n_particles],
+            sol: vec![[0.0; 3]; nf],
         })
     }
 
@@ -400,11 +425,11 @@ impl Projective {
     /// (`pos` holds `y`: the known particles stay there through the iterations).
     fn prepare_rhs(&mut self, sys: &System) {
         let h = self.h;
-        for (b, &p) in self.rhs0.iter_mut().zip(&self.particle_of) {
+        for &p in &self.particle_of {
             let m = sys.mass.m[self.coords.v_dof(p, 0)] / (h * h);
-            *b = self.pos[p].map(|y| m * y);
+            self.rhs0[p] = self.pos[p].map(|y| m * y);
         }
-        self.rows.add_known(&self.pos, &mut self.rhs0);
+        self.rows.add_constant(&self.pos, &mut self.rhs0);
     }
 
     /// One local/global iteration from `pos` (the free particles' positions change in place),
@@ -413,13 +438,16 @@ impl Projective {
         self.rhs.copy_from_slice(&self.rhs0);
         self.rows.add_projections(&self.pos, &mut self.rhs);
         self.add_tet_projections();
-        if self.rhs.is_empty() {
+        if self.sol.is_empty() {
             return Ok(());
         }
+        for (s, &p) in self.sol.iter_mut().zip(&self.particle_of) {
+            *s = self.rhs[p];
+        }
         let m = self.matrix.as_mut().expect("prepared");
-        m.solve3_in_place(&mut self.rhs)?;
-        for (b, &p) in self.rhs.iter().zip(&self.particle_of) {
-            self.pos[p] = *b;
+        m.solve3_in_place(&mut self.sol)?;
+        for (s, &p) in self.sol.iter().zip(&self.particle_of) {
+            self.pos[p] = *s;
         }
         Ok(())
     }
@@ -452,7 +480,7 @@ impl Projective {
                     continue;
                 }
                 let tg = target * Vector3::from(t.g[j]);
-                let b = &mut self.rhs[t.free[j]];
+                let b = &mut self.rhs[t.parts[j]];
                 for a in 0..3 {
                     b[a] += tg[a];
                 }
