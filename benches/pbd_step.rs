@@ -3,7 +3,7 @@
 //!
 //! - `pbd-step/projective-dynamics-10/N`: one projective-dynamics step of 10 local/global
 //!   iterations, its matrix factored before the timing (it is factored once per scene: the step
-//!   is 10 local steps and 30 pairs of triangular solves);
+//!   is 10 local steps and 10 three-column triangular solve pairs, the three coordinates at once);
 //! - `pbd-step/xpbd-10/N`: one XPBD step, 1 substep of 10 Gauss-Seidel sweeps;
 //! - `pbd-step/implicit-euler-linearized/N`: one linearized implicit Euler step (assembly,
 //!   factorization, solve), the `step/seq` of `benches/cloth_step.rs`.
