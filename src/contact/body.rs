@@ -68,6 +68,9 @@ pub enum BodySource {
     Pair(Ball, usize),
     /// hinge limit `i` (`body_limit.rs`), its upper side (`true`) or lower
     HingeLimit(usize, bool),
+    /// capsule collider `a` against collider `b` (a capsule or a box), row `k`
+    /// (`body_capsule.rs`)
+    Capsule(usize, usize, usize),
 }
 
 /// One contact row over the velocity coordinates of at most two bodies.
@@ -259,12 +262,13 @@ impl ContactSet {
             BodySource::Obstacle(o, c, k) => self.obstacle_row(layout, o, c, k, x, v),
             BodySource::Pair(ball, c) => self.pair_row(layout, ball, c, x, v),
             BodySource::HingeLimit(i, upper) => self.bodies.hinge_limits[i].row(layout, src, upper, x),
+            BodySource::Capsule(a, b, k) => self.capsule_row(layout, a, b, k, x, v),
         }
     }
 
     /// The direction from obstacle `o` towards the point `y`, with the surface's signed distance
     /// to `y` (`n.y - offset` for a plane, `|y - C| - R` outside a ball, `R - |y - C|` inside).
-    fn obstacle_normal(&self, o: usize, y: &[f64; 3]) -> ([f64; 3], f64) {
+    pub(super) fn obstacle_normal(&self, o: usize, y: &[f64; 3]) -> ([f64; 3], f64) {
         let d = self.dim;
         match &self.obstacles[o].shape {
             Shape::Plane { normal, offset } => {
@@ -307,6 +311,7 @@ impl ContactSet {
                 col.points_towards(&pose, &n, &mut pts);
                 (n, dist - r, pts[0])
             }
+            Collider::Capsule(r, l) => self.capsule_obstacle_gap(o, &pose, r, l, k),
             _ => {
                 let (nc, _) = self.obstacle_normal(o, &pose.c);
                 let mut pts = [[0.0; 3]; Collider::MAX_POINTS];

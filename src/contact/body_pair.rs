@@ -99,6 +99,10 @@ impl ContactSet {
                 let (l, n) = unit(&d);
                 (n, l - ra - rb, pb.to_body(&[rb * n[0], rb * n[1], rb * n[2]]))
             }
+            Collider::Capsule(rb, lb) => {
+                let (n, dist, at) = super::body_capsule::ball_capsule(&pb, rb, lb, &pa.c);
+                (n, dist - ra, at)
+            }
         };
         let a = (ba, ball_point(ball, ba, ra, &pa, &n));
         let b = (bb, Attach::Body { body: bb, at: at_b });
@@ -131,6 +135,7 @@ impl ContactSet {
                     Collider::Round(_) => j > i,
                     Collider::Cuboid(_) => true,
                     Collider::Cylinder(..) => false,
+                    Collider::Capsule(..) => true,
                 };
                 if takes && j != i && !(layout.is_fixed(bi) && layout.is_fixed(bj)) {
                     push(Ball::Body(i), j, out);
@@ -146,5 +151,6 @@ impl ContactSet {
                 }
             }
         }
+        self.capsule_active(layout, x, v, margin, out);
     }
 }

@@ -31,6 +31,8 @@
 //!   ball-cuboid pairs (particles as balls of radius 0); `body_qp.rs` the QP over them (it runs
 //!   instead of `qp.rs`'s when there are body contacts), `body_simple.rs` the course's impulse;
 //! - `body_limit.rs`: hinge angle limits as rows of the body QP;
+//! - `body_capsule.rs`: capsule rows (end caps on obstacles, ball-capsule, capsule-capsule,
+//!   capsule-box), by closest points of segments;
 //! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
 //!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
@@ -39,6 +41,7 @@
 //! [`Mass`]: crate::state::Mass
 
 pub mod body;
+pub mod body_capsule;
 pub mod body_limit;
 pub mod body_pair;
 pub mod body_qp;

@@ -12,6 +12,9 @@
 //!     at = (r d, +-l), d = -(nb_x, nb_y)/|(nb_x, nb_y)| (d = (1, 0) when nb is along z), then
 //!     the four rim points at the body angles 0, 90, 180, 270 degrees on each end (fixed in the
 //!     body: an upright cylinder rests on them)
+//! capsule (radius r, axis segment z in [-l, l]), against n: the two end caps' points
+//!     at = (0, 0, +-l) - r R^T n (its other contacts are segment distances:
+//!     crate::contact::body_capsule)
 //! ```
 //! A mesh has no collider (docs/rigid.md). [`Pose`] is a body's world centre and rotation `R`
 //! at a state, [`nudge`] moves one body along a tangent increment (`c += dc`,
@@ -31,6 +34,8 @@ pub enum Collider {
     Cuboid([f64; 3]),
     /// a cylinder of radius and half length along the body z (m)
     Cylinder(f64, f64),
+    /// a capsule of radius and half length of its axis segment along the body z (m)
+    Capsule(f64, f64),
 }
 
 impl Collider {
@@ -42,7 +47,7 @@ impl Collider {
             BodyShape::Rectangle { size } => Some(Collider::Cuboid([size[0] / 2.0, size[1] / 2.0, 0.0])),
             BodyShape::Cylinder { radius, length } => Some(Collider::Cylinder(radius, length / 2.0)),
             BodyShape::Mesh { .. } => None,
-            BodyShape::Capsule { .. } => None,
+            BodyShape::Capsule { radius, length } => Some(Collider::Capsule(radius, length / 2.0)),
         }
     }
 
@@ -56,6 +61,7 @@ impl Collider {
             Collider::Cuboid(a) if a[2] == 0.0 => 4,
             Collider::Cuboid(_) => 8,
             Collider::Cylinder(..) => 10,
+            Collider::Capsule(..) => 2,
         }
     }
 
@@ -96,6 +102,12 @@ impl Collider {
                     }
                 }
                 k
+            }
+            Collider::Capsule(r, l) => {
+                let nb = pose.to_body(n);
+                out[0] = [-r * nb[0], -r * nb[1], -l - r * nb[2]];
+                out[1] = [-r * nb[0], -r * nb[1], l - r * nb[2]];
+                2
             }
         }
     }

@@ -14,6 +14,7 @@
 //! - [`impulse`]: the course's particle-body collision impulse (the contact rows of
 //!   `crate::contact::body` give the same impulse; tests/rigid_contact.rs compares them);
 //! - [`collider`]: what a body's shape offers to contacts (points, pose, the tangent nudge).
+//! - [`segment`]: closest points of segments (capsule contacts).
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
 //! it, and the rotation from its principal axes to its shape's frame).
@@ -26,6 +27,7 @@ pub mod impulse;
 pub mod inertia;
 pub mod joint;
 pub mod point;
+pub mod segment;
 pub mod spring;
 
 use crate::state::{quaternion, BodyKind, Layout};
