@@ -69,13 +69,18 @@ impl BodyQp {
         let margin = set.settings.margin;
         set.active(layout, x, margin, &mut self.prows);
         set.body_active(layout, &self.prows, x, v, margin, &mut self.rows);
-        // with joints, no position moves (a push along `W J_n^T` breaks the joints' rows): the
-        // gap closes through the velocity target `-phi/h`, the joints held by the equality rows
-        let joints = eq.is_some_and(|cs| !cs.bodies.is_empty());
-        if !self.rows.is_empty() {
-            if !joints {
-                set.body_push_out(layout, mass, &self.rows, x, v, 100);
+        // with hard constraints, the push-out holds their rows (`body_joint_push.rs`)
+        let held = eq.filter(|cs| !cs.is_empty());
+        let push = |x: &mut [f64], rows: &[BodyRow]| match held {
+            Some(cs) => {
+                set.body_push_out_held(layout, mass, rows, cs, x, v, 100);
             }
+            None => {
+                set.body_push_out(layout, mass, rows, x, v, 100);
+            }
+        };
+        if !self.rows.is_empty() {
+            push(x, &self.rows);
             for i in 0..self.rows.len() {
                 self.rows[i] = set.body_row(layout, self.rows[i].source, x, v);
             }
@@ -104,9 +109,12 @@ impl BodyQp {
                     break;
                 }
             }
-            if !joints {
+            // with hard constraints, no friction position move: the joints' impulses that balance
+            // the friction's are not in it (it made two jointed boxes at rest creep 6.5e-8 m in
+            // 5 s); friction acts on velocities there
+            if held.is_none() {
                 self.move_by_friction(layout, mass, &sol, x, w * h);
-                set.body_push_out(layout, mass, &self.rows, x, v, 100);
+                push(x, &self.rows);
             }
         }
         for (i, &g) in self.dofs.iter().enumerate() {

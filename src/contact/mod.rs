@@ -33,6 +33,7 @@
 //! - `body_limit.rs`: hinge angle limits as rows of the body QP;
 //! - `body_capsule.rs`: capsule rows (end caps on obstacles, ball-capsule, capsule-capsule,
 //!   capsule-box), by closest points of segments;
+//! - `body_joint_push.rs`: the body push-out holding the hard constraints' rows (joints);
 //! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
 //!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
@@ -42,6 +43,7 @@
 
 pub mod body;
 pub mod body_capsule;
+pub mod body_joint_push;
 pub mod body_limit;
 pub mod body_pair;
 pub mod body_qp;
