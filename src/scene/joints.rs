@@ -18,7 +18,7 @@ use crate::rigid::joint::ball::Ball;
 use crate::rigid::joint::distance::PointDistance;
 use crate::rigid::joint::hinge::Hinge;
 use crate::rigid::joint::penalty::JointPenalty;
-use crate::rigid::joint::{fixed::fixed, BodyRow};
+use crate::rigid::joint::{fixed::fixed, fixed::fixed2, BodyRow};
 use crate::rigid::point::{Attach, PointState};
 use crate::rigid::Body;
 use crate::state::State;
@@ -185,6 +185,9 @@ fn joint(v: &Value, path: &str, cx: &Cx, limits: &mut Vec<HingeLimit>) -> R<Vec<
     if r.kind == "ball" {
         return Ok(vec![BodyRow::Ball(Ball { a, b, dim })]);
     }
+    if dim == 2 {
+        return planar(&r, path, cx, a, b);
+    }
     if dim != 3 {
         return Err(Bad::new(
             join(path, "kind"),
@@ -220,6 +223,31 @@ fn joint(v: &Value, path: &str, cx: &Cx, limits: &mut Vec<HingeLimit>) -> R<Vec<
         });
     }
     Ok(h.rows())
+}
+
+/// A 2D hinge (the ball rows: the planar hinge; no `axis`, no limits) or a 2D fixed joint
+/// (ball + the relative angle, [`crate::rigid::joint::angle2`]).
+fn planar(r: &RawJoint, path: &str, cx: &Cx, a: Attach, b: Attach) -> R<Vec<BodyRow>> {
+    for (key, set) in [
+        ("axis", r.axis.is_some()),
+        ("min", r.min.is_some()),
+        ("max", r.max.is_some()),
+    ] {
+        if set {
+            let why = if key == "axis" {
+                "not a key in 2D (the hinge axis is the plane's normal)"
+            } else {
+                "hinge limits are 3D only (not built in 2D)"
+            };
+            return Err(Bad::new(join(path, key), why));
+        }
+    }
+    if r.kind == "hinge" {
+        return Ok(vec![BodyRow::Ball(Ball { a, b, dim: 2 })]);
+    }
+    cx.turning(&a, &join(path, "a"))?;
+    cx.turning(&b, &join(path, "b"))?;
+    Ok(fixed2(&cx.sys.layout, a, b, &cx.state.x))
 }
 
 /// A hinge's `min`/`max` (rad): finite, within `(-pi, pi)` (the angle wraps there), around the

@@ -10,6 +10,7 @@
 //! rank: every small relative turn `dphi` changes `C` by `(dphi_z, dphi_x, dphi_y)`), and near the
 //! start `C = 0` holds only at the start's relative orientation. `J`, `Jdot v` and the geometric
 //! stiffness are the rows' own ([`super::ball`], [`super::align`]).
+//! In 2D ([`fixed2`]) the rows are the ball's 2 and the relative angle's 1 ([`super::angle2`]).
 //! Source: Baraff 1996 (a weld as point + orientation rows).
 
 use super::align::Align;
@@ -36,5 +37,13 @@ pub fn fixed(layout: &Layout, a: Attach, b: Attach, x: &[f64]) -> Vec<BodyRow> {
     vec![
         BodyRow::Ball(Ball { a, b, dim: 3 }),
         BodyRow::Align(Align { a, b, pairs }),
+    ]
+}
+
+/// The rows of a 2D fixed joint: the point (2 rows) and the relative angle (1 row).
+pub fn fixed2(layout: &Layout, a: Attach, b: Attach, x: &[f64]) -> Vec<BodyRow> {
+    vec![
+        BodyRow::Ball(Ball { a, b, dim: 2 }),
+        BodyRow::Angle2(super::angle2::Angle2::new(layout, a, b, x)),
     ]
 }

@@ -18,7 +18,8 @@
 //! - [`ball`]: two points coincide (3 rows; the ball joint, and a body point pinned);
 //! - [`align`]: body-fixed directions kept perpendicular (`(R_a u) . (R_b w) = 0`, the rotation rows);
 //! - [`hinge`]: ball + 2 align rows (one free axis), and the hinge angle for limits;
-//! - [`fixed`]: ball + 3 align rows (no relative motion);
+//! - [`fixed`]: ball + 3 align rows (no relative motion; in 2D ball + [`angle2`]);
+//! - [`angle2`]: the planar relative angle (2D);
 //! - [`distance`]: a rigid rod between two body points;
 //! - [`penalty`]: the rows as a stiff energy `ks/2 |C|^2` ("joint-penalty").
 //!
@@ -28,6 +29,7 @@
 //! tests/rigid_joints.rs.
 
 pub mod align;
+pub mod angle2;
 pub mod ball;
 pub mod distance;
 pub mod fixed;
@@ -46,6 +48,8 @@ pub enum BodyRow {
     Align(align::Align),
     /// a rod between two points
     Distance(distance::PointDistance),
+    /// the planar relative angle (2D)
+    Angle2(angle2::Angle2),
 }
 
 /// An element's values at one state (`k` the stencil's coordinates).
@@ -83,6 +87,7 @@ impl BodyRow {
             BodyRow::Ball(b) => b.dim,
             BodyRow::Align(a) => a.rows(),
             BodyRow::Distance(_) => 1,
+            BodyRow::Angle2(_) => 1,
         }
     }
     /// The two ends (stencil order: `a`'s coordinates, then `b`'s).
@@ -91,6 +96,7 @@ impl BodyRow {
             BodyRow::Ball(b) => [b.a, b.b],
             BodyRow::Align(a) => a.ends(),
             BodyRow::Distance(d) => [d.a, d.b],
+            BodyRow::Angle2(g) => g.ends(),
         }
     }
     /// The stencil's velocity coordinates into `out`; returns their count `k`.
@@ -110,6 +116,7 @@ impl BodyRow {
             BodyRow::Ball(b) => b.eval(layout, x, v, out),
             BodyRow::Align(a) => a.eval(layout, x, v, out),
             BodyRow::Distance(d) => d.eval(layout, x, v, out),
+            BodyRow::Angle2(g) => g.eval(layout, x, v, out),
         }
     }
     /// `out = d(J^T mu)/dq` at fixed `mu` (`k x k`, row-major, not symmetric in general).
@@ -120,6 +127,8 @@ impl BodyRow {
             BodyRow::Ball(b) => b.geometric(layout, x, mu, out),
             BodyRow::Align(a) => a.geometric(layout, x, mu, out),
             BodyRow::Distance(d) => d.geometric(layout, x, mu, out),
+            // linear in q: no geometric stiffness
+            BodyRow::Angle2(_) => {}
         }
     }
     /// Whether every end is fixed or an anchor (the rows cannot move anything).
