@@ -70,6 +70,9 @@ pub enum BodySource {
     HingeLimit(usize, bool),
     /// the boxes of colliders `i < j`, one point of their manifold (`box_pair.rs`)
     BoxBox(usize, usize, crate::rigid::box_box::BoxFeature),
+    /// capsule collider `a` against collider `b` (a capsule or a box), row `k`
+    /// (`body_capsule.rs`)
+    Capsule(usize, usize, usize),
 }
 
 /// One contact row over the velocity coordinates of at most two bodies.
@@ -262,12 +265,13 @@ impl ContactSet {
             BodySource::Pair(ball, c) => self.pair_row(layout, ball, c, x, v),
             BodySource::HingeLimit(i, upper) => self.bodies.hinge_limits[i].row(layout, src, upper, x),
             BodySource::BoxBox(i, j, f) => self.box_box_row(layout, (i, j), f, x, v),
+            BodySource::Capsule(a, b, k) => self.capsule_row(layout, a, b, k, x, v),
         }
     }
 
     /// The direction from obstacle `o` towards the point `y`, with the surface's signed distance
     /// to `y` (`n.y - offset` for a plane, `|y - C| - R` outside a ball, `R - |y - C|` inside).
-    fn obstacle_normal(&self, o: usize, y: &[f64; 3]) -> ([f64; 3], f64) {
+    pub(super) fn obstacle_normal(&self, o: usize, y: &[f64; 3]) -> ([f64; 3], f64) {
         let d = self.dim;
         match &self.obstacles[o].shape {
             Shape::Plane { normal, offset } => {
@@ -310,6 +314,7 @@ impl ContactSet {
                 col.points_towards(&pose, &n, &mut pts);
                 (n, dist - r, pts[0])
             }
+            Collider::Capsule(r, l) => self.capsule_obstacle_gap(o, &pose, r, l, k),
             _ => {
                 let (nc, _) = self.obstacle_normal(o, &pose.c);
                 let mut pts = [[0.0; 3]; Collider::MAX_POINTS];

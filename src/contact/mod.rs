@@ -33,6 +33,9 @@
 //! - `body_limit.rs`: hinge angle limits as rows of the body QP;
 //! - `box_pair.rs`: box-box rows (the manifold of `crate::rigid::box_box`); `pair_search.rs`:
 //!   the candidate pairs by the broad phase (`crate::rigid::broad_phase`);
+//! - `body_capsule.rs`: capsule rows (end caps on obstacles, ball-capsule, capsule-capsule,
+//!   capsule-box), by closest points of segments;
+//! - `body_joint_push.rs`: the body push-out holding the hard constraints' rows (joints);
 //! - `tests.rs`: unit tests (finite differences of the gaps, the rows against the hand-made
 //!   formulas they replaced, coincident points, a rigid body after the particles).
 //!
@@ -41,6 +44,8 @@
 //! [`Mass`]: crate::state::Mass
 
 pub mod body;
+pub mod body_capsule;
+pub mod body_joint_push;
 pub mod body_limit;
 pub mod body_pair;
 pub mod body_qp;

@@ -41,6 +41,8 @@ impl Aabb {
                     let u = r[(k, 2)];
                     l * u.abs() + rad * (1.0 - u * u).max(0.0).sqrt()
                 }
+                // the axis segment `c + R (0, 0, t)`, `|t| <= l`, swept by a ball of radius `rad`
+                Some(Collider::Capsule(rad, l)) => l * r[(k, 2)].abs() + rad,
             };
         }
         Aabb {

@@ -16,7 +16,8 @@
 //! - [`free_top`]: the torque-free top's flip period from Jacobi's elliptic solution (a closed form);
 //! - [`collider`]: what a body's shape offers to contacts (points, pose, the tangent nudge);
 //! - [`box_box`]: the separating-axis test and contact manifold of two boxes;
-//! - [`broad_phase`]: bounding boxes and sweep and prune for the body pairs.
+//! - [`broad_phase`]: bounding boxes and sweep and prune for the body pairs;
+//! - [`segment`]: closest points of segments (capsule contacts).
 //!
 //! [`Body`] is what the outputs need to know of a body beyond its coordinates (its shape, to draw
 //! it, and the rotation from its principal axes to its shape's frame).
@@ -32,6 +33,7 @@ pub mod impulse;
 pub mod inertia;
 pub mod joint;
 pub mod point;
+pub mod segment;
 pub mod spring;
 
 use crate::state::{quaternion, BodyKind, Layout};
