@@ -39,13 +39,20 @@ SCENES = {
 }
 
 
-def stiffbench_once(binary, scene, integrator, dt, t_end, want_period):
-    """One stiffbench run: its summary, energy drift, and (for the bar) period."""
+def stiffbench_once(binary, scene, integrator, dt, t_end, want_period, timed=False):
+    """One stiffbench run: its summary, energy drift, and (for the bar) period.
+
+    bodies.csv holds the recorded states, so the bar's run records them (`--trajectory csv`);
+    a timed run (`timed`) records only the first and last states (`--every` the run's steps), as
+    MuJoCo's timed rollouts compute no energy: its wall time is the steps alone.
+    """
     tmp = tempfile.mkdtemp(prefix="rigid-vs-mujoco-")
     out = os.path.join(tmp, "run")
     try:
         cmd = [binary, "run", scene, "--integrator", integrator, "--dt", repr(dt), "--t-end",
-               repr(t_end), "--trajectory", "none", "--out", out]
+               repr(t_end), "--trajectory", "csv" if want_period else "none", "--out", out]
+        if timed:
+            cmd += ["--every", str(int(round(t_end / dt)) + 1)]
         p = subprocess.run(cmd, capture_output=True, text=True)
         summary_path = os.path.join(out, "summary.json")
         if not os.path.exists(summary_path):
@@ -62,24 +69,40 @@ def stiffbench_once(binary, scene, integrator, dt, t_end, want_period):
             res.update(E0=e[0], max_abs_drift=max(abs(v) for v in de), end_drift=de[-1],
                        summary_max_abs_drift=s["energy"]["max_abs_drift"])
         if want_period and os.path.exists(os.path.join(out, "bodies.csv")):
-            xs = []
-            with open(os.path.join(out, "bodies.csv")) as f:
-                for row in csv.DictReader(f):
-                    if row["body"] == "0":
-                        xs.append(float(row["x"]))
-            import numpy as np
-
-            res["period"] = mujoco_rigid.period(np.array(xs), dt)
+            res["period"] = bar_period(os.path.join(out, "bodies.csv"))
         return res
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def bar_period(path):
+    """The period (s) from the zero crossings of body 0's centre x in bodies.csv (its `t` column:
+    the rows are the recorded steps), or None."""
+    ts, xs = [], []
+    with open(path) as f:
+        for row in csv.DictReader(f):
+            if row["body"] == "0":
+                ts.append(float(row["t"]))
+                xs.append(float(row["x"]))
+    if len(xs) < 3:
+        return None
+    import numpy as np
+
+    t, x = np.array(ts), np.array(xs)
+    s = np.signbit(x)
+    idx = np.nonzero(s[1:] != s[:-1])[0]
+    if len(idx) < 3:
+        return None
+    tc = t[idx] + (t[idx + 1] - t[idx]) * x[idx] / (x[idx] - x[idx + 1])
+    return float(2.0 * (tc[-1] - tc[0]) / (len(tc) - 1))
+
+
 def stiffbench_side(binary, scene, integrator, dt, t_end, repeats, want_period):
     r = stiffbench_once(binary, scene, integrator, dt, t_end, want_period)
     if r["status"] == "completed" and repeats > 0:
-        walls = [r["wall_s"]] + [
-            stiffbench_once(binary, scene, integrator, dt, t_end, False)["wall_s"] for _ in range(repeats - 1)
+        walls = [
+            stiffbench_once(binary, scene, integrator, dt, t_end, False, timed=True)["wall_s"]
+            for _ in range(repeats)
         ]
         r["wall_per_step_s"] = statistics.median(walls) / max(r["steps"], 1)
     return r
@@ -137,12 +160,12 @@ def main(argv=None):
 def print_table(rows, name, dt, bar):
     print(f"\n{name}, dt = {dt:g} s")
     head = f"  {'code':10s} {'integrator':20s} {'max|E-E0| J':>12s} {'E_end-E0 J':>12s}"
-    head += f" {'period s':>9s}" if bar else ""
+    head += f" {'period s':>10s}" if bar else ""
     print(head + f" {'us/step':>9s}  status")
     for r in rows:
         line = f"  {r['code']:10s} {r['integrator']:20s} {fmt(r.get('max_abs_drift'), '12.3e')} "
         line += f"{fmt(r.get('end_drift'), '12.3e')}"
-        line += f" {fmt(r.get('period'), '9.5f')}" if bar else ""
+        line += f" {fmt(r.get('period'), '10.6f')}" if bar else ""
         us = r.get("wall_per_step_s")
         line += f" {fmt(None if us is None else 1e6 * us, '9.2f')}  {r['status']}"
         if r["status"] != "completed":

@@ -31,6 +31,7 @@ pub mod distance;
 pub mod pin;
 pub mod projection;
 pub mod rows;
+pub mod shake_newton;
 pub mod slide;
 pub mod sphere;
 

@@ -14,6 +14,7 @@
 //! `v -= W J^T (J W J^T)^-1 J v` (a sparse solve with [`super::rows::RowSolver`]).
 
 use super::rows::{Multipliers, RowError};
+use super::shake_newton::{Finish, ShakeNewton};
 use super::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::soft::Condition;
 use crate::model::MAX_K;
@@ -66,8 +67,13 @@ pub struct Projector {
     all_fixed: Vec<bool>,
     /// the bodies (SHAKE moves a rigid body through [`Layout::advance_body`])
     layout: Layout,
-    /// sweeps of the last position projection
+    /// sweeps of the last position projection (Gauss-Seidel sweeps plus Newton steps)
     pub last_sweeps: usize,
+    /// SHAKE's Newton steps on the coupled rows (the first pass for body rows; the finish when
+    /// the sweeps of particle rows run out)
+    newton: ShakeNewton,
+    /// Newton steps of the last position projection
+    pub last_newton: usize,
 }
 
 /// One row's SHAKE step: its current value and Jacobian, the normal at the step's start, and
@@ -94,6 +100,8 @@ impl Projector {
             all_fixed,
             layout: layout.clone(),
             last_sweeps: 0,
+            newton: ShakeNewton::new(set, inv_m)?,
+            last_newton: 0,
         })
     }
 
@@ -103,7 +111,13 @@ impl Projector {
     }
 
     /// SHAKE: projects `x` onto `C = 0` along `W J(x0)^T` (from [`Projector::begin`]); when `v` is
-    /// given as `(v, h)`, adds the correction over `h` to it. Returns the sweeps.
+    /// given as `(v, h)`, adds the correction over `h` to it. Returns the sweeps (Gauss-Seidel
+    /// sweeps plus Newton steps).
+    ///
+    /// With body rows (joints) the first pass is the Newton step on all rows at once
+    /// ([`super::shake_newton`]); if it stalls, the Gauss-Seidel sweeps go on from there. With
+    /// particle rows alone the sweeps come first, as they always did, and the Newton steps finish
+    /// only when `max_iter` sweeps have not reached the tolerance.
     pub fn positions(
         &mut self,
         set: &ConstraintSet,
@@ -111,9 +125,65 @@ impl Projector {
         x: &mut [f64],
         mut v: Option<(&mut [f64], f64)>,
     ) -> Result<usize, ProjectionError> {
+        self.last_newton = 0;
+        if !set.bodies.is_empty() {
+            if let Finish::Converged(n) = self.newton_pass(set, inv_m, x, &mut v)? {
+                self.last_sweeps = n;
+                return Ok(n);
+            }
+        }
+        let newton = self.last_newton;
+        match self.sweeps(set, inv_m, x, &mut v) {
+            Ok(s) => {
+                self.last_sweeps = s + newton;
+                Ok(s + newton)
+            }
+            Err(ProjectionError::NotConverged {
+                iterations,
+                violation,
+            }) if violation.is_finite() && set.bodies.is_empty() => {
+                match self.newton_pass(set, inv_m, x, &mut v)? {
+                    Finish::Converged(n) => {
+                        self.last_sweeps = iterations + n;
+                        Ok(iterations + n)
+                    }
+                    Finish::Stalled(n, worst) => Err(ProjectionError::NotConverged {
+                        iterations: iterations + n,
+                        violation: worst,
+                    }),
+                }
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The Newton steps of [`super::shake_newton`] from `x`.
+    fn newton_pass(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+    ) -> Result<Finish, ProjectionError> {
+        let tol = set.settings.tol;
+        let f = self
+            .newton
+            .solve(set, &self.layout, inv_m, &self.start, tol, x, v)?;
+        self.last_newton += self.newton.last_steps;
+        Ok(f)
+    }
+
+    /// The Gauss-Seidel sweeps until `max |C| <= tol` (or a failure after `max_iter`).
+    fn sweeps(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+    ) -> Result<usize, ProjectionError> {
         let max_iter = set.settings.max_iter;
         for sweep in 0..=max_iter {
-            let worst = self.sweep(set, inv_m, x, &mut v, sweep < max_iter)?;
+            let worst = self.sweep(set, inv_m, x, v, sweep < max_iter)?;
             if !worst.is_finite() || (sweep == max_iter && worst > set.settings.tol) {
                 return Err(ProjectionError::NotConverged {
                     iterations: sweep,
@@ -121,7 +191,6 @@ impl Projector {
                 });
             }
             if worst <= set.settings.tol {
-                self.last_sweeps = sweep;
                 return Ok(sweep);
             }
         }

@@ -25,6 +25,7 @@ use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
+use crate::linalg::envelope::Envelope;
 use faer::sparse::SparseColMat;
 use faer::{ColMut, Conj, Par, Side};
 
@@ -46,9 +47,24 @@ pub struct RowSolver {
     k: SparseColMat<usize, f64>,
     pairs: Vec<RowPairProduct>,
     diag: Vec<u32>,
-    symbolic: SymbolicCholesky<usize>,
-    l_values: Vec<f64>,
-    mem: MemBuffer,
+    backend: Backend,
+}
+
+/// How `K` is factored: faer's sparse `L L^T` (AMD ordering), or, when `K`'s envelope in the
+/// rows' own order is no larger than twice faer's factor (small systems, and chains of joints,
+/// whose `K` is block tridiagonal in joint order), the envelope Cholesky
+/// ([`crate::linalg::envelope`]), which skips the permutations and the supernodal bookkeeping.
+enum Backend {
+    Faer {
+        symbolic: SymbolicCholesky<usize>,
+        l_values: Vec<f64>,
+        mem: MemBuffer,
+    },
+    Envelope {
+        env: Envelope,
+        /// the place in the envelope of each stored value of `k`
+        slot: Vec<u32>,
+    },
 }
 
 /// Failures of the constraint solve.
@@ -222,28 +238,18 @@ impl RowSolver {
                 len: len as u32,
             })
             .collect();
-        let symbolic = factorize_symbolic_cholesky(
-            k.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            crate::linalg::cholesky_params(),
-        )
-        .map_err(|e| RowError::Build(format!("{e:?}")))?;
-        let par = Par::Seq;
-        let req = StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-            symbolic.solve_in_place_scratch::<f64>(1, par),
-        ]);
-        let mem = MemBuffer::try_new(req).map_err(|e| RowError::Build(format!("{e:?}")))?;
-        let l_values = vec![0.0; symbolic.len_val()];
+        let backend = Backend::new(&k)?;
         Ok(RowSolver {
             k,
             pairs,
             diag,
-            symbolic,
-            l_values,
-            mem,
+            backend,
         })
+    }
+
+    /// Whether `K` is factored by the envelope Cholesky (otherwise faer's sparse one).
+    pub fn uses_envelope(&self) -> bool {
+        matches!(self.backend, Backend::Envelope { .. })
     }
 
     /// Refills `K` from the Jacobians in `vals` and factorizes it.
@@ -263,18 +269,7 @@ impl RowSolver {
         for &s in &self.diag {
             kv[s as usize] += eps;
         }
-        self.symbolic
-            .factorize_numeric_llt::<f64>(
-                &mut self.l_values,
-                self.k.as_ref(),
-                Side::Lower,
-                LltRegularization::default(),
-                Par::Seq,
-                MemStack::new(&mut self.mem),
-                Default::default(),
-            )
-            .map(|_| ())
-            .map_err(|e| RowError::Factorization(format!("{e:?}")))
+        self.backend.factor(&self.k)
     }
 
     /// Solves `K z = rhs` in place with the last factorization.
@@ -282,16 +277,97 @@ impl RowSolver {
         if rhs.is_empty() {
             return Ok(());
         }
-        LltRef::<usize, f64>::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
-            Conj::No,
-            ColMut::from_slice_mut(rhs).as_mat_mut(),
-            Par::Seq,
-            MemStack::new(&mut self.mem),
-        );
+        match &mut self.backend {
+            Backend::Faer {
+                symbolic,
+                l_values,
+                mem,
+            } => LltRef::<usize, f64>::new(symbolic, l_values).solve_in_place_with_conj(
+                Conj::No,
+                ColMut::from_slice_mut(rhs).as_mat_mut(),
+                Par::Seq,
+                MemStack::new(mem),
+            ),
+            Backend::Envelope { env, .. } => env.solve(rhs),
+        }
         if rhs.iter().all(|z| z.is_finite()) {
             Ok(())
         } else {
             Err(RowError::NonFinite)
+        }
+    }
+}
+
+impl Backend {
+    /// The cheaper of the two for the lower-triangle pattern of `k`.
+    fn new(k: &SparseColMat<usize, f64>) -> Result<Self, RowError> {
+        let symbolic = factorize_symbolic_cholesky(
+            k.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            crate::linalg::cholesky_params(),
+        )
+        .map_err(|e| RowError::Build(format!("{e:?}")))?;
+        let n = k.nrows();
+        let (cp, ri) = (k.symbolic().col_ptr(), k.symbolic().row_idx());
+        let mut first: Vec<usize> = (0..n).collect();
+        for c in 0..n {
+            for &r in &ri[cp[c]..cp[c + 1]] {
+                first[r] = first[r].min(c);
+            }
+        }
+        let env = Envelope::new(first);
+        if env.len() <= 2 * symbolic.len_val() && env.len() < u32::MAX as usize {
+            let mut slot = vec![0u32; ri.len()];
+            for c in 0..n {
+                for p in cp[c]..cp[c + 1] {
+                    slot[p] = env.index(ri[p], c) as u32;
+                }
+            }
+            return Ok(Backend::Envelope { env, slot });
+        }
+        let par = Par::Seq;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, par),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|e| RowError::Build(format!("{e:?}")))?;
+        let l_values = vec![0.0; symbolic.len_val()];
+        Ok(Backend::Faer {
+            symbolic,
+            l_values,
+            mem,
+        })
+    }
+
+    /// Factors the values of `k` (lower triangle).
+    fn factor(&mut self, k: &SparseColMat<usize, f64>) -> Result<(), RowError> {
+        match self {
+            Backend::Faer {
+                symbolic,
+                l_values,
+                mem,
+            } => symbolic
+                .factorize_numeric_llt::<f64>(
+                    l_values,
+                    k.as_ref(),
+                    Side::Lower,
+                    LltRegularization::default(),
+                    Par::Seq,
+                    MemStack::new(mem),
+                    Default::default(),
+                )
+                .map(|_| ())
+                .map_err(|e| RowError::Factorization(format!("{e:?}"))),
+            Backend::Envelope { env, slot } => {
+                let vals = env.values_mut();
+                vals.iter_mut().for_each(|v| *v = 0.0);
+                for (&s, &a) in slot.iter().zip(k.val()) {
+                    vals[s as usize] += a;
+                }
+                env.factor()
+                    .map_err(|e| RowError::Factorization(format!("non-positive pivot {}", e.0)))
+            }
         }
     }
 }

@@ -25,6 +25,7 @@
 pub mod cg;
 pub mod constant;
 pub mod direct;
+pub mod envelope;
 pub mod kkt;
 pub mod lu;
 pub mod ordering;
