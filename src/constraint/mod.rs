@@ -250,6 +250,9 @@ pub struct ConstraintSet {
     pub bodies: Vec<BodyRow>,
     /// the layout the body rows read (set with them)
     body_layout: Option<Layout>,
+    /// each body row's stencil coordinates (count, coordinates), found once by
+    /// [`ConstraintSet::with_bodies`]
+    body_dofs: Vec<(usize, [usize; MAX_K])>,
     offsets: Vec<usize>,
     n_rows: usize,
 }
@@ -269,6 +272,7 @@ impl ConstraintSet {
             settings,
             bodies: Vec::new(),
             body_layout: None,
+            body_dofs: Vec::new(),
             offsets,
             n_rows: n,
         }
@@ -279,6 +283,11 @@ impl ConstraintSet {
         for r in &rows {
             self.offsets.push(self.n_rows);
             self.n_rows += r.rows();
+        }
+        for r in &rows {
+            let mut dofs = [0usize; MAX_K];
+            let k = r.dofs(layout, &mut dofs);
+            self.body_dofs.push((k, dofs));
         }
         self.bodies.extend(rows);
         self.body_layout = Some(layout.clone());
@@ -308,11 +317,9 @@ impl ConstraintSet {
         match self.items.get(e) {
             Some(it) => self.coords().stencil_dofs(it.particles(), out),
             None => {
-                let layout = self
-                    .body_layout
-                    .as_ref()
-                    .expect("body rows come with their layout");
-                self.bodies[e - self.items.len()].dofs(layout, out)
+                let (k, dofs) = &self.body_dofs[e - self.items.len()];
+                out[..*k].copy_from_slice(&dofs[..*k]);
+                *k
             }
         }
     }
@@ -445,6 +452,25 @@ impl ConstraintSet {
             );
             let jac = &mut out.jac[e * JAC_STRIDE..(e + 1) * JAC_STRIDE];
             self.eval_body(j, x, v, c, jac, v.map(|_| (cdot, jdot)));
+        }
+    }
+
+    /// `C` alone at `x` (one value per row; the body rows without their Jacobians).
+    pub fn eval_c(&self, x: &[f64], c: &mut [f64]) {
+        let mut xl = [0.0; MAX_K];
+        let mut jac = [0.0; JAC_STRIDE];
+        for (e, it) in self.items.iter().enumerate() {
+            let k = self.gather(it, x, &mut xl);
+            let (o, rows) = (self.offsets[e], it.rows());
+            it.eval(&xl[..k], &mut c[o..o + rows], &mut jac[..rows * k]);
+        }
+        let Some(layout) = self.body_layout.as_ref() else {
+            return;
+        };
+        let ni = self.items.len();
+        for (j, row) in self.bodies.iter().enumerate() {
+            let o = self.offsets[ni + j];
+            row.value(layout, x, &mut c[o..o + row.rows()]);
         }
     }
 

@@ -14,7 +14,7 @@
 //! `v -= W J^T (J W J^T)^-1 J v` (a sparse solve with [`super::rows::RowSolver`]).
 
 use super::rows::{Multipliers, RowError};
-use super::shake_newton::{Finish, ShakeNewton};
+use super::shake_newton::{Finish, ShakeNewton, Start};
 use super::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::soft::Condition;
 use crate::model::MAX_K;
@@ -74,6 +74,13 @@ pub struct Projector {
     newton: ShakeNewton,
     /// Newton steps of the last position projection
     pub last_newton: usize,
+    /// the positions of the last velocity projection, whose rows and factored `J W J^T` (in
+    /// `mult`) are the next step's `J0` and chord matrix when the step starts there
+    x1: Vec<f64>,
+    /// `mult` holds the rows and factorization at `x1`
+    fresh: bool,
+    /// [`Projector::begin`] took `J0` and its factorization from the last velocity projection
+    reuse: bool,
 }
 
 /// One row's SHAKE step: its current value and Jacobian, the normal at the step's start, and
@@ -100,14 +107,26 @@ impl Projector {
             all_fixed,
             layout: layout.clone(),
             last_sweeps: 0,
-            newton: ShakeNewton::new(set, inv_m)?,
+            newton: ShakeNewton::new(set, inv_m),
             last_newton: 0,
+            x1: vec![0.0; layout.nx()],
+            fresh: false,
+            reuse: false,
         })
     }
 
     /// Remembers the constraint normals at the step's start `x0`.
+    /// When `x0` is where the last velocity projection ended, its rows (the same values: the
+    /// same evaluation at the same positions) and its factorization of `J W J^T` are taken.
     pub fn begin(&mut self, set: &ConstraintSet, x0: &[f64]) {
-        set.eval(x0, None, &mut self.start);
+        self.reuse = self.fresh && self.x1[..] == x0[..];
+        if self.reuse {
+            self.start.c.copy_from_slice(&self.mult.vals.c);
+            self.start.jac.copy_from_slice(&self.mult.vals.jac);
+        } else {
+            set.eval(x0, None, &mut self.start);
+        }
+        self.fresh = false;
     }
 
     /// SHAKE: projects `x` onto `C = 0` along `W J(x0)^T` (from [`Projector::begin`]); when `v` is
@@ -165,10 +184,15 @@ impl Projector {
         x: &mut [f64],
         v: &mut Option<(&mut [f64], f64)>,
     ) -> Result<Finish, ProjectionError> {
-        let tol = set.settings.tol;
-        let f = self
-            .newton
-            .solve(set, &self.layout, inv_m, &self.start, tol, x, v)?;
+        let start = Start {
+            layout: &self.layout,
+            inv_m,
+            rows: &self.start,
+            factored: self.reuse,
+        };
+        let f = self.newton.solve(set, start, self.mult.solver_mut(), x, v)?;
+        // the solver holds J0 W J0^T now (until the velocity projection refactors it)
+        self.reuse = true;
         self.last_newton += self.newton.last_steps;
         Ok(f)
     }
@@ -325,7 +349,12 @@ impl Projector {
         x: &[f64],
         v: &mut [f64],
     ) -> Result<(), ProjectionError> {
+        self.fresh = false;
         self.mult.project_velocity(set, inv_m, x, v)?;
+        if self.x1.len() == x.len() {
+            self.x1.copy_from_slice(x);
+            self.fresh = true;
+        }
         Ok(())
     }
 }

@@ -16,6 +16,7 @@
 //! [`RowValues::jac`]), with their weights `J_r W J_r^T` ([`row_weights`]).
 
 use super::{ConstraintSet, RowValues, JAC_STRIDE};
+use crate::linalg::envelope::Envelope;
 use crate::linalg::pattern::PatternBuilder;
 use crate::linalg::{BorderEntry, BorderRows, LinalgError};
 use crate::model::soft::Condition;
@@ -25,7 +26,6 @@ use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
-use crate::linalg::envelope::Envelope;
 use faer::sparse::SparseColMat;
 use faer::{ColMut, Conj, Par, Side};
 
@@ -457,6 +457,11 @@ impl Multipliers {
             v[i] += inv_m[i] * self.fc[i];
         }
         Ok(())
+    }
+
+    /// The sparse `J W J^T` solve (SHAKE's Newton steps share it: [`super::projection`]).
+    pub fn solver_mut(&mut self) -> &mut RowSolver {
+        &mut self.solver
     }
 
     /// The norm of the last constraint force `|J^T lambda|` (N).

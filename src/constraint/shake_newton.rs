@@ -41,10 +41,31 @@ pub enum Finish {
     Stalled(usize, f64),
 }
 
+/// What the Newton steps start from.
+#[derive(Clone, Copy)]
+pub struct Start<'a> {
+    /// the bodies (the steps move them through [`Layout::advance`])
+    pub layout: &'a Layout,
+    /// inverse masses of the velocity coordinates
+    pub inv_m: &'a [f64],
+    /// the rows at the step's start (`J0`)
+    pub rows: &'a RowValues,
+    /// the solver holds `J0 W J0^T` factored already
+    pub factored: bool,
+}
+
+fn start_of<'a>(layout: &'a Layout, inv_m: &'a [f64], rows: &'a RowValues) -> Start<'a> {
+    Start {
+        layout,
+        inv_m,
+        rows,
+        factored: true,
+    }
+}
+
 /// The chord-Newton SHAKE with its scratch (sized once).
 pub struct ShakeNewton {
-    solver: RowSolver,
-    now: RowValues,
+    c: Vec<f64>,
     dmu: Vec<f64>,
     dx: Vec<f64>,
     /// steps of the last solve
@@ -52,35 +73,42 @@ pub struct ShakeNewton {
 }
 
 impl ShakeNewton {
-    /// For `set` with inverse masses `inv_m` (the pattern of `J W J^T`, analysed once).
-    pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Result<Self, RowError> {
-        Ok(ShakeNewton {
-            solver: RowSolver::new(set, inv_m)?,
-            now: set.values(),
+    /// For `set` with inverse masses `inv_m`.
+    pub fn new(set: &ConstraintSet, inv_m: &[f64]) -> Self {
+        ShakeNewton {
+            c: vec![0.0; set.n_rows()],
             dmu: vec![0.0; set.n_rows()],
             dx: vec![0.0; inv_m.len()],
             last_steps: 0,
-        })
+        }
     }
 
-    /// Projects `x` onto `max |C| <= tol` along `W J0^T` (`start` holds `J0`); when `v` is given
-    /// as `(v, h)`, adds the correction over `h` to it.
-    #[allow(clippy::too_many_arguments)]
+    /// Projects `x` onto `max |C| <= tol` along `W J0^T` (`start.rows` holds `J0`); when `v` is
+    /// given as `(v, h)`, adds the correction over `h` to it. `solver` is the sparse
+    /// `J W J^T` solve of the set; unless `start.factored` (it holds `J0 W J0^T` already: the last
+    /// velocity projection's, at the same positions), it is factored here.
     pub fn solve(
         &mut self,
         set: &ConstraintSet,
-        layout: &Layout,
-        inv_m: &[f64],
-        start: &RowValues,
-        tol: f64,
+        start: Start,
+        solver: &mut RowSolver,
         x: &mut [f64],
         v: &mut Option<(&mut [f64], f64)>,
     ) -> Result<Finish, RowError> {
-        self.solver.factor(start, inv_m)?;
+        let Start {
+            layout,
+            inv_m,
+            rows: start,
+            factored,
+        } = start;
+        let tol = set.settings.tol;
+        if !factored {
+            solver.factor(start, inv_m)?;
+        }
         let mut prev = f64::INFINITY;
         for step in 0..=MAX_STEPS {
-            set.eval(x, None, &mut self.now);
-            let worst = self.now.c.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+            set.eval_c(x, &mut self.c);
+            let worst = self.c.iter().fold(0.0f64, |m, c| m.max(c.abs()));
             if !worst.is_finite() {
                 return Err(RowError::NonFinite);
             }
@@ -92,25 +120,25 @@ impl ShakeNewton {
                 return Ok(Finish::Stalled(step, worst));
             }
             prev = worst;
-            self.step(set, layout, inv_m, start, x, v)?;
+            self.step(set, &start_of(layout, inv_m, start), solver, x, v)?;
         }
         unreachable!("the last step returns")
     }
 
-    /// One chord step from the residual in `self.now.c`.
+    /// One chord step from the residual in `self.c`.
     fn step(
         &mut self,
         set: &ConstraintSet,
-        layout: &Layout,
-        inv_m: &[f64],
-        start: &RowValues,
+        st: &Start,
+        solver: &mut RowSolver,
         x: &mut [f64],
         v: &mut Option<(&mut [f64], f64)>,
     ) -> Result<(), RowError> {
-        for (d, c) in self.dmu.iter_mut().zip(&self.now.c) {
+        let (layout, inv_m, start) = (st.layout, st.inv_m, st.rows);
+        for (d, c) in self.dmu.iter_mut().zip(&self.c) {
             *d = -c;
         }
-        self.solver.solve(&mut self.dmu)?;
+        solver.solve(&mut self.dmu)?;
         self.dx.iter_mut().for_each(|d| *d = 0.0);
         set.add_jt(start, &self.dmu, &mut self.dx);
         for (d, w) in self.dx.iter_mut().zip(inv_m) {

@@ -140,7 +140,9 @@ mod tests {
                 0.0
             }
         };
-        let first: Vec<usize> = (0..n).map(|i| (0..=i).find(|&j| a(i, j) != 0.0).unwrap()).collect();
+        let first: Vec<usize> = (0..n)
+            .map(|i| (0..=i).find(|&j| a(i, j) != 0.0).unwrap())
+            .collect();
         let mut env = Envelope::new(first.clone());
         for i in 0..n {
             for j in first[i]..=i {

@@ -58,6 +58,31 @@ fn cross_matrix(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
+/// The world position of the point `at` at `x` alone (the `p` of [`PointState::eval`], computed
+/// by the same operations, without its derivatives): SHAKE's Newton steps read only `C`.
+pub fn position(layout: &Layout, at: &Attach, x: &[f64]) -> [f64; 3] {
+    match *at {
+        Attach::Anchor(p) => p,
+        Attach::Particle(i) => {
+            let xr = layout.positions(i);
+            let mut p = [0.0; 3];
+            p[..layout.dim].copy_from_slice(&x[xr.start..xr.start + layout.dim]);
+            p
+        }
+        Attach::Body { body, at } => {
+            let xo = layout.positions(body).start;
+            if layout.kind(body) == BodyKind::Rigid2 {
+                let (s, c) = x[xo + 2].sin_cos();
+                let rr = [c * at[0] - s * at[1], s * at[0] + c * at[1]];
+                return [x[xo] + rr[0], x[xo + 1] + rr[1], 0.0];
+            }
+            let rot = quaternion(&x[xo + 3..xo + 7]).to_rotation_matrix().into_inner();
+            let rr = rot * Vector3::from(at);
+            [x[xo] + rr[0], x[xo + 1] + rr[1], x[xo + 2] + rr[2]]
+        }
+    }
+}
+
 impl PointState {
     /// The point `at` at the state `(x, v)` of `layout`.
     pub fn eval(layout: &Layout, at: &Attach, x: &[f64], v: &[f64]) -> Self {

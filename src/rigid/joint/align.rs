@@ -107,6 +107,14 @@ impl Align {
         }
     }
 
+    /// `C` alone at `x`.
+    pub fn value(&self, layout: &Layout, x: &[f64], c: &mut [f64]) {
+        let (ta, tb) = (turn(layout, &self.a, x, None), turn(layout, &self.b, x, None));
+        for (i, (u, w)) in self.pairs.iter().enumerate() {
+            c[i] = (ta.rot * Vector3::from(*u)).dot(&(tb.rot * Vector3::from(*w)));
+        }
+    }
+
     /// `out += d(J^T mu)/dq` (the rotation blocks above).
     pub fn geometric(&self, layout: &Layout, x: &[f64], mu: &[f64], out: &mut [f64]) {
         let (ta, tb) = (turn(layout, &self.a, x, None), turn(layout, &self.b, x, None));

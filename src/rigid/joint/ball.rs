@@ -16,7 +16,7 @@
 //! rows).
 
 use super::RowOut;
-use crate::rigid::point::{Attach, PointState};
+use crate::rigid::point::{position, Attach, PointState};
 use crate::state::Layout;
 
 /// Two points that coincide.
@@ -61,6 +61,14 @@ impl Ball {
                 let gb: f64 = (0..pb.n).map(|j| pb.gdot[r][j] * v[pb.dofs[j]]).sum();
                 jdot[r] = ga - gb;
             }
+        }
+    }
+
+    /// `C` alone at `x`.
+    pub fn value(&self, layout: &Layout, x: &[f64], c: &mut [f64]) {
+        let (pa, pb) = (position(layout, &self.a, x), position(layout, &self.b, x));
+        for r in 0..self.dim {
+            c[r] = pa[r] - pb[r];
         }
     }
 

@@ -14,7 +14,7 @@
 //! Source: Witkin 2001 (the rod), on body points as in [`super::ball`].
 
 use super::RowOut;
-use crate::rigid::point::{Attach, PointState};
+use crate::rigid::point::{position, Attach, PointState};
 use crate::state::Layout;
 
 /// A rod of length `length` between two points.
@@ -84,6 +84,13 @@ impl PointDistance {
                 .sum();
             jdot[0] = upu + (0..3).map(|a| n[a] * sv[a]).sum::<f64>();
         }
+    }
+
+    /// `C` alone at `x`.
+    pub fn value(&self, layout: &Layout, x: &[f64], c: &mut [f64]) {
+        let (pa, pb) = (position(layout, &self.a, x), position(layout, &self.b, x));
+        let d = [0, 1, 2].map(|a| pa[a] - pb[a]);
+        c[0] = geometry(&d).0 - self.length;
     }
 
     /// `out += d(J^T mu)/dq`.

@@ -112,6 +112,14 @@ impl BodyRow {
             BodyRow::Distance(d) => d.eval(layout, x, v, out),
         }
     }
+    /// `C` alone at `x` (the same values as [`BodyRow::eval`]'s, without the Jacobian).
+    pub fn value(&self, layout: &Layout, x: &[f64], c: &mut [f64]) {
+        match self {
+            BodyRow::Ball(b) => b.value(layout, x, c),
+            BodyRow::Align(a) => a.value(layout, x, c),
+            BodyRow::Distance(d) => d.value(layout, x, c),
+        }
+    }
     /// `out = d(J^T mu)/dq` at fixed `mu` (`k x k`, row-major, not symmetric in general).
     pub fn geometric(&self, layout: &Layout, x: &[f64], mu: &[f64], out: &mut [f64]) {
         let k = self.dofs(layout, &mut [0; crate::model::MAX_K]);
