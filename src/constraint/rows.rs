@@ -257,10 +257,16 @@ impl RowSolver {
         let kv = self.k.val_mut();
         kv.iter_mut().for_each(|a| *a = 0.0);
         for p in &self.pairs {
-            let (ja, jb, dof) = (p.ja as usize, p.jb as usize, p.dof as usize);
+            let (ja, jb, dof, len) = (p.ja as usize, p.jb as usize, p.dof as usize, p.len as usize);
+            let (a, b, w) = (
+                &vals.jac[ja..ja + len],
+                &vals.jac[jb..jb + len],
+                &inv_m[dof..dof + len],
+            );
+            // the same sum, in the same order, as a loop over the coordinates
             let mut s = 0.0;
-            for a in 0..p.len as usize {
-                s += vals.jac[ja + a] * inv_m[dof + a] * vals.jac[jb + a];
+            for ((a, b), w) in a.iter().zip(b).zip(w) {
+                s += a * w * b;
             }
             kv[p.slot as usize] += s;
         }

@@ -380,11 +380,46 @@ fn body_blocks(
             }
         }
         if projected {
-            crate::model::project_psd(out, k);
+            project_psd_active(out, k);
         }
         off += k * k;
     }
     off
+}
+
+/// [`crate::model::project_psd`] of a `k x k` block on its active coordinates alone (those whose
+/// row or column holds a nonzero): a ball joint's block is nonzero only on the two rotation
+/// blocks (6 of 12), so the Jacobi sweeps run on 6 x 6. The result is the same, bit for bit:
+/// the Jacobi rotations skip zero pivots and leave zero rows and columns zero, and their
+/// eigenvalues (0) are dropped by the projection.
+fn project_psd_active(out: &mut [f64], k: usize) {
+    let mut act = [0usize; MAX_K];
+    let mut m = 0;
+    for i in 0..k {
+        if (0..k).any(|j| out[i * k + j] != 0.0 || out[j * k + i] != 0.0) {
+            act[m] = i;
+            m += 1;
+        }
+    }
+    if m == k {
+        crate::model::project_psd(out, k);
+        return;
+    }
+    let mut sub = [0.0; MAX_K * MAX_K];
+    for (a, &i) in act[..m].iter().enumerate() {
+        for (b, &j) in act[..m].iter().enumerate() {
+            sub[a * m + b] = out[i * k + j];
+        }
+    }
+    if m > 0 {
+        crate::model::project_psd(&mut sub[..m * m], m);
+    }
+    out[..k * k].iter_mut().for_each(|o| *o = 0.0);
+    for (a, &i) in act[..m].iter().enumerate() {
+        for (b, &j) in act[..m].iter().enumerate() {
+            out[i * k + j] = sub[a * m + b];
+        }
+    }
 }
 
 /// The constrained solve on `(v, mu)` with the KKT system (see [`KktRows`]).
