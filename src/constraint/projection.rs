@@ -8,7 +8,9 @@
 //! ```text
 //! dmu_i = -C_i(x) / (J_i(x) W J_i(x0)^T),     x += W J_i(x0)^T dmu_i
 //! ```
-//! until `max |C| <= tol` (a recorded failure after `max_iter` sweeps). The velocity takes the same
+//! until `max |C| <= tol` (a recorded failure after `max_iter` sweeps). With body rows (joints)
+//! the rows are solved together instead, by chord-Newton steps on `J0 W J0^T`
+//! ([`super::shake_newton`]), which also finish particle sweeps that run out of `max_iter`. The velocity takes the same
 //! correction divided by the step, `v += dx / h`. RATTLE (Andersen 1983) then projects the
 //! velocity onto the tangent space at the new positions, `J(x1) v = 0`, in the mass metric:
 //! `v -= W J^T (J W J^T)^-1 J v` (a sparse solve with [`super::rows::RowSolver`]).
