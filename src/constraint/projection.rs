@@ -8,12 +8,15 @@
 //! ```text
 //! dmu_i = -C_i(x) / (J_i(x) W J_i(x0)^T),     x += W J_i(x0)^T dmu_i
 //! ```
-//! until `max |C| <= tol` (a recorded failure after `max_iter` sweeps). The velocity takes the same
+//! until `max |C| <= tol` (a recorded failure after `max_iter` sweeps). With body rows (joints)
+//! the rows are solved together instead, by chord-Newton steps on `J0 W J0^T`
+//! ([`super::shake_newton`]), which also finish particle sweeps that run out of `max_iter`. The velocity takes the same
 //! correction divided by the step, `v += dx / h`. RATTLE (Andersen 1983) then projects the
 //! velocity onto the tangent space at the new positions, `J(x1) v = 0`, in the mass metric:
 //! `v -= W J^T (J W J^T)^-1 J v` (a sparse solve with [`super::rows::RowSolver`]).
 
 use super::rows::{Multipliers, RowError};
+use super::shake_newton::{Finish, ShakeNewton, Start};
 use super::{ConstraintSet, RowValues, JAC_STRIDE};
 use crate::model::soft::Condition;
 use crate::model::MAX_K;
@@ -66,8 +69,20 @@ pub struct Projector {
     all_fixed: Vec<bool>,
     /// the bodies (SHAKE moves a rigid body through [`Layout::advance_body`])
     layout: Layout,
-    /// sweeps of the last position projection
+    /// sweeps of the last position projection (Gauss-Seidel sweeps plus Newton steps)
     pub last_sweeps: usize,
+    /// SHAKE's Newton steps on the coupled rows (the first pass for body rows; the finish when
+    /// the sweeps of particle rows run out)
+    newton: ShakeNewton,
+    /// Newton steps of the last position projection
+    pub last_newton: usize,
+    /// the positions of the last velocity projection, whose rows and factored `J W J^T` (in
+    /// `mult`) are the next step's `J0` and chord matrix when the step starts there
+    x1: Vec<f64>,
+    /// `mult` holds the rows and factorization at `x1`
+    fresh: bool,
+    /// [`Projector::begin`] took `J0` and its factorization from the last velocity projection
+    reuse: bool,
 }
 
 /// One row's SHAKE step: its current value and Jacobian, the normal at the step's start, and
@@ -94,16 +109,36 @@ impl Projector {
             all_fixed,
             layout: layout.clone(),
             last_sweeps: 0,
+            newton: ShakeNewton::new(set, inv_m),
+            last_newton: 0,
+            x1: vec![0.0; layout.nx()],
+            fresh: false,
+            reuse: false,
         })
     }
 
     /// Remembers the constraint normals at the step's start `x0`.
+    /// When `x0` is where the last velocity projection ended, its rows (the same values: the
+    /// same evaluation at the same positions) and its factorization of `J W J^T` are taken.
     pub fn begin(&mut self, set: &ConstraintSet, x0: &[f64]) {
-        set.eval(x0, None, &mut self.start);
+        self.reuse = self.fresh && self.x1[..] == x0[..];
+        if self.reuse {
+            self.start.c.copy_from_slice(&self.mult.vals.c);
+            self.start.jac.copy_from_slice(&self.mult.vals.jac);
+        } else {
+            set.eval(x0, None, &mut self.start);
+        }
+        self.fresh = false;
     }
 
     /// SHAKE: projects `x` onto `C = 0` along `W J(x0)^T` (from [`Projector::begin`]); when `v` is
-    /// given as `(v, h)`, adds the correction over `h` to it. Returns the sweeps.
+    /// given as `(v, h)`, adds the correction over `h` to it. Returns the sweeps (Gauss-Seidel
+    /// sweeps plus Newton steps).
+    ///
+    /// With body rows (joints) the first pass is the Newton step on all rows at once
+    /// ([`super::shake_newton`]); if it stalls, the Gauss-Seidel sweeps go on from there. With
+    /// particle rows alone the sweeps come first, as they always did, and the Newton steps finish
+    /// only when `max_iter` sweeps have not reached the tolerance.
     pub fn positions(
         &mut self,
         set: &ConstraintSet,
@@ -111,9 +146,70 @@ impl Projector {
         x: &mut [f64],
         mut v: Option<(&mut [f64], f64)>,
     ) -> Result<usize, ProjectionError> {
+        self.last_newton = 0;
+        if !set.bodies.is_empty() {
+            if let Finish::Converged(n) = self.newton_pass(set, inv_m, x, &mut v)? {
+                self.last_sweeps = n;
+                return Ok(n);
+            }
+        }
+        let newton = self.last_newton;
+        match self.sweeps(set, inv_m, x, &mut v) {
+            Ok(s) => {
+                self.last_sweeps = s + newton;
+                Ok(s + newton)
+            }
+            Err(ProjectionError::NotConverged {
+                iterations,
+                violation,
+            }) if violation.is_finite() && set.bodies.is_empty() => {
+                match self.newton_pass(set, inv_m, x, &mut v)? {
+                    Finish::Converged(n) => {
+                        self.last_sweeps = iterations + n;
+                        Ok(iterations + n)
+                    }
+                    Finish::Stalled(n, worst) => Err(ProjectionError::NotConverged {
+                        iterations: iterations + n,
+                        violation: worst,
+                    }),
+                }
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The Newton steps of [`super::shake_newton`] from `x`.
+    fn newton_pass(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+    ) -> Result<Finish, ProjectionError> {
+        let start = Start {
+            layout: &self.layout,
+            inv_m,
+            rows: &self.start,
+            factored: self.reuse,
+        };
+        let f = self.newton.solve(set, start, self.mult.solver_mut(), x, v)?;
+        // the solver holds J0 W J0^T now (until the velocity projection refactors it)
+        self.reuse = true;
+        self.last_newton += self.newton.last_steps;
+        Ok(f)
+    }
+
+    /// The Gauss-Seidel sweeps until `max |C| <= tol` (or a failure after `max_iter`).
+    fn sweeps(
+        &mut self,
+        set: &ConstraintSet,
+        inv_m: &[f64],
+        x: &mut [f64],
+        v: &mut Option<(&mut [f64], f64)>,
+    ) -> Result<usize, ProjectionError> {
         let max_iter = set.settings.max_iter;
         for sweep in 0..=max_iter {
-            let worst = self.sweep(set, inv_m, x, &mut v, sweep < max_iter)?;
+            let worst = self.sweep(set, inv_m, x, v, sweep < max_iter)?;
             if !worst.is_finite() || (sweep == max_iter && worst > set.settings.tol) {
                 return Err(ProjectionError::NotConverged {
                     iterations: sweep,
@@ -121,7 +217,6 @@ impl Projector {
                 });
             }
             if worst <= set.settings.tol {
-                self.last_sweeps = sweep;
                 return Ok(sweep);
             }
         }
@@ -256,7 +351,12 @@ impl Projector {
         x: &[f64],
         v: &mut [f64],
     ) -> Result<(), ProjectionError> {
+        self.fresh = false;
         self.mult.project_velocity(set, inv_m, x, v)?;
+        if self.x1.len() == x.len() {
+            self.x1.copy_from_slice(x);
+            self.fresh = true;
+        }
         Ok(())
     }
 }
