@@ -228,7 +228,9 @@ fn shake_with_one_sweep_is_a_constraint_drift() {
             "--set",
             "constraints.max_iter=1",
             "--set",
-            "constraints.tol=1e-14",
+            // below round-off: neither the sweep nor the Newton finish of `shake_newton.rs` (which
+            // reaches 8.6e-15 m here from one sweep) can meet it
+            "constraints.tol=1e-17",
             "--t-end",
             "0.1",
         ],
@@ -302,7 +304,7 @@ fn results_csv_names_each_kind_in_its_last_column() {
     let (h, rows) = experiment(
         "exp-rods",
         &format!(
-            "scene = {:?}\nintegrators = [\"symplectic-euler\"]\ndt = [0.001]\nt_end = 0.01\n[sweep]\n\"constraints.method\" = [\"projection\"]\n\"constraints.max_iter\" = [1]\n\"constraints.tol\" = [1e-14]\n",
+            "scene = {:?}\nintegrators = [\"symplectic-euler\"]\ndt = [0.001]\nt_end = 0.01\n[sweep]\n\"constraints.method\" = [\"projection\"]\n\"constraints.max_iter\" = [1]\n\"constraints.tol\" = [1e-17]\n",
             rods.display().to_string()
         ),
     );

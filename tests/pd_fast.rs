@@ -53,13 +53,22 @@ fn three_column_solve_equals_three_scalar_solves_and_solves_the_system() {
         }
         let mut a = ConstantSpd::from_lower(nf, &lower).unwrap();
         let b: Vec<[f64; 3]> = (0..nf)
-            .map(|_| [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0)])
+            .map(|_| {
+                [
+                    r.random_range(-1.0..1.0),
+                    r.random_range(-1.0..1.0),
+                    r.random_range(-1.0..1.0),
+                ]
+            })
             .collect();
         let mut x3 = b.clone();
         assert!(a.solve3_in_place(&mut x3).is_err(), "solved before factoring");
         a.factor().unwrap();
         a.solve3_in_place(&mut x3).unwrap();
-        assert!(a.solve3_in_place(&mut x3[1..]).is_err(), "a wrong length is an error");
+        assert!(
+            a.solve3_in_place(&mut x3[1..]).is_err(),
+            "a wrong length is an error"
+        );
         let mut worst = 0.0f64;
         for c in 0..3 {
             let mut col: Vec<f64> = b.iter().map(|v| v[c]).collect();
@@ -78,10 +87,16 @@ fn three_column_solve_equals_three_scalar_solves_and_solves_the_system() {
             }
             let bn = b.iter().fold(0.0f64, |m, v| m.max(v[c].abs()));
             let rn = res.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            assert!(rn < 1e-10 * bn * 8.0 * P1_KS, "n = {n}, column {c}: residual {rn:e}");
+            assert!(
+                rn < 1e-10 * bn * 8.0 * P1_KS,
+                "n = {n}, column {c}: residual {rn:e}"
+            );
         }
         eprintln!("n = {n}: three columns vs scalar solves {worst:.2e}");
-        assert!(worst < 1e-12, "n = {n}: three columns vs scalar solves differ by {worst:e}");
+        assert!(
+            worst < 1e-12,
+            "n = {n}: three columns vs scalar solves differ by {worst:e}"
+        );
         assert_eq!(a.factorizations(), 1);
     }
 }
@@ -171,11 +186,23 @@ fn projective_dynamics_iterations_equal_a_dense_local_global_reference() {
         let mut s = state.clone();
         integ.step(&sys, &mut s, P1_H).unwrap();
         let reference = dense_pd(n, &state.x, &state.v, &rest, iterations);
-        let err = s.x.iter().zip(&reference).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-        let moved = s.x.iter().zip(&state.x).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let err =
+            s.x.iter()
+                .zip(&reference)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let moved =
+            s.x.iter()
+                .zip(&state.x)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         eprintln!("{iterations} iterations: {err:.2e} from the dense reference, moved {moved:.3}");
-        assert!(err < 1e-12, "{iterations} iterations: {err:e} from the dense reference");
-        assert!(moved > 1e-2, "{iterations} iterations: the step moved only {moved:e}");
+        assert!(
+            err < 1e-12,
+            "{iterations} iterations: {err:e} from the dense reference"
+        );
+        assert!(
+            moved > 1e-2,
+            "{iterations} iterations: the step moved only {moved:e}"
+        );
         // the velocity is the step's difference
         for i in 0..s.v.len() {
             let v = (s.x[i] - state.x[i]) / P1_H;

@@ -139,3 +139,31 @@ fn bad_2d_joint_keys_name_the_key() {
         assert!(s.contains(key), "{to}: {s}");
     }
 }
+
+/// `eval_c` (SHAKE's Newton steps read `C` alone) gives `eval`'s values for every 2D row,
+/// the relative-angle row included.
+#[test]
+fn the_values_alone_equal_the_full_evaluation() {
+    let sc = common::load_scene(PAIR);
+    let cs = &sc.system.constraints;
+    let mut r = common::fd::rng(82);
+    let mut vals = cs.values();
+    let mut c = vec![0.0; cs.n_rows()];
+    for _ in 0..20 {
+        let mut x = sc.state.x.clone();
+        for xi in x.iter_mut() {
+            *xi += r.random_range(-0.5..0.5);
+        }
+        cs.eval(&x, None, &mut vals);
+        cs.eval_c(&x, &mut c);
+        assert!(vals.c.iter().any(|v| v.abs() > 1e-3), "the rows are broken");
+        for i in 0..cs.n_rows() {
+            assert!(
+                (c[i] - vals.c[i]).abs() <= 1e-15,
+                "row {i}: {} vs {}",
+                c[i],
+                vals.c[i]
+            );
+        }
+    }
+}

@@ -45,10 +45,14 @@ fn element_eval(set: &ConstraintSet, e: usize, x: &[f64], c: &mut [f64], jac: &m
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum ProjectionError {
     /// SHAKE did not reach its tolerance
-    #[error("SHAKE did not converge in {iterations} sweeps (max |C| = {violation:.3e})")]
+    #[error(
+        "SHAKE did not converge in {iterations} sweeps and {newton} Newton steps (max |C| = {violation:.3e})"
+    )]
     NotConverged {
         /// sweeps made
         iterations: usize,
+        /// Newton steps on the coupled rows made (`shake_newton.rs`)
+        newton: usize,
         /// the remaining violation
         violation: f64,
     },
@@ -162,14 +166,16 @@ impl Projector {
             Err(ProjectionError::NotConverged {
                 iterations,
                 violation,
+                ..
             }) if violation.is_finite() && set.bodies.is_empty() => {
                 match self.newton_pass(set, inv_m, x, &mut v)? {
                     Finish::Converged(n) => {
                         self.last_sweeps = iterations + n;
                         Ok(iterations + n)
                     }
-                    Finish::Stalled(n, worst) => Err(ProjectionError::NotConverged {
-                        iterations: iterations + n,
+                    Finish::Stalled(_, worst) => Err(ProjectionError::NotConverged {
+                        iterations,
+                        newton: self.last_newton,
                         violation: worst,
                     }),
                 }
@@ -213,6 +219,7 @@ impl Projector {
             if !worst.is_finite() || (sweep == max_iter && worst > set.settings.tol) {
                 return Err(ProjectionError::NotConverged {
                     iterations: sweep,
+                    newton: self.last_newton,
                     violation: worst,
                 });
             }

@@ -23,8 +23,8 @@ use super::LinalgError;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
-    SymbolicCholeskyRaw, SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
+    SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
@@ -156,7 +156,11 @@ impl ConstantSpd {
             return Err(LinalgError::Factorization("the matrix was not factored".into()));
         };
         if b.len() != self.n {
-            return Err(LinalgError::Build(format!("{} rows for an order {}", b.len(), self.n)));
+            return Err(LinalgError::Build(format!(
+                "{} rows for an order {}",
+                b.len(),
+                self.n
+            )));
         }
         let x = &mut self.work3;
         match sym.perm() {

@@ -53,6 +53,11 @@ impl Angle2 {
         [self.a, self.b]
     }
 
+    /// `C` alone at `x` (the value [`Angle2::eval`] gives).
+    pub fn value(&self, layout: &Layout, x: &[f64], c: &mut [f64]) {
+        c[0] = angle(layout, &self.a, x) - angle(layout, &self.b, x) - self.rest;
+    }
+
     /// `C`, `J`, and the rates.
     pub fn eval(&self, layout: &Layout, x: &[f64], v: Option<&[f64]>, out: RowOut) {
         let (ra, rb) = (end_dofs(layout, &self.a), end_dofs(layout, &self.b));

@@ -125,6 +125,7 @@ impl BodyRow {
             BodyRow::Ball(b) => b.value(layout, x, c),
             BodyRow::Align(a) => a.value(layout, x, c),
             BodyRow::Distance(d) => d.value(layout, x, c),
+            BodyRow::Angle2(g) => g.value(layout, x, c),
         }
     }
     /// `out = d(J^T mu)/dq` at fixed `mu` (`k x k`, row-major, not symmetric in general).
