@@ -173,6 +173,7 @@ mod tests {
         );
         let shake = ConstraintError::Projection(ProjectionError::NotConverged {
             iterations: 1,
+            newton: 0,
             violation: 1e-3,
         });
         assert_eq!(step(shake.clone().into()), ConstraintDrift);

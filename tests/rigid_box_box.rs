@@ -481,8 +481,8 @@ fn a_box_dropped_face_down_on_a_resting_box_keeps_the_momentum() {
             assert!((l1 - l0).norm() < 1e-10, "{label}: angular momentum {l0} -> {l1}");
             // the closed form of a central impact: v_b' = (m_b - e m_a) v / (m_a + m_b)
             let (va, vb) = (sc.state.v[2], sc.state.v[vo + 2]);
-            let want_b = (1.0 - e * 2.0) * -1.0 / 3.0;
-            let want_a = (1.0 + e) * -1.0 / 3.0;
+            let want_b = -(1.0 - e * 2.0) / 3.0;
+            let want_a = -(1.0 + e) / 3.0;
             // the simple response acts row by row on the face's 4 corners: one sweep is exact
             // only for the QP; the simple response keeps the momentum and does not gain energy
             if method == "qp" {

@@ -157,13 +157,8 @@ fn the_values_alone_equal_the_full_evaluation() {
         cs.eval(&x, None, &mut vals);
         cs.eval_c(&x, &mut c);
         assert!(vals.c.iter().any(|v| v.abs() > 1e-3), "the rows are broken");
-        for i in 0..cs.n_rows() {
-            assert!(
-                (c[i] - vals.c[i]).abs() <= 1e-15,
-                "row {i}: {} vs {}",
-                c[i],
-                vals.c[i]
-            );
+        for (i, (a, b)) in c.iter().zip(&vals.c).enumerate() {
+            assert!((a - b).abs() <= 1e-15, "row {i}: {a} vs {b}");
         }
     }
 }

@@ -4,8 +4,9 @@
 //! - a ball-jointed chain of two boxes swinging and spinning in 3D (the orientations leave any
 //!   one-parameter subgroup: the scene where a chart would show);
 //! - the hinged bar of `experiments/scenes/hinged-bar.toml` (one rotation axis: rotations commute,
-//!   so the chart cannot matter there; a control);
-//! and radau5 on a hinged body at rest (a Newton increment at round-off is converged), and
+//!   so the chart cannot matter there; a control).
+//!
+//! Also radau5 on a hinged body at rest (a Newton increment at round-off is converged), and
 //! bdf2's energy law on the free top (its history kept across steps whose times differ by an ulp).
 
 mod common;

@@ -54,6 +54,8 @@ pub struct RowSolver {
 /// rows' own order is no larger than twice faer's factor (small systems, and chains of joints,
 /// whose `K` is block tridiagonal in joint order), the envelope Cholesky
 /// ([`crate::linalg::envelope`]), which skips the permutations and the supernodal bookkeeping.
+/// One per solver, never in a collection: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 enum Backend {
     Faer {
         symbolic: SymbolicCholesky<usize>,

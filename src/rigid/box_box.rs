@@ -169,7 +169,7 @@ impl Obb {
     }
     /// The outward unit normal of face `f`.
     pub fn face_normal(&self, f: u8) -> V {
-        let s = if f % 2 == 0 { 1.0 } else { -1.0 };
+        let s = if f.is_multiple_of(2) { 1.0 } else { -1.0 };
         self.axes[(f / 2) as usize] * s
     }
     /// The endpoints of edge `e` (from `-h` to `+h` along its axis).
