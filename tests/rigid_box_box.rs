@@ -7,17 +7,16 @@
 
 mod common;
 
+use common::rigid::{resolve_once, stepper};
+
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
-use stiffbench::constraint::ConstraintSet;
-use stiffbench::contact::{BodySource, ContactQp, SimpleResponse};
-use stiffbench::integrate::{IntegratorKind, Options};
+use stiffbench::contact::BodySource;
 use stiffbench::rigid::box_box::{self, BoxFeature, Obb, MAX_MANIFOLD};
 use stiffbench::rigid::broad_phase::{self, Aabb};
 use stiffbench::rigid::collider::{Collider, Pose};
 use stiffbench::scene::Scene;
 use stiffbench::state::{quaternion, State};
-use stiffbench::step::Stepper;
 
 type V = Vector3<f64>;
 
@@ -375,11 +374,6 @@ fn box_box_row_jacobians_match_finite_differences() {
     );
 }
 
-fn stepper(sc: &Scene, name: &str) -> Stepper {
-    let kind = IntegratorKind::from_name(name).unwrap();
-    Stepper::new(kind, &sc.system, &Options::default()).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
 const STACK: &str = "dim = 3\ngravity = [0.0, 0.0, -9.81]\n[contact]\nbodies = { restitution = 0.2, friction = 0.5 }\n\
     [[plane]]\nnormal = [0.0, 0.0, 1.0]\nfriction = 0.5\n\
     [[body]]\nshape = \"box\"\nsize = [0.5, 0.4, 0.2]\nmass = 2.0\nx = [0.0, 0.0, 0.1]\n\
@@ -426,39 +420,6 @@ fn momenta(sc: &Scene, s: &State) -> (V, V) {
         l += c.cross(&(v * m[vo])) + q * jw;
     }
     (p, l)
-}
-
-/// One contact resolution of `sc` (no step) by `method`, `w` the friction's position weight.
-fn resolve_once(sc: &mut Scene, method: &str, w: f64) {
-    let (x0, v0) = (sc.state.x.clone(), sc.state.v.clone());
-    let sys = &sc.system;
-    let s = &mut sc.state;
-    if method == "qp" {
-        let mut qp = ContactQp::new(&ConstraintSet::empty(3));
-        qp.resolve(
-            &sys.contacts,
-            &sys.layout,
-            &sys.mass,
-            &v0,
-            &mut s.x,
-            &mut s.v,
-            1e-3,
-            w,
-        )
-        .expect("the QP solves");
-    } else {
-        let mut simple = SimpleResponse::default();
-        simple.resolve(
-            &sys.contacts,
-            &sys.layout,
-            &sys.mass,
-            &x0,
-            &v0,
-            &mut s.x,
-            &mut s.v,
-            1e-3,
-        );
-    }
 }
 
 #[test]

@@ -6,32 +6,21 @@
 
 mod common;
 
+use common::rigid::{random_q, resolve_once, steps};
+
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::Rng;
-use stiffbench::constraint::ConstraintSet;
 use stiffbench::contact::body::Ball;
-use stiffbench::contact::{BodySource, ContactQp, SimpleResponse};
-use stiffbench::integrate::{IntegratorKind, Options};
+use stiffbench::contact::BodySource;
 use stiffbench::rigid::collider::{Collider, Pose};
 use stiffbench::rigid::segment::{closest_segments, closest_to_point, distance_at, lerp};
 use stiffbench::scene::Scene;
 use stiffbench::state::{quaternion, Layout, State};
-use stiffbench::step::Stepper;
 
 const G: f64 = 9.81;
 
 fn load(text: &str) -> Scene {
     common::load_scene(text)
-}
-
-fn random_q(r: &mut impl Rng) -> [f64; 4] {
-    let a = Vector3::new(
-        r.random_range(-3.0..3.0),
-        r.random_range(-3.0..3.0),
-        r.random_range(-3.0..3.0),
-    );
-    let q = UnitQuaternion::from_scaled_axis(a);
-    [q.w, q.i, q.j, q.k]
 }
 
 fn rp(r: &mut impl Rng, s: f64) -> [f64; 3] {
@@ -294,22 +283,6 @@ fn capsule_gaps_at_degenerate_poses() {
     );
 }
 
-fn stepper(sc: &Scene, name: &str) -> Stepper {
-    let kind = IntegratorKind::from_name(name).unwrap();
-    Stepper::new(kind, &sc.system, &Options::default()).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
-fn steps(sc: &Scene, name: &str, h: f64, n: usize, mut f: impl FnMut(&State)) -> State {
-    let mut st = stepper(sc, name);
-    let mut s = sc.state.clone();
-    for i in 0..n {
-        st.step(&sc.system, &mut s, h)
-            .unwrap_or_else(|e| panic!("{name} step {i}: {e}"));
-        f(&s);
-    }
-    s
-}
-
 #[test]
 fn a_capsules_rebound_goes_to_e_squared_h() {
     let lying = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2);
@@ -434,37 +407,6 @@ fn a_capsule_rests_on_a_parallel_capsule_and_on_a_box() {
     }
 }
 
-fn resolve_once(sc: &mut Scene, method: &str) {
-    let (x0, v0) = (sc.state.x.clone(), sc.state.v.clone());
-    let sys = &sc.system;
-    let s = &mut sc.state;
-    if method == "qp" {
-        let mut qp = ContactQp::new(&ConstraintSet::empty(3));
-        qp.resolve(
-            &sys.contacts,
-            &sys.layout,
-            &sys.mass,
-            &v0,
-            &mut s.x,
-            &mut s.v,
-            1e-3,
-            1.0,
-        )
-        .expect("the QP solves");
-    } else {
-        SimpleResponse::default().resolve(
-            &sys.contacts,
-            &sys.layout,
-            &sys.mass,
-            &x0,
-            &v0,
-            &mut s.x,
-            &mut s.v,
-            1e-3,
-        );
-    }
-}
-
 /// Linear and angular momentum (about the origin) of the scene's bodies at positions `x`.
 fn momenta(sc: &Scene, x: &[f64]) -> (Vector3<f64>, Vector3<f64>) {
     let (layout, mass, v) = (&sc.system.layout, &sc.system.mass, &sc.state.v);
@@ -572,7 +514,7 @@ fn capsule_impacts_conserve_momentum_and_never_gain_energy() {
             .count();
         let before = sc.system.mass.kinetic(&sc.state.v);
         let v_before = sc.state.v.clone();
-        resolve_once(&mut sc, method);
+        resolve_once(&mut sc, method, 1.0);
         let (p1, l1) = momenta(&sc, &x0);
         let after = sc.system.mass.kinetic(&sc.state.v);
         let label = format!("trial {trial} {method} e = {e} mu = {mu}");

@@ -7,32 +7,20 @@
 
 mod common;
 
+use common::rigid::{random_q, resolve_once, steps};
+
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::Rng;
-use stiffbench::constraint::ConstraintSet;
 use stiffbench::contact::body::Ball;
-use stiffbench::contact::{BodySource, ContactQp, ContactSet, SimpleResponse};
-use stiffbench::integrate::{IntegratorKind, Options};
+use stiffbench::contact::{BodySource, ContactSet};
 use stiffbench::rigid::collider::Collider;
 use stiffbench::scene::Scene;
-use stiffbench::state::{quaternion, Layout, State};
-use stiffbench::step::Stepper;
+use stiffbench::state::{quaternion, Layout};
 
 const G: f64 = 9.81;
 
 fn load(text: &str) -> Scene {
     common::load_scene(text)
-}
-
-/// A random unit quaternion.
-fn random_q(r: &mut impl Rng) -> [f64; 4] {
-    let a = Vector3::new(
-        r.random_range(-3.0..3.0),
-        r.random_range(-3.0..3.0),
-        r.random_range(-3.0..3.0),
-    );
-    let q = UnitQuaternion::from_scaled_axis(a);
-    [q.w, q.i, q.j, q.k]
 }
 
 /// Puts each rigid body of `layout` at a random pose near the origin (particles too).
@@ -340,39 +328,6 @@ fn v3(s: &[f64], d: usize) -> Vector3<f64> {
     a
 }
 
-/// One resolution by `method` ("qp" or "simple") of `sc`'s contacts with `v0 = v`.
-fn resolve_once(sc: &mut Scene, method: &str) {
-    let (x0, v0) = (sc.state.x.clone(), sc.state.v.clone());
-    let sys = &sc.system;
-    let s = &mut sc.state;
-    if method == "qp" {
-        let mut qp = ContactQp::new(&ConstraintSet::empty(sys.layout.dim));
-        qp.resolve(
-            &sys.contacts,
-            &sys.layout,
-            &sys.mass,
-            &v0,
-            &mut s.x,
-            &mut s.v,
-            1e-3,
-            1.0,
-        )
-        .expect("the QP solves");
-    } else {
-        let mut simple = SimpleResponse::default();
-        simple.resolve(
-            &sys.contacts,
-            &sys.layout,
-            &sys.mass,
-            &x0,
-            &v0,
-            &mut s.x,
-            &mut s.v,
-            1e-3,
-        );
-    }
-}
-
 #[test]
 fn a_particle_body_contact_gets_the_course_impulse_through_the_qp_and_the_simple_response() {
     let mut r = common::fd::rng(21);
@@ -417,7 +372,7 @@ fn a_particle_body_contact_gets_the_course_impulse_through_the_qp_and_the_simple
                     &mut v_imp,
                     &col,
                 );
-                resolve_once(&mut sc, method);
+                resolve_once(&mut sc, method, 1.0);
                 let (_, w_after) = world_inertia(&sc);
                 let label = format!("{dim}D {shape} {method} e = {e} trial {trial}");
                 let err = (v3(&sc.state.v, d) - vp1).norm()
@@ -435,24 +390,6 @@ fn a_particle_body_contact_gets_the_course_impulse_through_the_qp_and_the_simple
             }
         }
     }
-}
-
-/// A stepper of `name` on `sc`.
-fn stepper(sc: &Scene, name: &str) -> Stepper {
-    let kind = IntegratorKind::from_name(name).unwrap();
-    Stepper::new(kind, &sc.system, &Options::default()).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
-/// Steps `sc` by `h` `n` times under `name`, calling `f` after each step.
-fn steps(sc: &Scene, name: &str, h: f64, n: usize, mut f: impl FnMut(&State)) -> State {
-    let mut st = stepper(sc, name);
-    let mut s = sc.state.clone();
-    for i in 0..n {
-        st.step(&sc.system, &mut s, h)
-            .unwrap_or_else(|e| panic!("{name} step {i}: {e}"));
-        f(&s);
-    }
-    s
 }
 
 #[test]
@@ -632,7 +569,7 @@ fn a_tilted_box_dropped_on_a_corner_turns_by_the_corner_impulse() {
         let j = -(1.0 + e) * un / (1.0 / 2.0 + rn.dot(&(jinv * rn)));
         let l_contact = |vv: Vector3<f64>, ww: Vector3<f64>| (c - p).cross(&(vv * 2.0)) + jw * ww;
         let l0 = l_contact(vc, w);
-        resolve_once(&mut sc, method);
+        resolve_once(&mut sc, method, 1.0);
         let (_, w1) = world_inertia_body0(&sc);
         let v1 = v3(&sc.state.v, 3);
         let label = format!("{method} e = {e}");
@@ -789,7 +726,7 @@ fn kinetic_energy_never_rises_in_a_contact_with_e_at_most_one() {
         let mut sc = touching(kind, method, e, mu, &mut r);
         let before = sc.system.mass.kinetic(&sc.state.v);
         let v_before = sc.state.v.clone();
-        resolve_once(&mut sc, method);
+        resolve_once(&mut sc, method, 1.0);
         let after = sc.system.mass.kinetic(&sc.state.v);
         let label = format!("trial {trial} kind {kind} {method} e = {e} mu = {mu}");
         assert!(sc.state.v != v_before, "{label}: no contact");

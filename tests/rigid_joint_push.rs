@@ -36,9 +36,9 @@ restitution = 0.3
     ))
 }
 
-/// Steps `sc` for `t_end` at `h` under `name`; returns (the deepest penetration after any step,
-/// the largest |C|, the largest centre displacement).
-fn run(sc: &Scene, name: &str, h: f64, t_end: f64) -> (f64, f64, f64) {
+/// Steps `sc` for `t_end` at `h` under `name`; returns (the deepest penetration after any step
+/// past the first `settle` steps, the largest |C|, the largest centre displacement).
+fn run(sc: &Scene, name: &str, h: f64, t_end: f64, settle: usize) -> (f64, f64, f64) {
     let kind = IntegratorKind::from_name(name).unwrap();
     let mut st =
         Stepper::new(kind, &sc.system, &Options::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -49,7 +49,9 @@ fn run(sc: &Scene, name: &str, h: f64, t_end: f64) -> (f64, f64, f64) {
     for i in 0..(t_end / h).round() as usize {
         st.step(&sc.system, &mut s, h)
             .unwrap_or_else(|e| panic!("{name} step {i}: {e}"));
-        pen = pen.max(sc.system.contacts.body_max_penetration(layout, &s.x));
+        if i >= settle {
+            pen = pen.max(sc.system.contacts.body_max_penetration(layout, &s.x));
+        }
         c = c.max(sc.system.constraints.violation(&s.x, &s.v, &mut buf).0);
         for b in 0..layout.n_bodies() {
             let o = layout.positions(b).start;
@@ -69,7 +71,7 @@ fn jointed_boxes_resting_on_a_plane_neither_sink_nor_open_the_joint() {
     ] {
         let sc = boxes_on_a_joint(extra);
         for &name in names {
-            let (pen, c, moved) = run(&sc, name, 2e-3, 5.0);
+            let (pen, c, moved) = run(&sc, name, 2e-3, 5.0, 0);
             println!("{name} {extra}: sink {pen:.2e} m, |C| {c:.2e} m, moved {moved:.2e} m");
             assert!(pen < 1e-6, "{name} {extra}: sank {pen:e} m");
             assert!(c < 1e-8, "{name} {extra}: |C| {c:e}");
@@ -104,21 +106,10 @@ normal = [0.0, 0.0, 1.0]
 friction = 0.5
 "#;
     let sc = common::load_scene(text);
-    for name in ["symplectic-euler"] {
-        let kind = IntegratorKind::from_name(name).unwrap();
-        let mut st = Stepper::new(kind, &sc.system, &Options::default()).unwrap();
-        let mut s = sc.state.clone();
-        let mut buf = sc.system.constraints.values();
-        let (mut pen, mut c) = (0.0f64, 0.0f64);
-        for i in 0..3000 {
-            st.step(&sc.system, &mut s, 1e-3).unwrap();
-            c = c.max(sc.system.constraints.violation(&s.x, &s.v, &mut buf).0);
-            if i >= 2000 {
-                pen = pen.max(sc.system.contacts.body_max_penetration(&sc.system.layout, &s.x));
-            }
-        }
-        println!("{name}: last second's deepest penetration {pen:.2e} m, max |C| {c:.2e}");
-        assert!(pen < 1e-6, "{name}: penetration {pen:e}");
-        assert!(c < 1e-8, "{name}: |C| {c:e}");
-    }
+    let name = "symplectic-euler";
+    // the last second of 3 s at 1e-3 s: steps 2000..3000
+    let (pen, c, _) = run(&sc, name, 1e-3, 3.0, 2000);
+    println!("{name}: last second's deepest penetration {pen:.2e} m, max |C| {c:.2e}");
+    assert!(pen < 1e-6, "{name}: penetration {pen:e}");
+    assert!(c < 1e-8, "{name}: |C| {c:e}");
 }

@@ -117,6 +117,7 @@ impl ContactSet {
         let eq = EqRows::new(cs, inv_m, &x0);
         let mut now = cs.values();
         let mut delta = vec![0.0; layout.nv()];
+        let mut delta_now = vec![0.0; layout.nv()];
         let mut pushed = vec![0.0; rows.len()];
         for _ in 0..sweeps {
             let mut moved = 0.0f64;
@@ -137,7 +138,7 @@ impl ContactSet {
                 r.place(layout, &x0, &delta, x);
             }
             cs.eval(x, None, &mut now);
-            let delta_now = delta.clone();
+            delta_now.copy_from_slice(&delta);
             let (m, worst) = eq.sweep(inv_m, &now, &delta_now, &mut delta);
             for &b in &eq.bodies {
                 place(layout, b, &x0, &delta, x);

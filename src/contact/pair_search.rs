@@ -52,12 +52,19 @@ impl Near {
         }
         self.list.clear();
         self.list.resize(self.start[n], 0);
-        let mut fill = self.start.clone();
+        // `start[i]` is item `i`'s cursor while filling; it ends at the next item's start, so the
+        // starts shift back by one afterwards
         for &(i, j) in &self.pairs {
-            self.list[fill[i]] = j;
-            fill[i] += 1;
-            self.list[fill[j]] = i;
-            fill[j] += 1;
+            self.list[self.start[i]] = j;
+            self.start[i] += 1;
+            self.list[self.start[j]] = i;
+            self.start[j] += 1;
+        }
+        for k in (1..n).rev() {
+            self.start[k] = self.start[k - 1];
+        }
+        if n > 0 {
+            self.start[0] = 0;
         }
         for k in 0..n {
             self.list[self.start[k]..self.start[k + 1]].sort_unstable();

@@ -7,6 +7,8 @@ pub mod alloc;
 
 pub mod fd;
 
+pub mod rigid;
+
 use stiffbench::integrate::{self, Integrator, IntegratorStats as StepStats, Options, StepError};
 use stiffbench::model::drag::Drag;
 use stiffbench::model::gravity::Gravity;
